@@ -1,0 +1,36 @@
+//! Fixed-step RK4 of the pair, with the step guard of SPEC 3.
+
+use super::pair::{normalize, PairData, PairModel, PairState};
+use super::VecU;
+
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum IntegrateError {
+    #[error("timing.physics_dt: {dt} s is above the RK4 stability limit {limit:.3e} s of this model (fastest mode {fastest_hz:.0} Hz); use a smaller step")]
+    StepTooLarge { dt: f64, limit: f64, fastest_hz: f64 },
+    #[error("the state became non-finite or a mass matrix lost positive-definiteness at t = {t:.4} s")]
+    Diverged { t: f64 },
+}
+
+/// One classical RK4 step of length `dt` with inputs held (zero-order hold over the step).
+pub fn rk4_step(model: &PairModel, data: &mut PairData, x: &mut PairState, u: &[VecU; 2], dt: f64) -> Option<()> {
+    let k1 = model.derivative(data, x, u)?;
+    let k2 = model.derivative(data, &(*x + k1 * (dt / 2.0)), u)?;
+    let k3 = model.derivative(data, &(*x + k2 * (dt / 2.0)), u)?;
+    let k4 = model.derivative(data, &(*x + k3 * dt), u)?;
+    *x += (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0);
+    normalize(x);
+    if x.iter().all(|v| v.is_finite()) {
+        Some(())
+    } else {
+        None
+    }
+}
+
+/// Refuses a physics step above the stability limit found by [`modes`](super::modes).
+pub fn check_step(dt: f64, limit: f64, fastest_hz: f64) -> Result<(), IntegrateError> {
+    if dt > limit {
+        Err(IntegrateError::StepTooLarge { dt, limit, fastest_hz })
+    } else {
+        Ok(())
+    }
+}
