@@ -1,0 +1,66 @@
+//! The per-cycle paths of `rt` must not allocate: a counting global allocator proves it.
+//! One test in this binary, so no other test thread allocates while we count.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use uam_common::rt::{Clock, FakeClock, LatencyStats, Metric, Pacer, WaitStrategy};
+
+struct Counting;
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        System.realloc(p, l, n)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn recording_and_pacing_never_allocate() {
+    let period = 1_000_000;
+    let mut stats = LatencyStats::new("plant", period);
+    let mut pacer = Pacer::new(FakeClock::new(0), period, 0, 0, WaitStrategy::Sleep).unwrap();
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for k in 0..100_000u64 {
+        let tick = pacer.wait();
+        stats.record_tick(&tick);
+        // Every 7th cycle overruns, so late events and skips are exercised too.
+        pacer
+            .clock()
+            .advance(if k % 7 == 0 { 2_600_000 } else { 10_000 });
+        let now = pacer.clock().now_ns();
+        stats.record_compute(tick.woke_ns, now);
+        for m in Metric::ALL {
+            stats.record(m, k * 997 % 20_000_000_000);
+        }
+        stats.record_span(Metric::IpcState, now, now + 1_500);
+        stats.check_deadline(k, if k % 3 == 0 { None } else { Some(k) }, now);
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(
+        after - before,
+        0,
+        "the per-cycle path allocated {} times",
+        after - before
+    );
+    // The work above really happened (and filled the event buffer, which then counts drops).
+    assert_eq!(stats.counters().cycles, 100_000);
+    assert!(stats.counters().deadline_misses > 30_000);
+    assert!(stats.counters().events_dropped > 0);
+    assert!(stats.counters().skipped_cycles > 0);
+    // And the counter does see allocations: the check above can fail.
+    let v = std::hint::black_box(vec![1u8; 64]);
+    assert!(ALLOCS.load(Ordering::Relaxed) > after, "{}", v.len());
+}
