@@ -220,18 +220,19 @@ impl PairModel {
         self.spring_frame_in_leader = g[0].1.inverse() * yaw;
         // The beam lands on both ends exactly, then sags to its static equilibrium (Newton).
         if self.object == ObjectModel::Rigid {
-            for _ in 0..8 {
+            for _ in 0..30 {
                 let r = self.beam_residual(&mut data, &x);
-                if r.norm() < 1e-12 {
+                if r.norm() < 1e-13 {
                     break;
                 }
                 let mut jac = Mat6::zeros();
-                let eps = 1e-7;
+                let eps = 1e-6;
                 for k in 0..6 {
-                    let mut xp = x;
+                    let (mut xp, mut xm) = (x, x);
                     perturb_beam(&mut xp, k, eps);
-                    let rp = self.beam_residual(&mut data, &xp);
-                    jac.set_column(k, &((rp - r) / eps));
+                    perturb_beam(&mut xm, k, -eps);
+                    let d = self.beam_residual(&mut data, &xp) - self.beam_residual(&mut data, &xm);
+                    jac.set_column(k, &(d / (2.0 * eps)));
                 }
                 let step = jac.lu().solve(&(-r)).unwrap_or_else(Vec6::zeros);
                 for k in 0..6 {

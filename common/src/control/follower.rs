@@ -1,0 +1,100 @@
+//! The follower UAM: knows only its own state and the wrench at its gripper.
+//!
+//! Eq. (21) admittance on the tared, low-passed wrench, on the channels a quadrotor can follow
+//! (x, y, z, yaw; errata 10), integrated into a reference for Lee's SE(3) controller; eq. (22)
+//! thrust with the tared load share; eq. (23) computed-torque arm without the wrench term.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+use super::lee::{lee, LeeGains};
+use super::{answer, arm_reference, computed_torque, hold_from, Controller, LowPass, Measured};
+use crate::config::Params;
+use crate::model::{UamData, UamModel, G};
+use crate::msg::{CommandV1, Role, StateV1};
+
+#[derive(Debug, Clone)]
+pub struct Follower {
+    p: Params,
+    model: UamModel,
+    data: UamData,
+    gains: LeeGains,
+    inertia: Matrix3<f64>,
+    dt: f64,
+    wrench: LowPass<6>,
+    /// Tare taken at the first state: what the sensor reads while the pair hovers.
+    tare: Option<[f64; 6]>,
+    p_ref: Vector3<f64>,
+    yaw_ref: f64,
+    seq: u64,
+    last: CommandV1,
+    hover_thrust: f64,
+}
+
+impl Follower {
+    pub fn new(p: &Params) -> Follower {
+        let model = UamModel::new(p);
+        let c = &p.control;
+        let dt = 1.0 / p.timing.control_hz;
+        Follower {
+            gains: LeeGains { kx: Vector3::from(c.lee_kx), kv: Vector3::from(c.lee_kv), kr: Vector3::from(c.lee_kr), kw: Vector3::from(c.lee_kw), max_tilt: c.max_tilt },
+            inertia: Matrix3::from_diagonal(&Vector3::from(p.uav.inertia)),
+            dt,
+            wrench: LowPass::new(c.follower_lpf_hz, dt),
+            tare: None,
+            p_ref: Vector3::zeros(),
+            yaw_ref: 0.0,
+            seq: 0,
+            last: CommandV1 { role: Role::Follower as u32, n_joints: p.n_joints() as u32, ..CommandV1::ZERO },
+            hover_thrust: (model.total_mass + p.object.mass / 2.0) * G,
+            data: UamData::new(&model),
+            model,
+            p: p.clone(),
+        }
+    }
+}
+
+impl Controller for Follower {
+    fn step(&mut self, s: &StateV1) -> CommandV1 {
+        self.seq += 1;
+        let mut cmd = answer(Role::Follower, self.model.n, self.seq, s);
+        let m = Measured::from(s);
+        let c = &self.p.control;
+        let raw = s.wrench;
+        let tare = *self.tare.get_or_insert_with(|| {
+            self.p_ref = m.position;
+            self.yaw_ref = m.yaw;
+            raw
+        });
+        let w = self.wrench.update(&raw);
+        // Tared wrench, turned into the follower's heading frame (x forward, y left, z up).
+        let heading = UnitQuaternion::from_euler_angles(0.0, 0.0, m.yaw);
+        let df = heading.inverse() * Vector3::new(w[0] - tare[0], w[1] - tare[1], w[2] - tare[2]);
+        let dm = heading.inverse() * Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
+        // eq. (21), the rows a quadrotor can follow; along x the beam's drag shows as pitch
+        // torque at the gripper, not as force.
+        let v_d = heading * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
+        let yaw_rate_d = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        self.p_ref += v_d * self.dt;
+        self.yaw_ref += yaw_rate_d * self.dt;
+        // eq. (22) via Lee SE(3): the tared load share is fed forward in thrust.
+        let load = Vector3::new(0.0, 0.0, -tare[2]);
+        let out = lee(&self.gains, self.model.total_mass, &self.inertia, &m, &self.p_ref, &v_d, &Vector3::zeros(), self.yaw_ref, yaw_rate_d, &load);
+        let la = self.p.uav.arm_length;
+        cmd.u = [out.thrust, out.torque.x / la, out.torque.y / la, out.torque.z];
+        // eq. (23): computed torque, no wrench term.
+        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, &m, out.omega_dot.x);
+        let base = [out.acc.x, out.acc.y, out.acc.z, out.omega_dot.x, out.omega_dot.y, out.omega_dot.z];
+        let (tau, _) = computed_torque(&self.model, &mut self.data, &m, &base, &q_d, &qd_d, &qdd_d, &c.arm_kp, &c.arm_kd);
+        cmd.tau[..self.model.n].copy_from_slice(&tau[..self.model.n]);
+        cmd.ref_position = [self.p_ref.x, self.p_ref.y, self.p_ref.z];
+        cmd.ref_yaw = self.yaw_ref;
+        self.last = cmd;
+        cmd
+    }
+
+    fn hold(&mut self, last: &StateV1) -> CommandV1 {
+        self.seq += 1;
+        self.last = hold_from(&self.last, self.hover_thrust, self.seq, last);
+        self.last
+    }
+}

@@ -1,0 +1,115 @@
+//! The leader UAM: the paper's model-based controller, eq. (18) for the UAV and computed
+//! torque eq. (19) for the arm, with the errata and the SPEC 4 changes; or the Study II
+//! baseline.
+
+use nalgebra::Vector3;
+
+use super::baseline::Baseline;
+use super::{answer, arm_reference, computed_torque, hold_from, joint_torques_of_wrench, tilt_reference, wrap, Controller, LeaderLaw, LowPass, Measured};
+use crate::config::Params;
+use crate::model::{UamData, UamModel, G};
+use crate::msg::{CommandV1, Role, StateV1};
+use crate::scenario::Scenario;
+
+#[derive(Debug, Clone)]
+pub struct Leader {
+    p: Params,
+    law: LeaderLaw,
+    model: UamModel,
+    data: UamData,
+    scenario: Scenario,
+    force_z: LowPass<1>,
+    baseline: Baseline,
+    seq: u64,
+    last: CommandV1,
+    hover_thrust: f64,
+}
+
+impl Leader {
+    pub fn new(p: &Params, scenario: Scenario, law: LeaderLaw) -> Leader {
+        let model = UamModel::new(p);
+        let dt = 1.0 / p.timing.control_hz;
+        let hover_thrust = (model.total_mass + p.object.mass / 2.0) * G;
+        Leader {
+            p: p.clone(),
+            law,
+            data: UamData::new(&model),
+            model,
+            scenario,
+            force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
+            baseline: Baseline::new(p),
+            seq: 0,
+            last: CommandV1 { role: Role::Leader as u32, n_joints: p.n_joints() as u32, ..CommandV1::ZERO },
+            hover_thrust,
+        }
+    }
+
+    /// Eqs. (18)-(19): outer position PD to tilt references, feedback-linearising attitude
+    /// loop, RNE reaction compensation on the joint axis, load share in thrust, computed-torque
+    /// arm with the measured gripper wrench term.
+    fn model_law(&mut self, m: &Measured, cmd: &mut CommandV1) {
+        let c = &self.p.control;
+        let r = self.scenario.reference(m.t);
+        let e = m.position - r.position;
+        let ed = m.velocity - r.velocity;
+        let acc = r.acceleration - Vector3::from(c.pos_kp).component_mul(&e) - Vector3::from(c.pos_kd).component_mul(&ed);
+        let (roll_d, pitch_d) = tilt_reference(&acc, r.yaw, c.max_tilt);
+        let ib = self.p.uav.inertia;
+        let la = self.p.uav.arm_length;
+        let w = m.omega;
+        // Commanded body angular accelerations (body rates stand in for Euler rates: errata 2).
+        let wdot = Vector3::new(
+            -c.tilt_kd * w.x - c.tilt_kp * (m.roll - roll_d),
+            -c.tilt_kd * w.y - c.tilt_kp * (m.pitch - pitch_d),
+            -c.yaw_kd * (w.z - r.yaw_rate) - c.yaw_kp * wrap(m.yaw - r.yaw),
+        );
+        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, wdot.x);
+        let (tau, reaction) = computed_torque(&self.model, &mut self.data, m, &[acc.x, acc.y, acc.z, wdot.x, wdot.y, wdot.z], &q_d, &qd_d, &qdd_d, &c.arm_kp, &c.arm_kd);
+        let jf = joint_torques_of_wrench(&self.model, &mut self.data, &m.force, &m.torque);
+        let fz = self.force_z.update(&[m.force.z])[0];
+        let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
+        let a = [(ib[1] - ib[2]) / ib[0], (ib[2] - ib[0]) / ib[1], (ib[0] - ib[1]) / ib[2]];
+        // eq. (18): feedback linearisation; reaction torques as torques (errata 4: / l_a only).
+        let mut u = [
+            (self.model.total_mass * (acc.z + G) - fz) / tilt,
+            ib[0] / la * (wdot.x - a[0] * w.y * w.z),
+            ib[1] / la * (wdot.y - a[1] * w.x * w.z),
+            ib[2] * (wdot.z - a[2] * w.x * w.y),
+        ];
+        for k in 0..3 {
+            if c.reaction_compensation[k] {
+                u[1 + k] += reaction[3 + k] / if k < 2 { la } else { 1.0 };
+            }
+        }
+        cmd.u = u;
+        for k in 0..self.model.n {
+            // eq. (19): cancel what the measured wrench does to the joints.
+            cmd.tau[k] = tau[k] - jf[k];
+        }
+        cmd.ref_position = [r.position.x, r.position.y, r.position.z];
+        cmd.ref_yaw = r.yaw;
+    }
+}
+
+impl Controller for Leader {
+    fn step(&mut self, s: &StateV1) -> CommandV1 {
+        self.seq += 1;
+        let mut cmd = answer(Role::Leader, self.model.n, self.seq, s);
+        let m = Measured::from(s);
+        match self.law {
+            LeaderLaw::Model => self.model_law(&m, &mut cmd),
+            LeaderLaw::Baseline => {
+                let r = self.scenario.reference(m.t);
+                self.baseline.step(&self.model, &m, &r, &mut cmd);
+            }
+        }
+        self.last = cmd;
+        cmd
+    }
+
+    fn hold(&mut self, last: &StateV1) -> CommandV1 {
+        self.seq += 1;
+        self.last = hold_from(&self.last, self.hover_thrust, self.seq, last);
+        self.last
+    }
+}

@@ -1,0 +1,237 @@
+//! Control laws of the paper's Sec. III with the errata fixed (SPEC 4), one law per file:
+//! [`leader`] (eqs. 18-19), [`follower`] (eqs. 21-23), [`lee`] (Lee's SE(3) controller, ref.
+//! [41]), [`baseline`] (Study II). Controllers see only their own [`StateV1`]: the follower
+//! is never given anything of the leader's.
+
+pub mod baseline;
+pub mod follower;
+pub mod lee;
+pub mod leader;
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+use crate::config::Params;
+use crate::model::{kinematics, UamData, UamModel, VecV};
+use crate::msg::{command_flags, CommandV1, Role, StateV1, MAX_JOINTS};
+use crate::scenario::Scenario;
+
+pub use follower::Follower;
+pub use leader::Leader;
+
+/// Which law flies the leader.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LeaderLaw {
+    /// The paper's model-based controller, eqs. (18)-(19).
+    Model,
+    /// RotorS' Lee SE(3) with Pelican gains and a plain joint PD (Study II).
+    Baseline,
+}
+
+impl std::str::FromStr for LeaderLaw {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "model" => Ok(LeaderLaw::Model),
+            "baseline" => Ok(LeaderLaw::Baseline),
+            _ => Err(format!("unknown controller `{s}` (expected `model` or `baseline`)")),
+        }
+    }
+}
+
+impl LeaderLaw {
+    pub fn name(self) -> &'static str {
+        match self {
+            LeaderLaw::Model => "model",
+            LeaderLaw::Baseline => "baseline",
+        }
+    }
+}
+
+/// First-order low-pass, discretised exactly for a fixed step.
+#[derive(Debug, Clone, Copy)]
+pub struct LowPass<const N: usize> {
+    alpha: f64,
+    pub y: [f64; N],
+    primed: bool,
+}
+
+impl<const N: usize> LowPass<N> {
+    pub fn new(cutoff_hz: f64, dt: f64) -> Self {
+        LowPass { alpha: 1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz * dt).exp(), y: [0.0; N], primed: false }
+    }
+    /// Starts at the first sample, so a tared signal starts at zero.
+    pub fn update(&mut self, x: &[f64; N]) -> [f64; N] {
+        if !self.primed {
+            self.y = *x;
+            self.primed = true;
+        }
+        for k in 0..N {
+            self.y[k] += self.alpha * (x[k] - self.y[k]);
+        }
+        self.y
+    }
+}
+
+/// A received state unpacked into the model's types.
+#[derive(Debug, Clone, Copy)]
+pub struct Measured {
+    pub t: f64,
+    pub position: Vector3<f64>,
+    pub attitude: UnitQuaternion<f64>,
+    pub roll: f64,
+    pub pitch: f64,
+    pub yaw: f64,
+    pub velocity: Vector3<f64>,
+    pub omega: Vector3<f64>,
+    pub q: [f64; MAX_JOINTS],
+    pub nu: VecV,
+    pub force: Vector3<f64>,
+    pub torque: Vector3<f64>,
+}
+
+impl Measured {
+    pub fn from(s: &StateV1) -> Measured {
+        let attitude = UnitQuaternion::from_quaternion(Quaternion::new(s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]));
+        let (roll, pitch, yaw) = attitude.euler_angles();
+        let mut nu = VecV::zeros();
+        for k in 0..3 {
+            nu[k] = s.velocity[k];
+            nu[3 + k] = s.omega[k];
+        }
+        for k in 0..MAX_JOINTS {
+            nu[6 + k] = s.qd[k];
+        }
+        Measured {
+            t: s.sim_time_ns as f64 * 1e-9,
+            position: Vector3::from(s.position),
+            attitude,
+            roll,
+            pitch,
+            yaw,
+            velocity: Vector3::from(s.velocity),
+            omega: Vector3::from(s.omega),
+            q: s.q,
+            nu,
+            force: Vector3::new(s.wrench[0], s.wrench[1], s.wrench[2]),
+            torque: Vector3::new(s.wrench[3], s.wrench[4], s.wrench[5]),
+        }
+    }
+}
+
+/// Arm reference of the recipe: the paper's q_ref with the first joint turned against the
+/// UAV's roll so the arm stays vertical (q_d = q_ref - phi, qdot_d = -omega_x,
+/// qddot_d = -commanded roll acceleration).
+pub fn arm_reference(p: &Params, m: &Measured, roll_acc: f64) -> ([f64; MAX_JOINTS], [f64; MAX_JOINTS], [f64; MAX_JOINTS]) {
+    let mut q = [0.0; MAX_JOINTS];
+    let mut qd = [0.0; MAX_JOINTS];
+    let mut qdd = [0.0; MAX_JOINTS];
+    for (k, d) in p.arm.q_ref_deg.iter().enumerate() {
+        q[k] = d.to_radians();
+    }
+    if p.control.arm_roll_compensation {
+        q[0] -= m.roll;
+        qd[0] = -m.omega.x;
+        qdd[0] = -roll_acc;
+    }
+    (q, qd, qdd)
+}
+
+/// Computed torque of eqs. (19)/(23), sign corrected (errata 7), on the full floating-base
+/// model: the RNE at the commanded base and joint accelerations gives the joint torques and,
+/// in the same pass, the reaction the arm puts on the UAV (for eq. 18).
+///
+/// `base_acc` is `[a_E (3), omega_dot_B (3)]`; returns joint torques (without any wrench
+/// term) and the base reaction (force world, torque body).
+#[allow(clippy::too_many_arguments)]
+pub fn computed_torque(
+    model: &UamModel,
+    data: &mut UamData,
+    m: &Measured,
+    base_acc: &[f64; 6],
+    q_d: &[f64; MAX_JOINTS],
+    qd_d: &[f64; MAX_JOINTS],
+    qdd_d: &[f64; MAX_JOINTS],
+    kp: &[f64],
+    kd: &[f64],
+) -> ([f64; MAX_JOINTS], [f64; 6]) {
+    kinematics(model, data, &m.position, &m.attitude, &m.q);
+    let mut acc = VecV::zeros();
+    for k in 0..6 {
+        acc[k] = base_acc[k];
+    }
+    for k in 0..model.n {
+        let e = m.q[k] - q_d[k];
+        let ed = m.nu[6 + k] - qd_d[k];
+        // qdd = qdd_d - K_d e_dot - K_p e: the error decays (eq. 19 as printed grows it).
+        acc[6 + k] = qdd_d[k] - kd[k] * ed - kp[k] * e;
+    }
+    let tau_full = crate::model::rnea(model, data, &m.nu, &acc);
+    let mut tau = [0.0; MAX_JOINTS];
+    for k in 0..model.n {
+        tau[k] = tau_full[6 + k];
+    }
+    let r = data.base_reaction;
+    (tau, [r[0], r[1], r[2], r[3], r[4], r[5]])
+}
+
+/// `J_q^T F`: the joint torques a gripper wrench produces (kinematics must be current).
+pub fn joint_torques_of_wrench(model: &UamModel, data: &mut UamData, force: &Vector3<f64>, torque: &Vector3<f64>) -> [f64; MAX_JOINTS] {
+    crate::model::gripper_jacobian(model, data);
+    let mut out = [0.0; MAX_JOINTS];
+    for k in 0..model.n {
+        let col = data.jacobian.column(6 + k);
+        out[k] = col[0] * force.x + col[1] * force.y + col[2] * force.z + col[3] * torque.x + col[4] * torque.y + col[5] * torque.z;
+    }
+    out
+}
+
+/// Thrust direction and tilt references from a desired world acceleration (gravity added),
+/// yaw psi: the attitude whose thrust axis is along `a + g e3` (R = Rz Ry Rx), tilt clipped.
+pub fn tilt_reference(acc: &Vector3<f64>, yaw: f64, max_tilt: f64) -> (f64, f64) {
+    let a = Vector3::new(acc.x, acc.y, acc.z + crate::model::G);
+    let (s, c) = yaw.sin_cos();
+    let norm = a.norm().max(1e-6);
+    let roll = ((a.x * s - a.y * c) / norm).clamp(-1.0, 1.0).asin();
+    let pitch = (a.x * c + a.y * s).atan2(a.z.max(1e-6));
+    (roll.clamp(-max_tilt, max_tilt), pitch.clamp(-max_tilt, max_tilt))
+}
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut x = (a + std::f64::consts::PI) % t;
+    if x < 0.0 {
+        x += t;
+    }
+    x - std::f64::consts::PI
+}
+
+/// A controller: one command per received state.
+pub trait Controller {
+    /// The command answering `s` (validated by the caller).
+    fn step(&mut self, s: &StateV1) -> CommandV1;
+    /// The command to send when the state is stale: level attitude, hover thrust, arm torques
+    /// of the last command; flagged [`command_flags::HOLD`].
+    fn hold(&mut self, last: &StateV1) -> CommandV1;
+}
+
+/// Fills the header of a command answering `s`.
+pub fn answer(role: Role, n: usize, seq: u64, s: &StateV1) -> CommandV1 {
+    CommandV1 { seq, state_seq: s.seq, stamp_state_pub_ns: s.stamp_pub_ns, role: role as u32, n_joints: n as u32, ..CommandV1::ZERO }
+}
+
+/// A safe hold command from the last command: hover thrust, no attitude torque.
+pub fn hold_from(last: &CommandV1, hover_thrust: f64, seq: u64, s: &StateV1) -> CommandV1 {
+    let mut c = *last;
+    c.seq = seq;
+    c.state_seq = s.seq;
+    c.stamp_state_pub_ns = s.stamp_pub_ns;
+    c.u = [hover_thrust, 0.0, 0.0, 0.0];
+    c.flags |= command_flags::HOLD;
+    c
+}
+
+/// Builds the leader and follower of a run.
+pub fn make_pair(p: &Params, scenario: Scenario, law: LeaderLaw) -> (Leader, Follower) {
+    (Leader::new(p, scenario, law), Follower::new(p))
+}

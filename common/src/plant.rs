@@ -1,0 +1,343 @@
+//! The simulated plant as a system with typed ports: commands in, states out, one control
+//! period at a time. `uam sim` and the `uam-plant` process both drive exactly this.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::config::{ObjectModel, Params};
+use crate::model::integrate::{check_step, rk4_step, IntegrateError};
+use crate::model::mixer::{Mixed, Mixer};
+use crate::model::modes::modes;
+use crate::model::pair::{BeamView, PairData, PairModel, PairState, UamView};
+use crate::model::{VecU, G};
+use crate::msg::{state_flags, CommandV1, Reject, Role, StateV1, MAX_JOINTS};
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    #[error(transparent)]
+    Step(#[from] IntegrateError),
+}
+
+/// Per-UAM bookkeeping of the command port.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PortStats {
+    /// Commands applied.
+    pub accepted: u64,
+    /// Commands rejected by validation, by reason.
+    pub rejected_non_finite: u64,
+    pub rejected_magnitude: u64,
+    pub rejected_sequence: u64,
+    pub rejected_header: u64,
+    /// Periods with no fresh command.
+    pub missing: u64,
+    /// Times the UAM entered failsafe, and periods spent in it.
+    pub failsafe_entries: u64,
+    pub failsafe_periods: u64,
+    /// Periods in which the mixer limited the command.
+    pub saturated_periods: u64,
+}
+
+impl PortStats {
+    pub fn rejected(&self) -> u64 {
+        self.rejected_non_finite + self.rejected_magnitude + self.rejected_sequence + self.rejected_header
+    }
+}
+
+/// The plant: the pair's state, what is applied to it, and the failsafe of each UAM.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    pub params: Params,
+    pub model: PairModel,
+    pub data: PairData,
+    pub x: PairState,
+    mixer: Mixer,
+    /// Inputs the rotors and joints produce this period.
+    pub applied: [VecU; 2],
+    pub mixed: [Mixed; 2],
+    /// The command last applied (its references are logged).
+    pub last_command: [CommandV1; 2],
+    last_seq: [Option<u64>; 2],
+    /// Tick of the last accepted command.
+    last_good_tick: [u64; 2],
+    pub failsafe: [bool; 2],
+    hold_joints: [[f64; MAX_JOINTS]; 2],
+    hold_position: [Vector3<f64>; 2],
+    pub stats: [PortStats; 2],
+    pub tick: u64,
+    pub time_ns: u64,
+    period_ns: u64,
+    dt: f64,
+    substeps: u32,
+    stale_periods: u64,
+    pub rk4_limit_s: f64,
+    /// Beam vertical velocity one tick ago, for the measured beam acceleration.
+    prev_beam_vz: Option<f64>,
+    pub beam_acc_z: f64,
+}
+
+impl Plant {
+    /// Builds the pair at its start pose; refuses a physics step above the model's RK4 limit.
+    pub fn new(params: &Params) -> Result<Plant, PlantError> {
+        let model = PairModel::new(params);
+        let report = modes(&model);
+        check_step(params.timing.physics_dt, report.max_rk4_dt, report.fastest_hz)?;
+        let mut data = PairData::new(&model);
+        let x = model.initial;
+        let applied = model.hover_inputs(&mut data, &x);
+        let mixer = Mixer::new(params.uav.thrust_coeff, params.uav.drag_coeff, params.uav.max_rotor_speed);
+        let mixed = [0, 1].map(|i| mixer.mix([applied[i][0], applied[i][1], applied[i][2], applied[i][3]]));
+        let n = params.n_joints();
+        let mut last_command = [CommandV1 { n_joints: n as u32, ..CommandV1::ZERO }; 2];
+        for (i, c) in last_command.iter_mut().enumerate() {
+            c.role = i as u32;
+            let p = UamView::position(&x, i);
+            c.ref_position = [p.x, p.y, p.z];
+            c.ref_yaw = params.init.yaw_deg.to_radians();
+        }
+        Ok(Plant {
+            params: params.clone(),
+            mixer,
+            applied,
+            mixed,
+            last_command,
+            last_seq: [None; 2],
+            last_good_tick: [0; 2],
+            failsafe: [false; 2],
+            hold_joints: [[0.0; MAX_JOINTS]; 2],
+            hold_position: [Vector3::zeros(); 2],
+            stats: [PortStats::default(); 2],
+            tick: 0,
+            time_ns: 0,
+            period_ns: params.control_period_ns(),
+            dt: params.timing.physics_dt,
+            substeps: params.substeps(),
+            stale_periods: params.timing.stale_periods as u64,
+            rk4_limit_s: report.max_rk4_dt,
+            prev_beam_vz: None,
+            beam_acc_z: 0.0,
+            model,
+            data,
+            x,
+        })
+    }
+
+    pub fn n_joints(&self) -> usize {
+        self.params.n_joints()
+    }
+
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// The state message of one UAM at the current tick (stamps left zero: the transport sets
+    /// them). The wrench is the one the object exerts at this state.
+    pub fn state(&mut self, role: Role) -> StateV1 {
+        let i = role.index();
+        let n = self.n_joints();
+        let mut s = StateV1 { seq: self.tick + 1, sim_time_ns: self.time_ns, role: i as u32, n_joints: n as u32, ..StateV1::ZERO };
+        let p = UamView::position(&self.x, i);
+        let r = UamView::attitude(&self.x, i);
+        let nu = UamView::nu(&self.x, i);
+        let q = UamView::joints(&self.x, i);
+        s.position = [p.x, p.y, p.z];
+        let c = r.quaternion().coords;
+        s.quaternion = [c.w, c.x, c.y, c.z];
+        s.velocity = [nu[0], nu[1], nu[2]];
+        s.omega = [nu[3], nu[4], nu[5]];
+        for k in 0..n {
+            s.q[k] = q[k];
+            s.qd[k] = nu[6 + k];
+        }
+        for k in 0..6 {
+            s.wrench[k] = self.data.wrench[i][k];
+        }
+        if self.failsafe[i] {
+            s.flags |= state_flags::FAILSAFE;
+        }
+        s
+    }
+
+    /// Refreshes the object wrenches at the current state (the sensor reading of this tick).
+    pub fn sense(&mut self) {
+        let _ = self.model.derivative(&mut self.data, &self.x, &self.applied);
+        self.measure_beam();
+    }
+
+    /// Offers this period's command of one UAM (`None`: nothing fresh arrived). A valid command
+    /// is mixed and applied; otherwise the previous inputs are held until the command is stale,
+    /// then the UAM enters its failsafe hold. Returns the rejection, if any.
+    pub fn apply(&mut self, role: Role, cmd: Option<&CommandV1>) -> Option<Reject> {
+        let i = role.index();
+        let n = self.n_joints();
+        let mut reject = None;
+        if let Some(c) = cmd {
+            match c.validate(role, n, self.last_seq[i]) {
+                Ok(()) => {
+                    self.last_seq[i] = Some(c.seq);
+                    self.last_good_tick[i] = self.tick;
+                    self.last_command[i] = *c;
+                    self.stats[i].accepted += 1;
+                    if self.failsafe[i] {
+                        // A fresh valid command ends the hold (an autopilot re-entering offboard).
+                        self.failsafe[i] = false;
+                    }
+                    self.set_inputs(i, &c.u, &c.tau);
+                    return None;
+                }
+                Err(e) => {
+                    let st = &mut self.stats[i];
+                    match e {
+                        Reject::NonFinite => st.rejected_non_finite += 1,
+                        Reject::Magnitude => st.rejected_magnitude += 1,
+                        Reject::Sequence => st.rejected_sequence += 1,
+                        Reject::Header => st.rejected_header += 1,
+                    }
+                    reject = Some(e);
+                }
+            }
+        } else {
+            self.stats[i].missing += 1;
+        }
+        if !self.failsafe[i] && self.tick.saturating_sub(self.last_good_tick[i]) >= self.stale_periods {
+            self.failsafe[i] = true;
+            self.stats[i].failsafe_entries += 1;
+            self.hold_joints[i] = UamView::joints(&self.x, i);
+            self.hold_position[i] = UamView::position(&self.x, i);
+        }
+        if self.failsafe[i] {
+            self.failsafe_hold(i);
+        }
+        reject
+    }
+
+    fn set_inputs(&mut self, i: usize, u: &[f64; 4], tau: &[f64; MAX_JOINTS]) {
+        let m = self.mixer.mix(*u);
+        self.mixed[i] = m;
+        let mut v = VecU::zeros();
+        for k in 0..4 {
+            v[k] = m.u[k];
+        }
+        for k in 0..self.n_joints() {
+            v[4 + k] = tau[k];
+        }
+        self.applied[i] = v;
+    }
+
+    /// The hold an autopilot falls back to on offboard loss: level the UAV, hold yaw, hold the
+    /// altitude it had, keep the arm's servos at their last angles. Uses the true state.
+    fn failsafe_hold(&mut self, i: usize) {
+        let p = &self.params;
+        let r = UamView::attitude(&self.x, i);
+        let nu = UamView::nu(&self.x, i);
+        let pos = UamView::position(&self.x, i);
+        let (roll, pitch, _) = r.euler_angles();
+        let mass = self.model.uam[i].total_mass + p.object.mass / 2.0;
+        let ez = self.hold_position[i].z - pos.z;
+        let tilt = (roll.cos() * pitch.cos()).max(0.5);
+        let thrust = mass * (G + 4.0 * ez - 4.0 * nu[2]) / tilt;
+        let ixx = p.uav.inertia[0];
+        let iyy = p.uav.inertia[1];
+        let izz = p.uav.inertia[2];
+        let la = p.uav.arm_length;
+        let u2 = ixx / la * (-100.0 * roll - 18.0 * nu[3]);
+        let u3 = iyy / la * (-100.0 * pitch - 18.0 * nu[4]);
+        let u4 = izz * (-8.0 * nu[5]);
+        let q = UamView::joints(&self.x, i);
+        let mut tau = [0.0; MAX_JOINTS];
+        for k in 0..self.n_joints() {
+            tau[k] = 2.0 * (self.hold_joints[i][k] - q[k]) - 0.2 * nu[6 + k];
+        }
+        self.set_inputs(i, &[thrust, u2, u3, u4], &tau);
+        self.stats[i].failsafe_periods += 1;
+    }
+
+    /// Integrates one control period (RK4 sub-steps, inputs held) and advances the clock.
+    pub fn advance(&mut self) -> Result<(), IntegrateError> {
+        for i in 0..2 {
+            if self.mixed[i].saturated() {
+                self.stats[i].saturated_periods += 1;
+            }
+        }
+        for _ in 0..self.substeps {
+            if rk4_step(&self.model, &mut self.data, &mut self.x, &self.applied, self.dt).is_none() {
+                return Err(IntegrateError::Diverged { t: self.time_s() });
+            }
+        }
+        self.tick += 1;
+        self.time_ns += self.period_ns;
+        Ok(())
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.time_ns as f64 * 1e-9
+    }
+
+    /// UAV position and yaw of one UAM.
+    pub fn pose(&self, i: usize) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        (UamView::position(&self.x, i), UamView::attitude(&self.x, i))
+    }
+
+    /// Beam centre (rigid) or the grippers' midpoint (spring).
+    pub fn beam_position(&mut self) -> Vector3<f64> {
+        match self.model.object {
+            ObjectModel::Rigid => BeamView::position(&self.x),
+            ObjectModel::Spring => {
+                let g = self.model.grippers(&mut self.data, &self.x);
+                (g[0].0 + g[1].0) / 2.0
+            }
+        }
+    }
+
+    /// Axial force in the beam, tension positive: half the difference of the grippers' forces
+    /// along the beam axis (follower to leader).
+    pub fn internal_force(&mut self) -> f64 {
+        let g = self.model.grippers(&mut self.data, &self.x);
+        let axis = (g[0].0 - g[1].0).normalize();
+        let fl = self.data.wrench[0].fixed_rows::<3>(0).into_owned();
+        let ff = self.data.wrench[1].fixed_rows::<3>(0).into_owned();
+        0.5 * (ff - fl).dot(&axis)
+    }
+
+    /// Expected `F_z^l + F_z^f`: `-m_l (a_o,z + g)` (exerted on the grippers, z up), with the
+    /// beam's acceleration measured as a backward difference of its velocity across ticks,
+    /// independent of the wrenches; for the massless `spring` object it is `-m_l g` by
+    /// construction (errata 10).
+    pub fn force_sum_expected_z(&self) -> f64 {
+        -self.params.object.mass * (self.beam_acc_z + G)
+    }
+
+    /// Updates the measured beam acceleration; call once per tick after `sense`.
+    fn measure_beam(&mut self) {
+        if self.model.object == ObjectModel::Rigid {
+            let vz = BeamView::velocity(&self.x).z;
+            if let Some(prev) = self.prev_beam_vz {
+                self.beam_acc_z = (vz - prev) / (self.period_ns as f64 * 1e-9);
+            }
+            self.prev_beam_vz = Some(vz);
+        }
+    }
+}
+
+impl Plant {
+    /// First half of a tick: sense the object's wrench at the current state and publish both
+    /// UAMs' states.
+    pub fn begin_tick(&mut self) -> [StateV1; 2] {
+        self.sense();
+        [self.state(Role::Leader), self.state(Role::Follower)]
+    }
+
+    /// Second half: apply whatever commands arrived (validated; stale ones lead to failsafe),
+    /// record the row and metrics of this tick, integrate one period.
+    pub fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2], metrics: &mut crate::record::Metrics) -> Result<crate::record::Row, IntegrateError> {
+        self.apply(Role::Leader, cmds[0]);
+        self.apply(Role::Follower, cmds[1]);
+        let row = crate::record::Row::from_plant(self);
+        metrics.update(self, &row);
+        self.advance()?;
+        Ok(row)
+    }
+
+    /// Periods in a run of `duration_s`.
+    pub fn ticks_for(&self, duration_s: f64) -> u64 {
+        (duration_s * 1e9 / self.period_ns as f64).round() as u64
+    }
+}

@@ -1,0 +1,117 @@
+//! The paper's scenarios (Sec. IV) as leader references.
+
+use nalgebra::Vector3;
+use std::f64::consts::PI;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScenarioKind {
+    /// Hold the start pose.
+    Hover,
+    /// Study I: 1 m steps, +y at 0 s, +x at 5 s, -y at 10 s; 15 s.
+    Study1,
+    /// Study II: a sinusoid in x and y at 2 m height (our choice: x = A sin(wt),
+    /// y = A (1 - cos(wt)), A = 0.5 m, period 10 s, two periods).
+    Study2,
+    /// Study III: 0.5 m steps in z, x, y at 0, 5, 10 s, then a yaw command of 45 deg at 15 s; 20 s.
+    Study3,
+    /// One 1 m step in x at 0 s; 6 s (used by tests).
+    Step,
+}
+
+impl std::str::FromStr for ScenarioKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "hover" => Ok(ScenarioKind::Hover),
+            "study1" => Ok(ScenarioKind::Study1),
+            "study2" => Ok(ScenarioKind::Study2),
+            "study3" => Ok(ScenarioKind::Study3),
+            "step" => Ok(ScenarioKind::Step),
+            _ => Err(format!("unknown scenario `{s}` (expected study1, study2, study3, hover or step)")),
+        }
+    }
+}
+
+impl ScenarioKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ScenarioKind::Hover => "hover",
+            ScenarioKind::Study1 => "study1",
+            ScenarioKind::Study2 => "study2",
+            ScenarioKind::Study3 => "study3",
+            ScenarioKind::Step => "step",
+        }
+    }
+
+    /// Default duration, s.
+    pub fn duration_s(self) -> f64 {
+        match self {
+            ScenarioKind::Hover => 10.0,
+            ScenarioKind::Study1 => 15.0,
+            ScenarioKind::Study2 => 20.0,
+            ScenarioKind::Study3 => 20.0,
+            ScenarioKind::Step => 6.0,
+        }
+    }
+
+    /// Times at which a step starts (for settling-time metrics).
+    pub fn step_times(self) -> &'static [f64] {
+        match self {
+            ScenarioKind::Study1 => &[0.0, 5.0, 10.0],
+            ScenarioKind::Study3 => &[0.0, 5.0, 10.0, 15.0],
+            ScenarioKind::Step => &[0.0],
+            _ => &[],
+        }
+    }
+}
+
+/// A reference for the leader UAV: position, velocity, acceleration (world) and yaw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference {
+    pub position: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+    pub acceleration: Vector3<f64>,
+    pub yaw: f64,
+    pub yaw_rate: f64,
+}
+
+/// A scenario anchored at the leader's start pose.
+#[derive(Debug, Clone, Copy)]
+pub struct Scenario {
+    pub kind: ScenarioKind,
+    pub origin: Vector3<f64>,
+    pub yaw0: f64,
+    pub duration_s: f64,
+}
+
+pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
+pub const STUDY2_PERIOD_S: f64 = 10.0;
+pub const STUDY3_YAW_RAD: f64 = PI / 4.0;
+
+impl Scenario {
+    pub fn new(kind: ScenarioKind, origin: Vector3<f64>, yaw0: f64) -> Scenario {
+        Scenario { kind, origin, yaw0, duration_s: kind.duration_s() }
+    }
+
+    pub fn reference(&self, t: f64) -> Reference {
+        let z = Vector3::zeros();
+        let step = |t0: f64| if t >= t0 { 1.0 } else { 0.0 };
+        let (offset, vel, acc, yaw) = match self.kind {
+            ScenarioKind::Hover => (z, z, z, 0.0),
+            ScenarioKind::Study1 => (Vector3::new(step(5.0), step(0.0) - step(10.0), 0.0), z, z, 0.0),
+            ScenarioKind::Study2 => {
+                let (a, w) = (STUDY2_AMPLITUDE_M, 2.0 * PI / STUDY2_PERIOD_S);
+                let (s, c) = (w * t).sin_cos();
+                (
+                    Vector3::new(a * s, a * (1.0 - c), 0.0),
+                    Vector3::new(a * w * c, a * w * s, 0.0),
+                    Vector3::new(-a * w * w * s, a * w * w * c, 0.0),
+                    0.0,
+                )
+            }
+            ScenarioKind::Study3 => (Vector3::new(0.5 * step(5.0), 0.5 * step(10.0), 0.5 * step(0.0)), z, z, STUDY3_YAW_RAD * step(15.0)),
+            ScenarioKind::Step => (Vector3::new(step(0.0), 0.0, 0.0), z, z, 0.0),
+        };
+        Reference { position: self.origin + offset, velocity: vel, acceleration: acc, yaw: self.yaw0 + yaw, yaw_rate: 0.0 }
+    }
+}

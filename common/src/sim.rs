@@ -1,0 +1,196 @@
+//! The in-process pipeline of `uam sim`: plant, leader and follower stepped in lockstep in one
+//! process. The three-process run executes the same calls in the same order, so its
+//! trajectory is bit-identical.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use crate::config::Params;
+use crate::control::{make_pair, Controller, LeaderLaw};
+use crate::plant::{Plant, PlantError};
+use crate::record::{write_header, Metrics, Summary};
+use crate::scenario::{Scenario, ScenarioKind};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
+}
+
+/// What to run.
+#[derive(Debug, Clone, Copy)]
+pub struct RunSpec {
+    pub scenario: ScenarioKind,
+    pub law: LeaderLaw,
+    /// Overrides the scenario's duration.
+    pub duration_s: Option<f64>,
+}
+
+impl RunSpec {
+    pub fn scenario(&self, p: &Params) -> Scenario {
+        let mut s = Scenario::new(self.scenario, Vector3::from(p.init.leader_position), p.init.yaw_deg.to_radians());
+        if let Some(d) = self.duration_s {
+            s.duration_s = d;
+        }
+        s
+    }
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
+    move |source| SimError::Io { path: path.display().to_string(), source }
+}
+
+/// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
+/// given. A diverged run still returns its summary (with `diverged` set).
+pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<Summary, SimError> {
+    let start = Instant::now();
+    let scenario = spec.scenario(p);
+    let mut plant = Plant::new(p)?;
+    let (mut leader, mut follower) = make_pair(p, scenario, spec.law);
+    let mut metrics = Metrics::new(&plant, scenario);
+    let mut csv = match out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).map_err(io(dir))?;
+            let path = dir.join("trajectory.csv");
+            let mut w = BufWriter::new(File::create(&path).map_err(io(&path))?);
+            write_header(&mut w, p.n_joints()).map_err(io(&path))?;
+            Some((w, path))
+        }
+        None => None,
+    };
+    let mut diverged = None;
+    for _ in 0..plant.ticks_for(scenario.duration_s) {
+        let [sl, sf] = plant.begin_tick();
+        let cl = leader.step(&sl);
+        let cf = follower.step(&sf);
+        match plant.end_tick([Some(&cl), Some(&cf)], &mut metrics) {
+            Ok(row) => {
+                if let Some((w, path)) = csv.as_mut() {
+                    row.write_csv(w).map_err(io(path))?;
+                }
+            }
+            Err(_) => {
+                diverged = Some(plant.time_s());
+                break;
+            }
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let summary = metrics.summary(&plant, spec.law.name(), p.control.beta, "in-process", diverged, wall);
+    if let Some((mut w, path)) = csv {
+        w.flush().map_err(io(&path))?;
+        let dir = out.expect("csv implies out");
+        let sp = dir.join("summary.json");
+        std::fs::write(&sp, serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io(&sp))?;
+    }
+    Ok(summary)
+}
+
+/// Open-loop inputs for both UAMs, held from one row's time to the next.
+#[derive(Debug, Clone)]
+pub struct InputTable {
+    pub times: Vec<f64>,
+    /// Per row, per UAM: `[U1..U4]` and joint torques.
+    pub u: Vec<[[f64; 4]; 2]>,
+    pub tau: Vec<[[f64; crate::msg::MAX_JOINTS]; 2]>,
+}
+
+/// Reads an open-loop input CSV. Header names the columns: `t`, then for P in `l_`, `f_`
+/// either `P{U1..U4}` or `P{rotor1..rotor4}` (rad/s), and `P{tau1..taun}`.
+pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, String> {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().ok_or(format!("{origin}: empty file"))?.split(',').map(str::trim).collect();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let t_col = col("t").ok_or(format!("{origin}: no `t` column"))?;
+    let mixer = crate::model::mixer::Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
+    let n = p.n_joints();
+    let mut table = InputTable { times: vec![], u: vec![], tau: vec![] };
+    for (row_no, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let num = |c: usize| -> Result<f64, String> {
+            let s = cells.get(c).ok_or(format!("{origin}: row {}: missing column {}", row_no + 2, header[c]))?;
+            let v: f64 = s.parse().map_err(|_| format!("{origin}: row {}: `{s}` is not a number", row_no + 2))?;
+            if v.is_finite() { Ok(v) } else { Err(format!("{origin}: row {}: non-finite value", row_no + 2)) }
+        };
+        let mut u = [[0.0; 4]; 2];
+        let mut tau = [[0.0; crate::msg::MAX_JOINTS]; 2];
+        for (i, pre) in ["l_", "f_"].iter().enumerate() {
+            if let Some(c0) = col(&format!("{pre}U1")) {
+                for k in 0..4 {
+                    let c = col(&format!("{pre}U{}", k + 1)).ok_or(format!("{origin}: {pre}U1 present but not {pre}U{}", k + 1))?;
+                    u[i][k] = num(c)?;
+                }
+                let _ = c0;
+            } else if col(&format!("{pre}rotor1")).is_some() {
+                let mut w2 = [0.0; 4];
+                for (k, w) in w2.iter_mut().enumerate() {
+                    let c = col(&format!("{pre}rotor{}", k + 1)).ok_or(format!("{origin}: missing {pre}rotor{}", k + 1))?;
+                    let s = num(c)?;
+                    *w = s * s;
+                }
+                u[i] = mixer.inputs(w2);
+            } else {
+                return Err(format!("{origin}: neither {pre}U1..U4 nor {pre}rotor1..4 columns"));
+            }
+            for k in 0..n {
+                let c = col(&format!("{pre}tau{}", k + 1)).ok_or(format!("{origin}: missing {pre}tau{}", k + 1))?;
+                tau[i][k] = num(c)?;
+            }
+        }
+        let t = num(t_col)?;
+        if let Some(last) = table.times.last() {
+            if t <= *last {
+                return Err(format!("{origin}: row {}: time {t} not increasing", row_no + 2));
+            }
+        }
+        table.times.push(t);
+        table.u.push(u);
+        table.tau.push(tau);
+    }
+    if table.times.is_empty() {
+        return Err(format!("{origin}: no input rows"));
+    }
+    Ok(table)
+}
+
+/// `uam sim --open-loop`: integrates the pair under the table's inputs (through the rotor
+/// limits, like any command) and writes the trajectory as CSV.
+pub fn open_loop(p: &Params, inputs: &Path, duration_s: f64, out: &Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let text = std::fs::read_to_string(inputs).map_err(|e| format!("{}: {e}", inputs.display()))?;
+    let table = read_inputs(p, &text, &inputs.display().to_string())?;
+    let mut plant = Plant::new(p)?;
+    let scenario = Scenario::new(ScenarioKind::Hover, Vector3::from(p.init.leader_position), 0.0);
+    let mut metrics = Metrics::new(&plant, scenario);
+    std::fs::create_dir_all(out)?;
+    let path = out.join("trajectory.csv");
+    let mut w = BufWriter::new(File::create(&path)?);
+    write_header(&mut w, p.n_joints())?;
+    let n = p.n_joints();
+    let mut row_idx = 0;
+    for k in 0..plant.ticks_for(duration_s) {
+        let t = plant.time_s();
+        while row_idx + 1 < table.times.len() && table.times[row_idx + 1] <= t + 1e-12 {
+            row_idx += 1;
+        }
+        plant.begin_tick();
+        let mut cmds = [crate::msg::CommandV1::ZERO; 2];
+        for (i, c) in cmds.iter_mut().enumerate() {
+            c.seq = k + 1;
+            c.role = i as u32;
+            c.n_joints = n as u32;
+            c.u = table.u[row_idx][i];
+            c.tau = table.tau[row_idx][i];
+            c.ref_position = plant.last_command[i].ref_position;
+        }
+        let row = plant.end_tick([Some(&cmds[0]), Some(&cmds[1])], &mut metrics).map_err(|e| e.to_string())?;
+        row.write_csv(&mut w)?;
+    }
+    w.flush()?;
+    Ok(())
+}
