@@ -1,1 +1,60 @@
-fn main() {}
+//! `uam-bench`: transport, model and deadline benchmarks (issue 5, SPEC 6-7).
+
+mod deadlines;
+mod model;
+mod plot;
+mod transport;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "uam-bench",
+    about = "Benchmarks of the uam transport, model and control deadlines"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Round trip of a StateV1-sized ping and CommandV1-sized pong between two processes, over
+    /// iceoryx2 and a Unix datagram socket, busy-polling and blocking.
+    Transport(transport::Args),
+    /// ns per call of the model: M + h of one UAM, one pair derivative, one RK4 control period.
+    Model(model::Args),
+    /// Runs the three processes in realtime mode across rates and wait strategies.
+    Deadlines(deadlines::Args),
+    /// The echo peer `transport` spawns (internal).
+    #[command(hide = true)]
+    EchoPeer(transport::PeerArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.cmd {
+        Cmd::Transport(a) => transport::run(&a),
+        Cmd::Model(a) => model::run(&a),
+        Cmd::Deadlines(a) => deadlines::run(&a),
+        Cmd::EchoPeer(a) => transport::peer(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line, the whole chain; never a backtrace (RUST_BACKTRACE is set here).
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The directory of this executable: sibling binaries (`uam`) live there.
+pub fn exe_dir() -> anyhow::Result<PathBuf> {
+    use anyhow::Context;
+    let exe = std::env::current_exe().context("locating the uam-bench executable")?;
+    Ok(exe.parent().map(PathBuf::from).unwrap_or_default())
+}
