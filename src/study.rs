@@ -1,0 +1,463 @@
+//! `uam study all`: every run the results need, each in its own subdirectory, then their
+//! figures, comparison overlays per study, `DIR/index.md` and markdown tables for docs/RESULTS.md.
+//!
+//! Running a variant is the caller's job (main.rs runs `uam sim` in-process), so this module
+//! only knows the list, the layout and the reporting.
+
+use crate::plot::{plot_runs, read_summary, study_name};
+use anyhow::{anyhow, bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One run of a study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyVariant {
+    /// Subdirectory name, unique within a study set.
+    pub name: String,
+    /// `study1`, `study2`, `study3`.
+    pub scenario: String,
+    /// `model` or `baseline`.
+    pub controller: String,
+    /// `rigid` or `spring`.
+    pub object: String,
+    pub beta: f64,
+}
+
+impl StudyVariant {
+    fn new(name: &str, scenario: &str, controller: &str, object: &str, beta: f64) -> Self {
+        Self {
+            name: name.into(),
+            scenario: scenario.into(),
+            controller: controller.into(),
+            object: object.into(),
+            beta,
+        }
+    }
+}
+
+/// A set of variants compared in one overlay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyGroup {
+    /// Subdirectory for the comparison figures.
+    pub name: String,
+    pub title: String,
+    /// Names of the variants compared, in legend order.
+    pub members: Vec<String>,
+}
+
+/// Every variant the results need: Study I (rigid and spring object), Study II (model vs
+/// baseline), Study III (beta sweep 0, 0.5, 1, 2). Defaults: model controller, rigid object, beta 1.
+pub fn variants() -> Vec<StudyVariant> {
+    let mut v = vec![
+        StudyVariant::new("study1_rigid", "study1", "model", "rigid", 1.0),
+        StudyVariant::new("study1_spring", "study1", "model", "spring", 1.0),
+        StudyVariant::new("study2_model", "study2", "model", "rigid", 1.0),
+        StudyVariant::new("study2_baseline", "study2", "baseline", "rigid", 1.0),
+    ];
+    for beta in [0.0, 0.5, 1.0, 2.0] {
+        v.push(StudyVariant::new(
+            &format!("study3_beta{beta}"),
+            "study3",
+            "model",
+            "rigid",
+            beta,
+        ));
+    }
+    v
+}
+
+/// The comparison overlays drawn from [`variants`].
+pub fn groups() -> Vec<StudyGroup> {
+    let g = |name: &str, title: &str, members: &[&str]| StudyGroup {
+        name: name.into(),
+        title: title.into(),
+        members: members.iter().map(|m| m.to_string()).collect(),
+    };
+    vec![
+        g(
+            "compare_study1_object",
+            "Study I: rigid vs spring object",
+            &["study1_rigid", "study1_spring"],
+        ),
+        g(
+            "compare_study2_controller",
+            "Study II: model-based vs baseline controller",
+            &["study2_model", "study2_baseline"],
+        ),
+        g(
+            "compare_study3_beta",
+            "Study III: follower admittance gain β",
+            &[
+                "study3_beta0",
+                "study3_beta0.5",
+                "study3_beta1",
+                "study3_beta2",
+            ],
+        ),
+    ]
+}
+
+/// What a study set produced: per variant its directory, figures and outcome.
+#[derive(Debug)]
+pub struct StudyOutcome {
+    pub variant: StudyVariant,
+    pub dir: PathBuf,
+    pub figures: Vec<PathBuf>,
+    pub summary: Option<Value>,
+    pub wall_s: f64,
+    /// The runner's or plotter's error, one line.
+    pub error: Option<String>,
+}
+
+#[derive(Debug)]
+pub struct StudyReport {
+    pub out: PathBuf,
+    pub outcomes: Vec<StudyOutcome>,
+    /// Comparison figures per group (group name, figures).
+    pub comparisons: Vec<(StudyGroup, Vec<PathBuf>)>,
+    pub index: PathBuf,
+}
+
+/// Runs every variant into `out/<name>` with `runner`, plots each run and each comparison, and
+/// writes `out/index.md`. A failing variant does not stop the others; the call fails at the
+/// end, after index.md is written, naming the variants that failed.
+pub fn study_all(
+    out: &Path,
+    runner: &dyn Fn(&StudyVariant, &Path) -> Result<()>,
+) -> Result<StudyReport> {
+    run_variants(out, &variants(), &groups(), runner)
+}
+
+/// [`study_all`] for an explicit list (tests, partial reruns).
+pub fn run_variants(
+    out: &Path,
+    variants: &[StudyVariant],
+    groups: &[StudyGroup],
+    runner: &dyn Fn(&StudyVariant, &Path) -> Result<()>,
+) -> Result<StudyReport> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let pb = ProgressBar::new(variants.len() as u64);
+    pb.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .map_err(|e| anyhow!("progress bar template: {e}"))?,
+    );
+    pb.enable_steady_tick(std::time::Duration::from_millis(200));
+
+    let mut outcomes = Vec::new();
+    for v in variants {
+        pb.set_message(format!("running {}", v.name));
+        let dir = out.join(&v.name);
+        let start = Instant::now();
+        let result = std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))
+            .and_then(|_| runner(v, &dir))
+            .and_then(|_| {
+                pb.set_message(format!("plotting {}", v.name));
+                plot_runs(std::slice::from_ref(&dir), &dir)
+            });
+        let wall_s = start.elapsed().as_secs_f64();
+        let (figures, error) = match result {
+            Ok(f) => (f, None),
+            Err(e) => {
+                pb.println(format!("{}: failed: {e:#}", v.name));
+                (Vec::new(), Some(format!("{e:#}").replace('\n', " ")))
+            }
+        };
+        let summary = read_summary(&dir).ok().flatten();
+        if error.is_none() {
+            pb.println(format!(
+                "{}: done in {wall_s:.1} s{}",
+                v.name,
+                headline(summary.as_ref())
+            ));
+        }
+        outcomes.push(StudyOutcome {
+            variant: v.clone(),
+            dir,
+            figures,
+            summary,
+            wall_s,
+            error,
+        });
+        pb.inc(1);
+    }
+
+    let mut comparisons = Vec::new();
+    for g in groups {
+        let dirs: Vec<PathBuf> = g
+            .members
+            .iter()
+            .filter_map(|m| {
+                outcomes
+                    .iter()
+                    .find(|o| &o.variant.name == m && o.error.is_none())
+            })
+            .map(|o| o.dir.clone())
+            .collect();
+        if dirs.len() < 2 {
+            pb.println(format!(
+                "{}: fewer than two successful runs, no overlay",
+                g.name
+            ));
+            continue;
+        }
+        pb.set_message(format!("overlay {}", g.name));
+        match plot_runs(&dirs, &out.join(&g.name)) {
+            Ok(f) => comparisons.push((g.clone(), f)),
+            Err(e) => pb.println(format!("{}: overlay failed: {e:#}", g.name)),
+        }
+    }
+    pb.finish_with_message("done");
+
+    let index = out.join("index.md");
+    let report = StudyReport {
+        out: out.to_path_buf(),
+        outcomes,
+        comparisons,
+        index: index.clone(),
+    };
+    std::fs::write(&index, index_markdown(&report))
+        .with_context(|| format!("cannot write {}", index.display()))?;
+
+    let failed: Vec<String> = report
+        .outcomes
+        .iter()
+        .filter_map(|o| o.error.as_ref().map(|e| format!("{}: {e}", o.variant.name)))
+        .collect();
+    if !failed.is_empty() {
+        bail!(
+            "{} of {} study variants failed ({}); see {}",
+            failed.len(),
+            report.outcomes.len(),
+            failed.join("; "),
+            index.display()
+        );
+    }
+    Ok(report)
+}
+
+fn headline(s: Option<&Value>) -> String {
+    let Some(s) = s else { return String::new() };
+    let f = |k: &[&str]| num(s, k).map_or("–".into(), |v| format!("{v:.3}"));
+    format!(
+        " (leader RMS error {} m, formation RMS {} m, internal force RMS {} N)",
+        f(&["leader", "rms_position_error_m"]),
+        f(&["formation_rms_m"]),
+        f(&["internal_force_rms_n"])
+    )
+}
+
+fn num(s: &Value, path: &[&str]) -> Option<f64> {
+    path.iter().try_fold(s, |v, k| v.get(k))?.as_f64()
+}
+
+/// A summary number for a table cell; "–" when absent.
+fn cell(s: Option<&Value>, path: &[&str], digits: usize) -> String {
+    match s.and_then(|s| num(s, path)) {
+        Some(v) if v.is_finite() => format!("{v:.digits$}"),
+        Some(v) => format!("{v}"),
+        None => "–".into(),
+    }
+}
+
+fn diverged(s: Option<&Value>) -> &'static str {
+    match s.and_then(|s| s.get("diverged")).and_then(Value::as_bool) {
+        Some(true) => "**yes**",
+        Some(false) => "no",
+        None => "–",
+    }
+}
+
+const TABLE_HEAD: &str = "| run | scenario | controller | object | β | diverged | leader RMS / max error (m) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) | realtime factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+
+fn table_row(o: &StudyOutcome, link: &str) -> String {
+    let s = o.summary.as_ref();
+    let v = &o.variant;
+    if let Some(e) = &o.error {
+        return format!(
+            "| {link} | {} | {} | {} | {} | failed: {} | | | | | | | |\n",
+            study_name(&v.scenario),
+            v.controller,
+            v.object,
+            v.beta,
+            e.replace('|', "\\|")
+        );
+    }
+    let sat = s
+        .and_then(|s| num(s, &["saturation_fraction"]))
+        .map_or("–".into(), |f| format!("{:.1}", 100.0 * f));
+    format!(
+        "| {link} | {} | {} | {} | {} | {} | {} / {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
+        study_name(&v.scenario),
+        v.controller,
+        v.object,
+        v.beta,
+        diverged(s),
+        cell(s, &["leader", "rms_position_error_m"], 3),
+        cell(s, &["leader", "max_position_error_m"], 3),
+        cell(s, &["follower", "rms_position_error_m"], 3),
+        cell(s, &["follower", "max_position_error_m"], 3),
+        cell(s, &["formation_rms_m"], 4),
+        cell(s, &["internal_force_rms_n"], 3),
+        cell(s, &["force_sum_error_max_n"], 3),
+        cell(s, &["realtime_factor"], 1),
+    )
+}
+
+/// `path` relative to `base` when it lies under it (links in index.md stay relative).
+fn rel(path: &Path, base: &Path) -> String {
+    path.strip_prefix(base)
+        .unwrap_or(path)
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
+fn index_markdown(r: &StudyReport) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# uam study results\n");
+    let _ = writeln!(md, "Generated by `uam study all --out {}`. One directory per run (trajectory.csv, summary.json, run.mcap, figures).\n", r.out.display());
+    let _ = writeln!(md, "## Summary\n");
+    md.push_str(TABLE_HEAD);
+    for o in &r.outcomes {
+        md.push_str(&table_row(
+            o,
+            &format!("[{}]({}/)", o.variant.name, o.variant.name),
+        ));
+    }
+    for (g, figs) in &r.comparisons {
+        let _ = writeln!(md, "\n## {}\n", g.title);
+        for f in figs {
+            let f = rel(f, &r.out);
+            let _ = writeln!(md, "![{f}]({f})\n");
+        }
+    }
+    let _ = writeln!(md, "\n## Runs\n");
+    for o in &r.outcomes {
+        let _ = writeln!(md, "### {}\n", o.variant.name);
+        if let Some(e) = &o.error {
+            let _ = writeln!(md, "Failed: {e}\n");
+            continue;
+        }
+        md.push_str(TABLE_HEAD);
+        md.push_str(&table_row(o, &o.variant.name));
+        md.push('\n');
+        for f in &o.figures {
+            let f = rel(f, &r.out);
+            let _ = writeln!(md, "[{f}]({f})  ");
+        }
+        md.push('\n');
+    }
+    md
+}
+
+/// Markdown for docs/RESULTS.md from a finished study directory (reads each run's summary.json,
+/// so it can be regenerated without rerunning). Figure links are `figure_prefix` + path under
+/// `out`, e.g. `"../results/"` when RESULTS.md lives in docs/ and the study in results/.
+pub fn results_markdown(out: &Path, figure_prefix: &str) -> Result<String> {
+    let mut outcomes = Vec::new();
+    for v in variants() {
+        let dir = out.join(&v.name);
+        let summary = read_summary(&dir)?;
+        let error = if summary.is_none() {
+            Some(format!("no summary.json in {}", dir.display()))
+        } else {
+            None
+        };
+        outcomes.push(StudyOutcome {
+            variant: v,
+            dir,
+            figures: Vec::new(),
+            summary,
+            wall_s: 0.0,
+            error,
+        });
+    }
+    if outcomes.iter().all(|o| o.summary.is_none()) {
+        bail!(
+            "{}: no study runs found (run `uam study all --out {}` first)",
+            out.display(),
+            out.display()
+        );
+    }
+    let mut md = String::new();
+    let _ = writeln!(md, "# Results\n");
+    let _ = writeln!(
+        md,
+        "Generated from real runs of the current code by `uam study all --out {}`; do not edit by hand.\n",
+        out.display()
+    );
+    let studies = [
+        (
+            "study1",
+            "Study I: steps in y, x, −y (model-based controller, β = 1), both object models",
+            "compare_study1_object",
+            "study1_rigid",
+        ),
+        (
+            "study2",
+            "Study II: sinusoidal path, model-based vs baseline (Lee SE(3) + joint PD)",
+            "compare_study2_controller",
+            "study2_model",
+        ),
+        (
+            "study3",
+            "Study III: steps in z, x, y and a 45° yaw, follower admittance gain β swept",
+            "compare_study3_beta",
+            "study3_beta1",
+        ),
+    ];
+    for (scn, title, group, main_run) in studies {
+        let _ = writeln!(md, "## {title}\n");
+        md.push_str(TABLE_HEAD);
+        for o in outcomes.iter().filter(|o| o.variant.scenario == scn) {
+            md.push_str(&table_row(o, &o.variant.name));
+        }
+        md.push('\n');
+        let mut figs = Vec::new();
+        for f in [
+            "compare_tracking.png",
+            "compare_errors.png",
+            "compare_forces.png",
+        ] {
+            figs.push(format!("{group}/{f}"));
+        }
+        for f in [
+            "tracking_leader.png",
+            "path3d.png",
+            "wrench.png",
+            "object.png",
+        ] {
+            figs.push(format!("{main_run}/{f}"));
+        }
+        for f in figs.iter().filter(|f| out.join(f).exists()) {
+            let _ = writeln!(md, "![{f}]({figure_prefix}{f})\n");
+        }
+    }
+    Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variants_cover_the_studies_and_groups_resolve() {
+        let v = variants();
+        assert_eq!(v.len(), 8);
+        let names: Vec<&str> = v.iter().map(|x| x.name.as_str()).collect();
+        for g in groups() {
+            for m in &g.members {
+                assert!(names.contains(&m.as_str()), "{m}");
+            }
+        }
+        let mut sorted = names.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), names.len(), "names are unique");
+        assert!(v.iter().any(|x| x.controller == "baseline"));
+        assert!(v.iter().any(|x| x.object == "spring"));
+    }
+}

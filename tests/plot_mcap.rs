@@ -1,0 +1,348 @@
+//! Figures and MCAP logs from a run directory: PNGs are written and non-empty, the MCAP file
+//! reads back with the mcap crate with the expected channels and message count.
+//!
+//! The run directory is synthetic (made by `synthetic_run`) so this test does not depend on the
+//! simulator; the same checks apply to a real `uam sim` output directory.
+
+use std::f64::consts::FRAC_PI_2;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use uam::mcap_log::{write_mcap, CHANNELS};
+use uam::plot::plot_runs;
+use uam::study::{run_variants, StudyGroup, StudyVariant};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("uam-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Column names of trajectory.csv for `n` joints, in the writer's order.
+fn header(n: usize) -> Vec<String> {
+    let mut h = vec!["t".to_string()];
+    for p in ["l_", "f_"] {
+        let mut names: Vec<String> = [
+            "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        names.extend((1..=n).map(|i| format!("q{i}")));
+        names.extend((1..=n).map(|i| format!("qd{i}")));
+        names.extend(
+            ["xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz"]
+                .iter()
+                .map(|s| s.to_string()),
+        );
+        names.extend((1..=4).map(|i| format!("rotor{i}")));
+        names.extend(["sat", "failsafe"].iter().map(|s| s.to_string()));
+        h.extend(names.into_iter().map(|s| format!("{p}{s}")));
+    }
+    h.extend(
+        [
+            "beam_x",
+            "beam_y",
+            "beam_z",
+            "internal_force",
+            "force_sum_z",
+            "force_sum_expected_z",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
+    );
+    h
+}
+
+/// A plausible Study I-like run: leader steps in y then x, follower 1 m behind along -y,
+/// first-order responses, a brief saturation burst. `rows` control periods at 1 kHz.
+pub fn synthetic_run(dir: &Path, rows: usize, scenario: &str, controller: &str, beta: f64) {
+    std::fs::create_dir_all(dir).unwrap();
+    let n = 2;
+    let h = header(n);
+    let mut csv = h.join(",");
+    csv.push('\n');
+    let dt = 1e-3;
+    let tau = 0.4 / beta.max(0.25);
+    let mut lp = [0.0, 0.0, 1.0];
+    let mut fp = [0.0, -1.0, 1.0];
+    let mut lyaw = 0.0;
+    let g = 9.81;
+    let m_l = 0.5;
+    for k in 0..rows {
+        let t = k as f64 * dt;
+        let dur = rows as f64 * dt;
+        let r = [if t > dur / 3.0 { 1.0 } else { 0.0 }, 1.0, 1.0];
+        let yaw_r = if t > 2.0 * dur / 3.0 { 0.3 } else { 0.0 };
+        let mut lv = [0.0; 3];
+        let mut fv = [0.0; 3];
+        for i in 0..3 {
+            lv[i] = (r[i] - lp[i]) / 0.3;
+            lp[i] += lv[i] * dt;
+            let target = lp[i] - if i == 1 { 1.0 } else { 0.0 };
+            fv[i] = (target - fp[i]) / tau;
+            fp[i] += fv[i] * dt;
+        }
+        lyaw += (yaw_r - lyaw) / 0.5 * dt;
+        let stretch = (lp[0] - fp[0]).hypot(lp[1] - fp[1]) - 1.0;
+        let internal = 200.0 * stretch + 0.2 * (20.0 * t).sin();
+        let roll = -0.2 * lv[1];
+        let pitch = 0.2 * lv[0];
+        let sat = if (0.3 * dur..0.35 * dur).contains(&t) {
+            1.0
+        } else {
+            0.0
+        };
+        let fsum = -m_l * g + 0.05 * (7.0 * t).sin();
+        let mut row: Vec<f64> = vec![t];
+        for (p, v, side) in [(lp, lv, 0.0), (fp, fv, 1.0)] {
+            let sign = if side == 0.0 { 1.0 } else { -1.0 };
+            row.extend(p);
+            row.extend([roll, pitch, lyaw]);
+            row.extend(v);
+            row.extend([0.1 * (3.0 * t).sin(), 0.05 * (2.0 * t).cos(), 0.0]);
+            row.extend([FRAC_PI_2 - roll, 0.1 * (2.0 * t + side).sin()]);
+            row.extend([0.3 * (3.0 * t).cos(), 0.2 * (2.0 * t + side).cos()]);
+            if side == 0.0 {
+                row.extend(r);
+                row.push(yaw_r);
+            } else {
+                row.extend([
+                    fp[0] + fv[0] * tau,
+                    fp[1] + fv[1] * tau,
+                    fp[2] + fv[2] * tau,
+                ]);
+                row.push(lyaw);
+            }
+            row.extend([0.3 * sign * v[0], sign * internal, fsum / 2.0]);
+            row.extend([0.02 * (5.0 * t).sin(), 0.1 * v[0], 0.01]);
+            let base =
+                225.0 + 30.0 * v[0].abs() + if sat > 0.0 && side == 0.0 { 500.0 } else { 0.0 };
+            row.extend([
+                base + 5.0,
+                base - 3.0,
+                base + 2.0 * (9.0 * t).sin(),
+                base - 1.0,
+            ]);
+            row.push(if side == 0.0 { sat } else { 0.0 });
+            row.push(0.0);
+        }
+        row.extend([
+            (lp[0] + fp[0]) / 2.0,
+            (lp[1] + fp[1]) / 2.0,
+            (lp[2] + fp[2]) / 2.0 - 0.3,
+        ]);
+        row.extend([internal, fsum, -m_l * g]);
+        assert_eq!(row.len(), h.len());
+        let line: Vec<String> = row.iter().map(|v| format!("{v}")).collect();
+        let _ = writeln!(csv, "{}", line.join(","));
+    }
+    std::fs::write(dir.join("trajectory.csv"), csv).unwrap();
+    let summary = serde_json::json!({
+        "scenario": scenario,
+        "controller": controller,
+        "object": "rigid",
+        "beta": beta,
+        "diverged": false,
+        "saturation_fraction": 0.05,
+        "leader": {"rms_position_error_m": 0.21, "max_position_error_m": 1.0},
+        "follower": {"rms_position_error_m": 0.05, "max_position_error_m": 0.2},
+        "formation_rms_m": 0.02,
+        "internal_force_rms_n": 1.5,
+        "force_sum_error_max_n": 0.05,
+        "wall_s": 0.1,
+        "realtime_factor": 30.0,
+    });
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary).unwrap(),
+    )
+    .unwrap();
+}
+
+fn assert_pngs(files: &[PathBuf], at_least: usize) {
+    assert!(
+        files.len() >= at_least,
+        "{} figures: {files:?}",
+        files.len()
+    );
+    for f in files {
+        let bytes = std::fs::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert!(
+            bytes.len() > 5_000,
+            "{} is only {} bytes",
+            f.display(),
+            bytes.len()
+        );
+        assert_eq!(
+            &bytes[..8],
+            b"\x89PNG\r\n\x1a\n",
+            "{} is not a PNG",
+            f.display()
+        );
+    }
+}
+
+#[test]
+fn plot_writes_non_empty_pngs_for_one_run_and_overlays() {
+    let root = tmp("plot");
+    let a = root.join("model");
+    let b = root.join("baseline");
+    synthetic_run(&a, 3000, "study2", "model", 1.0);
+    synthetic_run(&b, 3000, "study2", "baseline", 0.5);
+
+    let figs = plot_runs(std::slice::from_ref(&a), &root.join("unused")).unwrap();
+    assert_pngs(&figs, 7);
+    assert!(
+        figs.iter().all(|f| f.parent() == Some(a.as_path())),
+        "single-run figures go into the run dir"
+    );
+    for name in [
+        "tracking_leader.png",
+        "tracking_follower.png",
+        "path3d.png",
+        "wrench.png",
+        "object.png",
+        "rotors.png",
+        "joints.png",
+    ] {
+        assert!(a.join(name).exists(), "{name}");
+    }
+
+    let cmp = root.join("cmp");
+    let figs = plot_runs(&[a.clone(), b.clone()], &cmp).unwrap();
+    assert_pngs(&figs, 5);
+    assert!(figs.iter().all(|f| f.parent() == Some(cmp.as_path())));
+}
+
+#[test]
+fn plot_reports_a_missing_column_in_one_line() {
+    let d = tmp("missing");
+    synthetic_run(&d, 50, "study1", "model", 1.0);
+    let text = std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
+    // Rename one column so it is missing.
+    std::fs::write(
+        d.join("trajectory.csv"),
+        text.replacen("internal_force", "other", 1),
+    )
+    .unwrap();
+    let e = plot_runs(std::slice::from_ref(&d), &d)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no column `internal_force`"), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+    let e = plot_runs(&[d.join("nonexistent")], &d)
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("cannot read") && !e.contains('\n'), "{e}");
+}
+
+#[test]
+fn mcap_reads_back_with_expected_channels_and_counts() {
+    let d = tmp("mcap");
+    let rows = 1234;
+    synthetic_run(&d, rows, "study1", "model", 1.0);
+    let path = write_mcap(&d).unwrap();
+    assert_eq!(path, d.join("run.mcap"));
+
+    let buf = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&buf).unwrap().expect("summary section");
+    let mut topics: Vec<String> = summary.channels.values().map(|c| c.topic.clone()).collect();
+    topics.sort();
+    let mut expected: Vec<String> = CHANNELS.iter().map(|s| s.to_string()).collect();
+    expected.sort();
+    assert_eq!(topics, expected);
+    for c in summary.channels.values() {
+        assert_eq!(c.message_encoding, "json");
+        let schema = c.schema.as_ref().expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        let _: serde_json::Value = serde_json::from_slice(&schema.data).expect("schema is JSON");
+    }
+    assert_eq!(
+        summary.stats.as_ref().unwrap().message_count,
+        (rows * CHANNELS.len()) as u64
+    );
+
+    let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
+    let mut last_time = std::collections::BTreeMap::<String, u64>::new();
+    for m in mcap::MessageStream::new(&buf).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let t = v["t"].as_f64().unwrap();
+        assert_eq!(
+            m.log_time,
+            (t * 1e9).round() as u64,
+            "log time is sim time in ns"
+        );
+        if m.channel.topic == "/leader/state" {
+            assert_eq!(v["q"].as_array().unwrap().len(), 2);
+        }
+        let last = last_time.entry(m.channel.topic.clone()).or_insert(0);
+        assert!(m.log_time >= *last);
+        *last = m.log_time;
+        *per_topic.entry(m.channel.topic.clone()).or_insert(0) += 1;
+    }
+    assert_eq!(per_topic.len(), CHANNELS.len());
+    assert!(per_topic.values().all(|&n| n == rows), "{per_topic:?}");
+    assert_eq!(uam::mcap_log::count_messages(&path).unwrap(), per_topic);
+}
+
+#[test]
+fn study_runs_variants_plots_and_writes_index() {
+    let out = tmp("study");
+    let variants = vec![
+        StudyVariant {
+            name: "a_model".into(),
+            scenario: "study2".into(),
+            controller: "model".into(),
+            object: "rigid".into(),
+            beta: 1.0,
+        },
+        StudyVariant {
+            name: "a_base".into(),
+            scenario: "study2".into(),
+            controller: "baseline".into(),
+            object: "rigid".into(),
+            beta: 1.0,
+        },
+    ];
+    let groups = vec![StudyGroup {
+        name: "compare_a".into(),
+        title: "A: model vs baseline".into(),
+        members: vec!["a_model".into(), "a_base".into()],
+    }];
+    let runner = |v: &StudyVariant, dir: &Path| -> anyhow::Result<()> {
+        synthetic_run(dir, 800, &v.scenario, &v.controller, v.beta);
+        Ok(())
+    };
+    let report = run_variants(&out, &variants, &groups, &runner).unwrap();
+    assert_eq!(report.outcomes.len(), 2);
+    assert_eq!(report.comparisons.len(), 1);
+    let index = std::fs::read_to_string(out.join("index.md")).unwrap();
+    assert!(
+        index.contains("](compare_a/compare_tracking.png)"),
+        "{index}"
+    );
+    assert!(index.contains("a_base/tracking_leader.png"), "{index}");
+    assert!(out.join("compare_a/compare_tracking.png").exists());
+
+    // A failing variant is reported after the others ran.
+    let failing = |v: &StudyVariant, dir: &Path| -> anyhow::Result<()> {
+        if v.name == "a_base" {
+            anyhow::bail!("boom");
+        }
+        synthetic_run(dir, 200, &v.scenario, &v.controller, v.beta);
+        Ok(())
+    };
+    let out2 = tmp("study-fail");
+    let e = run_variants(&out2, &variants, &groups, &failing)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("1 of 2 study variants failed") && e.contains("a_base: boom"),
+        "{e}"
+    );
+    assert!(std::fs::read_to_string(out2.join("index.md"))
+        .unwrap()
+        .contains("failed: boom"));
+}
