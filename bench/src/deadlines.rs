@@ -241,7 +241,7 @@ pub fn run(a: &Args) -> Result<()> {
     let marks: Vec<f64> = a.rates.iter().map(|r| 1e6 / r).collect();
     plot::latency_png(
         &png,
-        "sensor-to-actuation latency per rate (grey: one period)",
+        "sensor-to-actuation latency per rate (red: one period)",
         &series,
         &marks,
     )?;

@@ -41,6 +41,12 @@ pub fn latency_png(
         })
         .collect();
     let all = || pts.iter().flatten();
+    let x_lo = all()
+        .map(|p| p.0)
+        .chain(period_marks.iter().copied())
+        .fold(f64::INFINITY, f64::min)
+        .clamp(1.0, 1e7)
+        / 1.5;
     let x_hi = all()
         .map(|p| p.0)
         .chain(period_marks.iter().copied())
@@ -54,7 +60,7 @@ pub fn latency_png(
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(70)
-        .build_cartesian_2d((1.0..x_hi).log_scale(), (y_lo..1.0).log_scale())
+        .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..1.0).log_scale())
         .map_err(|x| e(&x))?;
     chart
         .configure_mesh()
@@ -74,14 +80,17 @@ pub fn latency_png(
     }
     for &m in period_marks {
         chart
-            .draw_series(LineSeries::new([(m, y_lo), (m, 1.0)], BLACK.mix(0.3)))
+            .draw_series(LineSeries::new(
+                [(m, y_lo), (m, 1.0)],
+                RED.mix(0.4).stroke_width(1),
+            ))
             .map_err(|x| e(&x))?;
     }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
+        .position(SeriesLabelPosition::UpperLeft)
         .draw()
         .map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))?;
