@@ -247,16 +247,16 @@ impl Params {
                 pos_kd: [4.0; 3],
                 tilt_kp: 100.0,
                 tilt_kd: 18.0,
-                yaw_kp: 16.0,
-                yaw_kd: 8.0,
+                yaw_kp: 6.0,
+                yaw_kd: 5.0,
                 max_tilt: 0.5,
                 arm_kp: vec![100.0, 100.0],
                 arm_kd: vec![20.0, 20.0],
                 arm_roll_compensation: true,
-                reaction_compensation: [true, false, false],
+                reaction_compensation: [true, true, false],
                 leader_force_lpf_hz: 20.0,
                 beta: 1.0,
-                follower_pitch_torque_gain: 15.0,
+                follower_pitch_torque_gain: 6.0,
                 follower_lpf_hz: 10.0,
                 follower_max_yaw_rate: 0.5,
                 lee_kx: [4.0; 3],
@@ -269,8 +269,10 @@ impl Params {
                 kv: [2.7; 3],
                 kr: [1.0, 1.0, 0.035],
                 kw: [0.22, 0.22, 0.01],
-                joint_kp: vec![100.0, 100.0],
-                joint_kd: vec![20.0, 20.0],
+                // A plain PD between a 0.01 kg m^2 body and 0.04 kg m^2 of links: kd = 20 puts a
+                // real mode near -2500 1/s, beyond a 1 kHz loop (diverged in 0.7 s at hover).
+                joint_kp: vec![2.0, 2.0],
+                joint_kd: vec![0.2, 0.2],
             },
         }
     }
@@ -411,7 +413,7 @@ impl Params {
                 non_negative(f, *x)?;
             }
         }
-        for (f, x) in [("control.tilt_kp", c.tilt_kp), ("control.tilt_kd", c.tilt_kd), ("control.yaw_kp", c.yaw_kp), ("control.yaw_kd", c.yaw_kd), ("control.beta", c.beta), ("control.follower_pitch_torque_gain", c.follower_pitch_torque_gain)] {
+        for (f, x) in [("control.tilt_kp", c.tilt_kp), ("control.tilt_kd", c.tilt_kd), ("control.yaw_kp", c.yaw_kp), ("control.yaw_kd", c.yaw_kd), ("control.beta", c.beta)] {
             non_negative(f, x)?;
         }
         positive("control.max_tilt", c.max_tilt)?;

@@ -583,6 +583,9 @@ pub struct Counters {
     pub deadline_misses: u64,
     /// Late events not kept because the buffer was full.
     pub events_dropped: u64,
+    /// Event-driven cycles whose event did not come before its bound.
+    #[serde(default)]
+    pub event_timeouts: u64,
 }
 
 /// Per-process latency record: preallocated histograms, counters and late events.
@@ -669,6 +672,9 @@ impl LatencyStats {
         self.counters.cycles += 1;
         self.counters.skipped_cycles += t.skipped;
         self.counters.overruns += u64::from(t.overrun);
+        if t.event == Some(false) {
+            self.counters.event_timeouts += 1;
+        }
         if t.lateness_ns < 0 {
             self.counters.early_wakes += 1;
         }
@@ -716,6 +722,7 @@ impl LatencyStats {
         a.deadline_checks += b.deadline_checks;
         a.deadline_misses += b.deadline_misses;
         a.events_dropped += b.events_dropped;
+        a.event_timeouts += b.event_timeouts;
         self.events.extend_from_slice(&other.events);
         if self.process != other.process {
             self.process = format!("{}+{}", self.process, other.process);
@@ -989,6 +996,24 @@ impl Report {
         }
     }
 
+    /// Reads the stats files the processes wrote and merges them.
+    pub fn from_files<P: AsRef<Path>>(paths: &[P]) -> Result<Report, RtError> {
+        let parts = paths
+            .iter()
+            .map(|p| LatencyStats::read_file(p.as_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Report::from_parts(&parts))
+    }
+
+    /// Writes the report as pretty JSON (`latency.json`).
+    pub fn write_json(&self, path: &Path) -> Result<(), RtError> {
+        let bytes = serde_json::to_vec_pretty(self)?;
+        std::fs::write(path, bytes).map_err(|source| RtError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
     pub fn summary(&self, m: Metric) -> &Summary {
         match m {
             Metric::Lateness => &self.lateness,
@@ -1041,8 +1066,8 @@ impl fmt::Display for Report {
         let c = &self.counters;
         writeln!(
             f,
-            "cycles {} overruns {} skipped {} early wakes {} late events dropped {}",
-            c.cycles, c.overruns, c.skipped_cycles, c.early_wakes, c.events_dropped
+            "cycles {} overruns {} skipped {} early wakes {} event timeouts {} late events dropped {}",
+            c.cycles, c.overruns, c.skipped_cycles, c.early_wakes, c.event_timeouts, c.events_dropped
         )?;
         let m = &self.misses;
         writeln!(
@@ -1314,6 +1339,31 @@ mod tests {
         let r: Report = serde_json::from_str(&json).unwrap();
         assert_eq!(r, back.report());
         assert!(r.text_table().contains("deadline misses 1 of 1"));
+    }
+
+    #[test]
+    fn report_from_stats_files() {
+        let dir = std::env::temp_dir().join(format!("uam-rt-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut paths = Vec::new();
+        for (i, name) in ["plant", "leader", "follower"].iter().enumerate() {
+            let mut s = LatencyStats::new(name, P);
+            for k in 0..=(10 * i as u64) {
+                s.record(Metric::SensorToActuation, 1_000 + k);
+            }
+            let path = dir.join(format!("{name}.stats"));
+            s.write_file(&path).unwrap();
+            paths.push(path);
+        }
+        let r = Report::from_files(&paths).unwrap();
+        assert_eq!(r.sensor_to_actuation.count, 1 + 11 + 21);
+        assert_eq!(r.processes.len(), 3);
+        r.write_json(&dir.join("latency.json")).unwrap();
+        let back: Report =
+            serde_json::from_slice(&std::fs::read(dir.join("latency.json")).unwrap()).unwrap();
+        assert_eq!(back, r);
+        assert!(Report::from_files(&[dir.join("missing.stats")]).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

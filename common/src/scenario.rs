@@ -12,7 +12,9 @@ pub enum ScenarioKind {
     /// Study II: a sinusoid in x and y at 2 m height (our choice: x = A sin(wt),
     /// y = A (1 - cos(wt)), A = 0.5 m, period 10 s, two periods).
     Study2,
-    /// Study III: 0.5 m steps in z, x, y at 0, 5, 10 s, then a yaw command of 45 deg at 15 s; 20 s.
+    /// Study III: 0.5 m steps in z, x, y at 0, 5, 10 s, then a yaw command of 45 deg at 15 s,
+    /// shaped as a smoothstep over 5 s (a raw 45 deg step asks for more yaw torque than four
+    /// rotors at hover thrust can give: the mixer then drops yaw in 10% of periods); 20 s.
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
@@ -87,6 +89,7 @@ pub struct Scenario {
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
 pub const STUDY2_PERIOD_S: f64 = 10.0;
 pub const STUDY3_YAW_RAD: f64 = PI / 4.0;
+pub const STUDY3_YAW_RAMP_S: f64 = 5.0;
 
 impl Scenario {
     pub fn new(kind: ScenarioKind, origin: Vector3<f64>, yaw0: f64) -> Scenario {
@@ -109,7 +112,19 @@ impl Scenario {
                     0.0,
                 )
             }
-            ScenarioKind::Study3 => (Vector3::new(0.5 * step(5.0), 0.5 * step(10.0), 0.5 * step(0.0)), z, z, STUDY3_YAW_RAD * step(15.0)),
+            ScenarioKind::Study3 => {
+                let tau = ((t - 15.0) / STUDY3_YAW_RAMP_S).clamp(0.0, 1.0);
+                let yaw = STUDY3_YAW_RAD * tau * tau * (3.0 - 2.0 * tau);
+                let rate = STUDY3_YAW_RAD * 6.0 * tau * (1.0 - tau) / STUDY3_YAW_RAMP_S;
+                let r = Reference {
+                    position: self.origin + Vector3::new(0.5 * step(5.0), 0.5 * step(10.0), 0.5 * step(0.0)),
+                    velocity: z,
+                    acceleration: z,
+                    yaw: self.yaw0 + yaw,
+                    yaw_rate: rate,
+                };
+                return r;
+            }
             ScenarioKind::Step => (Vector3::new(step(0.0), 0.0, 0.0), z, z, 0.0),
         };
         Reference { position: self.origin + offset, velocity: vel, acceleration: acc, yaw: self.yaw0 + yaw, yaw_rate: 0.0 }

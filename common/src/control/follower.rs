@@ -7,7 +7,7 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
-use super::{answer, arm_reference, computed_torque, hold_from, Controller, LowPass, Measured};
+use super::{answer, arm_reference, computed_torque, hold_from, wrench_generalised, Controller, LowPass, Measured};
 use crate::config::Params;
 use crate::model::{UamData, UamModel, G};
 use crate::msg::{CommandV1, Role, StateV1};
@@ -24,6 +24,10 @@ pub struct Follower {
     /// Tare taken at the first state: what the sensor reads while the pair hovers.
     tare: Option<[f64; 6]>,
     p_ref: Vector3<f64>,
+    /// Body torque the tared wrench puts on the UAV through the arm (its load share's moment).
+    tare_torque: Vector3<f64>,
+    /// Joint torques of the tared wrench, fed forward so the arm holds its share at rest.
+    tare_joints: [f64; crate::msg::MAX_JOINTS],
     yaw_ref: f64,
     seq: u64,
     last: CommandV1,
@@ -42,6 +46,8 @@ impl Follower {
             wrench: LowPass::new(c.follower_lpf_hz, dt),
             tare: None,
             p_ref: Vector3::zeros(),
+            tare_torque: Vector3::zeros(),
+            tare_joints: [0.0; crate::msg::MAX_JOINTS],
             yaw_ref: 0.0,
             seq: 0,
             last: CommandV1 { role: Role::Follower as u32, n_joints: p.n_joints() as u32, ..CommandV1::ZERO },
@@ -60,11 +66,18 @@ impl Controller for Follower {
         let m = Measured::from(s);
         let c = &self.p.control;
         let raw = s.wrench;
-        let tare = *self.tare.get_or_insert_with(|| {
+        if self.tare.is_none() {
             self.p_ref = m.position;
             self.yaw_ref = m.yaw;
-            raw
-        });
+            self.tare = Some(raw);
+            crate::model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
+            let g = wrench_generalised(&self.model, &mut self.data, &Vector3::new(raw[0], raw[1], raw[2]), &Vector3::new(raw[3], raw[4], raw[5]));
+            self.tare_torque = Vector3::new(g[3], g[4], g[5]);
+            for k in 0..self.model.n {
+                self.tare_joints[k] = g[6 + k];
+            }
+        }
+        let tare = self.tare.unwrap_or(raw);
         let w = self.wrench.update(&raw);
         // Tared wrench, turned into the follower's heading frame (x forward, y left, z up).
         let heading = UnitQuaternion::from_euler_angles(0.0, 0.0, m.yaw);
@@ -80,12 +93,16 @@ impl Controller for Follower {
         let load = Vector3::new(0.0, 0.0, -tare[2]);
         let out = lee(&self.gains, self.model.total_mass, &self.inertia, &m, &self.p_ref, &v_d, &Vector3::zeros(), self.yaw_ref, yaw_rate_d, &load);
         let la = self.p.uav.arm_length;
-        cmd.u = [out.thrust, out.torque.x / la, out.torque.y / la, out.torque.z];
+        // The load share's moment is fed forward on the joint axis, like its force in thrust.
+        let ff = -self.tare_torque;
+        cmd.u = [out.thrust, (out.torque.x + ff.x) / la, out.torque.y / la, out.torque.z];
         // eq. (23): computed torque, no wrench term.
         let (q_d, qd_d, qdd_d) = arm_reference(&self.p, &m, out.omega_dot.x);
         let base = [out.acc.x, out.acc.y, out.acc.z, out.omega_dot.x, out.omega_dot.y, out.omega_dot.z];
         let (tau, _) = computed_torque(&self.model, &mut self.data, &m, &base, &q_d, &qd_d, &qdd_d, &c.arm_kp, &c.arm_kd);
-        cmd.tau[..self.model.n].copy_from_slice(&tau[..self.model.n]);
+        for k in 0..self.model.n {
+            cmd.tau[k] = tau[k] - self.tare_joints[k];
+        }
         cmd.ref_position = [self.p_ref.x, self.p_ref.y, self.p_ref.z];
         cmd.ref_yaw = self.yaw_ref;
         self.last = cmd;

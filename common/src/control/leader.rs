@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 
 use super::baseline::Baseline;
-use super::{answer, arm_reference, computed_torque, hold_from, joint_torques_of_wrench, tilt_reference, wrap, Controller, LeaderLaw, LowPass, Measured};
+use super::{answer, arm_reference, computed_torque, hold_from, wrench_generalised, tilt_reference, wrap, Controller, LeaderLaw, LowPass, Measured};
 use crate::config::Params;
 use crate::model::{UamData, UamModel, G};
 use crate::msg::{CommandV1, Role, StateV1};
@@ -65,7 +65,7 @@ impl Leader {
         );
         let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, wdot.x);
         let (tau, reaction) = computed_torque(&self.model, &mut self.data, m, &[acc.x, acc.y, acc.z, wdot.x, wdot.y, wdot.z], &q_d, &qd_d, &qdd_d, &c.arm_kp, &c.arm_kd);
-        let jf = joint_torques_of_wrench(&self.model, &mut self.data, &m.force, &m.torque);
+        let jf = wrench_generalised(&self.model, &mut self.data, &m.force, &m.torque);
         let fz = self.force_z.update(&[m.force.z])[0];
         let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
         let a = [(ib[1] - ib[2]) / ib[0], (ib[2] - ib[0]) / ib[1], (ib[0] - ib[1]) / ib[2]];
@@ -76,15 +76,18 @@ impl Leader {
             ib[1] / la * (wdot.y - a[1] * w.x * w.z),
             ib[2] * (wdot.z - a[2] * w.x * w.y),
         ];
+        // The arm's reaction on the body includes the load it carries: the RNE's backward
+        // recursion starts from the measured gripper wrench (paper Sec. II.A), i.e. the base
+        // rows of -J^T F add to the inertial reaction.
         for k in 0..3 {
             if c.reaction_compensation[k] {
-                u[1 + k] += reaction[3 + k] / if k < 2 { la } else { 1.0 };
+                u[1 + k] += (reaction[3 + k] - jf[3 + k]) / if k < 2 { la } else { 1.0 };
             }
         }
         cmd.u = u;
         for k in 0..self.model.n {
             // eq. (19): cancel what the measured wrench does to the joints.
-            cmd.tau[k] = tau[k] - jf[k];
+            cmd.tau[k] = tau[k] - jf[6 + k];
         }
         cmd.ref_position = [r.position.x, r.position.y, r.position.z];
         cmd.ref_yaw = r.yaw;

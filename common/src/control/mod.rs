@@ -174,15 +174,12 @@ pub fn computed_torque(
     (tau, [r[0], r[1], r[2], r[3], r[4], r[5]])
 }
 
-/// `J_q^T F`: the joint torques a gripper wrench produces (kinematics must be current).
-pub fn joint_torques_of_wrench(model: &UamModel, data: &mut UamData, force: &Vector3<f64>, torque: &Vector3<f64>) -> [f64; MAX_JOINTS] {
+/// `J^T F`: the generalised force a gripper wrench produces: on the base (force world, torque
+/// body) and on each joint (kinematics must be current).
+pub fn wrench_generalised(model: &UamModel, data: &mut UamData, force: &Vector3<f64>, torque: &Vector3<f64>) -> VecV {
     crate::model::gripper_jacobian(model, data);
-    let mut out = [0.0; MAX_JOINTS];
-    for k in 0..model.n {
-        let col = data.jacobian.column(6 + k);
-        out[k] = col[0] * force.x + col[1] * force.y + col[2] * force.z + col[3] * torque.x + col[4] * torque.y + col[5] * torque.z;
-    }
-    out
+    let w = crate::model::Vec6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
+    data.jacobian.transpose() * w
 }
 
 /// Thrust direction and tilt references from a desired world acceleration (gravity added),

@@ -8,7 +8,8 @@
 use nalgebra::{Matrix3, Quaternion, SVector, UnitQuaternion, Vector3};
 
 use super::object::{beam_inertia, cantilever_stiffness, series, Section, Spring6};
-use super::{forward_dynamics, Mat6, UamData, UamModel, Vec6, VecU, VecV, G, NV};
+use super::uam::forward_dynamics_kinematics_done;
+use super::{Mat6, UamData, UamModel, Vec6, VecU, VecV, G, NV};
 use crate::config::{ObjectModel, Params};
 use crate::msg::MAX_JOINTS;
 
@@ -257,7 +258,7 @@ impl PairModel {
         for (i, o) in out.iter_mut().enumerate() {
             let d = &mut data.uam[i];
             super::kinematics(&self.uam[i], d, &UamView::position(x, i), &UamView::attitude(x, i), &UamView::joints(x, i));
-            *o = (d.tool_position, UnitQuaternion::from_matrix(&d.tool_rotation));
+            *o = (d.tool_position, UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(d.tool_rotation)));
         }
         out
     }
@@ -275,7 +276,7 @@ impl PairModel {
             super::gripper_jacobian(&self.uam[i], d);
             let tw = d.jacobian * UamView::nu(x, i);
             pg[i] = d.tool_position;
-            rg[i] = UnitQuaternion::from_matrix_eps(&d.tool_rotation, 1e-12, 20, UnitQuaternion::identity());
+            rg[i] = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(d.tool_rotation));
             vg[i] = Vector3::new(tw[0], tw[1], tw[2]);
             wg[i] = Vector3::new(tw[3], tw[4], tw[5]);
         }
@@ -339,10 +340,8 @@ impl PairModel {
         self.object_wrenches(data, x, &mut dx);
         for i in 0..2 {
             let nu = UamView::nu(x, i);
-            let nudot = forward_dynamics(
-                &self.uam[i], &mut data.uam[i], &UamView::position(x, i), &UamView::attitude(x, i),
-                &UamView::joints(x, i), &nu, &u[i], &data.wrench[i],
-            )?;
+            // object_wrenches left kinematics and the Jacobian current for this state.
+            let nudot = forward_dynamics_kinematics_done(&self.uam[i], &mut data.uam[i], &nu, &u[i], &data.wrench[i])?;
             let o = i * UAM_NX;
             dx.fixed_rows_mut::<3>(o).copy_from(&nu.fixed_rows::<3>(0));
             let qr = quat_rate(x, o + 3, &Vector3::new(nu[3], nu[4], nu[5]));

@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
-use super::{crba, gripper_jacobian, input_matrix, kinematics, rnea, MatV, Vec6, VecU, VecV, G, NU, NV};
+use super::{crba, gripper_jacobian, kinematics, rnea, MatV, Vec6, VecU, VecV, G, NU, NV};
 use crate::config::Params;
 use crate::msg::MAX_JOINTS;
 
@@ -160,12 +160,28 @@ pub fn forward_dynamics(
     wrench: &Vec6,
 ) -> Option<VecV> {
     kinematics(model, data, position, attitude, q);
+    gripper_jacobian(model, data);
+    forward_dynamics_kinematics_done(model, data, nu, u, wrench)
+}
+
+/// [`forward_dynamics`] when `kinematics` and `gripper_jacobian` are already current (the
+/// pair computes them once per derivative for the object and the dynamics alike).
+pub fn forward_dynamics_kinematics_done(model: &UamModel, data: &mut UamData, nu: &VecV, u: &VecU, wrench: &Vec6) -> Option<VecV> {
     crba(model, data);
     let zero = VecV::zeros();
     data.bias = rnea(model, data, nu, &zero);
-    gripper_jacobian(model, data);
-    input_matrix(model, data);
-    let mut rhs = data.input * u + data.jacobian.transpose() * wrench - data.bias;
+    // B u written out (errata 5's B is sparse): thrust along R e3, torques, joint torques.
+    let mut rhs = data.jacobian.transpose() * wrench - data.bias;
+    let thrust = data.rotation.column(2) * u[0];
+    for k in 0..3 {
+        rhs[k] += thrust[k];
+    }
+    rhs[3] += model.arm_length * u[1];
+    rhs[4] += model.arm_length * u[2];
+    rhs[5] += u[3];
+    for k in 0..model.n {
+        rhs[6 + k] += u[4 + k];
+    }
     let mut m = data.mass_matrix;
     for i in model.nv()..NV {
         m[(i, i)] = 1.0;
