@@ -16,7 +16,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::msg::Role;
@@ -43,11 +45,19 @@ pub enum IpcError {
     #[error("listing iceoryx2 nodes: {0}")]
     List(String),
     #[error("service {service}: message type mismatch: this binary speaks {ours} ({size} bytes); the other side was built from a different message version, rebuild all binaries from one revision")]
-    Incompatible { service: String, ours: &'static str, size: usize },
+    Incompatible {
+        service: String,
+        ours: &'static str,
+        size: usize,
+    },
     #[error("service {service}: {reason}")]
     Service { service: String, reason: String },
     #[error("{service}: creating {port}: {reason}")]
-    Port { service: String, port: &'static str, reason: String },
+    Port {
+        service: String,
+        port: &'static str,
+        reason: String,
+    },
     #[error("{service}: send: {reason}")]
     Send { service: String, reason: String },
     #[error("{service}: receive: {reason}")]
@@ -78,10 +88,19 @@ pub fn check_instance(instance: &str) -> Result<(), IpcError> {
         return Err(IpcError::Instance(instance.into(), "empty"));
     }
     if instance.len() > MAX_INSTANCE_LEN {
-        return Err(IpcError::Instance(instance.into(), "longer than 48 characters"));
+        return Err(IpcError::Instance(
+            instance.into(),
+            "longer than 48 characters",
+        ));
     }
-    if !instance.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-        return Err(IpcError::Instance(instance.into(), "only letters, digits, `_` and `-` are allowed"));
+    if !instance
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(IpcError::Instance(
+            instance.into(),
+            "only letters, digits, `_` and `-` are allowed",
+        ));
     }
     Ok(())
 }
@@ -98,7 +117,8 @@ pub fn config(instance: &str) -> Result<Config, IpcError> {
     check_instance(instance)?;
     let mut c = Config::default();
     let prefix = format!("uam_{instance}_");
-    c.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
+    c.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
     Ok(c)
 }
 
@@ -126,21 +146,33 @@ pub fn cleanup_stale(config: &Config) -> Result<usize, IpcError> {
 pub fn node(instance: &str, name: &str) -> Result<(Node<Ipc>, usize), IpcError> {
     let cfg = config(instance)?;
     let cleaned = cleanup_stale(&cfg)?;
-    let node_name = NodeName::new(name).map_err(|e| IpcError::Node { name: name.into(), reason: format!("{e:?}") })?;
+    let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
+        name: name.into(),
+        reason: format!("{e:?}"),
+    })?;
     let node = NodeBuilder::new()
         .name(&node_name)
         .config(&cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| IpcError::Node { name: name.into(), reason: format!("{e:?}") })?;
+        .map_err(|e| IpcError::Node {
+            name: name.into(),
+            reason: format!("{e:?}"),
+        })?;
     Ok((node, cleaned))
 }
 
 /// The one builder of every data service: latest value (history 0, subscriber buffer 1, safe
 /// overflow: a new sample replaces an unread one), room for rogue publishers. The type name
 /// carries the message version, so a mismatch fails here with [`IpcError::Incompatible`].
-pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(node: &Node<Ipc>, name: &str) -> Result<PubSubFactory<Ipc, T, ()>, IpcError> {
-    let svc = |reason: String| IpcError::Service { service: name.into(), reason };
+pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<PubSubFactory<Ipc, T, ()>, IpcError> {
+    let svc = |reason: String| IpcError::Service {
+        service: name.into(),
+        reason,
+    };
     let sname = ServiceName::new(name).map_err(|e| svc(format!("invalid name: {e:?}")))?;
     node.service_builder(&sname)
         .publish_subscribe::<T>()
@@ -153,7 +185,9 @@ pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(node: &Node<Ipc>, name: 
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(|e| match e {
-            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(PublishSubscribeOpenError::IncompatibleTypes) => IpcError::Incompatible {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleTypes,
+            ) => IpcError::Incompatible {
                 service: name.into(),
                 // SAFETY: returns the static type-name string, no other effect.
                 ours: unsafe { <T as ZeroCopySend>::type_name() },
@@ -164,8 +198,14 @@ pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(node: &Node<Ipc>, name: 
 }
 
 /// Wake-up events for `--strategy event`: same name as the data service.
-fn event_service(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
-    let svc = |reason: String| IpcError::Service { service: format!("{name} (event)"), reason };
+fn event_service(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    let svc = |reason: String| IpcError::Service {
+        service: format!("{name} (event)"),
+        reason,
+    };
     let sname = ServiceName::new(name).map_err(|e| svc(format!("invalid name: {e:?}")))?;
     node.service_builder(&sname)
         .event()
@@ -188,21 +228,42 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Tx<T> {
     /// `notify`: also notify the same-named event service after each send.
     pub fn new(node: &Node<Ipc>, name: &str, notify: bool) -> Result<Tx<T>, IpcError> {
         let factory = pubsub::<T>(node, name)?;
-        let port = |port, e: &dyn Debug| IpcError::Port { service: name.into(), port, reason: format!("{e:?}") };
-        let publisher = factory.publisher_builder().create().map_err(|e| port("publisher", &e))?;
-        publisher.update_connections().map_err(|e| port("publisher connections", &e))?;
+        let port = |port, e: &dyn Debug| IpcError::Port {
+            service: name.into(),
+            port,
+            reason: format!("{e:?}"),
+        };
+        let publisher = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| port("publisher", &e))?;
+        publisher
+            .update_connections()
+            .map_err(|e| port("publisher connections", &e))?;
         let notifier = if notify {
             let ev = event_service(node, name)?;
-            Some(ev.notifier_builder().create().map_err(|e| port("notifier", &e))?)
+            Some(
+                ev.notifier_builder()
+                    .create()
+                    .map_err(|e| port("notifier", &e))?,
+            )
         } else {
             None
         };
-        Ok(Tx { name: name.into(), factory, publisher, notifier })
+        Ok(Tx {
+            name: name.into(),
+            factory,
+            publisher,
+            notifier,
+        })
     }
 
     /// Copies `value` into shared memory and delivers it (then wakes a listener, if any).
     pub fn send(&self, value: &T) -> Result<(), IpcError> {
-        let err = |e: &dyn Debug| IpcError::Send { service: self.name.clone(), reason: format!("{e:?}") };
+        let err = |e: &dyn Debug| IpcError::Send {
+            service: self.name.clone(),
+            reason: format!("{e:?}"),
+        };
         let sample = self.publisher.loan_uninit().map_err(|e| err(&e))?;
         let sample = sample.write_payload(*value);
         sample.send().map_err(|e| err(&e))?;
@@ -230,16 +291,35 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Rx<T> {
     /// `listen`: also open a listener on the same-named event service.
     pub fn new(node: &Node<Ipc>, name: &str, listen: bool) -> Result<Rx<T>, IpcError> {
         let factory = pubsub::<T>(node, name)?;
-        let port = |port, e: &dyn Debug| IpcError::Port { service: name.into(), port, reason: format!("{e:?}") };
-        let subscriber = factory.subscriber_builder().buffer_size(1).create().map_err(|e| port("subscriber", &e))?;
-        subscriber.update_connections().map_err(|e| port("subscriber connections", &e))?;
+        let port = |port, e: &dyn Debug| IpcError::Port {
+            service: name.into(),
+            port,
+            reason: format!("{e:?}"),
+        };
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| port("subscriber", &e))?;
+        subscriber
+            .update_connections()
+            .map_err(|e| port("subscriber connections", &e))?;
         let listener = if listen {
             let ev = event_service(node, name)?;
-            Some(ev.listener_builder().create().map_err(|e| port("listener", &e))?)
+            Some(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| port("listener", &e))?,
+            )
         } else {
             None
         };
-        Ok(Rx { name: name.into(), factory, subscriber, listener })
+        Ok(Rx {
+            name: name.into(),
+            factory,
+            subscriber,
+            listener,
+        })
     }
 
     /// Calls `f` for every sample waiting, oldest first (one per connected publisher at most,
@@ -253,7 +333,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Rx<T> {
                     f(&*sample);
                 }
                 Ok(None) => return Ok(n),
-                Err(e) => return Err(IpcError::Receive { service: self.name.clone(), reason: format!("{e:?}") }),
+                Err(e) => {
+                    return Err(IpcError::Receive {
+                        service: self.name.clone(),
+                        reason: format!("{e:?}"),
+                    })
+                }
             }
         }
     }
@@ -313,8 +398,18 @@ pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
                 d.nodes
                     .iter()
                     .map(|n| match n {
-                        NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_else(|| "?".into()),
-                        NodeState::Dead(v) => format!("dead:{}", v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_else(|| "?".into())),
+                        NodeState::Alive(v) => v
+                            .details()
+                            .as_ref()
+                            .map(|d| d.name().to_string())
+                            .unwrap_or_else(|| "?".into()),
+                        NodeState::Dead(v) => format!(
+                            "dead:{}",
+                            v.details()
+                                .as_ref()
+                                .map(|d| d.name().to_string())
+                                .unwrap_or_else(|| "?".into())
+                        ),
                         NodeState::Inaccessible(id) => format!("inaccessible:{id:?}"),
                         NodeState::Undefined(id) => format!("undefined:{id:?}"),
                     })
@@ -396,7 +491,9 @@ impl std::str::FromStr for Mode {
         match s {
             "lockstep" => Ok(Mode::Lockstep),
             "realtime" => Ok(Mode::Realtime),
-            _ => Err(format!("unknown mode `{s}` (expected lockstep or realtime)")),
+            _ => Err(format!(
+                "unknown mode `{s}` (expected lockstep or realtime)"
+            )),
         }
     }
 }
@@ -426,14 +523,22 @@ pub const LOCKSTEP_SLEEP_NS: u64 = 20_000;
 
 impl Poller {
     pub fn new(spin_ns: u64, sleep_ns: u64) -> Poller {
-        Poller { spin_ns, sleep_ns, idle_since: None }
+        Poller {
+            spin_ns,
+            sleep_ns,
+            idle_since: None,
+        }
     }
     /// A message arrived: the next wait starts spinning again.
     pub fn reset(&mut self) {
         self.idle_since = None;
     }
     /// One bounded wait step: returns by `deadline_ns` at the latest.
-    pub fn idle<T: Debug + ZeroCopySend + Copy + 'static>(&mut self, rx: Option<&Rx<T>>, deadline_ns: u64) {
+    pub fn idle<T: Debug + ZeroCopySend + Copy + 'static>(
+        &mut self,
+        rx: Option<&Rx<T>>,
+        deadline_ns: u64,
+    ) {
         let now = crate::rt::now_ns();
         let since = *self.idle_since.get_or_insert(now);
         if now >= deadline_ns {
@@ -476,7 +581,10 @@ pub struct IoCounters {
 
 impl IoCounters {
     pub fn rejected(&self) -> u64 {
-        self.rejected_non_finite + self.rejected_magnitude + self.rejected_sequence + self.rejected_header
+        self.rejected_non_finite
+            + self.rejected_magnitude
+            + self.rejected_sequence
+            + self.rejected_header
     }
     pub fn count_reject(&mut self, r: crate::msg::Reject) {
         use crate::msg::Reject;
@@ -514,10 +622,18 @@ pub struct ProcessStats<'a> {
 }
 
 /// Writes the stats file; errors are returned as text (the caller reports them on stderr).
-pub fn write_stats(path: &std::path::Path, stats: &ProcessStats, latency: &crate::rt::LatencyStats) -> Result<(), String> {
+pub fn write_stats(
+    path: &std::path::Path,
+    stats: &ProcessStats,
+    latency: &crate::rt::LatencyStats,
+) -> Result<(), String> {
     let lat = latency.to_bytes().map_err(|e| e.to_string())?;
     let v: serde_json::Value = serde_json::from_slice(&lat).map_err(|e| e.to_string())?;
-    let s = ProcessStats { latency: v, end: stats.end.clone(), ..*stats };
+    let s = ProcessStats {
+        latency: v,
+        end: stats.end.clone(),
+        ..*stats
+    };
     let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
     std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
 }
@@ -544,8 +660,15 @@ pub fn read_stats(path: &std::path::Path) -> Result<ReadStats, String> {
     let text = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let f: File = serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", path.display()))?;
     let bytes = serde_json::to_vec(&f.latency).map_err(|e| e.to_string())?;
-    let latency = crate::rt::LatencyStats::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(ReadStats { process: f.process, end: f.end, counters: f.counters, knobs: f.knobs, latency })
+    let latency = crate::rt::LatencyStats::from_bytes(&bytes)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(ReadStats {
+        process: f.process,
+        end: f.end,
+        counters: f.counters,
+        knobs: f.knobs,
+        latency,
+    })
 }
 
 /// Options of a controller process's loop.
@@ -579,7 +702,12 @@ pub enum LoopError {
 
 /// Validates every waiting state; the newest valid one is returned (older ones it supersedes
 /// are dropped: latest value).
-fn fresh_state(rx: &Rx<crate::msg::StateV1>, o: &ControllerOpts, last_seq: &mut Option<u64>, io: &mut IoCounters) -> Result<Option<crate::msg::StateV1>, IpcError> {
+fn fresh_state(
+    rx: &Rx<crate::msg::StateV1>,
+    o: &ControllerOpts,
+    last_seq: &mut Option<u64>,
+    io: &mut IoCounters,
+) -> Result<Option<crate::msg::StateV1>, IpcError> {
     let mut fresh = None;
     rx.drain(|s| match s.validate(o.role, o.n_joints, *last_seq) {
         Ok(()) => {
@@ -609,14 +737,27 @@ pub fn run_controller<C: crate::control::Controller>(
     let mut last_seq = None;
     let mut last: Option<crate::msg::StateV1> = None;
     let mut last_fresh_ns = start;
-    let silent = |last: &Option<crate::msg::StateV1>, last_fresh_ns: u64, now: u64| -> Result<(), LoopError> {
+    let silent = |last: &Option<crate::msg::StateV1>,
+                  last_fresh_ns: u64,
+                  now: u64|
+     -> Result<(), LoopError> {
         match last {
-            None if now - start > o.startup_timeout_ns => Err(LoopError::NoFirstState((now - start) as f64 * 1e-9)),
-            Some(s) if now - last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent((now - last_fresh_ns) as f64 * 1e-9, s.seq)),
+            None if now - start > o.startup_timeout_ns => {
+                Err(LoopError::NoFirstState((now - start) as f64 * 1e-9))
+            }
+            Some(s) if now - last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent(
+                (now - last_fresh_ns) as f64 * 1e-9,
+                s.seq,
+            )),
             _ => Ok(()),
         }
     };
-    let answer = |ctrl: &mut C, s: &crate::msg::StateV1, recv: u64, stats: &mut crate::rt::LatencyStats, io: &mut IoCounters| -> Result<(), IpcError> {
+    let answer = |ctrl: &mut C,
+                  s: &crate::msg::StateV1,
+                  recv: u64,
+                  stats: &mut crate::rt::LatencyStats,
+                  io: &mut IoCounters|
+     -> Result<(), IpcError> {
         stats.record_span(Metric::IpcState, s.stamp_pub_ns, recv);
         let mut c = ctrl.step(s);
         c.stamp_state_recv_ns = recv;
@@ -723,7 +864,11 @@ pub fn serve_controller<C: crate::control::Controller>(
     }
     let event = o.strategy == crate::rt::WaitStrategy::Event;
     let rx = Rx::<StateV1>::new(&node, &service_name(instance, o.role, Topic::State), event)?;
-    let tx = Tx::<CommandV1>::new(&node, &service_name(instance, o.role, Topic::Command), event)?;
+    let tx = Tx::<CommandV1>::new(
+        &node,
+        &service_name(instance, o.role, Topic::Command),
+        event,
+    )?;
     let applied = crate::rt::apply(knobs);
     for k in applied.iter().filter(|k| !k.applied) {
         eprintln!("uam-{role}: warning: {k}");
@@ -738,7 +883,14 @@ pub fn serve_controller<C: crate::control::Controller>(
             Ok(e) => e.clone(),
             Err(e) => End::Failed(e.to_string()),
         };
-        let ps = ProcessStats { process: role, mode: o.mode, end, counters: io, knobs: &applied, latency: serde_json::Value::Null };
+        let ps = ProcessStats {
+            process: role,
+            mode: o.mode,
+            end,
+            counters: io,
+            knobs: &applied,
+            latency: serde_json::Value::Null,
+        };
         if let Err(e) = write_stats(path, &ps, &stats) {
             eprintln!("uam-{role}: writing stats: {e}");
         }
@@ -748,18 +900,35 @@ pub fn serve_controller<C: crate::control::Controller>(
 
 /// The RT knobs a process asks for: SCHED_FIFO, mlockall and pinning in realtime, only a
 /// 1 ns timer slack in lockstep (its short sleeps would otherwise be stretched by 50 us).
-pub fn knobs_for(mode: Mode, rt: bool, fifo_priority: i32, cpu: Option<usize>) -> crate::rt::RtKnobs {
+pub fn knobs_for(
+    mode: Mode,
+    rt: bool,
+    fifo_priority: i32,
+    cpu: Option<usize>,
+) -> crate::rt::RtKnobs {
     match (mode, rt) {
-        (Mode::Realtime, true) => crate::rt::RtKnobs { fifo_priority: Some(fifo_priority), mlockall: true, cpu, timer_slack_ns: Some(1) },
-        _ => crate::rt::RtKnobs { fifo_priority: None, mlockall: false, cpu, timer_slack_ns: Some(1) },
+        (Mode::Realtime, true) => crate::rt::RtKnobs {
+            fifo_priority: Some(fifo_priority),
+            mlockall: true,
+            cpu,
+            timer_slack_ns: Some(1),
+        },
+        _ => crate::rt::RtKnobs {
+            fifo_priority: None,
+            mlockall: false,
+            cpu,
+            timer_slack_ns: Some(1),
+        },
     }
 }
 
 /// Reads the resolved parameters a launcher wrote (complete TOML, validated).
 pub fn read_params(path: &std::path::Path) -> Result<crate::config::Params, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let p: crate::config::Params = toml::from_str(&text).map_err(|e| format!("{}: {}", path.display(), e.to_string().replace('\n', " ")))?;
-    p.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+    let p: crate::config::Params = toml::from_str(&text)
+        .map_err(|e| format!("{}: {}", path.display(), e.to_string().replace('\n', " ")))?;
+    p.validate()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(p)
 }
 
@@ -775,7 +944,10 @@ mod tests {
 
     #[test]
     fn names_and_instances() {
-        assert_eq!(service_name("t1", Role::Follower, Topic::Command), "uam/t1/follower/command");
+        assert_eq!(
+            service_name("t1", Role::Follower, Topic::Command),
+            "uam/t1/follower/command"
+        );
         assert!(check_instance("run_12-a").is_ok());
         assert!(check_instance("a/b").is_err());
         assert!(check_instance("").is_err());
@@ -793,13 +965,21 @@ mod tests {
         assert_eq!(tx.subscribers(), 1);
         assert_eq!(rx.publishers(), 1);
         for seq in 1..=3 {
-            tx.send(&StateV1 { seq, ..StateV1::ZERO }).unwrap();
+            tx.send(&StateV1 {
+                seq,
+                ..StateV1::ZERO
+            })
+            .unwrap();
         }
         // Buffer 1 with safe overflow: only the newest survives.
         assert_eq!(rx.latest().unwrap().map(|s| s.seq), Some(3));
         assert_eq!(rx.latest().unwrap(), None);
         let list = list_services(&inst).unwrap();
-        assert!(list.iter().any(|s| s.name == name && s.nodes == vec!["uam-test".to_string()]), "{list:?}");
+        assert!(
+            list.iter()
+                .any(|s| s.name == name && s.nodes == vec!["uam-test".to_string()]),
+            "{list:?}"
+        );
     }
 
     #[test]
