@@ -855,7 +855,8 @@ pub struct Summary {
     pub p99_9: u64,
     pub p99_99: u64,
     pub max: u64,
-    pub mean: f64,
+    /// Mean, rounded to whole ns (exact through JSON).
+    pub mean: u64,
     /// Log-spaced histogram for plots: (bucket upper edge ns, count), empty buckets left out.
     pub buckets: Vec<(u64, u64)>,
 }
@@ -879,7 +880,7 @@ impl Summary {
             p99_9: q(0.999),
             p99_99: q(0.9999),
             max: h.max(),
-            mean: h.mean(),
+            mean: h.mean().round() as u64,
             buckets,
         }
     }
