@@ -1,0 +1,176 @@
+//! The three real processes (uam-plant, uam-leader, uam-follower) started by `uam run`.
+//! Each test has its own iceoryx2 instance and output folder, so they run in parallel.
+//! The sibling binaries come from `cargo test --release --workspace` (or `uam run` builds them).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const UAM: &str = env!("CARGO_BIN_EXE_uam");
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("uam-proc-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn instance(name: &str) -> String {
+    format!("t{}_{name}", std::process::id())
+}
+
+fn uam(args: &[&str]) -> Output {
+    Command::new(UAM).args(args).output().expect("uam runs")
+}
+
+fn check(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
+    let out = out_dir(name);
+    let inst = instance(name);
+    let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = uam(&args);
+    (out, o)
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn lockstep_study1_is_bit_identical_to_sim() {
+    let sim = out_dir("a-sim");
+    check(
+        &uam(&[
+            "sim",
+            "--scenario",
+            "study1",
+            "--no-plot",
+            "--out",
+            sim.to_str().unwrap(),
+        ]),
+        "uam sim",
+    );
+    let (out, o) = run("a", &["--scenario", "study1", "--mode", "lockstep"]);
+    check(&o, "uam run");
+    let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert_eq!(a.len(), b.len(), "trajectory sizes differ");
+    assert!(a == b, "trajectory.csv of `uam run` differs from `uam sim`");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["mode"], "lockstep");
+    assert_eq!(s["periods"], 15000);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("lockstep speed"), "{stdout}");
+    assert!(stdout.contains("deadline misses"), "{stdout}");
+}
+
+#[test]
+fn realtime_two_seconds_reports_deadline_misses() {
+    let (out, o) = run("b", &["--mode", "realtime", "--duration", "2"]);
+    check(&o, "uam run --mode realtime");
+    let lat = json(&out.join("latency.json"));
+    let m = &lat["misses"];
+    assert!(m["misses"].is_u64(), "no miss count in latency.json: {lat}");
+    // The plant checks both answers at every tick after the first.
+    assert!(m["checks"].as_u64().unwrap() >= 2 * 1990, "{m}");
+    assert_eq!(lat["processes"].as_array().unwrap().len(), 3);
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["periods"], 2000);
+    let rows = std::fs::read_to_string(out.join("trajectory.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    let dropped = json(&out.join("processes.json"))["processes"][0]["counters"]["rows_dropped"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(
+        rows as u64 + dropped,
+        2001,
+        "header + one row per period, less dropped rows"
+    );
+}
+
+#[test]
+fn follower_never_opens_a_leader_service() {
+    let (out, o) = run("c", &["--duration", "0.5"]);
+    check(&o, "uam run");
+    // Written by the plant from iceoryx2's own service listing, once all ports were connected.
+    let list = json(&out.join("services.json"));
+    let list = list.as_array().unwrap();
+    let nodes_of = |name: &str| -> Vec<String> {
+        list.iter()
+            .filter(|s| s["name"].as_str().unwrap().contains(name))
+            .flat_map(|s| {
+                s["nodes"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|n| n.as_str().unwrap().to_string())
+            })
+            .collect()
+    };
+    let leader = nodes_of("/leader/");
+    let follower = nodes_of("/follower/");
+    assert!(
+        leader.contains(&"uam-leader".to_string()) && leader.contains(&"uam-plant".to_string()),
+        "{list:?}"
+    );
+    assert!(follower.contains(&"uam-follower".to_string()), "{list:?}");
+    assert!(
+        !leader.contains(&"uam-follower".to_string()),
+        "the follower is connected to a leader service: {list:?}"
+    );
+    assert!(
+        !follower.contains(&"uam-leader".to_string()),
+        "the leader is connected to a follower service: {list:?}"
+    );
+    // Every service of the instance is one of the four (nothing else for the follower to use).
+    for s in list {
+        let n = s["name"].as_str().unwrap();
+        assert!(
+            n.ends_with("/state") || n.ends_with("/command"),
+            "unexpected service {n}"
+        );
+    }
+}
+
+#[test]
+fn two_runs_in_parallel_keep_their_own_results() {
+    let a = std::thread::spawn(|| run("d1", &["--scenario", "step", "--duration", "1"]));
+    let b = std::thread::spawn(|| run("d2", &["--scenario", "hover", "--duration", "1.5"]));
+    let (out_a, oa) = a.join().unwrap();
+    let (out_b, ob) = b.join().unwrap();
+    check(&oa, "first parallel run");
+    check(&ob, "second parallel run");
+    let sa = json(&out_a.join("summary.json"));
+    let sb = json(&out_b.join("summary.json"));
+    assert_eq!(
+        (sa["scenario"].as_str(), sa["periods"].as_u64()),
+        (Some("step"), Some(1000))
+    );
+    assert_eq!(
+        (sb["scenario"].as_str(), sb["periods"].as_u64()),
+        (Some("hover"), Some(1500))
+    );
+    let rows = |d: &Path| {
+        std::fs::read_to_string(d.join("trajectory.csv"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    assert_eq!(rows(&out_a), 1001);
+    assert_eq!(rows(&out_b), 1501);
+    let pa = json(&out_a.join("processes.json"));
+    let pb = json(&out_b.join("processes.json"));
+    assert_ne!(pa["instance"], pb["instance"]);
+}
