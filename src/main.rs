@@ -1,1 +1,72 @@
-fn main() {}
+//! `uam`: the user's command line. `run` launches the three processes; `sim` runs the same
+//! pipeline in one process; `model` prints the model; `plot` and `study` make the results.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cmd_model;
+mod cmd_run;
+mod cmd_sim;
+
+#[derive(Parser)]
+#[command(name = "uam", version, about = "Leader/follower aerial manipulators carrying a beam")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Launch plant, leader and follower as three processes over iceoryx2 (default: Study I).
+    Run(cmd_run::RunArgs),
+    /// Run a scenario in one process (the same pipeline, lockstep).
+    Sim(cmd_sim::SimArgs),
+    /// Print the resolved parameters and the model at a state, or its open-loop modes.
+    Model(cmd_model::ModelArgs),
+    /// PNG figures of one run, or comparison overlays of several.
+    Plot {
+        /// Run directories (each with trajectory.csv and summary.json).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where comparison figures go (default: the first directory).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run every study variant the results need.
+    Study {
+        #[command(subcommand)]
+        which: StudyWhich,
+    },
+}
+
+#[derive(Subcommand)]
+enum StudyWhich {
+    /// Studies I-III, both controllers for II, the beta sweep for III, both object models.
+    All {
+        #[arg(long, default_value = "out/study")]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => cmd_run::run(cmd_run::RunArgs::default_study1()),
+        Some(Command::Run(a)) => cmd_run::run(a),
+        Some(Command::Sim(a)) => cmd_sim::run(a),
+        Some(Command::Model(a)) => cmd_model::run(a),
+        Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
+        Some(Command::Study { which: StudyWhich::All { out } }) => cmd_sim::study_all(&out),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            // One line, the whole chain; no backtrace (RUST_BACKTRACE may be set).
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}

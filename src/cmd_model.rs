@@ -1,0 +1,138 @@
+//! `uam model`: the resolved parameters and the model at a state, or its open-loop modes.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::Deserialize;
+use serde_json::json;
+
+use uam_common::config::Params;
+use uam_common::model::modes::modes;
+use uam_common::model::pair::{PairData, PairModel, UamView};
+use uam_common::model::{bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV};
+
+#[derive(Args, Debug)]
+pub struct ModelArgs {
+    #[command(subcommand)]
+    pub what: Option<ModelWhat>,
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// JSON state: {"leader": {"position", "rpy", "q", "nu"}, "follower": {...}}; default hover.
+    #[arg(long)]
+    pub state: Option<PathBuf>,
+    /// Print JSON (the schema is in docs/MODEL.md).
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ModelWhat {
+    /// Eigenfrequencies of the linearised open-loop pair at hover and the largest RK4 step.
+    Modes {
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UamStateIn {
+    position: [f64; 3],
+    #[serde(default)]
+    rpy: [f64; 3],
+    q: Vec<f64>,
+    #[serde(default)]
+    nu: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateIn {
+    leader: UamStateIn,
+    follower: UamStateIn,
+}
+
+fn matrix(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows()).map(|r| (0..m.ncols()).map(|c| m[(r, c)]).collect()).collect()
+}
+
+pub fn run(a: ModelArgs) -> Result<ExitCode> {
+    let p = Params::load(&a.preset, a.config.as_deref())?;
+    let pair = PairModel::new(&p);
+    if let Some(ModelWhat::Modes { json }) = a.what {
+        let r = modes(&pair);
+        if json {
+            println!("{}", serde_json::to_string_pretty(&r)?);
+        } else {
+            println!("{:?} object, {} states; open loop at hover, hover inputs held", p.object.model, r.states);
+            println!("fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {:.3e} s)", r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt);
+            println!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
+            for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {
+                println!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
+            }
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut x = pair.initial;
+    let n = p.n_joints();
+    if let Some(path) = &a.state {
+        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+        let s: StateIn = serde_json::from_str(&text).with_context(|| path.display().to_string())?;
+        for (i, u) in [s.leader, s.follower].iter().enumerate() {
+            anyhow::ensure!(u.q.len() == n, "{}: q has {} values for {n} joints", path.display(), u.q.len());
+            anyhow::ensure!(u.nu.is_empty() || u.nu.len() == 6 + n, "{}: nu has {} values, expected {}", path.display(), u.nu.len(), 6 + n);
+            let all = u.position.iter().chain(&u.rpy).chain(&u.q).chain(&u.nu);
+            anyhow::ensure!(all.clone().all(|v| v.is_finite()), "{}: non-finite value", path.display());
+            let r = UnitQuaternion::from_euler_angles(u.rpy[0], u.rpy[1], u.rpy[2]);
+            UamView::set_pose(&mut x, i, &Vector3::from(u.position), &r, &u.q);
+            let mut nu = VecV::zeros();
+            for (k, v) in u.nu.iter().enumerate() {
+                nu[k] = *v;
+            }
+            UamView::set_nu(&mut x, i, &nu);
+        }
+    }
+    let mut data = PairData::new(&pair);
+    let mut out = serde_json::Map::new();
+    out.insert("params".into(), serde_json::to_value(&p)?);
+    let nv = 6 + n;
+    for (i, name) in ["leader", "follower"].iter().enumerate() {
+        let m = &pair.uam[i];
+        let d = &mut data.uam[i];
+        kinematics(m, d, &UamView::position(&x, i), &UamView::attitude(&x, i), &UamView::joints(&x, i));
+        crba(m, d);
+        let h = bias(m, d, &UamView::nu(&x, i));
+        let g = gravity(m, d);
+        gripper_jacobian(m, d);
+        input_matrix(m, d);
+        let mm = nalgebra::DMatrix::from_fn(nv, nv, |r, c| d.mass_matrix[(r, c)]);
+        let b = nalgebra::DMatrix::from_fn(nv, 4 + n, |r, c| d.input[(r, c)]);
+        let j = nalgebra::DMatrix::from_fn(6, nv, |r, c| d.jacobian[(r, c)]);
+        out.insert(
+            name.to_string(),
+            json!({
+                "mass_matrix": matrix(&mm),
+                "bias": h.as_slice()[..nv].to_vec(),
+                "gravity": g.as_slice()[..nv].to_vec(),
+                "input_matrix": matrix(&b),
+                "gripper_jacobian": matrix(&j),
+                "gripper_position": [d.tool_position.x, d.tool_position.y, d.tool_position.z],
+                "total_mass": m.total_mass,
+            }),
+        );
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::Value::Object(out))?);
+    } else {
+        println!("{}", p.to_toml());
+        for name in ["leader", "follower"] {
+            println!("[{name}] {}", serde_json::to_string(&out[name])?);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

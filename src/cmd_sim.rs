@@ -1,0 +1,142 @@
+//! `uam sim`, `uam plot`, `uam study`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use uam_common::config::{ObjectModel, Params};
+use uam_common::control::LeaderLaw;
+use uam_common::scenario::ScenarioKind;
+use uam_common::sim::{self, RunSpec};
+
+/// Options shared by `uam sim` and `uam run`: what to fly and with which parameters.
+#[derive(Args, Debug, Clone)]
+pub struct ScenarioArgs {
+    /// study1 | study2 | study3 | hover | step
+    #[arg(long, default_value = "study1", value_parser = parse::<ScenarioKind>)]
+    pub scenario: ScenarioKind,
+    /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
+    #[arg(long, default_value = "model", value_parser = parse::<LeaderLaw>)]
+    pub controller: LeaderLaw,
+    /// Object model: rigid (44 states) | spring (the paper's 32).
+    #[arg(long, value_parser = parse::<ObjectModel>)]
+    pub object: Option<ObjectModel>,
+    /// Follower admittance gain beta of eq. (21), m/s per N.
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Parameter preset: paper (Table 1) | rod.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// TOML file overriding any subset of the preset.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override the scenario's duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+}
+
+fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
+    s.parse()
+}
+
+impl ScenarioArgs {
+    pub fn study1() -> ScenarioArgs {
+        ScenarioArgs { scenario: ScenarioKind::Study1, controller: LeaderLaw::Model, object: None, beta: None, preset: "paper".into(), config: None, duration: None }
+    }
+
+    /// The resolved, validated parameters.
+    pub fn params(&self) -> Result<Params> {
+        let mut p = Params::load(&self.preset, self.config.as_deref())?;
+        if let Some(o) = self.object {
+            p.object.model = o;
+        }
+        if let Some(b) = self.beta {
+            p.control.beta = b;
+        }
+        if let Some(d) = self.duration {
+            anyhow::ensure!(d.is_finite() && d > 0.0, "--duration: {d} must be a positive number of seconds");
+        }
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn spec(&self) -> RunSpec {
+        RunSpec { scenario: self.scenario, law: self.controller, duration_s: self.duration }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Output directory for trajectory.csv, summary.json and figures.
+    #[arg(long, default_value = "out/sim")]
+    pub out: PathBuf,
+    /// Open-loop: integrate the pair under inputs from a CSV (see docs/MODEL.md).
+    #[arg(long)]
+    pub open_loop: Option<PathBuf>,
+    /// Skip the figures.
+    #[arg(long)]
+    pub no_plot: bool,
+}
+
+pub fn run(a: SimArgs) -> Result<ExitCode> {
+    let p = a.scenario.params()?;
+    if let Some(inputs) = &a.open_loop {
+        let d = a.scenario.duration.context("--open-loop needs --duration")?;
+        uam_common::sim::open_loop(&p, inputs, d, &a.out).map_err(|e| anyhow::anyhow!("{e}"))?;
+        println!("open-loop trajectory written to {}", a.out.join("trajectory.csv").display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let summary = sim::run(&p, &a.scenario.spec(), Some(&a.out))?;
+    println!("{}", summary.human());
+    if !a.no_plot {
+        after_run(&a.out);
+    }
+    Ok(if summary.diverged { ExitCode::from(2) } else { ExitCode::SUCCESS })
+}
+
+/// Figures and the MCAP log of a finished run; failures here are reported, not fatal.
+pub fn after_run(dir: &Path) {
+    match uam::plot::plot_runs(&[dir.to_path_buf()], dir) {
+        Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
+        Err(e) => eprintln!("warning: figures not written: {e:#}"),
+    }
+    match uam::mcap_log::write_mcap(dir) {
+        Ok(p) => println!("MCAP log {}", p.display()),
+        Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
+    }
+}
+
+pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
+    let out = out.map(Path::to_path_buf).unwrap_or_else(|| dirs[0].clone());
+    let figs = uam::plot::plot_runs(dirs, &out)?;
+    for f in &figs {
+        println!("{}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `uam study all`: every variant in process, figures, index.md and docs-ready tables.
+pub fn study_all(out: &Path) -> Result<ExitCode> {
+    let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
+        let mut a = ScenarioArgs::study1();
+        a.scenario = v.scenario.parse().map_err(anyhow::Error::msg)?;
+        a.controller = v.controller.parse().map_err(anyhow::Error::msg)?;
+        a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
+        a.beta = Some(v.beta);
+        let p = a.params()?;
+        sim::run(&p, &a.spec(), Some(dir))?;
+        uam::mcap_log::write_mcap(dir)?;
+        Ok(())
+    };
+    let report = uam::study::study_all(out, &runner)?;
+    println!("index: {}", report.index.display());
+    let md = uam::study::results_markdown(out, "../")?;
+    let path = out.join("RESULTS_tables.md");
+    std::fs::write(&path, md).with_context(|| path.display().to_string())?;
+    println!("tables for docs/RESULTS.md: {}", path.display());
+    Ok(ExitCode::SUCCESS)
+}
