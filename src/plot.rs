@@ -276,6 +276,9 @@ struct Series<'a> {
     y: Vec<f64>,
     color: RGBColor,
     stroke: Stroke,
+    /// A diverged run in an overlay: kept out of the axis range and clamped to it, so the
+    /// runs that held stay readable.
+    clip: bool,
 }
 
 impl<'a> Series<'a> {
@@ -286,6 +289,7 @@ impl<'a> Series<'a> {
             y,
             color,
             stroke: Stroke::Solid,
+            clip: false,
         }
     }
     fn dashed(label: impl Into<String>, x: &'a [f64], y: Vec<f64>, color: RGBColor) -> Self {
@@ -295,7 +299,12 @@ impl<'a> Series<'a> {
             y,
             color,
             stroke: Stroke::Dashed,
+            clip: false,
         }
+    }
+    fn clipped(mut self, clip: bool) -> Self {
+        self.clip = clip;
+        self
     }
     /// Finite points only: a diverged run's NaN/inf tail must not wreck the axes.
     fn points(&self) -> Vec<(f64, f64)> {
@@ -364,9 +373,11 @@ fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
     } else {
         (x_range.0, x_range.0 + 1.0)
     };
+    let all_clipped = p.series.iter().all(|s| s.clip);
     let y_data = finite_range(
         p.series
             .iter()
+            .filter(|s| all_clipped || !s.clip)
             .flat_map(|s| s.points().into_iter().map(|q| q.1)),
     );
     let (y0, y1) = padded(y_data.unwrap_or((-1.0, 1.0)));
@@ -419,8 +430,12 @@ fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
         .label(sp.label.as_str())
         .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], legend));
     }
+    let columns = chart.plotting_area().dim_in_pixel().0 as usize;
     for s in &p.series {
-        let pts = s.points();
+        let mut pts = decimate(&s.points(), x_range, columns);
+        if s.clip {
+            pts.iter_mut().for_each(|q| q.1 = q.1.clamp(y0, y1));
+        }
         if pts.is_empty() {
             continue;
         }
@@ -431,7 +446,7 @@ fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
             stroke_width: 2,
         };
         let anno = match s.stroke {
-            Stroke::Solid => pe(chart.draw_series(LineSeries::new(pts, style)))?,
+            Stroke::Solid => pe(chart.draw_series(segments(&pts, style)))?,
             Stroke::Dashed => pe(chart.draw_series(DashedLineSeries::new(pts, 7, 5, style)))?,
         };
         let dashed = s.stroke == Stroke::Dashed;
@@ -452,6 +467,51 @@ fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
         .label_font((FONT, 14))
         .draw())?;
     Ok(())
+}
+
+/// A wide line drawn segment by segment: plotters joins a wide polyline with miters, which
+/// spike far out of the axes on a zigzagging signal (a rotor chattering at saturation).
+fn segments<C: Copy + 'static>(pts: &[C], style: ShapeStyle) -> Vec<PathElement<C>> {
+    if pts.len() == 1 {
+        return vec![PathElement::new(vec![pts[0]], style)];
+    }
+    pts.windows(2)
+        .map(|w| PathElement::new(vec![w[0], w[1]], style))
+        .collect()
+}
+
+/// Min, max, first and last point per pixel column (M4): a dense signal keeps its envelope
+/// with at most four points per column, so drawing cost no longer grows with the run length.
+fn decimate(pts: &[(f64, f64)], (x0, x1): (f64, f64), columns: usize) -> Vec<(f64, f64)> {
+    if pts.len() <= 4 * columns.max(1) || x1 <= x0 {
+        return pts.to_vec();
+    }
+    let col = |x: f64| (((x - x0) / (x1 - x0)) * columns as f64).floor() as i64;
+    let mut out = Vec::with_capacity(4 * columns);
+    let mut i = 0;
+    while i < pts.len() {
+        let c = col(pts[i].0);
+        let mut j = i;
+        let (mut lo, mut hi) = (i, i);
+        while j < pts.len() && col(pts[j].0) == c {
+            if pts[j].1 < pts[lo].1 {
+                lo = j;
+            }
+            if pts[j].1 > pts[hi].1 {
+                hi = j;
+            }
+            j += 1;
+        }
+        let mut keep = [i, lo, hi, j - 1];
+        keep.sort_unstable();
+        for (k, &idx) in keep.iter().enumerate() {
+            if k == 0 || idx != keep[k - 1] {
+                out.push(pts[idx]);
+            }
+        }
+        i = j;
+    }
+    out
 }
 
 /// Tick labels with as many decimals as the tick step needs, and no "-0".
@@ -874,8 +934,15 @@ fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {
             pb.scale = 0.85;
             pb.into_matrix()
         });
+        // About 10 ticks per axis (plotters' default count).
+        let fx = tick_formatter((x1 - x0) / 10.0);
+        let fy = tick_formatter((y1 - y0) / 10.0);
+        let fz = tick_formatter((z1 - z0) / 10.0);
         pe(chart
             .configure_axes()
+            .x_formatter(&fx)
+            .y_formatter(&fz)
+            .z_formatter(&fy)
             .label_style((FONT, 13))
             .light_grid_style(RGBColor(235, 235, 235))
             .bold_grid_style(RGBColor(200, 200, 200))
@@ -901,7 +968,10 @@ fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {
                 let x = tr.col(&format!("{p}x{suffix}"))?;
                 let y = tr.col(&format!("{p}y{suffix}"))?;
                 let z = tr.col(&format!("{p}z{suffix}"))?;
+                // A few thousand points are plenty for a path drawn across ~1000 pixels.
+                let stride = (tr.len() / 4000).max(1);
                 Ok((0..tr.len())
+                    .step_by(stride)
                     .filter(|&i| x[i].is_finite() && y[i].is_finite() && z[i].is_finite())
                     .map(|i| (x[i], z[i], y[i]))
                     .collect())
@@ -938,10 +1008,10 @@ fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {
                 filled: false,
                 stroke_width: 2,
             };
-            pe(chart.draw_series(LineSeries::new(pts("l_", "")?, ls)))?
+            pe(chart.draw_series(segments(&pts("l_", "")?, ls)))?
                 .label(format!("leader{tag}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], ls));
-            pe(chart.draw_series(LineSeries::new(pts("f_", "")?, fs)))?
+            pe(chart.draw_series(segments(&pts("f_", "")?, fs)))?
                 .label(format!("follower{tag}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], fs));
 
@@ -1038,24 +1108,61 @@ fn compare_title(runs: &[Run]) -> String {
         _ => "comparison".into(),
     };
     let labels = run_labels(runs);
-    format!("{study}: {}", labels.join(" vs "))
+    let joined = labels.join(" vs ");
+    // Long legends would run off the title line; the legend names the runs anyway.
+    if joined.chars().count() > 60 {
+        format!("{study}: {} runs", runs.len())
+    } else {
+        format!("{study}: {joined}")
+    }
 }
 
 fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
-    let labels = run_labels(runs);
     let title = compare_title(runs);
+    let diverged: Vec<bool> = runs
+        .iter()
+        .map(|r| {
+            r.summary
+                .as_ref()
+                .and_then(|s| s.get("diverged"))
+                .and_then(|d| d.as_bool())
+                == Some(true)
+        })
+        .collect();
+    let labels: Vec<String> = run_labels(runs)
+        .into_iter()
+        .zip(&diverged)
+        .map(|(l, &d)| {
+            if d {
+                format!("{l} (diverged, clipped)")
+            } else {
+                l
+            }
+        })
+        .collect();
     let xl = "time (s)";
     let color = |k: usize| PALETTE[k % PALETTE.len()];
+    // The reference is drawn once, from the longest run that did not diverge (a diverged
+    // run stops early).
+    let reference_run = runs
+        .iter()
+        .zip(&diverged)
+        .filter(|(_, &d)| !d)
+        .map(|(r, _)| r)
+        .max_by_key(|r| r.traj.len())
+        .unwrap_or(&runs[0]);
+    // One run's line in an overlay.
+    let rs = |k: usize, x, y| Series::solid(labels[k].clone(), x, y, color(k)).clipped(diverged[k]);
     let mut written = Vec::new();
 
-    // Tracking: leader (with the first run's reference) and follower responses.
+    // Tracking: leader (with the reference) and follower responses.
     let mut panels = Vec::new();
     for (axis, unit) in [("x", "m"), ("y", "m"), ("z", "m"), ("yaw", "deg")] {
         for (p, who) in SIDES {
             let mut panel = Panel::new(format!("{who} {axis}"), format!("{axis} ({unit})"));
             let conv = |v: &[f64]| if axis == "yaw" { deg(v) } else { v.to_vec() };
             if p == "l_" {
-                let r0 = &runs[0].traj;
+                let r0 = &reference_run.traj;
                 panel = panel.with(Series::dashed(
                     "reference",
                     r0.col("t")?,
@@ -1064,11 +1171,10 @@ fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
                 ));
             }
             for (k, r) in runs.iter().enumerate() {
-                panel = panel.with(Series::solid(
-                    labels[k].clone(),
+                panel = panel.with(rs(
+                    k,
                     r.traj.col("t")?,
                     conv(r.traj.col(&format!("{p}{axis}"))?),
-                    color(k),
                 ));
             }
             panels.push(panel);
@@ -1095,32 +1201,12 @@ fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
     for (k, r) in runs.iter().enumerate() {
         let tr = &r.traj;
         let t = tr.col("t")?;
-        e_l = e_l.with(Series::solid(
-            labels[k].clone(),
-            t,
-            position_error(tr, "l_")?,
-            color(k),
-        ));
-        e_f = e_f.with(Series::solid(
-            labels[k].clone(),
-            t,
-            separation_change(tr)?,
-            color(k),
-        ));
-        fi = fi.with(Series::solid(
-            labels[k].clone(),
-            t,
-            tr.col("internal_force")?.to_vec(),
-            color(k),
-        ));
+        e_l = e_l.with(rs(k, t, position_error(tr, "l_")?));
+        e_f = e_f.with(rs(k, t, separation_change(tr)?));
+        fi = fi.with(rs(k, t, tr.col("internal_force")?.to_vec()));
         let s = tr.col("force_sum_z")?;
         let e = tr.col("force_sum_expected_z")?;
-        fs = fs.with(Series::solid(
-            labels[k].clone(),
-            t,
-            s.iter().zip(e).map(|(a, b)| a - b).collect(),
-            color(k),
-        ));
+        fs = fs.with(rs(k, t, s.iter().zip(e).map(|(a, b)| a - b).collect()));
     }
     let path = out.join("compare_errors.png");
     written.push(figure(
@@ -1148,12 +1234,15 @@ fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
         for (k, r) in runs.iter().enumerate() {
             let tr = &r.traj;
             let sat = fraction_set(tr.col(&format!("{p}sat"))?);
-            panel = panel.with(Series::solid(
-                format!("{} (limited {:.1}%)", labels[k], 100.0 * sat),
-                tr.col("t")?,
-                max_rotor(tr, p)?,
-                color(k),
-            ));
+            panel = panel.with(
+                Series::solid(
+                    format!("{} (limited {:.1}%)", labels[k], 100.0 * sat),
+                    tr.col("t")?,
+                    max_rotor(tr, p)?,
+                    color(k),
+                )
+                .clipped(diverged[k]),
+            );
         }
         panels.push(panel);
     }

@@ -263,6 +263,28 @@ fn cell(s: Option<&Value>, path: &[&str], digits: usize) -> String {
     }
 }
 
+/// Leader settling time per step, "2.6 / 4.5 / –" (– = did not settle), from `leader_settling`.
+fn settling(s: Option<&Value>) -> String {
+    let Some(steps) = s
+        .and_then(|s| s.get("leader_settling"))
+        .and_then(Value::as_array)
+    else {
+        return "–".into();
+    };
+    if steps.is_empty() {
+        return "–".into();
+    }
+    steps
+        .iter()
+        .map(|st| {
+            st.get("settling_time_s")
+                .and_then(Value::as_f64)
+                .map_or("–".into(), |t| format!("{t:.1}"))
+        })
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
 fn diverged(s: Option<&Value>) -> &'static str {
     match s.and_then(|s| s.get("diverged")).and_then(Value::as_bool) {
         Some(true) => "**yes**",
@@ -271,14 +293,14 @@ fn diverged(s: Option<&Value>) -> &'static str {
     }
 }
 
-const TABLE_HEAD: &str = "| run | scenario | controller | object | β | diverged | leader RMS / max error (m) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) | realtime factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+const TABLE_HEAD: &str = "| run | scenario | controller | object | β | diverged | leader RMS / max error (m) | leader settling (s) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) | realtime factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 
 fn table_row(o: &StudyOutcome, link: &str) -> String {
     let s = o.summary.as_ref();
     let v = &o.variant;
     if let Some(e) = &o.error {
         return format!(
-            "| {link} | {} | {} | {} | {} | failed: {} | | | | | | | |\n",
+            "| {link} | {} | {} | {} | {} | failed: {} | | | | | | | | |\n",
             study_name(&v.scenario),
             v.controller,
             v.object,
@@ -290,7 +312,7 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
         .and_then(|s| num(s, &["saturation_fraction"]))
         .map_or("–".into(), |f| format!("{:.1}", 100.0 * f));
     format!(
-        "| {link} | {} | {} | {} | {} | {} | {} / {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
+        "| {link} | {} | {} | {} | {} | {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
         study_name(&v.scenario),
         v.controller,
         v.object,
@@ -298,6 +320,7 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
         diverged(s),
         cell(s, &["leader", "rms_position_error_m"], 3),
         cell(s, &["leader", "max_position_error_m"], 3),
+        settling(s),
         cell(s, &["follower", "rms_position_error_m"], 3),
         cell(s, &["follower", "max_position_error_m"], 3),
         cell(s, &["formation_rms_m"], 4),
@@ -347,6 +370,12 @@ fn index_markdown(r: &StudyReport) -> String {
         for f in &o.figures {
             let f = rel(f, &r.out);
             let _ = writeln!(md, "[{f}]({f})  ");
+        }
+        // The data files next to the figures (CSV for PlotJuggler, MCAP for Foxglove).
+        for f in ["trajectory.csv", "summary.json", "run.mcap"] {
+            if o.dir.join(f).exists() {
+                let _ = writeln!(md, "[{0}/{f}]({0}/{f})  ", o.variant.name);
+            }
         }
         md.push('\n');
     }
