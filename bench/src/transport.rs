@@ -31,6 +31,10 @@ pub struct Args {
     /// Measured seconds per variant (four variants, plus a short warm-up each).
     #[arg(long, default_value_t = 3.0)]
     duration: f64,
+    /// The four variants run this many times in turn, each for duration / rounds, and each
+    /// variant's rounds are merged: load that drifts during the run hits all of them alike.
+    #[arg(long, default_value_t = 3)]
+    rounds: u32,
     /// Message size in bytes, both directions (default: StateV1 ping, CommandV1 pong).
     #[arg(long)]
     size: Option<usize>,
@@ -603,7 +607,7 @@ pub fn run(a: &Args) -> Result<()> {
         base: format!("uam-bench/{pid}"),
         ping,
         pong,
-        duration_ns: (a.duration * 1e9) as u64,
+        duration_ns: (a.duration * 1e9 / f64::from(a.rounds)) as u64,
         pin: a.pin,
     };
     if a.pin {
@@ -617,8 +621,9 @@ pub fn run(a: &Args) -> Result<()> {
         }
     }
     println!(
-        "round trip, ping {ping} B / pong {pong} B, {:.1} s per variant{}",
+        "round trip, ping {ping} B / pong {pong} B, {:.1} s per variant in {} rounds{}",
         a.duration,
+        a.rounds,
         if a.pin { ", pinned to CPUs 0/1" } else { "" }
     );
     println!(
@@ -626,10 +631,27 @@ pub fn run(a: &Args) -> Result<()> {
         "transport", "wait", "count", "p50 us", "p90 us", "p99 us", "p99.9 us", "max us"
     );
     let mut variants = Vec::new();
+    const ORDER: [(Transport, WaitMode); 4] = [
+        (Transport::Iceoryx2, WaitMode::Busy),
+        (Transport::Socket, WaitMode::Busy),
+        (Transport::Iceoryx2, WaitMode::Block),
+        (Transport::Socket, WaitMode::Block),
+    ];
     let result = (|| -> Result<()> {
-        for w in [WaitMode::Busy, WaitMode::Block] {
-            for t in [Transport::Iceoryx2, Transport::Socket] {
+        let mut hists = Vec::new();
+        for _ in 0..a.rounds {
+            for (i, &(t, w)) in ORDER.iter().enumerate() {
                 let h = run_variant(&ctx, t, w)?;
+                match hists.get_mut(i) {
+                    None => hists.push(h),
+                    Some(acc) => acc
+                        .add(&h)
+                        .map_err(|e| anyhow::anyhow!("merging rounds: {e:?}"))?,
+                }
+            }
+        }
+        {
+            for ((t, w), h) in ORDER.into_iter().zip(hists) {
                 let v = VariantResult {
                     transport: t,
                     wait: w,
