@@ -1,0 +1,59 @@
+//! The hot paths allocate nothing: a counting global allocator around the pair derivative,
+//! an RK4 step and a controller step.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use uam_common::config::Params;
+use uam_common::control::{make_pair, Controller, LeaderLaw};
+use uam_common::model::integrate::rk4_step;
+use uam_common::model::pair::{PairData, PairModel};
+use uam_common::plant::Plant;
+use uam_common::scenario::{Scenario, ScenarioKind};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+#[test]
+fn derivative_step_and_controllers_do_not_allocate() {
+    let p = Params::paper();
+    let model = PairModel::new(&p);
+    let mut data = PairData::new(&model);
+    let mut x = model.initial;
+    let u = model.hover_inputs(&mut data, &x);
+    let mut plant = Plant::new(&p).unwrap();
+    let scen = Scenario::new(ScenarioKind::Study1, nalgebra::Vector3::from(p.init.leader_position), 0.0);
+    let (mut leader, mut follower) = make_pair(&p, scen, LeaderLaw::Model);
+    let [sl, sf] = plant.begin_tick();
+    // Warm up (lazy statics, first-use paths), then count.
+    let _ = model.derivative(&mut data, &x, &u);
+    let _ = leader.step(&sl);
+    let _ = follower.step(&sf);
+    let before = ALLOCS.load(Ordering::SeqCst);
+    for _ in 0..100 {
+        let d = model.derivative(&mut data, &x, &u).unwrap();
+        std::hint::black_box(d);
+        rk4_step(&model, &mut data, &mut x, &u, 0.25e-3).unwrap();
+        std::hint::black_box(leader.step(&sl));
+        std::hint::black_box(follower.step(&sf));
+    }
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert_eq!(after - before, 0, "allocations in the hot path");
+    // The counter works: a Vec allocates.
+    let v: Vec<u8> = Vec::with_capacity(16);
+    std::hint::black_box(&v);
+    assert!(ALLOCS.load(Ordering::SeqCst) > after);
+}
