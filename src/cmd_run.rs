@@ -436,6 +436,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     drop(etx);
 
     let failure = supervise(&mut procs, &erx, &a, t0);
+    // Every child is reaped: nothing of this instance may stay in shared memory.
+    match ipc::release_instance(&instance) {
+        Ok((dead, _)) if dead > 0 => eprintln!("uam run: cleaned up {dead} dead iceoryx2 node(s)"),
+        Ok(_) => {}
+        Err(e) => eprintln!("uam run: warning: releasing instance {instance}: {e}"),
+    }
     let wall = t0.elapsed().as_secs_f64();
     collect(&a, &p, &instance, &procs, failure, wall)
 }

@@ -428,6 +428,46 @@ pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
     Ok(out)
 }
 
+/// After a run: cleans up dead nodes of the instance (a `kill -9` leaves their shared memory)
+/// and, when no node of it is alive any more, removes the 16-byte `*.global_mgmt` file each
+/// prefix leaves in `/dev/shm`. Returns (dead nodes cleaned, files removed).
+pub fn release_instance(instance: &str) -> Result<(usize, usize), IpcError> {
+    let cfg = config(instance)?;
+    let cleaned = cleanup_stale(&cfg)?;
+    let mut alive = 0;
+    Node::<Ipc>::list(&cfg, |state| {
+        if !matches!(state, NodeState::Dead(_)) {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::List(format!("{e:?}")))?;
+    if alive > 0 {
+        return Ok((cleaned, 0));
+    }
+    let prefix = format!("uam_{instance}_");
+    let mut removed = 0;
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for entry in dir.flatten() {
+            let name = entry.file_name();
+            let Some(name) = name.to_str() else { continue };
+            // Exactly `<prefix><40 hex>_node...global_mgmt`: another instance whose name merely
+            // starts with ours has a `_` or non-hex character within those 40.
+            let Some(rest) = name.strip_prefix(&prefix) else {
+                continue;
+            };
+            let ours = rest.len() > 40
+                && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+                && rest[40..].starts_with("_node")
+                && rest.ends_with(".global_mgmt");
+            if ours && std::fs::remove_file(entry.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    Ok((cleaned, removed))
+}
+
 // ---------------------------------------------------------------------------------------------
 // Stopping
 

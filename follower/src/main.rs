@@ -30,7 +30,7 @@ struct Args {
     /// Realtime wait: sleep | spin | spin:NS | event.
     #[arg(long, default_value = "sleep")]
     strategy: WaitStrategy,
-    /// Realtime phase after the plant's tick, us (default: half a period).
+    /// Realtime phase after the plant's tick, us (default: half a period; 0 with event).
     #[arg(long)]
     offset_us: Option<u64>,
     /// Stats file written at exit.
@@ -67,7 +67,12 @@ fn run(a: Args) -> Result<End> {
         offset_ns: a
             .offset_us
             .map(|u| u * 1000)
-            .unwrap_or(period_ns / 2)
+            // Event: woken by the plant's state, so the expected time is the plant's tick.
+            .unwrap_or(if a.strategy == WaitStrategy::Event {
+                0
+            } else {
+                period_ns / 2
+            })
             .min(period_ns - 1),
         stale_periods: p.timing.stale_periods as u64,
         n_joints: p.n_joints(),
