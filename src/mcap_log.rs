@@ -9,13 +9,17 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// The channels written, in order.
-pub const CHANNELS: [&str; 5] = [
+pub const CHANNELS: [&str; 6] = [
     "/leader/state",
     "/follower/state",
     "/leader/command",
     "/follower/command",
     "/object",
+    "/tf",
 ];
+
+/// Frames on `/tf` (parent `world`), so Foxglove's 3D panel shows the pair moving.
+pub const FRAMES: [&str; 3] = ["leader", "follower", "beam"];
 
 /// Errors of the mcap crate and of I/O as one line naming the file.
 trait At<T> {
@@ -95,6 +99,65 @@ fn object_schema() -> Value {
     })
 }
 
+/// Foxglove's well-known `foxglove.FrameTransforms` as a JSON schema: Foxglove recognises
+/// the schema name and draws the frames in its 3D panel.
+fn frame_transforms_schema() -> Value {
+    let vec3 = json!({
+        "type": "object",
+        "properties": { "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"} }
+    });
+    json!({
+        "title": "foxglove.FrameTransforms",
+        "description": "An array of FrameTransform messages",
+        "type": "object",
+        "properties": {
+            "transforms": {
+                "type": "array",
+                "items": {
+                    "title": "foxglove.FrameTransform",
+                    "type": "object",
+                    "properties": {
+                        "timestamp": {
+                            "type": "object",
+                            "properties": { "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999} }
+                        },
+                        "parent_frame_id": {"type": "string"},
+                        "child_frame_id": {"type": "string"},
+                        "translation": vec3,
+                        "rotation": {
+                            "type": "object",
+                            "properties": { "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"} }
+                        }
+                    }
+                }
+            }
+        }
+    })
+}
+
+/// Quaternion (x, y, z, w) of the ZYX Euler angles, `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+fn quat_zyx(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
+    let (sr, cr) = (roll / 2.0).sin_cos();
+    let (sp, cp) = (pitch / 2.0).sin_cos();
+    let (sy, cy) = (yaw / 2.0).sin_cos();
+    [
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ]
+}
+
+fn transform(ns: u64, child: &str, p: [f64; 3], q: [f64; 4]) -> Value {
+    json!({
+        "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+        "parent_frame_id": "world",
+        "child_frame_id": child,
+        "translation": {"x": p[0], "y": p[1], "z": p[2]},
+        "rotation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+    })
+}
+
 /// Column slices for one UAM, looked up once.
 struct Side<'a> {
     pos: [&'a [f64]; 3],
@@ -164,6 +227,10 @@ impl<'a> Side<'a> {
         })
     }
 
+    fn quat(&self, i: usize) -> [f64; 4] {
+        quat_zyx(self.rpy[0][i], self.rpy[1][i], self.rpy[2][i])
+    }
+
     fn command(&self, i: usize, t: f64) -> Value {
         json!({
             "t": t,
@@ -173,6 +240,10 @@ impl<'a> Side<'a> {
             "saturated": self.sat[i] > 0.5,
         })
     }
+}
+
+fn at(c: [&[f64]; 3], i: usize) -> [f64; 3] {
+    [c[0][i], c[1][i], c[2][i]]
 }
 
 fn v3(c: [&[f64]; 3], i: usize) -> Value {
@@ -205,6 +276,11 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf> {
     let state_id = schema(&mut w, "uam.UamState", state_schema())?;
     let cmd_id = schema(&mut w, "uam.UamCommand", command_schema())?;
     let obj_id = schema(&mut w, "uam.Object", object_schema())?;
+    let tf_id = schema(
+        &mut w,
+        "foxglove.FrameTransforms",
+        frame_transforms_schema(),
+    )?;
     let meta = BTreeMap::new();
     let mut chan =
         |schema_id: u16, topic: &str| w.add_channel(schema_id, topic, "json", &meta).at(&path);
@@ -214,6 +290,7 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf> {
         chan(cmd_id, CHANNELS[2])?,
         chan(cmd_id, CHANNELS[3])?,
         chan(obj_id, CHANNELS[4])?,
+        chan(tf_id, CHANNELS[5])?,
     ];
 
     let mut buf = Vec::with_capacity(1024);
@@ -232,6 +309,12 @@ pub fn write_mcap(dir: &Path) -> Result<PathBuf> {
                 "force_sum_z": fsum[i],
                 "force_sum_expected_z": fexp[i],
             }),
+            json!({ "transforms": [
+                transform(ns, FRAMES[0], at(sides[0].pos, i), sides[0].quat(i)),
+                transform(ns, FRAMES[1], at(sides[1].pos, i), sides[1].quat(i)),
+                // The CSV has the beam's position only; its frame keeps the world orientation.
+                transform(ns, FRAMES[2], at(beam, i), [0.0, 0.0, 0.0, 1.0]),
+            ]}),
         ];
         for (&channel_id, m) in ch.iter().zip(&msgs) {
             buf.clear();
@@ -279,4 +362,50 @@ pub fn count_messages(path: &Path) -> Result<BTreeMap<String, usize>> {
         *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
     }
     Ok(counts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quaternion_matches_zyx_euler() {
+        // Pure yaw of 90 deg: rotation about z by pi/2.
+        let q = quat_zyx(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((q[2] - h).abs() < 1e-12 && (q[3] - h).abs() < 1e-12 && q[0].abs() < 1e-12);
+        // A general attitude: the quaternion's matrix equals Rz(yaw) Ry(pitch) Rx(roll).
+        let (r, p, y) = (0.3_f64, -0.2_f64, 1.1_f64);
+        let [x, yq, z, w] = quat_zyx(r, p, y);
+        let from_q = [
+            [
+                1.0 - 2.0 * (yq * yq + z * z),
+                2.0 * (x * yq - z * w),
+                2.0 * (x * z + yq * w),
+            ],
+            [
+                2.0 * (x * yq + z * w),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (yq * z - x * w),
+            ],
+            [
+                2.0 * (x * z - yq * w),
+                2.0 * (yq * z + x * w),
+                1.0 - 2.0 * (x * x + yq * yq),
+            ],
+        ];
+        let (sr, cr) = r.sin_cos();
+        let (sp, cp) = p.sin_cos();
+        let (sy, cy) = y.sin_cos();
+        let zyx = [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ];
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((from_q[i][j] - zyx[i][j]).abs() < 1e-12, "{i}{j}");
+            }
+        }
+    }
 }

@@ -268,12 +268,20 @@ fn mcap_reads_back_with_expected_channels_and_counts() {
     for m in mcap::MessageStream::new(&buf).unwrap() {
         let m = m.unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        let t = v["t"].as_f64().unwrap();
-        assert_eq!(
-            m.log_time,
-            (t * 1e9).round() as u64,
-            "log time is sim time in ns"
-        );
+        if m.channel.topic == "/tf" {
+            let tf = v["transforms"].as_array().unwrap();
+            assert_eq!(tf.len(), uam::mcap_log::FRAMES.len());
+            let ts = &tf[0]["timestamp"];
+            let ns = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
+            assert_eq!(m.log_time, ns, "transform stamps are the log time");
+        } else {
+            let t = v["t"].as_f64().unwrap();
+            assert_eq!(
+                m.log_time,
+                (t * 1e9).round() as u64,
+                "log time is sim time in ns"
+            );
+        }
         if m.channel.topic == "/leader/state" {
             assert_eq!(v["q"].as_array().unwrap().len(), 2);
         }
