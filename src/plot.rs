@@ -1017,20 +1017,30 @@ fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {
 
             // The beam's span between the two UAVs at a few instants shows the formation.
             if single {
-                let l = pts("l_", "")?;
-                let f = pts("f_", "")?;
-                let n = l.len().min(f.len());
-                let every = (n / 8).max(1);
+                // Pairs at the same instant, both finite (a diverged tail may be NaN).
+                let col = |name: &str| tr.col(name);
+                let (lx, ly, lz) = (col("l_x")?, col("l_y")?, col("l_z")?);
+                let (fx, fy, fz) = (col("f_x")?, col("f_y")?, col("f_z")?);
+                let pairs: Vec<((f64, f64, f64), (f64, f64, f64))> = (0..tr.len())
+                    .map(|i| ((lx[i], lz[i], ly[i]), (fx[i], fz[i], fy[i])))
+                    .filter(|(a, b)| [a.0, a.1, a.2, b.0, b.1, b.2].iter().all(|v| v.is_finite()))
+                    .collect();
+                let Some(&first) = pairs.first() else {
+                    continue;
+                };
+                let last = pairs[pairs.len() - 1];
+                let every = (pairs.len() / 8).max(1);
                 let beam = ShapeStyle {
                     color: GRAY_T.mix(0.8),
                     filled: false,
                     stroke_width: 2,
                 };
                 pe(chart.draw_series(
-                    (0..n)
+                    pairs
+                        .iter()
                         .step_by(every)
-                        .chain(std::iter::once(n - 1))
-                        .map(|i| PathElement::new(vec![l[i], f[i]], beam)),
+                        .chain(std::iter::once(&last))
+                        .map(|&(a, b)| PathElement::new(vec![a, b], beam)),
                 ))?
                 .label("leader–follower line (8 instants)")
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], beam));
@@ -1039,9 +1049,13 @@ fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {
                     filled: true,
                     stroke_width: 1,
                 };
-                pe(chart.draw_series([l[0], f[0]].into_iter().map(|p| Circle::new(p, 5, start))))?
-                    .label("start")
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 5, start));
+                pe(chart.draw_series(
+                    [first.0, first.1]
+                        .into_iter()
+                        .map(|p| Circle::new(p, 5, start)),
+                ))?
+                .label("start")
+                .legend(move |(x, y)| Circle::new((x + 10, y), 5, start));
             }
         }
         pe(chart

@@ -354,3 +354,25 @@ fn study_runs_variants_plots_and_writes_index() {
         .unwrap()
         .contains("failed: boom"));
 }
+
+#[test]
+fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
+    let d = tmp("nan");
+    synthetic_run(&d, 500, "study3", "model", 0.0);
+    let path = d.join("trajectory.csv");
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    let cols = text.lines().next().unwrap().split(',').count();
+    // A last row at t = 0.5 s whose state blew up to NaN/inf.
+    let mut row = vec!["0.5".to_string()];
+    row.extend((1..cols).map(|i| if i % 2 == 0 { "NaN" } else { "inf" }.to_string()));
+    text.push_str(&row.join(","));
+    text.push('\n');
+    std::fs::write(&path, text).unwrap();
+    let figs = plot_runs(std::slice::from_ref(&d), &d).unwrap();
+    assert_pngs(&figs, 7);
+    let other = tmp("nan-other");
+    synthetic_run(&other, 500, "study3", "model", 1.0);
+    assert_pngs(&plot_runs(&[d.clone(), other], &d.join("cmp")).unwrap(), 5);
+    let counts = uam::mcap_log::count_messages(&write_mcap(&d).unwrap()).unwrap();
+    assert!(counts.values().all(|&n| n == 501), "{counts:?}");
+}
