@@ -36,11 +36,6 @@ pub fn crba(model: &UamModel, data: &mut UamData) {
     let ib_world = data.rotation * model.uav_inertia * data.rotation.transpose();
     let base_composite = acc + spatial_inertia(model.uav_mass, &Vector3::zeros(), &ib_world);
 
-    // Base columns: (v_E, omega_B) -> spatial (R omega_B; v_E).
-    let mut xb = SMatrix::<f64, 6, 6>::zeros();
-    xb.fixed_view_mut::<3, 3>(3, 0).copy_from(&Matrix3::identity());
-    xb.fixed_view_mut::<3, 3>(0, 3).copy_from(&data.rotation);
-
     let mut s = [V6::zeros(); crate::msg::MAX_JOINTS];
     for (k, sk) in s.iter_mut().enumerate().take(n) {
         let a = data.joint_axis[k];
@@ -48,12 +43,29 @@ pub fn crba(model: &UamModel, data: &mut UamData) {
         *sk = V6::new(a.x, a.y, a.z, lin.x, lin.y, lin.z);
     }
 
+    // Base columns map (v_E, omega_B) to spatial (R omega_B; v_E), so with the composite
+    // inertia [[A, B], [B^T, m I]] the base block is [[m I, B^T R], [R^T B, R^T A R]].
+    let r = data.rotation;
+    let a = base_composite.fixed_view::<3, 3>(0, 0).into_owned();
+    let b = base_composite.fixed_view::<3, 3>(0, 3).into_owned();
+    let mass = base_composite[(3, 3)];
+    let btr = b.transpose() * r;
+    let rar = r.transpose() * a * r;
     let m = &mut data.mass_matrix;
     *m = MatV::zeros();
-    m.fixed_view_mut::<6, 6>(0, 0).copy_from(&(xb.transpose() * base_composite * xb));
+    for i in 0..3 {
+        m[(i, i)] = mass;
+        for j in 0..3 {
+            m[(i, 3 + j)] = btr[(i, j)];
+            m[(3 + j, i)] = btr[(i, j)];
+            m[(3 + i, 3 + j)] = rar[(i, j)];
+        }
+    }
     for j in 0..n {
         let fj = data.composite[j] * s[j];
-        let col = xb.transpose() * fj;
+        // Base rows: X_b^T f = [f_lin; R^T f_ang].
+        let ang = r.transpose() * Vector3::new(fj[0], fj[1], fj[2]);
+        let col = V6::new(fj[3], fj[4], fj[5], ang.x, ang.y, ang.z);
         for r in 0..6 {
             m[(r, 6 + j)] = col[r];
             m[(6 + j, r)] = col[r];

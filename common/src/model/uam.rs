@@ -182,14 +182,53 @@ pub fn forward_dynamics_kinematics_done(model: &UamModel, data: &mut UamData, nu
     for k in 0..model.n {
         rhs[6 + k] += u[4 + k];
     }
-    let mut m = data.mass_matrix;
-    for i in model.nv()..NV {
-        m[(i, i)] = 1.0;
-        rhs[i] = 0.0;
+    let nv = model.nv();
+    for r in rhs.iter_mut().skip(nv) {
+        *r = 0.0;
     }
-    let chol = m.cholesky()?;
-    chol.solve_mut(&mut rhs);
+    solve_spd(&data.mass_matrix, nv, &mut rhs)?;
     Some(rhs)
+}
+
+/// Solves `M x = b` in place for the leading `nv` x `nv` block of a symmetric positive-definite
+/// `M` (Cholesky, `M = L L^T`). Written out rather than nalgebra's fixed 12x12 factorisation:
+/// a 2-joint arm uses an 8x8 block, and the padded factorisation was a third of the pair
+/// derivative's time. Returns `None` if the block is not positive-definite.
+fn solve_spd(m: &MatV, nv: usize, b: &mut VecV) -> Option<()> {
+    let mut l = [[0.0f64; NV]; NV];
+    for j in 0..nv {
+        let mut d = m[(j, j)];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > 0.0) {
+            return None;
+        }
+        let d = d.sqrt();
+        l[j][j] = d;
+        for i in j + 1..nv {
+            let mut s = m[(i, j)];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / d;
+        }
+    }
+    for i in 0..nv {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * b[k];
+        }
+        b[i] = s / l[i][i];
+    }
+    for i in (0..nv).rev() {
+        let mut s = b[i];
+        for k in i + 1..nv {
+            s -= l[k][i] * b[k];
+        }
+        b[i] = s / l[i][i];
+    }
+    Some(())
 }
 
 /// Kinetic plus potential energy of one UAM (after [`crba`] at this configuration).
