@@ -156,8 +156,11 @@ pub struct ControlParams {
     pub arm_kd: Vec<f64>,
     /// Keep the arm vertical under the UAV's roll (q_d = q_ref - phi on the first joint).
     pub arm_roll_compensation: bool,
-    /// Eq. (18) reaction-torque compensation on body x, y, z.
+    /// Eq. (18) reaction-torque compensation on body x, y, z, with the `rigid` object.
     pub reaction_compensation: [bool; 3],
+    /// The same with the `spring` object: its massless torsion spring (GJ/L, no grasp in
+    /// series) locks the two UAVs' pitch so stiffly that compensating pitch saturates rotors.
+    pub reaction_compensation_spring: [bool; 3],
     /// Low-pass cut-off for the leader's measured gripper z force in its thrust, Hz.
     pub leader_force_lpf_hz: f64,
     /// Follower admittance, eq. (21): beta (m/s per N), the pitch-torque gain (N per N m),
@@ -254,6 +257,7 @@ impl Params {
                 arm_kd: vec![20.0, 20.0],
                 arm_roll_compensation: true,
                 reaction_compensation: [true, true, false],
+                reaction_compensation_spring: [true, false, false],
                 leader_force_lpf_hz: 20.0,
                 beta: 1.0,
                 follower_pitch_torque_gain: 6.0,

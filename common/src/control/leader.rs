@@ -79,8 +79,12 @@ impl Leader {
         // The arm's reaction on the body includes the load it carries: the RNE's backward
         // recursion starts from the measured gripper wrench (paper Sec. II.A), i.e. the base
         // rows of -J^T F add to the inertial reaction.
+        let compensate = match self.p.object.model {
+            crate::config::ObjectModel::Rigid => c.reaction_compensation,
+            crate::config::ObjectModel::Spring => c.reaction_compensation_spring,
+        };
         for k in 0..3 {
-            if c.reaction_compensation[k] {
+            if compensate[k] {
                 u[1 + k] += (reaction[3 + k] - jf[3 + k]) / if k < 2 { la } else { 1.0 };
             }
         }
