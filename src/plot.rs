@@ -242,6 +242,8 @@ pub fn plot_runs(dirs: &[PathBuf], out_dir: &Path) -> Result<Vec<PathBuf>> {
 // Drawing primitives
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// A point in plotters' 3D chart: (world x, world z, world y).
+type P3 = (f64, f64, f64);
 
 /// plotters' errors are not Send + Sync; keep their message.
 fn pe<T, E: Display>(r: std::result::Result<T, E>) -> Result<T> {
@@ -1021,7 +1023,7 @@ fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {
                 let col = |name: &str| tr.col(name);
                 let (lx, ly, lz) = (col("l_x")?, col("l_y")?, col("l_z")?);
                 let (fx, fy, fz) = (col("f_x")?, col("f_y")?, col("f_z")?);
-                let pairs: Vec<((f64, f64, f64), (f64, f64, f64))> = (0..tr.len())
+                let pairs: Vec<(P3, P3)> = (0..tr.len())
                     .map(|i| ((lx[i], lz[i], ly[i]), (fx[i], fz[i], fy[i])))
                     .filter(|(a, b)| [a.0, a.1, a.2, b.0, b.1, b.2].iter().all(|v| v.is_finite()))
                     .collect();
