@@ -376,3 +376,37 @@ fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
     let counts = uam::mcap_log::count_messages(&write_mcap(&d).unwrap()).unwrap();
     assert!(counts.values().all(|&n| n == 501), "{counts:?}");
 }
+
+/// The same checks on a real (short) `uam sim` run, which plots and logs at its end.
+#[test]
+fn a_real_uam_sim_run_leaves_figures_and_a_readable_mcap() {
+    let d = tmp("real");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+        .args(["sim", "--scenario", "step", "--duration", "0.5", "--out"])
+        .arg(&d)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "uam sim failed: {status}");
+    let figs: Vec<PathBuf> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    assert_pngs(&figs, 7);
+    let rows = std::fs::read_to_string(d.join("trajectory.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(rows >= 400, "{rows} rows for 0.5 s");
+    let counts = uam::mcap_log::count_messages(&d.join("run.mcap")).unwrap();
+    let topics: Vec<&str> = counts.keys().map(String::as_str).collect();
+    let mut expected = CHANNELS.to_vec();
+    expected.sort();
+    assert_eq!(topics, expected);
+    assert!(
+        counts.values().all(|&n| n == rows),
+        "{counts:?} vs {rows} rows"
+    );
+}
