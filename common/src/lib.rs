@@ -1,5 +1,9 @@
 //! uam-common: the model, control laws, messages and configuration shared by every process.
 
+// Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
+// chains there hide which index is which.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod control;
 pub mod ipc;

@@ -1,6 +1,8 @@
 //! The hot paths allocate nothing: a counting global allocator around the pair derivative,
 //! an RK4 step and a controller step.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 

@@ -1,5 +1,7 @@
 //! Behaviour of the controllers on the pair, in process (the same pipeline `uam run` uses).
 
+#![allow(clippy::needless_range_loop)]
+
 use uam_common::config::Params;
 use uam_common::control::{Controller, Follower, LeaderLaw};
 use uam_common::plant::Plant;

@@ -1,5 +1,7 @@
 //! Physics tests of the model: invariants and closed-form cases that fail if the model is wrong.
 
+#![allow(clippy::needless_range_loop)]
+
 use approx::assert_relative_eq;
 use nalgebra::{Matrix2, UnitQuaternion, Vector2, Vector3};
 use proptest::prelude::*;

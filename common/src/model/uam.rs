@@ -201,7 +201,8 @@ fn solve_spd(m: &MatV, nv: usize, b: &mut VecV) -> Option<()> {
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
-        if !(d > 0.0) {
+        // Also rejects NaN.
+        if d.is_nan() || d <= 0.0 {
             return None;
         }
         let d = d.sqrt();
