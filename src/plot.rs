@@ -1304,6 +1304,7 @@ mod tests {
         let e = tr.col("l_x").unwrap_err().to_string();
         assert!(e.ends_with("no column `l_x`"), "{e}");
         assert!(!e.contains('\n'));
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
@@ -1320,6 +1321,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("cannot read"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]

@@ -11,11 +11,29 @@ use uam::mcap_log::{write_mcap, CHANNELS};
 use uam::plot::plot_runs;
 use uam::study::{run_variants, StudyGroup, StudyVariant};
 
-fn tmp(name: &str) -> PathBuf {
+/// A scratch directory, removed when the test passes and kept for inspection when it fails.
+struct Tmp(PathBuf);
+
+impl std::ops::Deref for Tmp {
+    type Target = PathBuf;
+    fn deref(&self) -> &PathBuf {
+        &self.0
+    }
+}
+
+impl Drop for Tmp {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+fn tmp(name: &str) -> Tmp {
     let d = std::env::temp_dir().join(format!("uam-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Tmp(d)
 }
 
 /// Column names of trajectory.csv for `n` joints, in the writer's order.
@@ -226,7 +244,7 @@ fn plot_reports_a_missing_column_in_one_line() {
         text.replacen("internal_force", "other", 1),
     )
     .unwrap();
-    let e = plot_runs(std::slice::from_ref(&d), &d)
+    let e = plot_runs(std::slice::from_ref(&*d), &d)
         .unwrap_err()
         .to_string();
     assert!(e.contains("no column `internal_force`"), "{e}");
@@ -368,11 +386,14 @@ fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
     text.push_str(&row.join(","));
     text.push('\n');
     std::fs::write(&path, text).unwrap();
-    let figs = plot_runs(std::slice::from_ref(&d), &d).unwrap();
+    let figs = plot_runs(std::slice::from_ref(&*d), &d).unwrap();
     assert_pngs(&figs, 7);
     let other = tmp("nan-other");
     synthetic_run(&other, 500, "study3", "model", 1.0);
-    assert_pngs(&plot_runs(&[d.clone(), other], &d.join("cmp")).unwrap(), 5);
+    assert_pngs(
+        &plot_runs(&[d.to_path_buf(), other.to_path_buf()], &d.join("cmp")).unwrap(),
+        5,
+    );
     let counts = uam::mcap_log::count_messages(&write_mcap(&d).unwrap()).unwrap();
     assert!(counts.values().all(|&n| n == 501), "{counts:?}");
 }
@@ -383,12 +404,12 @@ fn a_real_uam_sim_run_leaves_figures_and_a_readable_mcap() {
     let d = tmp("real");
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
         .args(["sim", "--scenario", "step", "--duration", "0.5", "--out"])
-        .arg(&d)
+        .arg(&*d)
         .stdout(std::process::Stdio::null())
         .status()
         .unwrap();
     assert!(status.success(), "uam sim failed: {status}");
-    let figs: Vec<PathBuf> = std::fs::read_dir(&d)
+    let figs: Vec<PathBuf> = std::fs::read_dir(&*d)
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "png"))
