@@ -97,6 +97,19 @@ pub trait Clock {
     }
 }
 
+/// A shared clock: lets a test keep driving the [`FakeClock`] a [`Pacer`] uses.
+impl<C: Clock + ?Sized> Clock for &C {
+    fn now_ns(&self) -> u64 {
+        (**self).now_ns()
+    }
+    fn sleep_until_ns(&self, t_ns: u64) -> Result<(), RtError> {
+        (**self).sleep_until_ns(t_ns)
+    }
+    fn spin_until_ns(&self, t_ns: u64) {
+        (**self).spin_until_ns(t_ns)
+    }
+}
+
 /// The real CLOCK_MONOTONIC.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MonotonicClock;
@@ -396,12 +409,28 @@ impl<C: Clock> Pacer<C> {
     /// CLOCK_MONOTONIC reaches `bound_ns` (= deadline + period / 2), returning whether the event
     /// came; when `bound_ns` has already passed it must only poll. The deadline is where the
     /// event is expected (the plant's tick plus this pacer's offset), so lateness measures the
-    /// publish-notify-wake chain.
+    /// publish-notify-wake chain. A wake-up a whole period or more past the deadline is booked
+    /// to the cycle it fell in (the cycles in between count as skipped).
+    ///
+    /// Bound the wait with an iceoryx2 WaitSet (epoll: whole milliseconds, rounded up), not
+    /// `Listener::timed_wait`: that one sets SO_RCVTIMEO, which the kernel counts in jiffies
+    /// (HZ = 250 here: a 100 us timeout measured 8 ms).
     pub fn wait_event<F: FnOnce(u64, u64) -> bool>(&mut self, wait: F) -> Tick {
         let now = self.clock.now_ns();
         let (cycle, deadline, skipped, overrun) = self.target(now);
         let bound = deadline.saturating_add(self.period_ns / 2);
         let got = wait(deadline, bound);
+        // A wait that outlasted its whole cycle (a stall, or a timeout the kernel rounded up:
+        // iceoryx2's `Listener::timed_wait` uses SO_RCVTIMEO, which counts in jiffies) woke for
+        // a later cycle: book it there, or the loop stays one cycle behind from then on.
+        let woke = self.clock.now_ns();
+        let (mut cycle, mut deadline, mut skipped) = (cycle, deadline, skipped);
+        if woke >= deadline.saturating_add(self.period_ns) {
+            let extra = (woke - deadline) / self.period_ns;
+            cycle += extra;
+            skipped += extra;
+            deadline = self.deadline_of(cycle);
+        }
         self.finish(cycle, deadline, skipped, overrun, Some(got))
     }
 }
@@ -1203,6 +1232,48 @@ mod tests {
         });
         assert_eq!(seen, (0, P / 2));
         assert_eq!(t.event, Some(false));
+    }
+
+    #[test]
+    fn event_wait_that_overshoots_is_booked_to_its_own_cycle() {
+        // Offset 0: the plant's state (and its event) arrives 300 us after each tick.
+        let clock = FakeClock::new(0);
+        let mut p = Pacer::new(&clock, P, 0, 0, WaitStrategy::Event).unwrap();
+        let t0 = p.wait_event(|d, _| {
+            clock.set(d + 300_000);
+            true
+        });
+        assert_eq!((t0.cycle, t0.lateness_ns, t0.overrun), (0, 300_000, false));
+        clock.advance(20_000); // compute
+                               // The wait for cycle 1 should end at its bound (1.5 ms), but the timeout overshoots and
+                               // the event of cycle 2 ends it at 2.3 ms: booked to cycle 2, one cycle skipped.
+        let t1 = p.wait_event(|d, b| {
+            assert_eq!((d, b), (P, P + P / 2));
+            clock.set(2 * P + 300_000);
+            true
+        });
+        assert_eq!((t1.cycle, t1.lateness_ns, t1.skipped), (2, 300_000, 1));
+        // Back in phase: the next wait is for cycle 3, which has not begun.
+        clock.advance(20_000);
+        let t2 = p.wait_event(|d, _| {
+            assert_eq!(d, 3 * P);
+            clock.set(d + 300_000);
+            true
+        });
+        assert_eq!(
+            (t2.cycle, t2.lateness_ns, t2.overrun, t2.skipped),
+            (3, 300_000, false, 0)
+        );
+        // A timeout that ends inside its own cycle stays there, marked as no event.
+        clock.advance(20_000);
+        let t3 = p.wait_event(|_, b| {
+            clock.set(b);
+            false
+        });
+        assert_eq!(
+            (t3.cycle, t3.lateness_ns, t3.event),
+            (4, (P / 2) as i64, Some(false))
+        );
     }
 
     fn command_miss_at(stats: &mut LatencyStats, tick: u64) {

@@ -1,7 +1,9 @@
 //! The per-cycle paths of `rt` must not allocate: a counting global allocator proves it.
-//! One test in this binary, so no other test thread allocates while we count.
+//! Only allocations of the measuring thread count: the test harness's own thread prints (and
+//! allocates) concurrently.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use uam_common::rt::{Clock, FakeClock, LatencyStats, Metric, Pacer, WaitStrategy};
@@ -10,16 +12,27 @@ struct Counting;
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Const-initialised, no destructor: safe to read inside the allocator.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.try_with(Cell::get).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.alloc(l)
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         System.dealloc(p, l)
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.realloc(p, l, n)
     }
 }
@@ -32,6 +45,7 @@ fn recording_and_pacing_never_allocate() {
     let period = 1_000_000;
     let mut stats = LatencyStats::new("plant", period);
     let mut pacer = Pacer::new(FakeClock::new(0), period, 0, 0, WaitStrategy::Sleep).unwrap();
+    COUNTING.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::Relaxed);
     for k in 0..100_000u64 {
         let tick = pacer.wait();
@@ -49,6 +63,7 @@ fn recording_and_pacing_never_allocate() {
         stats.check_deadline(k, if k % 3 == 0 { None } else { Some(k) }, now);
     }
     let after = ALLOCS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(false));
     assert_eq!(
         after - before,
         0,
@@ -61,6 +76,8 @@ fn recording_and_pacing_never_allocate() {
     assert!(stats.counters().events_dropped > 0);
     assert!(stats.counters().skipped_cycles > 0);
     // And the counter does see allocations: the check above can fail.
+    COUNTING.with(|c| c.set(true));
     let v = std::hint::black_box(vec![1u8; 64]);
+    COUNTING.with(|c| c.set(false));
     assert!(ALLOCS.load(Ordering::Relaxed) > after, "{}", v.len());
 }
