@@ -472,8 +472,14 @@ fn supervise(
         for i in poll_exits(procs, t0) {
             let (st, at) = procs[i].exit.expect("just reaped");
             if !st.success() {
+                // Failing before `ready` is usually a binary from another revision.
+                let hint = if procs[i].ready {
+                    ""
+                } else {
+                    " (before it was ready: if the process binaries are older than uam, rebuild them with `cargo build --release --workspace`)"
+                };
                 let why = format!(
-                    "{} failed at {at:.2} s ({}): {}",
+                    "{} failed at {at:.2} s ({}): {}{hint}",
                     procs[i].name,
                     describe(&st),
                     last_line(&procs[i].log)
