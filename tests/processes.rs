@@ -174,3 +174,135 @@ fn two_runs_in_parallel_keep_their_own_results() {
     let pb = json(&out_b.join("processes.json"));
     assert_ne!(pa["instance"], pb["instance"]);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Faults (issue 7): a process killed or stalled mid-run.
+
+fn start(name: &str, extra: &[&str]) -> (PathBuf, String, std::process::Child) {
+    let out = out_dir(name);
+    let inst = instance(name);
+    let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let child = Command::new(UAM)
+        .args(&args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("uam runs");
+    (out, inst, child)
+}
+
+/// The pid a process printed on its `ready` line (in its log), waiting up to 30 s.
+fn pid_of(out: &Path, name: &str) -> libc::pid_t {
+    let log = out.join("logs").join(format!("{name}.log"));
+    for _ in 0..3000 {
+        if let Ok(text) = std::fs::read_to_string(&log) {
+            if let Some(l) = text
+                .lines()
+                .find(|l| l.starts_with(&format!("ready {name} ")))
+            {
+                return l.rsplit(' ').next().unwrap().parse().unwrap();
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    panic!("{name} never became ready ({})", log.display());
+}
+
+fn shm_left(inst: &str) -> Vec<String> {
+    let prefix = format!("uam_{inst}_");
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| e.file_name().to_str().map(str::to_string))
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn kill_mid_run(
+    name: &str,
+    victim: &str,
+    extra: &[&str],
+    after_ms: u64,
+) -> (PathBuf, String, String) {
+    let (out, inst, child) = start(name, extra);
+    let pid = pid_of(&out, victim);
+    std::thread::sleep(std::time::Duration::from_millis(after_ms));
+    // SAFETY: kill(2) on a pid our own run started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success(), "run survived the kill of {victim}");
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        err.contains(&format!("{victim} failed")) && err.contains("signal 9"),
+        "report does not name {victim} killed by signal 9: {err}"
+    );
+    assert!(
+        shm_left(&inst).is_empty(),
+        "iceoryx2 resources left: {:?}",
+        shm_left(&inst)
+    );
+    (out, inst, err)
+}
+
+#[test]
+fn kill9_of_the_leader_in_realtime_is_reported_and_cleaned_up() {
+    let (out, inst, _) = kill_mid_run(
+        "k1",
+        "uam-leader",
+        &["--mode", "realtime", "--duration", "5"],
+        800,
+    );
+    // The plant held the orphaned leader in failsafe before the launcher stopped it.
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["leader"]["failsafe_entries"].as_u64().unwrap() >= 1,
+        "{s}"
+    );
+    assert_eq!(s["follower"]["failsafe_entries"].as_u64(), Some(0), "{s}");
+    // A new run of the same instance works right after.
+    let o = uam(&[
+        "run",
+        "--instance",
+        &inst,
+        "--out",
+        out.join("again").to_str().unwrap(),
+        "--duration",
+        "0.3",
+    ]);
+    check(&o, "run after the kill");
+}
+
+#[test]
+fn kill9_of_the_plant_and_follower_in_lockstep_are_reported_and_cleaned_up() {
+    kill_mid_run("k2", "uam-plant", &["--scenario", "study3"], 500);
+    kill_mid_run("k3", "uam-follower", &["--scenario", "study3"], 500);
+}
+
+#[test]
+fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
+    let (out, inst, child) = start("st", &["--scenario", "study3"]);
+    let pid = pid_of(&out, "uam-leader");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY: kill(2) on a pid our own run started; the launcher SIGKILLs it at teardown.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("uam-plant failed") && err.contains("leader has not answered"),
+        "{err}"
+    );
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["leader"]["commands_missing"].as_u64().unwrap() >= 3,
+        "{s}"
+    );
+    assert!(
+        shm_left(&inst).is_empty(),
+        "iceoryx2 resources left: {:?}",
+        shm_left(&inst)
+    );
+}
