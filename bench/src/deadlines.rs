@@ -229,21 +229,23 @@ pub fn run(a: &Args) -> Result<()> {
     std::fs::write(&summary, serde_json::to_vec_pretty(&rows)?)
         .with_context(|| format!("writing {}", summary.display()))?;
     let png = a.out.join("sensor_to_actuation.png");
-    let series: Vec<(String, _)> = rows
+    let panels: Vec<plot::Panel> = a
+        .rates
         .iter()
-        .map(|r| {
-            (
-                format!("{} Hz {}", r.rate_hz, r.strategy),
-                &r.report.sensor_to_actuation,
-            )
+        .map(|&hz| plot::Panel {
+            title: format!("{hz} Hz"),
+            mark_us: 1e6 / hz,
+            series: rows
+                .iter()
+                .filter(|r| r.rate_hz == hz)
+                .map(|r| (r.strategy.clone(), &r.report.sensor_to_actuation))
+                .collect(),
         })
         .collect();
-    let marks: Vec<f64> = a.rates.iter().map(|r| 1e6 / r).collect();
     plot::latency_png(
         &png,
-        "sensor-to-actuation latency per rate (red: one period)",
-        &series,
-        &marks,
+        "sensor-to-actuation latency per rate and wait strategy",
+        &panels,
     )?;
     println!("wrote {} and {}", summary.display(), png.display());
     Ok(())
