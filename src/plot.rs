@@ -447,11 +447,21 @@ fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
             filled: false,
             stroke_width: 2,
         };
-        let anno = match s.stroke {
-            Stroke::Solid => pe(chart.draw_series(segments(&pts, style)))?,
-            Stroke::Dashed => pe(chart.draw_series(DashedLineSeries::new(pts, 7, 5, style)))?,
+        // Dashes on a chattering signal turn to noise: draw such a reference thin and solid.
+        let dashed = s.stroke == Stroke::Dashed && !zigzags(&pts);
+        let style = if s.stroke == Stroke::Dashed && !dashed {
+            ShapeStyle {
+                stroke_width: 1,
+                ..style
+            }
+        } else {
+            style
         };
-        let dashed = s.stroke == Stroke::Dashed;
+        let anno = if dashed {
+            pe(chart.draw_series(DashedLineSeries::new(pts, 7, 5, style)))?
+        } else {
+            pe(chart.draw_series(segments(&pts, style)))?
+        };
         anno.label(s.label.as_str()).legend(move |(x, y)| {
             if dashed {
                 PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], style)
@@ -469,6 +479,15 @@ fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
         .label_font((FONT, 14))
         .draw())?;
     Ok(())
+}
+
+/// Whether a polyline turns back often (more than once per 40 points): a chattering signal.
+fn zigzags(pts: &[(f64, f64)]) -> bool {
+    let turns = pts
+        .windows(3)
+        .filter(|w| (w[1].1 - w[0].1) * (w[2].1 - w[1].1) < 0.0)
+        .count();
+    turns * 40 > pts.len()
 }
 
 /// A wide line drawn segment by segment: plotters joins a wide polyline with miters, which
