@@ -1,8 +1,21 @@
 //! PNG figures from a run directory (`trajectory.csv`, `summary.json`), after the paper's
 //! Figs. 7-11, and overlays comparing several runs (model vs baseline, beta sweep, sim vs run).
 //!
+//! One run (written into its directory):
+//! - `tracking_leader.png`, `tracking_follower.png`: x, y, z, yaw reference vs response (Figs. 7/8)
+//! - `path3d.png`: 3D path of both UAMs with the leader-follower line at a few instants (Fig. 9)
+//! - `wrench.png`: gripper forces and torques of both UAMs, world frame (Figs. 10/11)
+//! - `object.png`: force-sum check F_z^l + F_z^f vs expected, internal force, separation change
+//! - `rotors.png`: rotor speeds, mixer saturation and failsafe shaded
+//! - `joints.png`: arm joint angles
+//!
+//! Several runs (written into `out_dir`): `compare_tracking.png`, `compare_errors.png`,
+//! `compare_forces.png`, `compare_rotors.png`, `compare_path3d.png`; a diverged run is drawn
+//! clamped to the axes of the runs that held.
+//!
 //! Columns are found by header name, so extra columns written later do not break the reader.
-//! Text is drawn with ab_glyph from a TTF loaded at run time (plotters embeds no font).
+//! Text is drawn with ab_glyph from a TTF loaded at run time (plotters embeds no font):
+//! `DEFAULT_FONT` (Debian package `fonts-dejavu-core`) or the file named by `UAM_FONT`.
 
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::Shift;
