@@ -134,7 +134,8 @@ pub fn study_all(out: &Path) -> Result<ExitCode> {
     };
     let report = uam::study::study_all(out, &runner)?;
     println!("index: {}", report.index.display());
-    let md = uam::study::results_markdown(out, "../")?;
+    // Links relative to the study directory itself.
+    let md = uam::study::results_markdown(out, "")?;
     let path = out.join("RESULTS_tables.md");
     std::fs::write(&path, md).with_context(|| path.display().to_string())?;
     println!("tables for docs/RESULTS.md: {}", path.display());

@@ -60,7 +60,8 @@ impl ScenarioKind {
     pub fn step_times(self) -> &'static [f64] {
         match self {
             ScenarioKind::Study1 => &[0.0, 5.0, 10.0],
-            ScenarioKind::Study3 => &[0.0, 5.0, 10.0, 15.0],
+            // The yaw manoeuvre at 15 s is not a position step; it is judged by the yaw reached.
+            ScenarioKind::Study3 => &[0.0, 5.0, 10.0],
             ScenarioKind::Step => &[0.0],
             _ => &[],
         }
