@@ -306,3 +306,89 @@ fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
         shm_left(&inst)
     );
 }
+
+#[test]
+fn rogue_publishers_are_rejected_and_counted() {
+    use uam_common::ipc::{self, Topic, Tx};
+    use uam_common::msg::{CommandV1, Role, StateV1};
+    let (out, inst, child) = start("rogue", &["--mode", "realtime", "--duration", "3"]);
+    pid_of(&out, "uam-plant");
+    let n = ipc::read_params(&out.join("params.toml"))
+        .unwrap()
+        .n_joints() as u32;
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    {
+        let (node, _) = ipc::node(&inst, "uam-rogue").unwrap();
+        let cmd = Tx::<CommandV1>::new(
+            &node,
+            &ipc::service_name(&inst, Role::Leader, Topic::Command),
+            false,
+        )
+        .unwrap();
+        let state = Tx::<StateV1>::new(
+            &node,
+            &ipc::service_name(&inst, Role::Follower, Topic::State),
+            false,
+        )
+        .unwrap();
+        let good = CommandV1 {
+            role: 0,
+            n_joints: n,
+            seq: 1 << 40,
+            u: [20.0, 0.0, 0.0, 0.0],
+            ..CommandV1::ZERO
+        };
+        for k in 0..1000u64 {
+            let mut c = good;
+            match k % 5 {
+                0 => c.u[0] = f64::NAN,
+                1 => c.tau[0] = f64::INFINITY,
+                2 => c.u[1] = 1e300,
+                3 => c.seq = 1,  // backwards
+                _ => c.role = 1, // wrong header
+            }
+            cmd.send(&c).unwrap();
+            let mut s = StateV1 {
+                role: 1,
+                n_joints: n,
+                seq: 1 << 40,
+                ..StateV1::ZERO
+            };
+            s.position[k as usize % 3] = if k % 2 == 0 { f64::NAN } else { 1e300 };
+            state.send(&s).unwrap();
+            std::thread::sleep(std::time::Duration::from_micros(700));
+        }
+    }
+    let o = child.wait_with_output().unwrap();
+    check(&o, "run with rogue publishers");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["diverged"], false, "{s}");
+    assert!(
+        s["leader"]["commands_rejected"].as_u64().unwrap() >= 500,
+        "rogue commands not counted: {s}"
+    );
+    let p = json(&out.join("processes.json"));
+    let follower = p["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"] == "uam-follower")
+        .unwrap()
+        .clone();
+    let c = &follower["counters"];
+    let rejected = [
+        "rejected_non_finite",
+        "rejected_magnitude",
+        "rejected_sequence",
+        "rejected_header",
+    ]
+    .iter()
+    .map(|k| c[k].as_u64().unwrap())
+    .sum::<u64>();
+    assert!(rejected >= 500, "rogue states not counted: {c}");
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert!(
+        !csv.contains("NaN") && !csv.contains("inf"),
+        "a rogue value reached the trajectory"
+    );
+}

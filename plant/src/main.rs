@@ -161,6 +161,20 @@ struct Run<'a> {
     io: IoCounters,
     rows: SyncSender<Row>,
     ticks: u64,
+    /// `seq` of the newest command accepted per role: every received command is screened
+    /// against it, so an invalid one (a rogue writer's NaN, a replayed seq) is counted in the
+    /// summary and can never displace the real command of a tick.
+    accepted: [Option<u64>; 2],
+}
+
+fn count_reject(st: &mut uam_common::plant::PortStats, r: uam_common::msg::Reject) {
+    use uam_common::msg::Reject;
+    match r {
+        Reject::NonFinite => st.rejected_non_finite += 1,
+        Reject::Magnitude => st.rejected_magnitude += 1,
+        Reject::Sequence => st.rejected_sequence += 1,
+        Reject::Header => st.rejected_header += 1,
+    }
 }
 
 impl Run<'_> {
@@ -208,6 +222,7 @@ impl Run<'_> {
         let answer_ns = self.a.answer_timeout_ms * 1_000_000;
         let peer_ns = self.a.peer_timeout_ms * 1_000_000;
         let mut poll = Poller::new(ipc::LOCKSTEP_SPIN_NS, ipc::LOCKSTEP_SLEEP_NS);
+        let n = self.plant.n_joints();
         let mut last_answer = [now_ns(); 2];
         for k in 0..self.ticks {
             if ipc::stop_requested() {
@@ -224,11 +239,16 @@ impl Run<'_> {
                 for (i, g) in got.iter_mut().enumerate() {
                     if g.is_none() {
                         let late = &mut self.io.late_answers;
+                        let st = &mut self.plant.stats[i];
+                        let acc = &mut self.accepted[i];
                         self.ports.command[i].drain(|c| {
-                            if c.state_seq == seq {
-                                *g = Some(*c);
-                            } else {
-                                *late += 1;
+                            match c.validate(Role::ALL[i], n, *acc) {
+                                Err(r) => count_reject(st, r),
+                                Ok(()) if c.state_seq == seq => {
+                                    *g = Some(*c);
+                                    *acc = Some(c.seq);
+                                }
+                                Ok(()) => *late += 1,
                             }
                         })?;
                     }
@@ -294,13 +314,18 @@ impl Run<'_> {
                 for (i, role) in Role::ALL.into_iter().enumerate() {
                     let ans = &mut answered[i];
                     let c = &mut cmds[i];
-                    self.ports.command[i].drain(|m| {
-                        // Header-valid answers count for the deadline; `end_tick` validates fully.
-                        if m.validate(role, n, None).is_ok() {
+                    let st = &mut self.plant.stats[i];
+                    let acc = self.accepted[i];
+                    self.ports.command[i].drain(|m| match m.validate(role, n, acc) {
+                        Err(r) => count_reject(st, r),
+                        Ok(()) => {
                             *ans = Some(ans.map_or(m.state_seq, |a| a.max(m.state_seq)));
+                            *c = Some(*m);
                         }
-                        *c = Some(*m);
                     })?;
+                    if let Some(m) = &cmds[i] {
+                        self.accepted[i] = Some(m.seq);
+                    }
                     self.stats.check_deadline(due_seq, answered[i], t0);
                     if cmds[i].is_some() {
                         last_answer[i] = t0;
@@ -415,6 +440,7 @@ fn run(a: &Args) -> Result<End> {
         io: IoCounters::default(),
         rows,
         ticks,
+        accepted: [None; 2],
     };
     let connected = match handshake(&run.ports, a.startup_timeout_ms) {
         Ok(c) => c,
