@@ -392,3 +392,60 @@ fn rogue_publishers_are_rejected_and_counted() {
         "a rogue value reached the trajectory"
     );
 }
+
+#[test]
+fn sigterm_stops_all_three_within_a_second_with_complete_outputs() {
+    let (out, inst, child) = start("term", &["--scenario", "study3"]);
+    pid_of(&out, "uam-plant");
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    let t0 = std::time::Instant::now();
+    // SAFETY: kill(2) on the launcher this test started.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let o = child.wait_with_output().unwrap();
+    let took = t0.elapsed();
+    assert!(
+        took < std::time::Duration::from_secs(1),
+        "stop took {took:?}"
+    );
+    assert!(!o.status.success(), "a stopped run must not report success");
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert!(csv.ends_with('\n'));
+    let cols = csv.lines().next().unwrap().split(',').count();
+    assert!(
+        csv.lines().all(|l| l.split(',').count() == cols),
+        "a CSV line was cut"
+    );
+    let s = json(&out.join("summary.json"));
+    assert_eq!(
+        s["periods"].as_u64().unwrap() as usize,
+        csv.lines().count() - 1
+    );
+    let p = json(&out.join("processes.json"));
+    for e in p["processes"].as_array().unwrap() {
+        assert_eq!(e["end"], "stopped", "{e}");
+    }
+    assert!(
+        shm_left(&inst).is_empty(),
+        "iceoryx2 resources left: {:?}",
+        shm_left(&inst)
+    );
+}
+
+#[test]
+fn eight_runs_in_parallel_each_complete() {
+    let runs: Vec<_> = (0..8)
+        .map(|k| {
+            std::thread::spawn(move || {
+                run(
+                    &format!("p8_{k}"),
+                    &["--scenario", "step", "--duration", "0.3"],
+                )
+            })
+        })
+        .collect();
+    for (k, r) in runs.into_iter().enumerate() {
+        let (out, o) = r.join().unwrap();
+        check(&o, &format!("parallel run {k}"));
+        assert_eq!(json(&out.join("summary.json"))["periods"], 300);
+    }
+}
