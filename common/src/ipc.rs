@@ -557,8 +557,9 @@ pub struct Poller {
     idle_since: Option<u64>,
 }
 
-/// Measured here (2 cores, three processes): see `docs/ARCHITECTURE.md`, "Processes and timing".
-pub const LOCKSTEP_SPIN_NS: u64 = 50_000;
+/// Longer than the plant's step (65-100 us), so a controller is still spinning when the next
+/// state comes; measured best of 20-1000 us here (docs/ARCHITECTURE.md, "Processes and timing").
+pub const LOCKSTEP_SPIN_NS: u64 = 150_000;
 pub const LOCKSTEP_SLEEP_NS: u64 = 20_000;
 
 impl Poller {
