@@ -533,8 +533,9 @@ pub fn apply(k: &RtKnobs) -> Vec<KnobResult> {
 pub const HIST_LOW_NS: u64 = 1;
 pub const HIST_HIGH_NS: u64 = 10 * NS_PER_S;
 pub const HIST_SIGFIG: u8 = 3;
-/// Late-event records kept per process; further ones are counted in `events_dropped`.
-pub const EVENT_CAPACITY: usize = 16_384;
+/// Late-event records kept per process (6 MB, preallocated); further ones are counted in
+/// `events_dropped`. A 10-minute 1 kHz run on a loaded host produced 52 708 misses.
+pub const EVENT_CAPACITY: usize = 1 << 18;
 
 /// The histograms of a process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -672,6 +673,19 @@ impl LatencyStats {
     }
 
     fn push_event(&mut self, kind: EventKind, t_ns: u64, value_ns: u64) {
+        // A late interval touching the previous one of its kind extends it: a long stall stays
+        // one record, and the overlap test of the classification is unchanged.
+        if kind != EventKind::Miss {
+            if let Some(last) = self.events.last_mut().filter(|e| e.kind == kind) {
+                let start = t_ns.saturating_sub(value_ns);
+                if start <= last.t_ns {
+                    let first = start.min(last.t_ns.saturating_sub(last.value_ns));
+                    last.t_ns = last.t_ns.max(t_ns);
+                    last.value_ns = last.t_ns - first;
+                    return;
+                }
+            }
+        }
         // Capacity reserved up front: never reallocates.
         if self.events.len() < self.events.capacity() {
             self.events.push(LateEvent {
@@ -927,6 +941,9 @@ pub struct MissReport {
     pub ours_late: u64,
     /// No loop was late or overran: the state/command path itself (IPC, wake-up) was slow.
     pub ours_other: u64,
+    /// Misses whose record was dropped (event buffer full): cause unknown.
+    #[serde(default)]
+    pub unclassified: u64,
 }
 
 impl MissReport {
@@ -1001,9 +1018,9 @@ impl Report {
                 }
             }
         }
-        // Misses whose event was dropped (buffer full) cannot be classified: count them as ours.
+        // Misses whose event was dropped (buffer full) cannot be classified.
         let classified = misses.machine_stall + misses.ours_late + misses.ours_other;
-        misses.ours_other += misses.misses.saturating_sub(classified);
+        misses.unclassified = misses.misses.saturating_sub(classified);
         let s = |m: Metric| Summary::of(total.histogram(m));
         Report {
             processes: parts
@@ -1102,8 +1119,14 @@ impl fmt::Display for Report {
         let m = &self.misses;
         writeln!(
             f,
-            "deadline misses {} of {} ({:.1} per million): machine stall {}, ours late {}, ours other {}",
-            m.misses, m.checks, m.per_million, m.machine_stall, m.ours_late, m.ours_other
+            "deadline misses {} of {} ({:.1} per million): machine stall {}, ours late {}, ours other {}, unclassified {}",
+            m.misses,
+            m.checks,
+            m.per_million,
+            m.machine_stall,
+            m.ours_late,
+            m.ours_other,
+            m.unclassified
         )
     }
 }
@@ -1342,6 +1365,27 @@ mod tests {
             (1, 1, 1)
         );
         assert_eq!(r.processes.len(), 3);
+    }
+
+    #[test]
+    fn touching_late_intervals_coalesce() {
+        let mut s = LatencyStats::new("leader", P);
+        // Late 0.9 ms at tick 1 ([1 ms, 1.9 ms]) and 0.5 ms at tick 2 ([2 ms, 2.5 ms]): apart.
+        tick_late(&mut s, 1, 900_000);
+        tick_late(&mut s, 2, 500_000);
+        assert_eq!(s.events().len(), 2);
+        // A compute of 0.8 ms ending at 3.3 ms is another kind: kept on its own.
+        s.record_compute(2_500_000, 3_300_000);
+        // Late 1.4 ms at tick 3 ([3 ms, 4.4 ms]) ...
+        tick_late(&mut s, 3, 1_400_000);
+        // ... and late 0.6 ms at tick 4 ([4 ms, 4.6 ms]) overlaps it: one interval [3, 4.6] ms.
+        tick_late(&mut s, 4, 600_000);
+        assert_eq!(s.events().len(), 4);
+        let last = s.events()[3];
+        assert_eq!(
+            (last.kind, last.t_ns, last.value_ns),
+            (EventKind::LateWake, 4_600_000, 1_600_000)
+        );
     }
 
     #[test]

@@ -47,7 +47,8 @@ fn recording_and_pacing_never_allocate() {
     let mut pacer = Pacer::new(FakeClock::new(0), period, 0, 0, WaitStrategy::Sleep).unwrap();
     COUNTING.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::Relaxed);
-    for k in 0..100_000u64 {
+    // Enough cycles with a miss in each to overflow the event buffer.
+    for k in 0..300_000u64 {
         let tick = pacer.wait();
         stats.record_tick(&tick);
         // Every 7th cycle overruns, so late events and skips are exercised too.
@@ -60,7 +61,7 @@ fn recording_and_pacing_never_allocate() {
             stats.record(m, k * 997 % 20_000_000_000);
         }
         stats.record_span(Metric::IpcState, now, now + 1_500);
-        stats.check_deadline(k, if k % 3 == 0 { None } else { Some(k) }, now);
+        stats.check_deadline(k + 1, Some(k), now);
     }
     let after = ALLOCS.load(Ordering::Relaxed);
     COUNTING.with(|c| c.set(false));
@@ -71,8 +72,8 @@ fn recording_and_pacing_never_allocate() {
         after - before
     );
     // The work above really happened (and filled the event buffer, which then counts drops).
-    assert_eq!(stats.counters().cycles, 100_000);
-    assert!(stats.counters().deadline_misses > 30_000);
+    assert_eq!(stats.counters().cycles, 300_000);
+    assert_eq!(stats.counters().deadline_misses, 300_000);
     assert!(stats.counters().events_dropped > 0);
     assert!(stats.counters().skipped_cycles > 0);
     // And the counter does see allocations: the check above can fail.
