@@ -47,6 +47,10 @@ pub struct RunArgs {
     /// Controllers' phase after the plant's tick in realtime, us (default: half a period).
     #[arg(long)]
     pub offset_us: Option<u64>,
+    /// Lockstep: how long each waiter yield-polls before it sleeps in 20 us steps, us
+    /// (default 150: fastest on an idle machine; try 50 on a loaded one).
+    #[arg(long)]
+    pub spin_us: Option<u64>,
     /// Seconds to wait for the three processes to report ready.
     #[arg(long, default_value_t = 30.0)]
     pub ready_timeout: f64,
@@ -70,6 +74,7 @@ impl RunArgs {
             instance: None,
             no_rt: false,
             offset_us: None,
+            spin_us: None,
             ready_timeout: 30.0,
             stall_timeout: 10.0,
             bin_dir: None,
@@ -349,6 +354,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     ];
     if a.no_rt {
         common.push("--no-rt".into());
+    }
+    if let Some(us) = a.spin_us {
+        common.extend(["--spin-us".into(), s(&us)]);
     }
     let mut scen = vec![
         "--scenario".into(),

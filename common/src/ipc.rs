@@ -727,6 +727,8 @@ pub struct ControllerOpts {
     pub startup_timeout_ns: u64,
     /// No state for this long after having had some: error (the plant died or hangs).
     pub peer_timeout_ns: u64,
+    /// Lockstep: how long a waiter yields before it sleeps ([`LOCKSTEP_SPIN_NS`]).
+    pub spin_ns: u64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -809,7 +811,7 @@ pub fn run_controller<C: crate::control::Controller>(
     };
     match o.mode {
         Mode::Lockstep => {
-            let mut poll = Poller::new(LOCKSTEP_SPIN_NS, LOCKSTEP_SLEEP_NS);
+            let mut poll = Poller::new(o.spin_ns, LOCKSTEP_SLEEP_NS);
             loop {
                 if stop_requested() {
                     return Ok(End::Stopped);

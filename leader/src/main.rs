@@ -61,6 +61,10 @@ struct Args {
     /// Give up if states stop for this long, ms.
     #[arg(long, default_value_t = 2_000)]
     peer_timeout_ms: u64,
+    /// Lockstep: yield-poll this long before sleeping, us (longer: faster on an idle machine,
+    /// slower on a loaded one).
+    #[arg(long, default_value_t = ipc::LOCKSTEP_SPIN_NS / 1000)]
+    spin_us: u64,
 }
 
 fn run(a: Args) -> Result<End> {
@@ -93,6 +97,7 @@ fn run(a: Args) -> Result<End> {
         n_joints: p.n_joints(),
         startup_timeout_ns: a.startup_timeout_ms * 1_000_000,
         peer_timeout_ns: a.peer_timeout_ms * 1_000_000,
+        spin_ns: a.spin_us * 1000,
     };
     let knobs = ipc::knobs_for(a.mode, !a.no_rt, a.fifo_priority, a.cpu);
     Ok(ipc::serve_controller(

@@ -81,6 +81,9 @@ struct Args {
     /// A controller silent for this long ends the run with an error, ms.
     #[arg(long, default_value_t = 2_000)]
     peer_timeout_ms: u64,
+    /// Lockstep: yield-poll this long before sleeping, us.
+    #[arg(long, default_value_t = ipc::LOCKSTEP_SPIN_NS / 1000)]
+    spin_us: u64,
     /// Trajectory rows the logger queue holds (preallocated).
     #[arg(long, default_value_t = 8192)]
     log_queue: usize,
@@ -221,7 +224,7 @@ impl Run<'_> {
     fn lockstep_inner(&mut self) -> Result<Stop> {
         let answer_ns = self.a.answer_timeout_ms * 1_000_000;
         let peer_ns = self.a.peer_timeout_ms * 1_000_000;
-        let mut poll = Poller::new(ipc::LOCKSTEP_SPIN_NS, ipc::LOCKSTEP_SLEEP_NS);
+        let mut poll = Poller::new(self.a.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
         let n = self.plant.n_joints();
         let mut last_answer = [now_ns(); 2];
         for k in 0..self.ticks {
