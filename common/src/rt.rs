@@ -259,6 +259,7 @@ pub struct Pacer<C: Clock = MonotonicClock> {
     epoch_ns: u64,
     strategy: WaitStrategy,
     next_cycle: u64,
+    last_cycle: Option<u64>,
     cycles: u64,
     overruns: u64,
     skipped: u64,
@@ -294,6 +295,7 @@ impl<C: Clock> Pacer<C> {
             epoch_ns,
             strategy,
             next_cycle,
+            last_cycle: None,
             cycles: 0,
             overruns: 0,
             skipped: 0,
@@ -363,6 +365,7 @@ impl<C: Clock> Pacer<C> {
     ) -> Tick {
         let woke = self.clock.now_ns();
         self.next_cycle = cycle + 1;
+        self.last_cycle = Some(cycle);
         self.cycles += 1;
         self.skipped += skipped;
         self.overruns += u64::from(overrun);
@@ -409,8 +412,8 @@ impl<C: Clock> Pacer<C> {
     /// CLOCK_MONOTONIC reaches `bound_ns` (= deadline + period / 2), returning whether the event
     /// came; when `bound_ns` has already passed it must only poll. The deadline is where the
     /// event is expected (the plant's tick plus this pacer's offset), so lateness measures the
-    /// publish-notify-wake chain. A wake-up a whole period or more past the deadline is booked
-    /// to the cycle it fell in (the cycles in between count as skipped).
+    /// publish-notify-wake chain. The wake-up is booked to the cycle whose deadline is nearest
+    /// (never before the previous tick's; cycles passed over count as skipped).
     ///
     /// Bound the wait with an iceoryx2 WaitSet (epoll: whole milliseconds, rounded up), not
     /// `Listener::timed_wait`: that one sets SO_RCVTIMEO, which the kernel counts in jiffies
@@ -420,18 +423,31 @@ impl<C: Clock> Pacer<C> {
         let (cycle, deadline, skipped, overrun) = self.target(now);
         let bound = deadline.saturating_add(self.period_ns / 2);
         let got = wait(deadline, bound);
-        // A wait that outlasted its whole cycle (a stall, or a timeout the kernel rounded up:
-        // iceoryx2's `Listener::timed_wait` uses SO_RCVTIMEO, which counts in jiffies) woke for
-        // a later cycle: book it there, or the loop stays one cycle behind from then on.
+        // An event wake belongs to the cycle whose deadline is nearest (a wake exactly at the
+        // bound stays in its own cycle). Booking it to the cycle the wait was for instead would
+        // lock the loop one cycle behind after an overlong wait (a stall, or a timeout the kernel
+        // rounded up: iceoryx2's `Listener::timed_wait` uses SO_RCVTIMEO, counted in jiffies),
+        // or one cycle ahead after a stale pending event, for good.
         let woke = self.clock.now_ns();
-        let (mut cycle, mut deadline, mut skipped) = (cycle, deadline, skipped);
-        if woke >= deadline.saturating_add(self.period_ns) {
-            let extra = (woke - deadline) / self.period_ns;
-            cycle += extra;
-            skipped += extra;
-            deadline = self.deadline_of(cycle);
-        }
-        self.finish(cycle, deadline, skipped, overrun, Some(got))
+        let base = self.epoch_ns.saturating_add(self.offset_ns);
+        let nearest = woke
+            .saturating_sub(base)
+            .saturating_add(self.period_ns / 2)
+            .saturating_sub(1)
+            / self.period_ns;
+        // Never before the previous tick's cycle: a second event within one cycle repeats it.
+        let nearest = match self.last_cycle {
+            Some(last) => nearest.max(last),
+            None => nearest,
+        };
+        let skipped = skipped + nearest.saturating_sub(cycle);
+        self.finish(
+            nearest,
+            self.deadline_of(nearest),
+            skipped,
+            overrun,
+            Some(got),
+        )
     }
 }
 
@@ -1297,6 +1313,26 @@ mod tests {
             (t3.cycle, t3.lateness_ns, t3.event),
             (4, (P / 2) as i64, Some(false))
         );
+        let t4 = p.wait_event(|d, _| {
+            assert_eq!(d, 5 * P);
+            clock.set(d + 300_000);
+            true
+        });
+        assert_eq!((t4.cycle, t4.lateness_ns), (5, 300_000));
+        // A second, stale event makes the wait for cycle 6 return at once: it belongs to cycle
+        // 5 (booked there again), so the next wait is for cycle 6 itself, not one ahead.
+        clock.advance(20_000);
+        let t5 = p.wait_event(|d, _| {
+            assert_eq!(d, 6 * P);
+            true
+        });
+        assert_eq!((t5.cycle, t5.lateness_ns, t5.skipped), (5, 320_000, 0));
+        let t6 = p.wait_event(|d, _| {
+            assert_eq!(d, 6 * P);
+            clock.set(d + 300_000);
+            true
+        });
+        assert_eq!((t6.cycle, t6.lateness_ns), (6, 300_000));
     }
 
     fn command_miss_at(stats: &mut LatencyStats, tick: u64) {
