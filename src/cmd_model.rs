@@ -12,7 +12,9 @@ use serde_json::json;
 use uam_common::config::Params;
 use uam_common::model::modes::modes;
 use uam_common::model::pair::{PairData, PairModel, UamView};
-use uam_common::model::{bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV};
+use uam_common::model::{
+    bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV,
+};
 
 #[derive(Args, Debug)]
 pub struct ModelArgs {
@@ -58,7 +60,9 @@ struct StateIn {
 }
 
 fn matrix(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|r| (0..m.ncols()).map(|c| m[(r, c)]).collect()).collect()
+    (0..m.nrows())
+        .map(|r| (0..m.ncols()).map(|c| m[(r, c)]).collect())
+        .collect()
 }
 
 pub fn run(a: ModelArgs) -> Result<ExitCode> {
@@ -69,8 +73,14 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         if json {
             println!("{}", serde_json::to_string_pretty(&r)?);
         } else {
-            println!("{:?} object, {} states; open loop at hover, hover inputs held", p.object.model, r.states);
-            println!("fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {:.3e} s)", r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt);
+            println!(
+                "{:?} object, {} states; open loop at hover, hover inputs held",
+                p.object.model, r.states
+            );
+            println!(
+                "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {:.3e} s)",
+                r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt
+            );
             println!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
             for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {
                 println!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
@@ -84,10 +94,25 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
         let s: StateIn = serde_json::from_str(&text).with_context(|| path.display().to_string())?;
         for (i, u) in [s.leader, s.follower].iter().enumerate() {
-            anyhow::ensure!(u.q.len() == n, "{}: q has {} values for {n} joints", path.display(), u.q.len());
-            anyhow::ensure!(u.nu.is_empty() || u.nu.len() == 6 + n, "{}: nu has {} values, expected {}", path.display(), u.nu.len(), 6 + n);
+            anyhow::ensure!(
+                u.q.len() == n,
+                "{}: q has {} values for {n} joints",
+                path.display(),
+                u.q.len()
+            );
+            anyhow::ensure!(
+                u.nu.is_empty() || u.nu.len() == 6 + n,
+                "{}: nu has {} values, expected {}",
+                path.display(),
+                u.nu.len(),
+                6 + n
+            );
             let all = u.position.iter().chain(&u.rpy).chain(&u.q).chain(&u.nu);
-            anyhow::ensure!(all.clone().all(|v| v.is_finite()), "{}: non-finite value", path.display());
+            anyhow::ensure!(
+                all.clone().all(|v| v.is_finite()),
+                "{}: non-finite value",
+                path.display()
+            );
             let r = UnitQuaternion::from_euler_angles(u.rpy[0], u.rpy[1], u.rpy[2]);
             UamView::set_pose(&mut x, i, &Vector3::from(u.position), &r, &u.q);
             let mut nu = VecV::zeros();
@@ -104,7 +129,13 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
     for (i, name) in ["leader", "follower"].iter().enumerate() {
         let m = &pair.uam[i];
         let d = &mut data.uam[i];
-        kinematics(m, d, &UamView::position(&x, i), &UamView::attitude(&x, i), &UamView::joints(&x, i));
+        kinematics(
+            m,
+            d,
+            &UamView::position(&x, i),
+            &UamView::attitude(&x, i),
+            &UamView::joints(&x, i),
+        );
         crba(m, d);
         let h = bias(m, d, &UamView::nu(&x, i));
         let g = gravity(m, d);
@@ -127,7 +158,10 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         );
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::Value::Object(out))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::Value::Object(out))?
+        );
     } else {
         println!("{}", p.to_toml());
         for name in ["leader", "follower"] {

@@ -43,7 +43,15 @@ fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
 
 impl ScenarioArgs {
     pub fn study1() -> ScenarioArgs {
-        ScenarioArgs { scenario: ScenarioKind::Study1, controller: LeaderLaw::Model, object: None, beta: None, preset: "paper".into(), config: None, duration: None }
+        ScenarioArgs {
+            scenario: ScenarioKind::Study1,
+            controller: LeaderLaw::Model,
+            object: None,
+            beta: None,
+            preset: "paper".into(),
+            config: None,
+            duration: None,
+        }
     }
 
     /// The resolved, validated parameters.
@@ -56,14 +64,21 @@ impl ScenarioArgs {
             p.control.beta = b;
         }
         if let Some(d) = self.duration {
-            anyhow::ensure!(d.is_finite() && d > 0.0, "--duration: {d} must be a positive number of seconds");
+            anyhow::ensure!(
+                d.is_finite() && d > 0.0,
+                "--duration: {d} must be a positive number of seconds"
+            );
         }
         p.validate()?;
         Ok(p)
     }
 
     pub fn spec(&self) -> RunSpec {
-        RunSpec { scenario: self.scenario, law: self.controller, duration_s: self.duration }
+        RunSpec {
+            scenario: self.scenario,
+            law: self.controller,
+            duration_s: self.duration,
+        }
     }
 }
 
@@ -85,9 +100,15 @@ pub struct SimArgs {
 pub fn run(a: SimArgs) -> Result<ExitCode> {
     let p = a.scenario.params()?;
     if let Some(inputs) = &a.open_loop {
-        let d = a.scenario.duration.context("--open-loop needs --duration")?;
+        let d = a
+            .scenario
+            .duration
+            .context("--open-loop needs --duration")?;
         uam_common::sim::open_loop(&p, inputs, d, &a.out).map_err(|e| anyhow::anyhow!("{e}"))?;
-        println!("open-loop trajectory written to {}", a.out.join("trajectory.csv").display());
+        println!(
+            "open-loop trajectory written to {}",
+            a.out.join("trajectory.csv").display()
+        );
         return Ok(ExitCode::SUCCESS);
     }
     let summary = sim::run(&p, &a.scenario.spec(), Some(&a.out))?;
@@ -95,7 +116,11 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     if !a.no_plot {
         after_run(&a.out);
     }
-    Ok(if summary.diverged { ExitCode::from(2) } else { ExitCode::SUCCESS })
+    Ok(if summary.diverged {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 /// Figures and the MCAP log of a finished run; failures here are reported, not fatal.
@@ -111,7 +136,9 @@ pub fn after_run(dir: &Path) {
 }
 
 pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
-    let out = out.map(Path::to_path_buf).unwrap_or_else(|| dirs[0].clone());
+    let out = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| dirs[0].clone());
     let figs = uam::plot::plot_runs(dirs, &out)?;
     for f in &figs {
         println!("{}", f.display());

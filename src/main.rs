@@ -11,7 +11,11 @@ mod cmd_run;
 mod cmd_sim;
 
 #[derive(Parser)]
-#[command(name = "uam", version, about = "Leader/follower aerial manipulators carrying a beam")]
+#[command(
+    name = "uam",
+    version,
+    about = "Leader/follower aerial manipulators carrying a beam"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -58,7 +62,9 @@ fn main() -> ExitCode {
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
-        Some(Command::Study { which: StudyWhich::All { out } }) => cmd_sim::study_all(&out),
+        Some(Command::Study {
+            which: StudyWhich::All { out },
+        }) => cmd_sim::study_all(&out),
     };
     match result {
         Ok(code) => code,

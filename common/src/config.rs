@@ -12,7 +12,10 @@ use crate::msg::MAX_JOINTS;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path}: {message}")]
     Parse { path: String, message: String },
     #[error("{field}: {message}")]
@@ -22,7 +25,10 @@ pub enum ConfigError {
 }
 
 fn invalid(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid { field: field.into(), message: message.into() }
+    ConfigError::Invalid {
+        field: field.into(),
+        message: message.into(),
+    }
 }
 
 /// The quadrotor body (Table 1 and eq. 24).
@@ -84,7 +90,9 @@ impl std::str::FromStr for ObjectModel {
         match s {
             "spring" => Ok(ObjectModel::Spring),
             "rigid" => Ok(ObjectModel::Rigid),
-            _ => Err(format!("unknown object model `{s}` (expected `rigid` or `spring`)")),
+            _ => Err(format!(
+                "unknown object model `{s}` (expected `rigid` or `spring`)"
+            )),
         }
     }
 }
@@ -225,7 +233,10 @@ impl Params {
                 max_rotor_speed: 838.0,
             },
             arm: ArmParams {
-                links: vec![link(0.1, 0.1, [0.02; 3], true), link(0.1, 0.1, [0.02; 3], false)],
+                links: vec![
+                    link(0.1, 0.1, [0.02; 3], true),
+                    link(0.1, 0.1, [0.02; 3], false),
+                ],
                 tool: [0.0, -0.1, 0.0],
                 q_ref_deg: vec![90.0, 0.0],
             },
@@ -243,8 +254,15 @@ impl Params {
                 grasp_damping_linear: 20.0,
                 grasp_damping_rotational: [0.2, 0.02, 0.2],
             },
-            init: InitParams { leader_position: [0.0, 0.5, 2.0], yaw_deg: 0.0 },
-            timing: TimingParams { control_hz: 1000.0, physics_dt: 0.25e-3, stale_periods: 3 },
+            init: InitParams {
+                leader_position: [0.0, 0.5, 2.0],
+                yaw_deg: 0.0,
+            },
+            timing: TimingParams {
+                control_hz: 1000.0,
+                physics_dt: 0.25e-3,
+                stale_periods: 3,
+            },
             control: ControlParams {
                 pos_kp: [4.0; 3],
                 pos_kd: [4.0; 3],
@@ -309,15 +327,21 @@ impl Params {
             return Ok(base);
         };
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Io { path: shown.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: shown.clone(),
+            source,
+        })?;
         Params::overlay(base, &text, &shown)
     }
 
     /// Lays `text` (TOML) over `base`; `origin` names the source in errors.
     pub fn overlay(base: Params, text: &str, origin: &str) -> Result<Params, ConfigError> {
-        let parse = |message: String| ConfigError::Parse { path: origin.to_string(), message };
-        let user: toml::Table = toml::from_str(text).map_err(|e| parse(one_line(&e.to_string())))?;
+        let parse = |message: String| ConfigError::Parse {
+            path: origin.to_string(),
+            message,
+        };
+        let user: toml::Table =
+            toml::from_str(text).map_err(|e| parse(one_line(&e.to_string())))?;
         let mut merged = toml::Table::try_from(&base).map_err(|e| parse(e.to_string()))?;
         merge(&mut merged, user);
         let de = toml::Value::Table(merged);
@@ -357,7 +381,10 @@ impl Params {
         positive("uav.max_rotor_speed", self.uav.max_rotor_speed)?;
         let n = self.arm.links.len();
         if n == 0 || n > MAX_JOINTS {
-            return Err(invalid("arm.links", format!("{n} links; between 1 and {MAX_JOINTS} supported")));
+            return Err(invalid(
+                "arm.links",
+                format!("{n} links; between 1 and {MAX_JOINTS} supported"),
+            ));
         }
         for (i, l) in self.arm.links.iter().enumerate() {
             positive(&format!("arm.links[{i}].mass"), l.mass)?;
@@ -367,11 +394,20 @@ impl Params {
             let a = l.joint_axis;
             let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
             if !(norm.is_finite() && norm > 1e-9) {
-                return Err(invalid(format!("arm.links[{i}].joint_axis"), "must be a non-zero finite vector"));
+                return Err(invalid(
+                    format!("arm.links[{i}].joint_axis"),
+                    "must be a non-zero finite vector",
+                ));
             }
         }
         finite("arm.tool", &self.arm.tool)?;
-        for (field, v) in [("arm.q_ref_deg", &self.arm.q_ref_deg), ("control.arm_kp", &self.control.arm_kp), ("control.arm_kd", &self.control.arm_kd), ("baseline.joint_kp", &self.baseline.joint_kp), ("baseline.joint_kd", &self.baseline.joint_kd)] {
+        for (field, v) in [
+            ("arm.q_ref_deg", &self.arm.q_ref_deg),
+            ("control.arm_kp", &self.control.arm_kp),
+            ("control.arm_kd", &self.control.arm_kd),
+            ("baseline.joint_kp", &self.baseline.joint_kp),
+            ("baseline.joint_kd", &self.baseline.joint_kd),
+        ] {
             if v.len() != n {
                 return Err(invalid(field, format!("{} values for {n} joints", v.len())));
             }
@@ -383,12 +419,18 @@ impl Params {
         positive("object.section", o.section)?;
         positive("object.youngs_modulus", o.youngs_modulus)?;
         if !(o.poisson_ratio > -1.0 && o.poisson_ratio < 0.5) {
-            return Err(invalid("object.poisson_ratio", format!("{} outside (-1, 0.5)", o.poisson_ratio)));
+            return Err(invalid(
+                "object.poisson_ratio",
+                format!("{} outside (-1, 0.5)", o.poisson_ratio),
+            ));
         }
         non_negative("object.damping_linear", o.damping_linear)?;
         non_negative("object.damping_rotational", o.damping_rotational)?;
         positive("object.grasp_stiffness_linear", o.grasp_stiffness_linear)?;
-        positive("object.grasp_stiffness_rotational", o.grasp_stiffness_rotational)?;
+        positive(
+            "object.grasp_stiffness_rotational",
+            o.grasp_stiffness_rotational,
+        )?;
         non_negative("object.grasp_damping_linear", o.grasp_damping_linear)?;
         for (i, c) in o.grasp_damping_rotational.iter().enumerate() {
             non_negative(&format!("object.grasp_damping_rotational[{i}]"), *c)?;
@@ -398,26 +440,52 @@ impl Params {
         let t = &self.timing;
         positive("timing.control_hz", t.control_hz)?;
         if t.control_hz > 20_000.0 {
-            return Err(invalid("timing.control_hz", format!("{} Hz above 20 kHz", t.control_hz)));
+            return Err(invalid(
+                "timing.control_hz",
+                format!("{} Hz above 20 kHz", t.control_hz),
+            ));
         }
         positive("timing.physics_dt", t.physics_dt)?;
         let ratio = 1.0 / (t.control_hz * t.physics_dt);
         if ratio < 0.999 || (ratio - ratio.round()).abs() > 1e-6 {
             return Err(invalid(
                 "timing.physics_dt",
-                format!("{} s does not divide the control period {} s", t.physics_dt, 1.0 / t.control_hz),
+                format!(
+                    "{} s does not divide the control period {} s",
+                    t.physics_dt,
+                    1.0 / t.control_hz
+                ),
             ));
         }
         if t.stale_periods == 0 {
             return Err(invalid("timing.stale_periods", "must be at least 1"));
         }
         let c = &self.control;
-        for (f, v) in [("control.pos_kp", &c.pos_kp[..]), ("control.pos_kd", &c.pos_kd[..]), ("control.lee_kx", &c.lee_kx[..]), ("control.lee_kv", &c.lee_kv[..]), ("control.lee_kr", &c.lee_kr[..]), ("control.lee_kw", &c.lee_kw[..]), ("control.arm_kp", &c.arm_kp[..]), ("control.arm_kd", &c.arm_kd[..]), ("baseline.kx", &self.baseline.kx[..]), ("baseline.kv", &self.baseline.kv[..]), ("baseline.kr", &self.baseline.kr[..]), ("baseline.kw", &self.baseline.kw[..])] {
+        for (f, v) in [
+            ("control.pos_kp", &c.pos_kp[..]),
+            ("control.pos_kd", &c.pos_kd[..]),
+            ("control.lee_kx", &c.lee_kx[..]),
+            ("control.lee_kv", &c.lee_kv[..]),
+            ("control.lee_kr", &c.lee_kr[..]),
+            ("control.lee_kw", &c.lee_kw[..]),
+            ("control.arm_kp", &c.arm_kp[..]),
+            ("control.arm_kd", &c.arm_kd[..]),
+            ("baseline.kx", &self.baseline.kx[..]),
+            ("baseline.kv", &self.baseline.kv[..]),
+            ("baseline.kr", &self.baseline.kr[..]),
+            ("baseline.kw", &self.baseline.kw[..]),
+        ] {
             for x in v {
                 non_negative(f, *x)?;
             }
         }
-        for (f, x) in [("control.tilt_kp", c.tilt_kp), ("control.tilt_kd", c.tilt_kd), ("control.yaw_kp", c.yaw_kp), ("control.yaw_kd", c.yaw_kd), ("control.beta", c.beta)] {
+        for (f, x) in [
+            ("control.tilt_kp", c.tilt_kp),
+            ("control.tilt_kd", c.tilt_kd),
+            ("control.yaw_kp", c.yaw_kp),
+            ("control.yaw_kd", c.yaw_kd),
+            ("control.beta", c.beta),
+        ] {
             non_negative(f, x)?;
         }
         positive("control.max_tilt", c.max_tilt)?;
@@ -473,10 +541,17 @@ fn inertia(field: &str, m: [f64; 3]) -> Result<(), ConfigError> {
         positive(field, x)?;
     }
     let [a, b, c] = m;
-    let names = [(a, b, c, "A + B >= C"), (b, c, a, "B + C >= A"), (c, a, b, "C + A >= B")];
+    let names = [
+        (a, b, c, "A + B >= C"),
+        (b, c, a, "B + C >= A"),
+        (c, a, b, "C + A >= B"),
+    ];
     for (p, q, r, rule) in names {
         if p + q < r * (1.0 - 1e-12) {
-            return Err(invalid(field, format!("principal moments {a}, {b}, {c} violate {rule}")));
+            return Err(invalid(
+                field,
+                format!("principal moments {a}, {b}, {c} violate {rule}"),
+            ));
         }
     }
     Ok(())
@@ -501,8 +576,16 @@ mod tests {
 
     #[test]
     fn errors_name_the_field_and_rule() {
-        let e = Params::overlay(Params::paper(), "[uav]\ninertia = [0.01, 0.01, 0.03]\n", "t").unwrap_err();
-        assert_eq!(e.to_string(), "uav.inertia: principal moments 0.01, 0.01, 0.03 violate A + B >= C");
+        let e = Params::overlay(
+            Params::paper(),
+            "[uav]\ninertia = [0.01, 0.01, 0.03]\n",
+            "t",
+        )
+        .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "uav.inertia: principal moments 0.01, 0.01, 0.03 violate A + B >= C"
+        );
         let e = Params::overlay(Params::paper(), "[uav]\nmas = 1.0\n", "t").unwrap_err();
         assert!(e.to_string().contains("mas"), "{e}");
         let e = Params::overlay(Params::paper(), "[uav]\nmass = \"heavy\"\n", "t").unwrap_err();

@@ -186,7 +186,12 @@ fn all_below(values: &[f64], bound: f64) -> Result<(), Reject> {
 impl StateV1 {
     /// Checks a received state: header, finite and sane numbers, unit quaternion, and a
     /// sequence number above `last_seq` (pass `None` for the first message).
-    pub fn validate(&self, role: Role, n_joints: usize, last_seq: Option<u64>) -> Result<(), Reject> {
+    pub fn validate(
+        &self,
+        role: Role,
+        n_joints: usize,
+        last_seq: Option<u64>,
+    ) -> Result<(), Reject> {
         if self.role != role as u32 || self.n_joints as usize != n_joints {
             return Err(Reject::Header);
         }
@@ -212,7 +217,12 @@ impl StateV1 {
 
 impl CommandV1 {
     /// Checks a received command: header, finite and sane numbers, sequence above `last_seq`.
-    pub fn validate(&self, role: Role, n_joints: usize, last_seq: Option<u64>) -> Result<(), Reject> {
+    pub fn validate(
+        &self,
+        role: Role,
+        n_joints: usize,
+        last_seq: Option<u64>,
+    ) -> Result<(), Reject> {
         if self.role != role as u32 || self.n_joints as usize != n_joints {
             return Err(Reject::Header);
         }
@@ -236,7 +246,10 @@ mod tests {
 
     #[test]
     fn state_rejects_nan_and_backwards_seq() {
-        let mut s = StateV1 { n_joints: 2, ..StateV1::ZERO };
+        let mut s = StateV1 {
+            n_joints: 2,
+            ..StateV1::ZERO
+        };
         s.seq = 5;
         assert!(s.validate(Role::Leader, 2, Some(4)).is_ok());
         assert_eq!(s.validate(Role::Leader, 2, Some(5)), Err(Reject::Sequence));
@@ -249,7 +262,11 @@ mod tests {
 
     #[test]
     fn command_rejects_infinite_thrust() {
-        let mut c = CommandV1 { n_joints: 2, role: 1, ..CommandV1::ZERO };
+        let mut c = CommandV1 {
+            n_joints: 2,
+            role: 1,
+            ..CommandV1::ZERO
+        };
         assert!(c.validate(Role::Follower, 2, None).is_ok());
         c.u[0] = f64::INFINITY;
         assert_eq!(c.validate(Role::Follower, 2, None), Err(Reject::NonFinite));

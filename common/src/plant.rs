@@ -38,7 +38,10 @@ pub struct PortStats {
 
 impl PortStats {
     pub fn rejected(&self) -> u64 {
-        self.rejected_non_finite + self.rejected_magnitude + self.rejected_sequence + self.rejected_header
+        self.rejected_non_finite
+            + self.rejected_magnitude
+            + self.rejected_sequence
+            + self.rejected_header
     }
 }
 
@@ -79,14 +82,26 @@ impl Plant {
     pub fn new(params: &Params) -> Result<Plant, PlantError> {
         let model = PairModel::new(params);
         let report = modes(&model);
-        check_step(params.timing.physics_dt, report.max_rk4_dt, report.fastest_hz)?;
+        check_step(
+            params.timing.physics_dt,
+            report.max_rk4_dt,
+            report.fastest_hz,
+        )?;
         let mut data = PairData::new(&model);
         let x = model.initial;
         let applied = model.hover_inputs(&mut data, &x);
-        let mixer = Mixer::new(params.uav.thrust_coeff, params.uav.drag_coeff, params.uav.max_rotor_speed);
-        let mixed = [0, 1].map(|i| mixer.mix([applied[i][0], applied[i][1], applied[i][2], applied[i][3]]));
+        let mixer = Mixer::new(
+            params.uav.thrust_coeff,
+            params.uav.drag_coeff,
+            params.uav.max_rotor_speed,
+        );
+        let mixed =
+            [0, 1].map(|i| mixer.mix([applied[i][0], applied[i][1], applied[i][2], applied[i][3]]));
         let n = params.n_joints();
-        let mut last_command = [CommandV1 { n_joints: n as u32, ..CommandV1::ZERO }; 2];
+        let mut last_command = [CommandV1 {
+            n_joints: n as u32,
+            ..CommandV1::ZERO
+        }; 2];
         for (i, c) in last_command.iter_mut().enumerate() {
             c.role = i as u32;
             let p = UamView::position(&x, i);
@@ -133,7 +148,13 @@ impl Plant {
     pub fn state(&mut self, role: Role) -> StateV1 {
         let i = role.index();
         let n = self.n_joints();
-        let mut s = StateV1 { seq: self.tick + 1, sim_time_ns: self.time_ns, role: i as u32, n_joints: n as u32, ..StateV1::ZERO };
+        let mut s = StateV1 {
+            seq: self.tick + 1,
+            sim_time_ns: self.time_ns,
+            role: i as u32,
+            n_joints: n as u32,
+            ..StateV1::ZERO
+        };
         let p = UamView::position(&self.x, i);
         let r = UamView::attitude(&self.x, i);
         let nu = UamView::nu(&self.x, i);
@@ -158,7 +179,9 @@ impl Plant {
 
     /// Refreshes the object wrenches at the current state (the sensor reading of this tick).
     pub fn sense(&mut self) {
-        let _ = self.model.derivative(&mut self.data, &self.x, &self.applied);
+        let _ = self
+            .model
+            .derivative(&mut self.data, &self.x, &self.applied);
         self.measure_beam();
     }
 
@@ -197,7 +220,9 @@ impl Plant {
         } else {
             self.stats[i].missing += 1;
         }
-        if !self.failsafe[i] && self.tick.saturating_sub(self.last_good_tick[i]) >= self.stale_periods {
+        if !self.failsafe[i]
+            && self.tick.saturating_sub(self.last_good_tick[i]) >= self.stale_periods
+        {
             self.failsafe[i] = true;
             self.stats[i].failsafe_entries += 1;
             self.hold_joints[i] = UamView::joints(&self.x, i);
@@ -258,7 +283,15 @@ impl Plant {
             }
         }
         for _ in 0..self.substeps {
-            if rk4_step(&self.model, &mut self.data, &mut self.x, &self.applied, self.dt).is_none() {
+            if rk4_step(
+                &self.model,
+                &mut self.data,
+                &mut self.x,
+                &self.applied,
+                self.dt,
+            )
+            .is_none()
+            {
                 return Err(IntegrateError::Diverged { t: self.time_s() });
             }
         }
@@ -327,7 +360,11 @@ impl Plant {
 
     /// Second half: apply whatever commands arrived (validated; stale ones lead to failsafe),
     /// record the row and metrics of this tick, integrate one period.
-    pub fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2], metrics: &mut crate::record::Metrics) -> Result<crate::record::Row, IntegrateError> {
+    pub fn end_tick(
+        &mut self,
+        cmds: [Option<&CommandV1>; 2],
+        metrics: &mut crate::record::Metrics,
+    ) -> Result<crate::record::Row, IntegrateError> {
         self.apply(Role::Leader, cmds[0]);
         self.apply(Role::Follower, cmds[1]);
         let row = crate::record::Row::from_plant(self);

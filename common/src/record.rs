@@ -16,7 +16,9 @@ pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
 pub fn columns(n: usize) -> Vec<String> {
     let mut c = vec!["t".to_string()];
     for p in ["l_", "f_"] {
-        for s in ["x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz"] {
+        for s in [
+            "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
+        ] {
             c.push(format!("{p}{s}"));
         }
         for k in 1..=n {
@@ -25,11 +27,21 @@ pub fn columns(n: usize) -> Vec<String> {
         for k in 1..=n {
             c.push(format!("{p}qd{k}"));
         }
-        for s in ["xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz", "rotor1", "rotor2", "rotor3", "rotor4", "sat", "failsafe"] {
+        for s in [
+            "xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz", "rotor1", "rotor2",
+            "rotor3", "rotor4", "sat", "failsafe",
+        ] {
             c.push(format!("{p}{s}"));
         }
     }
-    for s in ["beam_x", "beam_y", "beam_z", "internal_force", "force_sum_z", "force_sum_expected_z"] {
+    for s in [
+        "beam_x",
+        "beam_y",
+        "beam_z",
+        "internal_force",
+        "force_sum_z",
+        "force_sum_expected_z",
+    ] {
         c.push(s.to_string());
     }
     c
@@ -46,19 +58,31 @@ impl Row {
     /// The row of the plant's current tick (call after `sense` and `apply`, before `advance`).
     pub fn from_plant(plant: &mut Plant) -> Row {
         let n = plant.n_joints();
-        let mut r = Row { len: 0, values: [0.0; MAX_COLUMNS] };
+        let mut r = Row {
+            len: 0,
+            values: [0.0; MAX_COLUMNS],
+        };
         let mut push = |v: f64| {
             r.values[r.len] = v;
             r.len += 1;
         };
         push(plant.time_s());
         for i in 0..2 {
-            let role = if i == 0 { crate::msg::Role::Leader } else { crate::msg::Role::Follower };
+            let role = if i == 0 {
+                crate::msg::Role::Leader
+            } else {
+                crate::msg::Role::Follower
+            };
             let s = plant.state(role);
             for v in s.position {
                 push(v);
             }
-            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]));
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                s.quaternion[0],
+                s.quaternion[1],
+                s.quaternion[2],
+                s.quaternion[3],
+            ));
             let (roll, pitch, yaw) = q.euler_angles();
             for v in [roll, pitch, yaw] {
                 push(v);
@@ -232,7 +256,13 @@ impl Metrics {
             self.tilt_max[i] = self.tilt_max[i].max(tilt);
             if i == 0 {
                 for (k, t0) in self.scenario.kind.step_times().iter().enumerate().take(8) {
-                    let next = self.scenario.kind.step_times().get(k + 1).copied().unwrap_or(f64::INFINITY);
+                    let next = self
+                        .scenario
+                        .kind
+                        .step_times()
+                        .get(k + 1)
+                        .copied()
+                        .unwrap_or(f64::INFINITY);
                     if t >= *t0 && t < next && e > SETTLING_BAND_M {
                         self.last_outside[k] = t;
                     }
@@ -244,7 +274,8 @@ impl Metrics {
             self.sat_any += 1;
         }
         let yaw_l = v[1 + 5];
-        let expected = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_l - self.yaw0 + self.yaw0) * self.offset0;
+        let expected = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_l - self.yaw0 + self.yaw0)
+            * self.offset0;
         let f = (pos[1] - pos[0] - expected).norm();
         self.form2 += f * f;
         self.form_max = self.form_max.max(f);
@@ -259,7 +290,15 @@ impl Metrics {
     }
 
     #[allow(clippy::too_many_arguments)]
-    pub fn summary(&self, plant: &Plant, controller: &str, beta: f64, mode: &str, diverged_at: Option<f64>, wall_s: f64) -> Summary {
+    pub fn summary(
+        &self,
+        plant: &Plant,
+        controller: &str,
+        beta: f64,
+        mode: &str,
+        diverged_at: Option<f64>,
+        wall_s: f64,
+    ) -> Summary {
         let n = self.periods.max(1) as f64;
         let uam = |i: usize, st: &PortStats| UamSummary {
             rms_position_error_m: (self.err2[i] / n).sqrt(),
@@ -283,7 +322,10 @@ impl Metrics {
                 let last = self.last_outside[k];
                 // Still outside within the final 0.1 s of the window: not settled.
                 let settled = last < next - 0.1 && t_end >= next - 1e-9;
-                Settling { step_time_s: *t0, settling_time_s: settled.then(|| (last - t0).max(0.0)) }
+                Settling {
+                    step_time_s: *t0,
+                    settling_time_s: settled.then(|| (last - t0).max(0.0)),
+                }
             })
             .collect();
         let sim_s = plant.time_s();
@@ -307,7 +349,11 @@ impl Metrics {
             force_sum_error_max_n: self.fsum_max,
             leader_settling,
             wall_s,
-            realtime_factor: if wall_s > 0.0 { sim_s / wall_s } else { f64::INFINITY },
+            realtime_factor: if wall_s > 0.0 {
+                sim_s / wall_s
+            } else {
+                f64::INFINITY
+            },
         }
     }
 }

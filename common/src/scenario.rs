@@ -29,7 +29,9 @@ impl std::str::FromStr for ScenarioKind {
             "study2" => Ok(ScenarioKind::Study2),
             "study3" => Ok(ScenarioKind::Study3),
             "step" => Ok(ScenarioKind::Step),
-            _ => Err(format!("unknown scenario `{s}` (expected study1, study2, study3, hover or step)")),
+            _ => Err(format!(
+                "unknown scenario `{s}` (expected study1, study2, study3, hover or step)"
+            )),
         }
     }
 }
@@ -94,7 +96,12 @@ pub const STUDY3_YAW_RAMP_S: f64 = 5.0;
 
 impl Scenario {
     pub fn new(kind: ScenarioKind, origin: Vector3<f64>, yaw0: f64) -> Scenario {
-        Scenario { kind, origin, yaw0, duration_s: kind.duration_s() }
+        Scenario {
+            kind,
+            origin,
+            yaw0,
+            duration_s: kind.duration_s(),
+        }
     }
 
     pub fn reference(&self, t: f64) -> Reference {
@@ -102,7 +109,12 @@ impl Scenario {
         let step = |t0: f64| if t >= t0 { 1.0 } else { 0.0 };
         let (offset, vel, acc, yaw) = match self.kind {
             ScenarioKind::Hover => (z, z, z, 0.0),
-            ScenarioKind::Study1 => (Vector3::new(step(5.0), step(0.0) - step(10.0), 0.0), z, z, 0.0),
+            ScenarioKind::Study1 => (
+                Vector3::new(step(5.0), step(0.0) - step(10.0), 0.0),
+                z,
+                z,
+                0.0,
+            ),
             ScenarioKind::Study2 => {
                 let (a, w) = (STUDY2_AMPLITUDE_M, 2.0 * PI / STUDY2_PERIOD_S);
                 let (s, c) = (w * t).sin_cos();
@@ -118,7 +130,8 @@ impl Scenario {
                 let yaw = STUDY3_YAW_RAD * tau * tau * (3.0 - 2.0 * tau);
                 let rate = STUDY3_YAW_RAD * 6.0 * tau * (1.0 - tau) / STUDY3_YAW_RAMP_S;
                 let r = Reference {
-                    position: self.origin + Vector3::new(0.5 * step(5.0), 0.5 * step(10.0), 0.5 * step(0.0)),
+                    position: self.origin
+                        + Vector3::new(0.5 * step(5.0), 0.5 * step(10.0), 0.5 * step(0.0)),
                     velocity: z,
                     acceleration: z,
                     yaw: self.yaw0 + yaw,
@@ -128,6 +141,12 @@ impl Scenario {
             }
             ScenarioKind::Step => (Vector3::new(step(0.0), 0.0, 0.0), z, z, 0.0),
         };
-        Reference { position: self.origin + offset, velocity: vel, acceleration: acc, yaw: self.yaw0 + yaw, yaw_rate: 0.0 }
+        Reference {
+            position: self.origin + offset,
+            velocity: vel,
+            acceleration: acc,
+            yaw: self.yaw0 + yaw,
+            yaw_rate: 0.0,
+        }
     }
 }

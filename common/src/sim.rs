@@ -20,7 +20,10 @@ pub enum SimError {
     #[error(transparent)]
     Plant(#[from] PlantError),
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 /// What to run.
@@ -34,7 +37,11 @@ pub struct RunSpec {
 
 impl RunSpec {
     pub fn scenario(&self, p: &Params) -> Scenario {
-        let mut s = Scenario::new(self.scenario, Vector3::from(p.init.leader_position), p.init.yaw_deg.to_radians());
+        let mut s = Scenario::new(
+            self.scenario,
+            Vector3::from(p.init.leader_position),
+            p.init.yaw_deg.to_radians(),
+        );
         if let Some(d) = self.duration_s {
             s.duration_s = d;
         }
@@ -43,7 +50,10 @@ impl RunSpec {
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
-    move |source| SimError::Io { path: path.display().to_string(), source }
+    move |source| SimError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
@@ -82,12 +92,23 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<Summary, Si
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    let summary = metrics.summary(&plant, spec.law.name(), p.control.beta, "in-process", diverged, wall);
+    let summary = metrics.summary(
+        &plant,
+        spec.law.name(),
+        p.control.beta,
+        "in-process",
+        diverged,
+        wall,
+    );
     if let Some((mut w, path)) = csv {
         w.flush().map_err(io(&path))?;
         let dir = out.expect("csv implies out");
         let sp = dir.join("summary.json");
-        std::fs::write(&sp, serde_json::to_string_pretty(&summary).expect("summary serialises")).map_err(io(&sp))?;
+        std::fs::write(
+            &sp,
+            serde_json::to_string_pretty(&summary).expect("summary serialises"),
+        )
+        .map_err(io(&sp))?;
     }
     Ok(summary)
 }
@@ -105,48 +126,76 @@ pub struct InputTable {
 /// either `P{U1..U4}` or `P{rotor1..rotor4}` (rad/s), and `P{tau1..taun}`.
 pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, String> {
     let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<&str> = lines.next().ok_or(format!("{origin}: empty file"))?.split(',').map(str::trim).collect();
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or(format!("{origin}: empty file"))?
+        .split(',')
+        .map(str::trim)
+        .collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
     let t_col = col("t").ok_or(format!("{origin}: no `t` column"))?;
-    let mixer = crate::model::mixer::Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
+    let mixer =
+        crate::model::mixer::Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
     let n = p.n_joints();
-    let mut table = InputTable { times: vec![], u: vec![], tau: vec![] };
+    let mut table = InputTable {
+        times: vec![],
+        u: vec![],
+        tau: vec![],
+    };
     for (row_no, line) in lines.enumerate() {
         let cells: Vec<&str> = line.split(',').map(str::trim).collect();
         let num = |c: usize| -> Result<f64, String> {
-            let s = cells.get(c).ok_or(format!("{origin}: row {}: missing column {}", row_no + 2, header[c]))?;
-            let v: f64 = s.parse().map_err(|_| format!("{origin}: row {}: `{s}` is not a number", row_no + 2))?;
-            if v.is_finite() { Ok(v) } else { Err(format!("{origin}: row {}: non-finite value", row_no + 2)) }
+            let s = cells.get(c).ok_or(format!(
+                "{origin}: row {}: missing column {}",
+                row_no + 2,
+                header[c]
+            ))?;
+            let v: f64 = s
+                .parse()
+                .map_err(|_| format!("{origin}: row {}: `{s}` is not a number", row_no + 2))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!("{origin}: row {}: non-finite value", row_no + 2))
+            }
         };
         let mut u = [[0.0; 4]; 2];
         let mut tau = [[0.0; crate::msg::MAX_JOINTS]; 2];
         for (i, pre) in ["l_", "f_"].iter().enumerate() {
             if let Some(c0) = col(&format!("{pre}U1")) {
                 for k in 0..4 {
-                    let c = col(&format!("{pre}U{}", k + 1)).ok_or(format!("{origin}: {pre}U1 present but not {pre}U{}", k + 1))?;
+                    let c = col(&format!("{pre}U{}", k + 1))
+                        .ok_or(format!("{origin}: {pre}U1 present but not {pre}U{}", k + 1))?;
                     u[i][k] = num(c)?;
                 }
                 let _ = c0;
             } else if col(&format!("{pre}rotor1")).is_some() {
                 let mut w2 = [0.0; 4];
                 for (k, w) in w2.iter_mut().enumerate() {
-                    let c = col(&format!("{pre}rotor{}", k + 1)).ok_or(format!("{origin}: missing {pre}rotor{}", k + 1))?;
+                    let c = col(&format!("{pre}rotor{}", k + 1))
+                        .ok_or(format!("{origin}: missing {pre}rotor{}", k + 1))?;
                     let s = num(c)?;
                     *w = s * s;
                 }
                 u[i] = mixer.inputs(w2);
             } else {
-                return Err(format!("{origin}: neither {pre}U1..U4 nor {pre}rotor1..4 columns"));
+                return Err(format!(
+                    "{origin}: neither {pre}U1..U4 nor {pre}rotor1..4 columns"
+                ));
             }
             for k in 0..n {
-                let c = col(&format!("{pre}tau{}", k + 1)).ok_or(format!("{origin}: missing {pre}tau{}", k + 1))?;
+                let c = col(&format!("{pre}tau{}", k + 1))
+                    .ok_or(format!("{origin}: missing {pre}tau{}", k + 1))?;
                 tau[i][k] = num(c)?;
             }
         }
         let t = num(t_col)?;
         if let Some(last) = table.times.last() {
             if t <= *last {
-                return Err(format!("{origin}: row {}: time {t} not increasing", row_no + 2));
+                return Err(format!(
+                    "{origin}: row {}: time {t} not increasing",
+                    row_no + 2
+                ));
             }
         }
         table.times.push(t);
@@ -161,11 +210,20 @@ pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, S
 
 /// `uam sim --open-loop`: integrates the pair under the table's inputs (through the rotor
 /// limits, like any command) and writes the trajectory as CSV.
-pub fn open_loop(p: &Params, inputs: &Path, duration_s: f64, out: &Path) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+pub fn open_loop(
+    p: &Params,
+    inputs: &Path,
+    duration_s: f64,
+    out: &Path,
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let text = std::fs::read_to_string(inputs).map_err(|e| format!("{}: {e}", inputs.display()))?;
     let table = read_inputs(p, &text, &inputs.display().to_string())?;
     let mut plant = Plant::new(p)?;
-    let scenario = Scenario::new(ScenarioKind::Hover, Vector3::from(p.init.leader_position), 0.0);
+    let scenario = Scenario::new(
+        ScenarioKind::Hover,
+        Vector3::from(p.init.leader_position),
+        0.0,
+    );
     let mut metrics = Metrics::new(&plant, scenario);
     std::fs::create_dir_all(out)?;
     let path = out.join("trajectory.csv");
@@ -188,7 +246,9 @@ pub fn open_loop(p: &Params, inputs: &Path, duration_s: f64, out: &Path) -> Resu
             c.tau = table.tau[row_idx][i];
             c.ref_position = plant.last_command[i].ref_position;
         }
-        let row = plant.end_tick([Some(&cmds[0]), Some(&cmds[1])], &mut metrics).map_err(|e| e.to_string())?;
+        let row = plant
+            .end_tick([Some(&cmds[0]), Some(&cmds[1])], &mut metrics)
+            .map_err(|e| e.to_string())?;
         row.write_csv(&mut w)?;
     }
     w.flush()?;

@@ -37,7 +37,11 @@ fn derivative_step_and_controllers_do_not_allocate() {
     let mut x = model.initial;
     let u = model.hover_inputs(&mut data, &x);
     let mut plant = Plant::new(&p).unwrap();
-    let scen = Scenario::new(ScenarioKind::Study1, nalgebra::Vector3::from(p.init.leader_position), 0.0);
+    let scen = Scenario::new(
+        ScenarioKind::Study1,
+        nalgebra::Vector3::from(p.init.leader_position),
+        0.0,
+    );
     let (mut leader, mut follower) = make_pair(&p, scen, LeaderLaw::Model);
     let [sl, sf] = plant.begin_tick();
     // Warm up (lazy statics, first-use paths), then count.

@@ -10,23 +10,43 @@ use uam_common::scenario::{Scenario, ScenarioKind};
 use uam_common::sim::{run, RunSpec};
 
 fn spec(s: ScenarioKind, law: LeaderLaw) -> RunSpec {
-    RunSpec { scenario: s, law, duration_s: None }
+    RunSpec {
+        scenario: s,
+        law,
+        duration_s: None,
+    }
 }
 
 #[test]
 fn hover_stays_put_for_ten_seconds() {
-    let s = run(&Params::paper(), &spec(ScenarioKind::Hover, LeaderLaw::Model), None).unwrap();
+    let s = run(
+        &Params::paper(),
+        &spec(ScenarioKind::Hover, LeaderLaw::Model),
+        None,
+    )
+    .unwrap();
     assert!(!s.diverged);
-    assert!(s.leader.max_position_error_m < 1e-6, "{}", s.leader.max_position_error_m);
+    assert!(
+        s.leader.max_position_error_m < 1e-6,
+        "{}",
+        s.leader.max_position_error_m
+    );
     assert!(s.formation_max_m < 1e-6, "{}", s.formation_max_m);
     assert_eq!(s.saturation_fraction, 0.0);
 }
 
 #[test]
 fn a_single_leader_step_settles() {
-    let s = run(&Params::paper(), &spec(ScenarioKind::Step, LeaderLaw::Model), None).unwrap();
+    let s = run(
+        &Params::paper(),
+        &spec(ScenarioKind::Step, LeaderLaw::Model),
+        None,
+    )
+    .unwrap();
     assert!(!s.diverged);
-    let t = s.leader_settling[0].settling_time_s.expect("the step settles");
+    let t = s.leader_settling[0]
+        .settling_time_s
+        .expect("the step settles");
     assert!(t > 0.5 && t < 5.0, "settling {t}");
     assert!(s.formation_max_m < 0.1, "{}", s.formation_max_m);
 }
@@ -36,8 +56,16 @@ fn both_leader_laws_hold_the_pair_through_study1() {
     for law in [LeaderLaw::Model, LeaderLaw::Baseline] {
         let s = run(&Params::paper(), &spec(ScenarioKind::Study1, law), None).unwrap();
         assert!(!s.diverged, "{law:?} diverged");
-        assert!(s.formation_max_m < 0.3, "{law:?} formation {}", s.formation_max_m);
-        assert!(s.saturation_fraction < 0.01, "{law:?} saturation {}", s.saturation_fraction);
+        assert!(
+            s.formation_max_m < 0.3,
+            "{law:?} formation {}",
+            s.formation_max_m
+        );
+        assert!(
+            s.saturation_fraction < 0.01,
+            "{law:?} saturation {}",
+            s.saturation_fraction
+        );
     }
 }
 
@@ -48,7 +76,11 @@ fn both_leader_laws_hold_the_pair_through_study1() {
 fn follower_moves_with_a_pull_using_only_its_own_inputs() {
     let p = Params::paper();
     let mut plant = Plant::new(&p).unwrap();
-    let scen = Scenario::new(ScenarioKind::Step, nalgebra::Vector3::from(p.init.leader_position), 0.0);
+    let scen = Scenario::new(
+        ScenarioKind::Step,
+        nalgebra::Vector3::from(p.init.leader_position),
+        0.0,
+    );
     let mut metrics = Metrics::new(&plant, scen);
     let mut follower = Follower::new(&p);
     let y0 = plant.pose(1).0.y;
@@ -56,7 +88,12 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
         let [sl, sf] = plant.begin_tick();
         // The leader: hover inputs plus a roll that pulls +y for 0.3 s (no controller at all).
         let hover = plant.model.hover_inputs(&mut plant.data.clone(), &plant.x);
-        let mut cl = uam_common::msg::CommandV1 { seq: k + 1, state_seq: sl.seq, n_joints: 2, ..uam_common::msg::CommandV1::ZERO };
+        let mut cl = uam_common::msg::CommandV1 {
+            seq: k + 1,
+            state_seq: sl.seq,
+            n_joints: 2,
+            ..uam_common::msg::CommandV1::ZERO
+        };
         for i in 0..4 {
             cl.u[i] = hover[0][i];
         }
@@ -67,7 +104,9 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
         let target = if k < 300 { -0.1 } else { 0.0 };
         cl.u[1] += 0.01 / 0.21 * (100.0 * (target - roll) - 18.0 * w);
         let cf = follower.step(&sf);
-        plant.end_tick([Some(&cl), Some(&cf)], &mut metrics).unwrap();
+        plant
+            .end_tick([Some(&cl), Some(&cf)], &mut metrics)
+            .unwrap();
     }
     let dy = plant.pose(1).0.y - y0;
     assert!(dy > 0.05, "follower moved {dy} m along +y");

@@ -11,7 +11,9 @@ use uam_common::model::integrate::{check_step, rk4_step};
 use uam_common::model::modes::modes;
 use uam_common::model::pair::{BeamView, PairData, PairModel, PairState, UamView};
 use uam_common::model::uam::energy;
-use uam_common::model::{bias, crba, forward_dynamics, kinematics, rnea, UamData, UamModel, Vec6, VecU, VecV, G};
+use uam_common::model::{
+    bias, crba, forward_dynamics, kinematics, rnea, UamData, UamModel, Vec6, VecU, VecV, G,
+};
 
 fn random_state(seed: &[f64; 20], n: usize) -> (Vector3<f64>, UnitQuaternion<f64>, [f64; 6], VecV) {
     let p = Vector3::new(seed[0], seed[1], seed[2]);
@@ -79,8 +81,18 @@ fn fixed_base_two_link_matches_closed_form() {
     let (m1, m2) = (m.links[0].mass, m.links[1].mass);
     let (l1, lc1, lc2) = (0.1, 0.05, 0.05);
     let (i1, i2) = (m.links[0].inertia[(0, 0)], m.links[1].inertia[(0, 0)]);
-    for (q1, q2, qd1, qd2) in [(0.3, -0.7, 1.1, -0.4), (1.9, 0.5, -2.0, 3.0), (-1.0, 2.5, 0.2, 0.9)] {
-        kinematics(&m, &mut d, &Vector3::zeros(), &UnitQuaternion::identity(), &[q1, q2, 0.0, 0.0, 0.0, 0.0]);
+    for (q1, q2, qd1, qd2) in [
+        (0.3, -0.7, 1.1, -0.4),
+        (1.9, 0.5, -2.0, 3.0),
+        (-1.0, 2.5, 0.2, 0.9),
+    ] {
+        kinematics(
+            &m,
+            &mut d,
+            &Vector3::zeros(),
+            &UnitQuaternion::identity(),
+            &[q1, q2, 0.0, 0.0, 0.0, 0.0],
+        );
         crba(&m, &mut d);
         let mut nu = VecV::zeros();
         nu[6] = qd1;
@@ -114,31 +126,52 @@ fn energy_is_conserved_without_input() {
     let mut r = UnitQuaternion::from_euler_angles(0.2, -0.1, 0.3);
     let mut q = [1.2, -0.5, 0.0, 0.0, 0.0, 0.0];
     let mut nu = VecV::zeros();
-    for (k, v) in [0.3, -0.2, 0.5, 1.0, -0.7, 0.4, 2.0, -1.5].iter().enumerate() {
+    for (k, v) in [0.3, -0.2, 0.5, 1.0, -0.7, 0.4, 2.0, -1.5]
+        .iter()
+        .enumerate()
+    {
         nu[k] = *v;
     }
-    let state_energy = |d: &mut UamData, pos: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64; 6], nu: &VecV| {
-        kinematics(&m, d, pos, r, q);
-        crba(&m, d);
-        energy(&m, d, nu)
-    };
+    let state_energy =
+        |d: &mut UamData, pos: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64; 6], nu: &VecV| {
+            kinematics(&m, d, pos, r, q);
+            crba(&m, d);
+            energy(&m, d, nu)
+        };
     let e0 = state_energy(&mut d, &pos, &r, &q, &nu);
     // Integrate the UAM alone (a small RK4 over its own state: p, R, q, nu).
     let dt = 0.25e-3;
     let u = VecU::zeros();
     let w = Vec6::zeros();
-    let f = |d: &mut UamData, pos: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64; 6], nu: &VecV| forward_dynamics(&m, d, pos, r, q, nu, &u, &w).unwrap();
+    let f =
+        |d: &mut UamData, pos: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64; 6], nu: &VecV| {
+            forward_dynamics(&m, d, pos, r, q, nu, &u, &w).unwrap()
+        };
     for _ in 0..8000 {
         // Quaternion as a 4-vector, like the pair integrator.
-        let step = |pos: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64; 6], nu: &VecV, k: &(Vector3<f64>, nalgebra::Quaternion<f64>, [f64; 6], VecV), h: f64| {
+        let step = |pos: &Vector3<f64>,
+                    r: &UnitQuaternion<f64>,
+                    q: &[f64; 6],
+                    nu: &VecV,
+                    k: &(Vector3<f64>, nalgebra::Quaternion<f64>, [f64; 6], VecV),
+                    h: f64| {
             let rq = r.quaternion() + k.1 * h;
             let mut qq = *q;
             for j in 0..6 {
                 qq[j] += k.2[j] * h;
             }
-            (pos + k.0 * h, UnitQuaternion::from_quaternion(rq), qq, nu + k.3 * h)
+            (
+                pos + k.0 * h,
+                UnitQuaternion::from_quaternion(rq),
+                qq,
+                nu + k.3 * h,
+            )
         };
-        let deriv = |d: &mut UamData, pos: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64; 6], nu: &VecV| {
+        let deriv = |d: &mut UamData,
+                     pos: &Vector3<f64>,
+                     r: &UnitQuaternion<f64>,
+                     q: &[f64; 6],
+                     nu: &VecV| {
             let a = f(d, pos, r, q, nu);
             let w = nalgebra::Quaternion::new(0.0, nu[3], nu[4], nu[5]);
             let qd = r.quaternion() * w * 0.5;
@@ -187,7 +220,10 @@ fn zero_g_pair(object: ObjectModel) -> (PairModel, PairState) {
     let mut x = model.initial;
     // Give everything some motion.
     let mut nu = VecV::zeros();
-    for (k, v) in [0.2, -0.1, 0.3, 0.5, -0.4, 0.2, 1.0, -0.6].iter().enumerate() {
+    for (k, v) in [0.2, -0.1, 0.3, 0.5, -0.4, 0.2, 1.0, -0.6]
+        .iter()
+        .enumerate()
+    {
         nu[k] = *v;
     }
     UamView::set_nu(&mut x, 0, &nu);
@@ -222,14 +258,26 @@ fn pair_momentum_rate_equals_external_forces() {
         let mut moment = Vector3::zeros();
         for i in 0..2 {
             let d = &mut data.uam[i];
-            kinematics(&model.uam[i], d, &UamView::position(&x, i), &UamView::attitude(&x, i), &UamView::joints(&x, i));
-            moment += d.position.cross(&Vector3::new(0.0, 0.0, -model.uam[i].uav_mass * G));
+            kinematics(
+                &model.uam[i],
+                d,
+                &UamView::position(&x, i),
+                &UamView::attitude(&x, i),
+                &UamView::joints(&x, i),
+            );
+            moment += d
+                .position
+                .cross(&Vector3::new(0.0, 0.0, -model.uam[i].uav_mass * G));
             for k in 0..model.uam[i].n {
-                moment += d.link_com[k].cross(&Vector3::new(0.0, 0.0, -model.uam[i].links[k].mass * G));
+                moment +=
+                    d.link_com[k].cross(&Vector3::new(0.0, 0.0, -model.uam[i].links[k].mass * G));
             }
         }
         match object {
-            ObjectModel::Rigid => moment += BeamView::position(&x).cross(&Vector3::new(0.0, 0.0, -model.object_mass * G)),
+            ObjectModel::Rigid => {
+                moment +=
+                    BeamView::position(&x).cross(&Vector3::new(0.0, 0.0, -model.object_mass * G))
+            }
             ObjectModel::Spring => {
                 let g = model.grippers(&mut data, &x);
                 for (pg, _) in g {
@@ -237,7 +285,10 @@ fn pair_momentum_rate_equals_external_forces() {
                 }
             }
         }
-        assert!((dl - moment).norm() < 1e-4, "{object:?}: dL/dt {dl} vs {moment}");
+        assert!(
+            (dl - moment).norm() < 1e-4,
+            "{object:?}: dL/dt {dl} vs {moment}"
+        );
     }
 }
 
@@ -261,7 +312,10 @@ fn pair_momentum_conserved_in_zero_gravity() {
     let (p1, _) = model.momentum(&mut data, &x);
     let t = dt * steps as f64;
     let expect = p0 + Vector3::new(0.0, 0.0, -total * G * t);
-    assert!((p1 - expect).norm() < 1e-9 * total, "linear momentum {p1} vs {expect}");
+    assert!(
+        (p1 - expect).norm() < 1e-9 * total,
+        "linear momentum {p1} vs {expect}"
+    );
 }
 
 #[test]
@@ -276,10 +330,18 @@ fn hover_is_an_exact_equilibrium() {
         // The thrust carries the UAM and half the beam.
         let expect = (model.uam[0].total_mass + p.object.mass / 2.0) * G;
         for ui in &u {
-            assert!((ui[0] - expect).abs() < 1e-6, "{object:?}: thrust {} vs {expect}", ui[0]);
+            assert!(
+                (ui[0] - expect).abs() < 1e-6,
+                "{object:?}: thrust {} vs {expect}",
+                ui[0]
+            );
         }
         let dx = model.derivative(&mut data, &x, &u).unwrap();
-        assert!(dx.norm() < 1e-9, "{object:?}: derivative at hover {:e}", dx.norm());
+        assert!(
+            dx.norm() < 1e-9,
+            "{object:?}: derivative at hover {:e}",
+            dx.norm()
+        );
         // And with 1% less thrust it is not.
         let mut low = u;
         low[0][0] *= 0.99;
@@ -295,7 +357,9 @@ fn rigid_force_sum_equals_beam_mass_times_acceleration_plus_g() {
     let rb = BeamView::attitude(&x) * UnitQuaternion::from_euler_angles(0.01, 0.02, -0.01);
     BeamView::set_pose(&mut x, &pb, &rb);
     let mut data = PairData::new(&model);
-    let dx = model.derivative(&mut data, &x, &[VecU::zeros(); 2]).unwrap();
+    let dx = model
+        .derivative(&mut data, &x, &[VecU::zeros(); 2])
+        .unwrap();
     let sum = data.wrench[0].fixed_rows::<3>(0) + data.wrench[1].fixed_rows::<3>(0);
     let a = data.beam_acc;
     let expect = -(a + Vector3::new(0.0, 0.0, G)) * model.object_mass;
@@ -309,7 +373,11 @@ fn rigid_force_sum_equals_beam_mass_times_acceleration_plus_g() {
 fn step_guard_fires_above_the_limit_only() {
     let model = PairModel::new(&Params::paper());
     let r = modes(&model);
-    assert!(r.max_rk4_dt > 1e-4 && r.max_rk4_dt < 1e-1, "{}", r.max_rk4_dt);
+    assert!(
+        r.max_rk4_dt > 1e-4 && r.max_rk4_dt < 1e-1,
+        "{}",
+        r.max_rk4_dt
+    );
     assert!(check_step(0.99 * r.max_rk4_dt, r.max_rk4_dt, r.fastest_hz).is_ok());
     assert!(check_step(1.01 * r.max_rk4_dt, r.max_rk4_dt, r.fastest_hz).is_err());
     // And the limit is real: RK4 just below it stays bounded, well above it blows up.

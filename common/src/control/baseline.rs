@@ -27,7 +27,8 @@ pub struct Baseline {
 impl Baseline {
     pub fn new(p: &Params) -> Baseline {
         let b = &p.baseline;
-        let mass = p.uav.mass + p.arm.links.iter().map(|l| l.mass).sum::<f64>() + p.object.mass / 2.0;
+        let mass =
+            p.uav.mass + p.arm.links.iter().map(|l| l.mass).sum::<f64>() + p.object.mass / 2.0;
         let inertia = Vector3::from(p.uav.inertia);
         Baseline {
             gains: LeeGains {
@@ -47,8 +48,24 @@ impl Baseline {
     }
 
     pub fn step(&mut self, model: &UamModel, m: &Measured, r: &Reference, cmd: &mut CommandV1) {
-        let out = lee(&self.gains, self.mass, &self.inertia, m, &r.position, &r.velocity, &r.acceleration, r.yaw, r.yaw_rate, &Vector3::zeros());
-        cmd.u = [out.thrust, out.torque.x / self.arm_length, out.torque.y / self.arm_length, out.torque.z];
+        let out = lee(
+            &self.gains,
+            self.mass,
+            &self.inertia,
+            m,
+            &r.position,
+            &r.velocity,
+            &r.acceleration,
+            r.yaw,
+            r.yaw_rate,
+            &Vector3::zeros(),
+        );
+        cmd.u = [
+            out.thrust,
+            out.torque.x / self.arm_length,
+            out.torque.y / self.arm_length,
+            out.torque.z,
+        ];
         for k in 0..model.n {
             cmd.tau[k] = self.kp[k] * (self.q_ref[k] - m.q[k]) - self.kd[k] * m.nu[6 + k];
         }

@@ -7,7 +7,10 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
-use super::{answer, arm_reference, computed_torque, hold_from, wrench_generalised, Controller, LowPass, Measured};
+use super::{
+    answer, arm_reference, computed_torque, hold_from, wrench_generalised, Controller, LowPass,
+    Measured,
+};
 use crate::config::Params;
 use crate::model::{UamData, UamModel, G};
 use crate::msg::{CommandV1, Role, StateV1};
@@ -40,7 +43,13 @@ impl Follower {
         let c = &p.control;
         let dt = 1.0 / p.timing.control_hz;
         Follower {
-            gains: LeeGains { kx: Vector3::from(c.lee_kx), kv: Vector3::from(c.lee_kv), kr: Vector3::from(c.lee_kr), kw: Vector3::from(c.lee_kw), max_tilt: c.max_tilt },
+            gains: LeeGains {
+                kx: Vector3::from(c.lee_kx),
+                kv: Vector3::from(c.lee_kv),
+                kr: Vector3::from(c.lee_kr),
+                kw: Vector3::from(c.lee_kw),
+                max_tilt: c.max_tilt,
+            },
             inertia: Matrix3::from_diagonal(&Vector3::from(p.uav.inertia)),
             dt,
             wrench: LowPass::new(c.follower_lpf_hz, dt),
@@ -50,7 +59,11 @@ impl Follower {
             tare_joints: [0.0; crate::msg::MAX_JOINTS],
             yaw_ref: 0.0,
             seq: 0,
-            last: CommandV1 { role: Role::Follower as u32, n_joints: p.n_joints() as u32, ..CommandV1::ZERO },
+            last: CommandV1 {
+                role: Role::Follower as u32,
+                n_joints: p.n_joints() as u32,
+                ..CommandV1::ZERO
+            },
             hover_thrust: (model.total_mass + p.object.mass / 2.0) * G,
             data: UamData::new(&model),
             model,
@@ -71,7 +84,12 @@ impl Controller for Follower {
             self.yaw_ref = m.yaw;
             self.tare = Some(raw);
             crate::model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
-            let g = wrench_generalised(&self.model, &mut self.data, &Vector3::new(raw[0], raw[1], raw[2]), &Vector3::new(raw[3], raw[4], raw[5]));
+            let g = wrench_generalised(
+                &self.model,
+                &mut self.data,
+                &Vector3::new(raw[0], raw[1], raw[2]),
+                &Vector3::new(raw[3], raw[4], raw[5]),
+            );
             self.tare_torque = Vector3::new(g[3], g[4], g[5]);
             for k in 0..self.model.n {
                 self.tare_joints[k] = g[6 + k];
@@ -85,21 +103,55 @@ impl Controller for Follower {
         let dm = heading.inverse() * Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
         // eq. (21), the rows a quadrotor can follow; along x the beam's drag shows as pitch
         // torque at the gripper, not as force.
-        let v_d = heading * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
+        let v_d = heading
+            * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
         let yaw_rate_d = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
         self.p_ref += v_d * self.dt;
         self.yaw_ref += yaw_rate_d * self.dt;
         // eq. (22) via Lee SE(3): the tared load share is fed forward in thrust.
         let load = Vector3::new(0.0, 0.0, -tare[2]);
-        let out = lee(&self.gains, self.model.total_mass, &self.inertia, &m, &self.p_ref, &v_d, &Vector3::zeros(), self.yaw_ref, yaw_rate_d, &load);
+        let out = lee(
+            &self.gains,
+            self.model.total_mass,
+            &self.inertia,
+            &m,
+            &self.p_ref,
+            &v_d,
+            &Vector3::zeros(),
+            self.yaw_ref,
+            yaw_rate_d,
+            &load,
+        );
         let la = self.p.uav.arm_length;
         // The load share's moment is fed forward on the joint axis, like its force in thrust.
         let ff = -self.tare_torque;
-        cmd.u = [out.thrust, (out.torque.x + ff.x) / la, out.torque.y / la, out.torque.z];
+        cmd.u = [
+            out.thrust,
+            (out.torque.x + ff.x) / la,
+            out.torque.y / la,
+            out.torque.z,
+        ];
         // eq. (23): computed torque, no wrench term.
         let (q_d, qd_d, qdd_d) = arm_reference(&self.p, &m, out.omega_dot.x);
-        let base = [out.acc.x, out.acc.y, out.acc.z, out.omega_dot.x, out.omega_dot.y, out.omega_dot.z];
-        let (tau, _) = computed_torque(&self.model, &mut self.data, &m, &base, &q_d, &qd_d, &qdd_d, &c.arm_kp, &c.arm_kd);
+        let base = [
+            out.acc.x,
+            out.acc.y,
+            out.acc.z,
+            out.omega_dot.x,
+            out.omega_dot.y,
+            out.omega_dot.z,
+        ];
+        let (tau, _) = computed_torque(
+            &self.model,
+            &mut self.data,
+            &m,
+            &base,
+            &q_d,
+            &qd_d,
+            &qdd_d,
+            &c.arm_kp,
+            &c.arm_kd,
+        );
         for k in 0..self.model.n {
             cmd.tau[k] = tau[k] - self.tare_joints[k];
         }

@@ -5,7 +5,10 @@
 use nalgebra::Vector3;
 
 use super::baseline::Baseline;
-use super::{answer, arm_reference, computed_torque, hold_from, wrench_generalised, tilt_reference, wrap, Controller, LeaderLaw, LowPass, Measured};
+use super::{
+    answer, arm_reference, computed_torque, hold_from, tilt_reference, wrap, wrench_generalised,
+    Controller, LeaderLaw, LowPass, Measured,
+};
 use crate::config::Params;
 use crate::model::{UamData, UamModel, G};
 use crate::msg::{CommandV1, Role, StateV1};
@@ -39,7 +42,11 @@ impl Leader {
             force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
             baseline: Baseline::new(p),
             seq: 0,
-            last: CommandV1 { role: Role::Leader as u32, n_joints: p.n_joints() as u32, ..CommandV1::ZERO },
+            last: CommandV1 {
+                role: Role::Leader as u32,
+                n_joints: p.n_joints() as u32,
+                ..CommandV1::ZERO
+            },
             hover_thrust,
         }
     }
@@ -52,7 +59,9 @@ impl Leader {
         let r = self.scenario.reference(m.t);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
-        let acc = r.acceleration - Vector3::from(c.pos_kp).component_mul(&e) - Vector3::from(c.pos_kd).component_mul(&ed);
+        let acc = r.acceleration
+            - Vector3::from(c.pos_kp).component_mul(&e)
+            - Vector3::from(c.pos_kd).component_mul(&ed);
         let (roll_d, pitch_d) = tilt_reference(&acc, r.yaw, c.max_tilt);
         let ib = self.p.uav.inertia;
         let la = self.p.uav.arm_length;
@@ -64,11 +73,25 @@ impl Leader {
             -c.yaw_kd * (w.z - r.yaw_rate) - c.yaw_kp * wrap(m.yaw - r.yaw),
         );
         let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, wdot.x);
-        let (tau, reaction) = computed_torque(&self.model, &mut self.data, m, &[acc.x, acc.y, acc.z, wdot.x, wdot.y, wdot.z], &q_d, &qd_d, &qdd_d, &c.arm_kp, &c.arm_kd);
+        let (tau, reaction) = computed_torque(
+            &self.model,
+            &mut self.data,
+            m,
+            &[acc.x, acc.y, acc.z, wdot.x, wdot.y, wdot.z],
+            &q_d,
+            &qd_d,
+            &qdd_d,
+            &c.arm_kp,
+            &c.arm_kd,
+        );
         let jf = wrench_generalised(&self.model, &mut self.data, &m.force, &m.torque);
         let fz = self.force_z.update(&[m.force.z])[0];
         let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
-        let a = [(ib[1] - ib[2]) / ib[0], (ib[2] - ib[0]) / ib[1], (ib[0] - ib[1]) / ib[2]];
+        let a = [
+            (ib[1] - ib[2]) / ib[0],
+            (ib[2] - ib[0]) / ib[1],
+            (ib[0] - ib[1]) / ib[2],
+        ];
         // eq. (18): feedback linearisation; reaction torques as torques (errata 4: / l_a only).
         let mut u = [
             (self.model.total_mass * (acc.z + G) - fz) / tilt,

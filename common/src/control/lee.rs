@@ -71,5 +71,10 @@ pub fn lee(
     let e_w = m.omega - omega_d;
     let omega_dot = -g.kr.component_mul(&e_r) - g.kw.component_mul(&e_w);
     let torque = inertia * omega_dot + m.omega.cross(&(inertia * m.omega));
-    LeeOutput { thrust: f.dot(&r.column(2)), torque, acc: f / mass - Vector3::new(0.0, 0.0, G), omega_dot }
+    LeeOutput {
+        thrust: f.dot(&r.column(2)),
+        torque,
+        acc: f / mass - Vector3::new(0.0, 0.0, G),
+        omega_dot,
+    }
 }

@@ -5,8 +5,8 @@
 
 pub mod baseline;
 pub mod follower;
-pub mod lee;
 pub mod leader;
+pub mod lee;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -33,7 +33,9 @@ impl std::str::FromStr for LeaderLaw {
         match s {
             "model" => Ok(LeaderLaw::Model),
             "baseline" => Ok(LeaderLaw::Baseline),
-            _ => Err(format!("unknown controller `{s}` (expected `model` or `baseline`)")),
+            _ => Err(format!(
+                "unknown controller `{s}` (expected `model` or `baseline`)"
+            )),
         }
     }
 }
@@ -57,7 +59,11 @@ pub struct LowPass<const N: usize> {
 
 impl<const N: usize> LowPass<N> {
     pub fn new(cutoff_hz: f64, dt: f64) -> Self {
-        LowPass { alpha: 1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz * dt).exp(), y: [0.0; N], primed: false }
+        LowPass {
+            alpha: 1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz * dt).exp(),
+            y: [0.0; N],
+            primed: false,
+        }
     }
     /// Starts at the first sample, so a tared signal starts at zero.
     pub fn update(&mut self, x: &[f64; N]) -> [f64; N] {
@@ -91,7 +97,12 @@ pub struct Measured {
 
 impl Measured {
     pub fn from(s: &StateV1) -> Measured {
-        let attitude = UnitQuaternion::from_quaternion(Quaternion::new(s.quaternion[0], s.quaternion[1], s.quaternion[2], s.quaternion[3]));
+        let attitude = UnitQuaternion::from_quaternion(Quaternion::new(
+            s.quaternion[0],
+            s.quaternion[1],
+            s.quaternion[2],
+            s.quaternion[3],
+        ));
         let (roll, pitch, yaw) = attitude.euler_angles();
         let mut nu = VecV::zeros();
         for k in 0..3 {
@@ -121,7 +132,11 @@ impl Measured {
 /// Arm reference of the recipe: the paper's q_ref with the first joint turned against the
 /// UAV's roll so the arm stays vertical (q_d = q_ref - phi, qdot_d = -omega_x,
 /// qddot_d = -commanded roll acceleration).
-pub fn arm_reference(p: &Params, m: &Measured, roll_acc: f64) -> ([f64; MAX_JOINTS], [f64; MAX_JOINTS], [f64; MAX_JOINTS]) {
+pub fn arm_reference(
+    p: &Params,
+    m: &Measured,
+    roll_acc: f64,
+) -> ([f64; MAX_JOINTS], [f64; MAX_JOINTS], [f64; MAX_JOINTS]) {
     let mut q = [0.0; MAX_JOINTS];
     let mut qd = [0.0; MAX_JOINTS];
     let mut qdd = [0.0; MAX_JOINTS];
@@ -176,7 +191,12 @@ pub fn computed_torque(
 
 /// `J^T F`: the generalised force a gripper wrench produces: on the base (force world, torque
 /// body) and on each joint (kinematics must be current).
-pub fn wrench_generalised(model: &UamModel, data: &mut UamData, force: &Vector3<f64>, torque: &Vector3<f64>) -> VecV {
+pub fn wrench_generalised(
+    model: &UamModel,
+    data: &mut UamData,
+    force: &Vector3<f64>,
+    torque: &Vector3<f64>,
+) -> VecV {
     crate::model::gripper_jacobian(model, data);
     let w = crate::model::Vec6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
     data.jacobian.transpose() * w
@@ -190,7 +210,10 @@ pub fn tilt_reference(acc: &Vector3<f64>, yaw: f64, max_tilt: f64) -> (f64, f64)
     let norm = a.norm().max(1e-6);
     let roll = ((a.x * s - a.y * c) / norm).clamp(-1.0, 1.0).asin();
     let pitch = (a.x * c + a.y * s).atan2(a.z.max(1e-6));
-    (roll.clamp(-max_tilt, max_tilt), pitch.clamp(-max_tilt, max_tilt))
+    (
+        roll.clamp(-max_tilt, max_tilt),
+        pitch.clamp(-max_tilt, max_tilt),
+    )
 }
 
 /// Wraps an angle to (-pi, pi].
@@ -214,7 +237,14 @@ pub trait Controller {
 
 /// Fills the header of a command answering `s`.
 pub fn answer(role: Role, n: usize, seq: u64, s: &StateV1) -> CommandV1 {
-    CommandV1 { seq, state_seq: s.seq, stamp_state_pub_ns: s.stamp_pub_ns, role: role as u32, n_joints: n as u32, ..CommandV1::ZERO }
+    CommandV1 {
+        seq,
+        state_seq: s.seq,
+        stamp_state_pub_ns: s.stamp_pub_ns,
+        role: role as u32,
+        n_joints: n as u32,
+        ..CommandV1::ZERO
+    }
 }
 
 /// A safe hold command from the last command: hover thrust, no attitude torque.

@@ -6,7 +6,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::{skew, UamData, UamModel, MatV};
+use super::{skew, MatV, UamData, UamModel};
 
 type M6 = SMatrix<f64, 6, 6>;
 type V6 = SVector<f64, 6>;
@@ -15,10 +15,13 @@ type V6 = SVector<f64, 6>;
 fn spatial_inertia(m: f64, c: &Vector3<f64>, ic: &Matrix3<f64>) -> M6 {
     let s = skew(c);
     let mut out = M6::zeros();
-    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&(ic + s * s.transpose() * m));
+    out.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(ic + s * s.transpose() * m));
     out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(s * m));
-    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&(s.transpose() * m));
-    out.fixed_view_mut::<3, 3>(3, 3).copy_from(&(Matrix3::identity() * m));
+    out.fixed_view_mut::<3, 3>(3, 0)
+        .copy_from(&(s.transpose() * m));
+    out.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(Matrix3::identity() * m));
     out
 }
 

@@ -6,13 +6,25 @@ use super::VecU;
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum IntegrateError {
     #[error("timing.physics_dt: {dt} s is above the RK4 stability limit {limit:.3e} s of this model (fastest mode {fastest_hz:.0} Hz); use a smaller step")]
-    StepTooLarge { dt: f64, limit: f64, fastest_hz: f64 },
-    #[error("the state became non-finite or a mass matrix lost positive-definiteness at t = {t:.4} s")]
+    StepTooLarge {
+        dt: f64,
+        limit: f64,
+        fastest_hz: f64,
+    },
+    #[error(
+        "the state became non-finite or a mass matrix lost positive-definiteness at t = {t:.4} s"
+    )]
     Diverged { t: f64 },
 }
 
 /// One classical RK4 step of length `dt` with inputs held (zero-order hold over the step).
-pub fn rk4_step(model: &PairModel, data: &mut PairData, x: &mut PairState, u: &[VecU; 2], dt: f64) -> Option<()> {
+pub fn rk4_step(
+    model: &PairModel,
+    data: &mut PairData,
+    x: &mut PairState,
+    u: &[VecU; 2],
+    dt: f64,
+) -> Option<()> {
     let k1 = model.derivative(data, x, u)?;
     let k2 = model.derivative(data, &(*x + k1 * (dt / 2.0)), u)?;
     let k3 = model.derivative(data, &(*x + k2 * (dt / 2.0)), u)?;
@@ -29,7 +41,11 @@ pub fn rk4_step(model: &PairModel, data: &mut PairData, x: &mut PairState, u: &[
 /// Refuses a physics step above the stability limit found by [`modes`](super::modes).
 pub fn check_step(dt: f64, limit: f64, fastest_hz: f64) -> Result<(), IntegrateError> {
     if dt > limit {
-        Err(IntegrateError::StepTooLarge { dt, limit, fastest_hz })
+        Err(IntegrateError::StepTooLarge {
+            dt,
+            limit,
+            fastest_hz,
+        })
     } else {
         Ok(())
     }

@@ -51,18 +51,30 @@ impl Mixer {
         let (b, d) = (self.b, self.d);
         let t = u[0] / (4.0 * b);
         let y = u[3] / (4.0 * d);
-        [t + u[2] / (2.0 * b) - y, t - u[1] / (2.0 * b) + y, t - u[2] / (2.0 * b) - y, t + u[1] / (2.0 * b) + y]
+        [
+            t + u[2] / (2.0 * b) - y,
+            t - u[1] / (2.0 * b) + y,
+            t - u[2] / (2.0 * b) - y,
+            t + u[1] / (2.0 * b) + y,
+        ]
     }
 
     fn feasible(&self, w2: &[f64; 4]) -> bool {
         let max2 = self.max_speed * self.max_speed;
-        w2.iter().all(|&x| (-1e-9..=max2 * (1.0 + 1e-12)).contains(&x))
+        w2.iter()
+            .all(|&x| (-1e-9..=max2 * (1.0 + 1e-12)).contains(&x))
     }
 
     /// Rotor speeds for the requested inputs, limited in priority order.
     pub fn mix(&self, u: [f64; 4]) -> Mixed {
         let max2 = self.max_speed * self.max_speed;
-        let mut out = Mixed { rotor_speed: [0.0; 4], u, yaw_limited: false, tilt_limited: false, clipped: false };
+        let mut out = Mixed {
+            rotor_speed: [0.0; 4],
+            u,
+            yaw_limited: false,
+            tilt_limited: false,
+            clipped: false,
+        };
         let mut cmd = u;
         let mut w2 = self.squared_speeds(cmd);
         if !self.feasible(&w2) {
@@ -125,7 +137,11 @@ mod tests {
         let mixed = m.mix(u);
         assert!(!mixed.saturated());
         for i in 0..4 {
-            assert!((mixed.u[i] - u[i]).abs() < 1e-9 * (1.0 + u[i].abs()), "{i}: {:?}", mixed.u);
+            assert!(
+                (mixed.u[i] - u[i]).abs() < 1e-9 * (1.0 + u[i].abs()),
+                "{i}: {:?}",
+                mixed.u
+            );
         }
         let w2 = m.squared_speeds(u);
         let back = m.inputs(w2);

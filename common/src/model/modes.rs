@@ -145,15 +145,22 @@ pub fn modes(model: &PairModel) -> ModeReport {
     let mut data = PairData::new(model);
     let x0 = model.initial;
     let u = model.hover_inputs(&mut data, &x0);
-    let t = Tangent { n: model.uam[0].n, rigid: model.object == ObjectModel::Rigid };
+    let t = Tangent {
+        n: model.uam[0].n,
+        rigid: model.object == ObjectModel::Rigid,
+    };
     let dim = t.dim();
     let mut a = DMatrix::<f64>::zeros(dim, dim);
     for k in 0..dim {
         let eps = 1e-6;
         let xp = t.apply(&x0, k, eps);
         let xm = t.apply(&x0, k, -eps);
-        let fp = model.derivative(&mut data, &xp, &u).map(|d| t.project(&xp, &d));
-        let fm = model.derivative(&mut data, &xm, &u).map(|d| t.project(&xm, &d));
+        let fp = model
+            .derivative(&mut data, &xp, &u)
+            .map(|d| t.project(&xp, &d));
+        let fm = model
+            .derivative(&mut data, &xm, &u)
+            .map(|d| t.project(&xm, &d));
         if let (Some(fp), Some(fm)) = (fp, fm) {
             for r in 0..dim {
                 a[(r, k)] = (fp[r] - fm[r]) / (2.0 * eps);
@@ -161,7 +168,14 @@ pub fn modes(model: &PairModel) -> ModeReport {
         }
     }
     let eig = a.complex_eigenvalues();
-    let mut modes: Vec<Mode> = eig.iter().map(|l| Mode { re: l.re, im: l.im, hz: l.norm() / (2.0 * std::f64::consts::PI) }).collect();
+    let mut modes: Vec<Mode> = eig
+        .iter()
+        .map(|l| Mode {
+            re: l.re,
+            im: l.im,
+            hz: l.norm() / (2.0 * std::f64::consts::PI),
+        })
+        .collect();
     modes.sort_by(|x, y| y.hz.total_cmp(&x.hz));
     let fastest_hz = modes.first().map_or(0.0, |m| m.hz);
     let max_rk4_dt = eig
@@ -169,5 +183,10 @@ pub fn modes(model: &PairModel) -> ModeReport {
         .filter(|l| l.norm() > 1e-3 && l.re <= 1e-9 * l.norm())
         .map(|l| rk4_limit(*l))
         .fold(f64::INFINITY, f64::min);
-    ModeReport { states: dim, modes, fastest_hz, max_rk4_dt }
+    ModeReport {
+        states: dim,
+        modes,
+        fastest_hz,
+        max_rk4_dt,
+    }
 }

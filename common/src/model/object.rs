@@ -62,7 +62,9 @@ pub fn cantilever_stiffness(s: &Section, len: f64, dir: f64) -> Mat6 {
 pub fn series(k1: &Mat6, k2: &Mat6) -> Mat6 {
     let inv1 = k1.try_inverse().expect("stiffness is positive-definite");
     let inv2 = k2.try_inverse().expect("stiffness is positive-definite");
-    (inv1 + inv2).try_inverse().expect("stiffness is positive-definite")
+    (inv1 + inv2)
+        .try_inverse()
+        .expect("stiffness is positive-definite")
 }
 
 /// A 6x6 spring-damper between two frames, in a frame `rot` (columns: the spring's axes in the
@@ -118,7 +120,10 @@ impl Spring6 {
         let t = frame * Vector3::new(w_s[3], w_s[4], w_s[5]);
         // On b at pb: -f, and the torque that balances a's about a common point.
         let tb = -t - (pa - pb).cross(&f);
-        SpringWrench { on_a: Vec6::new(f.x, f.y, f.z, t.x, t.y, t.z), on_b: Vec6::new(-f.x, -f.y, -f.z, tb.x, tb.y, tb.z) }
+        SpringWrench {
+            on_a: Vec6::new(f.x, f.y, f.z, t.x, t.y, t.z),
+            on_b: Vec6::new(-f.x, -f.y, -f.z, tb.x, tb.y, tb.z),
+        }
     }
 }
 

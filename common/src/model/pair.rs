@@ -48,11 +48,19 @@ impl UamView {
     /// Generalised velocity `[v_E, omega_B, qdot]`.
     pub fn nu(x: &PairState, i: usize) -> VecV {
         let mut nu = VecV::zeros();
-        nu.fixed_rows_mut::<6>(0).copy_from(&x.fixed_rows::<6>(i * UAM_NX + OFF_V));
-        nu.fixed_rows_mut::<MAX_JOINTS>(6).copy_from(&x.fixed_rows::<MAX_JOINTS>(i * UAM_NX + OFF_QD));
+        nu.fixed_rows_mut::<6>(0)
+            .copy_from(&x.fixed_rows::<6>(i * UAM_NX + OFF_V));
+        nu.fixed_rows_mut::<MAX_JOINTS>(6)
+            .copy_from(&x.fixed_rows::<MAX_JOINTS>(i * UAM_NX + OFF_QD));
         nu
     }
-    pub fn set_pose(x: &mut PairState, i: usize, p: &Vector3<f64>, r: &UnitQuaternion<f64>, q: &[f64]) {
+    pub fn set_pose(
+        x: &mut PairState,
+        i: usize,
+        p: &Vector3<f64>,
+        r: &UnitQuaternion<f64>,
+        q: &[f64],
+    ) {
         let o = i * UAM_NX;
         x.fixed_rows_mut::<3>(o).copy_from(p);
         let c = r.quaternion().coords; // (x, y, z, w)
@@ -66,8 +74,10 @@ impl UamView {
     }
     pub fn set_nu(x: &mut PairState, i: usize, nu: &VecV) {
         let o = i * UAM_NX;
-        x.fixed_rows_mut::<6>(o + OFF_V).copy_from(&nu.fixed_rows::<6>(0));
-        x.fixed_rows_mut::<MAX_JOINTS>(o + OFF_QD).copy_from(&nu.fixed_rows::<MAX_JOINTS>(6));
+        x.fixed_rows_mut::<6>(o + OFF_V)
+            .copy_from(&nu.fixed_rows::<6>(0));
+        x.fixed_rows_mut::<MAX_JOINTS>(o + OFF_QD)
+            .copy_from(&nu.fixed_rows::<MAX_JOINTS>(6));
     }
 }
 
@@ -108,7 +118,8 @@ fn quat_rate(x: &PairState, o: usize, w: &Vector3<f64>) -> [f64; 4] {
 /// Renormalises every quaternion of the state (after an integration step).
 pub fn normalize(x: &mut PairState) {
     for o in [3, UAM_NX + 3, BEAM + 3] {
-        let n = (x[o] * x[o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2] + x[o + 3] * x[o + 3]).sqrt();
+        let n =
+            (x[o] * x[o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2] + x[o + 3] * x[o + 3]).sqrt();
         for k in 0..4 {
             x[o + k] /= n;
         }
@@ -152,7 +163,11 @@ pub struct PairData {
 
 impl PairData {
     pub fn new(m: &PairModel) -> PairData {
-        PairData { uam: [UamData::new(&m.uam[0]), UamData::new(&m.uam[1])], wrench: [Vec6::zeros(); 2], beam_acc: Vector3::zeros() }
+        PairData {
+            uam: [UamData::new(&m.uam[0]), UamData::new(&m.uam[1])],
+            wrench: [Vec6::zeros(); 2],
+            beam_acc: Vector3::zeros(),
+        }
     }
 }
 
@@ -175,12 +190,21 @@ impl PairModel {
         );
         // Leader end at +y, follower end at -y of the beam frame.
         let grasp = [
-            Spring6 { k: series(&kg, &cantilever_stiffness(&section, half, 1.0)), c: cg },
-            Spring6 { k: series(&kg, &cantilever_stiffness(&section, half, -1.0)), c: cg },
+            Spring6 {
+                k: series(&kg, &cantilever_stiffness(&section, half, 1.0)),
+                c: cg,
+            },
+            Spring6 {
+                k: series(&kg, &cantilever_stiffness(&section, half, -1.0)),
+                c: cg,
+            },
         ];
         let (cl, cr) = (o.damping_linear, o.damping_rotational);
         // From the leader's gripper the beam runs along -y to the follower's.
-        let spring = Spring6 { k: cantilever_stiffness(&section, o.length, -1.0), c: Vec6::new(cl, cl, cl, cr, cr, cr) };
+        let spring = Spring6 {
+            k: cantilever_stiffness(&section, o.length, -1.0),
+            c: Vec6::new(cl, cl, cl, cr, cr, cr),
+        };
         let mut m = PairModel {
             uam: [uam, uam],
             object: o.model,
@@ -249,16 +273,38 @@ impl PairModel {
         let mut dx = PairState::zeros();
         self.object_wrenches(data, x, &mut dx);
         let o = BEAM;
-        Vec6::new(dx[o + 7], dx[o + 8], dx[o + 9], dx[o + 10], dx[o + 11], dx[o + 12])
+        Vec6::new(
+            dx[o + 7],
+            dx[o + 8],
+            dx[o + 9],
+            dx[o + 10],
+            dx[o + 11],
+            dx[o + 12],
+        )
     }
 
     /// Gripper point and orientation of each UAM (runs kinematics).
-    pub fn grippers(&self, data: &mut PairData, x: &PairState) -> [(Vector3<f64>, UnitQuaternion<f64>); 2] {
+    pub fn grippers(
+        &self,
+        data: &mut PairData,
+        x: &PairState,
+    ) -> [(Vector3<f64>, UnitQuaternion<f64>); 2] {
         let mut out = [(Vector3::zeros(), UnitQuaternion::identity()); 2];
         for (i, o) in out.iter_mut().enumerate() {
             let d = &mut data.uam[i];
-            super::kinematics(&self.uam[i], d, &UamView::position(x, i), &UamView::attitude(x, i), &UamView::joints(x, i));
-            *o = (d.tool_position, UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(d.tool_rotation)));
+            super::kinematics(
+                &self.uam[i],
+                d,
+                &UamView::position(x, i),
+                &UamView::attitude(x, i),
+                &UamView::joints(x, i),
+            );
+            *o = (
+                d.tool_position,
+                UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+                    d.tool_rotation,
+                )),
+            );
         }
         out
     }
@@ -272,21 +318,40 @@ impl PairModel {
         let mut wg = [Vector3::zeros(); 2];
         for i in 0..2 {
             let d = &mut data.uam[i];
-            super::kinematics(&self.uam[i], d, &UamView::position(x, i), &UamView::attitude(x, i), &UamView::joints(x, i));
+            super::kinematics(
+                &self.uam[i],
+                d,
+                &UamView::position(x, i),
+                &UamView::attitude(x, i),
+                &UamView::joints(x, i),
+            );
             super::gripper_jacobian(&self.uam[i], d);
             let tw = d.jacobian * UamView::nu(x, i);
             pg[i] = d.tool_position;
-            rg[i] = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(d.tool_rotation));
+            rg[i] = UnitQuaternion::from_rotation_matrix(
+                &nalgebra::Rotation3::from_matrix_unchecked(d.tool_rotation),
+            );
             vg[i] = Vector3::new(tw[0], tw[1], tw[2]);
             wg[i] = Vector3::new(tw[3], tw[4], tw[5]);
         }
         let weight = Vector3::new(0.0, 0.0, -self.object_mass * G);
         match self.object {
             ObjectModel::Spring => {
-                let frame = (rg[0] * self.spring_frame_in_leader).to_rotation_matrix().into_inner();
+                let frame = (rg[0] * self.spring_frame_in_leader)
+                    .to_rotation_matrix()
+                    .into_inner();
                 let w = self.spring.wrench(
-                    &pg[0], &rg[0], &vg[0], &wg[0], &pg[1], &rg[1], &vg[1], &wg[1],
-                    &self.spring_rest_rot, &self.spring_rest_offset, &frame,
+                    &pg[0],
+                    &rg[0],
+                    &vg[0],
+                    &wg[0],
+                    &pg[1],
+                    &rg[1],
+                    &vg[1],
+                    &wg[1],
+                    &self.spring_rest_rot,
+                    &self.spring_rest_offset,
+                    &frame,
                 );
                 data.wrench = [w.on_a, w.on_b];
                 // Each gripper also carries half the (massless model's) weight.
@@ -309,8 +374,17 @@ impl PairModel {
                     let pe = pb + arm;
                     let ve = vb + wb.cross(&arm);
                     let w = self.grasp[i].wrench(
-                        &pg[i], &rg[i], &vg[i], &wg[i], &pe, &rb, &ve, &wb,
-                        &self.grasp_rest[i], &Vector3::zeros(), &rbm,
+                        &pg[i],
+                        &rg[i],
+                        &vg[i],
+                        &wg[i],
+                        &pe,
+                        &rb,
+                        &ve,
+                        &wb,
+                        &self.grasp_rest[i],
+                        &Vector3::zeros(),
+                        &rbm,
                     );
                     data.wrench[i] = w.on_a;
                     let fe = Vector3::new(w.on_b[0], w.on_b[1], w.on_b[2]);
@@ -320,7 +394,8 @@ impl PairModel {
                 let acc = force / self.object_mass;
                 data.beam_acc = acc;
                 let ib = self.beam_inertia;
-                let wdot = ib.try_inverse().unwrap_or_else(Matrix3::identity) * (rbm.transpose() * torque - wb_body.cross(&(ib * wb_body)));
+                let wdot = ib.try_inverse().unwrap_or_else(Matrix3::identity)
+                    * (rbm.transpose() * torque - wb_body.cross(&(ib * wb_body)));
                 let o = BEAM;
                 dx.fixed_rows_mut::<3>(o).copy_from(&vb);
                 let qr = quat_rate(x, o + 3, &wb_body);
@@ -335,22 +410,36 @@ impl PairModel {
 
     /// The pair's state derivative under inputs `u` (per UAM `[U1..U4, tau]`, as produced by
     /// the rotors). Fills `data.wrench`. Returns `None` if a mass matrix is not positive-definite.
-    pub fn derivative(&self, data: &mut PairData, x: &PairState, u: &[VecU; 2]) -> Option<PairState> {
+    pub fn derivative(
+        &self,
+        data: &mut PairData,
+        x: &PairState,
+        u: &[VecU; 2],
+    ) -> Option<PairState> {
         let mut dx = PairState::zeros();
         self.object_wrenches(data, x, &mut dx);
         for i in 0..2 {
             let nu = UamView::nu(x, i);
             // object_wrenches left kinematics and the Jacobian current for this state.
-            let nudot = forward_dynamics_kinematics_done(&self.uam[i], &mut data.uam[i], &nu, &u[i], &data.wrench[i])?;
+            let nudot = forward_dynamics_kinematics_done(
+                &self.uam[i],
+                &mut data.uam[i],
+                &nu,
+                &u[i],
+                &data.wrench[i],
+            )?;
             let o = i * UAM_NX;
             dx.fixed_rows_mut::<3>(o).copy_from(&nu.fixed_rows::<3>(0));
             let qr = quat_rate(x, o + 3, &Vector3::new(nu[3], nu[4], nu[5]));
             for k in 0..4 {
                 dx[o + 3 + k] = qr[k];
             }
-            dx.fixed_rows_mut::<MAX_JOINTS>(o + OFF_Q).copy_from(&nu.fixed_rows::<MAX_JOINTS>(6));
-            dx.fixed_rows_mut::<6>(o + OFF_V).copy_from(&nudot.fixed_rows::<6>(0));
-            dx.fixed_rows_mut::<MAX_JOINTS>(o + OFF_QD).copy_from(&nudot.fixed_rows::<MAX_JOINTS>(6));
+            dx.fixed_rows_mut::<MAX_JOINTS>(o + OFF_Q)
+                .copy_from(&nu.fixed_rows::<MAX_JOINTS>(6));
+            dx.fixed_rows_mut::<6>(o + OFF_V)
+                .copy_from(&nudot.fixed_rows::<6>(0));
+            dx.fixed_rows_mut::<MAX_JOINTS>(o + OFF_QD)
+                .copy_from(&nudot.fixed_rows::<MAX_JOINTS>(6));
         }
         Some(dx)
     }
@@ -386,7 +475,13 @@ impl PairModel {
         for i in 0..2 {
             let d = &mut data.uam[i];
             let p = UamView::position(x, i);
-            super::kinematics(&self.uam[i], d, &p, &UamView::attitude(x, i), &UamView::joints(x, i));
+            super::kinematics(
+                &self.uam[i],
+                d,
+                &p,
+                &UamView::attitude(x, i),
+                &UamView::joints(x, i),
+            );
             super::crba(&self.uam[i], d);
             let h = d.mass_matrix * UamView::nu(x, i);
             let pl = Vector3::new(h[0], h[1], h[2]);
@@ -406,7 +501,12 @@ impl PairModel {
 
     /// Number of physical states: 2 (6 + n) per UAM, plus 12 for the rigid beam.
     pub fn state_count(&self) -> usize {
-        2 * 2 * self.uam[0].nv() + if self.object == ObjectModel::Rigid { 12 } else { 0 }
+        2 * 2 * self.uam[0].nv()
+            + if self.object == ObjectModel::Rigid {
+                12
+            } else {
+                0
+            }
     }
 }
 

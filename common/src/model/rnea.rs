@@ -39,7 +39,8 @@ pub fn rnea(model: &UamModel, data: &mut UamData, nu: &VecV, nudot: &VecV) -> Ve
 
     // Backward recursion: force and moment (about the joint origin) that the parent applies.
     let mut tau = VecV::zeros();
-    let (mut f_next, mut n_next, mut o_next) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+    let (mut f_next, mut n_next, mut o_next) =
+        (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
     for k in (0..model.n).rev() {
         let link = &model.links[k];
         let o = data.joint_origin[k];
@@ -48,7 +49,11 @@ pub fn rnea(model: &UamModel, data: &mut UamData, nu: &VecV, nudot: &VecV) -> Ve
         let (w, a) = (data.omega[k], data.alpha[k]);
         let m_acc = data.acc_com[k] * link.mass;
         let f = m_acc + f_next;
-        let n = inertia * a + w.cross(&(inertia * w)) + c.cross(&m_acc) + n_next + (o_next - o).cross(&f_next);
+        let n = inertia * a
+            + w.cross(&(inertia * w))
+            + c.cross(&m_acc)
+            + n_next
+            + (o_next - o).cross(&f_next);
         data.force[k] = f;
         data.moment[k] = n;
         tau[6 + k] = data.joint_axis[k].dot(&n);
@@ -57,15 +62,27 @@ pub fn rnea(model: &UamModel, data: &mut UamData, nu: &VecV, nudot: &VecV) -> Ve
 
     // The base: the UAV's own Newton-Euler plus the arm's reaction at joint 1 (eqs. 11-13).
     let (f1, n1) = if model.n > 0 {
-        (data.force[0], data.moment[0] + (data.joint_origin[0] - data.position).cross(&data.force[0]))
+        (
+            data.force[0],
+            data.moment[0] + (data.joint_origin[0] - data.position).cross(&data.force[0]),
+        )
     } else {
         (Vector3::zeros(), Vector3::zeros())
     };
     let reaction_torque_b = r.transpose() * n1;
-    data.base_reaction = Vec6::new(f1.x, f1.y, f1.z, reaction_torque_b.x, reaction_torque_b.y, reaction_torque_b.z);
+    data.base_reaction = Vec6::new(
+        f1.x,
+        f1.y,
+        f1.z,
+        reaction_torque_b.x,
+        reaction_torque_b.y,
+        reaction_torque_b.z,
+    );
     let force = acc0 * model.uav_mass + f1;
     let ib = model.uav_inertia;
-    let torque = ib * Vector3::new(nudot[3], nudot[4], nudot[5]) + omega_b.cross(&(ib * omega_b)) + reaction_torque_b;
+    let torque = ib * Vector3::new(nudot[3], nudot[4], nudot[5])
+        + omega_b.cross(&(ib * omega_b))
+        + reaction_torque_b;
     tau.fixed_rows_mut::<3>(0).copy_from(&force);
     tau.fixed_rows_mut::<3>(3).copy_from(&torque);
     tau

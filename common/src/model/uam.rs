@@ -166,7 +166,13 @@ pub fn forward_dynamics(
 
 /// [`forward_dynamics`] when `kinematics` and `gripper_jacobian` are already current (the
 /// pair computes them once per derivative for the object and the dynamics alike).
-pub fn forward_dynamics_kinematics_done(model: &UamModel, data: &mut UamData, nu: &VecV, u: &VecU, wrench: &Vec6) -> Option<VecV> {
+pub fn forward_dynamics_kinematics_done(
+    model: &UamModel,
+    data: &mut UamData,
+    nu: &VecV,
+    u: &VecU,
+    wrench: &Vec6,
+) -> Option<VecV> {
     crba(model, data);
     let zero = VecV::zeros();
     data.bias = rnea(model, data, nu, &zero);
