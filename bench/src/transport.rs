@@ -41,6 +41,10 @@ pub struct Args {
     /// Pin this process to CPU 0 and the peer to CPU 1 (cross-core, like the real system).
     #[arg(long)]
     pin: bool,
+    /// Run both processes SCHED_FIFO at this priority (with mlockall), so other load on the
+    /// machine does not preempt them. Busy-poll variants then hold both cores: keep them short.
+    #[arg(long)]
+    fifo: Option<i32>,
     /// Also write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -80,6 +84,23 @@ pub struct PeerArgs {
     pong_size: usize,
     #[arg(long)]
     cpu: Option<usize>,
+    #[arg(long)]
+    fifo: Option<i32>,
+}
+
+/// Applies the requested knobs; refusals are warnings, as everywhere.
+fn apply_knobs(who: &str, cpu: Option<usize>, fifo: Option<i32>) {
+    let knobs = RtKnobs {
+        cpu,
+        fifo_priority: fifo,
+        mlockall: fifo.is_some(),
+        timer_slack_ns: None,
+    };
+    for r in rt::apply(&knobs) {
+        if !r.applied {
+            eprintln!("warning: {who}: {r}");
+        }
+    }
 }
 
 /// Sequence number that tells the peer to exit.
@@ -336,16 +357,7 @@ fn socket_paths(base: &str) -> (PathBuf, PathBuf) {
 
 /// The echo peer: answers every ping with a pong carrying the same sequence number.
 pub fn peer(a: &PeerArgs) -> Result<()> {
-    if let Some(cpu) = a.cpu {
-        for r in rt::apply(&RtKnobs {
-            cpu: Some(cpu),
-            ..Default::default()
-        }) {
-            if !r.applied {
-                eprintln!("warning: echo peer: {r}");
-            }
-        }
-    }
+    apply_knobs("echo peer", a.cpu, a.fifo);
     let mut ep: Box<dyn Endpoint> = match a.transport {
         Transport::Iceoryx2 => Box::new(Iox::open(
             &a.prefix,
@@ -444,6 +456,7 @@ struct TransportReport {
     pong_bytes: usize,
     duration_s: f64,
     pinned: bool,
+    fifo_priority: Option<i32>,
     variants: Vec<VariantResult>,
     /// iceoryx2 round trip over socket round trip, p50 and p99.
     ratio_busy_p50: f64,
@@ -459,6 +472,7 @@ struct Ctx {
     pong: usize,
     duration_ns: u64,
     pin: bool,
+    fifo: Option<i32>,
 }
 
 fn spawn_peer(ctx: &Ctx, t: Transport, w: WaitMode, name: &str) -> Result<PeerProcess> {
@@ -487,6 +501,9 @@ fn spawn_peer(ctx: &Ctx, t: Transport, w: WaitMode, name: &str) -> Result<PeerPr
         .stdin(Stdio::null());
     if ctx.pin {
         cmd.args(["--cpu", "1"]);
+    }
+    if let Some(p) = ctx.fifo {
+        cmd.args(["--fifo", &p.to_string()]);
     }
     Ok(PeerProcess(Some(
         cmd.spawn().context("spawning the echo peer")?,
@@ -540,12 +557,16 @@ fn run_variant(ctx: &Ctx, t: Transport, w: WaitMode) -> Result<Histogram<u64>> {
     // Handshake: until the peer echoes, it may not be connected yet.
     let until = now_ns() + HANDSHAKE_NS;
     let mut seq = 1;
-    loop {
+    'handshake: loop {
         ep.refresh()?;
         set_seq(&mut ping, seq);
         ep.send(&ping)?;
-        if ep.recv(&mut pong, now_ns() + 10_000_000)? && seq_of(&pong) == seq {
-            break;
+        // A socket queues every echo: drain older ones, or a slow start leaves us behind forever.
+        let attempt_end = now_ns() + 10_000_000;
+        while ep.recv(&mut pong, attempt_end)? {
+            if seq_of(&pong) == seq {
+                break 'handshake;
+            }
         }
         ensure!(
             now_ns() < until,
@@ -609,22 +630,17 @@ pub fn run(a: &Args) -> Result<()> {
         pong,
         duration_ns: (a.duration * 1e9 / f64::from(a.rounds)) as u64,
         pin: a.pin,
+        fifo: a.fifo,
     };
-    if a.pin {
-        for r in rt::apply(&RtKnobs {
-            cpu: Some(0),
-            ..Default::default()
-        }) {
-            if !r.applied {
-                eprintln!("warning: {r}");
-            }
-        }
-    }
+    apply_knobs("uam-bench", a.pin.then_some(0), a.fifo);
     println!(
-        "round trip, ping {ping} B / pong {pong} B, {:.1} s per variant in {} rounds{}",
+        "round trip, ping {ping} B / pong {pong} B, {:.1} s per variant in {} rounds{}{}",
         a.duration,
         a.rounds,
-        if a.pin { ", pinned to CPUs 0/1" } else { "" }
+        if a.pin { ", pinned to CPUs 0/1" } else { "" },
+        a.fifo
+            .map(|p| format!(", SCHED_FIFO {p}"))
+            .unwrap_or_default()
     );
     println!(
         "{:<10} {:<6} {:>10} {:>8} {:>8} {:>8} {:>8} {:>9}",
@@ -695,6 +711,7 @@ pub fn run(a: &Args) -> Result<()> {
         pong_bytes: pong,
         duration_s: a.duration,
         pinned: a.pin,
+        fifo_priority: a.fifo,
         ratio_busy_p50: ratio(WaitMode::Busy, |v| v.p50_ns),
         ratio_busy_p99: ratio(WaitMode::Busy, |v| v.p99_ns),
         ratio_block_p50: ratio(WaitMode::Block, |v| v.p50_ns),
