@@ -11,7 +11,8 @@ use crate::msg::MAX_JOINTS;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{path}: {source}")]
+    // The error chain prints the source after the path.
+    #[error("{path}")]
     Io {
         path: String,
         source: std::io::Error,

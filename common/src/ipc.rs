@@ -731,6 +731,45 @@ pub struct ControllerOpts {
     pub spin_ns: u64,
 }
 
+impl ControllerOpts {
+    /// The options both controller binaries build from their command line. The phase offset
+    /// defaults to half a period after the plant's tick, or none when the plant's event wakes
+    /// the controller (the expected time is then the tick itself).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        role: Role,
+        p: &crate::config::Params,
+        mode: Mode,
+        strategy: crate::rt::WaitStrategy,
+        offset_us: Option<u64>,
+        startup_timeout_ms: u64,
+        peer_timeout_ms: u64,
+        spin_us: u64,
+    ) -> ControllerOpts {
+        let period_ns = p.control_period_ns();
+        let default_offset = if strategy == crate::rt::WaitStrategy::Event {
+            0
+        } else {
+            period_ns / 2
+        };
+        ControllerOpts {
+            role,
+            mode,
+            strategy,
+            period_ns,
+            offset_ns: offset_us
+                .map(|u| u * 1000)
+                .unwrap_or(default_offset)
+                .min(period_ns - 1),
+            stale_periods: p.timing.stale_periods as u64,
+            n_joints: p.n_joints(),
+            startup_timeout_ns: startup_timeout_ms * 1_000_000,
+            peer_timeout_ns: peer_timeout_ms * 1_000_000,
+            spin_ns: spin_us * 1000,
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LoopError {
     #[error(transparent)]

@@ -19,7 +19,8 @@ use crate::scenario::{Scenario, ScenarioKind};
 pub enum SimError {
     #[error(transparent)]
     Plant(#[from] PlantError),
-    #[error("{path}: {source}")]
+    // The error chain prints the source after the path.
+    #[error("{path}")]
     Io {
         path: String,
         source: std::io::Error,

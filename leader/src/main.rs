@@ -77,28 +77,16 @@ fn run(a: Args) -> Result<End> {
         duration_s: a.duration,
     };
     let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
-    let period_ns = p.control_period_ns();
-    let o = ControllerOpts {
-        role: Role::Leader,
-        mode: a.mode,
-        strategy: a.strategy,
-        period_ns,
-        offset_ns: a
-            .offset_us
-            .map(|u| u * 1000)
-            // Event: woken by the plant's state, so the expected time is the plant's tick.
-            .unwrap_or(if a.strategy == WaitStrategy::Event {
-                0
-            } else {
-                period_ns / 2
-            })
-            .min(period_ns - 1),
-        stale_periods: p.timing.stale_periods as u64,
-        n_joints: p.n_joints(),
-        startup_timeout_ns: a.startup_timeout_ms * 1_000_000,
-        peer_timeout_ns: a.peer_timeout_ms * 1_000_000,
-        spin_ns: a.spin_us * 1000,
-    };
+    let o = ControllerOpts::new(
+        Role::Leader,
+        &p,
+        a.mode,
+        a.strategy,
+        a.offset_us,
+        a.startup_timeout_ms,
+        a.peer_timeout_ms,
+        a.spin_us,
+    );
     let knobs = ipc::knobs_for(a.mode, !a.no_rt, a.fifo_priority, a.cpu);
     Ok(ipc::serve_controller(
         &mut ctrl,
