@@ -198,7 +198,6 @@ pub struct Summary {
 pub struct Metrics {
     scenario: Scenario,
     offset0: Vector3<f64>,
-    yaw0: f64,
     periods: u64,
     sat_any: u64,
     err2: [f64; 2],
@@ -222,7 +221,6 @@ impl Metrics {
         Metrics {
             scenario,
             offset0,
-            yaw0,
             periods: 0,
             sat_any: 0,
             err2: [0.0; 2],
@@ -274,8 +272,7 @@ impl Metrics {
             self.sat_any += 1;
         }
         let yaw_l = v[1 + 5];
-        let expected = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_l - self.yaw0 + self.yaw0)
-            * self.offset0;
+        let expected = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_l) * self.offset0;
         let f = (pos[1] - pos[0] - expected).norm();
         self.form2 += f * f;
         self.form_max = self.form_max.max(f);
