@@ -1,0 +1,533 @@
+//! A fake autopilot and a fake arm/wrench adapter on UDP loopback, for tests and for running
+//! the bridge without hardware (`uam-fake-autopilot`). They speak the same MAVLink crate and
+//! the same UDP frames as the bridge.
+//!
+//! The autopilot (PX4-like): HEARTBEAT at `heartbeat_hz` (custom mode and armed flag as PX4
+//! encodes them); answers MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_DO_SET_MODE,
+//! MAV_CMD_COMPONENT_ARM_DISARM and MAV_CMD_NAV_LAND with COMMAND_ACK; accepts OFFBOARD only
+//! after at least `min_setpoints` SET_ACTUATOR_CONTROL_TARGET arrived within the last second
+//! (PX4 refuses it otherwise), arming only in OFFBOARD; streams ATTITUDE_QUATERNION and
+//! LOCAL_POSITION_NED of a settable NED pose at the requested intervals; records every setpoint
+//! (receive time, controls) and every event in order; can be told to go silent.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
+    ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+};
+
+use uam_common::msg::MAX_JOINTS;
+use uam_common::rt::now_ns;
+
+use crate::backend::px4_custom_mode;
+use crate::link::{Link, Received};
+use crate::wire::{Header, JointFrame, TorqueFrame, WrenchFrame, JOINTS_LEN, WRENCH_LEN};
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Pose the fake reports, autopilot frames: NED position/velocity, FRD-to-NED attitude, FRD
+/// body rates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseNed {
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub q: [f64; 4],
+    pub rates: [f64; 3],
+}
+
+impl Default for PoseNed {
+    fn default() -> Self {
+        PoseNed {
+            position: [0.0, 0.0, -1.0],
+            velocity: [0.0; 3],
+            q: [1.0, 0.0, 0.0, 0.0],
+            rates: [0.0; 3],
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// A HEARTBEAT from the bridge (MAV_TYPE as u8, its system and component id).
+    HeartbeatRx {
+        mavtype: u8,
+        system: u32,
+        component: u8,
+    },
+    Interval {
+        message_id: u32,
+        interval_us: f32,
+    },
+    /// DO_SET_MODE: PX4 main and sub mode asked for, and whether it was accepted.
+    SetMode {
+        main: u8,
+        sub: u8,
+        accepted: bool,
+    },
+    Arm {
+        arm: bool,
+        accepted: bool,
+    },
+    Land,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SetpointRx {
+    pub recv_ns: u64,
+    pub controls: [f32; 8],
+    pub group: u8,
+    pub target_system: u8,
+    pub target_component: u8,
+}
+
+#[derive(Debug, Default)]
+pub struct Record {
+    pub events: Vec<(u64, Event)>,
+    pub setpoints: Vec<SetpointRx>,
+    pub heartbeats_tx: u64,
+    pub attitude_tx: u64,
+    pub position_tx: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct FakeConfig {
+    pub system_id: u8,
+    pub component_id: u8,
+    pub heartbeat_hz: f64,
+    /// Telemetry rate before any SET_MESSAGE_INTERVAL.
+    pub default_stream_hz: f64,
+    pub min_setpoints: usize,
+    /// Bind here (port 0: ephemeral).
+    pub bind: SocketAddr,
+    /// Send here until someone else writes (a bridge configured `udpin`).
+    pub connect: Option<SocketAddr>,
+}
+
+impl Default for FakeConfig {
+    fn default() -> Self {
+        FakeConfig {
+            system_id: 1,
+            component_id: 1,
+            heartbeat_hz: 5.0,
+            default_stream_hz: 50.0,
+            min_setpoints: 10,
+            bind: "127.0.0.1:0".parse().expect("literal"),
+            connect: None,
+        }
+    }
+}
+
+struct FakeState {
+    main: u8,
+    sub: u8,
+    armed: bool,
+    att_interval_ns: u64,
+    pos_interval_ns: u64,
+}
+
+pub struct FakeShared {
+    stop: AtomicBool,
+    silent: AtomicBool,
+    pose: Mutex<PoseNed>,
+    state: Mutex<FakeState>,
+    pub record: Mutex<Record>,
+}
+
+pub struct FakeAutopilot {
+    pub addr: SocketAddr,
+    pub sh: Arc<FakeShared>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl FakeAutopilot {
+    pub fn spawn(cfg: FakeConfig) -> std::io::Result<FakeAutopilot> {
+        let link = match cfg.connect {
+            Some(to) => Link::open_to(cfg.bind, to, cfg.system_id, cfg.component_id)?,
+            None => Link::open(
+                crate::config::Endpoint::In(cfg.bind),
+                cfg.system_id,
+                cfg.component_id,
+            )?,
+        };
+        let addr = link.local_addr()?;
+        let iv = (1e9 / cfg.default_stream_hz) as u64;
+        let sh = Arc::new(FakeShared {
+            stop: AtomicBool::new(false),
+            silent: AtomicBool::new(false),
+            pose: Mutex::new(PoseNed::default()),
+            state: Mutex::new(FakeState {
+                main: 0,
+                sub: 0,
+                armed: false,
+                att_interval_ns: iv,
+                pos_interval_ns: iv,
+            }),
+            record: Mutex::new(Record::default()),
+        });
+        let reader = link.reader(Duration::from_micros(500))?;
+        let s = sh.clone();
+        let handle = std::thread::Builder::new()
+            .name("fake-autopilot".into())
+            .spawn(move || run(link, reader, cfg, &s))?;
+        Ok(FakeAutopilot {
+            addr,
+            sh,
+            handle: Some(handle),
+        })
+    }
+
+    pub fn set_pose(&self, p: PoseNed) {
+        *lock(&self.sh.pose) = p;
+    }
+
+    /// Stops (true) or resumes (false) sending anything; received messages are still recorded.
+    pub fn set_silent(&self, silent: bool) {
+        self.sh.silent.store(silent, Ordering::Release);
+    }
+
+    pub fn record(&self) -> MutexGuard<'_, Record> {
+        lock(&self.sh.record)
+    }
+
+    /// PX4 main mode, sub mode, armed.
+    pub fn mode(&self) -> (u8, u8, bool) {
+        let s = lock(&self.sh.state);
+        (s.main, s.sub, s.armed)
+    }
+}
+
+impl Drop for FakeAutopilot {
+    fn drop(&mut self) {
+        self.sh.stop.store(true, Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn ack(link: &Link, command: MavCmd, ok: bool) {
+    let _ = link.send(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command,
+        result: if ok {
+            MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            MavResult::MAV_RESULT_DENIED
+        },
+    }));
+}
+
+fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &FakeShared) {
+    let t0 = now_ns();
+    let hb_ns = (1e9 / cfg.heartbeat_hz) as u64;
+    let (mut next_hb, mut next_att, mut next_pos) = (t0, t0, t0);
+    while !sh.stop.load(Ordering::Relaxed) {
+        if let Received::Message(h, m) = reader.recv() {
+            handle(&link, &cfg, sh, h, &m);
+        }
+        let now = now_ns();
+        if sh.silent.load(Ordering::Acquire) {
+            continue;
+        }
+        let (att_iv, pos_iv, custom, base) = {
+            let s = lock(&sh.state);
+            let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+            if s.armed {
+                base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+            }
+            (
+                s.att_interval_ns,
+                s.pos_interval_ns,
+                px4_custom_mode(s.main, s.sub),
+                base,
+            )
+        };
+        let boot_ms = ((now - t0) / 1_000_000) as u32;
+        let pose = *lock(&sh.pose);
+        if now >= next_hb {
+            next_hb += hb_ns;
+            let _ = link.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: custom,
+                mavtype: MavType::MAV_TYPE_QUADROTOR,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                base_mode: base,
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }));
+            lock(&sh.record).heartbeats_tx += 1;
+        }
+        if now >= next_att {
+            next_att = (next_att + att_iv).max(now.saturating_sub(att_iv));
+            let _ = link.send(&MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+                time_boot_ms: boot_ms,
+                q1: pose.q[0] as f32,
+                q2: pose.q[1] as f32,
+                q3: pose.q[2] as f32,
+                q4: pose.q[3] as f32,
+                rollspeed: pose.rates[0] as f32,
+                pitchspeed: pose.rates[1] as f32,
+                yawspeed: pose.rates[2] as f32,
+            }));
+            lock(&sh.record).attitude_tx += 1;
+        }
+        if now >= next_pos {
+            next_pos = (next_pos + pos_iv).max(now.saturating_sub(pos_iv));
+            let _ = link.send(&MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                time_boot_ms: boot_ms,
+                x: pose.position[0] as f32,
+                y: pose.position[1] as f32,
+                z: pose.position[2] as f32,
+                vx: pose.velocity[0] as f32,
+                vy: pose.velocity[1] as f32,
+                vz: pose.velocity[2] as f32,
+            }));
+            lock(&sh.record).position_tx += 1;
+        }
+    }
+}
+
+fn handle(link: &Link, cfg: &FakeConfig, sh: &FakeShared, h: mavlink::MavHeader, m: &MavMessage) {
+    let now = now_ns();
+    let silent = sh.silent.load(Ordering::Acquire);
+    match m {
+        MavMessage::HEARTBEAT(d) => lock(&sh.record).events.push((
+            now,
+            Event::HeartbeatRx {
+                mavtype: d.mavtype as u8,
+                system: h.system_id,
+                component: h.component_id,
+            },
+        )),
+        MavMessage::SET_ACTUATOR_CONTROL_TARGET(d) => {
+            lock(&sh.record).setpoints.push(SetpointRx {
+                recv_ns: now,
+                controls: d.controls,
+                group: d.group_mlx,
+                target_system: d.target_system,
+                target_component: d.target_component,
+            });
+        }
+        MavMessage::COMMAND_LONG(d) => {
+            if d.target_system != cfg.system_id {
+                return;
+            }
+            let ev;
+            let ok;
+            match d.command {
+                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                    let id = d.param1 as u32;
+                    let iv = if d.param2 > 0.0 {
+                        (d.param2 as f64 * 1e3) as u64
+                    } else {
+                        u64::MAX / 4
+                    };
+                    let mut s = lock(&sh.state);
+                    ok = match id {
+                        31 => {
+                            s.att_interval_ns = iv;
+                            true
+                        }
+                        32 => {
+                            s.pos_interval_ns = iv;
+                            true
+                        }
+                        _ => false,
+                    };
+                    ev = Event::Interval {
+                        message_id: id,
+                        interval_us: d.param2,
+                    };
+                }
+                MavCmd::MAV_CMD_DO_SET_MODE => {
+                    let (main, sub) = (d.param2 as u8, d.param3 as u8);
+                    let streaming = {
+                        let r = lock(&sh.record);
+                        let recent = r
+                            .setpoints
+                            .iter()
+                            .rev()
+                            .take_while(|s| now - s.recv_ns < 1_000_000_000)
+                            .count();
+                        recent >= cfg.min_setpoints
+                    };
+                    ok = main != 6 || streaming;
+                    if ok {
+                        let mut s = lock(&sh.state);
+                        s.main = main;
+                        s.sub = sub;
+                    }
+                    ev = Event::SetMode {
+                        main,
+                        sub,
+                        accepted: ok,
+                    };
+                }
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                    let arm = d.param1 > 0.5;
+                    let mut s = lock(&sh.state);
+                    ok = !arm || s.main == 6;
+                    if ok {
+                        s.armed = arm;
+                    }
+                    ev = Event::Arm { arm, accepted: ok };
+                }
+                MavCmd::MAV_CMD_NAV_LAND => {
+                    let mut s = lock(&sh.state);
+                    s.main = 4;
+                    s.sub = 6;
+                    ok = true;
+                    ev = Event::Land;
+                }
+                _ => return,
+            }
+            lock(&sh.record).events.push((now, ev));
+            if !silent {
+                ack(link, d.command, ok);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The arm adapter and the wrist sensor: sends joint state and wrench frames at a rate and
+/// records the torque frames it receives.
+pub struct FakeAdapter {
+    /// Where the adapter receives torque frames (the bridge's `arm.send_to`).
+    pub torque_addr: SocketAddr,
+    socket: Arc<UdpSocket>,
+    pub sh: Arc<AdapterShared>,
+    handle: Option<JoinHandle<()>>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AdapterState {
+    pub n_joints: u16,
+    pub q: [f64; MAX_JOINTS],
+    pub qd: [f64; MAX_JOINTS],
+    /// In the sensor frame, as the sensor reports it.
+    pub wrench: [f64; 6],
+    pub wrench_fault: bool,
+}
+
+pub struct AdapterShared {
+    stop: AtomicBool,
+    silent: AtomicBool,
+    pub state: Mutex<AdapterState>,
+    /// (receive time, frame) of every torque frame.
+    pub torques: Mutex<Vec<(u64, TorqueFrame)>>,
+}
+
+impl FakeAdapter {
+    /// Binds the torque socket (send the bridge's torque frames here).
+    pub fn bind(at: SocketAddr, n_joints: u16) -> std::io::Result<FakeAdapter> {
+        let socket = UdpSocket::bind(at)?;
+        socket.set_read_timeout(Some(Duration::from_micros(500)))?;
+        Ok(FakeAdapter {
+            torque_addr: socket.local_addr()?,
+            socket: Arc::new(socket),
+            sh: Arc::new(AdapterShared {
+                stop: AtomicBool::new(false),
+                silent: AtomicBool::new(false),
+                state: Mutex::new(AdapterState {
+                    n_joints,
+                    ..AdapterState::default()
+                }),
+                torques: Mutex::new(Vec::new()),
+            }),
+            handle: None,
+        })
+    }
+
+    /// Starts sending joint frames to `joints_to` and wrench frames to `wrench_to` at `hz`.
+    pub fn start(
+        &mut self,
+        joints_to: SocketAddr,
+        wrench_to: SocketAddr,
+        hz: f64,
+    ) -> std::io::Result<()> {
+        let (socket, sh) = (self.socket.clone(), self.sh.clone());
+        let period = (1e9 / hz) as u64;
+        self.handle = Some(
+            std::thread::Builder::new()
+                .name("fake-adapter".into())
+                .spawn(move || {
+                    let mut next = now_ns();
+                    let mut seq = 0u32;
+                    let mut buf = [0u8; 512];
+                    while !sh.stop.load(Ordering::Relaxed) {
+                        let now = now_ns();
+                        if now >= next {
+                            next += period;
+                            if !sh.silent.load(Ordering::Acquire) {
+                                let st = *lock(&sh.state);
+                                let header = Header {
+                                    n_joints: st.n_joints,
+                                    seq,
+                                    flags: 0,
+                                    stamp_ns: now,
+                                };
+                                let mut jb = [0u8; JOINTS_LEN];
+                                JointFrame {
+                                    header,
+                                    q: st.q,
+                                    qd: st.qd,
+                                }
+                                .encode(&mut jb);
+                                let _ = socket.send_to(&jb, joints_to);
+                                let mut wb = [0u8; WRENCH_LEN];
+                                WrenchFrame {
+                                    header: Header {
+                                        n_joints: 0,
+                                        flags: u32::from(st.wrench_fault),
+                                        ..header
+                                    },
+                                    wrench: st.wrench,
+                                }
+                                .encode(&mut wb);
+                                let _ = socket.send_to(&wb, wrench_to);
+                                seq = seq.wrapping_add(1);
+                            }
+                        }
+                        if let Ok((n, _)) = socket.recv_from(&mut buf) {
+                            if let Ok(f) = TorqueFrame::decode(&buf[..n]) {
+                                lock(&sh.torques).push((now_ns(), f));
+                            }
+                        }
+                    }
+                })?,
+        );
+        Ok(())
+    }
+
+    pub fn set(&self, f: impl FnOnce(&mut AdapterState)) {
+        f(&mut lock(&self.sh.state));
+    }
+
+    pub fn set_silent(&self, silent: bool) {
+        self.sh.silent.store(silent, Ordering::Release);
+    }
+
+    /// Sends raw bytes from the adapter's socket (malformed-frame tests).
+    pub fn send_raw(&self, bytes: &[u8], to: SocketAddr) -> std::io::Result<usize> {
+        self.socket.send_to(bytes, to)
+    }
+
+    pub fn torques(&self) -> MutexGuard<'_, Vec<(u64, TorqueFrame)>> {
+        lock(&self.sh.torques)
+    }
+}
+
+impl Drop for FakeAdapter {
+    fn drop(&mut self) {
+        self.sh.stop.store(true, Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! `uam-bridge-mavlink`: the plant replaced by real vehicles. A backend of the plant loop
+//! (`uam_plant::Backend`) that turns each UAM's `CommandV1` into MAVLink offboard setpoints
+//! (SET_ACTUATOR_CONTROL_TARGET, NED/FRD, normalised) and joint torque frames for the arm
+//! adapter, and builds each `StateV1` from the autopilot's ATTITUDE_QUATERNION and
+//! LOCAL_POSITION_NED (world z up, FLU rates), the arm adapter's joint state frames and the
+//! wrist sensor's wrench frames. docs/BRIDGE.md is the contract.
+//!
+//! Modules: [`frames`] (ENU/NED, FLU/FRD), [`wire`] (the UDP frames), [`config`] (the TOML
+//! file), [`link`] (MAVLink over UDP), [`backend`] (threads, slots, bring-up, failsafe),
+//! [`fake`] (a fake autopilot and adapter for tests and demos).
+
+pub mod backend;
+pub mod config;
+pub mod fake;
+pub mod frames;
+pub mod link;
+pub mod wire;
+
+pub use backend::{BridgeError, MavlinkBackend, Reason};
+pub use config::BridgeConfig;
