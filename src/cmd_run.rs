@@ -16,7 +16,26 @@ use uam_common::rt::{Report, WaitStrategy};
 
 use crate::cmd_sim::ScenarioArgs;
 
-const BINARIES: [&str; 3] = ["uam-plant", "uam-leader", "uam-follower"];
+/// What stands behind the plant side of the contract.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantKind {
+    /// The simulated pair (uam-plant).
+    Sim,
+    /// A recorded trajectory.csv played to the controllers (uam-plant --backend replay).
+    Replay,
+    /// The MAVLink hardware bridge (uam-bridge-mavlink), realtime only.
+    Mavlink,
+}
+
+impl PlantKind {
+    /// The three binaries of a run: plant side, leader, follower.
+    fn binaries(self) -> [&'static str; 3] {
+        match self {
+            PlantKind::Sim | PlantKind::Replay => ["uam-plant", "uam-leader", "uam-follower"],
+            PlantKind::Mavlink => ["uam-bridge-mavlink", "uam-leader", "uam-follower"],
+        }
+    }
+}
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -61,6 +80,20 @@ pub struct RunArgs {
     /// executable, built there with cargo if missing).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
+    /// The plant side: sim | replay (needs --replay) | mavlink (needs --bridge-config and
+    /// --mode realtime). The leader and follower are the same binaries in every case.
+    #[arg(long, value_enum, default_value = "sim")]
+    pub plant: PlantKind,
+    /// --plant replay: the trajectory.csv to play to the controllers.
+    #[arg(long, required_if_eq("plant", "replay"))]
+    pub replay: Option<PathBuf>,
+    /// --plant mavlink: the bridge's TOML (endpoints, ids, limits; docs/BRIDGE.md).
+    #[arg(long, required_if_eq("plant", "mavlink"))]
+    pub bridge_config: Option<PathBuf>,
+    /// Write one trajectory row in this many periods (a 30-minute soak at 1 kHz would write
+    /// gigabytes).
+    #[arg(long, default_value_t = 1)]
+    pub log_every: u64,
 }
 
 impl RunArgs {
@@ -78,14 +111,18 @@ impl RunArgs {
             ready_timeout: 30.0,
             stall_timeout: 10.0,
             bin_dir: None,
+            plant: PlantKind::Sim,
+            replay: None,
+            bridge_config: None,
+            log_every: 1,
         }
     }
 }
 
 /// Finds the three binaries next to `dir`, building them into the same target directory and
 /// profile if any is missing (a fresh clone running `cargo run --release -- run`).
-fn binaries(dir: &Path) -> Result<PathBuf> {
-    let missing = || BINARIES.iter().any(|b| !dir.join(b).is_file());
+fn binaries(dir: &Path, bins: [&str; 3]) -> Result<PathBuf> {
+    let missing = || bins.iter().any(|b| !dir.join(b).is_file());
     if !missing() {
         return Ok(dir.to_path_buf());
     }
@@ -103,7 +140,7 @@ fn binaries(dir: &Path) -> Result<PathBuf> {
             cmd.args(["--profile", other]);
         }
     }
-    for b in BINARIES {
+    for b in bins {
         cmd.args(["-p", b]);
     }
     if let Some(target) = dir.parent() {
@@ -111,7 +148,7 @@ fn binaries(dir: &Path) -> Result<PathBuf> {
     }
     eprintln!(
         "uam run: building {} into {} ...",
-        BINARIES.join(", "),
+        bins.join(", "),
         dir.display()
     );
     let status = cmd
@@ -124,7 +161,7 @@ fn binaries(dir: &Path) -> Result<PathBuf> {
         bail!(
             "{} still lacks {} after building",
             dir.display(),
-            BINARIES.join("/")
+            bins.join("/")
         );
     }
     Ok(dir.to_path_buf())
@@ -338,7 +375,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             .context("executable has no directory")?
             .to_path_buf(),
     };
-    let dir = binaries(&dir)?;
+    let bins = a.plant.binaries();
+    if a.plant == PlantKind::Mavlink && a.mode != Mode::Realtime {
+        bail!("--plant mavlink drives hardware and runs in realtime only: add --mode realtime");
+    }
+    if a.log_every == 0 {
+        bail!("--log-every: 0 must be at least 1");
+    }
+    let dir = binaries(&dir, bins)?;
 
     let s = |v: &dyn ToString| v.to_string();
     let path = |p: &Path| p.display().to_string();
@@ -384,12 +428,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .unwrap_or_default();
     let mut per: Vec<Vec<String>> = Vec::new();
     let stats_of = |n: &str| logs.join(format!("{n}.stats.json"));
-    for name in BINARIES {
+    for (k, name) in bins.into_iter().enumerate() {
         let mut v = common.clone();
         v.extend(["--stats".into(), path(&stats_of(name))]);
-        match name {
-            "uam-plant" => {
-                v.extend(scen.clone());
+        match k {
+            0 => {
                 v.extend([
                     "--out".into(),
                     path(out),
@@ -397,8 +440,29 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                     path(&out.join("services.json")),
                 ]);
                 v.extend(cpu(0));
+                match a.plant {
+                    PlantKind::Sim => {
+                        v.extend(scen.clone());
+                        v.extend(["--log-every".into(), s(&a.log_every)]);
+                    }
+                    PlantKind::Replay => {
+                        v.extend(scen.clone());
+                        v.extend(["--backend".into(), "replay".into()]);
+                        if let Some(f) = &a.replay {
+                            v.extend(["--replay".into(), path(f)]);
+                        }
+                    }
+                    PlantKind::Mavlink => {
+                        if let Some(f) = &a.bridge_config {
+                            v.extend(["--bridge-config".into(), path(f)]);
+                        }
+                        if let Some(d) = a.scenario.duration {
+                            v.extend(["--duration".into(), s(&d)]);
+                        }
+                    }
+                }
             }
-            "uam-leader" => {
+            1 => {
                 v.extend(scen.clone());
                 v.extend(offset.clone());
                 v.extend(cpu(1));
@@ -422,7 +486,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let t0 = Instant::now();
     let (etx, erx): (Sender<Event>, Receiver<Event>) = channel();
     let mut procs: Vec<Proc> = Vec::new();
-    for (i, name) in BINARIES.iter().enumerate() {
+    for (i, name) in bins.iter().enumerate() {
         let log = logs.join(format!("{name}.log"));
         let _ = std::fs::remove_file(&log);
         let _ = std::fs::remove_file(stats_of(name));
@@ -535,7 +599,8 @@ fn supervise(
         } else if all_ready_at.is_some() && last_beat.elapsed() > stall {
             tear_down(procs, t0, Duration::from_secs(1));
             return Some(format!(
-                "uam-plant stopped answering (no progress for {:.1} s) at {:.2} s",
+                "{} stopped answering (no progress for {:.1} s) at {:.2} s",
+                procs[0].name,
                 stall.as_secs_f64(),
                 t0.elapsed().as_secs_f64()
             ));

@@ -1,0 +1,468 @@
+//! The plant side of the message contract, written once: iceoryx2 ports, stamping, command
+//! validation, lockstep and realtime pacing, deadline checks, stale-peer detection, stats.
+//! What produces the states and consumes the commands is a [`Backend`]: the simulated pair
+//! ([`sim::SimBackend`]), a recorded run ([`replay::ReplayBackend`]), or a hardware bridge
+//! (the `uam-bridge-mavlink` crate). docs/BRIDGE.md is the contract a backend honours.
+
+pub mod backend;
+pub mod replay;
+pub mod sim;
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+
+pub use backend::{Backend, Tick};
+use uam_common::ipc::{self, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
+use uam_common::msg::{state_flags, CommandV1, Reject, Role, StateV1};
+use uam_common::plant::PortStats;
+use uam_common::rt::{self, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, WaitStrategy};
+
+/// The flags every plant-side process takes (the launcher passes them).
+#[derive(clap::Args, Debug, Clone)]
+pub struct LoopArgs {
+    /// Run instance: services under uam/<instance>/, iceoryx2 prefix uam_<instance>_.
+    #[arg(long)]
+    pub instance: String,
+    /// Resolved parameters (TOML written by the launcher).
+    #[arg(long)]
+    pub params: PathBuf,
+    /// lockstep | realtime
+    #[arg(long, default_value = "lockstep")]
+    pub mode: Mode,
+    /// Where the backend's outputs (trajectory.csv, summary.json, ...) go.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Stats file written at exit.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// Also write the iceoryx2 listing of this instance's services and their nodes here, once
+    /// every port is connected.
+    #[arg(long)]
+    pub services: Option<PathBuf>,
+    /// Realtime wait: sleep | spin | spin:NS | event (event: lockstep waits block on events).
+    #[arg(long, default_value = "sleep")]
+    pub strategy: WaitStrategy,
+    /// Pin to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority in realtime.
+    #[arg(long, default_value_t = 80)]
+    pub fifo_priority: i32,
+    /// Do not ask for SCHED_FIFO/mlockall in realtime.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Wait this long for both controllers to connect (and for the backend's bring-up), ms.
+    #[arg(long, default_value_t = 20_000)]
+    pub startup_timeout_ms: u64,
+    /// Lockstep: longest wait for one answer before the tick goes on without it, ms.
+    #[arg(long, default_value_t = 200)]
+    pub answer_timeout_ms: u64,
+    /// A controller silent for this long ends the run with an error, ms.
+    #[arg(long, default_value_t = 2_000)]
+    pub peer_timeout_ms: u64,
+    /// Lockstep: yield-poll this long before sleeping, us.
+    #[arg(long, default_value_t = ipc::LOCKSTEP_SPIN_NS / 1000)]
+    pub spin_us: u64,
+}
+
+struct Ports {
+    state: [Tx<StateV1>; 2],
+    command: [Rx<CommandV1>; 2],
+}
+
+/// Why the loop stopped.
+enum Stop {
+    Completed,
+    Signal,
+    Error(anyhow::Error),
+}
+
+fn count_reject(st: &mut PortStats, r: Reject) {
+    match r {
+        Reject::NonFinite => st.rejected_non_finite += 1,
+        Reject::Magnitude => st.rejected_magnitude += 1,
+        Reject::Sequence => st.rejected_sequence += 1,
+        Reject::Header => st.rejected_header += 1,
+    }
+}
+
+struct Loop<'a> {
+    a: &'a LoopArgs,
+    backend: &'a mut dyn Backend,
+    ports: Ports,
+    stats: LatencyStats,
+    io: IoCounters,
+    ticks: Option<u64>,
+    n: usize,
+    /// `seq` of the newest command accepted per role: every received command is screened
+    /// against it, so an invalid one (a rogue writer's NaN, a replayed seq) is counted in the
+    /// summary and can never displace the real command of a tick.
+    accepted: [Option<u64>; 2],
+    beat: Arc<Heartbeat>,
+}
+
+#[derive(Default)]
+struct Heartbeat {
+    ticks: AtomicU64,
+    done: AtomicBool,
+}
+
+impl Loop<'_> {
+    fn last(&self, k: u64) -> bool {
+        self.ticks.is_some_and(|t| k + 1 == t)
+    }
+
+    fn done(&self, k: u64) -> bool {
+        self.ticks.is_some_and(|t| k >= t)
+    }
+
+    fn publish(&mut self, states: &mut [StateV1; 2], last: bool) -> Result<()> {
+        let stamp = now_ns();
+        for (i, s) in states.iter_mut().enumerate() {
+            if last {
+                s.flags |= state_flags::LAST;
+            }
+            s.stamp_pub_ns = stamp;
+            self.ports.state[i].send(s)?;
+            self.io.sent += 1;
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, cmds: [Option<CommandV1>; 2]) -> Result<Tick> {
+        let t = now_ns();
+        for c in cmds.iter().flatten() {
+            self.stats
+                .record_span(Metric::IpcCommand, c.stamp_pub_ns, t);
+            self.stats
+                .record_span(Metric::SensorToActuation, c.stamp_state_pub_ns, t);
+        }
+        self.beat.ticks.fetch_add(1, Ordering::Relaxed);
+        self.backend.end_tick([cmds[0].as_ref(), cmds[1].as_ref()])
+    }
+
+    fn run(&mut self) -> Stop {
+        let r = match self.a.mode {
+            Mode::Lockstep => self.lockstep(),
+            Mode::Realtime => self.realtime(),
+        };
+        r.unwrap_or_else(Stop::Error)
+    }
+
+    /// The plant is the clock: publish, wait (bounded) for both answers to this very state,
+    /// apply, repeat. Deterministic: the run is bit-identical to `uam sim`.
+    fn lockstep(&mut self) -> Result<Stop> {
+        let answer_ns = self.a.answer_timeout_ms * 1_000_000;
+        let peer_ns = self.a.peer_timeout_ms * 1_000_000;
+        let mut poll = Poller::new(self.a.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
+        let n = self.n;
+        let mut last_answer = [now_ns(); 2];
+        let mut k = 0u64;
+        while !self.done(k) {
+            if ipc::stop_requested() {
+                return Ok(Stop::Signal);
+            }
+            let t0 = now_ns();
+            let mut states = self.backend.begin_tick()?;
+            let seq = states[0].seq;
+            self.publish(&mut states, self.last(k))?;
+            let deadline = now_ns() + answer_ns;
+            let mut got: [Option<CommandV1>; 2] = [None; 2];
+            poll.reset();
+            loop {
+                for (i, g) in got.iter_mut().enumerate() {
+                    if g.is_none() {
+                        let late = &mut self.io.late_answers;
+                        let st = &mut self.backend.stats()[i];
+                        let acc = &mut self.accepted[i];
+                        self.ports.command[i].drain(|c| {
+                            match c.validate(Role::ALL[i], n, *acc) {
+                                Err(r) => count_reject(st, r),
+                                Ok(()) if c.state_seq == seq => {
+                                    *g = Some(*c);
+                                    *acc = Some(c.seq);
+                                }
+                                Ok(()) => *late += 1,
+                            }
+                        })?;
+                    }
+                }
+                if got.iter().all(Option::is_some) || now_ns() >= deadline || ipc::stop_requested()
+                {
+                    break;
+                }
+                let waiting = if got[0].is_none() {
+                    &self.ports.command[0]
+                } else {
+                    &self.ports.command[1]
+                };
+                poll.idle(Some(waiting), deadline);
+            }
+            let t_ans = now_ns();
+            for (i, g) in got.iter().enumerate() {
+                if g.is_some() {
+                    last_answer[i] = t_ans;
+                } else if t_ans - last_answer[i] > peer_ns {
+                    bail!(
+                        "{} has not answered for {:.1} s (no command for state {seq}, t = {:.3} s)",
+                        Role::ALL[i].name(),
+                        (t_ans - last_answer[i]) as f64 * 1e-9,
+                        states[0].sim_time_ns as f64 * 1e-9
+                    );
+                }
+            }
+            let tick = self.apply(got)?;
+            self.stats.record_compute(t0, now_ns());
+            if tick == Tick::Ended {
+                break;
+            }
+            k += 1;
+        }
+        Ok(Stop::Completed)
+    }
+
+    /// An absolute-deadline loop on the shared CLOCK_MONOTONIC grid (phase 0; controllers run
+    /// at an offset): each tick first applies whatever answered the previous state (latest
+    /// value, never waiting), then senses and publishes the next.
+    fn realtime(&mut self) -> Result<Stop> {
+        let period = self.backend.period_ns();
+        let peer_ns = self.a.peer_timeout_ms * 1_000_000;
+        let mut pacer = Pacer::new(MonotonicClock, period, 0, 0, self.a.strategy)?;
+        let n = self.n;
+        let mut answered: [Option<u64>; 2] = [None; 2];
+        let mut last_answer = [now_ns(); 2];
+        let mut due: Option<u64> = None;
+        let mut sim_t = 0u64;
+        let mut k = 0u64;
+        loop {
+            if ipc::stop_requested() {
+                return Ok(Stop::Signal);
+            }
+            let tick = pacer.wait();
+            self.stats.record_tick(&tick);
+            let t0 = now_ns();
+            if let Some(due_seq) = due {
+                let mut cmds: [Option<CommandV1>; 2] = [None; 2];
+                for (i, role) in Role::ALL.into_iter().enumerate() {
+                    let ans = &mut answered[i];
+                    let c = &mut cmds[i];
+                    let st = &mut self.backend.stats()[i];
+                    let acc = self.accepted[i];
+                    self.ports.command[i].drain(|m| match m.validate(role, n, acc) {
+                        Err(r) => count_reject(st, r),
+                        Ok(()) => {
+                            *ans = Some(ans.map_or(m.state_seq, |a| a.max(m.state_seq)));
+                            *c = Some(*m);
+                        }
+                    })?;
+                    if let Some(m) = &cmds[i] {
+                        self.accepted[i] = Some(m.seq);
+                    }
+                    self.stats.check_deadline(due_seq, answered[i], t0);
+                    if cmds[i].is_some() {
+                        last_answer[i] = t0;
+                    } else if t0 - last_answer[i] > peer_ns {
+                        bail!(
+                            "{} has sent no command for {:.1} s (t = {:.3} s)",
+                            role.name(),
+                            (t0 - last_answer[i]) as f64 * 1e-9,
+                            sim_t as f64 * 1e-9
+                        );
+                    }
+                }
+                let ended = self.apply(cmds)? == Tick::Ended;
+                k += 1;
+                if ended || self.done(k) {
+                    self.stats.record_compute(t0, now_ns());
+                    return Ok(Stop::Completed);
+                }
+            }
+            let mut states = self.backend.begin_tick()?;
+            due = Some(states[0].seq);
+            sim_t = states[0].sim_time_ns;
+            self.publish(&mut states, self.last(k))?;
+            self.stats.record_compute(t0, now_ns());
+        }
+    }
+}
+
+/// Waits, bounded, until both controllers' ports are connected, so state 1 is not lost
+/// (history 0: a subscriber that connects later never sees earlier samples).
+fn handshake(ports: &Ports, timeout_ms: u64) -> Result<bool> {
+    let until = now_ns() + timeout_ms * 1_000_000;
+    loop {
+        if ipc::stop_requested() {
+            return Ok(false);
+        }
+        let missing: Vec<&str> = Role::ALL
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| {
+                ports.state[*i].subscribers() < 1 || ports.command[*i].publishers() < 1
+            })
+            .map(|(_, r)| r.name())
+            .collect();
+        if missing.is_empty() {
+            return Ok(true);
+        }
+        if now_ns() > until {
+            bail!(
+                "{} did not connect within {:.1} s",
+                missing.join(" and "),
+                timeout_ms as f64 / 1e3
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// Serves `backend` on the instance's four services until the backend's run ends, a signal
+/// arrives or a peer is lost; then finishes the backend's outputs and writes the stats file.
+/// `process` is this binary's name (the iceoryx2 node name, and the prefix of its messages).
+pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<End> {
+    ipc::install_signal_handlers();
+    if a.mode == Mode::Lockstep && !backend.lockstep_ok() {
+        bail!(
+            "the {} backend runs in realtime only (it cannot wait for the controllers)",
+            backend.name()
+        );
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
+    let (node, cleaned) = ipc::node(&a.instance, process)?;
+    if cleaned > 0 {
+        eprintln!(
+            "{process}: removed {cleaned} dead iceoryx2 node(s) of instance {}",
+            a.instance
+        );
+    }
+    let event = a.strategy == WaitStrategy::Event;
+    let name = |r: Role, t: Topic| ipc::service_name(&a.instance, r, t);
+    let ports = Ports {
+        state: [
+            Tx::new(&node, &name(Role::Leader, Topic::State), event)?,
+            Tx::new(&node, &name(Role::Follower, Topic::State), event)?,
+        ],
+        command: [
+            Rx::new(&node, &name(Role::Leader, Topic::Command), event)?,
+            Rx::new(&node, &name(Role::Follower, Topic::Command), event)?,
+        ],
+    };
+    // The launcher's heartbeat: a thread (normal scheduling, started before the loop goes
+    // FIFO) prints the loop's tick count twice a second; the loop only bumps an atomic.
+    let beat = Arc::new(Heartbeat::default());
+    let beater = {
+        let beat = Arc::clone(&beat);
+        std::thread::spawn(move || {
+            let mut shown = 0;
+            let mut k = 0u64;
+            while !beat.done.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(100));
+                k += 1;
+                let ticks = beat.ticks.load(Ordering::Relaxed);
+                // Only a loop that moves is alive: a stuck one goes quiet, and the launcher
+                // notices.
+                if k.is_multiple_of(5) && ticks != shown {
+                    shown = ticks;
+                    println!("progress {ticks}");
+                    let _ = std::io::stdout().flush();
+                }
+            }
+        })
+    };
+    let applied = rt::apply(&ipc::knobs_for(a.mode, !a.no_rt, a.fifo_priority, a.cpu));
+    for k in applied.iter().filter(|k| !k.applied) {
+        eprintln!("{process}: warning: {k}");
+    }
+    println!("ready {process} {}", std::process::id());
+    let _ = std::io::stdout().flush();
+
+    let mut lp = Loop {
+        a,
+        ticks: backend.ticks(),
+        n: backend.n_joints(),
+        stats: LatencyStats::new("plant", backend.period_ns()),
+        backend,
+        ports,
+        io: IoCounters::default(),
+        accepted: [None; 2],
+        beat: Arc::clone(&beat),
+    };
+    let stop = match handshake(&lp.ports, a.startup_timeout_ms) {
+        Err(e) => Stop::Error(e),
+        Ok(false) => Stop::Signal,
+        Ok(true) => match lp.backend.start(a.startup_timeout_ms * 1_000_000) {
+            Err(e) => Stop::Error(e.context(format!("{} bring-up", lp.backend.name()))),
+            Ok(()) => {
+                let listed = match &a.services {
+                    Some(path) => ipc::list_services(&a.instance)
+                        .map_err(anyhow::Error::from)
+                        .and_then(|l| ipc::write_json(path, &l).map_err(anyhow::Error::msg)),
+                    None => Ok(()),
+                };
+                match listed {
+                    Ok(()) => lp.run(),
+                    Err(e) => Stop::Error(e),
+                }
+            }
+        },
+    };
+
+    // Finish the outputs whatever happened: the CSV is complete lines, the summary is written.
+    beat.done.store(true, Ordering::Relaxed);
+    let _ = beater.join();
+    let failed = match &stop {
+        Stop::Error(e) => Some(chain(e)),
+        _ => None,
+    };
+    let finished = lp.backend.finish(&a.out, failed.as_deref());
+    let end = match (&stop, &finished) {
+        (Stop::Error(e), _) => End::Failed(chain(e)),
+        (_, Err(e)) => End::Failed(chain(e)),
+        (Stop::Signal, _) => End::Stopped,
+        (Stop::Completed, _) => End::Completed,
+    };
+    lp.io.rows_dropped = lp.backend.rows_dropped();
+    if let Some(path) = &a.stats {
+        let ps = ProcessStats {
+            process: "plant",
+            mode: a.mode,
+            end: end.clone(),
+            counters: lp.io,
+            knobs: &applied,
+            latency: Default::default(),
+        };
+        if let Err(e) = ipc::write_stats(path, &ps, &lp.stats) {
+            eprintln!("{process}: writing stats: {e}");
+        }
+    }
+    if let End::Failed(e) = &end {
+        bail!("{e}");
+    }
+    Ok(end)
+}
+
+/// The whole error chain on one line.
+pub fn chain(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
+}
+
+/// A binary's exit: success, or its error chain as one line on stderr and a failure code
+/// (never a backtrace, whatever RUST_BACKTRACE says).
+pub fn exit(r: Result<End>) -> ExitCode {
+    match r {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", chain(&e));
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! The simulated pair as a backend: `uam_common::plant::Plant` (the same one `uam sim` drives)
+//! plus its trajectory logger thread and run metrics.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+
+use uam_common::config::Params;
+use uam_common::ipc::{self, Mode};
+use uam_common::msg::{CommandV1, StateV1};
+use uam_common::plant::{Plant, PortStats};
+use uam_common::record::{write_header, Metrics, Row};
+use uam_common::rt::now_ns;
+use uam_common::sim::RunSpec;
+
+use crate::backend::{Backend, Tick};
+
+/// The logger thread: the only place the plant does file I/O during a run.
+fn spawn_logger(
+    path: PathBuf,
+    n_joints: usize,
+    rx: Receiver<Row>,
+) -> JoinHandle<Result<u64, String>> {
+    std::thread::spawn(move || {
+        let io = |e: std::io::Error| format!("{}: {e}", path.display());
+        let mut w = BufWriter::new(File::create(&path).map_err(io)?);
+        write_header(&mut w, n_joints).map_err(io)?;
+        let mut rows = 0u64;
+        for row in rx {
+            row.write_csv(&mut w).map_err(io)?;
+            rows += 1;
+        }
+        w.flush().map_err(io)?;
+        Ok(rows)
+    })
+}
+
+pub struct SimBackend {
+    plant: Plant,
+    metrics: Metrics,
+    spec: RunSpec,
+    beta: f64,
+    mode: Mode,
+    ticks: u64,
+    /// Log one row in this many (a long soak would otherwise write gigabytes).
+    log_every: u64,
+    rows: Option<SyncSender<Row>>,
+    logger: Option<JoinHandle<Result<u64, String>>>,
+    rows_sent: u64,
+    rows_dropped: u64,
+    diverged: Option<f64>,
+    started: Option<Instant>,
+    wall_s: f64,
+}
+
+impl SimBackend {
+    /// Builds the pair for `spec`; its trajectory goes to `out/trajectory.csv`, one row in
+    /// `log_every`, through a preallocated queue of `log_queue` rows.
+    pub fn new(
+        p: &Params,
+        spec: RunSpec,
+        mode: Mode,
+        out: &Path,
+        log_every: u64,
+        log_queue: usize,
+    ) -> Result<SimBackend> {
+        let scenario = spec.scenario(p);
+        let plant = Plant::new(p)?;
+        let metrics = Metrics::new(&plant, scenario);
+        let ticks = plant.ticks_for(scenario.duration_s);
+        std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
+        // The logger thread first, so it keeps normal scheduling when the loop goes FIFO.
+        let (rows, rows_rx) = sync_channel::<Row>(log_queue.max(1));
+        let logger = spawn_logger(out.join("trajectory.csv"), p.n_joints(), rows_rx);
+        Ok(SimBackend {
+            plant,
+            metrics,
+            spec,
+            beta: p.control.beta,
+            mode,
+            ticks,
+            log_every: log_every.max(1),
+            rows: Some(rows),
+            logger: Some(logger),
+            rows_sent: 0,
+            rows_dropped: 0,
+            diverged: None,
+            started: None,
+            wall_s: 0.0,
+        })
+    }
+
+    /// Hands a row to the logger. Realtime never blocks: a full queue drops the row (counted).
+    /// Lockstep must not lose rows, so it waits, bounded.
+    fn log_row(&mut self, row: Row) -> Result<()> {
+        let Some(tx) = &self.rows else {
+            bail!("trajectory logger stopped")
+        };
+        match tx.try_send(row) {
+            Ok(()) => {}
+            Err(TrySendError::Disconnected(_)) => bail!("trajectory logger stopped"),
+            Err(TrySendError::Full(row)) if self.mode == Mode::Lockstep => {
+                let until = now_ns() + 10_000_000_000;
+                let mut row = row;
+                loop {
+                    std::thread::sleep(Duration::from_micros(200));
+                    match tx.try_send(row) {
+                        Ok(()) => break,
+                        Err(TrySendError::Full(r)) if now_ns() < until => row = r,
+                        Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
+                        Err(TrySendError::Disconnected(_)) => bail!("trajectory logger stopped"),
+                    }
+                }
+            }
+            Err(TrySendError::Full(_)) => {
+                self.rows_dropped += 1;
+                return Ok(());
+            }
+        }
+        self.rows_sent += 1;
+        Ok(())
+    }
+}
+
+impl Backend for SimBackend {
+    fn name(&self) -> &'static str {
+        "sim"
+    }
+    fn period_ns(&self) -> u64 {
+        self.plant.period_ns()
+    }
+    fn n_joints(&self) -> usize {
+        self.plant.n_joints()
+    }
+    fn ticks(&self) -> Option<u64> {
+        Some(self.ticks)
+    }
+
+    fn begin_tick(&mut self) -> Result<[StateV1; 2]> {
+        self.started.get_or_insert_with(Instant::now);
+        Ok(self.plant.begin_tick())
+    }
+
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> Result<Tick> {
+        let k = self.plant.tick;
+        match self.plant.end_tick(cmds, &mut self.metrics) {
+            Ok(row) => {
+                if k.is_multiple_of(self.log_every) {
+                    self.log_row(row)?;
+                }
+                if let Some(t) = self.started {
+                    self.wall_s = t.elapsed().as_secs_f64();
+                }
+                Ok(Tick::Continue)
+            }
+            Err(_) => {
+                self.diverged = Some(self.plant.time_s());
+                Ok(Tick::Ended)
+            }
+        }
+    }
+
+    fn stats(&mut self) -> &mut [PortStats; 2] {
+        &mut self.plant.stats
+    }
+
+    fn rows_dropped(&self) -> u64 {
+        self.rows_dropped
+    }
+
+    fn finish(&mut self, out: &Path, _failed: Option<&str>) -> Result<()> {
+        self.rows = None;
+        let logged = match self.logger.take() {
+            Some(h) => h
+                .join()
+                .map_err(|_| anyhow!("trajectory logger panicked"))?
+                .map_err(anyhow::Error::msg)?,
+            None => 0,
+        };
+        // Rows the logger wrote vs. rows handed to it: a gap means rows were lost.
+        self.rows_dropped += self.rows_sent.saturating_sub(logged);
+        let mut summary = self.metrics.summary(
+            &self.plant,
+            self.spec.law.name(),
+            self.beta,
+            self.mode.name(),
+            self.diverged,
+            self.wall_s,
+        );
+        if summary.periods == 0 {
+            summary.realtime_factor = 0.0;
+        }
+        ipc::write_json(&out.join("summary.json"), &summary).map_err(anyhow::Error::msg)?;
+        let human = out.join("summary.txt");
+        std::fs::write(&human, summary.human() + "\n")
+            .with_context(|| format!("{}", human.display()))?;
+        if let Some(t) = self.diverged {
+            eprintln!("uam-plant: the integration diverged at t = {t:.3} s");
+        }
+        Ok(())
+    }
+}
