@@ -545,7 +545,10 @@ fn supervise(
             let (st, at) = procs[i].exit.expect("just reaped");
             if !st.success() {
                 // Failing before `ready` is usually a binary from another revision.
-                let hint = if procs[i].ready {
+                let last = last_line(&procs[i].log);
+                let hint = if procs[i].ready
+                    || !(last.contains("mismatch") || last.contains("unexpected argument"))
+                {
                     ""
                 } else {
                     " (before it was ready: if the process binaries are older than uam, rebuild them with `cargo build --release --workspace`)"
@@ -554,7 +557,7 @@ fn supervise(
                     "{} failed at {at:.2} s ({}): {}{hint}",
                     procs[i].name,
                     describe(&st),
-                    last_line(&procs[i].log)
+                    last
                 );
                 tear_down(procs, t0, Duration::from_secs(1));
                 return Some(why);
