@@ -3,6 +3,7 @@
 mod deadlines;
 mod model;
 mod plot;
+mod soak;
 mod transport;
 
 use std::path::PathBuf;
@@ -29,6 +30,8 @@ enum Cmd {
     Model(model::Args),
     /// Runs the three processes in realtime mode across rates and wait strategies.
     Deadlines(deadlines::Args),
+    /// A long realtime run beside CPU hogs: deadline misses, failsafe entries, memory growth.
+    Soak(soak::Args),
     /// The echo peer `transport` spawns (internal).
     #[command(hide = true)]
     EchoPeer(transport::PeerArgs),
@@ -40,6 +43,7 @@ fn main() -> ExitCode {
         Cmd::Transport(a) => transport::run(&a),
         Cmd::Model(a) => model::run(&a),
         Cmd::Deadlines(a) => deadlines::run(&a),
+        Cmd::Soak(a) => soak::run(&a),
         Cmd::EchoPeer(a) => transport::peer(&a),
     };
     match result {
