@@ -194,6 +194,8 @@ pub struct Counters {
     pub wrench_rx: AtomicU64,
     pub wrench_rejected: AtomicU64,
     pub slot_busy: AtomicU64,
+    /// Sender periods skipped because the thread woke a whole period late (no bursts).
+    pub tx_skipped: AtomicU64,
 }
 
 fn inc(c: &AtomicU64) {
@@ -457,7 +459,10 @@ impl MavlinkBackend {
             period_ns: params.control_period_ns(),
             n_joints,
             arm_length: params.uav.arm_length,
-            stale_periods: params.timing.stale_periods.max(1) as u64,
+            stale_periods: cfg
+                .stale_periods
+                .unwrap_or(params.timing.stale_periods)
+                .max(1) as u64,
             model,
             uam: [leader, follower],
             stop,
@@ -1069,6 +1074,7 @@ impl MavlinkBackend {
                 wrench_rx: l(&c.wrench_rx),
                 wrench_rejected: l(&c.wrench_rejected),
                 slot_busy: l(&c.slot_busy),
+                tx_skipped: l(&c.tx_skipped),
             }
         };
         Summary {
@@ -1134,6 +1140,7 @@ pub struct UamSummary {
     pub wrench_rx: u64,
     pub wrench_rejected: u64,
     pub slot_busy: u64,
+    pub tx_skipped: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -1430,6 +1437,7 @@ impl Tx {
             let now = now_ns();
             if next <= now {
                 // Behind by a period or more: skip, do not burst.
+                inc(&c.tx_skipped);
                 next = now + self.setpoint_ns;
             }
             std::thread::sleep(Duration::from_nanos(next - now));

@@ -60,6 +60,11 @@ pub struct BridgeConfig {
     /// until stopped.
     #[serde(default)]
     pub duration_s: Option<f64>,
+    /// Periods without a valid command before the failsafe (default: the parameters'
+    /// `timing.stale_periods`, as the simulated plant). The failsafe latches (it lands), so on
+    /// hardware a few more periods than the simulation's 3 may be wise.
+    #[serde(default)]
+    pub stale_periods: Option<u32>,
     #[serde(default)]
     pub timeouts: Timeouts,
     #[serde(default)]
@@ -71,7 +76,7 @@ pub struct BridgeConfig {
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Timeouts {
     /// No autopilot HEARTBEAT for this long: failsafe. PX4 sends 1 Hz.
     pub heartbeat_ms: u64,
@@ -87,7 +92,7 @@ pub struct Timeouts {
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Bringup {
     /// Wait this long for the autopilot's first HEARTBEAT.
     pub heartbeat_wait_ms: u64,
@@ -106,7 +111,7 @@ pub struct Bringup {
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Failsafe {
     pub action: FailsafeAction,
     /// Normalised thrust (0..1) of the level hold setpoint of `hover_then_land`.
@@ -299,6 +304,11 @@ impl BridgeConfig {
         }
         if self.setpoint_hz < 5.0 {
             return Err("setpoint_hz must be at least 5 (PX4 drops OFFBOARD below 2 Hz)".into());
+        }
+        if let Some(n) = self.stale_periods {
+            if n == 0 || n > 100_000 {
+                return Err(format!("stale_periods must be 1 .. 100000 (got {n})"));
+            }
         }
         if let Some(d) = self.duration_s {
             pos("duration_s", d)?;

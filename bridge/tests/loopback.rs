@@ -1,0 +1,623 @@
+//! The bridge backend against a fake autopilot and a fake arm/wrench adapter on UDP loopback
+//! (ephemeral ports: the tests run in parallel). The backend is driven directly
+//! (bring_up / begin_tick / end_tick / finish), without iceoryx2.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::{Rotation3, Vector3};
+
+use uam_bridge_mavlink::backend::normalise;
+use uam_bridge_mavlink::fake::{Event, FakeAdapter, FakeAutopilot, FakeConfig, PoseNed};
+use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend, Reason};
+use uam_common::config::Params;
+use uam_common::msg::{state_flags, CommandV1, Role, StateV1};
+use uam_common::rt::now_ns;
+
+struct Rig {
+    bridge: MavlinkBackend,
+    ap: [FakeAutopilot; 2],
+    adapter: [FakeAdapter; 2],
+    cfg: BridgeConfig,
+    params: Params,
+}
+
+struct Opts {
+    setpoint_hz: f64,
+    telemetry_ms: u64,
+    min_setpoints: usize,
+    extra: &'static str,
+    failsafe: &'static str,
+}
+
+impl Default for Opts {
+    fn default() -> Self {
+        Opts {
+            setpoint_hz: 200.0,
+            telemetry_ms: 300,
+            min_setpoints: 10,
+            extra: "",
+            failsafe: "action = \"hover_then_land\"\nhover_thrust = 0.45\nhover_hold_s = 0.2\n",
+        }
+    }
+}
+
+fn config_text(o: &Opts, ap: &[FakeAutopilot; 2], ad: &[FakeAdapter; 2]) -> String {
+    let mut s = format!(
+        "setpoint_hz = {}\ntelemetry_hz = 100.0\n{}\n\
+         [timeouts]\nheartbeat_ms = 1500\ntelemetry_ms = {}\njoints_ms = 300\nwrench_ms = 300\nwatchdog_ms = 100\n\
+         [bringup]\nheartbeat_wait_ms = 2000\ntelemetry_wait_ms = 2000\nack_timeout_ms = 300\nretries = 3\n\
+         stream_before_offboard_ms = 300\nset_offboard = true\narm = true\n\
+         [failsafe]\n{}on_finish = true\nfinish_wait_ms = 1000\n",
+        o.setpoint_hz, o.extra, o.telemetry_ms, o.failsafe
+    );
+    for (i, role) in ["leader", "follower"].iter().enumerate() {
+        s += &format!(
+            "[[uam]]\nrole = \"{role}\"\nmavlink = \"udpout:{}\"\nsystem_id = {}\n\
+             max_thrust_n = 40.0\nmax_roll_torque_nm = 2.0\nmax_pitch_torque_nm = 1.5\nmax_yaw_torque_nm = 0.5\n\
+             origin_enu_m = [{}, 0.0, 0.0]\n\
+             arm = {{ listen = \"127.0.0.1:0\", send_to = \"{}\" }}\n\
+             wrench = {{ listen = \"127.0.0.1:0\", sensor_rpy_deg = [0.0, 0.0, {}] }}\n",
+            ap[i].addr,
+            i + 1,
+            10.0 * i as f64,
+            ad[i].torque_addr,
+            90.0 * i as f64
+        );
+    }
+    s
+}
+
+fn rig(o: Opts) -> Rig {
+    let ap = [1u8, 2].map(|id| {
+        FakeAutopilot::spawn(FakeConfig {
+            system_id: id,
+            min_setpoints: o.min_setpoints,
+            ..FakeConfig::default()
+        })
+        .expect("fake autopilot")
+    });
+    let mut adapter = [0, 1].map(|_| FakeAdapter::bind("127.0.0.1:0".parse().unwrap(), 2).unwrap());
+    let text = config_text(&o, &ap, &adapter);
+    let cfg = BridgeConfig::from_toml(&text, "test.toml").expect("config");
+    let params = Params::paper();
+    let bridge = MavlinkBackend::new(cfg.clone(), &params).expect("bridge");
+    for (i, a) in adapter.iter_mut().enumerate() {
+        let addrs = bridge.local_addrs(Role::ALL[i]);
+        a.start(addrs.arm, addrs.wrench, 200.0).unwrap();
+    }
+    Rig {
+        bridge,
+        ap,
+        adapter,
+        cfg,
+        params,
+    }
+}
+
+fn command(role: Role, seq: u64, u: [f64; 4], tau: [f64; 2]) -> CommandV1 {
+    let mut c = CommandV1 {
+        seq,
+        state_seq: seq,
+        role: role as u32,
+        n_joints: 2,
+        u,
+        ..CommandV1::ZERO
+    };
+    c.tau[..2].copy_from_slice(&tau);
+    c
+}
+
+const U_LEADER: [f64; 4] = [20.0, 2.0, -1.0, 0.1];
+const TAU_LEADER: [f64; 2] = [0.3, -0.2];
+const U_FOLLOWER: [f64; 4] = [25.0, -1.0, 0.5, -0.2];
+
+/// Runs the loop at 1 kHz for `dur`, leader commands from `leader` (None: missing).
+fn run_loop(
+    r: &mut Rig,
+    dur: Duration,
+    seq: &mut u64,
+    mut leader: impl FnMut(u64) -> bool,
+    mut on_state: impl FnMut(&[StateV1; 2]),
+) {
+    let t0 = Instant::now();
+    while t0.elapsed() < dur {
+        let states = r.bridge.do_begin_tick();
+        on_state(&states);
+        *seq += 1;
+        let l = command(Role::Leader, *seq, U_LEADER, TAU_LEADER);
+        let f = command(Role::Follower, *seq, U_FOLLOWER, [0.0, 0.0]);
+        let lo = if leader(*seq) { Some(&l) } else { None };
+        r.bridge.do_end_tick([lo, Some(&f)]);
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn heartbeats_both_ways_then_offboard_then_arm_in_order() {
+    let mut r = rig(Opts::default());
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    for (i, ap) in r.ap.iter().enumerate() {
+        let rec = ap.record();
+        // Our HEARTBEAT: onboard controller (18), the vehicle's system id, component 191.
+        let hb: Vec<_> = rec
+            .events
+            .iter()
+            .filter_map(|(t, e)| match e {
+                Event::HeartbeatRx {
+                    mavtype,
+                    system,
+                    component,
+                } => Some((*t, *mavtype, *system, *component)),
+                _ => None,
+            })
+            .collect();
+        assert!(!hb.is_empty());
+        assert!(
+            hb.iter()
+                .all(|h| h.1 == 18 && h.2 == i as u32 + 1 && h.3 == 191),
+            "{hb:?}"
+        );
+        // The autopilot's heartbeats reached the bridge.
+        let t = r.bridge.shared(Role::ALL[i]).telem();
+        assert!(t.hb_ns != 0 && t.armed());
+        assert_eq!(t.custom_mode, 6 << 16, "PX4 OFFBOARD in the heartbeat");
+        // Order: intervals, then OFFBOARD (after >= 10 setpoints and the 300 ms stream), then arm.
+        let when =
+            |f: &dyn Fn(&Event) -> bool| rec.events.iter().find(|(_, e)| f(e)).map(|(t, _)| *t);
+        let t_att = when(&|e| matches!(e, Event::Interval { message_id: 31, interval_us } if (*interval_us - 10_000.0).abs() < 1.0)).expect("interval 31");
+        let t_pos =
+            when(&|e| matches!(e, Event::Interval { message_id: 32, .. })).expect("interval 32");
+        let t_mode = when(&|e| {
+            matches!(
+                e,
+                Event::SetMode {
+                    main: 6,
+                    sub: 0,
+                    accepted: true
+                }
+            )
+        })
+        .expect("offboard");
+        let t_arm = when(&|e| {
+            matches!(
+                e,
+                Event::Arm {
+                    arm: true,
+                    accepted: true
+                }
+            )
+        })
+        .expect("arm");
+        assert!(t_att < t_mode && t_pos < t_mode && t_mode < t_arm);
+        let before: Vec<_> = rec
+            .setpoints
+            .iter()
+            .filter(|s| s.recv_ns < t_mode)
+            .collect();
+        assert!(
+            before.len() >= 10,
+            "{} setpoints before OFFBOARD",
+            before.len()
+        );
+        assert!(
+            t_mode - before[0].recv_ns >= 250_000_000,
+            "streamed before OFFBOARD"
+        );
+        // Before the loop: zero torque, zero throttle, group 0, addressed to the autopilot.
+        assert!(before.iter().all(|s| s.controls == [0.0; 8]
+            && s.group == 0
+            && s.target_system == i as u8 + 1
+            && s.target_component == 1));
+        assert!(!rec.events.iter().any(|(_, e)| matches!(
+            e,
+            Event::SetMode {
+                accepted: false,
+                ..
+            }
+        )));
+        assert_eq!(ap.mode(), (6, 0, true));
+    }
+    assert!(r
+        .bridge
+        .log()
+        .iter()
+        .any(|l| l.contains("bring-up complete")));
+}
+
+#[test]
+fn offboard_refused_without_setpoint_stream_is_a_one_line_error() {
+    let mut r = rig(Opts {
+        min_setpoints: 1_000_000,
+        ..Opts::default()
+    });
+    let e = r.bridge.bring_up(10_000_000_000).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "leader: MAV_CMD_DO_SET_MODE(OFFBOARD): refused by the autopilot (MAV_RESULT_DENIED)"
+    );
+    assert_eq!(r.ap[0].mode(), (0, 0, false));
+}
+
+#[test]
+fn no_autopilot_is_a_bounded_one_line_error() {
+    let mut r = rig(Opts::default());
+    r.ap[0].set_silent(true);
+    let t0 = Instant::now();
+    let e = r.bridge.bring_up(10_000_000_000).unwrap_err().to_string();
+    let dt = t0.elapsed();
+    assert!(
+        e.starts_with("leader: no HEARTBEAT from system 1 component 1 via udpout:127.0.0.1:"),
+        "{e}"
+    );
+    assert!(e.ends_with("within 2.0 s"), "{e}");
+    assert!(dt < Duration::from_millis(2600), "{dt:?}");
+}
+
+#[test]
+fn setpoints_arrive_at_the_configured_rate_with_the_converted_values() {
+    let mut r = rig(Opts::default());
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    let mut seq = 0;
+    let t_start = now_ns();
+    run_loop(
+        &mut r,
+        Duration::from_millis(1700),
+        &mut seq,
+        |_| true,
+        |_| {},
+    );
+    // Count over one second, well inside the run.
+    let (a, b) = (t_start + 400_000_000, t_start + 1_400_000_000);
+    let la = r.params.uav.arm_length;
+    for (i, u) in [U_LEADER, U_FOLLOWER].iter().enumerate() {
+        let rec = r.ap[i].record();
+        let window: Vec<_> = rec
+            .setpoints
+            .iter()
+            .filter(|s| s.recv_ns >= a && s.recv_ns < b)
+            .collect();
+        let n = window.len() as f64;
+        println!(
+            "{}: {} setpoints in 1.000 s (configured 200 Hz)",
+            Role::ALL[i].name(),
+            n
+        );
+        assert!((n - 200.0).abs() <= 20.0, "{n} setpoints/s");
+        // Exactly the commanded values, FLU torques turned FRD, normalised by the maxima.
+        let want = [
+            (la * u[1] / 2.0) as f32,
+            (-(la * u[2]) / 1.5) as f32,
+            (-u[3] / 0.5) as f32,
+            (u[0] / 40.0) as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        assert!(
+            window.iter().all(|s| s.controls == want),
+            "{:?} vs {want:?}",
+            window[0].controls
+        );
+        let (c, clipped) = normalise(u, la, r.cfg.by_role()[i]);
+        assert_eq!(c, want);
+        assert!(!clipped);
+    }
+    // Leader: roll 0.21, pitch 0.14, yaw -0.2, throttle 0.5 in numbers.
+    let c = r.ap[0].record().setpoints.last().unwrap().controls;
+    assert!(
+        (c[0] - 0.21).abs() < 1e-6
+            && (c[1] - 0.14).abs() < 1e-6
+            && (c[2] + 0.2).abs() < 1e-6
+            && (c[3] - 0.5).abs() < 1e-6,
+        "{c:?}"
+    );
+    // The arm adapter got the joint torques at the same rate.
+    let tq = r.adapter[0].torques();
+    let window: Vec<_> = tq.iter().filter(|(t, _)| *t >= a && *t < b).collect();
+    assert!(
+        (window.len() as f64 - 200.0).abs() <= 20.0,
+        "{} torque frames/s",
+        window.len()
+    );
+    let last = tq.last().unwrap().1;
+    assert_eq!(last.header.n_joints, 2);
+    assert_eq!(last.header.flags, 0);
+    assert_eq!(&last.tau[..2], &TAU_LEADER);
+    let st = r.bridge.port_stats()[0];
+    assert!(st.accepted > 1000 && st.failsafe_entries == 0, "{st:?}");
+}
+
+#[test]
+fn telemetry_becomes_state_in_uam_frames() {
+    let mut r = rig(Opts::default());
+    let h = 45f64.to_radians();
+    for ap in &r.ap {
+        ap.set_pose(PoseNed {
+            position: [1.0, 2.0, -3.0],
+            velocity: [0.5, -0.25, 0.125],
+            q: [h.cos(), 0.0, 0.0, h.sin()], // yaw +90 deg NED: nose east
+            rates: [0.1, 0.2, 0.3],
+        });
+    }
+    for a in &r.adapter {
+        a.set(|s| {
+            s.q[..2].copy_from_slice(&[1.2, -0.3]);
+            s.qd[..2].copy_from_slice(&[0.05, -0.5]);
+            s.wrench = [1.0, 2.0, 3.0, 0.1, 0.2, 0.3];
+        });
+    }
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    std::thread::sleep(Duration::from_millis(100));
+    let s = r.bridge.do_begin_tick();
+    for (i, st) in s.iter().enumerate() {
+        let tol = 1e-6;
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < tol);
+        assert_eq!(st.seq, 1);
+        assert_eq!(st.role, i as u32);
+        assert_eq!(st.flags, state_flags::HARDWARE);
+        // NED (1, 2, -3) is ENU (2, 1, 3); plus the configured origin (10 m east for the follower).
+        assert!(
+            close(&st.position, &[2.0 + 10.0 * i as f64, 1.0, 3.0]),
+            "{:?}",
+            st.position
+        );
+        assert!(
+            close(&st.velocity, &[-0.25, 0.5, -0.125]),
+            "{:?}",
+            st.velocity
+        );
+        // Yaw +90 deg NED (east) is yaw 0 ENU: the identity.
+        assert!(
+            close(&st.quaternion, &[1.0, 0.0, 0.0, 0.0]),
+            "{:?}",
+            st.quaternion
+        );
+        // FRD rates (p, q, r) are FLU (p, -q, -r).
+        assert!(close(&st.omega, &[0.1, -0.2, -0.3]), "{:?}", st.omega);
+        assert!(close(&st.q[..2], &[1.2, -0.3]) && close(&st.qd[..2], &[0.05, -0.5]));
+        // Wrench: attitude identity, both joints about body x: gripper frame = Rx(q1 + q2);
+        // the follower's sensor is mounted turned 90 deg about the gripper's z.
+        let mount = Rotation3::from_euler_angles(0.0, 0.0, (90.0 * i as f64).to_radians());
+        let rot = Rotation3::from_axis_angle(&Vector3::x_axis(), 0.9) * mount;
+        let f = rot * Vector3::new(1.0, 2.0, 3.0);
+        let m = rot * Vector3::new(0.1, 0.2, 0.3);
+        assert!(
+            close(&st.wrench, &[f.x, f.y, f.z, m.x, m.y, m.z]),
+            "{:?}",
+            st.wrench
+        );
+        assert!(st.validate(Role::ALL[i], 2, None).is_ok());
+    }
+    // Leader numbers: Rx(0.9) (1, 2, 3) = (1, 2 cos 0.9 - 3 sin 0.9, 2 sin 0.9 + 3 cos 0.9).
+    let w = s[0].wrench;
+    assert!(
+        (w[1] - (-1.1067)).abs() < 1e-3 && (w[2] - 3.4315).abs() < 1e-3,
+        "{w:?}"
+    );
+}
+
+#[test]
+fn peer_silence_triggers_failsafe_within_the_timeout_and_the_action() {
+    let mut r = rig(Opts::default());
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    let mut seq = 0;
+    run_loop(
+        &mut r,
+        Duration::from_millis(300),
+        &mut seq,
+        |_| true,
+        |s| {
+            assert_eq!(s[0].flags & state_flags::FAILSAFE, 0);
+        },
+    );
+    let t_silent = now_ns();
+    r.ap[0].set_silent(true);
+    let mut t_flag: Option<u64> = None;
+    let mut follower_ok = true;
+    run_loop(
+        &mut r,
+        Duration::from_millis(1200),
+        &mut seq,
+        |_| true,
+        |s| {
+            if t_flag.is_none() && s[0].flags & state_flags::FAILSAFE != 0 {
+                t_flag = Some(now_ns());
+            }
+            follower_ok &= s[1].flags & state_flags::FAILSAFE == 0;
+        },
+    );
+    let dt_ms = (t_flag.expect("FAILSAFE flag") - t_silent) as f64 * 1e-6;
+    println!("FAILSAFE flag {dt_ms:.1} ms after the autopilot went silent (timeout 300 ms)");
+    assert!((250.0..=400.0).contains(&dt_ms), "{dt_ms} ms");
+    assert!(follower_ok, "the follower's link was fine");
+    assert_eq!(
+        r.bridge.shared(Role::Leader).failsafe(),
+        Some(Reason::TelemetryLost)
+    );
+    let rec = r.ap[0].record();
+    // After the flag: no controller setpoint, only the level hover-thrust hold, then LAND.
+    let t_f = t_flag.unwrap() + 10_000_000;
+    let after: Vec<_> = rec.setpoints.iter().filter(|s| s.recv_ns > t_f).collect();
+    assert!(!after.is_empty());
+    assert!(
+        after
+            .iter()
+            .all(|s| s.controls == [0.0, 0.0, 0.0, 0.45, 0.0, 0.0, 0.0, 0.0]),
+        "{:?}",
+        after[0]
+    );
+    let t_land = rec
+        .events
+        .iter()
+        .find(|(_, e)| *e == Event::Land)
+        .map(|(t, _)| *t)
+        .expect("NAV_LAND sent");
+    let hold_ms = (t_land - t_flag.unwrap()) as f64 * 1e-6;
+    println!("NAV_LAND {hold_ms:.0} ms after the flag (hover hold 200 ms)");
+    assert!((150.0..400.0).contains(&hold_ms), "{hold_ms}");
+    // The arm adapter was told to hold.
+    let tq = r.adapter[0].torques();
+    assert_ne!(tq.last().unwrap().1.header.flags & 1, 0);
+    assert_eq!(r.bridge.port_stats()[0].failsafe_entries, 1);
+    assert_eq!(r.bridge.port_stats()[1].failsafe_entries, 0);
+}
+
+#[test]
+fn stale_commands_trigger_failsafe_after_stale_periods() {
+    let mut r = rig(Opts {
+        extra: "stale_periods = 5",
+        failsafe: "action = \"land\"\n",
+        ..Opts::default()
+    });
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    let mut seq = 0;
+    run_loop(
+        &mut r,
+        Duration::from_millis(100),
+        &mut seq,
+        |_| true,
+        |_| {},
+    );
+    // Four missing commands: not yet.
+    let mut flags = Vec::new();
+    for k in 0..6 {
+        let s = r.bridge.do_begin_tick();
+        flags.push(s[0].flags & state_flags::FAILSAFE != 0);
+        seq += 1;
+        let f = command(Role::Follower, seq, U_FOLLOWER, [0.0, 0.0]);
+        r.bridge.do_end_tick([None, Some(&f)]);
+        let _ = k;
+    }
+    assert_eq!(flags, [false, false, false, false, false, true]);
+    assert_eq!(
+        r.bridge.shared(Role::Leader).failsafe(),
+        Some(Reason::StaleCommand)
+    );
+    // Latched: a fresh command does not resume forwarding.
+    run_loop(
+        &mut r,
+        Duration::from_millis(600),
+        &mut seq,
+        |_| true,
+        |s| {
+            assert_ne!(s[0].flags & state_flags::FAILSAFE, 0);
+        },
+    );
+    let rec = r.ap[0].record();
+    assert!(rec.events.iter().any(|(_, e)| *e == Event::Land));
+    assert_eq!(r.ap[0].mode(), (4, 6, true), "PX4 AUTO.LAND");
+    assert!(r.bridge.shared(Role::Leader).telem().custom_mode == (4 << 16 | 6 << 24));
+}
+
+#[test]
+fn a_stalled_loop_is_caught_by_the_sender_watchdog() {
+    let mut r = rig(Opts::default());
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    let mut seq = 0;
+    run_loop(
+        &mut r,
+        Duration::from_millis(100),
+        &mut seq,
+        |_| true,
+        |_| {},
+    );
+    let t0 = now_ns();
+    // The loop stops calling end_tick (a hung plant thread): the sender thread must notice.
+    while r.bridge.shared(Role::Leader).failsafe().is_none() && now_ns() - t0 < 1_000_000_000 {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let dt = (now_ns() - t0) as f64 * 1e-6;
+    assert_eq!(
+        r.bridge.shared(Role::Leader).failsafe(),
+        Some(Reason::LoopStalled)
+    );
+    assert!(dt < 200.0, "{dt} ms (watchdog 100 ms)");
+}
+
+#[test]
+fn malformed_udp_frames_are_counted_and_dropped() {
+    let mut r = rig(Opts::default());
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    let addrs = r.bridge.local_addrs(Role::Leader);
+    let before_j = r
+        .bridge
+        .shared(Role::Leader)
+        .counters
+        .joints_rejected
+        .load(std::sync::atomic::Ordering::Relaxed);
+    for len in [0usize, 1, 23, 124, 125, 600] {
+        let junk = vec![0xA5u8; len];
+        r.adapter[0].send_raw(&junk, addrs.arm).unwrap();
+        r.adapter[0].send_raw(&junk, addrs.wrench).unwrap();
+    }
+    // A valid frame with a wrong joint count.
+    let mut b = [0u8; uam_bridge_mavlink::wire::JOINTS_LEN];
+    uam_bridge_mavlink::wire::JointFrame {
+        header: uam_bridge_mavlink::wire::Header {
+            n_joints: 3,
+            seq: 1 << 30,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+    .encode(&mut b);
+    r.adapter[0].send_raw(&b, addrs.arm).unwrap();
+    // Garbage on the MAVLink port as well.
+    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.send_to(&[0xFD, 9, 0, 0, 0, 1, 1, 0, 0, 0, 1, 2], addrs.mavlink)
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let c = &r.bridge.shared(Role::Leader).counters;
+    let l = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(
+        l(&c.joints_rejected) >= before_j + 7,
+        "{}",
+        l(&c.joints_rejected)
+    );
+    assert!(l(&c.wrench_rejected) >= 6);
+    // Still flying normally.
+    let mut seq = 0;
+    run_loop(
+        &mut r,
+        Duration::from_millis(100),
+        &mut seq,
+        |_| true,
+        |s| {
+            assert_eq!(s[0].flags & state_flags::FAILSAFE, 0);
+        },
+    );
+}
+
+#[test]
+fn finish_lands_and_writes_the_summary() {
+    let mut r = rig(Opts {
+        failsafe: "action = \"land\"\n",
+        ..Opts::default()
+    });
+    r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    let mut seq = 0;
+    run_loop(
+        &mut r,
+        Duration::from_millis(200),
+        &mut seq,
+        |_| true,
+        |_| {},
+    );
+    let dir = std::env::temp_dir().join(format!("uam-bridge-test-{}", std::process::id()));
+    let t0 = Instant::now();
+    r.bridge.do_finish(&dir, None).expect("finish");
+    assert!(t0.elapsed() < Duration::from_millis(1500));
+    for ap in &r.ap {
+        assert!(ap.record().events.iter().any(|(_, e)| *e == Event::Land));
+    }
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(j["backend"], "mavlink");
+    assert_eq!(j["leader"]["failsafe"], "finish");
+    assert_eq!(j["leader"]["failsafe_action_acked"], true);
+    assert!(j["leader"]["setpoints_tx"].as_u64().unwrap() > 50);
+    let txt = std::fs::read_to_string(dir.join("summary.txt")).unwrap();
+    assert!(txt.starts_with("mavlink bridge: "), "{txt}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
