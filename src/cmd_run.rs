@@ -12,7 +12,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use uam_common::ipc::{self, End, Mode};
-use uam_common::rt::{Report, WaitStrategy};
+use uam_common::rt::{KnobResult, LatencyStats, Report, WaitStrategy};
 
 use crate::cmd_sim::ScenarioArgs;
 
@@ -90,6 +90,11 @@ pub struct RunArgs {
     /// --plant mavlink: the bridge's TOML (endpoints, ids, limits; docs/BRIDGE.md).
     #[arg(long, required_if_eq("plant", "mavlink"))]
     pub bridge_config: Option<PathBuf>,
+    /// Realtime: a witness thread per CPU at SCHED_FIFO 90 wakes every this many us and
+    /// records its own lateness, so a miss during which the machine itself stalled (kernel,
+    /// interrupts, hypervisor steal) is told from one of ours; 0 turns the witnesses off.
+    #[arg(long, default_value_t = 200)]
+    pub witness_us: u64,
     /// Write one trajectory row in this many periods (a 30-minute soak at 1 kHz would write
     /// gigabytes).
     #[arg(long, default_value_t = 1)]
@@ -115,6 +120,7 @@ impl RunArgs {
             replay: None,
             bridge_config: None,
             log_every: 1,
+            witness_us: 200,
         }
     }
 }
@@ -507,7 +513,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     drop(etx);
 
+    let witnesses = Witnesses::start(&a, ncpu, p.control_period_ns());
     let failure = supervise(&mut procs, &erx, &a, t0);
+    let witnessed = witnesses.stop();
     // Every child is reaped: nothing of this instance may stay in shared memory.
     match ipc::release_instance(&instance) {
         Ok((dead, _)) if dead > 0 => eprintln!("uam run: cleaned up {dead} dead iceoryx2 node(s)"),
@@ -515,7 +523,41 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         Err(e) => eprintln!("uam run: warning: releasing instance {instance}: {e}"),
     }
     let wall = t0.elapsed().as_secs_f64();
-    collect(&a, &p, &instance, &procs, failure, wall)
+    collect(&a, &p, &instance, &procs, witnessed, failure, wall)
+}
+
+/// The realtime run's witnesses (`uam_common::rt::run_witness`), one thread per CPU.
+struct Witnesses {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<(LatencyStats, Vec<KnobResult>)>>,
+}
+
+impl Witnesses {
+    fn start(a: &RunArgs, ncpu: usize, control_period_ns: u64) -> Witnesses {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut threads = Vec::new();
+        if a.mode == Mode::Realtime && !a.no_rt && a.witness_us > 0 {
+            for cpu in 0..ncpu {
+                let stop = std::sync::Arc::clone(&stop);
+                let period = a.witness_us * 1000;
+                // Late means what it means for our loops (a quarter of the control period):
+                // the CPU was taken away for as long as it takes to make one of ours late.
+                let late = control_period_ns / 4;
+                threads.push(std::thread::spawn(move || {
+                    uam_common::rt::run_witness(cpu, period, 90, late, &stop)
+                }));
+            }
+        }
+        Witnesses { stop, threads }
+    }
+
+    fn stop(self) -> Vec<(LatencyStats, Vec<KnobResult>)> {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.threads
+            .into_iter()
+            .filter_map(|t| t.join().ok())
+            .collect()
+    }
 }
 
 /// Watches the children until all have exited; returns the reason of a failed run.
@@ -617,6 +659,7 @@ fn collect(
     p: &uam_common::config::Params,
     instance: &str,
     procs: &[Proc],
+    witnessed: Vec<(LatencyStats, Vec<KnobResult>)>,
     mut failure: Option<String>,
     wall: f64,
 ) -> Result<ExitCode> {
@@ -650,6 +693,12 @@ fn collect(
         if let Some(e) = entries.iter().find(|e| e.end.is_none()) {
             failure = Some(format!("{} wrote no stats file", e.name));
         }
+    }
+    for (w, knobs) in witnessed {
+        for k in knobs.iter().filter(|k| !k.applied) {
+            eprintln!("uam run: witness {}: warning: {k}", w.process());
+        }
+        parts.push(w);
     }
     let report = Report::from_parts(&parts);
     ipc::write_json(&out.join("latency.json"), &report).map_err(anyhow::Error::msg)?;

@@ -107,6 +107,11 @@ fn run_one(a: &Args, uam: &Path, rate: f64, strategy: WaitStrategy) -> Result<Ro
         ])
         .args(["--duration", &a.duration.to_string(), "--out"])
         .arg(&dir)
+        // At most ~100k trajectory rows: a 10-minute run would otherwise write gigabytes.
+        .args([
+            "--log-every",
+            &((a.duration * rate / 100_000.0).ceil().max(1.0) as u64).to_string(),
+        ])
         .args(&a.extra)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)

@@ -405,12 +405,37 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Rx<T> {
 
     /// Blocks until a wake-up event arrives or `timeout` passes (sleeps `timeout` if this
     /// receiver has no listener). Drains every pending event so the next wait blocks again.
+    ///
+    /// The listener's file descriptor is multiplexed here with ppoll(2), as iceoryx2's WaitSet
+    /// does with epoll, because both of iceoryx2's bounded waits round the bound up: a
+    /// WaitSet's epoll_wait takes whole milliseconds and `Listener::timed_wait` sets
+    /// SO_RCVTIMEO, which the kernel counts in jiffies (a 100 us timeout measured 8 ms here).
+    /// ppoll's timespec is served by a high-resolution timer.
     pub fn wait_event(&self, timeout: std::time::Duration) -> bool {
+        use iceoryx2::prelude::FileDescriptorBased;
         match &self.listener {
             Some(l) => {
                 let mut got = false;
-                let _ = l.timed_wait(|_| got = true, timeout);
                 let _ = l.try_wait(|_| got = true);
+                if got {
+                    return true;
+                }
+                // SAFETY: the descriptor is borrowed for this call only, not stored or closed.
+                let fd = unsafe { l.file_descriptor().native_handle() };
+                let mut pfd = libc::pollfd {
+                    fd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                let ts = libc::timespec {
+                    tv_sec: timeout.as_secs() as libc::time_t,
+                    tv_nsec: timeout.subsec_nanos() as libc::c_long,
+                };
+                // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+                let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+                if rc > 0 {
+                    let _ = l.try_wait(|_| got = true);
+                }
                 got
             }
             None => {

@@ -178,7 +178,7 @@ pub enum WaitStrategy {
     Sleep,
     /// Sleep to `spin_ns` before the deadline, then busy-wait: trades a core for less jitter.
     SpinThenSleep { spin_ns: u64 },
-    /// Block on an event (iceoryx2 WaitSet/listener) driven by the caller via
+    /// Block on an event (the iceoryx2 listener's descriptor, ppoll) driven by the caller via
     /// [`Pacer::wait_event`], bounded by a timeout; [`Pacer::wait`] sleeps instead.
     Event,
 }
@@ -415,9 +415,9 @@ impl<C: Clock> Pacer<C> {
     /// publish-notify-wake chain. The wake-up is booked to the cycle whose deadline is nearest
     /// (never before the previous tick's; cycles passed over count as skipped).
     ///
-    /// Bound the wait with an iceoryx2 WaitSet (epoll: whole milliseconds, rounded up), not
-    /// `Listener::timed_wait`: that one sets SO_RCVTIMEO, which the kernel counts in jiffies
-    /// (HZ = 250 here: a 100 us timeout measured 8 ms).
+    /// `ipc::Rx::wait_event` bounds the wait with ppoll(2) on the listener's descriptor:
+    /// iceoryx2's own bounded waits round up (WaitSet: epoll, whole milliseconds;
+    /// `Listener::timed_wait`: SO_RCVTIMEO, jiffies — a 100 us timeout measured 8 ms here).
     pub fn wait_event<F: FnOnce(u64, u64) -> bool>(&mut self, wait: F) -> Tick {
         let now = self.clock.now_ns();
         let (cycle, deadline, skipped, overrun) = self.target(now);
@@ -449,6 +449,41 @@ impl<C: Clock> Pacer<C> {
             Some(got),
         )
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Witness
+
+/// Process name prefix of a witness's [`LatencyStats`].
+pub const WITNESS_PREFIX: &str = "witness";
+
+/// A probe that tells the machine's stalls from ours (cyclictest's idea): a thread pinned to
+/// `cpu` at SCHED_FIFO `priority`, above every loop of ours, that wakes every `period_ns` and
+/// records its own lateness until `stop`. Nothing of ours can delay it, so a miss during which
+/// a witness was late too was caused by the kernel, an interrupt or the hypervisor (steal).
+/// Its record is named `witness-cpu<N>` and is kept apart in the report.
+pub fn run_witness(
+    cpu: usize,
+    period_ns: u64,
+    priority: i32,
+    late_threshold_ns: u64,
+    stop: &std::sync::atomic::AtomicBool,
+) -> (LatencyStats, Vec<KnobResult>) {
+    let knobs = apply(&RtKnobs {
+        fifo_priority: Some(priority),
+        mlockall: false,
+        cpu: Some(cpu),
+        timer_slack_ns: Some(1),
+    });
+    let mut stats = LatencyStats::new(&format!("{WITNESS_PREFIX}-cpu{cpu}"), period_ns)
+        .with_late_threshold(late_threshold_ns);
+    if let Ok(mut pacer) = Pacer::new(MonotonicClock, period_ns, 0, 0, WaitStrategy::Sleep) {
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let t = pacer.wait();
+            stats.record_tick(&t);
+        }
+    }
+    (stats, knobs)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -686,6 +721,32 @@ impl LatencyStats {
     }
     pub fn events(&self) -> &[LateEvent] {
         &self.events
+    }
+
+    /// A witness's record (see [`run_witness`]): kept apart from our loops' in the report.
+    pub fn is_witness(&self) -> bool {
+        self.process.starts_with(WITNESS_PREFIX)
+    }
+
+    /// The longest late interval recorded (bounds the search of [`LatencyStats::late_within`]).
+    pub fn longest_late_ns(&self) -> u64 {
+        self.events
+            .iter()
+            .filter(|e| e.kind != EventKind::Miss)
+            .map(|e| e.value_ns)
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Whether one of this process's late wake-ups or long computes `[t - value, t]` overlaps
+    /// `[lo, hi]`; `longest` is [`LatencyStats::longest_late_ns`]. Events are in time order,
+    /// so a binary search finds the first candidate.
+    pub fn late_within(&self, longest: u64, lo: u64, hi: u64) -> bool {
+        let from = self.events.partition_point(|e| e.t_ns < lo);
+        self.events[from..]
+            .iter()
+            .take_while(|e| e.t_ns.saturating_sub(longest) <= hi)
+            .any(|e| e.kind != EventKind::Miss && e.t_ns.saturating_sub(e.value_ns) <= hi)
     }
 
     fn push_event(&mut self, kind: EventKind, t_ns: u64, value_ns: u64) {
@@ -960,6 +1021,10 @@ pub struct MissReport {
     /// Misses whose record was dropped (event buffer full): cause unknown.
     #[serde(default)]
     pub unclassified: u64,
+    /// Of the machine stalls, those during which a witness (a higher-priority probe thread
+    /// pinned to each CPU) was itself late.
+    #[serde(default)]
+    pub witnessed: u64,
 }
 
 impl MissReport {
@@ -997,13 +1062,22 @@ impl Report {
     /// its window is `[t - period, t]`; a process was late in it if one of its late wake-ups
     /// or long computes `[t_e - value, t_e]` overlaps the window.
     pub fn from_parts(parts: &[LatencyStats]) -> Report {
-        let period_ns = parts.iter().map(|p| p.period_ns).max().unwrap_or(0);
+        let (witnesses, ours): (Vec<&LatencyStats>, Vec<&LatencyStats>) =
+            parts.iter().partition(|p| p.is_witness());
+        let period_ns = ours.iter().map(|p| p.period_ns).max().unwrap_or(0);
         let mut total = LatencyStats::new("all", period_ns);
-        for p in parts {
+        for p in &ours {
             // Same bounds everywhere (constructed here or checked on load): cannot fail.
             let _ = total.merge(p);
         }
-        let running: Vec<&LatencyStats> = parts.iter().filter(|p| p.counters.cycles > 0).collect();
+        fn with_longest<'a>(v: &[&'a LatencyStats]) -> Vec<(&'a LatencyStats, u64)> {
+            v.iter()
+                .filter(|p| p.counters.cycles > 0)
+                .map(|p| (*p, p.longest_late_ns()))
+                .collect()
+        }
+        let running = with_longest(&ours);
+        let witnesses = with_longest(&witnesses);
         let mut misses = MissReport {
             checks: total.counters.deadline_checks,
             misses: total.counters.deadline_misses,
@@ -1012,20 +1086,18 @@ impl Report {
         if misses.checks > 0 {
             misses.per_million = misses.misses as f64 * 1e6 / misses.checks as f64;
         }
-        for p in parts {
+        for p in &ours {
             for miss in p.events.iter().filter(|e| e.kind == EventKind::Miss) {
                 let (lo, hi) = (miss.t_ns.saturating_sub(p.period_ns), miss.t_ns);
                 let late = running
                     .iter()
-                    .filter(|q| {
-                        q.events.iter().any(|e| {
-                            e.kind != EventKind::Miss
-                                && e.t_ns >= lo
-                                && e.t_ns.saturating_sub(e.value_ns) <= hi
-                        })
-                    })
+                    .filter(|(q, l)| q.late_within(*l, lo, hi))
                     .count();
-                if running.len() >= 2 && late == running.len() {
+                if witnesses.iter().any(|(w, l)| w.late_within(*l, lo, hi)) {
+                    // A witness outranks our loops: whatever delayed it was not one of them.
+                    misses.machine_stall += 1;
+                    misses.witnessed += 1;
+                } else if running.len() >= 2 && late == running.len() {
                     misses.machine_stall += 1;
                 } else if late > 0 {
                     misses.ours_late += 1;
@@ -1135,11 +1207,12 @@ impl fmt::Display for Report {
         let m = &self.misses;
         writeln!(
             f,
-            "deadline misses {} of {} ({:.1} per million): machine stall {}, ours late {}, ours other {}, unclassified {}",
+            "deadline misses {} of {} ({:.1} per million): machine stall {} ({} seen by a witness), ours late {}, ours other {}, unclassified {}",
             m.misses,
             m.checks,
             m.per_million,
             m.machine_stall,
+            m.witnessed,
             m.ours_late,
             m.ours_other,
             m.unclassified
@@ -1401,6 +1474,38 @@ mod tests {
             (1, 1, 1)
         );
         assert_eq!(r.processes.len(), 3);
+    }
+
+    #[test]
+    fn a_late_witness_makes_a_miss_the_machines() {
+        let (mut plant, mut leader, mut follower) = (
+            LatencyStats::new("plant", P),
+            LatencyStats::new("leader", P),
+            LatencyStats::new("follower", P),
+        );
+        let mut witness = LatencyStats::new("witness-cpu1", P / 5).with_late_threshold(P / 4);
+        for k in 1..100 {
+            for s in [&mut plant, &mut leader, &mut follower] {
+                tick_late(s, k, 10_000);
+            }
+        }
+        // Tick 20: the leader alone woke 0.6 ms late, and so did the witness on its CPU.
+        tick_late(&mut leader, 19, 600_000);
+        tick_late(&mut witness, 19, 600_000);
+        command_miss_at(&mut plant, 20);
+        // Tick 40: the leader alone, the witness on time (late 0.1 ms: below its threshold).
+        tick_late(&mut leader, 39, 600_000);
+        tick_late(&mut witness, 39, 100_000);
+        command_miss_at(&mut plant, 40);
+        let r = Report::from_parts(&[plant, leader, follower, witness]);
+        let m = r.misses;
+        assert_eq!(
+            (m.misses, m.machine_stall, m.witnessed, m.ours_late),
+            (2, 1, 1, 1)
+        );
+        // The witness is reported, but its wake-ups are not counted as our loops' lateness.
+        assert_eq!(r.processes.len(), 4);
+        assert_eq!(r.lateness.count, 3 * 99 + 2);
     }
 
     #[test]
