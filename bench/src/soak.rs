@@ -11,7 +11,9 @@
 //! VmRSS after the warm-up minus that baseline, and VmHWM (the kernel's peak RSS) at the
 //! baseline and at the end. The soak passes on memory when, for every process, the growth and
 //! the post-warm-up peak above the baseline are both 0 kB and VmHWM did not rise after the
-//! warm-up: the loops allocate nothing after set-up, so any growth is a leak.
+//! warm-up: the loops allocate nothing after set-up, so any growth is a leak. Memory growth
+//! makes the exit status non-zero (after soak.json is written); misses and failsafe entries
+//! are reported, not judged.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -44,8 +46,8 @@ pub struct Args {
     /// Seconds of warm-up: the memory baseline is the first sample at or after it.
     #[arg(long, default_value_t = 60.0)]
     warmup: f64,
-    /// Trajectory decimation passed to `uam run --log-every` (1 kHz for 30 min would otherwise
-    /// write about 1.5 GB).
+    /// Trajectory decimation passed to `uam run --log-every` (a hover row is about 1.5 kB, so
+    /// 30 min at 1 kHz would otherwise write about 2.6 GB).
     #[arg(long, default_value_t = 100)]
     log_every: u64,
     /// The launcher (default: `uam` next to this executable).
@@ -392,7 +394,7 @@ pub fn run(a: &Args) -> Result<()> {
     let steal_s: Vec<f64> = steal_seconds()
         .iter()
         .zip(&steal0)
-        .map(|(b, a)| b - a)
+        .map(|(b, a)| ((b - a) * 100.0).round() / 100.0)
         .collect();
     let load_end = load_average();
     rss.flush()?;
@@ -535,5 +537,22 @@ pub fn run(a: &Args) -> Result<()> {
         if soak.memory_growth { "YES" } else { "none" }
     );
     println!("wrote {} and {}", rss_path.display(), path.display());
+    // None allowed: the exit status says so too.
+    ensure!(
+        !soak.memory_growth,
+        "memory grew after the warm-up: {}",
+        soak.memory
+            .iter()
+            .map(|m| format!(
+                "{} {:+} kB (peak {:+} kB, VmHWM {} -> {} kB)",
+                m.process,
+                m.growth_kb,
+                m.peak_above_baseline_kb,
+                m.hwm_at_baseline_kb,
+                m.hwm_last_kb
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok(())
 }
