@@ -391,6 +391,8 @@ pub struct MavlinkBackend {
     tick: u64,
     t0_ns: u64,
     started: bool,
+    /// CLOCK_MONOTONIC of the last end_tick.
+    last_tick_ns: u64,
     log: Vec<String>,
 }
 
@@ -471,6 +473,7 @@ impl MavlinkBackend {
             tick: 0,
             t0_ns: now_ns(),
             started: false,
+            last_tick_ns: 0,
             log: Vec::new(),
             cfg,
         };
@@ -961,6 +964,7 @@ impl MavlinkBackend {
             }
         }
         self.tick += 1;
+        self.last_tick_ns = now_ns();
     }
 
     pub fn ticks(&self) -> Option<u64> {
@@ -1082,16 +1086,47 @@ impl MavlinkBackend {
             failed: failed.map(str::to_string),
             periods: self.tick,
             period_ns: self.period_ns,
-            duration_s: if self.started {
-                now_ns().saturating_sub(self.t0_ns) as f64 * 1e-9
-            } else {
-                0.0
-            },
+            duration_s: self.last_tick_ns.saturating_sub(self.t0_ns) as f64 * 1e-9,
             bringup_complete: self.started,
             bringup: self.log.clone(),
             leader: per(0),
             follower: per(1),
         }
+    }
+}
+
+/// The plant loop's view (`uam_plant::serve` drives it). Realtime only: hardware cannot wait.
+impl uam_plant::Backend for MavlinkBackend {
+    fn name(&self) -> &'static str {
+        "mavlink"
+    }
+    fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+    fn n_joints(&self) -> usize {
+        self.n_joints
+    }
+    fn ticks(&self) -> Option<u64> {
+        MavlinkBackend::ticks(self)
+    }
+    fn lockstep_ok(&self) -> bool {
+        false
+    }
+    fn start(&mut self, timeout_ns: u64) -> anyhow::Result<()> {
+        Ok(self.bring_up(timeout_ns)?)
+    }
+    fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]> {
+        Ok(self.do_begin_tick())
+    }
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_plant::Tick> {
+        self.do_end_tick(cmds);
+        Ok(uam_plant::Tick::Continue)
+    }
+    fn stats(&mut self) -> &mut [PortStats; 2] {
+        &mut self.stats
+    }
+    fn finish(&mut self, out: &Path, failed: Option<&str>) -> anyhow::Result<()> {
+        Ok(self.do_finish(out, failed)?)
     }
 }
 

@@ -1,1 +1,55 @@
-fn main() {}
+//! `uam-bridge-mavlink`: the plant process with real vehicles behind it. The plant loop of
+//! `uam_plant` (iceoryx2 ports, stamps, validation, realtime pacing) driving the MAVLink
+//! backend: two autopilots (PX4 / ArduPilot) over MAVLink/UDP, two arm adapters and two wrist
+//! force/torque sensors over the UDP frames of docs/BRIDGE.md. Realtime only.
+//!
+//!     uam-bridge-mavlink --instance X --params P --mode realtime --out DIR \
+//!         --bridge-config bridge.toml [--duration S] [loop flags]
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+
+use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend};
+use uam_common::ipc::{self, End};
+use uam_plant::LoopArgs;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "uam-bridge-mavlink",
+    about = "Plant process over MAVLink hardware (started by `uam run --plant mavlink`)"
+)]
+struct Args {
+    #[command(flatten)]
+    lp: LoopArgs,
+    /// The bridge's TOML: endpoints, ids, normalisation maxima, arm/wrench UDP addresses,
+    /// timeouts, failsafe action (docs/BRIDGE.md).
+    #[arg(long)]
+    bridge_config: PathBuf,
+    /// Stop after this many seconds (overrides the file's duration_s); default: until stopped.
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+fn run(a: &Args) -> Result<End> {
+    let p = ipc::read_params(&a.lp.params)
+        .map_err(anyhow::Error::msg)
+        .context("parameters")?;
+    let mut cfg = BridgeConfig::load(&a.bridge_config)?;
+    if let Some(d) = a.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be a positive number of seconds"
+        );
+        cfg.duration_s = Some(d);
+    }
+    let mut backend = MavlinkBackend::new(cfg, &p).context("bridge")?;
+    uam_plant::serve("uam-bridge-mavlink", &a.lp, &mut backend)
+}
+
+fn main() -> ExitCode {
+    let a = Args::parse();
+    uam_plant::exit(run(&a))
+}

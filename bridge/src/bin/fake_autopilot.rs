@@ -1,1 +1,150 @@
-fn main() {}
+//! `uam-fake-autopilot`: plays both vehicles of a bridge config on this machine, so
+//! `uam-bridge-mavlink` (and `uam run --plant mavlink`) can run without hardware. Per `[[uam]]`
+//! a fake PX4 on the config's MAVLink endpoint (it binds the bridge's `udpout` address, or
+//! sends to its `udpin` address) and a fake arm adapter + wrist sensor (binds `arm.send_to`,
+//! sends joint and wrench frames to `arm.listen` and `wrench.listen`). The vehicles do not
+//! move: each reports the scenario's start pose (with `--params`) or NED (0, 0, -1).
+//!
+//!     uam-fake-autopilot --bridge-config bridge.toml [--params params.toml] [--duration S]
+
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+
+use uam_bridge_mavlink::config::{resolve, Endpoint};
+use uam_bridge_mavlink::fake::{FakeAdapter, FakeAutopilot, FakeConfig, PoseNed};
+use uam_bridge_mavlink::frames;
+use uam_bridge_mavlink::BridgeConfig;
+use uam_common::ipc;
+use uam_common::model::pair::{PairModel, UamView};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "uam-fake-autopilot",
+    about = "Fake PX4 autopilots, arm adapters and wrist sensors for a bridge config (loopback)"
+)]
+struct Args {
+    /// The bridge's TOML (the same file uam-bridge-mavlink reads).
+    #[arg(long)]
+    bridge_config: std::path::PathBuf,
+    /// Report the scenario's start pose and arm angles of these parameters.
+    #[arg(long)]
+    params: Option<std::path::PathBuf>,
+    /// Exit after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Joint state and wrench frames per second.
+    #[arg(long, default_value_t = 500.0)]
+    adapter_hz: f64,
+    /// Telemetry rate before the bridge asks for one, Hz.
+    #[arg(long, default_value_t = 50.0)]
+    stream_hz: f64,
+}
+
+/// An unspecified address (0.0.0.0) is reached on loopback.
+fn reachable(a: SocketAddr) -> SocketAddr {
+    if a.ip().is_unspecified() {
+        SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), a.port())
+    } else {
+        a
+    }
+}
+
+fn run(a: &Args) -> Result<()> {
+    ipc::install_signal_handlers();
+    let cfg = BridgeConfig::load(&a.bridge_config)?;
+    let params = match &a.params {
+        Some(p) => Some(
+            ipc::read_params(p)
+                .map_err(anyhow::Error::msg)
+                .context("parameters")?,
+        ),
+        None => None,
+    };
+    let mut aps = Vec::new();
+    let mut adapters = Vec::new();
+    for (i, u) in cfg.by_role().iter().enumerate() {
+        let mut fc = FakeConfig {
+            system_id: u.system_id,
+            component_id: u.component_id,
+            default_stream_hz: a.stream_hz,
+            ..FakeConfig::default()
+        };
+        match Endpoint::parse(&u.mavlink).map_err(anyhow::Error::msg)? {
+            Endpoint::Out(addr) => fc.bind = addr,
+            Endpoint::In(addr) => fc.connect = Some(reachable(addr)),
+        }
+        let ap = FakeAutopilot::spawn(fc).with_context(|| format!("{}: {}", u.role, u.mavlink))?;
+        let n_joints = params.as_ref().map_or(2, |p| p.n_joints()) as u16;
+        let mut ad = FakeAdapter::bind(
+            resolve(&u.arm.send_to).map_err(anyhow::Error::msg)?,
+            n_joints,
+        )
+        .with_context(|| format!("{}: bind {}", u.role, u.arm.send_to))?;
+        if let Some(p) = &params {
+            let m = PairModel::new(p);
+            let pos = UamView::position(&m.initial, i);
+            let att = UamView::attitude(&m.initial, i);
+            let q = UamView::joints(&m.initial, i);
+            let o = u.origin_enu_m;
+            let c = att.quaternion().coords;
+            ap.set_pose(PoseNed {
+                position: frames::enu_to_ned([pos.x - o[0], pos.y - o[1], pos.z - o[2]]),
+                velocity: [0.0; 3],
+                q: frames::q_enu_flu_to_ned_frd([c.w, c.x, c.y, c.z]),
+                rates: [0.0; 3],
+            });
+            ad.set(|s| s.q = q);
+        }
+        ad.start(
+            reachable(resolve(&u.arm.listen).map_err(anyhow::Error::msg)?),
+            reachable(resolve(&u.wrench.listen).map_err(anyhow::Error::msg)?),
+            a.adapter_hz,
+        )?;
+        eprintln!(
+            "uam-fake-autopilot: {}: system {} on {}, adapter on {}",
+            u.role, u.system_id, ap.addr, ad.torque_addr
+        );
+        aps.push(ap);
+        adapters.push(ad);
+    }
+    println!("ready uam-fake-autopilot {}", std::process::id());
+    let t0 = Instant::now();
+    while !ipc::stop_requested() && a.duration.is_none_or(|d| t0.elapsed().as_secs_f64() < d) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for (i, ap) in aps.iter().enumerate() {
+        let (main, sub, armed) = ap.mode();
+        let r = ap.record();
+        let events: Vec<String> = r
+            .events
+            .iter()
+            .filter(|(_, e)| !matches!(e, uam_bridge_mavlink::fake::Event::HeartbeatRx { .. }))
+            .map(|(_, e)| format!("{e:?}"))
+            .collect();
+        println!(
+            "{}: {} setpoints received, {} torque frames; mode {main}.{sub}, {}; events: {}",
+            ["leader", "follower"][i],
+            r.setpoints.len(),
+            adapters[i].torques().len(),
+            if armed { "armed" } else { "disarmed" },
+            events.join(", ")
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let a = Args::parse();
+    match run(&a) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}
