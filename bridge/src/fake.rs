@@ -108,6 +108,8 @@ pub struct FakeConfig {
     pub bind: SocketAddr,
     /// Send here until someone else writes (a bridge configured `udpin`).
     pub connect: Option<SocketAddr>,
+    /// Start silent (as `set_silent(true)` before the first datagram).
+    pub silent: bool,
 }
 
 impl Default for FakeConfig {
@@ -120,6 +122,7 @@ impl Default for FakeConfig {
             min_setpoints: 10,
             bind: "127.0.0.1:0".parse().expect("literal"),
             connect: None,
+            silent: false,
         }
     }
 }
@@ -160,7 +163,7 @@ impl FakeAutopilot {
         let iv = (1e9 / cfg.default_stream_hz) as u64;
         let sh = Arc::new(FakeShared {
             stop: AtomicBool::new(false),
-            silent: AtomicBool::new(false),
+            silent: AtomicBool::new(cfg.silent),
             pose: Mutex::new(PoseNed::default()),
             state: Mutex::new(FakeState {
                 main: 0,

@@ -25,6 +25,7 @@ struct Opts {
     setpoint_hz: f64,
     telemetry_ms: u64,
     min_setpoints: usize,
+    leader_silent: bool,
     extra: &'static str,
     failsafe: &'static str,
 }
@@ -35,6 +36,7 @@ impl Default for Opts {
             setpoint_hz: 200.0,
             telemetry_ms: 300,
             min_setpoints: 10,
+            leader_silent: false,
             extra: "",
             failsafe: "action = \"hover_then_land\"\nhover_thrust = 0.45\nhover_hold_s = 0.2\n",
         }
@@ -72,6 +74,7 @@ fn rig(o: Opts) -> Rig {
         FakeAutopilot::spawn(FakeConfig {
             system_id: id,
             min_setpoints: o.min_setpoints,
+            silent: o.leader_silent && id == 1,
             ..FakeConfig::default()
         })
         .expect("fake autopilot")
@@ -240,8 +243,10 @@ fn offboard_refused_without_setpoint_stream_is_a_one_line_error() {
 
 #[test]
 fn no_autopilot_is_a_bounded_one_line_error() {
-    let mut r = rig(Opts::default());
-    r.ap[0].set_silent(true);
+    let mut r = rig(Opts {
+        leader_silent: true,
+        ..Opts::default()
+    });
     let t0 = Instant::now();
     let e = r.bridge.bring_up(10_000_000_000).unwrap_err().to_string();
     let dt = t0.elapsed();
