@@ -82,7 +82,24 @@ fn realtime_two_seconds_reports_deadline_misses() {
     assert!(m["misses"].is_u64(), "no miss count in latency.json: {lat}");
     // The plant checks both answers at every tick after the first.
     assert!(m["checks"].as_u64().unwrap() >= 2 * 1990, "{m}");
-    assert_eq!(lat["processes"].as_array().unwrap().len(), 3);
+    let names: Vec<&str> = lat["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["process"].as_str().unwrap())
+        .collect();
+    let ours: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| !n.starts_with("witness"))
+        .collect();
+    assert_eq!(ours, ["plant", "leader", "follower"], "{names:?}");
+    // One witness per CPU, each of which ran: its cycles are in the report.
+    let cpus = std::thread::available_parallelism().unwrap().get();
+    assert_eq!(names.len(), 3 + cpus, "{names:?}");
+    for p in lat["processes"].as_array().unwrap() {
+        assert!(p["counters"]["cycles"].as_u64().unwrap() > 1000, "{p}");
+    }
     let s = json(&out.join("summary.json"));
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["periods"], 2000);

@@ -4,6 +4,7 @@
 // chains there hide which index is which.
 #![allow(clippy::needless_range_loop)]
 
+pub mod cli;
 pub mod config;
 pub mod control;
 pub mod ipc;

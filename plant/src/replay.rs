@@ -285,7 +285,13 @@ impl ReplayBackend {
         loop {
             match tx.try_send(a) {
                 Ok(()) => break,
-                Err(TrySendError::Disconnected(_)) => bail!("command recorder stopped"),
+                Err(TrySendError::Disconnected(_)) => {
+                    self.tx = None;
+                    return Err(match self.recorder.take().map(JoinHandle::join) {
+                        Some(Ok(Err(e))) => anyhow!(e),
+                        _ => anyhow!("command recorder stopped"),
+                    });
+                }
                 // Realtime never blocks: drop and count. Lockstep waits, bounded.
                 Err(TrySendError::Full(_)) if self.mode == Mode::Realtime => {
                     self.dropped += 1;

@@ -103,7 +103,7 @@ impl SimBackend {
         };
         match tx.try_send(row) {
             Ok(()) => {}
-            Err(TrySendError::Disconnected(_)) => bail!("trajectory logger stopped"),
+            Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
             Err(TrySendError::Full(row)) if self.mode == Mode::Lockstep => {
                 let until = now_ns() + 10_000_000_000;
                 let mut row = row;
@@ -113,7 +113,7 @@ impl SimBackend {
                         Ok(()) => break,
                         Err(TrySendError::Full(r)) if now_ns() < until => row = r,
                         Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
-                        Err(TrySendError::Disconnected(_)) => bail!("trajectory logger stopped"),
+                        Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
                     }
                 }
             }
@@ -124,6 +124,18 @@ impl SimBackend {
         }
         self.rows_sent += 1;
         Ok(())
+    }
+}
+
+impl SimBackend {
+    /// Why the logger thread stopped (its own error names the file).
+    fn logger_error(&mut self) -> anyhow::Error {
+        self.rows = None;
+        match self.logger.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => anyhow!(e),
+            Some(Err(_)) => anyhow!("trajectory logger panicked"),
+            _ => anyhow!("trajectory logger stopped"),
+        }
     }
 }
 
