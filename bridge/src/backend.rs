@@ -1086,7 +1086,8 @@ impl MavlinkBackend {
             failed: failed.map(str::to_string),
             periods: self.tick,
             period_ns: self.period_ns,
-            duration_s: self.last_tick_ns.saturating_sub(self.t0_ns) as f64 * 1e-9,
+            duration_s: self.tick as f64 * self.period_ns as f64 * 1e-9,
+            wall_s: self.last_tick_ns.saturating_sub(self.t0_ns) as f64 * 1e-9,
             bringup_complete: self.started,
             bringup: self.log.clone(),
             leader: per(0),
@@ -1184,7 +1185,10 @@ pub struct Summary {
     pub failed: Option<String>,
     pub periods: u64,
     pub period_ns: u64,
+    /// Periods run times the period, s.
     pub duration_s: f64,
+    /// The loop's wall time, end of bring-up to the last tick, s.
+    pub wall_s: f64,
     pub bringup_complete: bool,
     pub bringup: Vec<String>,
     pub leader: UamSummary,
@@ -1194,9 +1198,10 @@ pub struct Summary {
 impl Summary {
     pub fn human(&self) -> String {
         let mut s = format!(
-            "mavlink bridge: {} periods ({:.1} s){}\n",
+            "mavlink bridge: {} periods ({:.1} s in {:.1} s of loop){}\n",
             self.periods,
             self.duration_s,
+            self.wall_s,
             match &self.failed {
                 Some(f) => format!(", failed: {f}"),
                 None => String::new(),
