@@ -241,11 +241,24 @@ fn spawn(
         .append(true)
         .open(log)
         .with_context(|| format!("{}", log.display()))?;
-    let mut child = Command::new(bin)
-        .args(args)
+    let mut cmd = Command::new(bin);
+    cmd.args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(err)
+        .stderr(err);
+    // A launcher that dies (kill -9, a crash) must not leave its processes flying on their
+    // own: each child gets SIGTERM when the launcher's thread that started it exits.
+    // SAFETY: prctl(2) is async-signal-safe; this runs in the child between fork and exec.
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) == -1 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let mut child = cmd
         .spawn()
         .with_context(|| format!("starting {}", bin.display()))?;
     let out = child.stdout.take().context("child stdout")?;

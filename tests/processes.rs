@@ -551,3 +551,49 @@ fn replay_of_a_missing_or_malformed_recording_is_a_one_line_error() {
         );
     }
 }
+
+#[test]
+fn kill9_of_the_launcher_stops_its_processes() {
+    let (out, inst, mut child) =
+        start("launcher-kill", &["--mode", "realtime", "--duration", "30"]);
+    let pids: Vec<libc::pid_t> = ["uam-plant", "uam-leader", "uam-follower"]
+        .iter()
+        .map(|n| pid_of(&out, n))
+        .collect();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // Each child had PR_SET_PDEATHSIG = SIGTERM: they stop on their own, within a second.
+    let alive = |pid: libc::pid_t| {
+        // Zombies of a dead parent are reaped by init; a live process answers signal 0 and is
+        // not in state Z.
+        // SAFETY: signal 0 only checks for existence.
+        let exists = unsafe { libc::kill(pid, 0) == 0 };
+        exists
+            && !std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .map(|s| s.contains(") Z "))
+                .unwrap_or(true)
+    };
+    let t0 = std::time::Instant::now();
+    while pids.iter().any(|p| alive(*p)) && t0.elapsed().as_secs_f64() < 3.0 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let left: Vec<_> = pids.iter().filter(|p| alive(**p)).collect();
+    assert!(
+        left.is_empty(),
+        "still running after the launcher died: {left:?}"
+    );
+    assert!(t0.elapsed().as_secs_f64() < 1.5, "took {:?}", t0.elapsed());
+    // The same instance runs again (a new launcher cleans what the old one could not).
+    let again = out_dir("launcher-kill-again");
+    let o = uam(&[
+        "run",
+        "--instance",
+        &inst,
+        "--out",
+        again.to_str().unwrap(),
+        "--duration",
+        "0.5",
+    ]);
+    check(&o, "rerun after the launcher was killed");
+}

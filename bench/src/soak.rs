@@ -343,7 +343,10 @@ pub fn run(a: &Args) -> Result<()> {
     );
 
     let t0 = Instant::now();
-    let limit = Duration::from_secs_f64(a.duration + 120.0);
+    // A realtime run is duration x rate periods; cycles skipped under load stretch its wall
+    // time (a first 30-minute soak beside builds skipped 13 %), so the bound is generous. On
+    // the bound the launcher gets SIGTERM (it stops its processes and writes its report).
+    let limit = Duration::from_secs_f64(a.duration * 2.0 + 120.0);
     let mut pids: [Option<i32>; 3] = [None; 3];
     let mut samples: [Vec<(f64, u64, u64)>; 3] = Default::default();
     let mut next_sample = 0.0;
@@ -352,6 +355,9 @@ pub fn run(a: &Args) -> Result<()> {
             break s;
         }
         if t0.elapsed() > limit {
+            // SAFETY: kill(2) on our own child, not yet reaped.
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+            std::thread::sleep(Duration::from_secs(3));
             let _ = child.kill();
             let _ = child.wait();
             bail!(

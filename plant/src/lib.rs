@@ -369,8 +369,14 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
                 // notices.
                 if k.is_multiple_of(5) && ticks != shown {
                     shown = ticks;
-                    println!("progress {ticks}");
-                    let _ = std::io::stdout().flush();
+                    // A launcher that died closes the pipe: stop beating, never panic.
+                    let mut out = std::io::stdout().lock();
+                    if writeln!(out, "progress {ticks}")
+                        .and_then(|_| out.flush())
+                        .is_err()
+                    {
+                        break;
+                    }
                 }
             }
         })
