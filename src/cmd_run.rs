@@ -93,7 +93,7 @@ pub struct RunArgs {
     /// Realtime: a witness thread per CPU at SCHED_FIFO 90 wakes every this many us and
     /// records its own lateness, so a miss during which the machine itself stalled (kernel,
     /// interrupts, hypervisor steal) is told from one of ours; 0 turns the witnesses off.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 1000)]
     pub witness_us: u64,
     /// Write one trajectory row in this many periods (a 30-minute soak at 1 kHz would write
     /// gigabytes).
@@ -120,7 +120,7 @@ impl RunArgs {
             replay: None,
             bridge_config: None,
             log_every: 1,
-            witness_us: 200,
+            witness_us: 1000,
         }
     }
 }

@@ -476,7 +476,8 @@ pub fn run_witness(
         timer_slack_ns: Some(1),
     });
     let mut stats = LatencyStats::new(&format!("{WITNESS_PREFIX}-cpu{cpu}"), period_ns)
-        .with_late_threshold(late_threshold_ns);
+        .with_late_threshold(late_threshold_ns)
+        .on_cpu(Some(cpu));
     if let Ok(mut pacer) = Pacer::new(MonotonicClock, period_ns, 0, 0, WaitStrategy::Sleep) {
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
             let t = pacer.wait();
@@ -673,6 +674,8 @@ pub struct Counters {
 #[derive(Debug, Clone)]
 pub struct LatencyStats {
     process: String,
+    /// The CPU the loop was pinned to (for the miss classification), if it was.
+    cpu: Option<usize>,
     period_ns: u64,
     late_threshold_ns: u64,
     hist: [Histogram<u64>; 5],
@@ -691,6 +694,7 @@ impl LatencyStats {
     pub fn new(process: &str, period_ns: u64) -> LatencyStats {
         LatencyStats {
             process: process.to_string(),
+            cpu: None,
             period_ns,
             late_threshold_ns: period_ns / 4,
             hist: [new_hist(), new_hist(), new_hist(), new_hist(), new_hist()],
@@ -704,8 +708,17 @@ impl LatencyStats {
         self
     }
 
+    /// Records that the loop runs pinned to `cpu` (None: not pinned).
+    pub fn on_cpu(mut self, cpu: Option<usize>) -> LatencyStats {
+        self.cpu = cpu;
+        self
+    }
+
     pub fn process(&self) -> &str {
         &self.process
+    }
+    pub fn cpu(&self) -> Option<usize> {
+        self.cpu
     }
     pub fn period_ns(&self) -> u64 {
         self.period_ns
@@ -742,11 +755,22 @@ impl LatencyStats {
     /// `[lo, hi]`; `longest` is [`LatencyStats::longest_late_ns`]. Events are in time order,
     /// so a binary search finds the first candidate.
     pub fn late_within(&self, longest: u64, lo: u64, hi: u64) -> bool {
+        self.event_within(longest, lo, hi, |k| k != EventKind::Miss)
+    }
+
+    /// Like [`LatencyStats::late_within`], for the events of the kinds `want` accepts.
+    fn event_within(
+        &self,
+        longest: u64,
+        lo: u64,
+        hi: u64,
+        want: impl Fn(EventKind) -> bool,
+    ) -> bool {
         let from = self.events.partition_point(|e| e.t_ns < lo);
         self.events[from..]
             .iter()
             .take_while(|e| e.t_ns.saturating_sub(longest) <= hi)
-            .any(|e| e.kind != EventKind::Miss && e.t_ns.saturating_sub(e.value_ns) <= hi)
+            .any(|e| want(e.kind) && e.t_ns.saturating_sub(e.value_ns) <= hi)
     }
 
     fn push_event(&mut self, kind: EventKind, t_ns: u64, value_ns: u64) {
@@ -866,6 +890,7 @@ impl LatencyStats {
         let file = StatsFile {
             format: STATS_FORMAT.to_string(),
             process: self.process.clone(),
+            cpu: self.cpu,
             period_ns: self.period_ns,
             late_threshold_ns: self.late_threshold_ns,
             counters: self.counters,
@@ -884,7 +909,8 @@ impl LatencyStats {
             )));
         }
         let mut s = LatencyStats::new(&file.process, file.period_ns)
-            .with_late_threshold(file.late_threshold_ns);
+            .with_late_threshold(file.late_threshold_ns)
+            .on_cpu(file.cpu);
         for blob in &file.histograms {
             let m = Metric::from_name(&blob.metric)
                 .ok_or_else(|| RtError::Stats(format!("unknown histogram '{}'", blob.metric)))?;
@@ -936,6 +962,8 @@ struct HistBlob {
 struct StatsFile {
     format: String,
     process: String,
+    #[serde(default)]
+    cpu: Option<usize>,
     period_ns: u64,
     late_threshold_ns: u64,
     counters: Counters,
@@ -1025,6 +1053,29 @@ pub struct MissReport {
     /// pinned to each CPU) was itself late.
     #[serde(default)]
     pub witnessed: u64,
+    /// Of the machine stalls, those (not witnessed) during which every loop pinned to one CPU,
+    /// at least two, woke late and none of them computed long: the CPU was taken away.
+    #[serde(default)]
+    pub cpu_stall: u64,
+}
+
+/// Whether, for some CPU with at least two of our loops pinned to it, every one of them woke
+/// late in `[lo, hi]`, and no loop of ours had a long compute there (which would make a
+/// neighbour, or an event-driven waiter, late: ours, not the machine's).
+fn cpu_stalled(running: &[(&LatencyStats, u64)], lo: u64, hi: u64) -> bool {
+    let mut cpus: Vec<usize> = running.iter().filter_map(|(p, _)| p.cpu).collect();
+    cpus.sort_unstable();
+    cpus.dedup();
+    cpus.into_iter().any(|c| {
+        let on: Vec<&(&LatencyStats, u64)> =
+            running.iter().filter(|(p, _)| p.cpu == Some(c)).collect();
+        on.len() >= 2
+            && on
+                .iter()
+                .all(|(p, l)| p.event_within(*l, lo, hi, |k| k == EventKind::LateWake))
+    }) && !running
+        .iter()
+        .any(|(p, l)| p.event_within(*l, lo, hi, |k| k == EventKind::LongCompute))
 }
 
 impl MissReport {
@@ -1097,6 +1148,9 @@ impl Report {
                     // A witness outranks our loops: whatever delayed it was not one of them.
                     misses.machine_stall += 1;
                     misses.witnessed += 1;
+                } else if cpu_stalled(&running, lo, hi) {
+                    misses.machine_stall += 1;
+                    misses.cpu_stall += 1;
                 } else if running.len() >= 2 && late == running.len() {
                     misses.machine_stall += 1;
                 } else if late > 0 {
@@ -1207,12 +1261,13 @@ impl fmt::Display for Report {
         let m = &self.misses;
         writeln!(
             f,
-            "deadline misses {} of {} ({:.1} per million): machine stall {} ({} seen by a witness), ours late {}, ours other {}, unclassified {}",
+            "deadline misses {} of {} ({:.1} per million): machine stall {} ({} seen by a witness, {} a stalled CPU), ours late {}, ours other {}, unclassified {}",
             m.misses,
             m.checks,
             m.per_million,
             m.machine_stall,
             m.witnessed,
+            m.cpu_stall,
             m.ours_late,
             m.ours_other,
             m.unclassified
@@ -1506,6 +1561,33 @@ mod tests {
         // The witness is reported, but its wake-ups are not counted as our loops' lateness.
         assert_eq!(r.processes.len(), 4);
         assert_eq!(r.lateness.count, 3 * 99 + 2);
+    }
+
+    #[test]
+    fn both_loops_of_one_cpu_late_is_a_stalled_cpu_unless_one_computed_long() {
+        let mk = |n: &str, cpu| LatencyStats::new(n, P).on_cpu(Some(cpu));
+        let (mut plant, mut leader, mut follower) =
+            (mk("plant", 0), mk("leader", 1), mk("follower", 1));
+        for k in 1..100 {
+            for s in [&mut plant, &mut leader, &mut follower] {
+                tick_late(s, k, 10_000);
+            }
+        }
+        // Tick 20: both loops of CPU 1 woke 0.6 ms late, the plant on time: CPU 1 stalled.
+        tick_late(&mut leader, 19, 600_000);
+        tick_late(&mut follower, 19, 600_000);
+        command_miss_at(&mut plant, 20);
+        // Tick 40: the same, but the leader computed 0.7 ms first: ours.
+        leader.record_compute(38 * P + 500_000, 39 * P + 200_000);
+        tick_late(&mut leader, 39, 600_000);
+        tick_late(&mut follower, 39, 600_000);
+        command_miss_at(&mut plant, 40);
+        let r = Report::from_parts(&[plant, leader, follower]);
+        let m = r.misses;
+        assert_eq!(
+            (m.misses, m.machine_stall, m.cpu_stall, m.ours_late),
+            (2, 1, 1, 1)
+        );
     }
 
     #[test]

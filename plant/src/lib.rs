@@ -392,7 +392,11 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         a,
         ticks: backend.ticks(),
         n: backend.n_joints(),
-        stats: LatencyStats::new("plant", backend.period_ns()),
+        stats: LatencyStats::new("plant", backend.period_ns()).on_cpu(a.cpu.filter(|_| {
+            applied
+                .iter()
+                .any(|k| k.knob.starts_with("cpu affinity") && k.applied)
+        })),
         backend,
         ports,
         io: IoCounters::default(),
