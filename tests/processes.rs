@@ -597,3 +597,88 @@ fn kill9_of_the_launcher_stops_its_processes() {
     ]);
     check(&o, "rerun after the launcher was killed");
 }
+
+/// A bridge config on ports of this test process's own (from `bridge/examples/loopback.toml`).
+fn bridge_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
+    )
+    .unwrap();
+    // 245xx / 246xx -> a block of 200 ports picked from the pid.
+    let base = 30_000 + (std::process::id() % 150) as u16 * 200;
+    let mut out = text.clone();
+    for (old, off) in [
+        ("24540", 0),
+        ("24541", 1),
+        ("24600", 10),
+        ("24601", 11),
+        ("24602", 12),
+        ("24610", 20),
+        ("24611", 21),
+        ("24612", 22),
+    ] {
+        out = out.replace(old, &(base + off).to_string());
+    }
+    assert_ne!(out, text);
+    std::fs::create_dir_all(dir).unwrap();
+    let f = dir.join("bridge.toml");
+    std::fs::write(&f, out).unwrap();
+    f
+}
+
+#[test]
+fn unchanged_controllers_fly_the_mavlink_bridge_against_a_fake_autopilot() {
+    let work = out_dir("mavlink-cfg");
+    let cfg = bridge_config(&work);
+    let bin = Path::new(UAM).parent().unwrap();
+    let mut fake = Command::new(bin.join("uam-fake-autopilot"))
+        .args(["--bridge-config", cfg.to_str().unwrap(), "--duration", "60"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("uam-fake-autopilot (cargo build --release --workspace)");
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(fake.stdout.take().unwrap()));
+    let ready = lines.next().unwrap().unwrap();
+    assert!(ready.starts_with("ready uam-fake-autopilot"), "{ready}");
+    let (out, o) = run(
+        "mavlink",
+        &[
+            "--plant",
+            "mavlink",
+            "--bridge-config",
+            cfg.to_str().unwrap(),
+            "--mode",
+            "realtime",
+            "--duration",
+            "3",
+        ],
+    );
+    // SAFETY: kill(2) on our own child: SIGTERM makes the fake print what it received.
+    unsafe { libc::kill(fake.id() as libc::pid_t, libc::SIGTERM) };
+    let report: Vec<String> = lines.map_while(Result::ok).collect();
+    let _ = fake.wait();
+    check(&o, "uam run --plant mavlink");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["backend"], "mavlink");
+    assert_eq!(s["bringup_complete"], true, "{s}");
+    assert_eq!(s["periods"], 3000, "{s}");
+    for role in ["leader", "follower"] {
+        assert!(s[role]["accepted"].as_u64().unwrap() > 2000, "{s}");
+        // The autopilot side: setpoints at about 250 Hz for 3 s, landed at the end.
+        let line = report
+            .iter()
+            .find(|l| l.starts_with(&format!("{role}:")))
+            .unwrap_or_else(|| panic!("no {role} line in {report:?}"));
+        let n: usize = line
+            .split_whitespace()
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap_or_else(|_| panic!("{line}"));
+        assert!(n >= 600, "{role}: {n} setpoints: {line}");
+        assert!(line.contains("torque frames"), "{line}");
+    }
+    // The follower never saw a leader service (the same check as for the sim plant).
+    let services = std::fs::read_to_string(out.join("services.json")).unwrap();
+    assert!(services.contains("follower/state"));
+}
