@@ -34,7 +34,7 @@ struct Args {
 }
 
 fn run(a: &Args) -> Result<End> {
-    let p = ipc::read_params(&a.lp.params)
+    let p = ipc::read_params(&a.lp.p.params)
         .map_err(anyhow::Error::msg)
         .context("parameters")?;
     let mut cfg = BridgeConfig::load(&a.bridge_config)?;

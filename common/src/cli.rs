@@ -10,9 +10,10 @@ use crate::ipc::{self, ControllerOpts, End, Mode};
 use crate::msg::Role;
 use crate::rt::WaitStrategy;
 
-/// The flags both controller processes take (the launcher passes them).
+/// The flags every process of a run takes, plant side and controllers alike (the launcher
+/// passes them).
 #[derive(clap::Args, Debug, Clone)]
-pub struct ControllerArgs {
+pub struct ProcessArgs {
     /// Run instance: services under uam/<instance>/, iceoryx2 prefix uam_<instance>_.
     #[arg(long)]
     pub instance: String,
@@ -22,28 +23,25 @@ pub struct ControllerArgs {
     /// lockstep | realtime
     #[arg(long, default_value = "lockstep")]
     pub mode: Mode,
-    /// Realtime wait: sleep | spin | spin:NS | event.
+    /// Realtime wait: sleep | spin | spin:NS | event (event: lockstep waits block on events).
     #[arg(long, default_value = "sleep")]
     pub strategy: WaitStrategy,
-    /// Realtime phase after the plant's tick, us (default: half a period; 0 with event).
-    #[arg(long)]
-    pub offset_us: Option<u64>,
     /// Stats file written at exit.
     #[arg(long)]
     pub stats: Option<PathBuf>,
     /// Pin to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// SCHED_FIFO priority in realtime (below the plant's 80).
-    #[arg(long, default_value_t = 70)]
-    pub fifo_priority: i32,
+    /// SCHED_FIFO priority in realtime (default: plant side 80, controllers 70).
+    #[arg(long)]
+    pub fifo_priority: Option<i32>,
     /// Do not ask for SCHED_FIFO/mlockall in realtime.
     #[arg(long)]
     pub no_rt: bool,
-    /// Give up if no state arrives within this, ms.
+    /// Give up if the peers (and a backend's bring-up) are not there within this, ms.
     #[arg(long, default_value_t = 20_000)]
     pub startup_timeout_ms: u64,
-    /// Give up if states stop for this long, ms.
+    /// Give up if a peer falls silent for this long, ms.
     #[arg(long, default_value_t = 2_000)]
     pub peer_timeout_ms: u64,
     /// Lockstep: yield-poll this long before sleeping, us (longer: faster on an idle machine,
@@ -52,10 +50,36 @@ pub struct ControllerArgs {
     pub spin_us: u64,
 }
 
-impl ControllerArgs {
+impl ProcessArgs {
     /// Reads and validates the launcher's parameter file.
-    pub fn params(&self) -> Result<crate::config::Params, String> {
+    pub fn read_params(&self) -> Result<crate::config::Params, String> {
         ipc::read_params(&self.params).map_err(|e| format!("parameters: {e}"))
+    }
+
+    /// The RT knobs to ask for, with `fifo_default` unless a priority was given.
+    pub fn knobs(&self, fifo_default: i32) -> crate::rt::RtKnobs {
+        ipc::knobs_for(
+            self.mode,
+            !self.no_rt,
+            self.fifo_priority.unwrap_or(fifo_default),
+            self.cpu,
+        )
+    }
+}
+
+/// The flags of a controller process.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ControllerArgs {
+    #[command(flatten)]
+    pub p: ProcessArgs,
+    /// Realtime phase after the plant's tick, us (default: half a period; 0 with event).
+    #[arg(long)]
+    pub offset_us: Option<u64>,
+}
+
+impl ControllerArgs {
+    pub fn params(&self) -> Result<crate::config::Params, String> {
+        self.p.read_params()
     }
 
     /// Runs `ctrl` as the `role` process of the instance until the plant's last state, a
@@ -66,18 +90,18 @@ impl ControllerArgs {
         p: &crate::config::Params,
         ctrl: &mut C,
     ) -> Result<End, ipc::LoopError> {
+        let a = &self.p;
         let o = ControllerOpts::new(
             role,
             p,
-            self.mode,
-            self.strategy,
+            a.mode,
+            a.strategy,
             self.offset_us,
-            self.startup_timeout_ms,
-            self.peer_timeout_ms,
-            self.spin_us,
+            a.startup_timeout_ms,
+            a.peer_timeout_ms,
+            a.spin_us,
         );
-        let knobs = ipc::knobs_for(self.mode, !self.no_rt, self.fifo_priority, self.cpu);
-        ipc::serve_controller(ctrl, &o, &self.instance, self.stats.as_deref(), &knobs)
+        ipc::serve_controller(ctrl, &o, &a.instance, a.stats.as_deref(), &a.knobs(70))
     }
 }
 

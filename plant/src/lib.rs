@@ -18,6 +18,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 pub use backend::{Backend, Tick};
+use uam_common::cli::ProcessArgs;
 use uam_common::ipc::{self, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
 use uam_common::msg::{state_flags, CommandV1, Reject, Role, StateV1};
 use uam_common::plant::PortStats;
@@ -26,49 +27,18 @@ use uam_common::rt::{self, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, 
 /// The flags every plant-side process takes (the launcher passes them).
 #[derive(clap::Args, Debug, Clone)]
 pub struct LoopArgs {
-    /// Run instance: services under uam/<instance>/, iceoryx2 prefix uam_<instance>_.
-    #[arg(long)]
-    pub instance: String,
-    /// Resolved parameters (TOML written by the launcher).
-    #[arg(long)]
-    pub params: PathBuf,
-    /// lockstep | realtime
-    #[arg(long, default_value = "lockstep")]
-    pub mode: Mode,
+    #[command(flatten)]
+    pub p: ProcessArgs,
     /// Where the backend's outputs (trajectory.csv, summary.json, ...) go.
     #[arg(long)]
     pub out: PathBuf,
-    /// Stats file written at exit.
-    #[arg(long)]
-    pub stats: Option<PathBuf>,
     /// Also write the iceoryx2 listing of this instance's services and their nodes here, once
     /// every port is connected.
     #[arg(long)]
     pub services: Option<PathBuf>,
-    /// Realtime wait: sleep | spin | spin:NS | event (event: lockstep waits block on events).
-    #[arg(long, default_value = "sleep")]
-    pub strategy: WaitStrategy,
-    /// Pin to this CPU.
-    #[arg(long)]
-    pub cpu: Option<usize>,
-    /// SCHED_FIFO priority in realtime.
-    #[arg(long, default_value_t = 80)]
-    pub fifo_priority: i32,
-    /// Do not ask for SCHED_FIFO/mlockall in realtime.
-    #[arg(long)]
-    pub no_rt: bool,
-    /// Wait this long for both controllers to connect (and for the backend's bring-up), ms.
-    #[arg(long, default_value_t = 20_000)]
-    pub startup_timeout_ms: u64,
     /// Lockstep: longest wait for one answer before the tick goes on without it, ms.
     #[arg(long, default_value_t = 200)]
     pub answer_timeout_ms: u64,
-    /// A controller silent for this long ends the run with an error, ms.
-    #[arg(long, default_value_t = 2_000)]
-    pub peer_timeout_ms: u64,
-    /// Lockstep: yield-poll this long before sleeping, us.
-    #[arg(long, default_value_t = ipc::LOCKSTEP_SPIN_NS / 1000)]
-    pub spin_us: u64,
 }
 
 struct Ports {
@@ -148,7 +118,7 @@ impl Loop<'_> {
     }
 
     fn run(&mut self) -> Stop {
-        let r = match self.a.mode {
+        let r = match self.a.p.mode {
             Mode::Lockstep => self.lockstep(),
             Mode::Realtime => self.realtime(),
         };
@@ -159,8 +129,8 @@ impl Loop<'_> {
     /// apply, repeat. Deterministic: the run is bit-identical to `uam sim`.
     fn lockstep(&mut self) -> Result<Stop> {
         let answer_ns = self.a.answer_timeout_ms * 1_000_000;
-        let peer_ns = self.a.peer_timeout_ms * 1_000_000;
-        let mut poll = Poller::new(self.a.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
+        let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
+        let mut poll = Poller::new(self.a.p.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
         let n = self.n;
         let mut last_answer = [now_ns(); 2];
         let mut k = 0u64;
@@ -232,8 +202,8 @@ impl Loop<'_> {
     /// value, never waiting), then senses and publishes the next.
     fn realtime(&mut self) -> Result<Stop> {
         let period = self.backend.period_ns();
-        let peer_ns = self.a.peer_timeout_ms * 1_000_000;
-        let mut pacer = Pacer::new(MonotonicClock, period, 0, 0, self.a.strategy)?;
+        let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
+        let mut pacer = Pacer::new(MonotonicClock, period, 0, 0, self.a.p.strategy)?;
         let n = self.n;
         let mut answered: [Option<u64>; 2] = [None; 2];
         let mut last_answer = [now_ns(); 2];
@@ -327,22 +297,22 @@ fn handshake(ports: &Ports, timeout_ms: u64) -> Result<bool> {
 /// `process` is this binary's name (the iceoryx2 node name, and the prefix of its messages).
 pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<End> {
     ipc::install_signal_handlers();
-    if a.mode == Mode::Lockstep && !backend.lockstep_ok() {
+    if a.p.mode == Mode::Lockstep && !backend.lockstep_ok() {
         bail!(
             "the {} backend runs in realtime only (it cannot wait for the controllers)",
             backend.name()
         );
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
-    let (node, cleaned) = ipc::node(&a.instance, process)?;
+    let (node, cleaned) = ipc::node(&a.p.instance, process)?;
     if cleaned > 0 {
         eprintln!(
             "{process}: removed {cleaned} dead iceoryx2 node(s) of instance {}",
-            a.instance
+            a.p.instance
         );
     }
-    let event = a.strategy == WaitStrategy::Event;
-    let name = |r: Role, t: Topic| ipc::service_name(&a.instance, r, t);
+    let event = a.p.strategy == WaitStrategy::Event;
+    let name = |r: Role, t: Topic| ipc::service_name(&a.p.instance, r, t);
     let ports = Ports {
         state: [
             Tx::new(&node, &name(Role::Leader, Topic::State), event)?,
@@ -381,7 +351,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
             }
         })
     };
-    let applied = rt::apply(&ipc::knobs_for(a.mode, !a.no_rt, a.fifo_priority, a.cpu));
+    let applied = rt::apply(&a.p.knobs(80));
     for k in applied.iter().filter(|k| !k.applied) {
         eprintln!("{process}: warning: {k}");
     }
@@ -392,7 +362,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         a,
         ticks: backend.ticks(),
         n: backend.n_joints(),
-        stats: LatencyStats::new("plant", backend.period_ns()).on_cpu(a.cpu.filter(|_| {
+        stats: LatencyStats::new("plant", backend.period_ns()).on_cpu(a.p.cpu.filter(|_| {
             applied
                 .iter()
                 .any(|k| k.knob.starts_with("cpu affinity") && k.applied)
@@ -403,14 +373,14 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         accepted: [None; 2],
         beat: Arc::clone(&beat),
     };
-    let stop = match handshake(&lp.ports, a.startup_timeout_ms) {
+    let stop = match handshake(&lp.ports, a.p.startup_timeout_ms) {
         Err(e) => Stop::Error(e),
         Ok(false) => Stop::Signal,
-        Ok(true) => match lp.backend.start(a.startup_timeout_ms * 1_000_000) {
+        Ok(true) => match lp.backend.start(a.p.startup_timeout_ms * 1_000_000) {
             Err(e) => Stop::Error(e.context(format!("{} bring-up", lp.backend.name()))),
             Ok(()) => {
                 let listed = match &a.services {
-                    Some(path) => ipc::list_services(&a.instance)
+                    Some(path) => ipc::list_services(&a.p.instance)
                         .map_err(anyhow::Error::from)
                         .and_then(|l| ipc::write_json(path, &l).map_err(anyhow::Error::msg)),
                     None => Ok(()),
@@ -438,10 +408,10 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         (Stop::Completed, _) => End::Completed,
     };
     lp.io.rows_dropped = lp.backend.rows_dropped();
-    if let Some(path) = &a.stats {
+    if let Some(path) = &a.p.stats {
         let ps = ProcessStats {
             process: "plant",
-            mode: a.mode,
+            mode: a.p.mode,
             end: end.clone(),
             counters: lp.io,
             knobs: &applied,

@@ -57,7 +57,7 @@ struct Args {
 }
 
 fn run(a: &Args) -> Result<End> {
-    let p = ipc::read_params(&a.lp.params)
+    let p = ipc::read_params(&a.lp.p.params)
         .map_err(anyhow::Error::msg)
         .context("parameters")?;
     let mut backend: Box<dyn Backend> = match a.backend {
@@ -70,7 +70,7 @@ fn run(a: &Args) -> Result<End> {
             Box::new(SimBackend::new(
                 &p,
                 spec,
-                a.lp.mode,
+                a.lp.p.mode,
                 &a.lp.out,
                 a.log_every,
                 a.log_queue,
@@ -79,7 +79,8 @@ fn run(a: &Args) -> Result<End> {
         Kind::Replay => {
             let src = a.replay.as_deref().context("--replay FILE is required")?;
             Box::new(
-                ReplayBackend::new(&p, src, a.duration, a.lp.mode, &a.lp.out).context("replay")?,
+                ReplayBackend::new(&p, src, a.duration, a.lp.p.mode, &a.lp.out)
+                    .context("replay")?,
             )
         }
     };
