@@ -614,6 +614,14 @@ fn supervise(
                     describe(&st),
                     last
                 );
+                // The survivors' duty first: they detect the silence within `stale_periods`
+                // and hold (plant failsafe, controller hold). Give them 100 ms (100 periods at
+                // 1 kHz, enough on a loaded machine) to do and record it, then stop them.
+                let grace = Instant::now() + Duration::from_millis(100);
+                while Instant::now() < grace && procs.iter().any(|p| p.exit.is_none()) {
+                    poll_exits(procs, t0);
+                    std::thread::sleep(Duration::from_millis(5));
+                }
                 tear_down(procs, t0, Duration::from_secs(1));
                 return Some(why);
             }
