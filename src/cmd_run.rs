@@ -99,6 +99,9 @@ pub struct RunArgs {
     /// gigabytes).
     #[arg(long, default_value_t = 1)]
     pub log_every: u64,
+    /// Skip the figures and the MCAP log written from the trajectory after the run.
+    #[arg(long)]
+    pub no_plot: bool,
 }
 
 impl RunArgs {
@@ -121,6 +124,7 @@ impl RunArgs {
             bridge_config: None,
             log_every: 1,
             witness_us: 1000,
+            no_plot: false,
         }
     }
 }
@@ -536,7 +540,23 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         Err(e) => eprintln!("uam run: warning: releasing instance {instance}: {e}"),
     }
     let wall = t0.elapsed().as_secs_f64();
-    collect(&a, &p, &instance, &procs, witnessed, failure, wall)
+    let stopped = failure
+        .as_deref()
+        .is_some_and(|f| f.starts_with("stopped by signal"));
+    let result = collect(&a, &p, &instance, &procs, witnessed, failure.clone(), wall);
+    // The MCAP log is made from the trajectory's complete lines, so it is finalised whatever
+    // ended the run; figures only for a run that ran (not after Ctrl-C).
+    if !a.no_plot && a.plant == PlantKind::Sim && out.join("trajectory.csv").is_file() {
+        if stopped || failure.is_some() {
+            match uam::mcap_log::write_mcap(out) {
+                Ok(p) => println!("MCAP log {}", p.display()),
+                Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
+            }
+        } else {
+            crate::cmd_sim::after_run(out);
+        }
+    }
+    result
 }
 
 /// The realtime run's witnesses (`uam_common::rt::run_witness`), one thread per CPU.

@@ -34,7 +34,14 @@ fn check(o: &Output, what: &str) {
 fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
     let out = out_dir(name);
     let inst = instance(name);
-    let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
+    let mut args = vec![
+        "run",
+        "--no-plot",
+        "--instance",
+        &inst,
+        "--out",
+        out.to_str().unwrap(),
+    ];
     args.extend_from_slice(extra);
     let o = uam(&args);
     (out, o)
@@ -421,8 +428,9 @@ fn sigterm_stops_all_three_within_a_second_with_complete_outputs() {
     unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
     let o = child.wait_with_output().unwrap();
     let took = t0.elapsed();
+    // The launcher itself also finalises the MCAP log afterwards: allow it that.
     assert!(
-        took < std::time::Duration::from_secs(1),
+        took < std::time::Duration::from_secs(3),
         "stop took {took:?}"
     );
     assert!(!o.status.success(), "a stopped run must not report success");
@@ -439,9 +447,31 @@ fn sigterm_stops_all_three_within_a_second_with_complete_outputs() {
         csv.lines().count() - 1
     );
     let p = json(&out.join("processes.json"));
+    // "stopped by signal 15 at T s" (since the launcher's start), then every process exited
+    // within a second of T.
+    let f = p["failure"].as_str().unwrap();
+    let at: f64 = f
+        .rsplit(" at ")
+        .next()
+        .and_then(|t| t.trim_end_matches(" s").parse().ok())
+        .unwrap_or_else(|| panic!("{f}"));
     for e in p["processes"].as_array().unwrap() {
         assert_eq!(e["end"], "stopped", "{e}");
+        let exit = e["exit_at_s"].as_f64().unwrap();
+        assert!(
+            exit - at < 1.0,
+            "{} stopped {:.3} s after the signal",
+            e["name"],
+            exit - at
+        );
     }
+    // The MCAP log is finalised: magic at both ends (the footer is written last).
+    let mcap = std::fs::read(out.join("run.mcap")).expect("run.mcap after a stopped run");
+    let magic = b"\x89MCAP0\r\n";
+    assert!(
+        mcap.starts_with(magic) && mcap.ends_with(magic),
+        "MCAP not finalised"
+    );
     assert!(
         shm_left(&inst).is_empty(),
         "iceoryx2 resources left: {:?}",

@@ -100,6 +100,7 @@ fn run_one(a: &Args, uam: &Path, rate: f64, strategy: WaitStrategy) -> Result<Ro
             "run",
             "--mode",
             "realtime",
+            "--no-plot",
             "--rate",
             &rate.to_string(),
             "--strategy",

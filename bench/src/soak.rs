@@ -320,10 +320,17 @@ pub fn run(a: &Args) -> Result<()> {
     let err = std::fs::File::create(a.out.join("run.stderr"))
         .with_context(|| format!("creating {}/run.stderr", a.out.display()))?;
     let mut cmd = Command::new(&uam);
-    cmd.args(["run", "--mode", "realtime", "--scenario", "hover"])
-        .args(["--rate", &a.rate.to_string()])
-        .args(["--duration", &a.duration.to_string(), "--out"])
-        .arg(&run_dir);
+    cmd.args([
+        "run",
+        "--no-plot",
+        "--mode",
+        "realtime",
+        "--scenario",
+        "hover",
+    ])
+    .args(["--rate", &a.rate.to_string()])
+    .args(["--duration", &a.duration.to_string(), "--out"])
+    .arg(&run_dir);
     if let Some(n) = log_every {
         cmd.args(["--log-every", &n.to_string()]);
     }
