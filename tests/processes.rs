@@ -712,3 +712,17 @@ fn unchanged_controllers_fly_the_mavlink_bridge_against_a_fake_autopilot() {
     let services = std::fs::read_to_string(out.join("services.json")).unwrap();
     assert!(services.contains("follower/state"));
 }
+
+#[test]
+fn kill9_of_the_other_process_and_mode_pairs_are_reported_and_cleaned_up() {
+    let rt = ["--mode", "realtime", "--duration", "5"];
+    kill_mid_run("k4", "uam-plant", &rt, 500);
+    let (out, _, _) = kill_mid_run("k5", "uam-follower", &rt, 500);
+    // The plant held the orphaned follower in failsafe before the launcher stopped it.
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["follower"]["failsafe_entries"].as_u64().unwrap() >= 1,
+        "{s}"
+    );
+    kill_mid_run("k6", "uam-leader", &["--scenario", "study3"], 500);
+}
