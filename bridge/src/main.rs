@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend};
-use uam_common::ipc::{self, End};
+use uam_common::ipc::End;
 use uam_plant::LoopArgs;
 
 #[derive(Parser, Debug)]
@@ -34,9 +34,7 @@ struct Args {
 }
 
 fn run(a: &Args) -> Result<End> {
-    let p = ipc::read_params(&a.lp.p.params)
-        .map_err(anyhow::Error::msg)
-        .context("parameters")?;
+    let p = a.lp.p.read_params().map_err(anyhow::Error::msg)?;
     let mut cfg = BridgeConfig::load(&a.bridge_config)?;
     if let Some(d) = a.duration {
         anyhow::ensure!(

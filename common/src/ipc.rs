@@ -1028,11 +1028,8 @@ pub fn serve_controller<C: crate::control::Controller>(
     for k in applied.iter().filter(|k| !k.applied) {
         eprintln!("uam-{role}: warning: {k}");
     }
-    let pinned = applied
-        .iter()
-        .any(|k| k.knob.starts_with("cpu affinity") && k.applied);
-    let mut stats =
-        crate::rt::LatencyStats::new(role, o.period_ns).on_cpu(knobs.cpu.filter(|_| pinned));
+    let mut stats = crate::rt::LatencyStats::new(role, o.period_ns)
+        .on_cpu(crate::rt::pinned_cpu(knobs, &applied));
     let mut io = IoCounters::default();
     println!("ready uam-{role} {}", std::process::id());
     let _ = std::io::stdout().flush();

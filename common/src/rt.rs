@@ -539,6 +539,15 @@ fn knob(knob: String, rc: libc::c_int) -> KnobResult {
 
 /// Applies the requested knobs to the calling process (its main thread and threads created
 /// afterwards), in the order affinity, timer slack, mlockall, SCHED_FIFO. Never panics.
+/// The CPU the caller runs pinned to: the one `k` asked for, if `applied` says it was granted.
+pub fn pinned_cpu(k: &RtKnobs, applied: &[KnobResult]) -> Option<usize> {
+    let name = format!("cpu affinity {}", k.cpu?);
+    applied
+        .iter()
+        .any(|r| r.applied && r.knob == name)
+        .then_some(k.cpu?)
+}
+
 pub fn apply(k: &RtKnobs) -> Vec<KnobResult> {
     let mut out = Vec::new();
     if let Some(cpu) = k.cpu {

@@ -351,7 +351,8 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
             }
         })
     };
-    let applied = rt::apply(&a.p.knobs(80));
+    let knobs = a.p.knobs(80);
+    let applied = rt::apply(&knobs);
     for k in applied.iter().filter(|k| !k.applied) {
         eprintln!("{process}: warning: {k}");
     }
@@ -362,11 +363,8 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         a,
         ticks: backend.ticks(),
         n: backend.n_joints(),
-        stats: LatencyStats::new("plant", backend.period_ns()).on_cpu(a.p.cpu.filter(|_| {
-            applied
-                .iter()
-                .any(|k| k.knob.starts_with("cpu affinity") && k.applied)
-        })),
+        stats: LatencyStats::new("plant", backend.period_ns())
+            .on_cpu(rt::pinned_cpu(&knobs, &applied)),
         backend,
         ports,
         io: IoCounters::default(),

@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 
 use uam_common::control::LeaderLaw;
-use uam_common::ipc::{self, End};
+use uam_common::ipc::End;
 use uam_common::scenario::ScenarioKind;
 use uam_common::sim::RunSpec;
 use uam_plant::replay::ReplayBackend;
@@ -57,9 +57,7 @@ struct Args {
 }
 
 fn run(a: &Args) -> Result<End> {
-    let p = ipc::read_params(&a.lp.p.params)
-        .map_err(anyhow::Error::msg)
-        .context("parameters")?;
+    let p = a.lp.p.read_params().map_err(anyhow::Error::msg)?;
     let mut backend: Box<dyn Backend> = match a.backend {
         Kind::Sim => {
             let spec = RunSpec {
