@@ -15,3 +15,4 @@ pub mod record;
 pub mod rt;
 pub mod scenario;
 pub mod sim;
+pub mod trajectory;
