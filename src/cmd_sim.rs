@@ -35,6 +35,10 @@ pub struct ScenarioArgs {
     /// Override the scenario's duration, s.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Fly the leader along a file's waypoints instead of a scenario: CSV `t,x,y,z,yaw` (yaw in
+    /// degrees) or TOML `[[waypoint]]`, offsets from the start pose (examples/trajectories/).
+    #[arg(long, conflicts_with = "scenario")]
+    pub trajectory: Option<PathBuf>,
 }
 
 fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
@@ -51,6 +55,7 @@ impl ScenarioArgs {
             preset: "paper".into(),
             config: None,
             duration: None,
+            trajectory: None,
         }
     }
 
@@ -73,12 +78,18 @@ impl ScenarioArgs {
         Ok(p)
     }
 
-    pub fn spec(&self) -> RunSpec {
-        RunSpec {
+    /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
+    pub fn spec(&self, p: &Params) -> Result<RunSpec> {
+        let trajectory = match &self.trajectory {
+            Some(f) => Some(uam_common::trajectory::Trajectory::load_for_run(f, p)?),
+            None => None,
+        };
+        Ok(RunSpec {
             scenario: self.scenario,
             law: self.controller,
             duration_s: self.duration,
-        }
+            trajectory,
+        })
     }
 }
 
@@ -111,7 +122,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    let summary = sim::run(&p, &a.scenario.spec(), Some(&a.out))?;
+    let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
     println!("{}", summary.human());
     if !a.no_plot {
         after_run(&a.out);
@@ -155,7 +166,7 @@ pub fn study_all(out: &Path) -> Result<ExitCode> {
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
         let p = a.params()?;
-        sim::run(&p, &a.spec(), Some(dir))?;
+        sim::run(&p, &a.spec(&p)?, Some(dir))?;
         uam::mcap_log::write_mcap(dir)?;
         Ok(())
     };

@@ -206,6 +206,7 @@ pub fn study_name(scenario: &str) -> String {
         "study1" => "Study I".into(),
         "study2" => "Study II".into(),
         "study3" => "Study III".into(),
+        "trajectory" => "Trajectory file".into(),
         other => format!("scenario {other}"),
     }
 }

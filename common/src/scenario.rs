@@ -3,6 +3,8 @@
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
+use crate::trajectory::Trajectory;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ScenarioKind {
     /// Hold the start pose.
@@ -18,7 +20,14 @@ pub enum ScenarioKind {
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
+    /// Waypoints from a file (`--trajectory FILE`, [`crate::trajectory`]); its last
+    /// waypoint's time plus [`TRAJECTORY_SETTLE_S`].
+    Trajectory,
 }
+
+/// How long a file's path is held after its last waypoint, s (the pair settles; the figures
+/// show that it does).
+pub const TRAJECTORY_SETTLE_S: f64 = 3.0;
 
 impl std::str::FromStr for ScenarioKind {
     type Err = String;
@@ -44,10 +53,11 @@ impl ScenarioKind {
             ScenarioKind::Study2 => "study2",
             ScenarioKind::Study3 => "study3",
             ScenarioKind::Step => "step",
+            ScenarioKind::Trajectory => "trajectory",
         }
     }
 
-    /// Default duration, s.
+    /// Default duration, s (a trajectory's comes from its file: [`Scenario::with_trajectory`]).
     pub fn duration_s(self) -> f64 {
         match self {
             ScenarioKind::Hover => 10.0,
@@ -55,6 +65,7 @@ impl ScenarioKind {
             ScenarioKind::Study2 => 20.0,
             ScenarioKind::Study3 => 20.0,
             ScenarioKind::Step => 6.0,
+            ScenarioKind::Trajectory => TRAJECTORY_SETTLE_S,
         }
     }
 
@@ -87,6 +98,10 @@ pub struct Scenario {
     pub origin: Vector3<f64>,
     pub yaw0: f64,
     pub duration_s: f64,
+    /// The file's path when `kind` is [`ScenarioKind::Trajectory`]. Loaded once per process
+    /// and kept for its lifetime, so a scenario stays a plain `Copy` value the loops pass
+    /// around.
+    pub trajectory: Option<&'static Trajectory>,
 }
 
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
@@ -101,10 +116,25 @@ impl Scenario {
             origin,
             yaw0,
             duration_s: kind.duration_s(),
+            trajectory: None,
+        }
+    }
+
+    /// The path of a trajectory file, held for [`TRAJECTORY_SETTLE_S`] after its end.
+    pub fn with_trajectory(tr: &'static Trajectory, origin: Vector3<f64>, yaw0: f64) -> Scenario {
+        Scenario {
+            kind: ScenarioKind::Trajectory,
+            origin,
+            yaw0,
+            duration_s: tr.end_time() + TRAJECTORY_SETTLE_S,
+            trajectory: Some(tr),
         }
     }
 
     pub fn reference(&self, t: f64) -> Reference {
+        if let Some(tr) = self.trajectory {
+            return tr.reference(&self.origin, self.yaw0, t);
+        }
         let z = Vector3::zeros();
         let step = |t0: f64| if t >= t0 { 1.0 } else { 0.0 };
         let (offset, vel, acc, yaw) = match self.kind {
@@ -140,6 +170,8 @@ impl Scenario {
                 return r;
             }
             ScenarioKind::Step => (Vector3::new(step(0.0), 0.0, 0.0), z, z, 0.0),
+            // Without its file: hold the start pose.
+            ScenarioKind::Trajectory => (z, z, z, 0.0),
         };
         Reference {
             position: self.origin + offset,

@@ -34,15 +34,20 @@ pub struct RunSpec {
     pub law: LeaderLaw,
     /// Overrides the scenario's duration.
     pub duration_s: Option<f64>,
+    /// Fly this file's path instead of `scenario` (`--trajectory FILE`).
+    pub trajectory: Option<&'static crate::trajectory::Trajectory>,
 }
 
 impl RunSpec {
     pub fn scenario(&self, p: &Params) -> Scenario {
-        let mut s = Scenario::new(
-            self.scenario,
+        let (origin, yaw0) = (
             Vector3::from(p.init.leader_position),
             p.init.yaw_deg.to_radians(),
         );
+        let mut s = match self.trajectory {
+            Some(tr) => Scenario::with_trajectory(tr, origin, yaw0),
+            None => Scenario::new(self.scenario, origin, yaw0),
+        };
         if let Some(d) = self.duration_s {
             s.duration_s = d;
         }

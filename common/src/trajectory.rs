@@ -190,6 +190,13 @@ impl Trajectory {
         Trajectory::new(&shown, rows, limits)
     }
 
+    /// [`Trajectory::load`] with the limits of `p`, kept for the rest of the process (one
+    /// path per run: the scenario that flies it stays a `Copy` value).
+    pub fn load_for_run(path: &Path, p: &Params) -> Result<&'static Trajectory, TrajectoryError> {
+        let tr = Trajectory::load(path, &FlightLimits::from_params(p))?;
+        Ok(Box::leak(Box::new(tr)))
+    }
+
     /// Validates `rows` (each with the name an error should give it) and interpolates them.
     pub fn new(
         source: &str,

@@ -14,6 +14,7 @@ fn spec(s: ScenarioKind, law: LeaderLaw) -> RunSpec {
         scenario: s,
         law,
         duration_s: None,
+        trajectory: None,
     }
 }
 

@@ -23,6 +23,9 @@ struct Args {
     /// study1 | study2 | study3 | hover | step
     #[arg(long, default_value = "study1")]
     scenario: ScenarioKind,
+    /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
+    #[arg(long)]
+    trajectory: Option<std::path::PathBuf>,
     /// model | baseline
     #[arg(long, default_value = "model")]
     controller: LeaderLaw,
@@ -33,10 +36,17 @@ struct Args {
 
 fn run(a: &Args) -> Result<End, String> {
     let p = a.c.params()?;
+    let trajectory = match &a.trajectory {
+        Some(f) => Some(
+            uam_common::trajectory::Trajectory::load_for_run(f, &p).map_err(|e| e.to_string())?,
+        ),
+        None => None,
+    };
     let spec = RunSpec {
         scenario: a.scenario,
         law: a.controller,
         duration_s: a.duration,
+        trajectory,
     };
     let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
     a.c.serve(Role::Leader, &p, &mut ctrl)

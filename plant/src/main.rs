@@ -42,6 +42,9 @@ struct Args {
     /// study1 | study2 | study3 | hover | step (for the summary's metrics and duration).
     #[arg(long, default_value = "study1")]
     scenario: ScenarioKind,
+    /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
+    #[arg(long)]
+    trajectory: Option<PathBuf>,
     /// model | baseline (named in the summary).
     #[arg(long, default_value = "model")]
     controller: LeaderLaw,
@@ -60,10 +63,15 @@ fn run(a: &Args) -> Result<End> {
     let p = a.lp.p.read_params().map_err(anyhow::Error::msg)?;
     let mut backend: Box<dyn Backend> = match a.backend {
         Kind::Sim => {
+            let trajectory = match &a.trajectory {
+                Some(f) => Some(uam_common::trajectory::Trajectory::load_for_run(f, &p)?),
+                None => None,
+            };
             let spec = RunSpec {
                 scenario: a.scenario,
                 law: a.controller,
                 duration_s: a.duration,
+                trajectory,
             };
             Box::new(SimBackend::new(
                 &p,
