@@ -102,6 +102,19 @@ pub struct RunArgs {
     /// Skip the figures and the MCAP log written from the trajectory after the run.
     #[arg(long)]
     pub no_plot: bool,
+    /// Run this command as the follower instead of uam-follower, split at whitespace, e.g.
+    /// "python3 examples/python/follower.py". It is given what uam-follower is given (the
+    /// instance, `--role follower`, parameters, mode and loop flags; never anything of the
+    /// leader's) and must keep its duties (docs/CONTROLLERS.md).
+    #[arg(long, conflicts_with = "follower_bin")]
+    pub follower_cmd: Option<String>,
+    /// Run this binary as the follower instead of uam-follower (e.g. target/release/my-follower).
+    #[arg(long)]
+    pub follower_bin: Option<PathBuf>,
+    /// Run this binary as the leader instead of uam-leader; it gets the leader's flags
+    /// (scenario or trajectory, law, duration) as well.
+    #[arg(long)]
+    pub leader_bin: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -125,13 +138,43 @@ impl RunArgs {
             log_every: 1,
             witness_us: 1000,
             no_plot: false,
+            follower_cmd: None,
+            follower_bin: None,
+            leader_bin: None,
         }
     }
 }
 
+/// The program and leading arguments of each process: the built-in binary in `dir`, or the
+/// replacement `--leader-bin`, `--follower-bin`, `--follower-cmd` names. Replacements are told
+/// their role (`--role`), which the built-in binaries know already.
+fn commands(a: &RunArgs, dir: &Path, bins: [&str; 3]) -> Result<Vec<(PathBuf, Vec<String>)>> {
+    let mut out: Vec<(PathBuf, Vec<String>)> =
+        bins.iter().map(|b| (dir.join(b), Vec::new())).collect();
+    let role = |r: &str| vec!["--role".to_string(), r.to_string()];
+    if let Some(b) = &a.leader_bin {
+        anyhow::ensure!(b.is_file(), "--leader-bin {}: no such file", b.display());
+        out[1] = (b.clone(), role("leader"));
+    }
+    if let Some(b) = &a.follower_bin {
+        anyhow::ensure!(b.is_file(), "--follower-bin {}: no such file", b.display());
+        out[2] = (b.clone(), role("follower"));
+    }
+    if let Some(c) = &a.follower_cmd {
+        let mut words = c.split_whitespace().map(str::to_string);
+        let program = words.next().context(
+            "--follower-cmd: empty command (expected e.g. \"python3 examples/python/follower.py\")",
+        )?;
+        let mut args: Vec<String> = words.collect();
+        args.extend(role("follower"));
+        out[2] = (PathBuf::from(program), args);
+    }
+    Ok(out)
+}
+
 /// Finds the three binaries next to `dir`, building them into the same target directory and
 /// profile if any is missing (a fresh clone running `cargo run --release -- run`).
-fn binaries(dir: &Path, bins: [&str; 3]) -> Result<PathBuf> {
+fn binaries(dir: &Path, bins: &[&str]) -> Result<PathBuf> {
     let missing = || bins.iter().any(|b| !dir.join(b).is_file());
     if !missing() {
         return Ok(dir.to_path_buf());
@@ -151,7 +194,7 @@ fn binaries(dir: &Path, bins: [&str; 3]) -> Result<PathBuf> {
         }
     }
     for b in bins {
-        cmd.args(["-p", b]);
+        cmd.args(["-p", *b]);
     }
     if let Some(target) = dir.parent() {
         cmd.env("CARGO_TARGET_DIR", target);
@@ -193,6 +236,8 @@ enum Event {
 
 struct Proc {
     name: &'static str,
+    /// What ran in this slot: the built-in binary or a replacement, with its own arguments.
+    command: String,
     child: Child,
     log: PathBuf,
     stats: PathBuf,
@@ -334,6 +379,7 @@ fn tear_down(procs: &mut [Proc], t0: Instant, grace: Duration) {
 #[derive(serde::Serialize)]
 struct ProcessEntry {
     name: &'static str,
+    command: String,
     pid: u32,
     exit: String,
     exit_at_s: Option<f64>,
@@ -405,7 +451,27 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if a.log_every == 0 {
         bail!("--log-every: 0 must be at least 1");
     }
-    let dir = binaries(&dir, bins)?;
+    // Only the built-in binaries that run are looked for (and built if missing).
+    let builtin: Vec<&'static str> = bins
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| match k {
+            1 => a.leader_bin.is_none(),
+            2 => a.follower_bin.is_none() && a.follower_cmd.is_none(),
+            _ => true,
+        })
+        .map(|(_, b)| *b)
+        .collect();
+    let dir = binaries(&dir, &builtin)?;
+    let programs = commands(&a, &dir, bins)?;
+    // A trajectory file is checked here, so a bad one is one line before anything starts.
+    let trajectory = match &a.scenario.trajectory {
+        Some(f) => {
+            uam_common::trajectory::Trajectory::load_for_run(f, &p)?;
+            Some(std::fs::canonicalize(f).with_context(|| f.display().to_string())?)
+        }
+        None => None,
+    };
 
     let s = |v: &dyn ToString| v.to_string();
     let path = |p: &Path| p.display().to_string();
@@ -425,12 +491,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if let Some(us) = a.spin_us {
         common.extend(["--spin-us".into(), s(&us)]);
     }
-    let mut scen = vec![
-        "--scenario".into(),
-        s(&a.scenario.scenario.name()),
-        "--controller".into(),
-        s(&a.scenario.controller.name()),
-    ];
+    let mut scen: Vec<String> = match &trajectory {
+        Some(f) => vec!["--trajectory".into(), path(f)],
+        None => vec!["--scenario".into(), s(&a.scenario.scenario.name())],
+    };
+    scen.extend(["--controller".into(), s(&a.scenario.controller.name())]);
     if let Some(d) = a.scenario.duration {
         scen.extend(["--duration".into(), s(&d)]);
     }
@@ -499,9 +564,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
 
     ipc::install_signal_handlers();
+    let what = match &trajectory {
+        Some(f) => format!("trajectory {}", f.display()),
+        None => a.scenario.scenario.name().to_string(),
+    };
     println!(
-        "uam run: {} {} at {} Hz, instance {instance}, output {}",
-        a.scenario.scenario.name(),
+        "uam run: {what} {} at {} Hz, instance {instance}, output {}",
         a.mode.name(),
         p.timing.control_hz,
         out.display()
@@ -513,9 +581,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         let log = logs.join(format!("{name}.log"));
         let _ = std::fs::remove_file(&log);
         let _ = std::fs::remove_file(stats_of(name));
-        match spawn(i, &dir.join(name), &per[i], &log, etx.clone()) {
+        let (program, lead) = &programs[i];
+        let args: Vec<String> = lead.iter().chain(per[i].iter()).cloned().collect();
+        match spawn(i, program, &args, &log, etx.clone()) {
             Ok(child) => procs.push(Proc {
                 name,
+                command: std::iter::once(program.display().to_string())
+                    .chain(lead.iter().cloned())
+                    .collect::<Vec<_>>()
+                    .join(" "),
                 child,
                 log,
                 stats: stats_of(name),
@@ -718,6 +792,7 @@ fn collect(
         }
         entries.push(ProcessEntry {
             name: pr.name,
+            command: pr.command.clone(),
             pid: pr.child.id(),
             exit: pr
                 .exit
