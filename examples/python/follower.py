@@ -365,7 +365,7 @@ class Loop:
         )
         self.io = um.io_counters()
         self.knobs = apply_knobs(a)
-        cpu = a.cpu if any(k["knob"].startswith("cpu") and k["applied"] for k in self.knobs) else None
+        cpu = a.cpu if any(k["knob"].startswith("cpu affinity") and k["applied"] for k in self.knobs) else None
         self.stats = um.LatencyStats("follower", self.period_ns, cpu)
         self.last_seq = None
         self.seq = 0
@@ -531,13 +531,13 @@ def apply_knobs(a):
         prio = a.fifo_priority if a.fifo_priority is not None else 70
         knobs.append(
             _knob(
-                f"SCHED_FIFO {prio}",
+                f"SCHED_FIFO priority {prio}",
                 lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio)),
             )
         )
         knobs.append(_knob("mlockall", libc_call(lambda: _libc.mlockall(3))))  # MCL_CURRENT|FUTURE
     if a.cpu is not None:
-        knobs.append(_knob(f"cpu {a.cpu}", lambda: os.sched_setaffinity(0, {a.cpu})))
+        knobs.append(_knob(f"cpu affinity {a.cpu}", lambda: os.sched_setaffinity(0, {a.cpu})))
     knobs.append(_knob("timer slack 1 ns", libc_call(lambda: _libc.prctl(29, 1, 0, 0, 0))))
     for k in knobs:
         if not k["applied"]:
