@@ -1,0 +1,333 @@
+//! Your own path and your own controller: `--trajectory FILE`, `--follower-cmd` (the Python
+//! follower on the iceoryx2 bindings), `--follower-bin` (the example Rust crate). Each test has
+//! its own iceoryx2 instance and output folder.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const UAM: &str = env!("CARGO_BIN_EXE_uam");
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+/// The iceoryx2 version of the workspace (Cargo.toml); the Python bindings must match it.
+const ICEORYX2: &str = "0.10.0";
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("uam-custom-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn instance(name: &str) -> String {
+    format!("c{}_{name}", std::process::id())
+}
+
+fn uam(args: &[&str]) -> Output {
+    Command::new(UAM)
+        .args(args)
+        .current_dir(ROOT)
+        .output()
+        .expect("uam runs")
+}
+
+fn check(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
+    let out = out_dir(name);
+    let inst = instance(name);
+    let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let o = uam(&args);
+    (out, o)
+}
+
+/// Held: completed, not diverged, the mixer limited in under 1 % of periods, the pair at its
+/// beam's length (formation error a few centimetres).
+fn assert_held(out: &Path) -> serde_json::Value {
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["diverged"], false, "{s}");
+    let sat = s["saturation_fraction"].as_f64().unwrap();
+    assert!(
+        sat < 0.01,
+        "mixer limited in {:.2} % of periods",
+        sat * 100.0
+    );
+    let f = s["formation_rms_m"].as_f64().unwrap();
+    assert!(f < 0.05, "formation rms {f} m");
+    s
+}
+
+#[test]
+fn sim_flies_the_figure_eight_and_holds_the_pair() {
+    let out = out_dir("fig8");
+    let o = uam(&[
+        "sim",
+        "--trajectory",
+        "examples/trajectories/figure8.csv",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    check(&o, "uam sim --trajectory");
+    let s = assert_held(&out);
+    assert_eq!(s["scenario"], "trajectory");
+    // The file's 28 s plus the 3 s hold.
+    assert_eq!(s["periods"], 31000);
+    // The leader really flew it: its x reaches the eight's far lobes (0.8 m each side).
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = head.iter().position(|h| *h == "l_x").expect("l_x column");
+    let xs: Vec<f64> = lines
+        .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+        .collect();
+    let (lo, hi) = xs
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+    assert!(hi > 0.7 && lo < -0.7, "leader x spans [{lo}, {hi}]");
+    for f in [
+        "path3d.png",
+        "tracking_leader.png",
+        "tracking_follower.png",
+        "wrench.png",
+    ] {
+        assert!(out.join(f).is_file(), "figure {f} not drawn");
+    }
+}
+
+#[test]
+fn every_shipped_trajectory_holds_the_pair() {
+    for f in ["slalom.csv", "climb_turn.toml"] {
+        let out = out_dir(&format!("ship-{f}"));
+        let path = format!("examples/trajectories/{f}");
+        let o = uam(&[
+            "sim",
+            "--trajectory",
+            &path,
+            "--no-plot",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        check(&o, &path);
+        assert_held(&out);
+    }
+}
+
+#[test]
+fn malformed_trajectories_are_one_line_errors_naming_the_row() {
+    let dir = out_dir("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, text, want) in [
+        (
+            "unsorted",
+            "t,x,y,z,yaw\n0,0,0,0,0\n5,1,0,0,0\n4,2,0,0,0\n",
+            "row 4",
+        ),
+        ("nan", "t,x,y,z,yaw\n0,0,0,0,0\n5,1,NaN,0,0\n", "row 3"),
+        (
+            "jump",
+            "t,x,y,z,yaw\n0,0,0,0,0\n5,0.2,0,0,0\n5.3,4,0,0,0\n",
+            "row 4",
+        ),
+    ] {
+        let f = dir.join(format!("{name}.csv"));
+        std::fs::write(&f, text).unwrap();
+        for cmd in ["sim", "run"] {
+            let inst = instance(&format!("bad{name}"));
+            let out = dir.join(format!("out-{name}-{cmd}"));
+            let mut args = vec![
+                cmd,
+                "--trajectory",
+                f.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            if cmd == "run" {
+                args.extend(["--instance", &inst]);
+            }
+            let o = uam(&args);
+            assert!(!o.status.success(), "{name}: {cmd} accepted it");
+            let err = String::from_utf8_lossy(&o.stderr);
+            let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+            assert_eq!(lines.len(), 1, "{name} ({cmd}): not one line:\n{err}");
+            assert!(lines[0].contains(want), "{name} ({cmd}): {err}");
+            assert!(!err.contains("panicked"), "{err}");
+        }
+    }
+}
+
+#[test]
+fn run_flies_a_trajectory_through_the_three_processes_bit_identically() {
+    let sim = out_dir("traj-sim");
+    let f = "examples/trajectories/slalom.csv";
+    check(
+        &uam(&[
+            "sim",
+            "--trajectory",
+            f,
+            "--no-plot",
+            "--out",
+            sim.to_str().unwrap(),
+        ]),
+        "uam sim",
+    );
+    let (out, o) = run("traj", &["--trajectory", f, "--no-plot"]);
+    check(&o, "uam run --trajectory");
+    let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert!(
+        a == b,
+        "uam run --trajectory differs from uam sim --trajectory"
+    );
+}
+
+/// The pinned Python bindings: present, or installed with pip; `None` (after a loud message)
+/// when neither works.
+fn python_with_bindings() -> Option<&'static str> {
+    let version = || {
+        Command::new("python3")
+            .args([
+                "-c",
+                "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))",
+            ])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    if version().as_deref() == Some(ICEORYX2) {
+        return Some("python3");
+    }
+    let pin = format!("iceoryx2=={ICEORYX2}");
+    let installed = Command::new("python3")
+        .args(["-m", "pip", "install", "--quiet", &pin])
+        .status()
+        .is_ok_and(|s| s.success());
+    if installed && version().as_deref() == Some(ICEORYX2) {
+        return Some("python3");
+    }
+    eprintln!(
+        "\n\n*** SKIPPED: the Python follower test needs python3 (3.11+) with the iceoryx2 \
+         bindings {ICEORYX2} (`python3 -m pip install {pin}` failed or found {:?}); .ci/run \
+         installs them ***\n\n",
+        version()
+    );
+    None
+}
+
+fn follower_compute_count(out: &Path) -> u64 {
+    let l = json(&out.join("latency.json"));
+    let text = l.to_string();
+    // The report lists each process's compute; find the follower's.
+    let procs = l["processes"]
+        .as_array()
+        .unwrap_or_else(|| panic!("latency.json: {text}"));
+    let f = procs
+        .iter()
+        .find(|p| p["process"] == "follower")
+        .unwrap_or_else(|| panic!("no follower in latency.json: {text}"));
+    f["compute"]["count"].as_u64().unwrap()
+}
+
+#[test]
+fn python_follower_flies_study1_in_lockstep_and_ten_seconds_in_realtime() {
+    let Some(py) = python_with_bindings() else {
+        return;
+    };
+    let cmd = format!("{py} examples/python/follower.py");
+    let (out, o) = run("py-lock", &["--follower-cmd", &cmd, "--no-plot"]);
+    check(&o, "uam run --follower-cmd (lockstep)");
+    let s = assert_held(&out);
+    assert_eq!(s["periods"], 15000);
+    let p = json(&out.join("processes.json"));
+    let follower = &p["processes"][2];
+    assert!(
+        follower["command"]
+            .as_str()
+            .unwrap()
+            .contains("follower.py"),
+        "{p}"
+    );
+    assert_eq!(
+        follower["counters"]["sent"], 15000,
+        "one answer per state: {p}"
+    );
+    assert_eq!(follower["counters"]["holds"], 0);
+    assert_eq!(follower_compute_count(&out), 15000);
+
+    let (out, o) = run(
+        "py-rt",
+        &[
+            "--follower-cmd",
+            &cmd,
+            "--mode",
+            "realtime",
+            "--duration",
+            "10",
+            "--no-plot",
+        ],
+    );
+    check(&o, "uam run --follower-cmd (realtime)");
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["diverged"], false, "{s}");
+    // Its compute is in the deadline report: about one per period of the 10 s.
+    let n = follower_compute_count(&out);
+    assert!(n > 9000, "follower compute samples {n}");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("follower compute"), "{stdout}");
+}
+
+/// `my-follower` next to `uam` (the same profile), built there if missing.
+fn my_follower() -> PathBuf {
+    let dir = Path::new(UAM).parent().unwrap().to_path_buf();
+    let bin = dir.join("my-follower");
+    if !bin.is_file() {
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let mut c = Command::new(cargo);
+        c.args(["build", "-p", "my-follower", "--manifest-path"])
+            .arg(Path::new(ROOT).join("Cargo.toml"));
+        if dir.file_name().is_some_and(|n| n == "release") {
+            c.arg("--release");
+        }
+        if let Some(t) = dir.parent() {
+            c.env("CARGO_TARGET_DIR", t);
+        }
+        assert!(
+            c.status().expect("cargo runs").success(),
+            "building my-follower"
+        );
+    }
+    bin
+}
+
+#[test]
+fn the_example_rust_follower_runs_and_lockstep_stays_byte_identical() {
+    let bin = my_follower();
+    let bin = bin.to_str().unwrap();
+    let (a, o) = run("myf-a", &["--follower-bin", bin, "--no-plot"]);
+    check(&o, "uam run --follower-bin (1)");
+    assert_held(&a);
+    let (b, o) = run("myf-b", &["--follower-bin", bin, "--no-plot"]);
+    check(&o, "uam run --follower-bin (2)");
+    let ta = std::fs::read(a.join("trajectory.csv")).unwrap();
+    let tb = std::fs::read(b.join("trajectory.csv")).unwrap();
+    assert!(ta == tb, "two lockstep runs of my-follower differ");
+    let p = json(&a.join("processes.json"));
+    assert!(
+        p["processes"][2]["command"]
+            .as_str()
+            .unwrap()
+            .ends_with("my-follower --role follower"),
+        "{p}"
+    );
+}
