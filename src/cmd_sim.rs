@@ -157,11 +157,20 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `uam study all`: every variant in process, figures, index.md and docs-ready tables.
-pub fn study_all(out: &Path) -> Result<ExitCode> {
+/// `uam study all`: every variant in process, figures, index.md and docs-ready tables; with
+/// a trajectory file, the comparisons on its path ([`uam::study::trajectory_variants`]).
+pub fn study_all(out: &Path, trajectory: Option<&Path>) -> Result<ExitCode> {
+    if let Some(f) = trajectory {
+        // One line before anything runs if the file is bad.
+        let p = ScenarioArgs::study1().params()?;
+        uam_common::trajectory::Trajectory::load_for_run(f, &p)?;
+    }
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();
-        a.scenario = v.scenario.parse().map_err(anyhow::Error::msg)?;
+        match trajectory {
+            Some(f) => a.trajectory = Some(f.to_path_buf()),
+            None => a.scenario = v.scenario.parse().map_err(anyhow::Error::msg)?,
+        }
         a.controller = v.controller.parse().map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
@@ -170,6 +179,16 @@ pub fn study_all(out: &Path) -> Result<ExitCode> {
         uam::mcap_log::write_mcap(dir)?;
         Ok(())
     };
+    if trajectory.is_some() {
+        let report = uam::study::run_variants(
+            out,
+            &uam::study::trajectory_variants(),
+            &uam::study::trajectory_groups(),
+            &runner,
+        )?;
+        println!("index: {}", report.index.display());
+        return Ok(ExitCode::SUCCESS);
+    }
     let report = uam::study::study_all(out, &runner)?;
     println!("index: {}", report.index.display());
     // Links relative to the study directory itself.

@@ -51,6 +51,10 @@ enum StudyWhich {
     All {
         #[arg(long, default_value = "out/study")]
         out: PathBuf,
+        /// Run the comparisons (object, leader law, beta) on a trajectory file's path instead
+        /// of the paper's three studies.
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
     },
 }
 
@@ -63,8 +67,8 @@ fn main() -> ExitCode {
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {
-            which: StudyWhich::All { out },
-        }) => cmd_sim::study_all(&out),
+            which: StudyWhich::All { out, trajectory },
+        }) => cmd_sim::study_all(&out, trajectory.as_deref()),
     };
     match result {
         Ok(code) => code,

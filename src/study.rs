@@ -69,6 +69,59 @@ pub fn variants() -> Vec<StudyVariant> {
     v
 }
 
+/// The study on a trajectory file (`uam study all --trajectory FILE`): the same comparisons
+/// as the paper's studies, on the file's path: rigid vs spring object, model-based vs
+/// baseline leader, follower admittance beta 0.5, 1, 2.
+pub fn trajectory_variants() -> Vec<StudyVariant> {
+    let mut v = vec![
+        StudyVariant::new("trajectory_rigid", "trajectory", "model", "rigid", 1.0),
+        StudyVariant::new("trajectory_spring", "trajectory", "model", "spring", 1.0),
+        StudyVariant::new(
+            "trajectory_baseline",
+            "trajectory",
+            "baseline",
+            "rigid",
+            1.0,
+        ),
+    ];
+    for beta in [0.5, 2.0] {
+        v.push(StudyVariant::new(
+            &format!("trajectory_beta{beta}"),
+            "trajectory",
+            "model",
+            "rigid",
+            beta,
+        ));
+    }
+    v
+}
+
+/// The overlays of [`trajectory_variants`].
+pub fn trajectory_groups() -> Vec<StudyGroup> {
+    let g = |name: &str, title: &str, members: &[&str]| StudyGroup {
+        name: name.into(),
+        title: title.into(),
+        members: members.iter().map(|m| m.to_string()).collect(),
+    };
+    vec![
+        g(
+            "compare_trajectory_object",
+            "Trajectory: rigid vs spring object",
+            &["trajectory_rigid", "trajectory_spring"],
+        ),
+        g(
+            "compare_trajectory_controller",
+            "Trajectory: model-based vs baseline controller",
+            &["trajectory_rigid", "trajectory_baseline"],
+        ),
+        g(
+            "compare_trajectory_beta",
+            "Trajectory: follower admittance gain β",
+            &["trajectory_beta0.5", "trajectory_rigid", "trajectory_beta2"],
+        ),
+    ]
+}
+
 /// The comparison overlays drawn from [`variants`].
 pub fn groups() -> Vec<StudyGroup> {
     let g = |name: &str, title: &str, members: &[&str]| StudyGroup {

@@ -331,3 +331,43 @@ fn the_example_rust_follower_runs_and_lockstep_stays_byte_identical() {
         "{p}"
     );
 }
+
+#[test]
+fn study_runs_its_comparisons_on_a_trajectory() {
+    let out = out_dir("study");
+    let o = uam(&[
+        "study",
+        "all",
+        "--trajectory",
+        "examples/trajectories/climb_turn.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    check(&o, "uam study all --trajectory");
+    let index = std::fs::read_to_string(out.join("index.md")).unwrap();
+    for v in [
+        "trajectory_rigid",
+        "trajectory_spring",
+        "trajectory_baseline",
+        "trajectory_beta2",
+    ] {
+        let s = json(&out.join(v).join("summary.json"));
+        assert_eq!(s["scenario"], "trajectory");
+        assert_eq!(s["diverged"], false, "{v}: {s}");
+        assert!(index.contains(v), "{index}");
+    }
+    assert!(out.join("compare_trajectory_beta").is_dir());
+    let bad = uam(&[
+        "study",
+        "all",
+        "--trajectory",
+        "/nonexistent.csv",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&bad.stderr).trim().lines().count(),
+        1
+    );
+}
