@@ -9,12 +9,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Deserialize;
 use serde_json::json;
 
-use uam_common::config::Params;
-use uam_common::model::modes::modes;
-use uam_common::model::pair::{PairData, PairModel, UamView};
-use uam_common::model::{
-    bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV,
-};
+use uam_model::modes::modes;
+use uam_model::pair::{PairData, PairModel, UamView};
+use uam_model::params::Params;
+use uam_model::{bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV};
 
 #[derive(Args, Debug)]
 pub struct ModelArgs {

@@ -6,10 +6,10 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use uam_common::config::{ObjectModel, Params};
-use uam_common::control::LeaderLaw;
-use uam_common::scenario::ScenarioKind;
-use uam_common::sim::{self, RunSpec};
+use uam_control::scenario::ScenarioKind;
+use uam_control::LeaderLaw;
+use uam_model::params::{ObjectModel, Params};
+use {uam_control::RunSpec, uam_plant::pipeline as sim};
 
 /// Options shared by `uam sim` and `uam run`: what to fly and with which parameters.
 #[derive(Args, Debug, Clone)]
@@ -104,7 +104,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
             .scenario
             .duration
             .context("--open-loop needs --duration")?;
-        uam_common::sim::open_loop(&p, inputs, d, &a.out).map_err(|e| anyhow::anyhow!("{e}"))?;
+        uam_plant::pipeline::open_loop(&p, inputs, d, &a.out)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         println!(
             "open-loop trajectory written to {}",
             a.out.join("trajectory.csv").display()
@@ -125,7 +126,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
 
 /// Figures and the MCAP log of a finished run; failures here are reported, not fatal.
 pub fn after_run(dir: &Path) {
-    match uam::plot::plot_runs(&[dir.to_path_buf()], dir) {
+    match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
         Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
         Err(e) => eprintln!("warning: figures not written: {e:#}"),
     }
@@ -139,7 +140,7 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
     let out = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| dirs[0].clone());
-    let figs = uam::plot::plot_runs(dirs, &out)?;
+    let figs = uam::figures::plot_runs(dirs, &out)?;
     for f in &figs {
         println!("{}", f.display());
     }

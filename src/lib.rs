@@ -1,6 +1,6 @@
 //! Library side of the `uam` launcher: figures, MCAP logs and the study runner, used by
 //! `src/main.rs` and by the integration tests.
 
+pub mod figures;
 pub mod mcap_log;
-pub mod plot;
 pub mod study;

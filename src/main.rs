@@ -7,8 +7,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cmd_model;
-mod cmd_run;
 mod cmd_sim;
+mod run;
 
 #[derive(Parser)]
 #[command(
@@ -24,7 +24,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Launch plant, leader and follower as three processes over iceoryx2 (default: Study I).
-    Run(cmd_run::RunArgs),
+    Run(run::RunArgs),
     /// Run a scenario in one process (the same pipeline, lockstep).
     Sim(cmd_sim::SimArgs),
     /// Print the resolved parameters and the model at a state, or its open-loop modes.
@@ -57,8 +57,8 @@ enum StudyWhich {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => cmd_run::run(cmd_run::RunArgs::default_study1()),
-        Some(Command::Run(a)) => cmd_run::run(a),
+        None => run::run(run::RunArgs::default_study1()),
+        Some(Command::Run(a)) => run::run(a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),

@@ -1,7 +1,7 @@
 //! DIR/trajectory.csv as DIR/run.mcap: one channel per message kind, JSON messages with JSON
 //! schemas (Foxglove decodes them without plugins), log time = simulation time in ns.
 
-use crate::plot::{read_summary, Trajectory};
+use crate::figures::{read_summary, Trajectory};
 use anyhow::{anyhow, Result};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;

@@ -4,7 +4,7 @@
 //! Running a variant is the caller's job (main.rs runs `uam sim` in-process), so this module
 //! only knows the list, the layout and the reporting.
 
-use crate::plot::{plot_runs, read_summary, study_name};
+use crate::figures::{plot_runs, read_summary, study_name};
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;

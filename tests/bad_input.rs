@@ -8,7 +8,17 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 const UAM: &str = env!("CARGO_BIN_EXE_uam");
-const IMPOSTOR: &str = env!("CARGO_BIN_EXE_uam-impostor");
+// A workspace member of its own (tests/impostor), so `cargo install --path .` never ships it;
+// `cargo test --workspace` builds it next to `uam`.
+fn impostor() -> std::path::PathBuf {
+    let p = std::path::Path::new(UAM).with_file_name("uam-impostor");
+    assert!(
+        p.exists(),
+        "{} missing: build the workspace (cargo test --release --workspace)",
+        p.display()
+    );
+    p
+}
 
 fn out_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("uam-bad-{name}-{}", std::process::id()));
@@ -299,7 +309,7 @@ impl Impostor {
     /// Starts `uam-impostor` and waits for its `ready` line (it opened the service).
     fn start(inst: &str, args: &[&str]) -> Impostor {
         use std::io::{BufRead, BufReader};
-        let mut child = Command::new(IMPOSTOR)
+        let mut child = Command::new(impostor())
             .args(["--instance", inst])
             .args(args)
             .env("RUST_BACKTRACE", "1")
@@ -356,7 +366,7 @@ fn a_newer_state_type_on_the_service_stops_the_real_leader_at_connect() {
     let out = out_dir("vm_leader");
     std::fs::create_dir_all(&out).unwrap();
     let params = out.join("params.toml");
-    std::fs::write(&params, uam_common::config::Params::paper().to_toml()).unwrap();
+    std::fs::write(&params, uam_model::params::Params::paper().to_toml()).unwrap();
     // The "newer plant" created uam/<inst>/leader/state with uam_state_v2.
     let imp = Impostor::start(&inst, &["--role", "leader", "--topic", "state"]);
     let mut cmd = Command::new(&leader);
@@ -370,7 +380,7 @@ fn a_newer_state_type_on_the_service_stops_the_real_leader_at_connect() {
     );
     assert!(took < Duration::from_secs(5), "took {took:?}: {line}");
     // The impostor's own node is gone; release what the instance left (its node counter).
-    let _ = uam_common::ipc::release_instance(&inst);
+    let _ = uam_node::release_instance(&inst);
 }
 
 #[test]
@@ -403,7 +413,7 @@ fn a_newer_binary_cannot_join_a_running_plant() {
         ("leader", "state", "subscriber"),
         ("follower", "command", "publisher"),
     ] {
-        let mut cmd = Command::new(IMPOSTOR);
+        let mut cmd = Command::new(impostor());
         cmd.args(["--instance", &inst, "--role", role, "--topic", topic])
             .args(["--side", side, "--hold", "0"]);
         let (o, took) = output_within(cmd, Duration::from_secs(10));

@@ -7,8 +7,8 @@
 use std::f64::consts::FRAC_PI_2;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use uam::figures::plot_runs;
 use uam::mcap_log::{write_mcap, CHANNELS};
-use uam::plot::plot_runs;
 use uam::study::{run_variants, StudyGroup, StudyVariant};
 
 /// A scratch directory, removed when the test passes and kept for inspection when it fails.

@@ -334,8 +334,8 @@ fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
 
 #[test]
 fn rogue_publishers_are_rejected_and_counted() {
-    use uam_common::ipc::{self, Topic, Tx};
-    use uam_common::msg::{CommandV1, Role, StateV1};
+    use uam_msg::{CommandV1, Role, StateV1};
+    use uam_node::{self as ipc, Topic, Tx};
     let (out, inst, child) = start("rogue", &["--mode", "realtime", "--duration", "3"]);
     pid_of(&out, "uam-plant");
     let n = ipc::read_params(&out.join("params.toml"))

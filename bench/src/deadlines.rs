@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use anyhow::{bail, ensure, Context, Result};
 use serde::Serialize;
-use uam_common::rt::{now_ns, Report, WaitStrategy};
+use uam_rt::{now_ns, Report, WaitStrategy};
 
 use crate::plot;
 

@@ -3,11 +3,11 @@
 use std::hint::black_box;
 
 use anyhow::{ensure, Context, Result};
-use uam_common::config::Params;
-use uam_common::model::integrate::rk4_step;
-use uam_common::model::pair::{PairData, PairModel, UamView};
-use uam_common::model::{bias, crba, kinematics, UamData, UamModel};
-use uam_common::rt::now_ns;
+use uam_model::integrate::rk4_step;
+use uam_model::pair::{PairData, PairModel, UamView};
+use uam_model::params::Params;
+use uam_model::{bias, crba, kinematics, UamData, UamModel};
+use uam_rt::now_ns;
 
 #[derive(clap::Args)]
 pub struct Args {

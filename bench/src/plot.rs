@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
-use uam_common::rt::Summary;
+use uam_rt::Summary;
 
 /// Installed by `apt-get install fonts-dejavu-core` (`.ci/run` does it).
 const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";

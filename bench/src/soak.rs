@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, ensure, Context, Result};
 use serde::Serialize;
-use uam_common::rt::Report;
+use uam_rt::Report;
 
 const PROCESSES: [&str; 3] = ["uam-plant", "uam-leader", "uam-follower"];
 

@@ -23,8 +23,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use serde::Serialize;
-use uam_common::msg::{CommandV1, StateV1};
-use uam_common::rt::{self, now_ns, RtKnobs};
+use uam_msg::{CommandV1, StateV1};
+use uam_rt::{self as rt, now_ns, RtKnobs};
 
 #[derive(clap::Args)]
 pub struct Args {

@@ -22,11 +22,11 @@ use mavlink::dialects::common::{
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use uam_common::config::Params;
-use uam_common::model::{kinematics, UamData, UamModel};
-use uam_common::msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
-use uam_common::plant::PortStats;
-use uam_common::rt::now_ns;
+use uam_model::params::Params;
+use uam_model::{kinematics, UamData, UamModel};
+use uam_msg::{state_flags, CommandV1, RejectCounts, Role, StateV1, MAX_JOINTS};
+use uam_node::PortStats;
+use uam_rt::now_ns;
 
 use crate::config::{Autopilot, BridgeConfig, Endpoint, FailsafeAction, UamConfig};
 use crate::frames;
@@ -1044,11 +1044,8 @@ impl MavlinkBackend {
                 system_id: u.cfg.system_id,
                 accepted: st.accepted,
                 missing: st.missing,
-                rejected: st.rejected(),
-                rejected_non_finite: st.rejected_non_finite,
-                rejected_magnitude: st.rejected_magnitude,
-                rejected_sequence: st.rejected_sequence,
-                rejected_header: st.rejected_header,
+                rejected: st.rejected.total(),
+                reasons: st.rejected,
                 saturated_periods: st.saturated_periods,
                 failsafe_entries: st.failsafe_entries,
                 failsafe_periods: st.failsafe_periods,
@@ -1096,8 +1093,8 @@ impl MavlinkBackend {
     }
 }
 
-/// The plant loop's view (`uam_plant::serve` drives it). Realtime only: hardware cannot wait.
-impl uam_plant::Backend for MavlinkBackend {
+/// The plant loop's view (`uam_node::serve` drives it). Realtime only: hardware cannot wait.
+impl uam_node::Backend for MavlinkBackend {
     fn name(&self) -> &'static str {
         "mavlink"
     }
@@ -1119,9 +1116,9 @@ impl uam_plant::Backend for MavlinkBackend {
     fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]> {
         Ok(self.do_begin_tick())
     }
-    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_plant::Tick> {
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_node::Tick> {
         self.do_end_tick(cmds);
-        Ok(uam_plant::Tick::Continue)
+        Ok(uam_node::Tick::Continue)
     }
     fn stats(&mut self) -> &mut [PortStats; 2] {
         &mut self.stats
@@ -1145,10 +1142,8 @@ pub struct UamSummary {
     pub accepted: u64,
     pub missing: u64,
     pub rejected: u64,
-    pub rejected_non_finite: u64,
-    pub rejected_magnitude: u64,
-    pub rejected_sequence: u64,
-    pub rejected_header: u64,
+    #[serde(flatten)]
+    pub reasons: RejectCounts,
     pub saturated_periods: u64,
     pub failsafe_entries: u64,
     pub failsafe_periods: u64,

@@ -21,8 +21,8 @@ use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
 };
 
-use uam_common::msg::MAX_JOINTS;
-use uam_common::rt::now_ns;
+use uam_msg::MAX_JOINTS;
+use uam_rt::now_ns;
 
 use crate::backend::px4_custom_mode;
 use crate::link::{Link, Received};

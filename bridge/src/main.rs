@@ -13,8 +13,8 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend};
-use uam_common::ipc::End;
-use uam_plant::LoopArgs;
+use uam_node::End;
+use uam_node::LoopArgs;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -44,10 +44,10 @@ fn run(a: &Args) -> Result<End> {
         cfg.duration_s = Some(d);
     }
     let mut backend = MavlinkBackend::new(cfg, &p).context("bridge")?;
-    uam_plant::serve("uam-bridge-mavlink", &a.lp, &mut backend)
+    uam_node::serve("uam-bridge-mavlink", &a.lp, &mut backend)
 }
 
 fn main() -> ExitCode {
     let a = Args::parse();
-    uam_plant::exit(run(&a))
+    uam_node::exit(run(&a))
 }

@@ -16,7 +16,7 @@
 //! A datagram of the wrong length, magic, version or CRC, with more joints than fit, or with a
 //! non-finite value is rejected (the receiver counts it and drops it; never panics).
 
-use uam_common::msg::MAX_JOINTS;
+use uam_msg::MAX_JOINTS;
 
 pub const VERSION: u16 = 1;
 pub const MAGIC_JOINTS: [u8; 4] = *b"UAMJ";

@@ -9,9 +9,9 @@ use nalgebra::{Rotation3, Vector3};
 use uam_bridge_mavlink::backend::normalise;
 use uam_bridge_mavlink::fake::{Event, FakeAdapter, FakeAutopilot, FakeConfig, PoseNed};
 use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend, Reason};
-use uam_common::config::Params;
-use uam_common::msg::{state_flags, CommandV1, Role, StateV1};
-use uam_common::rt::now_ns;
+use uam_model::params::Params;
+use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_rt::now_ns;
 
 struct Rig {
     bridge: MavlinkBackend,

@@ -5,10 +5,10 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-use uam_common::cli::{self, ControllerArgs};
-use uam_common::control::Follower;
-use uam_common::ipc::End;
-use uam_common::msg::Role;
+use uam_control::Follower;
+use uam_msg::Role;
+use uam_node::args::{self as cli, ControllerArgs};
+use uam_node::End;
 
 #[derive(Parser, Debug)]
 #[command(

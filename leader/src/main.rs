@@ -5,12 +5,12 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-use uam_common::cli::{self, ControllerArgs};
-use uam_common::control::{Leader, LeaderLaw};
-use uam_common::ipc::End;
-use uam_common::msg::Role;
-use uam_common::scenario::ScenarioKind;
-use uam_common::sim::RunSpec;
+use uam_control::scenario::ScenarioKind;
+use uam_control::RunSpec;
+use uam_control::{Leader, LeaderLaw};
+use uam_msg::Role;
+use uam_node::args::{self as cli, ControllerArgs};
+use uam_node::End;
 
 #[derive(Parser, Debug)]
 #[command(

@@ -1,5 +1,5 @@
 //! `uam-plant`: the plant process. Publishes each UAM's state on `uam/<instance>/<role>/state`
-//! and takes the commands from `<role>/command` (the loop in `uam_plant::serve`); what stands
+//! and takes the commands from `<role>/command` (the loop in `uam_node::serve`); what stands
 //! behind them is a backend: the simulated pair (default) or a recorded run (`replay`).
 //!
 //! lockstep: the plant is the clock; every tick waits (bounded) for both answers, so the run is
@@ -12,13 +12,13 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 
-use uam_common::control::LeaderLaw;
-use uam_common::ipc::End;
-use uam_common::scenario::ScenarioKind;
-use uam_common::sim::RunSpec;
+use uam_control::scenario::ScenarioKind;
+use uam_control::LeaderLaw;
+use uam_control::RunSpec;
+use uam_node::End;
+use uam_node::{Backend, LoopArgs};
 use uam_plant::replay::ReplayBackend;
 use uam_plant::sim::SimBackend;
-use uam_plant::{Backend, LoopArgs};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Kind {
@@ -82,9 +82,9 @@ fn run(a: &Args) -> Result<End> {
             )
         }
     };
-    uam_plant::serve("uam-plant", &a.lp, backend.as_mut())
+    uam_node::serve("uam-plant", &a.lp, backend.as_mut())
 }
 
 fn main() -> ExitCode {
-    uam_plant::exit(run(&Args::parse()))
+    uam_node::exit(run(&Args::parse()))
 }

@@ -9,11 +9,13 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
-use crate::config::Params;
-use crate::control::{make_pair, Controller, LeaderLaw};
 use crate::plant::{Plant, PlantError};
 use crate::record::{write_header, Metrics, Summary};
-use crate::scenario::{Scenario, ScenarioKind};
+use uam_control::scenario::{Scenario, ScenarioKind};
+use uam_control::{make_pair, Controller, RunSpec};
+use uam_model::params::Params;
+use uam_msg::Role;
+use uam_node::screen;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -25,29 +27,6 @@ pub enum SimError {
         path: String,
         source: std::io::Error,
     },
-}
-
-/// What to run.
-#[derive(Debug, Clone, Copy)]
-pub struct RunSpec {
-    pub scenario: ScenarioKind,
-    pub law: LeaderLaw,
-    /// Overrides the scenario's duration.
-    pub duration_s: Option<f64>,
-}
-
-impl RunSpec {
-    pub fn scenario(&self, p: &Params) -> Scenario {
-        let mut s = Scenario::new(
-            self.scenario,
-            Vector3::from(p.init.leader_position),
-            p.init.yaw_deg.to_radians(),
-        );
-        if let Some(d) = self.duration_s {
-            s.duration_s = d;
-        }
-        s
-    }
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
@@ -76,11 +55,22 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<Summary, Si
         None => None,
     };
     let mut diverged = None;
+    let n = p.n_joints();
+    let mut accepted = [None; 2];
     for _ in 0..plant.ticks_for(scenario.duration_s) {
         let [sl, sf] = plant.begin_tick();
-        let cl = leader.step(&sl);
-        let cf = follower.step(&sf);
-        match plant.end_tick([Some(&cl), Some(&cf)], &mut metrics) {
+        let cmds = [leader.step(&sl), follower.step(&sf)];
+        let [ok_l, ok_f] = [0, 1].map(|i| {
+            screen(
+                &cmds[i],
+                Role::ALL[i],
+                n,
+                &mut accepted[i],
+                &mut plant.stats[i],
+            )
+            .copied()
+        });
+        match plant.end_tick([ok_l.as_ref(), ok_f.as_ref()], &mut metrics) {
             Ok(row) => {
                 if let Some((w, path)) = csv.as_mut() {
                     row.write_csv(w).map_err(io(path))?;
@@ -120,7 +110,7 @@ pub struct InputTable {
     pub times: Vec<f64>,
     /// Per row, per UAM: `[U1..U4]` and joint torques.
     pub u: Vec<[[f64; 4]; 2]>,
-    pub tau: Vec<[[f64; crate::msg::MAX_JOINTS]; 2]>,
+    pub tau: Vec<[[f64; uam_msg::MAX_JOINTS]; 2]>,
 }
 
 /// Reads an open-loop input CSV. Header names the columns: `t`, then for P in `l_`, `f_`
@@ -135,8 +125,7 @@ pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, S
         .collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
     let t_col = col("t").ok_or(format!("{origin}: no `t` column"))?;
-    let mixer =
-        crate::model::mixer::Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
+    let mixer = uam_model::mixer::Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
     let n = p.n_joints();
     let mut table = InputTable {
         times: vec![],
@@ -161,7 +150,7 @@ pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, S
             }
         };
         let mut u = [[0.0; 4]; 2];
-        let mut tau = [[0.0; crate::msg::MAX_JOINTS]; 2];
+        let mut tau = [[0.0; uam_msg::MAX_JOINTS]; 2];
         for (i, pre) in ["l_", "f_"].iter().enumerate() {
             if let Some(c0) = col(&format!("{pre}U1")) {
                 for k in 0..4 {
@@ -232,13 +221,14 @@ pub fn open_loop(
     write_header(&mut w, p.n_joints())?;
     let n = p.n_joints();
     let mut row_idx = 0;
+    let mut accepted = [None; 2];
     for k in 0..plant.ticks_for(duration_s) {
         let t = plant.time_s();
         while row_idx + 1 < table.times.len() && table.times[row_idx + 1] <= t + 1e-12 {
             row_idx += 1;
         }
         plant.begin_tick();
-        let mut cmds = [crate::msg::CommandV1::ZERO; 2];
+        let mut cmds = [uam_msg::CommandV1::ZERO; 2];
         for (i, c) in cmds.iter_mut().enumerate() {
             c.seq = k + 1;
             c.role = i as u32;
@@ -247,8 +237,18 @@ pub fn open_loop(
             c.tau = table.tau[row_idx][i];
             c.ref_position = plant.last_command[i].ref_position;
         }
+        let [ok_l, ok_f] = [0, 1].map(|i| {
+            screen(
+                &cmds[i],
+                Role::ALL[i],
+                n,
+                &mut accepted[i],
+                &mut plant.stats[i],
+            )
+            .copied()
+        });
         let row = plant
-            .end_tick([Some(&cmds[0]), Some(&cmds[1])], &mut metrics)
+            .end_tick([ok_l.as_ref(), ok_f.as_ref()], &mut metrics)
             .map_err(|e| e.to_string())?;
         row.write_csv(&mut w)?;
     }

@@ -3,46 +3,19 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::config::{ObjectModel, Params};
-use crate::model::integrate::{check_step, rk4_step, IntegrateError};
-use crate::model::mixer::{Mixed, Mixer};
-use crate::model::modes::modes;
-use crate::model::pair::{BeamView, PairData, PairModel, PairState, UamView};
-use crate::model::{VecU, G};
-use crate::msg::{state_flags, CommandV1, Reject, Role, StateV1, MAX_JOINTS};
+use uam_model::integrate::{check_step, rk4_step, IntegrateError};
+use uam_model::mixer::{Mixed, Mixer};
+use uam_model::modes::modes;
+use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
+use uam_model::params::{ObjectModel, Params};
+use uam_model::{VecU, G};
+use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
+use uam_node::PortStats;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
     #[error(transparent)]
     Step(#[from] IntegrateError),
-}
-
-/// Per-UAM bookkeeping of the command port.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct PortStats {
-    /// Commands applied.
-    pub accepted: u64,
-    /// Commands rejected by validation, by reason.
-    pub rejected_non_finite: u64,
-    pub rejected_magnitude: u64,
-    pub rejected_sequence: u64,
-    pub rejected_header: u64,
-    /// Periods with no fresh command.
-    pub missing: u64,
-    /// Times the UAM entered failsafe, and periods spent in it.
-    pub failsafe_entries: u64,
-    pub failsafe_periods: u64,
-    /// Periods in which the mixer limited the command.
-    pub saturated_periods: u64,
-}
-
-impl PortStats {
-    pub fn rejected(&self) -> u64 {
-        self.rejected_non_finite
-            + self.rejected_magnitude
-            + self.rejected_sequence
-            + self.rejected_header
-    }
 }
 
 /// The plant: the pair's state, what is applied to it, and the failsafe of each UAM.
@@ -58,7 +31,6 @@ pub struct Plant {
     pub mixed: [Mixed; 2],
     /// The command last applied (its references are logged).
     pub last_command: [CommandV1; 2],
-    last_seq: [Option<u64>; 2],
     /// Tick of the last accepted command.
     last_good_tick: [u64; 2],
     pub failsafe: [bool; 2],
@@ -114,7 +86,6 @@ impl Plant {
             applied,
             mixed,
             last_command,
-            last_seq: [None; 2],
             last_good_tick: [0; 2],
             failsafe: [false; 2],
             hold_joints: [[0.0; MAX_JOINTS]; 2],
@@ -185,41 +156,24 @@ impl Plant {
         self.measure_beam();
     }
 
-    /// Offers this period's command of one UAM (`None`: nothing fresh arrived). A valid command
-    /// is mixed and applied; otherwise the previous inputs are held until the command is stale,
-    /// then the UAM enters its failsafe hold. Returns the rejection, if any.
-    pub fn apply(&mut self, role: Role, cmd: Option<&CommandV1>) -> Option<Reject> {
+    /// Offers this period's command of one UAM, already validated by the caller (the plant
+    /// loop or the in-process pipeline: each command is validated once); `None`: nothing
+    /// fresh and valid arrived. A command is mixed and applied; otherwise the previous inputs
+    /// are held until the command is stale, then the UAM enters its failsafe hold.
+    pub fn apply(&mut self, role: Role, cmd: Option<&CommandV1>) {
         let i = role.index();
-        let n = self.n_joints();
-        let mut reject = None;
         if let Some(c) = cmd {
-            match c.validate(role, n, self.last_seq[i]) {
-                Ok(()) => {
-                    self.last_seq[i] = Some(c.seq);
-                    self.last_good_tick[i] = self.tick;
-                    self.last_command[i] = *c;
-                    self.stats[i].accepted += 1;
-                    if self.failsafe[i] {
-                        // A fresh valid command ends the hold (an autopilot re-entering offboard).
-                        self.failsafe[i] = false;
-                    }
-                    self.set_inputs(i, &c.u, &c.tau);
-                    return None;
-                }
-                Err(e) => {
-                    let st = &mut self.stats[i];
-                    match e {
-                        Reject::NonFinite => st.rejected_non_finite += 1,
-                        Reject::Magnitude => st.rejected_magnitude += 1,
-                        Reject::Sequence => st.rejected_sequence += 1,
-                        Reject::Header => st.rejected_header += 1,
-                    }
-                    reject = Some(e);
-                }
+            self.last_good_tick[i] = self.tick;
+            self.last_command[i] = *c;
+            self.stats[i].accepted += 1;
+            if self.failsafe[i] {
+                // A fresh valid command ends the hold (an autopilot re-entering offboard).
+                self.failsafe[i] = false;
             }
-        } else {
-            self.stats[i].missing += 1;
+            self.set_inputs(i, &c.u, &c.tau);
+            return;
         }
+        self.stats[i].missing += 1;
         if !self.failsafe[i]
             && self.tick.saturating_sub(self.last_good_tick[i]) >= self.stale_periods
         {
@@ -231,7 +185,6 @@ impl Plant {
         if self.failsafe[i] {
             self.failsafe_hold(i);
         }
-        reject
     }
 
     fn set_inputs(&mut self, i: usize, u: &[f64; 4], tau: &[f64; MAX_JOINTS]) {

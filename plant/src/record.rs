@@ -5,9 +5,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::io::Write;
 
-use crate::msg::MAX_JOINTS;
-use crate::plant::{Plant, PortStats};
-use crate::scenario::Scenario;
+use crate::plant::Plant;
+use uam_control::scenario::Scenario;
+use uam_msg::MAX_JOINTS;
+use uam_node::PortStats;
 
 /// Most columns a row can have (n = MAX_JOINTS).
 pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
@@ -69,9 +70,9 @@ impl Row {
         push(plant.time_s());
         for i in 0..2 {
             let role = if i == 0 {
-                crate::msg::Role::Leader
+                uam_msg::Role::Leader
             } else {
-                crate::msg::Role::Follower
+                uam_msg::Role::Follower
             };
             let s = plant.state(role);
             for v in s.position {
@@ -304,7 +305,7 @@ impl Metrics {
             failsafe_entries: st.failsafe_entries,
             failsafe_periods: st.failsafe_periods,
             commands_accepted: st.accepted,
-            commands_rejected: st.rejected(),
+            commands_rejected: st.rejected.total(),
             commands_missing: st.missing,
             max_tilt_rad: self.tilt_max[i],
         };

@@ -16,13 +16,13 @@ use anyhow::{anyhow, bail, Context, Result};
 use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
-use uam_common::config::Params;
-use uam_common::ipc::{self, Mode};
-use uam_common::msg::{state_flags, CommandV1, Role, StateV1};
-use uam_common::plant::PortStats;
-use uam_common::record::columns;
+use crate::record::columns;
+use uam_model::params::Params;
+use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_node::PortStats;
+use uam_node::{self as ipc, Mode};
 
-use crate::backend::{Backend, Tick};
+use uam_node::{Backend, Tick};
 
 /// One period of the recording's outputs: the commands answered to it (absent = none).
 #[derive(Debug, Clone, Copy)]
@@ -197,7 +197,7 @@ impl From<&PortStats> for PortStatsOut {
         PortStatsOut {
             accepted: s.accepted,
             missing: s.missing,
-            rejected: s.rejected(),
+            rejected: s.rejected.total(),
             failsafe_entries: s.failsafe_entries,
         }
     }

@@ -1,4 +1,4 @@
-//! The simulated pair as a backend: `uam_common::plant::Plant` (the same one `uam sim` drives)
+//! The simulated pair as a backend: `crate::plant::Plant` (the same one `uam sim` drives)
 //! plus its trajectory logger thread and run metrics.
 
 use std::fs::File;
@@ -10,15 +10,16 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 
-use uam_common::config::Params;
-use uam_common::ipc::{self, Mode};
-use uam_common::msg::{CommandV1, StateV1};
-use uam_common::plant::{Plant, PortStats};
-use uam_common::record::{write_header, Metrics, Row};
-use uam_common::rt::now_ns;
-use uam_common::sim::RunSpec;
+use crate::plant::Plant;
+use crate::record::{write_header, Metrics, Row};
+use uam_control::RunSpec;
+use uam_model::params::Params;
+use uam_msg::{CommandV1, StateV1};
+use uam_node::PortStats;
+use uam_node::{self as ipc, Mode};
+use uam_rt::now_ns;
 
-use crate::backend::{Backend, Tick};
+use uam_node::{Backend, Tick};
 
 /// The logger thread: the only place the plant does file I/O during a run.
 fn spawn_logger(

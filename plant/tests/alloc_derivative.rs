@@ -6,12 +6,12 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use uam_common::config::Params;
-use uam_common::control::{make_pair, Controller, LeaderLaw};
-use uam_common::model::integrate::rk4_step;
-use uam_common::model::pair::{PairData, PairModel};
-use uam_common::plant::Plant;
-use uam_common::scenario::{Scenario, ScenarioKind};
+use uam_control::scenario::{Scenario, ScenarioKind};
+use uam_control::{make_pair, Controller, LeaderLaw};
+use uam_model::integrate::rk4_step;
+use uam_model::pair::{PairData, PairModel};
+use uam_model::params::Params;
+use uam_plant::plant::Plant;
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);

@@ -2,12 +2,13 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use uam_common::config::Params;
-use uam_common::control::{Controller, Follower, LeaderLaw};
-use uam_common::plant::Plant;
-use uam_common::record::Metrics;
-use uam_common::scenario::{Scenario, ScenarioKind};
-use uam_common::sim::{run, RunSpec};
+use uam_control::scenario::{Scenario, ScenarioKind};
+use uam_control::RunSpec;
+use uam_control::{Controller, Follower, LeaderLaw};
+use uam_model::params::Params;
+use uam_plant::pipeline::run;
+use uam_plant::plant::Plant;
+use uam_plant::record::Metrics;
 
 fn spec(s: ScenarioKind, law: LeaderLaw) -> RunSpec {
     RunSpec {
@@ -88,18 +89,18 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
         let [sl, sf] = plant.begin_tick();
         // The leader: hover inputs plus a roll that pulls +y for 0.3 s (no controller at all).
         let hover = plant.model.hover_inputs(&mut plant.data.clone(), &plant.x);
-        let mut cl = uam_common::msg::CommandV1 {
+        let mut cl = uam_msg::CommandV1 {
             seq: k + 1,
             state_seq: sl.seq,
             n_joints: 2,
-            ..uam_common::msg::CommandV1::ZERO
+            ..uam_msg::CommandV1::ZERO
         };
         for i in 0..4 {
             cl.u[i] = hover[0][i];
         }
         cl.tau[0] = hover[0][4];
         cl.tau[1] = hover[0][5];
-        let roll = uam_common::control::Measured::from(&sl).roll;
+        let roll = uam_control::Measured::from(&sl).roll;
         let w = sl.omega[0];
         let target = if k < 300 { -0.1 } else { 0.0 };
         cl.u[1] += 0.01 / 0.21 * (100.0 * (target - roll) - 18.0 * w);
@@ -110,4 +111,16 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
     }
     let dy = plant.pose(1).0.y - y0;
     assert!(dy > 0.05, "follower moved {dy} m along +y");
+}
+
+#[test]
+fn plant_refuses_a_physics_step_above_the_rk4_limit() {
+    let mut p = Params::paper();
+    let r = uam_model::modes::modes(&uam_model::pair::PairModel::new(&p));
+    p.timing.physics_dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
+    if p.timing.physics_dt > r.max_rk4_dt {
+        p.timing.control_hz = 500.0;
+        let e = Plant::new(&p).unwrap_err().to_string();
+        assert!(e.contains("stability limit"), "{e}");
+    }
 }

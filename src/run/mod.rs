@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use uam_common::ipc::{self, End, Mode};
-use uam_common::rt::{KnobResult, LatencyStats, Report, WaitStrategy};
+use uam_node::{self as ipc, End, Mode};
+use uam_rt::{KnobResult, LatencyStats, Report, WaitStrategy};
 
 use crate::cmd_sim::ScenarioArgs;
 
@@ -339,7 +339,7 @@ struct ProcessEntry {
     exit_at_s: Option<f64>,
     end: Option<End>,
     counters: Option<ipc::IoCounters>,
-    knobs: Vec<uam_common::rt::KnobResult>,
+    knobs: Vec<uam_rt::KnobResult>,
     log: String,
 }
 
@@ -559,7 +559,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     result
 }
 
-/// The realtime run's witnesses (`uam_common::rt::run_witness`), one thread per CPU.
+/// The realtime run's witnesses (`uam_rt::run_witness`), one thread per CPU.
 struct Witnesses {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     threads: Vec<std::thread::JoinHandle<(LatencyStats, Vec<KnobResult>)>>,
@@ -577,7 +577,7 @@ impl Witnesses {
                 // the CPU was taken away for as long as it takes to make one of ours late.
                 let late = control_period_ns / 4;
                 threads.push(std::thread::spawn(move || {
-                    uam_common::rt::run_witness(cpu, period, 90, late, &stop)
+                    uam_rt::run_witness(cpu, period, 90, late, &stop)
                 }));
             }
         }
@@ -697,7 +697,7 @@ fn supervise(
 
 fn collect(
     a: &RunArgs,
-    p: &uam_common::config::Params,
+    p: &uam_model::params::Params,
     instance: &str,
     procs: &[Proc],
     witnessed: Vec<(LatencyStats, Vec<KnobResult>)>,
@@ -775,7 +775,7 @@ fn collect(
             e.exit,
             c.sent,
             c.received,
-            c.rejected(),
+            c.rejected.total(),
             c.late_answers,
             c.stale_periods,
             c.holds,

@@ -18,8 +18,8 @@ use uam_bridge_mavlink::config::{resolve, Endpoint};
 use uam_bridge_mavlink::fake::{FakeAdapter, FakeAutopilot, FakeConfig, PoseNed};
 use uam_bridge_mavlink::frames;
 use uam_bridge_mavlink::BridgeConfig;
-use uam_common::ipc;
-use uam_common::model::pair::{PairModel, UamView};
+use uam_model::pair::{PairModel, UamView};
+use uam_node as ipc;
 
 #[derive(Parser, Debug)]
 #[command(

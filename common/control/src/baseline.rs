@@ -8,10 +8,10 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::lee::{lee, LeeGains};
 use super::Measured;
-use crate::config::Params;
-use crate::model::UamModel;
-use crate::msg::CommandV1;
 use crate::scenario::Reference;
+use uam_model::params::Params;
+use uam_model::UamModel;
+use uam_msg::CommandV1;
 
 #[derive(Debug, Clone)]
 pub struct Baseline {

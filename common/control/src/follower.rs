@@ -11,9 +11,9 @@ use super::{
     answer, arm_reference, computed_torque, hold_from, wrench_generalised, Controller, LowPass,
     Measured,
 };
-use crate::config::Params;
-use crate::model::{UamData, UamModel, G};
-use crate::msg::{CommandV1, Role, StateV1};
+use uam_model::params::Params;
+use uam_model::{UamData, UamModel, G};
+use uam_msg::{CommandV1, Role, StateV1};
 
 #[derive(Debug, Clone)]
 pub struct Follower {
@@ -30,7 +30,7 @@ pub struct Follower {
     /// Body torque the tared wrench puts on the UAV through the arm (its load share's moment).
     tare_torque: Vector3<f64>,
     /// Joint torques of the tared wrench, fed forward so the arm holds its share at rest.
-    tare_joints: [f64; crate::msg::MAX_JOINTS],
+    tare_joints: [f64; uam_msg::MAX_JOINTS],
     yaw_ref: f64,
     seq: u64,
     last: CommandV1,
@@ -56,7 +56,7 @@ impl Follower {
             tare: None,
             p_ref: Vector3::zeros(),
             tare_torque: Vector3::zeros(),
-            tare_joints: [0.0; crate::msg::MAX_JOINTS],
+            tare_joints: [0.0; uam_msg::MAX_JOINTS],
             yaw_ref: 0.0,
             seq: 0,
             last: CommandV1 {
@@ -83,7 +83,7 @@ impl Controller for Follower {
             self.p_ref = m.position;
             self.yaw_ref = m.yaw;
             self.tare = Some(raw);
-            crate::model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
+            uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
             let g = wrench_generalised(
                 &self.model,
                 &mut self.data,

@@ -9,10 +9,10 @@ use super::{
     answer, arm_reference, computed_torque, hold_from, tilt_reference, wrap, wrench_generalised,
     Controller, LeaderLaw, LowPass, Measured,
 };
-use crate::config::Params;
-use crate::model::{UamData, UamModel, G};
-use crate::msg::{CommandV1, Role, StateV1};
 use crate::scenario::Scenario;
+use uam_model::params::Params;
+use uam_model::{UamData, UamModel, G};
+use uam_msg::{CommandV1, Role, StateV1};
 
 #[derive(Debug, Clone)]
 pub struct Leader {
@@ -103,8 +103,8 @@ impl Leader {
         // recursion starts from the measured gripper wrench (paper Sec. II.A), i.e. the base
         // rows of -J^T F add to the inertial reaction.
         let compensate = match self.p.object.model {
-            crate::config::ObjectModel::Rigid => c.reaction_compensation,
-            crate::config::ObjectModel::Spring => c.reaction_compensation_spring,
+            uam_model::params::ObjectModel::Rigid => c.reaction_compensation,
+            uam_model::params::ObjectModel::Spring => c.reaction_compensation_spring,
         };
         for k in 0..3 {
             if compensate[k] {

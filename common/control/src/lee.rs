@@ -6,7 +6,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::Measured;
-use crate::model::G;
+use uam_model::G;
 
 #[derive(Debug, Clone, Copy)]
 pub struct LeeGains {

@@ -7,13 +7,19 @@ pub mod baseline;
 pub mod follower;
 pub mod leader;
 pub mod lee;
+pub mod scenario;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-use crate::config::Params;
-use crate::model::{kinematics, UamData, UamModel, VecV};
-use crate::msg::{command_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use crate::scenario::Scenario;
+use uam_model::params::Params;
+use uam_model::{kinematics, UamData, UamModel, VecV};
+use uam_msg::{command_flags, CommandV1, Role, StateV1, MAX_JOINTS};
+
+pub use scenario::RunSpec;
+
+// The message types and the model's workspaces carry the same largest arm.
+const _: () = assert!(MAX_JOINTS == uam_model::MAX_JOINTS);
 
 pub use follower::Follower;
 pub use leader::Leader;
@@ -180,7 +186,7 @@ pub fn computed_torque(
         // qdd = qdd_d - K_d e_dot - K_p e: the error decays (eq. 19 as printed grows it).
         acc[6 + k] = qdd_d[k] - kd[k] * ed - kp[k] * e;
     }
-    let tau_full = crate::model::rnea(model, data, &m.nu, &acc);
+    let tau_full = uam_model::rnea(model, data, &m.nu, &acc);
     let mut tau = [0.0; MAX_JOINTS];
     for k in 0..model.n {
         tau[k] = tau_full[6 + k];
@@ -197,15 +203,15 @@ pub fn wrench_generalised(
     force: &Vector3<f64>,
     torque: &Vector3<f64>,
 ) -> VecV {
-    crate::model::gripper_jacobian(model, data);
-    let w = crate::model::Vec6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
+    uam_model::gripper_jacobian(model, data);
+    let w = uam_model::Vec6::new(force.x, force.y, force.z, torque.x, torque.y, torque.z);
     data.jacobian.transpose() * w
 }
 
 /// Thrust direction and tilt references from a desired world acceleration (gravity added),
 /// yaw psi: the attitude whose thrust axis is along `a + g e3` (R = Rz Ry Rx), tilt clipped.
 pub fn tilt_reference(acc: &Vector3<f64>, yaw: f64, max_tilt: f64) -> (f64, f64) {
-    let a = Vector3::new(acc.x, acc.y, acc.z + crate::model::G);
+    let a = Vector3::new(acc.x, acc.y, acc.z + uam_model::G);
     let (s, c) = yaw.sin_cos();
     let norm = a.norm().max(1e-6);
     let roll = ((a.x * s - a.y * c) / norm).clamp(-1.0, 1.0).asin();

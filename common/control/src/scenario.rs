@@ -3,6 +3,8 @@
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
+use uam_model::params::Params;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ScenarioKind {
     /// Hold the start pose.
@@ -148,5 +150,28 @@ impl Scenario {
             yaw: self.yaw0 + yaw,
             yaw_rate: 0.0,
         }
+    }
+}
+
+/// What to run.
+#[derive(Debug, Clone, Copy)]
+pub struct RunSpec {
+    pub scenario: ScenarioKind,
+    pub law: crate::LeaderLaw,
+    /// Overrides the scenario's duration.
+    pub duration_s: Option<f64>,
+}
+
+impl RunSpec {
+    pub fn scenario(&self, p: &Params) -> Scenario {
+        let mut s = Scenario::new(
+            self.scenario,
+            Vector3::from(p.init.leader_position),
+            p.init.yaw_deg.to_radians(),
+        );
+        if let Some(d) = self.duration_s {
+            s.duration_s = d;
+        }
+        s
     }
 }

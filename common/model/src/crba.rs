@@ -39,7 +39,7 @@ pub fn crba(model: &UamModel, data: &mut UamData) {
     let ib_world = data.rotation * model.uav_inertia * data.rotation.transpose();
     let base_composite = acc + spatial_inertia(model.uav_mass, &Vector3::zeros(), &ib_world);
 
-    let mut s = [V6::zeros(); crate::msg::MAX_JOINTS];
+    let mut s = [V6::zeros(); crate::MAX_JOINTS];
     for (k, sk) in s.iter_mut().enumerate().take(n) {
         let a = data.joint_axis[k];
         let lin = a.cross(&(p - data.joint_origin[k]));

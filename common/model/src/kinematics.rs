@@ -4,7 +4,7 @@
 use nalgebra::{Rotation3, Unit, UnitQuaternion, Vector3};
 
 use super::{UamData, UamModel};
-use crate::msg::MAX_JOINTS;
+use crate::MAX_JOINTS;
 
 /// Link k's frame is its parent's, translated by the joint offset and rotated about the joint
 /// axis by q_k (the base is the UAV body frame at its centre of mass).

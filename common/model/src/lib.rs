@@ -1,10 +1,14 @@
 //! The coupled UAM model (paper Sec. II, SPEC 3), one algorithm per file.
 //!
-//! An immutable [`UamModel`] built from [`Params`](crate::config::Params) and a preallocated
+//! An immutable [`UamModel`] built from [`Params`](crate::params::Params) and a preallocated
 //! [`UamData`] workspace; free functions fill the workspace:
 //! [`kinematics`] (frames), [`rnea`] (inverse dynamics), [`crba`] (mass matrix),
 //! [`gripper_jacobian`], [`input_matrix`], then [`forward_dynamics`]. The pair and its object
 //! live in [`pair`] and [`object`]; [`integrate`] steps them; [`modes`] linearises them.
+
+// Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
+// chains there hide which index is which.
+#![allow(clippy::needless_range_loop)]
 
 pub mod crba;
 pub mod integrate;
@@ -14,6 +18,7 @@ pub mod mixer;
 pub mod modes;
 pub mod object;
 pub mod pair;
+pub mod params;
 pub mod rnea;
 pub mod uam;
 
@@ -25,7 +30,10 @@ pub use uam::{forward_dynamics, UamData, UamModel};
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use crate::msg::MAX_JOINTS;
+/// Largest arm the model's fixed-size workspaces carry; the configured arm may use fewer
+/// joints. The message types carry as many (`uam_msg::MAX_JOINTS`, checked equal in
+/// `uam-control`), so the model does not depend on the transport.
+pub const MAX_JOINTS: usize = 6;
 
 /// Gravitational acceleration, m/s^2; gravity is -G e3 in the world frame.
 pub const G: f64 = 9.81;

@@ -7,7 +7,7 @@
 use nalgebra::{Complex, DMatrix, UnitQuaternion, Vector3};
 
 use super::pair::{BeamView, PairData, PairModel, PairState, UamView, UAM_NX};
-use crate::config::ObjectModel;
+use crate::params::ObjectModel;
 
 /// One eigenvalue of the linearised pair.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
@@ -93,7 +93,7 @@ impl Tangent {
             for k in 3..nv {
                 out.push(nu[k]);
             }
-            let v_off = o + 7 + crate::msg::MAX_JOINTS;
+            let v_off = o + 7 + crate::MAX_JOINTS;
             for k in 0..6 {
                 out.push(dx[v_off + k]);
             }

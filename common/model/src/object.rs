@@ -3,7 +3,7 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::{Mat6, Vec6};
-use crate::config::ObjectParams;
+use crate::params::ObjectParams;
 
 /// Cross-section and material constants of the beam.
 #[derive(Debug, Clone, Copy)]
@@ -138,7 +138,7 @@ pub fn beam_inertia(p: &ObjectParams) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Params;
+    use crate::params::Params;
 
     #[test]
     fn beam_stiffness_is_symmetric_positive_definite() {

@@ -10,8 +10,8 @@ use nalgebra::{Matrix3, Quaternion, SVector, UnitQuaternion, Vector3};
 use super::object::{beam_inertia, cantilever_stiffness, series, Section, Spring6};
 use super::uam::forward_dynamics_kinematics_done;
 use super::{Mat6, UamData, UamModel, Vec6, VecU, VecV, G, NV};
-use crate::config::{ObjectModel, Params};
-use crate::msg::MAX_JOINTS;
+use crate::params::{ObjectModel, Params};
+use crate::MAX_JOINTS;
 
 pub const UAM_NX: usize = 7 + MAX_JOINTS + 6 + MAX_JOINTS;
 pub const BEAM_NX: usize = 13;

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::msg::MAX_JOINTS;
+use crate::MAX_JOINTS;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {

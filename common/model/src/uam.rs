@@ -3,8 +3,8 @@
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
 use super::{crba, gripper_jacobian, kinematics, rnea, MatV, Vec6, VecU, VecV, G, NU, NV};
-use crate::config::Params;
-use crate::msg::MAX_JOINTS;
+use crate::params::Params;
+use crate::MAX_JOINTS;
 
 /// One revolute link: joint placement in the parent frame and the link's rigid body.
 #[derive(Debug, Clone, Copy)]

@@ -6,12 +6,12 @@ use approx::assert_relative_eq;
 use nalgebra::{Matrix2, UnitQuaternion, Vector2, Vector3};
 use proptest::prelude::*;
 
-use uam_common::config::{ObjectModel, Params};
-use uam_common::model::integrate::{check_step, rk4_step};
-use uam_common::model::modes::modes;
-use uam_common::model::pair::{BeamView, PairData, PairModel, PairState, UamView};
-use uam_common::model::uam::energy;
-use uam_common::model::{
+use uam_model::integrate::{check_step, rk4_step};
+use uam_model::modes::modes;
+use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
+use uam_model::params::{ObjectModel, Params};
+use uam_model::uam::energy;
+use uam_model::{
     bias, crba, forward_dynamics, kinematics, rnea, UamData, UamModel, Vec6, VecU, VecV, G,
 };
 
@@ -401,12 +401,13 @@ fn step_guard_fires_above_the_limit_only() {
     };
     assert!(run(0.9 * r.max_rk4_dt) < 1.0);
     assert!(run(1.3 * r.max_rk4_dt) > 1.0);
-    // The plant refuses it with a clear error.
-    let mut p = Params::paper();
-    p.timing.physics_dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
-    if p.timing.physics_dt > r.max_rk4_dt {
-        p.timing.control_hz = 500.0;
-        let e = uam_common::plant::Plant::new(&p).unwrap_err().to_string();
+    // The step check refuses it with a clear error (the plant calls it in `Plant::new`:
+    // plant/tests/control.rs).
+    let dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
+    if dt > r.max_rk4_dt {
+        let e = check_step(dt, r.max_rk4_dt, r.fastest_hz)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("stability limit"), "{e}");
     }
 }

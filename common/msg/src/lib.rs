@@ -159,6 +159,35 @@ pub enum Reject {
     Header,
 }
 
+/// Received messages rejected by validation, by reason: one counter set for every receiver
+/// (the plant's command ports, the controllers' state ports). Serialised flat, as
+/// `rejected_non_finite`, `rejected_magnitude`, `rejected_sequence`, `rejected_header`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RejectCounts {
+    pub rejected_non_finite: u64,
+    pub rejected_magnitude: u64,
+    pub rejected_sequence: u64,
+    pub rejected_header: u64,
+}
+
+impl RejectCounts {
+    pub fn count(&mut self, r: Reject) {
+        match r {
+            Reject::NonFinite => self.rejected_non_finite += 1,
+            Reject::Magnitude => self.rejected_magnitude += 1,
+            Reject::Sequence => self.rejected_sequence += 1,
+            Reject::Header => self.rejected_header += 1,
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.rejected_non_finite
+            + self.rejected_magnitude
+            + self.rejected_sequence
+            + self.rejected_header
+    }
+}
+
 /// Limits a receiver applies before trusting a message; generous for a flying UAM, tight
 /// enough that garbage never reaches the integrator or a rotor.
 pub mod limits {

@@ -5,10 +5,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::control::Controller;
-use crate::ipc::{self, ControllerOpts, End, Mode};
-use crate::msg::Role;
-use crate::rt::WaitStrategy;
+use crate::{self as ipc, ControllerOpts, End, Mode};
+use uam_control::Controller;
+use uam_msg::Role;
+use uam_rt::WaitStrategy;
 
 /// The flags every process of a run takes, plant side and controllers alike (the launcher
 /// passes them).
@@ -52,12 +52,12 @@ pub struct ProcessArgs {
 
 impl ProcessArgs {
     /// Reads and validates the launcher's parameter file.
-    pub fn read_params(&self) -> Result<crate::config::Params, String> {
+    pub fn read_params(&self) -> Result<uam_model::params::Params, String> {
         ipc::read_params(&self.params).map_err(|e| format!("parameters: {e}"))
     }
 
     /// The RT knobs to ask for, with `fifo_default` unless a priority was given.
-    pub fn knobs(&self, fifo_default: i32) -> crate::rt::RtKnobs {
+    pub fn knobs(&self, fifo_default: i32) -> uam_rt::RtKnobs {
         ipc::knobs_for(
             self.mode,
             !self.no_rt,
@@ -78,7 +78,7 @@ pub struct ControllerArgs {
 }
 
 impl ControllerArgs {
-    pub fn params(&self) -> Result<crate::config::Params, String> {
+    pub fn params(&self) -> Result<uam_model::params::Params, String> {
         self.p.read_params()
     }
 
@@ -87,7 +87,7 @@ impl ControllerArgs {
     pub fn serve<C: Controller>(
         &self,
         role: Role,
-        p: &crate::config::Params,
+        p: &uam_model::params::Params,
         ctrl: &mut C,
     ) -> Result<End, ipc::LoopError> {
         let a = &self.p;

@@ -6,6 +6,13 @@
 //! Nothing here allocates after setup: [`Tx::send`] copies into a loaned sample and
 //! [`Rx::latest`] copies the newest sample out.
 
+pub mod args;
+pub mod backend;
+pub mod plant_loop;
+
+pub use backend::{screen, Backend, PortStats, Tick};
+pub use plant_loop::{chain, exit, serve, LoopArgs};
+
 use std::fmt::Debug;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
@@ -21,7 +28,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use crate::msg::Role;
+use uam_msg::{RejectCounts, Role};
 
 /// The iceoryx2 service flavour of every process: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
@@ -653,7 +660,7 @@ impl Poller {
         rx: Option<&Rx<T>>,
         deadline_ns: u64,
     ) {
-        let now = crate::rt::now_ns();
+        let now = uam_rt::now_ns();
         let since = *self.idle_since.get_or_insert(now);
         if now >= deadline_ns {
             return;
@@ -664,7 +671,7 @@ impl Poller {
         } else if now - since < self.spin_ns {
             std::thread::yield_now();
         } else {
-            let _ = crate::rt::sleep_until_ns((now + self.sleep_ns).min(deadline_ns));
+            let _ = uam_rt::sleep_until_ns((now + self.sleep_ns).min(deadline_ns));
         }
     }
 }
@@ -675,10 +682,8 @@ pub struct IoCounters {
     /// Messages received and accepted.
     pub received: u64,
     /// Rejected by validation, by reason.
-    pub rejected_non_finite: u64,
-    pub rejected_magnitude: u64,
-    pub rejected_sequence: u64,
-    pub rejected_header: u64,
+    #[serde(flatten)]
+    pub rejected: RejectCounts,
     /// Commands that answered an older state than the one due (lockstep: late answers).
     pub late_answers: u64,
     /// Messages sent.
@@ -691,24 +696,6 @@ pub struct IoCounters {
     pub stale_entries: u64,
     /// Trajectory rows the logger could not take in time (realtime; zero in lockstep).
     pub rows_dropped: u64,
-}
-
-impl IoCounters {
-    pub fn rejected(&self) -> u64 {
-        self.rejected_non_finite
-            + self.rejected_magnitude
-            + self.rejected_sequence
-            + self.rejected_header
-    }
-    pub fn count_reject(&mut self, r: crate::msg::Reject) {
-        use crate::msg::Reject;
-        match r {
-            Reject::NonFinite => self.rejected_non_finite += 1,
-            Reject::Magnitude => self.rejected_magnitude += 1,
-            Reject::Sequence => self.rejected_sequence += 1,
-            Reject::Header => self.rejected_header += 1,
-        }
-    }
 }
 
 /// How a process ended.
@@ -730,7 +717,7 @@ pub struct ProcessStats<'a> {
     pub mode: Mode,
     pub end: End,
     pub counters: IoCounters,
-    pub knobs: &'a [crate::rt::KnobResult],
+    pub knobs: &'a [uam_rt::KnobResult],
     /// `LatencyStats::to_bytes` as JSON.
     pub latency: serde_json::Value,
 }
@@ -739,7 +726,7 @@ pub struct ProcessStats<'a> {
 pub fn write_stats(
     path: &std::path::Path,
     stats: &ProcessStats,
-    latency: &crate::rt::LatencyStats,
+    latency: &uam_rt::LatencyStats,
 ) -> Result<(), String> {
     let lat = latency.to_bytes().map_err(|e| e.to_string())?;
     let v: serde_json::Value = serde_json::from_slice(&lat).map_err(|e| e.to_string())?;
@@ -758,8 +745,8 @@ pub struct ReadStats {
     pub process: String,
     pub end: End,
     pub counters: IoCounters,
-    pub knobs: Vec<crate::rt::KnobResult>,
-    pub latency: crate::rt::LatencyStats,
+    pub knobs: Vec<uam_rt::KnobResult>,
+    pub latency: uam_rt::LatencyStats,
 }
 
 pub fn read_stats(path: &std::path::Path) -> Result<ReadStats, String> {
@@ -768,14 +755,14 @@ pub fn read_stats(path: &std::path::Path) -> Result<ReadStats, String> {
         process: String,
         end: End,
         counters: IoCounters,
-        knobs: Vec<crate::rt::KnobResult>,
+        knobs: Vec<uam_rt::KnobResult>,
         latency: serde_json::Value,
     }
     let text = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let f: File = serde_json::from_slice(&text).map_err(|e| format!("{}: {e}", path.display()))?;
     let bytes = serde_json::to_vec(&f.latency).map_err(|e| e.to_string())?;
-    let latency = crate::rt::LatencyStats::from_bytes(&bytes)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let latency =
+        uam_rt::LatencyStats::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(ReadStats {
         process: f.process,
         end: f.end,
@@ -790,7 +777,7 @@ pub fn read_stats(path: &std::path::Path) -> Result<ReadStats, String> {
 pub struct ControllerOpts {
     pub role: Role,
     pub mode: Mode,
-    pub strategy: crate::rt::WaitStrategy,
+    pub strategy: uam_rt::WaitStrategy,
     pub period_ns: u64,
     /// Realtime: phase after the plant's tick.
     pub offset_ns: u64,
@@ -811,16 +798,16 @@ impl ControllerOpts {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         role: Role,
-        p: &crate::config::Params,
+        p: &uam_model::params::Params,
         mode: Mode,
-        strategy: crate::rt::WaitStrategy,
+        strategy: uam_rt::WaitStrategy,
         offset_us: Option<u64>,
         startup_timeout_ms: u64,
         peer_timeout_ms: u64,
         spin_us: u64,
     ) -> ControllerOpts {
         let period_ns = p.control_period_ns();
-        let default_offset = if strategy == crate::rt::WaitStrategy::Event {
+        let default_offset = if strategy == uam_rt::WaitStrategy::Event {
             0
         } else {
             period_ns / 2
@@ -848,7 +835,7 @@ pub enum LoopError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error(transparent)]
-    Rt(#[from] crate::rt::RtError),
+    Rt(#[from] uam_rt::RtError),
     #[error("no state from the plant within {0:.1} s of start")]
     NoFirstState(f64),
     #[error("no state from the plant for {0:.1} s (last state seq {1})")]
@@ -858,11 +845,11 @@ pub enum LoopError {
 /// Validates every waiting state; the newest valid one is returned (older ones it supersedes
 /// are dropped: latest value).
 fn fresh_state(
-    rx: &Rx<crate::msg::StateV1>,
+    rx: &Rx<uam_msg::StateV1>,
     o: &ControllerOpts,
     last_seq: &mut Option<u64>,
     io: &mut IoCounters,
-) -> Result<Option<crate::msg::StateV1>, IpcError> {
+) -> Result<Option<uam_msg::StateV1>, IpcError> {
     let mut fresh = None;
     rx.drain(|s| match s.validate(o.role, o.n_joints, *last_seq) {
         Ok(()) => {
@@ -870,7 +857,7 @@ fn fresh_state(
             io.received += 1;
             fresh = Some(*s);
         }
-        Err(r) => io.count_reject(r),
+        Err(r) => io.rejected.count(r),
     })?;
     Ok(fresh)
 }
@@ -878,39 +865,37 @@ fn fresh_state(
 /// The controller loop of `uam-leader` and `uam-follower`: answer each fresh state; in
 /// realtime, a state older than `stale_periods` gets the controller's hold instead. Returns
 /// when the plant's last state has been answered, on a stop request, or with an error.
-pub fn run_controller<C: crate::control::Controller>(
+pub fn run_controller<C: uam_control::Controller>(
     ctrl: &mut C,
     o: &ControllerOpts,
-    rx: &Rx<crate::msg::StateV1>,
-    tx: &Tx<crate::msg::CommandV1>,
-    stats: &mut crate::rt::LatencyStats,
+    rx: &Rx<uam_msg::StateV1>,
+    tx: &Tx<uam_msg::CommandV1>,
+    stats: &mut uam_rt::LatencyStats,
     io: &mut IoCounters,
 ) -> Result<End, LoopError> {
-    use crate::msg::state_flags;
-    use crate::rt::{now_ns, Metric, MonotonicClock, Pacer, WaitStrategy};
+    use uam_msg::state_flags;
+    use uam_rt::{now_ns, Metric, MonotonicClock, Pacer, WaitStrategy};
     let start = now_ns();
     let mut last_seq = None;
-    let mut last: Option<crate::msg::StateV1> = None;
+    let mut last: Option<uam_msg::StateV1> = None;
     let mut last_fresh_ns = start;
-    let silent = |last: &Option<crate::msg::StateV1>,
-                  last_fresh_ns: u64,
-                  now: u64|
-     -> Result<(), LoopError> {
-        match last {
-            None if now - start > o.startup_timeout_ns => {
-                Err(LoopError::NoFirstState((now - start) as f64 * 1e-9))
+    let silent =
+        |last: &Option<uam_msg::StateV1>, last_fresh_ns: u64, now: u64| -> Result<(), LoopError> {
+            match last {
+                None if now - start > o.startup_timeout_ns => {
+                    Err(LoopError::NoFirstState((now - start) as f64 * 1e-9))
+                }
+                Some(s) if now - last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent(
+                    (now - last_fresh_ns) as f64 * 1e-9,
+                    s.seq,
+                )),
+                _ => Ok(()),
             }
-            Some(s) if now - last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent(
-                (now - last_fresh_ns) as f64 * 1e-9,
-                s.seq,
-            )),
-            _ => Ok(()),
-        }
-    };
+        };
     let answer = |ctrl: &mut C,
-                  s: &crate::msg::StateV1,
+                  s: &uam_msg::StateV1,
                   recv: u64,
-                  stats: &mut crate::rt::LatencyStats,
+                  stats: &mut uam_rt::LatencyStats,
                   io: &mut IoCounters|
      -> Result<(), IpcError> {
         stats.record_span(Metric::IpcState, s.stamp_pub_ns, recv);
@@ -1002,34 +987,34 @@ pub fn run_controller<C: crate::control::Controller>(
 /// Everything a controller process does around its loop: signals, node (after stale-node
 /// cleanup), its two ports (only `<role>/*`), RT knobs, the `ready` line on stdout, the loop,
 /// and the stats file at exit (also after an error).
-pub fn serve_controller<C: crate::control::Controller>(
+pub fn serve_controller<C: uam_control::Controller>(
     ctrl: &mut C,
     o: &ControllerOpts,
     instance: &str,
     stats_path: Option<&std::path::Path>,
-    knobs: &crate::rt::RtKnobs,
+    knobs: &uam_rt::RtKnobs,
 ) -> Result<End, LoopError> {
-    use crate::msg::{CommandV1, StateV1};
     use std::io::Write;
+    use uam_msg::{CommandV1, StateV1};
     install_signal_handlers();
     let role = o.role.name();
     let (node, cleaned) = node(instance, &format!("uam-{role}"))?;
     if cleaned > 0 {
         eprintln!("uam-{role}: removed {cleaned} dead iceoryx2 node(s) of instance {instance}");
     }
-    let event = o.strategy == crate::rt::WaitStrategy::Event;
+    let event = o.strategy == uam_rt::WaitStrategy::Event;
     let rx = Rx::<StateV1>::new(&node, &service_name(instance, o.role, Topic::State), event)?;
     let tx = Tx::<CommandV1>::new(
         &node,
         &service_name(instance, o.role, Topic::Command),
         event,
     )?;
-    let applied = crate::rt::apply(knobs);
+    let applied = uam_rt::apply(knobs);
     for k in applied.iter().filter(|k| !k.applied) {
         eprintln!("uam-{role}: warning: {k}");
     }
-    let mut stats = crate::rt::LatencyStats::new(role, o.period_ns)
-        .on_cpu(crate::rt::pinned_cpu(knobs, &applied));
+    let mut stats =
+        uam_rt::LatencyStats::new(role, o.period_ns).on_cpu(uam_rt::pinned_cpu(knobs, &applied));
     let mut io = IoCounters::default();
     println!("ready uam-{role} {}", std::process::id());
     let _ = std::io::stdout().flush();
@@ -1056,20 +1041,15 @@ pub fn serve_controller<C: crate::control::Controller>(
 
 /// The RT knobs a process asks for: SCHED_FIFO, mlockall and pinning in realtime, only a
 /// 1 ns timer slack in lockstep (its short sleeps would otherwise be stretched by 50 us).
-pub fn knobs_for(
-    mode: Mode,
-    rt: bool,
-    fifo_priority: i32,
-    cpu: Option<usize>,
-) -> crate::rt::RtKnobs {
+pub fn knobs_for(mode: Mode, rt: bool, fifo_priority: i32, cpu: Option<usize>) -> uam_rt::RtKnobs {
     match (mode, rt) {
-        (Mode::Realtime, true) => crate::rt::RtKnobs {
+        (Mode::Realtime, true) => uam_rt::RtKnobs {
             fifo_priority: Some(fifo_priority),
             mlockall: true,
             cpu,
             timer_slack_ns: Some(1),
         },
-        _ => crate::rt::RtKnobs {
+        _ => uam_rt::RtKnobs {
             fifo_priority: None,
             mlockall: false,
             cpu,
@@ -1079,9 +1059,9 @@ pub fn knobs_for(
 }
 
 /// Reads the resolved parameters a launcher wrote (complete TOML, validated).
-pub fn read_params(path: &std::path::Path) -> Result<crate::config::Params, String> {
+pub fn read_params(path: &std::path::Path) -> Result<uam_model::params::Params, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let p: crate::config::Params = toml::from_str(&text)
+    let p: uam_model::params::Params = toml::from_str(&text)
         .map_err(|e| format!("{}: {}", path.display(), e.to_string().replace('\n', " ")))?;
     p.validate()
         .map_err(|e| format!("{}: {e}", path.display()))?;
@@ -1112,7 +1092,7 @@ mod tests {
 
     #[test]
     fn latest_value_round_trip_and_listing() {
-        use crate::msg::StateV1;
+        use uam_msg::StateV1;
         let inst = format!("ut{}", std::process::id());
         let (node, _) = node(&inst, "uam-test").unwrap();
         let name = service_name(&inst, Role::Leader, Topic::State);
@@ -1140,7 +1120,7 @@ mod tests {
 
     #[test]
     fn wrong_type_is_refused() {
-        use crate::msg::{CommandV1, StateV1};
+        use uam_msg::{CommandV1, StateV1};
         let inst = format!("ut{}b", std::process::id());
         let (node, _) = node(&inst, "uam-test").unwrap();
         let name = service_name(&inst, Role::Leader, Topic::State);

@@ -4,10 +4,6 @@
 //! ([`sim::SimBackend`]), a recorded run ([`replay::ReplayBackend`]), or a hardware bridge
 //! (the `uam-bridge-mavlink` crate). docs/BRIDGE.md is the contract a backend honours.
 
-pub mod backend;
-pub mod replay;
-pub mod sim;
-
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -17,12 +13,11 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
-pub use backend::{Backend, Tick};
-use uam_common::cli::ProcessArgs;
-use uam_common::ipc::{self, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
-use uam_common::msg::{state_flags, CommandV1, Reject, Role, StateV1};
-use uam_common::plant::PortStats;
-use uam_common::rt::{self, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, WaitStrategy};
+use crate::args::ProcessArgs;
+use crate::backend::{Backend, Tick};
+use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
+use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_rt::{self as rt, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, WaitStrategy};
 
 /// The flags every plant-side process takes (the launcher passes them).
 #[derive(clap::Args, Debug, Clone)]
@@ -51,15 +46,6 @@ enum Stop {
     Completed,
     Signal,
     Error(anyhow::Error),
-}
-
-fn count_reject(st: &mut PortStats, r: Reject) {
-    match r {
-        Reject::NonFinite => st.rejected_non_finite += 1,
-        Reject::Magnitude => st.rejected_magnitude += 1,
-        Reject::Sequence => st.rejected_sequence += 1,
-        Reject::Header => st.rejected_header += 1,
-    }
 }
 
 struct Loop<'a> {
@@ -149,12 +135,14 @@ impl Loop<'_> {
                 for (i, g) in got.iter_mut().enumerate() {
                     if g.is_none() {
                         let late = &mut self.io.late_answers;
+                        let received = &mut self.io.received;
                         let st = &mut self.backend.stats()[i];
                         let acc = &mut self.accepted[i];
                         self.ports.command[i].drain(|c| {
                             match c.validate(Role::ALL[i], n, *acc) {
-                                Err(r) => count_reject(st, r),
+                                Err(r) => st.rejected.count(r),
                                 Ok(()) if c.state_seq == seq => {
+                                    *received += 1;
                                     *g = Some(*c);
                                     *acc = Some(c.seq);
                                 }
@@ -224,9 +212,11 @@ impl Loop<'_> {
                     let c = &mut cmds[i];
                     let st = &mut self.backend.stats()[i];
                     let acc = self.accepted[i];
+                    let received = &mut self.io.received;
                     self.ports.command[i].drain(|m| match m.validate(role, n, acc) {
-                        Err(r) => count_reject(st, r),
+                        Err(r) => st.rejected.count(r),
                         Ok(()) => {
+                            *received += 1;
                             *ans = Some(ans.map_or(m.state_seq, |a| a.max(m.state_seq)));
                             *c = Some(*m);
                         }

@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use uam_common::rt::{Clock, FakeClock, LatencyStats, Metric, Pacer, WaitStrategy};
+use uam_rt::{Clock, FakeClock, LatencyStats, Metric, Pacer, WaitStrategy};
 
 struct Counting;
 

@@ -1,6 +1,6 @@
 //! `uam-impostor`: stands in for a binary built from a newer revision of the message contract
 //! (issue 7, version mismatch). It opens the same services as the real processes, with the same
-//! iceoryx2 config and prefix (`uam_common::ipc`), but with `uam_state_v2` / `uam_command_v2`
+//! iceoryx2 config and prefix (`uam_node`), but with `uam_state_v2` / `uam_command_v2`
 //! payloads: the v1 layout plus one more field. Whichever side comes second must refuse to
 //! connect with `message type mismatch`. Test tool only (`tests/version_mismatch.rs`).
 
@@ -11,8 +11,8 @@ use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::ZeroCopySend;
 
-use uam_common::ipc::{self, Rx, Topic, Tx};
-use uam_common::msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV1};
+use uam_node::{self as ipc, Rx, Topic, Tx};
 
 /// The state of a "newer revision": v1 plus the measured beam acceleration.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
