@@ -15,10 +15,10 @@ use {uam_control::RunSpec, uam_plant::pipeline as sim};
 #[derive(Args, Debug, Clone)]
 pub struct ScenarioArgs {
     /// study1 | study2 | study3 | hover | step
-    #[arg(long, default_value = "study1", value_parser = parse::<ScenarioKind>)]
+    #[arg(long, default_value = "study1")]
     pub scenario: ScenarioKind,
     /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
-    #[arg(long, default_value = "model", value_parser = parse::<LeaderLaw>)]
+    #[arg(long, default_value = "model")]
     pub controller: LeaderLaw,
     /// Object model: rigid (44 states) | spring (the paper's 32).
     #[arg(long, value_parser = parse::<ObjectModel>)]
@@ -151,8 +151,9 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
 pub fn study_all(out: &Path) -> Result<ExitCode> {
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();
-        a.scenario = v.scenario.parse().map_err(anyhow::Error::msg)?;
-        a.controller = v.controller.parse().map_err(anyhow::Error::msg)?;
+        a.scenario = clap::ValueEnum::from_str(&v.scenario, false).map_err(anyhow::Error::msg)?;
+        a.controller =
+            clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
         let p = a.params()?;

@@ -1,5 +1,6 @@
 //! `uam-follower`: the follower's controller (eqs. 21-23) as its own process. Opens only
-//! `follower/*`: it never learns anything of the leader's (SPEC 5).
+//! `follower/*`: it never learns anything of the leader's. `main` builds the law and hands it
+//! to the harness (`uam_node::serve_controller`), whose loop holds the pacer.
 
 use std::process::ExitCode;
 
@@ -7,8 +8,7 @@ use clap::Parser;
 
 use uam_control::Follower;
 use uam_msg::Role;
-use uam_node::args::{self as cli, ControllerArgs};
-use uam_node::End;
+use uam_node::ControllerArgs;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -20,13 +20,16 @@ struct Args {
     c: ControllerArgs,
 }
 
-fn run(a: &Args) -> Result<End, String> {
-    let p = a.c.params()?;
-    let mut ctrl = Follower::new(&p);
-    a.c.serve(Role::Follower, &p, &mut ctrl)
-        .map_err(|e| e.to_string())
-}
-
 fn main() -> ExitCode {
-    cli::exit(run(&Args::parse()))
+    let a = Args::parse();
+    uam_node::exit((|| {
+        let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
+        let mut ctrl = Follower::new(&p);
+        Ok(uam_node::serve_controller(
+            &a.c,
+            Role::Follower,
+            &p,
+            &mut ctrl,
+        )?)
+    })())
 }

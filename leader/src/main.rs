@@ -1,16 +1,15 @@
 //! `uam-leader`: the leader's controller (eqs. 18-19, or the baseline) as its own process.
-//! Opens only `leader/*`.
+//! Opens only `leader/*`. `main` builds the law and hands it to the harness
+//! (`uam_node::serve_controller`), whose loop holds the pacer.
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
 use uam_control::scenario::ScenarioKind;
-use uam_control::RunSpec;
-use uam_control::{Leader, LeaderLaw};
+use uam_control::{Leader, LeaderLaw, RunSpec};
 use uam_msg::Role;
-use uam_node::args::{self as cli, ControllerArgs};
-use uam_node::End;
+use uam_node::ControllerArgs;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -20,29 +19,30 @@ use uam_node::End;
 struct Args {
     #[command(flatten)]
     c: ControllerArgs,
-    /// study1 | study2 | study3 | hover | step
-    #[arg(long, default_value = "study1")]
+    #[arg(long, value_enum, default_value = "study1")]
     scenario: ScenarioKind,
-    /// model | baseline
-    #[arg(long, default_value = "model")]
+    #[arg(long, value_enum, default_value = "model")]
     controller: LeaderLaw,
     /// Override the scenario's duration, s.
     #[arg(long)]
     duration: Option<f64>,
 }
 
-fn run(a: &Args) -> Result<End, String> {
-    let p = a.c.params()?;
-    let spec = RunSpec {
-        scenario: a.scenario,
-        law: a.controller,
-        duration_s: a.duration,
-    };
-    let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
-    a.c.serve(Role::Leader, &p, &mut ctrl)
-        .map_err(|e| e.to_string())
-}
-
 fn main() -> ExitCode {
-    cli::exit(run(&Args::parse()))
+    let a = Args::parse();
+    uam_node::exit((|| {
+        let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
+        let spec = RunSpec {
+            scenario: a.scenario,
+            law: a.controller,
+            duration_s: a.duration,
+        };
+        let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
+        Ok(uam_node::serve_controller(
+            &a.c,
+            Role::Leader,
+            &p,
+            &mut ctrl,
+        )?)
+    })())
 }

@@ -12,10 +12,10 @@ use nalgebra::Vector3;
 use crate::plant::{Plant, PlantError};
 use crate::record::{write_header, Metrics, Summary};
 use uam_control::scenario::{Scenario, ScenarioKind};
-use uam_control::{make_pair, Controller, RunSpec};
+use uam_control::{make_pair, RunSpec};
 use uam_model::params::Params;
 use uam_msg::Role;
-use uam_node::screen;
+use uam_node::{screen, Responder};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -57,9 +57,14 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<Summary, Si
     let mut diverged = None;
     let n = p.n_joints();
     let mut accepted = [None; 2];
+    let mut resp = Role::ALL.map(|r| Responder::new(r, p));
     for _ in 0..plant.ticks_for(scenario.duration_s) {
         let [sl, sf] = plant.begin_tick();
-        let cmds = [leader.step(&sl), follower.step(&sf)];
+        // The processes' harness answers the same way (no stamps in one process).
+        let cmds = [
+            resp[0].answer(&mut leader, &sl, 0),
+            resp[1].answer(&mut follower, &sf, 0),
+        ];
         let [ok_l, ok_f] = [0, 1].map(|i| {
             screen(
                 &cmds[i],

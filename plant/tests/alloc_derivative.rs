@@ -7,7 +7,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use uam_control::scenario::{Scenario, ScenarioKind};
-use uam_control::{make_pair, Controller, LeaderLaw};
+use uam_control::{make_pair, Controller, LeaderLaw, Measured};
 use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
@@ -46,15 +46,15 @@ fn derivative_step_and_controllers_do_not_allocate() {
     let [sl, sf] = plant.begin_tick();
     // Warm up (lazy statics, first-use paths), then count.
     let _ = model.derivative(&mut data, &x, &u);
-    let _ = leader.step(&sl);
-    let _ = follower.step(&sf);
+    let _ = leader.step(&Measured::from(&sl));
+    let _ = follower.step(&Measured::from(&sf));
     let before = ALLOCS.load(Ordering::SeqCst);
     for _ in 0..100 {
         let d = model.derivative(&mut data, &x, &u).unwrap();
         std::hint::black_box(d);
         rk4_step(&model, &mut data, &mut x, &u, 0.25e-3).unwrap();
-        std::hint::black_box(leader.step(&sl));
-        std::hint::black_box(follower.step(&sf));
+        std::hint::black_box(leader.step(&Measured::from(&sl)));
+        std::hint::black_box(follower.step(&Measured::from(&sf)));
     }
     let after = ALLOCS.load(Ordering::SeqCst);
     assert_eq!(after - before, 0, "allocations in the hot path");

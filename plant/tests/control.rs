@@ -4,7 +4,7 @@
 
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::RunSpec;
-use uam_control::{Controller, Follower, LeaderLaw};
+use uam_control::{Follower, LeaderLaw};
 use uam_model::params::Params;
 use uam_plant::pipeline::run;
 use uam_plant::plant::Plant;
@@ -84,6 +84,7 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
     );
     let mut metrics = Metrics::new(&plant, scen);
     let mut follower = Follower::new(&p);
+    let mut resp = uam_node::Responder::new(uam_msg::Role::Follower, &p);
     let y0 = plant.pose(1).0.y;
     for k in 0..3000 {
         let [sl, sf] = plant.begin_tick();
@@ -104,7 +105,7 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
         let w = sl.omega[0];
         let target = if k < 300 { -0.1 } else { 0.0 };
         cl.u[1] += 0.01 / 0.21 * (100.0 * (target - roll) - 18.0 * w);
-        let cf = follower.step(&sf);
+        let cf = resp.answer(&mut follower, &sf, 0);
         plant
             .end_tick([Some(&cl), Some(&cf)], &mut metrics)
             .unwrap();

@@ -7,11 +7,10 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::lee::{lee, LeeGains};
-use super::Measured;
+use super::{Actuation, Measured};
 use crate::scenario::Reference;
 use uam_model::params::Params;
 use uam_model::UamModel;
-use uam_msg::CommandV1;
 
 #[derive(Debug, Clone)]
 pub struct Baseline {
@@ -47,7 +46,7 @@ impl Baseline {
         }
     }
 
-    pub fn step(&mut self, model: &UamModel, m: &Measured, r: &Reference, cmd: &mut CommandV1) {
+    pub fn step(&mut self, model: &UamModel, m: &Measured, r: &Reference, cmd: &mut Actuation) {
         let out = lee(
             &self.gains,
             self.mass,

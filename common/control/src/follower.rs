@@ -8,12 +8,10 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
 use super::{
-    answer, arm_reference, computed_torque, hold_from, wrench_generalised, Controller, LowPass,
-    Measured,
+    arm_reference, computed_torque, wrench_generalised, Actuation, Controller, LowPass, Measured,
 };
 use uam_model::params::Params;
-use uam_model::{UamData, UamModel, G};
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_model::{UamData, UamModel};
 
 #[derive(Debug, Clone)]
 pub struct Follower {
@@ -32,9 +30,6 @@ pub struct Follower {
     /// Joint torques of the tared wrench, fed forward so the arm holds its share at rest.
     tare_joints: [f64; uam_msg::MAX_JOINTS],
     yaw_ref: f64,
-    seq: u64,
-    last: CommandV1,
-    hover_thrust: f64,
 }
 
 impl Follower {
@@ -58,13 +53,6 @@ impl Follower {
             tare_torque: Vector3::zeros(),
             tare_joints: [0.0; uam_msg::MAX_JOINTS],
             yaw_ref: 0.0,
-            seq: 0,
-            last: CommandV1 {
-                role: Role::Follower as u32,
-                n_joints: p.n_joints() as u32,
-                ..CommandV1::ZERO
-            },
-            hover_thrust: (model.total_mass + p.object.mass / 2.0) * G,
             data: UamData::new(&model),
             model,
             p: p.clone(),
@@ -73,12 +61,10 @@ impl Follower {
 }
 
 impl Controller for Follower {
-    fn step(&mut self, s: &StateV1) -> CommandV1 {
-        self.seq += 1;
-        let mut cmd = answer(Role::Follower, self.model.n, self.seq, s);
-        let m = Measured::from(s);
+    fn step(&mut self, m: &Measured) -> Actuation {
+        let mut cmd = Actuation::ZERO;
         let c = &self.p.control;
-        let raw = s.wrench;
+        let raw = m.wrench;
         if self.tare.is_none() {
             self.p_ref = m.position;
             self.yaw_ref = m.yaw;
@@ -157,13 +143,6 @@ impl Controller for Follower {
         }
         cmd.ref_position = [self.p_ref.x, self.p_ref.y, self.p_ref.z];
         cmd.ref_yaw = self.yaw_ref;
-        self.last = cmd;
         cmd
-    }
-
-    fn hold(&mut self, last: &StateV1) -> CommandV1 {
-        self.seq += 1;
-        self.last = hold_from(&self.last, self.hover_thrust, self.seq, last);
-        self.last
     }
 }

@@ -6,13 +6,12 @@ use nalgebra::Vector3;
 
 use super::baseline::Baseline;
 use super::{
-    answer, arm_reference, computed_torque, hold_from, tilt_reference, wrap, wrench_generalised,
+    arm_reference, computed_torque, tilt_reference, wrap, wrench_generalised, Actuation,
     Controller, LeaderLaw, LowPass, Measured,
 };
 use crate::scenario::Scenario;
 use uam_model::params::Params;
 use uam_model::{UamData, UamModel, G};
-use uam_msg::{CommandV1, Role, StateV1};
 
 #[derive(Debug, Clone)]
 pub struct Leader {
@@ -23,16 +22,12 @@ pub struct Leader {
     scenario: Scenario,
     force_z: LowPass<1>,
     baseline: Baseline,
-    seq: u64,
-    last: CommandV1,
-    hover_thrust: f64,
 }
 
 impl Leader {
     pub fn new(p: &Params, scenario: Scenario, law: LeaderLaw) -> Leader {
         let model = UamModel::new(p);
         let dt = 1.0 / p.timing.control_hz;
-        let hover_thrust = (model.total_mass + p.object.mass / 2.0) * G;
         Leader {
             p: p.clone(),
             law,
@@ -41,20 +36,13 @@ impl Leader {
             scenario,
             force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
             baseline: Baseline::new(p),
-            seq: 0,
-            last: CommandV1 {
-                role: Role::Leader as u32,
-                n_joints: p.n_joints() as u32,
-                ..CommandV1::ZERO
-            },
-            hover_thrust,
         }
     }
 
     /// Eqs. (18)-(19): outer position PD to tilt references, feedback-linearising attitude
     /// loop, RNE reaction compensation on the joint axis, load share in thrust, computed-torque
     /// arm with the measured gripper wrench term.
-    fn model_law(&mut self, m: &Measured, cmd: &mut CommandV1) {
+    fn model_law(&mut self, m: &Measured, cmd: &mut Actuation) {
         let c = &self.p.control;
         let r = self.scenario.reference(m.t);
         let e = m.position - r.position;
@@ -122,24 +110,15 @@ impl Leader {
 }
 
 impl Controller for Leader {
-    fn step(&mut self, s: &StateV1) -> CommandV1 {
-        self.seq += 1;
-        let mut cmd = answer(Role::Leader, self.model.n, self.seq, s);
-        let m = Measured::from(s);
+    fn step(&mut self, m: &Measured) -> Actuation {
+        let mut cmd = Actuation::ZERO;
         match self.law {
-            LeaderLaw::Model => self.model_law(&m, &mut cmd),
+            LeaderLaw::Model => self.model_law(m, &mut cmd),
             LeaderLaw::Baseline => {
                 let r = self.scenario.reference(m.t);
-                self.baseline.step(&self.model, &m, &r, &mut cmd);
+                self.baseline.step(&self.model, m, &r, &mut cmd);
             }
         }
-        self.last = cmd;
         cmd
-    }
-
-    fn hold(&mut self, last: &StateV1) -> CommandV1 {
-        self.seq += 1;
-        self.last = hold_from(&self.last, self.hover_thrust, self.seq, last);
-        self.last
     }
 }

@@ -14,7 +14,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use crate::scenario::Scenario;
 use uam_model::params::Params;
 use uam_model::{kinematics, UamData, UamModel, VecV};
-use uam_msg::{command_flags, CommandV1, Role, StateV1, MAX_JOINTS};
+use uam_msg::{StateV1, MAX_JOINTS};
 
 pub use scenario::RunSpec;
 
@@ -25,25 +25,12 @@ pub use follower::Follower;
 pub use leader::Leader;
 
 /// Which law flies the leader.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LeaderLaw {
     /// The paper's model-based controller, eqs. (18)-(19).
     Model,
     /// RotorS' Lee SE(3) with Pelican gains and a plain joint PD (Study II).
     Baseline,
-}
-
-impl std::str::FromStr for LeaderLaw {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "model" => Ok(LeaderLaw::Model),
-            "baseline" => Ok(LeaderLaw::Baseline),
-            _ => Err(format!(
-                "unknown controller `{s}` (expected `model` or `baseline`)"
-            )),
-        }
-    }
 }
 
 impl LeaderLaw {
@@ -99,6 +86,8 @@ pub struct Measured {
     pub nu: VecV,
     pub force: Vector3<f64>,
     pub torque: Vector3<f64>,
+    /// The wrench as received: [force (N); torque (N m)].
+    pub wrench: [f64; 6],
 }
 
 impl Measured {
@@ -131,6 +120,7 @@ impl Measured {
             nu,
             force: Vector3::new(s.wrench[0], s.wrench[1], s.wrench[2]),
             torque: Vector3::new(s.wrench[3], s.wrench[4], s.wrench[5]),
+            wrench: s.wrench,
         }
     }
 }
@@ -232,36 +222,39 @@ pub fn wrap(a: f64) -> f64 {
     x - std::f64::consts::PI
 }
 
-/// A controller: one command per received state.
+/// What a control law computes from one measured state: the rotor inputs, the joint torques,
+/// and its current references (logged by the plant, not used for actuation). The process
+/// harness (`uam_node`) wraps it into a `CommandV1` (sequence, stamps, header) and builds the
+/// HOLD command itself when the input is stale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Actuation {
+    /// U1 (thrust, N), U2, U3 (N, acting on the arm length l_a), U4 (N m) of eq. (24).
+    pub u: [f64; 4],
+    /// Joint torques, N m.
+    pub tau: [f64; MAX_JOINTS],
+    /// Position reference (world, m) and yaw reference (rad).
+    pub ref_position: [f64; 3],
+    pub ref_yaw: f64,
+}
+
+impl Actuation {
+    pub const ZERO: Actuation = Actuation {
+        u: [0.0; 4],
+        tau: [0.0; MAX_JOINTS],
+        ref_position: [0.0; 3],
+        ref_yaw: 0.0,
+    };
+}
+
+/// A controller: one actuation per measured state, with whatever internal state the law
+/// keeps (filters, tares, integrated references).
 pub trait Controller {
-    /// The command answering `s` (validated by the caller).
-    fn step(&mut self, s: &StateV1) -> CommandV1;
-    /// The command to send when the state is stale: level attitude, hover thrust, arm torques
-    /// of the last command; flagged [`command_flags::HOLD`].
-    fn hold(&mut self, last: &StateV1) -> CommandV1;
+    fn step(&mut self, m: &Measured) -> Actuation;
 }
 
-/// Fills the header of a command answering `s`.
-pub fn answer(role: Role, n: usize, seq: u64, s: &StateV1) -> CommandV1 {
-    CommandV1 {
-        seq,
-        state_seq: s.seq,
-        stamp_state_pub_ns: s.stamp_pub_ns,
-        role: role as u32,
-        n_joints: n as u32,
-        ..CommandV1::ZERO
-    }
-}
-
-/// A safe hold command from the last command: hover thrust, no attitude torque.
-pub fn hold_from(last: &CommandV1, hover_thrust: f64, seq: u64, s: &StateV1) -> CommandV1 {
-    let mut c = *last;
-    c.seq = seq;
-    c.state_seq = s.seq;
-    c.stamp_state_pub_ns = s.stamp_pub_ns;
-    c.u = [hover_thrust, 0.0, 0.0, 0.0];
-    c.flags |= command_flags::HOLD;
-    c
+/// The thrust a HOLD command carries: the UAM's weight plus its half of the object.
+pub fn hover_thrust(p: &Params) -> f64 {
+    (UamModel::new(p).total_mass + p.object.mass / 2.0) * uam_model::G
 }
 
 /// Builds the leader and follower of a run.

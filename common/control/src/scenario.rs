@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 
 use uam_model::params::Params;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScenarioKind {
     /// Hold the start pose.
     Hover,
@@ -20,22 +20,6 @@ pub enum ScenarioKind {
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
-}
-
-impl std::str::FromStr for ScenarioKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "hover" => Ok(ScenarioKind::Hover),
-            "study1" => Ok(ScenarioKind::Study1),
-            "study2" => Ok(ScenarioKind::Study2),
-            "study3" => Ok(ScenarioKind::Study3),
-            "step" => Ok(ScenarioKind::Step),
-            _ => Err(format!(
-                "unknown scenario `{s}` (expected study1, study2, study3, hover or step)"
-            )),
-        }
-    }
 }
 
 impl ScenarioKind {

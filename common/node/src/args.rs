@@ -1,14 +1,11 @@
-//! What the controller binaries share around their control law: the command line the launcher
-//! passes, the serve call, and the one-line error exit (RUST_BACKTRACE may be set: an error
-//! is printed as its chain on one line, never as a backtrace).
+//! The command line every process of a run takes (the launcher passes it), the knob policy,
+//! and the reading of the launcher's parameter file.
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 
-use crate::{self as ipc, ControllerOpts, End, Mode};
-use uam_control::Controller;
-use uam_msg::Role;
 use uam_rt::WaitStrategy;
+
+use crate::wait::{Mode, LOCKSTEP_SPIN_NS};
 
 /// The flags every process of a run takes, plant side and controllers alike (the launcher
 /// passes them).
@@ -46,19 +43,19 @@ pub struct ProcessArgs {
     pub peer_timeout_ms: u64,
     /// Lockstep: yield-poll this long before sleeping, us (longer: faster on an idle machine,
     /// slower on a loaded one).
-    #[arg(long, default_value_t = ipc::LOCKSTEP_SPIN_NS / 1000)]
+    #[arg(long, default_value_t = LOCKSTEP_SPIN_NS / 1000)]
     pub spin_us: u64,
 }
 
 impl ProcessArgs {
     /// Reads and validates the launcher's parameter file.
     pub fn read_params(&self) -> Result<uam_model::params::Params, String> {
-        ipc::read_params(&self.params).map_err(|e| format!("parameters: {e}"))
+        read_params(&self.params).map_err(|e| format!("parameters: {e}"))
     }
 
     /// The RT knobs to ask for, with `fifo_default` unless a priority was given.
     pub fn knobs(&self, fifo_default: i32) -> uam_rt::RtKnobs {
-        ipc::knobs_for(
+        knobs_for(
             self.mode,
             !self.no_rt,
             self.fifo_priority.unwrap_or(fifo_default),
@@ -77,46 +74,31 @@ pub struct ControllerArgs {
     pub offset_us: Option<u64>,
 }
 
-impl ControllerArgs {
-    pub fn params(&self) -> Result<uam_model::params::Params, String> {
-        self.p.read_params()
-    }
-
-    /// Runs `ctrl` as the `role` process of the instance until the plant's last state, a
-    /// signal, or a lost peer (`ipc::serve_controller`).
-    pub fn serve<C: Controller>(
-        &self,
-        role: Role,
-        p: &uam_model::params::Params,
-        ctrl: &mut C,
-    ) -> Result<End, ipc::LoopError> {
-        let a = &self.p;
-        let o = ControllerOpts::new(
-            role,
-            p,
-            a.mode,
-            a.strategy,
-            self.offset_us,
-            a.startup_timeout_ms,
-            a.peer_timeout_ms,
-            a.spin_us,
-        );
-        ipc::serve_controller(ctrl, &o, &a.instance, a.stats.as_deref(), &a.knobs(70))
+/// The RT knobs a process asks for: SCHED_FIFO, mlockall and pinning in realtime, only a
+/// 1 ns timer slack in lockstep (its short sleeps would otherwise be stretched by 50 us).
+pub fn knobs_for(mode: Mode, rt: bool, fifo_priority: i32, cpu: Option<usize>) -> uam_rt::RtKnobs {
+    match (mode, rt) {
+        (Mode::Realtime, true) => uam_rt::RtKnobs {
+            fifo_priority: Some(fifo_priority),
+            mlockall: true,
+            cpu,
+            timer_slack_ns: Some(1),
+        },
+        _ => uam_rt::RtKnobs {
+            fifo_priority: None,
+            mlockall: false,
+            cpu,
+            timer_slack_ns: Some(1),
+        },
     }
 }
 
-/// A controller binary's exit: success when the run completed or was stopped, else the error
-/// as one line on stderr and a failure code.
-pub fn exit<E: std::fmt::Display>(r: Result<End, E>) -> ExitCode {
-    match r {
-        Ok(End::Completed) | Ok(End::Stopped) => ExitCode::SUCCESS,
-        Ok(End::Failed(e)) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+/// Reads the resolved parameters a launcher wrote (complete TOML, validated).
+pub fn read_params(path: &std::path::Path) -> Result<uam_model::params::Params, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let p: uam_model::params::Params = toml::from_str(&text)
+        .map_err(|e| format!("{}: {}", path.display(), e.to_string().replace('\n', " ")))?;
+    p.validate()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(p)
 }

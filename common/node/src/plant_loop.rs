@@ -1,17 +1,18 @@
 //! The plant side of the message contract, written once: iceoryx2 ports, stamping, command
 //! validation, lockstep and realtime pacing, deadline checks, stale-peer detection, stats.
 //! What produces the states and consumes the commands is a [`Backend`]: the simulated pair
-//! ([`sim::SimBackend`]), a recorded run ([`replay::ReplayBackend`]), or a hardware bridge
-//! (the `uam-bridge-mavlink` crate). docs/BRIDGE.md is the contract a backend honours.
+//! and a recorded run (the `uam-plant` crate), or a hardware bridge (the `uam-bridge-mavlink`
+//! crate). docs/BRIDGE.md is the contract a backend honours.
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
+
+use crate::exit::chain;
 
 use crate::args::ProcessArgs;
 use crate::backend::{Backend, Tick};
@@ -41,8 +42,8 @@ struct Ports {
     command: [Rx<CommandV1>; 2],
 }
 
-/// Why the loop stopped.
-enum Stop {
+/// Why the loop ended.
+enum Outcome {
     Completed,
     Signal,
     Error(anyhow::Error),
@@ -103,17 +104,17 @@ impl Loop<'_> {
         self.backend.end_tick([cmds[0].as_ref(), cmds[1].as_ref()])
     }
 
-    fn run(&mut self) -> Stop {
+    fn run(&mut self) -> Outcome {
         let r = match self.a.p.mode {
             Mode::Lockstep => self.lockstep(),
             Mode::Realtime => self.realtime(),
         };
-        r.unwrap_or_else(Stop::Error)
+        r.unwrap_or_else(Outcome::Error)
     }
 
     /// The plant is the clock: publish, wait (bounded) for both answers to this very state,
     /// apply, repeat. Deterministic: the run is bit-identical to `uam sim`.
-    fn lockstep(&mut self) -> Result<Stop> {
+    fn lockstep(&mut self) -> Result<Outcome> {
         let answer_ns = self.a.answer_timeout_ms * 1_000_000;
         let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
         let mut poll = Poller::new(self.a.p.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
@@ -122,7 +123,7 @@ impl Loop<'_> {
         let mut k = 0u64;
         while !self.done(k) {
             if ipc::stop_requested() {
-                return Ok(Stop::Signal);
+                return Ok(Outcome::Signal);
             }
             let t0 = now_ns();
             let mut states = self.backend.begin_tick()?;
@@ -182,13 +183,13 @@ impl Loop<'_> {
             }
             k += 1;
         }
-        Ok(Stop::Completed)
+        Ok(Outcome::Completed)
     }
 
     /// An absolute-deadline loop on the shared CLOCK_MONOTONIC grid (phase 0; controllers run
     /// at an offset): each tick first applies whatever answered the previous state (latest
     /// value, never waiting), then senses and publishes the next.
-    fn realtime(&mut self) -> Result<Stop> {
+    fn realtime(&mut self) -> Result<Outcome> {
         let period = self.backend.period_ns();
         let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
         let mut pacer = Pacer::new(MonotonicClock, period, 0, 0, self.a.p.strategy)?;
@@ -200,7 +201,7 @@ impl Loop<'_> {
         let mut k = 0u64;
         loop {
             if ipc::stop_requested() {
-                return Ok(Stop::Signal);
+                return Ok(Outcome::Signal);
             }
             let tick = pacer.wait();
             self.stats.record_tick(&tick);
@@ -240,7 +241,7 @@ impl Loop<'_> {
                 k += 1;
                 if ended || self.done(k) {
                     self.stats.record_compute(t0, now_ns());
-                    return Ok(Stop::Completed);
+                    return Ok(Outcome::Completed);
                 }
             }
             let mut states = self.backend.begin_tick()?;
@@ -362,10 +363,10 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         beat: Arc::clone(&beat),
     };
     let stop = match handshake(&lp.ports, a.p.startup_timeout_ms) {
-        Err(e) => Stop::Error(e),
-        Ok(false) => Stop::Signal,
+        Err(e) => Outcome::Error(e),
+        Ok(false) => Outcome::Signal,
         Ok(true) => match lp.backend.start(a.p.startup_timeout_ms * 1_000_000) {
-            Err(e) => Stop::Error(e.context(format!("{} bring-up", lp.backend.name()))),
+            Err(e) => Outcome::Error(e.context(format!("{} bring-up", lp.backend.name()))),
             Ok(()) => {
                 let listed = match &a.services {
                     Some(path) => ipc::list_services(&a.p.instance)
@@ -375,7 +376,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
                 };
                 match listed {
                     Ok(()) => lp.run(),
-                    Err(e) => Stop::Error(e),
+                    Err(e) => Outcome::Error(e),
                 }
             }
         },
@@ -385,15 +386,15 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
     beat.done.store(true, Ordering::Relaxed);
     let _ = beater.join();
     let failed = match &stop {
-        Stop::Error(e) => Some(chain(e)),
+        Outcome::Error(e) => Some(chain(e)),
         _ => None,
     };
     let finished = lp.backend.finish(&a.out, failed.as_deref());
     let end = match (&stop, &finished) {
-        (Stop::Error(e), _) => End::Failed(chain(e)),
+        (Outcome::Error(e), _) => End::Failed(chain(e)),
         (_, Err(e)) => End::Failed(chain(e)),
-        (Stop::Signal, _) => End::Stopped,
-        (Stop::Completed, _) => End::Completed,
+        (Outcome::Signal, _) => End::Stopped,
+        (Outcome::Completed, _) => End::Completed,
     };
     lp.io.rows_dropped = lp.backend.rows_dropped();
     if let Some(path) = &a.p.stats {
@@ -413,24 +414,4 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         bail!("{e}");
     }
     Ok(end)
-}
-
-/// The whole error chain on one line.
-pub fn chain(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
-}
-
-/// A binary's exit: success, or its error chain as one line on stderr and a failure code
-/// (never a backtrace, whatever RUST_BACKTRACE says).
-pub fn exit(r: Result<End>) -> ExitCode {
-    match r {
-        Ok(_) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {}", chain(&e));
-            ExitCode::FAILURE
-        }
-    }
 }

@@ -1,0 +1,290 @@
+//! The controller loop of `uam-leader` and `uam-follower`, beside the plant-side loop
+//! (`plant_loop`): answer each fresh state through the [`Responder`](crate::respond::Responder);
+//! in realtime, a stale input gets the harness's HOLD command.
+
+use uam_model::params::Params;
+use uam_msg::Role;
+
+use crate::args::ControllerArgs;
+use crate::respond::Responder;
+use crate::stats_file::{write_stats, End, IoCounters, ProcessStats};
+use crate::stop::{install_signal_handlers, stop_requested};
+use crate::transport::{node, service_name, IpcError, Rx, Topic, Tx};
+use crate::wait::{Mode, Poller, LOCKSTEP_SLEEP_NS};
+
+/// Options of a controller process's loop.
+#[derive(Debug, Clone, Copy)]
+pub struct ControllerOpts {
+    pub role: Role,
+    pub mode: Mode,
+    pub strategy: uam_rt::WaitStrategy,
+    pub period_ns: u64,
+    /// Realtime: phase after the plant's tick.
+    pub offset_ns: u64,
+    pub stale_periods: u64,
+    pub n_joints: usize,
+    /// No first state within this: error (the plant never came up).
+    pub startup_timeout_ns: u64,
+    /// No state for this long after having had some: error (the plant died or hangs).
+    pub peer_timeout_ns: u64,
+    /// Lockstep: how long a waiter yields before it sleeps ([`LOCKSTEP_SPIN_NS`]).
+    pub spin_ns: u64,
+}
+
+impl ControllerOpts {
+    /// The options both controller binaries build from their command line. The phase offset
+    /// defaults to half a period after the plant's tick, or none when the plant's event wakes
+    /// the controller (the expected time is then the tick itself).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        role: Role,
+        p: &uam_model::params::Params,
+        mode: Mode,
+        strategy: uam_rt::WaitStrategy,
+        offset_us: Option<u64>,
+        startup_timeout_ms: u64,
+        peer_timeout_ms: u64,
+        spin_us: u64,
+    ) -> ControllerOpts {
+        let period_ns = p.control_period_ns();
+        let default_offset = if strategy == uam_rt::WaitStrategy::Event {
+            0
+        } else {
+            period_ns / 2
+        };
+        ControllerOpts {
+            role,
+            mode,
+            strategy,
+            period_ns,
+            offset_ns: offset_us
+                .map(|u| u * 1000)
+                .unwrap_or(default_offset)
+                .min(period_ns - 1),
+            stale_periods: p.timing.stale_periods as u64,
+            n_joints: p.n_joints(),
+            startup_timeout_ns: startup_timeout_ms * 1_000_000,
+            peer_timeout_ns: peer_timeout_ms * 1_000_000,
+            spin_ns: spin_us * 1000,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Rt(#[from] uam_rt::RtError),
+    #[error("no state from the plant within {0:.1} s of start")]
+    NoFirstState(f64),
+    #[error("no state from the plant for {0:.1} s (last state seq {1})")]
+    PlantSilent(f64, u64),
+}
+
+/// Validates every waiting state; the newest valid one is returned (older ones it supersedes
+/// are dropped: latest value).
+fn fresh_state(
+    rx: &Rx<uam_msg::StateV1>,
+    o: &ControllerOpts,
+    last_seq: &mut Option<u64>,
+    io: &mut IoCounters,
+) -> Result<Option<uam_msg::StateV1>, IpcError> {
+    let mut fresh = None;
+    rx.drain(|s| match s.validate(o.role, o.n_joints, *last_seq) {
+        Ok(()) => {
+            *last_seq = Some(s.seq);
+            io.received += 1;
+            fresh = Some(*s);
+        }
+        Err(r) => io.rejected.count(r),
+    })?;
+    Ok(fresh)
+}
+
+/// The controller loop of `uam-leader` and `uam-follower`: answer each fresh state; in
+/// realtime, a state older than `stale_periods` gets the harness's HOLD instead. Returns
+/// when the plant's last state has been answered, on a stop request, or with an error.
+pub fn run_controller<C: uam_control::Controller + ?Sized>(
+    ctrl: &mut C,
+    resp: &mut Responder,
+    o: &ControllerOpts,
+    rx: &Rx<uam_msg::StateV1>,
+    tx: &Tx<uam_msg::CommandV1>,
+    stats: &mut uam_rt::LatencyStats,
+    io: &mut IoCounters,
+) -> Result<End, LoopError> {
+    use uam_msg::state_flags;
+    use uam_rt::{now_ns, Metric, MonotonicClock, Pacer, WaitStrategy};
+    let start = now_ns();
+    let mut last_seq = None;
+    let mut last: Option<uam_msg::StateV1> = None;
+    let mut last_fresh_ns = start;
+    let silent =
+        |last: &Option<uam_msg::StateV1>, last_fresh_ns: u64, now: u64| -> Result<(), LoopError> {
+            match last {
+                None if now - start > o.startup_timeout_ns => {
+                    Err(LoopError::NoFirstState((now - start) as f64 * 1e-9))
+                }
+                Some(s) if now - last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent(
+                    (now - last_fresh_ns) as f64 * 1e-9,
+                    s.seq,
+                )),
+                _ => Ok(()),
+            }
+        };
+    let answer = |ctrl: &mut C,
+                  resp: &mut Responder,
+                  s: &uam_msg::StateV1,
+                  recv: u64,
+                  stats: &mut uam_rt::LatencyStats,
+                  io: &mut IoCounters|
+     -> Result<(), IpcError> {
+        stats.record_span(Metric::IpcState, s.stamp_pub_ns, recv);
+        let mut c = resp.answer(ctrl, s, recv);
+        c.stamp_pub_ns = now_ns();
+        tx.send(&c)?;
+        io.sent += 1;
+        Ok(())
+    };
+    match o.mode {
+        Mode::Lockstep => {
+            let mut poll = Poller::new(o.spin_ns, LOCKSTEP_SLEEP_NS);
+            loop {
+                if stop_requested() {
+                    return Ok(End::Stopped);
+                }
+                let t0 = now_ns();
+                if let Some(s) = fresh_state(rx, o, &mut last_seq, io)? {
+                    poll.reset();
+                    answer(ctrl, resp, &s, t0, stats, io)?;
+                    stats.record_compute(t0, now_ns());
+                    last = Some(s);
+                    last_fresh_ns = t0;
+                    if s.flags & state_flags::LAST != 0 {
+                        return Ok(End::Completed);
+                    }
+                    continue;
+                }
+                silent(&last, last_fresh_ns, t0)?;
+                // Bounded: at most until the next stop/timeout check.
+                poll.idle(Some(rx), t0 + 10_000_000);
+            }
+        }
+        Mode::Realtime => {
+            let mut pacer = Pacer::new(MonotonicClock, o.period_ns, o.offset_ns, 0, o.strategy)?;
+            let mut stale = false;
+            loop {
+                if stop_requested() {
+                    return Ok(End::Stopped);
+                }
+                let tick = if o.strategy == WaitStrategy::Event && rx.has_listener() {
+                    pacer.wait_event(|_deadline, bound| {
+                        let now = now_ns();
+                        if bound > now {
+                            rx.wait_event(std::time::Duration::from_nanos(bound - now))
+                        } else {
+                            false
+                        }
+                    })
+                } else {
+                    pacer.wait()
+                };
+                stats.record_tick(&tick);
+                let t0 = now_ns();
+                if let Some(s) = fresh_state(rx, o, &mut last_seq, io)? {
+                    answer(ctrl, resp, &s, t0, stats, io)?;
+                    stats.record_compute(t0, now_ns());
+                    last = Some(s);
+                    last_fresh_ns = t0;
+                    stale = false;
+                    if s.flags & state_flags::LAST != 0 {
+                        return Ok(End::Completed);
+                    }
+                    continue;
+                }
+                if let Some(s) = last {
+                    if t0.saturating_sub(last_fresh_ns) > o.stale_periods * o.period_ns {
+                        // Stale input: the safe hold, every period, until states return.
+                        if !stale {
+                            io.stale_entries += 1;
+                            stale = true;
+                        }
+                        io.stale_periods += 1;
+                        let mut c = resp.hold(&s, last_fresh_ns);
+                        c.stamp_pub_ns = now_ns();
+                        tx.send(&c)?;
+                        io.sent += 1;
+                        io.holds += 1;
+                        stats.record_compute(t0, now_ns());
+                    }
+                }
+                silent(&last, last_fresh_ns, t0)?;
+            }
+        }
+    }
+}
+
+/// Everything a controller process does around its law: signals, node (after stale-node
+/// cleanup), its two ports (only `<role>/*`), RT knobs, the `ready` line on stdout, the loop,
+/// and the stats file at exit (also after an error).
+pub fn serve_controller<C: uam_control::Controller + ?Sized>(
+    a: &ControllerArgs,
+    role: Role,
+    p: &Params,
+    ctrl: &mut C,
+) -> Result<End, LoopError> {
+    use std::io::Write;
+    use uam_msg::{CommandV1, StateV1};
+    let pa = &a.p;
+    let o = ControllerOpts::new(
+        role,
+        p,
+        pa.mode,
+        pa.strategy,
+        a.offset_us,
+        pa.startup_timeout_ms,
+        pa.peer_timeout_ms,
+        pa.spin_us,
+    );
+    let knobs = pa.knobs(70);
+    let instance = pa.instance.as_str();
+    install_signal_handlers();
+    let name = role.name();
+    let (node, cleaned) = node(instance, &format!("uam-{name}"))?;
+    if cleaned > 0 {
+        eprintln!("uam-{name}: removed {cleaned} dead iceoryx2 node(s) of instance {instance}");
+    }
+    let event = o.strategy == uam_rt::WaitStrategy::Event;
+    let rx = Rx::<StateV1>::new(&node, &service_name(instance, role, Topic::State), event)?;
+    let tx = Tx::<CommandV1>::new(&node, &service_name(instance, role, Topic::Command), event)?;
+    let applied = uam_rt::apply(&knobs);
+    for k in applied.iter().filter(|k| !k.applied) {
+        eprintln!("uam-{name}: warning: {k}");
+    }
+    let mut stats =
+        uam_rt::LatencyStats::new(name, o.period_ns).on_cpu(uam_rt::pinned_cpu(&knobs, &applied));
+    let mut io = IoCounters::default();
+    let mut resp = Responder::new(role, p);
+    println!("ready uam-{name} {}", std::process::id());
+    let _ = std::io::stdout().flush();
+    let result = run_controller(ctrl, &mut resp, &o, &rx, &tx, &mut stats, &mut io);
+    if let Some(path) = &pa.stats {
+        let end = match &result {
+            Ok(e) => e.clone(),
+            Err(e) => End::Failed(e.to_string()),
+        };
+        let ps = ProcessStats {
+            process: name,
+            mode: o.mode,
+            end,
+            counters: io,
+            knobs: &applied,
+            latency: serde_json::Value::Null,
+        };
+        if let Err(e) = write_stats(path, &ps, &stats) {
+            eprintln!("uam-{name}: writing stats: {e}");
+        }
+    }
+    result
+}

@@ -1,0 +1,78 @@
+//! The wire side of a controller: wraps what a law computes into a `CommandV1` answering
+//! one state (sequence, stamps, header) and builds the HOLD command when the input is stale.
+//! The process harness and the in-process pipeline both answer through it, so their commands
+//! are the same bytes.
+
+use uam_control::{hover_thrust, Controller, Measured};
+use uam_model::params::Params;
+use uam_msg::{command_flags, CommandV1, Role, StateV1};
+
+#[derive(Debug, Clone)]
+pub struct Responder {
+    role: Role,
+    n_joints: usize,
+    /// The controller's own counter, strictly increasing.
+    seq: u64,
+    /// The command last sent (a HOLD keeps its joint torques and references).
+    last: CommandV1,
+    hover_thrust: f64,
+}
+
+impl Responder {
+    pub fn new(role: Role, p: &Params) -> Responder {
+        Responder {
+            role,
+            n_joints: p.n_joints(),
+            seq: 0,
+            last: CommandV1 {
+                role: role as u32,
+                n_joints: p.n_joints() as u32,
+                ..CommandV1::ZERO
+            },
+            hover_thrust: hover_thrust(p),
+        }
+    }
+
+    /// The command answering state `s` (validated by the caller), received at `recv_ns`
+    /// (CLOCK_MONOTONIC; the pipeline passes 0). `stamp_pub_ns` is left for the sender.
+    pub fn answer<C: Controller + ?Sized>(
+        &mut self,
+        ctrl: &mut C,
+        s: &StateV1,
+        recv_ns: u64,
+    ) -> CommandV1 {
+        let a = ctrl.step(&Measured::from(s));
+        self.seq += 1;
+        self.last = CommandV1 {
+            seq: self.seq,
+            state_seq: s.seq,
+            stamp_state_pub_ns: s.stamp_pub_ns,
+            stamp_state_recv_ns: recv_ns,
+            role: self.role as u32,
+            n_joints: self.n_joints as u32,
+            u: a.u,
+            tau: a.tau,
+            ref_position: a.ref_position,
+            ref_yaw: a.ref_yaw,
+            ..CommandV1::ZERO
+        };
+        self.last
+    }
+
+    /// The safe hold when the input is stale: level attitude (no attitude torque), hover
+    /// thrust, the joint torques and references of the last command; flagged
+    /// [`command_flags::HOLD`]. It answers `last`, the newest state received (at
+    /// `last_recv_ns`), and carries that state's stamps.
+    pub fn hold(&mut self, last: &StateV1, last_recv_ns: u64) -> CommandV1 {
+        self.seq += 1;
+        let mut c = self.last;
+        c.seq = self.seq;
+        c.state_seq = last.seq;
+        c.stamp_state_pub_ns = last.stamp_pub_ns;
+        c.stamp_state_recv_ns = last_recv_ns;
+        c.u = [self.hover_thrust, 0.0, 0.0, 0.0];
+        c.flags |= command_flags::HOLD;
+        self.last = c;
+        c
+    }
+}

@@ -1,0 +1,556 @@
+//! The transport between plant and controllers: iceoryx2 publish-subscribe with latest-value
+//! semantics, one builder for every service so all processes agree, services under
+//! `uam/<instance>/`, a per-instance iceoryx2 prefix, stale-node cleanup at start, and the
+//! release of an instance's leftovers.
+//!
+//! Nothing here allocates after setup: [`Tx::send`] copies into a loaned sample and
+//! [`Rx::latest`] copies the newest sample out.
+
+use std::fmt::Debug;
+
+use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use uam_msg::Role;
+
+use crate::shm::owner_only;
+
+/// The iceoryx2 service flavour of every process: inter-process, single-threaded ports.
+pub type Ipc = ipc::Service;
+
+/// Sized for the real port plus rogue-publisher tests (SPEC 5: no access control, so tests
+/// prove that extra writers are rejected, which needs room for them to connect).
+pub const MAX_PUBLISHERS: usize = 4;
+pub const MAX_SUBSCRIBERS: usize = 4;
+pub const MAX_NODES: usize = 8;
+/// Longest accepted instance name; keeps iceoryx2 file names well under their limit.
+pub const MAX_INSTANCE_LEN: usize = 48;
+
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("instance name `{0}`: {1}")]
+    Instance(String, &'static str),
+    #[error("iceoryx2 config: {0}")]
+    Config(String),
+    #[error("iceoryx2 node `{name}`: {reason}")]
+    Node { name: String, reason: String },
+    #[error("listing iceoryx2 nodes: {0}")]
+    List(String),
+    #[error("service {service}: message type mismatch: this binary speaks {ours} ({size} bytes); the other side was built from a different message version, rebuild all binaries from one revision")]
+    Incompatible {
+        service: String,
+        ours: &'static str,
+        size: usize,
+    },
+    #[error("service {service}: {reason}")]
+    Service { service: String, reason: String },
+    #[error("{service}: creating {port}: {reason}")]
+    Port {
+        service: String,
+        port: &'static str,
+        reason: String,
+    },
+    #[error("{service}: send: {reason}")]
+    Send { service: String, reason: String },
+    #[error("{service}: receive: {reason}")]
+    Receive { service: String, reason: String },
+}
+
+/// Which of a role's two data services.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    /// Plant to controller.
+    State,
+    /// Controller to plant.
+    Command,
+}
+
+impl Topic {
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::State => "state",
+            Topic::Command => "command",
+        }
+    }
+}
+
+/// Instance names become part of file names: letters, digits, `_` and `-` only.
+pub fn check_instance(instance: &str) -> Result<(), IpcError> {
+    if instance.is_empty() {
+        return Err(IpcError::Instance(instance.into(), "empty"));
+    }
+    if instance.len() > MAX_INSTANCE_LEN {
+        return Err(IpcError::Instance(
+            instance.into(),
+            "longer than 48 characters",
+        ));
+    }
+    if !instance
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(IpcError::Instance(
+            instance.into(),
+            "only letters, digits, `_` and `-` are allowed",
+        ));
+    }
+    Ok(())
+}
+
+/// `uam/<instance>/<role>/<topic>`; the event service for wake-ups has the same name (events
+/// and publish-subscribe are separate services in iceoryx2).
+pub fn service_name(instance: &str, role: Role, topic: Topic) -> String {
+    format!("uam/{instance}/{}/{}", role.name(), topic.name())
+}
+
+/// The iceoryx2 config of one instance: its own file prefix, so parallel runs never see each
+/// other's services or nodes.
+pub fn config(instance: &str) -> Result<Config, IpcError> {
+    check_instance(instance)?;
+    let mut c = Config::default();
+    let prefix = format!("uam_{instance}_");
+    c.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
+    Ok(c)
+}
+
+/// Removes what nodes of earlier, crashed runs of this instance left behind (shared memory and
+/// files stay after `kill -9` until someone cleans up). Returns how many dead nodes were removed.
+pub fn cleanup_stale(config: &Config) -> Result<usize, IpcError> {
+    let mut dead = Vec::new();
+    Node::<Ipc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::List(format!("{e:?}")))?;
+    let n = dead.len();
+    for view in dead {
+        // Another process may be cleaning the same node at the same moment: not an error.
+        let _ = view.try_remove_stale_resources();
+    }
+    Ok(n)
+}
+
+/// A node of this instance, after cleaning up dead ones. Signal handling is ours (see
+/// [`install_signal_handlers`]), so iceoryx2 installs none.
+pub fn node(instance: &str, name: &str) -> Result<(Node<Ipc>, usize), IpcError> {
+    let cfg = config(instance)?;
+    let cleaned = cleanup_stale(&cfg)?;
+    let node_name = NodeName::new(name).map_err(|e| IpcError::Node {
+        name: name.into(),
+        reason: format!("{e:?}"),
+    })?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| IpcError::Node {
+            name: name.into(),
+            reason: format!("{e:?}"),
+        })?;
+    owner_only(instance, &cfg, &node).map_err(|reason| IpcError::Node {
+        name: name.into(),
+        reason,
+    })?;
+    Ok((node, cleaned))
+}
+
+/// The one builder of every data service: latest value (history 0, subscriber buffer 1, safe
+/// overflow: a new sample replaces an unread one), room for rogue publishers. The type name
+/// carries the message version, so a mismatch fails here with [`IpcError::Incompatible`].
+pub fn pubsub<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<PubSubFactory<Ipc, T, ()>, IpcError> {
+    let svc = |reason: String| IpcError::Service {
+        service: name.into(),
+        reason,
+    };
+    let sname = ServiceName::new(name).map_err(|e| svc(format!("invalid name: {e:?}")))?;
+    node.service_builder(&sname)
+        .publish_subscribe::<T>()
+        .history_size(0)
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .enable_safe_overflow(true)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleTypes,
+            ) => IpcError::Incompatible {
+                service: name.into(),
+                // SAFETY: returns the static type-name string, no other effect.
+                ours: unsafe { <T as ZeroCopySend>::type_name() },
+                size: std::mem::size_of::<T>(),
+            },
+            other => svc(format!("{other:?}")),
+        })
+}
+
+/// Wake-up events for `--strategy event`: same name as the data service.
+fn event_service(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    let svc = |reason: String| IpcError::Service {
+        service: format!("{name} (event)"),
+        reason,
+    };
+    let sname = ServiceName::new(name).map_err(|e| svc(format!("invalid name: {e:?}")))?;
+    node.service_builder(&sname)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| svc(format!("{e:?}")))
+}
+
+/// Sending end of one service.
+pub struct Tx<T: Debug + ZeroCopySend + Copy + 'static> {
+    pub name: String,
+    factory: PubSubFactory<Ipc, T, ()>,
+    publisher: Publisher<Ipc, T, ()>,
+    notifier: Option<Notifier<Ipc>>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Tx<T> {
+    /// `notify`: also notify the same-named event service after each send.
+    pub fn new(node: &Node<Ipc>, name: &str, notify: bool) -> Result<Tx<T>, IpcError> {
+        let factory = pubsub::<T>(node, name)?;
+        let port = |port, e: &dyn Debug| IpcError::Port {
+            service: name.into(),
+            port,
+            reason: format!("{e:?}"),
+        };
+        let publisher = factory
+            .publisher_builder()
+            .create()
+            .map_err(|e| port("publisher", &e))?;
+        publisher
+            .update_connections()
+            .map_err(|e| port("publisher connections", &e))?;
+        let notifier = if notify {
+            let ev = event_service(node, name)?;
+            Some(
+                ev.notifier_builder()
+                    .create()
+                    .map_err(|e| port("notifier", &e))?,
+            )
+        } else {
+            None
+        };
+        Ok(Tx {
+            name: name.into(),
+            factory,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// Copies `value` into shared memory and delivers it (then wakes a listener, if any).
+    pub fn send(&self, value: &T) -> Result<(), IpcError> {
+        let err = |e: &dyn Debug| IpcError::Send {
+            service: self.name.clone(),
+            reason: format!("{e:?}"),
+        };
+        let sample = self.publisher.loan_uninit().map_err(|e| err(&e))?;
+        let sample = sample.write_payload(*value);
+        sample.send().map_err(|e| err(&e))?;
+        if let Some(n) = &self.notifier {
+            n.notify().map_err(|e| err(&e))?;
+        }
+        Ok(())
+    }
+
+    /// Subscribers connected to this service (the plant's start-up handshake).
+    pub fn subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// Receiving end of one service.
+pub struct Rx<T: Debug + ZeroCopySend + Copy + 'static> {
+    pub name: String,
+    factory: PubSubFactory<Ipc, T, ()>,
+    subscriber: Subscriber<Ipc, T, ()>,
+    listener: Option<Listener<Ipc>>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Rx<T> {
+    /// `listen`: also open a listener on the same-named event service.
+    pub fn new(node: &Node<Ipc>, name: &str, listen: bool) -> Result<Rx<T>, IpcError> {
+        let factory = pubsub::<T>(node, name)?;
+        let port = |port, e: &dyn Debug| IpcError::Port {
+            service: name.into(),
+            port,
+            reason: format!("{e:?}"),
+        };
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| port("subscriber", &e))?;
+        subscriber
+            .update_connections()
+            .map_err(|e| port("subscriber connections", &e))?;
+        let listener = if listen {
+            let ev = event_service(node, name)?;
+            Some(
+                ev.listener_builder()
+                    .create()
+                    .map_err(|e| port("listener", &e))?,
+            )
+        } else {
+            None
+        };
+        Ok(Rx {
+            name: name.into(),
+            factory,
+            subscriber,
+            listener,
+        })
+    }
+
+    /// Calls `f` for every sample waiting, oldest first (one per connected publisher at most,
+    /// buffer 1): non-blocking.
+    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, IpcError> {
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    n += 1;
+                    f(&*sample);
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(IpcError::Receive {
+                        service: self.name.clone(),
+                        reason: format!("{e:?}"),
+                    })
+                }
+            }
+        }
+    }
+
+    /// The newest waiting sample, if any (non-blocking).
+    pub fn latest(&self) -> Result<Option<T>, IpcError> {
+        let mut last = None;
+        self.drain(|v| last = Some(*v))?;
+        Ok(last)
+    }
+
+    /// Publishers connected to this service (the plant's start-up handshake).
+    pub fn publishers(&self) -> usize {
+        self.factory.dynamic_config().number_of_publishers()
+    }
+
+    /// Blocks until a wake-up event arrives or `timeout` passes (sleeps `timeout` if this
+    /// receiver has no listener). Drains every pending event so the next wait blocks again.
+    ///
+    /// The listener's file descriptor is multiplexed here with ppoll(2), as iceoryx2's WaitSet
+    /// does with epoll, because both of iceoryx2's bounded waits round the bound up: a
+    /// WaitSet's epoll_wait takes whole milliseconds and `Listener::timed_wait` sets
+    /// SO_RCVTIMEO, which the kernel counts in jiffies (a 100 us timeout measured 8 ms here).
+    /// ppoll's timespec is served by a high-resolution timer.
+    pub fn wait_event(&self, timeout: std::time::Duration) -> bool {
+        use iceoryx2::prelude::FileDescriptorBased;
+        match &self.listener {
+            Some(l) => {
+                let mut got = false;
+                let _ = l.try_wait(|_| got = true);
+                if got {
+                    return true;
+                }
+                // SAFETY: the descriptor is borrowed for this call only, not stored or closed.
+                let fd = unsafe { l.file_descriptor().native_handle() };
+                let mut pfd = libc::pollfd {
+                    fd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                };
+                let ts = libc::timespec {
+                    tv_sec: timeout.as_secs() as libc::time_t,
+                    tv_nsec: timeout.subsec_nanos() as libc::c_long,
+                };
+                // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+                let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+                if rc > 0 {
+                    let _ = l.try_wait(|_| got = true);
+                }
+                got
+            }
+            None => {
+                std::thread::sleep(timeout);
+                false
+            }
+        }
+    }
+
+    pub fn has_listener(&self) -> bool {
+        self.listener.is_some()
+    }
+}
+
+/// One service of an instance as iceoryx2 lists it: its name, pattern and the names of the
+/// nodes registered at it (what shows that the follower never opens a leader service).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct ServiceEntry {
+    pub name: String,
+    pub pattern: String,
+    pub nodes: Vec<String>,
+}
+
+/// Every service under the instance's prefix with its participating nodes.
+pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
+    let cfg = config(instance)?;
+    let mut out = Vec::new();
+    Ipc::list(&cfg, |details| {
+        let nodes = details
+            .dynamic_details
+            .as_ref()
+            .map(|d| {
+                d.nodes
+                    .iter()
+                    .map(|n| match n {
+                        NodeState::Alive(v) => v
+                            .details()
+                            .as_ref()
+                            .map(|d| d.name().to_string())
+                            .unwrap_or_else(|| "?".into()),
+                        NodeState::Dead(v) => format!(
+                            "dead:{}",
+                            v.details()
+                                .as_ref()
+                                .map(|d| d.name().to_string())
+                                .unwrap_or_else(|| "?".into())
+                        ),
+                        NodeState::Inaccessible(id) => format!("inaccessible:{id:?}"),
+                        NodeState::Undefined(id) => format!("undefined:{id:?}"),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        out.push(ServiceEntry {
+            name: details.static_details.name().to_string(),
+            pattern: format!("{:?}", details.static_details.messaging_pattern()),
+            nodes,
+        });
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::List(format!("{e:?}")))?;
+    out.sort_by(|a, b| (&a.name, &a.pattern).cmp(&(&b.name, &b.pattern)));
+    Ok(out)
+}
+
+/// After a run: cleans up dead nodes of the instance (a `kill -9` leaves their shared memory)
+/// and, when no node of it is alive any more, removes the 16-byte `*.global_mgmt` file each
+/// prefix leaves in `/dev/shm`. Returns (dead nodes cleaned, files removed).
+pub fn release_instance(instance: &str) -> Result<(usize, usize), IpcError> {
+    let cfg = config(instance)?;
+    let cleaned = cleanup_stale(&cfg)?;
+    let mut alive = 0;
+    Node::<Ipc>::list(&cfg, |state| {
+        if !matches!(state, NodeState::Dead(_)) {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::List(format!("{e:?}")))?;
+    if alive > 0 {
+        return Ok((cleaned, 0));
+    }
+    let prefix = format!("uam_{instance}_");
+    let mut removed = 0;
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for entry in dir.flatten() {
+            let name = entry.file_name();
+            let Some(name) = name.to_str() else { continue };
+            // Exactly `<prefix><40 hex>_node...global_mgmt`: another instance whose name merely
+            // starts with ours has a `_` or non-hex character within those 40.
+            let Some(rest) = name.strip_prefix(&prefix) else {
+                continue;
+            };
+            let ours = rest.len() > 40
+                && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+                && rest[40..].starts_with("_node")
+                && rest.ends_with(".global_mgmt");
+            if ours && std::fs::remove_file(entry.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    Ok((cleaned, removed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_and_instances() {
+        assert_eq!(
+            service_name("t1", Role::Follower, Topic::Command),
+            "uam/t1/follower/command"
+        );
+        assert!(check_instance("run_12-a").is_ok());
+        assert!(check_instance("a/b").is_err());
+        assert!(check_instance("").is_err());
+        assert!(config("x y").is_err());
+    }
+
+    #[test]
+    fn latest_value_round_trip_and_listing() {
+        use uam_msg::StateV1;
+        let inst = format!("ut{}", std::process::id());
+        let (node, _) = node(&inst, "uam-test").unwrap();
+        let name = service_name(&inst, Role::Leader, Topic::State);
+        let tx = Tx::<StateV1>::new(&node, &name, false).unwrap();
+        let rx = Rx::<StateV1>::new(&node, &name, false).unwrap();
+        assert_eq!(tx.subscribers(), 1);
+        assert_eq!(rx.publishers(), 1);
+        for seq in 1..=3 {
+            tx.send(&StateV1 {
+                seq,
+                ..StateV1::ZERO
+            })
+            .unwrap();
+        }
+        // Buffer 1 with safe overflow: only the newest survives.
+        assert_eq!(rx.latest().unwrap().map(|s| s.seq), Some(3));
+        assert_eq!(rx.latest().unwrap(), None);
+        let list = list_services(&inst).unwrap();
+        assert!(
+            list.iter()
+                .any(|s| s.name == name && s.nodes == vec!["uam-test".to_string()]),
+            "{list:?}"
+        );
+    }
+
+    #[test]
+    fn wrong_type_is_refused() {
+        use uam_msg::{CommandV1, StateV1};
+        let inst = format!("ut{}b", std::process::id());
+        let (node, _) = node(&inst, "uam-test").unwrap();
+        let name = service_name(&inst, Role::Leader, Topic::State);
+        let _tx = Tx::<StateV1>::new(&node, &name, false).unwrap();
+        let e = Rx::<CommandV1>::new(&node, &name, false).err().unwrap();
+        assert!(matches!(e, IpcError::Incompatible { .. }), "{e}");
+        assert!(e.to_string().contains("uam_command_v1"), "{e}");
+    }
+}
