@@ -9,16 +9,17 @@ use clap::Args;
 use uam_control::scenario::ScenarioKind;
 use uam_control::LeaderLaw;
 use uam_model::params::{ObjectModel, Params};
+use uam_node::args::choice;
 use {uam_control::RunSpec, uam_plant::pipeline as sim};
 
 /// Options shared by `uam sim` and `uam run`: what to fly and with which parameters.
 #[derive(Args, Debug, Clone)]
 pub struct ScenarioArgs {
     /// study1 | study2 | study3 | hover | step
-    #[arg(long, default_value = "study1")]
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     pub scenario: ScenarioKind,
     /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
-    #[arg(long, default_value = "model")]
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
     /// Object model: rigid (44 states) | spring (the paper's 32).
     #[arg(long, value_parser = parse::<ObjectModel>)]
@@ -151,7 +152,7 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
 pub fn study_all(out: &Path) -> Result<ExitCode> {
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();
-        a.scenario = clap::ValueEnum::from_str(&v.scenario, false).map_err(anyhow::Error::msg)?;
+        a.scenario = choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?;
         a.controller =
             clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);

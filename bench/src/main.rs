@@ -1,4 +1,4 @@
-//! `uam-bench`: transport, model and deadline benchmarks (issue 5, SPEC 6-7).
+//! `uam-bench`: transport, model and deadline benchmarks.
 
 mod deadlines;
 mod model;

@@ -9,6 +9,7 @@ use clap::Parser;
 use uam_control::scenario::ScenarioKind;
 use uam_control::{Leader, LeaderLaw, RunSpec};
 use uam_msg::Role;
+use uam_node::args::choice;
 use uam_node::ControllerArgs;
 
 #[derive(Parser, Debug)]
@@ -19,9 +20,11 @@ use uam_node::ControllerArgs;
 struct Args {
     #[command(flatten)]
     c: ControllerArgs,
-    #[arg(long, value_enum, default_value = "study1")]
+    /// study1 | study2 | study3 | hover | step
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     scenario: ScenarioKind,
-    #[arg(long, value_enum, default_value = "model")]
+    /// model | baseline
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     controller: LeaderLaw,
     /// Override the scenario's duration, s.
     #[arg(long)]

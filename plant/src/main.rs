@@ -15,6 +15,7 @@ use clap::{Parser, ValueEnum};
 use uam_control::scenario::ScenarioKind;
 use uam_control::LeaderLaw;
 use uam_control::RunSpec;
+use uam_node::args::choice;
 use uam_node::End;
 use uam_node::{Backend, LoopArgs};
 use uam_plant::replay::ReplayBackend;
@@ -40,10 +41,10 @@ struct Args {
     #[arg(long, required_if_eq("backend", "replay"))]
     replay: Option<PathBuf>,
     /// study1 | study2 | study3 | hover | step (for the summary's metrics and duration).
-    #[arg(long, default_value = "study1")]
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     scenario: ScenarioKind,
     /// model | baseline (named in the summary).
-    #[arg(long, default_value = "model")]
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     controller: LeaderLaw,
     /// Override the scenario's (or the recording's) duration, s.
     #[arg(long)]

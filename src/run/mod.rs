@@ -1,5 +1,5 @@
 //! `uam run`: launches uam-plant, uam-leader and uam-follower over iceoryx2, supervises them,
-//! and collects their results into one run directory (SPEC 5-6).
+//! and collects their results into one run directory (docs/ARCHITECTURE.md).
 
 use std::fs::OpenOptions;
 use std::io::{BufRead, BufReader, Write};
@@ -43,7 +43,7 @@ pub struct RunArgs {
     pub scenario: ScenarioArgs,
     /// lockstep (the plant is the clock; bit-identical to `uam sim`) | realtime (each process
     /// on its own absolute-deadline CLOCK_MONOTONIC loop).
-    #[arg(long, default_value = "lockstep")]
+    #[arg(long, default_value = "lockstep", value_parser = uam_node::args::choice::<Mode>("mode"))]
     pub mode: Mode,
     /// Control rate of plant and controllers, Hz (overrides timing.control_hz; the physics
     /// step must still divide the period).

@@ -1,5 +1,5 @@
 //! The leader UAM: the paper's model-based controller, eq. (18) for the UAV and computed
-//! torque eq. (19) for the arm, with the errata and the SPEC 4 changes; or the Study II
+//! torque eq. (19) for the arm, with the errata and the changes of docs/MODEL.md; or the Study II
 //! baseline.
 
 use nalgebra::Vector3;

@@ -1,6 +1,6 @@
 //! Lee's geometric tracking controller on SE(3) (paper ref. [41]), in acceleration form:
 //! position gains are per unit mass and attitude gains per unit inertia, so one function
-//! serves the follower (SPEC 4 recipe gains) and the RotorS baseline (its gains divided by
+//! serves the follower (the gains of docs/MODEL.md) and the RotorS baseline (its gains divided by
 //! mass and inertia, which is what RotorS' lee_position_controller does internally).
 
 use nalgebra::{Matrix3, Vector3};

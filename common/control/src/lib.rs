@@ -1,4 +1,4 @@
-//! Control laws of the paper's Sec. III with the errata fixed (SPEC 4), one law per file:
+//! Control laws of the paper's Sec. III with the errata fixed (docs/MODEL.md), one law per file:
 //! [`leader`] (eqs. 18-19), [`follower`] (eqs. 21-23), [`lee`] (Lee's SE(3) controller, ref.
 //! [41]), [`baseline`] (Study II). Controllers see only their own [`StateV1`]: the follower
 //! is never given anything of the leader's.

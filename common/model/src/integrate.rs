@@ -1,4 +1,4 @@
-//! Fixed-step RK4 of the pair, with the step guard of SPEC 3.
+//! Fixed-step RK4 of the pair, with the step guard of docs/MODEL.md.
 
 use super::pair::{normalize, PairData, PairModel, PairState};
 use super::VecU;

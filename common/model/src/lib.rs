@@ -1,4 +1,4 @@
-//! The coupled UAM model (paper Sec. II, SPEC 3), one algorithm per file.
+//! The coupled UAM model (paper Sec. II; choices and errata in docs/MODEL.md), one algorithm per file.
 //!
 //! An immutable [`UamModel`] built from [`Params`](crate::params::Params) and a preallocated
 //! [`UamData`] workspace; free functions fill the workspace:

@@ -1,7 +1,7 @@
 //! Rotor mixing, eq. (24), with saturation in rotor space.
 //!
 //! When the requested inputs need a rotor speed outside [0, max], the mixer gives up authority
-//! in a fixed order (SPEC 4): yaw torque first, then roll/pitch scaled together, then rotors
+//! in a fixed order (docs/MODEL.md): yaw torque first, then roll/pitch scaled together, then rotors
 //! clipped. Thrust is never traded for attitude: losing it is what drops a UAV.
 
 /// The result of mixing one command.

@@ -1,4 +1,4 @@
-//! Open-loop modes of the pair at hover and the largest stable RK4 step (SPEC 3).
+//! Open-loop modes of the pair at hover and the largest stable RK4 step (docs/MODEL.md).
 //!
 //! The pair is linearised numerically in tangent coordinates (rotations perturbed on the
 //! right, in body axes), with the hover inputs held. At hover every velocity is zero, so the

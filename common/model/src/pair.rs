@@ -1,4 +1,4 @@
-//! The leader/follower pair coupled through the carried object (eq. 17, SPEC 3).
+//! The leader/follower pair coupled through the carried object (eq. 17; docs/MODEL.md).
 //!
 //! State layout (flat, fixed size): for each UAM `[p (3), quat wxyz (4), q (MAX_JOINTS),
 //! v_E (3), omega_B (3), qdot (MAX_JOINTS)]`, then the beam `[p (3), quat (4), v (3),

@@ -1,5 +1,5 @@
 //! Parameters: the paper's Table 1 as the embedded preset `paper`, a physically consistent
-//! preset `rod`, and TOML files that override any subset of a preset (SPEC 2).
+//! preset `rod`, and TOML files that override any subset of a preset (docs/MODEL.md).
 //!
 //! A file is merged onto the preset as TOML tables (arrays replace whole), then deserialised
 //! with `deny_unknown_fields` and validated; every error names the field and the rule.
@@ -146,7 +146,7 @@ pub struct TimingParams {
     pub stale_periods: u32,
 }
 
-/// Gains of the model-based leader (eqs. 18-19) and the follower (eqs. 21-23); SPEC 4.
+/// Gains of the model-based leader (eqs. 18-19) and the follower (eqs. 21-23); docs/MODEL.md gives every change.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControlParams {
@@ -222,7 +222,7 @@ fn link(mass: f64, length: f64, inertia: [f64; 3], first: bool) -> LinkParams {
 }
 
 impl Params {
-    /// The paper's Table 1 plus our choices for what it leaves open (SPEC 3-4).
+    /// The paper's Table 1 plus our choices for what it leaves open (docs/MODEL.md).
     pub fn paper() -> Params {
         Params {
             uav: UavParams {

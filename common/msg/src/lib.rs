@@ -1,4 +1,4 @@
-//! The message contract between plant and controllers (SPEC 5).
+//! The message contract between plant and controllers (docs/BRIDGE.md, "1. The contract", documents it for third-party clients).
 //!
 //! Payloads are `#[repr(C)]`, plain arrays (nalgebra types are not `ZeroCopySend`), and carry
 //! their version in the iceoryx2 type name so binaries built from different revisions refuse to

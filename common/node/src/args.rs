@@ -18,7 +18,7 @@ pub struct ProcessArgs {
     #[arg(long)]
     pub params: PathBuf,
     /// lockstep | realtime
-    #[arg(long, default_value = "lockstep")]
+    #[arg(long, default_value = "lockstep", value_parser = choice::<Mode>("mode"))]
     pub mode: Mode,
     /// Realtime wait: sleep | spin | spin:NS | event (event: lockstep waits block on events).
     #[arg(long, default_value = "sleep")]
@@ -101,4 +101,27 @@ pub fn read_params(path: &std::path::Path) -> Result<uam_model::params::Params, 
     p.validate()
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(p)
+}
+
+/// A clap value parser for an enum that derives `clap::ValueEnum`, with the project's
+/// one-line error (`unknown scenario `loop` (expected hover, study1, ... or step)`) instead of
+/// clap's two-line one with its `[possible values: ...]` line.
+pub fn choice<T: clap::ValueEnum + Clone + Send + Sync + 'static>(
+    what: &'static str,
+) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        T::from_str(s, false).map_err(|_| {
+            let names: Vec<String> = T::value_variants()
+                .iter()
+                .filter_map(|v| v.to_possible_value())
+                .map(|v| v.get_name().to_string())
+                .collect();
+            let expected = match names.split_last() {
+                Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+                Some((last, _)) => last.clone(),
+                None => String::new(),
+            };
+            format!("unknown {what} `{s}` (expected {expected})")
+        })
+    }
 }

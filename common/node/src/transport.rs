@@ -27,7 +27,7 @@ use crate::shm::owner_only;
 /// The iceoryx2 service flavour of every process: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
 
-/// Sized for the real port plus rogue-publisher tests (SPEC 5: no access control, so tests
+/// Sized for the real port plus rogue-publisher tests (iceoryx2 has no access control, so tests
 /// prove that extra writers are rejected, which needs room for them to connect).
 pub const MAX_PUBLISHERS: usize = 4;
 pub const MAX_SUBSCRIBERS: usize = 4;

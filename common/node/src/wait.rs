@@ -7,7 +7,7 @@ use iceoryx2::prelude::*;
 
 use crate::transport::Rx;
 
-/// How the processes are clocked (SPEC 6).
+/// How the processes are clocked (docs/ARCHITECTURE.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {

@@ -1,4 +1,4 @@
-//! Real-time support (SPEC 6-7): the monotonic clock, absolute-deadline pacing with phase
+//! Real-time support: the monotonic clock, absolute-deadline pacing with phase
 //! offsets and overrun skipping, the real-time knobs, and the per-process latency statistics
 //! that each process hands to the launcher at the end of a run.
 //!
