@@ -115,8 +115,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     }
     let summary = sim::run(&p, &a.scenario.spec(), Some(&a.out))?;
     println!("{}", summary.human());
-    if !a.no_plot {
-        after_run(&a.out);
+    {
+        after_run(&a.out, !a.no_plot);
     }
     Ok(if summary.diverged {
         ExitCode::from(2)
@@ -125,11 +125,14 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     })
 }
 
-/// Figures and the MCAP log of a finished run; failures here are reported, not fatal.
-pub fn after_run(dir: &Path) {
-    match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
-        Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
-        Err(e) => eprintln!("warning: figures not written: {e:#}"),
+/// The MCAP log of a finished run, and its figures unless `--no-plot`; failures here are
+/// reported, not fatal.
+pub fn after_run(dir: &Path, figures: bool) {
+    if figures {
+        match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
+            Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
+            Err(e) => eprintln!("warning: figures not written: {e:#}"),
+        }
     }
     match uam::mcap_log::write_mcap(dir) {
         Ok(p) => println!("MCAP log {}", p.display()),

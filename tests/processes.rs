@@ -78,6 +78,34 @@ fn lockstep_study1_is_bit_identical_to_sim() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("lockstep speed"), "{stdout}");
     assert!(stdout.contains("deadline misses"), "{stdout}");
+    // --no-plot skips the figures only: the MCAP log is written.
+    assert!(out.join("run.mcap").is_file(), "--no-plot dropped run.mcap");
+    assert!(
+        !out.join("tracking_leader.png").exists(),
+        "--no-plot drew figures"
+    );
+    // Every process counts what it received and accepted: the plant both UAMs' commands.
+    let procs = json(&out.join("processes.json"));
+    let received: Vec<(String, u64)> = procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["name"].as_str().unwrap().to_string(),
+                p["counters"]["received"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        received,
+        [
+            ("uam-plant".to_string(), 30000),
+            ("uam-leader".to_string(), 15000),
+            ("uam-follower".to_string(), 15000)
+        ],
+        "{procs}"
+    );
 }
 
 #[test]

@@ -143,3 +143,45 @@ fn shared_memory_and_files_of_a_realtime_run_are_owner_only() {
     check_run("event", &["--no-rt", "--strategy", "event"]);
     a.join().unwrap();
 }
+
+/// The instance's `*.global_mgmt` files in /dev/shm.
+fn node_counters(inst: &str) -> Vec<PathBuf> {
+    let mut shm = Vec::new();
+    entries_of(Path::new("/dev/shm"), &format!("uam_{inst}_"), &mut shm);
+    shm.into_iter()
+        .map(|(p, _)| p)
+        .filter(|p| p.to_string_lossy().ends_with(".global_mgmt"))
+        .collect()
+}
+
+#[test]
+fn node_counter_is_removed_once_no_node_of_the_instance_is_alive() {
+    // A run alone leaves nothing of its instance's node counter.
+    let inst = format!("permgm{}", std::process::id());
+    let out = out_dir("gm");
+    let run = |inst: &str| {
+        Command::new(UAM)
+            .args(["run", "--no-plot", "--duration", "0.2", "--instance", inst])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = run(&inst);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(node_counters(&inst), Vec::<PathBuf>::new());
+    // A node the launcher did not start (a third-party client) is alive at release: the
+    // counter stays, and the launcher says so.
+    let inst = format!("permgf{}", std::process::id());
+    let (foreign, _) = uam_node::node(&inst, "foreign").unwrap();
+    let o = run(&inst);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("still alive"), "{err}");
+    assert_eq!(node_counters(&inst).len(), 1, "{err}");
+    // Once it has left, releasing the instance removes the counter.
+    drop(foreign);
+    let r = uam_node::release_instance(&inst).unwrap();
+    assert_eq!((r.alive, r.files_removed), (0, 1), "{r:?}");
+    assert_eq!(node_counters(&inst), Vec::<PathBuf>::new());
+}

@@ -99,7 +99,7 @@ pub struct RunArgs {
     /// gigabytes).
     #[arg(long, default_value_t = 1)]
     pub log_every: u64,
-    /// Skip the figures and the MCAP log written from the trajectory after the run.
+    /// Skip the figures made from the trajectory after the run (the MCAP log is still written).
     #[arg(long)]
     pub no_plot: bool,
 }
@@ -535,8 +535,22 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let witnessed = witnesses.stop();
     // Every child is reaped: nothing of this instance may stay in shared memory.
     match ipc::release_instance(&instance) {
-        Ok((dead, _)) if dead > 0 => eprintln!("uam run: cleaned up {dead} dead iceoryx2 node(s)"),
-        Ok(_) => {}
+        Ok(r) => {
+            if r.dead_cleaned > 0 {
+                eprintln!(
+                    "uam run: cleaned up {} dead iceoryx2 node(s)",
+                    r.dead_cleaned
+                );
+            }
+            if r.alive > 0 {
+                eprintln!(
+                    "uam run: warning: {} node(s) of instance {instance} that this run did not \
+                     start are still alive; its node counter stays in /dev/shm until they have \
+                     left and the instance is released again",
+                    r.alive
+                );
+            }
+        }
         Err(e) => eprintln!("uam run: warning: releasing instance {instance}: {e}"),
     }
     let wall = t0.elapsed().as_secs_f64();
@@ -545,16 +559,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .is_some_and(|f| f.starts_with("stopped by signal"));
     let result = collect(&a, &p, &instance, &procs, witnessed, failure.clone(), wall);
     // The MCAP log is made from the trajectory's complete lines, so it is finalised whatever
-    // ended the run; figures only for a run that ran (not after Ctrl-C).
-    if !a.no_plot && a.plant == PlantKind::Sim && out.join("trajectory.csv").is_file() {
-        if stopped || failure.is_some() {
-            match uam::mcap_log::write_mcap(out) {
-                Ok(p) => println!("MCAP log {}", p.display()),
-                Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
-            }
-        } else {
-            crate::cmd_sim::after_run(out);
-        }
+    // ended the run (also with --no-plot); figures only for a run that ran (not after Ctrl-C).
+    if a.plant == PlantKind::Sim && out.join("trajectory.csv").is_file() {
+        crate::cmd_sim::after_run(out, !a.no_plot && !stopped && failure.is_none());
     }
     result
 }

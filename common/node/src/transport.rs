@@ -458,10 +458,23 @@ pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
     Ok(out)
 }
 
+/// What [`release_instance`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Released {
+    /// Dead nodes whose resources were cleaned up.
+    pub dead_cleaned: usize,
+    /// `*.global_mgmt` files removed (0 while a node is alive).
+    pub files_removed: usize,
+    /// Nodes of the instance still alive (not dead): the node counter stays for them.
+    pub alive: usize,
+}
+
 /// After a run: cleans up dead nodes of the instance (a `kill -9` leaves their shared memory)
 /// and, when no node of it is alive any more, removes the 16-byte `*.global_mgmt` file each
-/// prefix leaves in `/dev/shm`. Returns (dead nodes cleaned, files removed).
-pub fn release_instance(instance: &str) -> Result<(usize, usize), IpcError> {
+/// prefix leaves in `/dev/shm`. While any node of the instance is alive (one this launcher did
+/// not start: a third-party client, a test's node) the file is that node's node counter and
+/// stays; the next release of the instance after the last node has left removes it.
+pub fn release_instance(instance: &str) -> Result<Released, IpcError> {
     let cfg = config(instance)?;
     let cleaned = cleanup_stale(&cfg)?;
     let mut alive = 0;
@@ -473,7 +486,11 @@ pub fn release_instance(instance: &str) -> Result<(usize, usize), IpcError> {
     })
     .map_err(|e| IpcError::List(format!("{e:?}")))?;
     if alive > 0 {
-        return Ok((cleaned, 0));
+        return Ok(Released {
+            dead_cleaned: cleaned,
+            files_removed: 0,
+            alive,
+        });
     }
     let prefix = format!("uam_{instance}_");
     let mut removed = 0;
@@ -495,7 +512,11 @@ pub fn release_instance(instance: &str) -> Result<(usize, usize), IpcError> {
             }
         }
     }
-    Ok((cleaned, removed))
+    Ok(Released {
+        dead_cleaned: cleaned,
+        files_removed: removed,
+        alive: 0,
+    })
 }
 
 #[cfg(test)]
