@@ -6,19 +6,20 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use uam_common::config::{ObjectModel, Params};
-use uam_common::control::LeaderLaw;
-use uam_common::scenario::ScenarioKind;
-use uam_common::sim::{self, RunSpec};
+use uam_control::scenario::ScenarioKind;
+use uam_control::LeaderLaw;
+use uam_model::params::{ObjectModel, Params};
+use uam_node::args::choice;
+use {uam_control::RunSpec, uam_plant::pipeline as sim};
 
 /// Options shared by `uam sim` and `uam run`: what to fly and with which parameters.
 #[derive(Args, Debug, Clone)]
 pub struct ScenarioArgs {
     /// study1 | study2 | study3 | hover | step
-    #[arg(long, default_value = "study1", value_parser = parse::<ScenarioKind>)]
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     pub scenario: ScenarioKind,
     /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
-    #[arg(long, default_value = "model", value_parser = parse::<LeaderLaw>)]
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
     /// Object model: rigid (44 states) | spring (the paper's 32).
     #[arg(long, value_parser = parse::<ObjectModel>)]
@@ -81,7 +82,7 @@ impl ScenarioArgs {
     /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
     pub fn spec(&self, p: &Params) -> Result<RunSpec> {
         let trajectory = match &self.trajectory {
-            Some(f) => Some(uam_common::trajectory::Trajectory::load_for_run(f, p)?),
+            Some(f) => Some(uam_control::trajectory::Trajectory::load_for_run(f, p)?),
             None => None,
         };
         Ok(RunSpec {
@@ -115,7 +116,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
             .scenario
             .duration
             .context("--open-loop needs --duration")?;
-        uam_common::sim::open_loop(&p, inputs, d, &a.out).map_err(|e| anyhow::anyhow!("{e}"))?;
+        uam_plant::pipeline::open_loop(&p, inputs, d, &a.out)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         println!(
             "open-loop trajectory written to {}",
             a.out.join("trajectory.csv").display()
@@ -124,8 +126,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     }
     let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
     println!("{}", summary.human());
-    if !a.no_plot {
-        after_run(&a.out);
+    {
+        after_run(&a.out, !a.no_plot);
     }
     Ok(if summary.diverged {
         ExitCode::from(2)
@@ -134,11 +136,14 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     })
 }
 
-/// Figures and the MCAP log of a finished run; failures here are reported, not fatal.
-pub fn after_run(dir: &Path) {
-    match uam::plot::plot_runs(&[dir.to_path_buf()], dir) {
-        Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
-        Err(e) => eprintln!("warning: figures not written: {e:#}"),
+/// The MCAP log of a finished run, and its figures unless `--no-plot`; failures here are
+/// reported, not fatal.
+pub fn after_run(dir: &Path, figures: bool) {
+    if figures {
+        match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
+            Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
+            Err(e) => eprintln!("warning: figures not written: {e:#}"),
+        }
     }
     match uam::mcap_log::write_mcap(dir) {
         Ok(p) => println!("MCAP log {}", p.display()),
@@ -150,7 +155,7 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
     let out = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| dirs[0].clone());
-    let figs = uam::plot::plot_runs(dirs, &out)?;
+    let figs = uam::figures::plot_runs(dirs, &out)?;
     for f in &figs {
         println!("{}", f.display());
     }
@@ -163,15 +168,19 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>) -> Result<ExitCode> {
     if let Some(f) = trajectory {
         // One line before anything runs if the file is bad.
         let p = ScenarioArgs::study1().params()?;
-        uam_common::trajectory::Trajectory::load_for_run(f, &p)?;
+        uam_control::trajectory::Trajectory::load_for_run(f, &p)?;
     }
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();
         match trajectory {
             Some(f) => a.trajectory = Some(f.to_path_buf()),
-            None => a.scenario = v.scenario.parse().map_err(anyhow::Error::msg)?,
+            None => {
+                a.scenario =
+                    choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?
+            }
         }
-        a.controller = v.controller.parse().map_err(anyhow::Error::msg)?;
+        a.controller =
+            clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
         let p = a.params()?;

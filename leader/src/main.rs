@@ -1,16 +1,16 @@
 //! `uam-leader`: the leader's controller (eqs. 18-19, or the baseline) as its own process.
-//! Opens only `leader/*`.
+//! Opens only `leader/*`. `main` builds the law and hands it to the harness
+//! (`uam_node::serve_controller`), whose loop holds the pacer.
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
-use uam_common::cli::{self, ControllerArgs};
-use uam_common::control::{Leader, LeaderLaw};
-use uam_common::ipc::End;
-use uam_common::msg::Role;
-use uam_common::scenario::ScenarioKind;
-use uam_common::sim::RunSpec;
+use uam_control::scenario::ScenarioKind;
+use uam_control::{Leader, LeaderLaw, RunSpec};
+use uam_msg::Role;
+use uam_node::args::choice;
+use uam_node::ControllerArgs;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -21,38 +21,39 @@ struct Args {
     #[command(flatten)]
     c: ControllerArgs,
     /// study1 | study2 | study3 | hover | step
-    #[arg(long, default_value = "study1")]
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     scenario: ScenarioKind,
     /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
     #[arg(long)]
     trajectory: Option<std::path::PathBuf>,
     /// model | baseline
-    #[arg(long, default_value = "model")]
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     controller: LeaderLaw,
     /// Override the scenario's duration, s.
     #[arg(long)]
     duration: Option<f64>,
 }
 
-fn run(a: &Args) -> Result<End, String> {
-    let p = a.c.params()?;
-    let trajectory = match &a.trajectory {
-        Some(f) => Some(
-            uam_common::trajectory::Trajectory::load_for_run(f, &p).map_err(|e| e.to_string())?,
-        ),
-        None => None,
-    };
-    let spec = RunSpec {
-        scenario: a.scenario,
-        law: a.controller,
-        duration_s: a.duration,
-        trajectory,
-    };
-    let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
-    a.c.serve(Role::Leader, &p, &mut ctrl)
-        .map_err(|e| e.to_string())
-}
-
 fn main() -> ExitCode {
-    cli::exit(run(&Args::parse()))
+    let a = Args::parse();
+    uam_node::exit((|| {
+        let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
+        let trajectory = match &a.trajectory {
+            Some(f) => Some(uam_control::trajectory::Trajectory::load_for_run(f, &p)?),
+            None => None,
+        };
+        let spec = RunSpec {
+            scenario: a.scenario,
+            law: a.controller,
+            duration_s: a.duration,
+            trajectory,
+        };
+        let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
+        Ok(uam_node::serve_controller(
+            &a.c,
+            Role::Leader,
+            &p,
+            &mut ctrl,
+        )?)
+    })())
 }

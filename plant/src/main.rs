@@ -1,5 +1,5 @@
 //! `uam-plant`: the plant process. Publishes each UAM's state on `uam/<instance>/<role>/state`
-//! and takes the commands from `<role>/command` (the loop in `uam_plant::serve`); what stands
+//! and takes the commands from `<role>/command` (the loop in `uam_node::serve`); what stands
 //! behind them is a backend: the simulated pair (default) or a recorded run (`replay`).
 //!
 //! lockstep: the plant is the clock; every tick waits (bounded) for both answers, so the run is
@@ -12,13 +12,14 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 
-use uam_common::control::LeaderLaw;
-use uam_common::ipc::End;
-use uam_common::scenario::ScenarioKind;
-use uam_common::sim::RunSpec;
+use uam_control::scenario::ScenarioKind;
+use uam_control::LeaderLaw;
+use uam_control::RunSpec;
+use uam_node::args::choice;
+use uam_node::End;
+use uam_node::{Backend, LoopArgs};
 use uam_plant::replay::ReplayBackend;
 use uam_plant::sim::SimBackend;
-use uam_plant::{Backend, LoopArgs};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Kind {
@@ -40,13 +41,13 @@ struct Args {
     #[arg(long, required_if_eq("backend", "replay"))]
     replay: Option<PathBuf>,
     /// study1 | study2 | study3 | hover | step (for the summary's metrics and duration).
-    #[arg(long, default_value = "study1")]
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     scenario: ScenarioKind,
     /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
     #[arg(long)]
     trajectory: Option<PathBuf>,
     /// model | baseline (named in the summary).
-    #[arg(long, default_value = "model")]
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     controller: LeaderLaw,
     /// Override the scenario's (or the recording's) duration, s.
     #[arg(long)]
@@ -64,7 +65,7 @@ fn run(a: &Args) -> Result<End> {
     let mut backend: Box<dyn Backend> = match a.backend {
         Kind::Sim => {
             let trajectory = match &a.trajectory {
-                Some(f) => Some(uam_common::trajectory::Trajectory::load_for_run(f, &p)?),
+                Some(f) => Some(uam_control::trajectory::Trajectory::load_for_run(f, &p)?),
                 None => None,
             };
             let spec = RunSpec {
@@ -90,9 +91,9 @@ fn run(a: &Args) -> Result<End> {
             )
         }
     };
-    uam_plant::serve("uam-plant", &a.lp, backend.as_mut())
+    uam_node::serve("uam-plant", &a.lp, backend.as_mut())
 }
 
 fn main() -> ExitCode {
-    uam_plant::exit(run(&Args::parse()))
+    uam_node::exit(run(&Args::parse()))
 }

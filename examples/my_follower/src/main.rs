@@ -7,11 +7,12 @@
 //! uam run --follower-bin target/release/my-follower
 //! ```
 //!
-//! The law is [`MyFollower::step`]; everything else, the harness gives for free: the command
-//! line the launcher passes, the iceoryx2 ports of the follower's own services (never the
-//! leader's), validation of every state, lockstep answering or realtime pacing, holds when
-//! the state goes stale, stamps, and the stats file of the deadline report
-//! (docs/CONTROLLERS.md).
+//! The law is [`MyFollower::step`]: one [`Actuation`] (rotor inputs, joint torques, its
+//! references) per [`Measured`] state. Everything else, the harness (`uam_node`) gives for
+//! free: the command line the launcher passes, the iceoryx2 ports of the follower's own
+//! services (never the leader's), validation of every state, lockstep answering or realtime
+//! pacing, the command's header, sequence numbers and stamps, the HOLD when the state goes
+//! stale, and the stats file of the deadline report (docs/CONTROLLERS.md).
 //!
 //! This law: an admittance on the tared, low-passed gripper wrench (v = beta F, the pitch
 //! torque standing in for force along x; eq. 21), Lee's SE(3) controller on the resulting
@@ -23,16 +24,14 @@ use std::process::ExitCode;
 use clap::Parser;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use uam_common::cli::{self, ControllerArgs};
-use uam_common::config::Params;
-use uam_common::control::lee::{lee, LeeGains};
-use uam_common::control::{
-    answer, arm_reference, computed_torque, hold_from, wrench_generalised, Controller, LowPass,
-    Measured,
+use uam_control::lee::{lee, LeeGains};
+use uam_control::{
+    arm_reference, computed_torque, wrench_generalised, Actuation, Controller, LowPass, Measured,
 };
-use uam_common::ipc::End;
-use uam_common::model::{UamData, UamModel, G};
-use uam_common::msg::{CommandV1, Role, StateV1, MAX_JOINTS};
+use uam_model::params::Params;
+use uam_model::{UamData, UamModel};
+use uam_msg::{Role, MAX_JOINTS};
+use uam_node::ControllerArgs;
 
 #[derive(Parser, Debug)]
 #[command(name = "my-follower", about = "Example follower controller process")]
@@ -44,6 +43,10 @@ struct Args {
     role: String,
 }
 
+/// What the hovering pair's wrench reading means: the raw wrench, the body torque and the
+/// joint torques it produces (J^T F).
+type Tare = ([f64; 6], Vector3<f64>, [f64; MAX_JOINTS]);
+
 /// The controller's own state: model, filters, the tare and the admittance reference.
 struct MyFollower {
     p: Params,
@@ -53,12 +56,9 @@ struct MyFollower {
     inertia: Matrix3<f64>,
     dt: f64,
     wrench: LowPass<6>,
-    tare: Option<([f64; 6], Vector3<f64>, [f64; MAX_JOINTS])>,
+    tare: Option<Tare>,
     p_ref: Vector3<f64>,
     yaw_ref: f64,
-    seq: u64,
-    last: CommandV1,
-    hover_thrust: f64,
 }
 
 impl MyFollower {
@@ -80,13 +80,6 @@ impl MyFollower {
             tare: None,
             p_ref: Vector3::zeros(),
             yaw_ref: 0.0,
-            seq: 0,
-            last: CommandV1 {
-                role: Role::Follower as u32,
-                n_joints: p.n_joints() as u32,
-                ..CommandV1::ZERO
-            },
-            hover_thrust: (model.total_mass + p.object.mass / 2.0) * G,
             data: UamData::new(&model),
             model,
             p: p.clone(),
@@ -95,21 +88,12 @@ impl MyFollower {
 }
 
 impl Controller for MyFollower {
-    fn step(&mut self, s: &StateV1) -> CommandV1 {
-        self.seq += 1;
-        let mut cmd = answer(Role::Follower, self.model.n, self.seq, s);
-        let m = Measured::from(s);
+    fn step(&mut self, m: &Measured) -> Actuation {
         let c = &self.p.control;
         // Tare at the first state: the hovering pair's reading is the load share.
         let (tare, tare_body, tare_joints) = *self.tare.get_or_insert_with(|| {
-            uam_common::model::kinematics(
-                &self.model,
-                &mut self.data,
-                &m.position,
-                &m.attitude,
-                &m.q,
-            );
-            let w = s.wrench;
+            uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
+            let w = m.wrench;
             let g = wrench_generalised(
                 &self.model,
                 &mut self.data,
@@ -122,11 +106,12 @@ impl Controller for MyFollower {
             joints[..self.model.n].copy_from_slice(&g.as_slice()[6..6 + self.model.n]);
             (w, Vector3::new(g[3], g[4], g[5]), joints)
         });
-        let w = self.wrench.update(&s.wrench);
+        let w = self.wrench.update(&m.wrench);
         let heading = UnitQuaternion::from_euler_angles(0.0, 0.0, m.yaw);
         let df = heading.inverse() * Vector3::new(w[0] - tare[0], w[1] - tare[1], w[2] - tare[2]);
         let dm = heading.inverse() * Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
-        // Admittance: the beam's push moves the reference.
+        // Admittance: the beam's push moves the reference (eq. 21; the pitch torque counts as
+        // force along x, where the beam's drag shows as torque at the gripper).
         let v_d = heading
             * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
         let yaw_rate = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
@@ -136,7 +121,7 @@ impl Controller for MyFollower {
             &self.gains,
             self.model.total_mass,
             &self.inertia,
-            &m,
+            m,
             &self.p_ref,
             &v_d,
             &Vector3::zeros(),
@@ -145,13 +130,14 @@ impl Controller for MyFollower {
             &Vector3::new(0.0, 0.0, -tare[2]),
         );
         let la = self.p.uav.arm_length;
-        cmd.u = [
+        let mut a = Actuation::ZERO;
+        a.u = [
             out.thrust,
             (out.torque.x - tare_body.x) / la,
             out.torque.y / la,
             out.torque.z,
         ];
-        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, &m, out.omega_dot.x);
+        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, out.omega_dot.x);
         let base = [
             out.acc.x,
             out.acc.y,
@@ -163,7 +149,7 @@ impl Controller for MyFollower {
         let (tau, _) = computed_torque(
             &self.model,
             &mut self.data,
-            &m,
+            m,
             &base,
             &q_d,
             &qd_d,
@@ -172,31 +158,29 @@ impl Controller for MyFollower {
             &c.arm_kd,
         );
         for k in 0..self.model.n {
-            cmd.tau[k] = tau[k] - tare_joints[k];
+            a.tau[k] = tau[k] - tare_joints[k];
         }
-        cmd.ref_position = self.p_ref.into();
-        cmd.ref_yaw = self.yaw_ref;
-        self.last = cmd;
-        cmd
+        a.ref_position = self.p_ref.into();
+        a.ref_yaw = self.yaw_ref;
+        a
     }
-
-    fn hold(&mut self, last: &StateV1) -> CommandV1 {
-        self.seq += 1;
-        self.last = hold_from(&self.last, self.hover_thrust, self.seq, last);
-        self.last
-    }
-}
-
-fn run(a: &Args) -> Result<End, String> {
-    if a.role != "follower" {
-        return Err(format!("--role {}: this example is a follower", a.role));
-    }
-    let p = a.c.params()?;
-    let mut ctrl = MyFollower::new(&p);
-    a.c.serve(Role::Follower, &p, &mut ctrl)
-        .map_err(|e| e.to_string())
 }
 
 fn main() -> ExitCode {
-    cli::exit(run(&Args::parse()))
+    let a = Args::parse();
+    uam_node::exit((|| {
+        anyhow::ensure!(
+            a.role == "follower",
+            "--role {}: this example is a follower",
+            a.role
+        );
+        let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
+        let mut ctrl = MyFollower::new(&p);
+        Ok(uam_node::serve_controller(
+            &a.c,
+            Role::Follower,
+            &p,
+            &mut ctrl,
+        )?)
+    })())
 }

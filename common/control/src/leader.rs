@@ -1,0 +1,124 @@
+//! The leader UAM: the paper's model-based controller, eq. (18) for the UAV and computed
+//! torque eq. (19) for the arm, with the errata and the changes of docs/MODEL.md; or the Study II
+//! baseline.
+
+use nalgebra::Vector3;
+
+use super::baseline::Baseline;
+use super::{
+    arm_reference, computed_torque, tilt_reference, wrap, wrench_generalised, Actuation,
+    Controller, LeaderLaw, LowPass, Measured,
+};
+use crate::scenario::Scenario;
+use uam_model::params::Params;
+use uam_model::{UamData, UamModel, G};
+
+#[derive(Debug, Clone)]
+pub struct Leader {
+    p: Params,
+    law: LeaderLaw,
+    model: UamModel,
+    data: UamData,
+    scenario: Scenario,
+    force_z: LowPass<1>,
+    baseline: Baseline,
+}
+
+impl Leader {
+    pub fn new(p: &Params, scenario: Scenario, law: LeaderLaw) -> Leader {
+        let model = UamModel::new(p);
+        let dt = 1.0 / p.timing.control_hz;
+        Leader {
+            p: p.clone(),
+            law,
+            data: UamData::new(&model),
+            model,
+            scenario,
+            force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
+            baseline: Baseline::new(p),
+        }
+    }
+
+    /// Eqs. (18)-(19): outer position PD to tilt references, feedback-linearising attitude
+    /// loop, RNE reaction compensation on the joint axis, load share in thrust, computed-torque
+    /// arm with the measured gripper wrench term.
+    fn model_law(&mut self, m: &Measured, cmd: &mut Actuation) {
+        let c = &self.p.control;
+        let r = self.scenario.reference(m.t);
+        let e = m.position - r.position;
+        let ed = m.velocity - r.velocity;
+        let acc = r.acceleration
+            - Vector3::from(c.pos_kp).component_mul(&e)
+            - Vector3::from(c.pos_kd).component_mul(&ed);
+        let (roll_d, pitch_d) = tilt_reference(&acc, r.yaw, c.max_tilt);
+        let ib = self.p.uav.inertia;
+        let la = self.p.uav.arm_length;
+        let w = m.omega;
+        // Commanded body angular accelerations (body rates stand in for Euler rates: errata 2).
+        let wdot = Vector3::new(
+            -c.tilt_kd * w.x - c.tilt_kp * (m.roll - roll_d),
+            -c.tilt_kd * w.y - c.tilt_kp * (m.pitch - pitch_d),
+            -c.yaw_kd * (w.z - r.yaw_rate) - c.yaw_kp * wrap(m.yaw - r.yaw),
+        );
+        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, wdot.x);
+        let (tau, reaction) = computed_torque(
+            &self.model,
+            &mut self.data,
+            m,
+            &[acc.x, acc.y, acc.z, wdot.x, wdot.y, wdot.z],
+            &q_d,
+            &qd_d,
+            &qdd_d,
+            &c.arm_kp,
+            &c.arm_kd,
+        );
+        let jf = wrench_generalised(&self.model, &mut self.data, &m.force, &m.torque);
+        let fz = self.force_z.update(&[m.force.z])[0];
+        let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
+        let a = [
+            (ib[1] - ib[2]) / ib[0],
+            (ib[2] - ib[0]) / ib[1],
+            (ib[0] - ib[1]) / ib[2],
+        ];
+        // eq. (18): feedback linearisation; reaction torques as torques (errata 4: / l_a only).
+        let mut u = [
+            (self.model.total_mass * (acc.z + G) - fz) / tilt,
+            ib[0] / la * (wdot.x - a[0] * w.y * w.z),
+            ib[1] / la * (wdot.y - a[1] * w.x * w.z),
+            ib[2] * (wdot.z - a[2] * w.x * w.y),
+        ];
+        // The arm's reaction on the body includes the load it carries: the RNE's backward
+        // recursion starts from the measured gripper wrench (paper Sec. II.A), i.e. the base
+        // rows of -J^T F add to the inertial reaction.
+        let compensate = match self.p.object.model {
+            uam_model::params::ObjectModel::Rigid => c.reaction_compensation,
+            uam_model::params::ObjectModel::Spring => c.reaction_compensation_spring,
+        };
+        for k in 0..3 {
+            if compensate[k] {
+                u[1 + k] += (reaction[3 + k] - jf[3 + k]) / if k < 2 { la } else { 1.0 };
+            }
+        }
+        cmd.u = u;
+        for k in 0..self.model.n {
+            // eq. (19): cancel what the measured wrench does to the joints.
+            cmd.tau[k] = tau[k] - jf[6 + k];
+        }
+        cmd.ref_position = [r.position.x, r.position.y, r.position.z];
+        cmd.ref_yaw = r.yaw;
+    }
+}
+
+impl Controller for Leader {
+    fn step(&mut self, m: &Measured) -> Actuation {
+        let mut cmd = Actuation::ZERO;
+        match self.law {
+            LeaderLaw::Model => self.model_law(m, &mut cmd),
+            LeaderLaw::Baseline => {
+                let r = self.scenario.reference(m.t);
+                self.baseline.step(&self.model, m, &r, &mut cmd);
+            }
+        }
+        cmd
+    }
+}

@@ -1,0 +1,34 @@
+//! One process of a run, plant side or controller: the iceoryx2 transport ([`transport`],
+//! [`shm`]), stopping ([`stop`]), waiting ([`wait`]), the command line every process takes
+//! ([`args`]), the stats file ([`stats_file`]), the two loops ([`plant_loop`] over a
+//! [`Backend`], [`controller_loop`] over a `uam_control::Controller` through its
+//! [`respond::Responder`]) and the one-line exit ([`exit`]).
+
+pub mod args;
+pub mod backend;
+pub mod controller_loop;
+pub mod exit;
+pub mod plant_loop;
+pub mod respond;
+pub mod shm;
+pub mod stats_file;
+pub mod stop;
+pub mod transport;
+pub mod wait;
+
+pub use args::{knobs_for, read_params, ControllerArgs, ProcessArgs};
+pub use backend::{screen, Backend, PortStats, Tick};
+pub use controller_loop::{serve_controller, LoopError};
+pub use exit::{chain, exit};
+pub use plant_loop::{serve, LoopArgs};
+pub use respond::Responder;
+pub use stats_file::{
+    read_stats, write_json, write_stats, End, IoCounters, ProcessStats, ReadStats,
+};
+pub use stop::{install_signal_handlers, stop_requested, stop_signal};
+pub use transport::{
+    check_instance, cleanup_stale, config, list_services, node, pubsub, release_instance,
+    service_name, Ipc, IpcError, Released, Rx, ServiceEntry, Topic, Tx, MAX_INSTANCE_LEN,
+    MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS,
+};
+pub use wait::{Mode, Poller, LOCKSTEP_SLEEP_NS, LOCKSTEP_SPIN_NS};
