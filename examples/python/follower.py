@@ -345,7 +345,7 @@ def _on_signal(sig, _frame):
 
 
 class Loop:
-    """What ipc::run_controller does around the law."""
+    """What the Rust harness (uam_node::serve_controller) does around a law."""
 
     def __init__(self, a, p, law):
         self.a = a
@@ -444,13 +444,13 @@ class Loop:
                     continue
                 silent(t0)
                 # Yield-poll first (the plant's next state comes within a tick), then sleep in
-                # 20 us steps (ipc::Poller).
+                # 20 us steps (uam_node::Poller).
                 idle_since = idle_since or t0
                 if t0 - idle_since < spin_ns:
                     os.sched_yield()
                 else:
                     time.sleep(20e-6)
-        # Realtime: absolute deadlines k * period + offset on CLOCK_MONOTONIC (rt::Pacer).
+        # Realtime: absolute deadlines k * period + offset on CLOCK_MONOTONIC (uam_rt::Pacer).
         stale = False
         cycle = (um.now_ns() - self.offset_ns) // self.period_ns + 1
         while True:
@@ -514,7 +514,7 @@ def _knob(name, f):
 
 
 def apply_knobs(a):
-    """ipc::knobs_for: SCHED_FIFO, mlockall and pinning in realtime; 1 ns timer slack always.
+    """uam_node::knobs_for: SCHED_FIFO, mlockall and pinning in realtime; 1 ns timer slack always.
     A refused knob is a warning, never fatal."""
 
     def libc_call(rc_fn):

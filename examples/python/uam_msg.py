@@ -1,9 +1,10 @@
 """The uam message contract for Python controllers, on the iceoryx2 Python bindings.
 
-Mirrors common/src/msg.rs (the `#[repr(C)]` payloads `uam_state_v1` and `uam_command_v1`,
-their flags and the receiver's validation) and common/src/ipc.rs (service names, the
-instance's iceoryx2 file prefix `uam_<instance>_`, and the one service builder every process
-uses: history 0, subscriber buffer 1, safe overflow, 4 publishers, 4 subscribers, 8 nodes).
+Mirrors the Rust crates: uam_msg (common/msg: the `#[repr(C)]` payloads `uam_state_v1` and
+`uam_command_v1`, their flags and the receiver's validation) and uam_node (common/node:
+service names, the instance's iceoryx2 file prefix `uam_<instance>_`, and the one service
+builder every process uses: history 0, subscriber buffer 1, safe overflow, 4 publishers,
+4 subscribers, 8 nodes; the stats file).
 A service opened with a different payload layout, type name or quality of service is refused
 by iceoryx2, so a mismatch here fails at start-up, never as misread numbers.
 
@@ -18,7 +19,7 @@ import iceoryx2 as iox2
 
 ICEORYX2_VERSION = "0.10.0"
 
-# Largest arm the fixed-size types carry (msg.rs MAX_JOINTS).
+# Largest arm the fixed-size types carry (uam_msg::MAX_JOINTS).
 MAX_JOINTS = 6
 
 ROLE_LEADER = 0
@@ -33,7 +34,7 @@ STATE_LAST = 4
 COMMAND_HOLD = 1
 COMMAND_SATURATED = 2
 
-# ipc.rs: room for the real port plus rogue-publisher tests.
+# uam_node::transport: room for the real port plus rogue-publisher tests.
 MAX_PUBLISHERS = 4
 MAX_SUBSCRIBERS = 4
 MAX_NODES = 8
@@ -98,7 +99,7 @@ class CommandV1(ctypes.Structure):
 assert ctypes.sizeof(StateV1) == 288 and ctypes.alignment(StateV1) == 8
 assert ctypes.sizeof(CommandV1) == 168 and ctypes.alignment(CommandV1) == 8
 
-# msg.rs `limits`: what a receiver accepts.
+# uam_msg::limits: what a receiver accepts.
 POSITION_M = 1.0e4
 VELOCITY_M_S = 1.0e3
 OMEGA_RAD_S = 1.0e3
@@ -116,7 +117,7 @@ def _all_below(values, bound):
 
 
 def validate_state(s, role, n_joints, last_seq):
-    """msg.rs StateV1::validate: None if acceptable, else the reason (a counter name)."""
+    """uam_msg::StateV1::validate: None if acceptable, else the reason (a counter name)."""
     if s.role != role or s.n_joints != n_joints:
         return "header"
     if last_seq is not None and s.seq <= last_seq:
@@ -158,7 +159,7 @@ def service_name(instance, role, topic):
 
 
 def config(instance):
-    """The instance's iceoryx2 config: its own file prefix, as ipc::config builds it."""
+    """The instance's iceoryx2 config: its own file prefix, as uam_node::config builds it."""
     check_instance(instance)
     c = iox2.config.default()
     c.global_cfg.prefix = iox2.FileName.new(f"uam_{instance}_")
@@ -167,7 +168,7 @@ def config(instance):
 
 def node(instance, name):
     """A node of this instance (signal handling is the caller's), after removing what dead
-    nodes of crashed runs left behind; its files made owner-only as ipc::node does."""
+    nodes of crashed runs left behind; its files made owner-only as uam_node::node does."""
     cfg = config(instance)
     n = (
         iox2.NodeBuilder.new()
@@ -183,7 +184,7 @@ def node(instance, name):
 
 def _owner_only(instance, cfg, n):
     # iceoryx2 0.10 leaves the instance's node counter in /dev/shm at 0666 and the node's
-    # directory at 0750 (ipc.rs `owner_only` says why); take group and other access off.
+    # directory at 0750 (uam_node::shm says why); take group and other access off.
     prefix = f"uam_{instance}_"
     try:
         names = os.listdir("/dev/shm")
@@ -218,7 +219,7 @@ def _narrow(path, mode):
 
 
 def pubsub(n, name, payload):
-    """The one builder of every data service (ipc::pubsub): latest value."""
+    """The one builder of every data service (uam_node::pubsub): latest value."""
     return (
         n.service_builder(iox2.ServiceName.new(name))
         .publish_subscribe(payload)
@@ -234,7 +235,7 @@ def pubsub(n, name, payload):
 
 
 def event_service(n, name):
-    """Wake-up events of `--strategy event`: same name as the data service (ipc.rs)."""
+    """Wake-up events of `--strategy event`: same name as the data service (uam_node::transport)."""
     return (
         n.service_builder(iox2.ServiceName.new(name))
         .event()
@@ -283,8 +284,8 @@ class Tx:
             self.notifier.notify()
 
 
-# ---- The stats file every process writes at exit (ipc::ProcessStats, rt::LatencyStats) ----
-# Histograms are HdrHistogram V2 encodings with the bounds of rt.rs (1 ns .. 10 s, 3
+# ---- The stats file every process writes at exit (uam_node::ProcessStats, uam_rt::LatencyStats) ----
+# Histograms are HdrHistogram V2 encodings with the bounds of uam_rt (1 ns .. 10 s, 3
 # significant digits), so `uam run` merges a Python controller's numbers into the deadline
 # report exactly like a Rust one's.
 
@@ -301,7 +302,7 @@ _LEADING_ZERO_BASE = 64 - _SUB_BUCKET_COUNT_MAGNITUDE
 
 
 class Histogram:
-    """The counts array of an hdrhistogram with rt.rs's bounds (saturating record)."""
+    """The counts array of an hdrhistogram with uam_rt's bounds (saturating record)."""
 
     def __init__(self):
         self.counts = {}
@@ -361,7 +362,7 @@ class Histogram:
 
 
 class LatencyStats:
-    """rt::LatencyStats: histograms, loop counters and late events of one process."""
+    """uam_rt::LatencyStats: histograms, loop counters and late events of one process."""
 
     def __init__(self, process, period_ns, cpu=None):
         self.process = process
@@ -382,7 +383,7 @@ class LatencyStats:
         self.events = []
 
     def _event(self, kind, t_ns, value_ns):
-        # A late interval touching the previous one of its kind extends it (rt.rs push_event).
+        # A late interval touching the previous one of its kind extends it (uam_rt push_event).
         start = t_ns - value_ns
         if self.events and self.events[-1]["kind"] == kind and start <= self.events[-1]["t_ns"]:
             last = self.events[-1]
@@ -430,7 +431,7 @@ class LatencyStats:
 
 
 def io_counters():
-    """ipc::IoCounters, all zero."""
+    """uam_node::IoCounters, all zero."""
     return dict(
         received=0,
         rejected_non_finite=0,
@@ -447,7 +448,7 @@ def io_counters():
 
 
 def write_stats(path, process, mode, end, counters, knobs, latency):
-    """The `--stats FILE` of ipc::write_stats. `end` is "completed", "stopped" or an error
+    """The `--stats FILE` of uam_node::write_stats. `end` is "completed", "stopped" or an error
     text (written as {"failed": text})."""
     import json
 

@@ -253,8 +253,8 @@ impl Trajectory {
             let (v, mut a) = clamped_spline(&t, &y);
             a[0] = 0.0;
             a[n] = 0.0;
-            for i in 0..n {
-                segments[i][axis] = hermite5(
+            for (i, seg) in segments.iter_mut().enumerate() {
+                seg[axis] = hermite5(
                     t[i + 1] - t[i],
                     (y[i], v[i], a[i]),
                     (y[i + 1], v[i + 1], a[i + 1]),
