@@ -355,6 +355,7 @@ class Loop:
         self.period_ns = int(round(1e9 / hz))
         self.stale_ns = p["timing"]["stale_periods"] * self.period_ns
         event = a.strategy == "event"
+        self.event = event
         default_offset = 0 if event else self.period_ns // 2
         off = a.offset_us * 1000 if a.offset_us is not None else default_offset
         self.offset_ns = min(off, self.period_ns - 1)
@@ -466,11 +467,21 @@ class Loop:
             overrun = now > deadline
             if not overrun:
                 sleep_until(deadline)
+            s = None
+            if self.event:
+                # Event-driven: the state is expected at the deadline (the plant's tick plus
+                # the offset); poll for it, yielding the core, until half a period after.
+                bound = deadline + self.period_ns // 2
+                while s is None and um.now_ns() < bound and not _stop:
+                    s = self.fresh()
+                    if s is None:
+                        os.sched_yield()
             woke = um.now_ns()
             self.stats.record_tick(deadline, woke, skipped, overrun)
             cycle += 1
             t0 = woke
-            s = self.fresh()
+            if s is None:
+                s = self.fresh()
             if s is not None:
                 self.answer(s, t0)
                 self.stats.record_compute(t0, um.now_ns())
