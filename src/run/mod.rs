@@ -150,6 +150,9 @@ fn binaries(dir: &Path, bins: [&str; 3]) -> Result<PathBuf> {
             cmd.args(["--profile", other]);
         }
     }
+    // With the launcher's own package in the build, the binaries get the features of a
+    // workspace build (and of `cargo run`), never a variant of their own.
+    cmd.args(["-p", "uam"]);
     for b in bins {
         cmd.args(["-p", b]);
     }
@@ -404,6 +407,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     if a.log_every == 0 {
         bail!("--log-every: 0 must be at least 1");
+    }
+    if let Some(f) = &a.bridge_config {
+        uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
     }
     let dir = binaries(&dir, bins)?;
 
