@@ -193,6 +193,9 @@ fn binaries(dir: &Path, bins: &[&str]) -> Result<PathBuf> {
             cmd.args(["--profile", other]);
         }
     }
+    // With the launcher's own package in the build, the binaries get the features of a
+    // workspace build (and of `cargo run`), never a variant of their own.
+    cmd.args(["-p", "uam"]);
     for b in bins {
         cmd.args(["-p", *b]);
     }
@@ -450,6 +453,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     if a.log_every == 0 {
         bail!("--log-every: 0 must be at least 1");
+    }
+    if let Some(f) = &a.bridge_config {
+        uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
     }
     // Only the built-in binaries that run are looked for (and built if missing).
     let builtin: Vec<&'static str> = bins
