@@ -327,7 +327,7 @@ fn the_example_rust_follower_runs_and_lockstep_stays_byte_identical() {
         p["processes"][2]["command"]
             .as_str()
             .unwrap()
-            .ends_with("my-follower --role follower"),
+            .ends_with("my-follower"),
         "{p}"
     );
 }
@@ -370,4 +370,32 @@ fn study_runs_its_comparisons_on_a_trajectory() {
         String::from_utf8_lossy(&bad.stderr).trim().lines().count(),
         1
     );
+}
+
+#[test]
+fn a_leader_binary_in_the_leader_slot_flies_and_in_the_follower_slot_refuses() {
+    let dir = Path::new(UAM).parent().unwrap();
+    let leader = dir.join("uam-leader");
+    let (a, o) = run(
+        "lbin",
+        &["--leader-bin", leader.to_str().unwrap(), "--no-plot"],
+    );
+    check(&o, "uam run --leader-bin uam-leader");
+    let (b, o) = run("lbin-ref", &["--no-plot"]);
+    check(&o, "uam run");
+    let ta = std::fs::read(a.join("trajectory.csv")).unwrap();
+    let tb = std::fs::read(b.join("trajectory.csv")).unwrap();
+    assert!(ta == tb, "the leader slot's replacement changed the run");
+    // A leader binary started in the follower's slot is told its role and refuses, in one line.
+    let (_, o) = run(
+        "lbin-wrong",
+        &["--follower-bin", leader.to_str().unwrap(), "--no-plot"],
+    );
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--role follower: this process is the leader"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
 }

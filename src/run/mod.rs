@@ -146,28 +146,25 @@ impl RunArgs {
 }
 
 /// The program and leading arguments of each process: the built-in binary in `dir`, or the
-/// replacement `--leader-bin`, `--follower-bin`, `--follower-cmd` names. Replacements are told
-/// their role (`--role`), which the built-in binaries know already.
+/// replacement `--leader-bin`, `--follower-bin`, `--follower-cmd` names. Each controller,
+/// built-in or not, is then told its role (`--role`) with the rest of its flags.
 fn commands(a: &RunArgs, dir: &Path, bins: [&str; 3]) -> Result<Vec<(PathBuf, Vec<String>)>> {
     let mut out: Vec<(PathBuf, Vec<String>)> =
         bins.iter().map(|b| (dir.join(b), Vec::new())).collect();
-    let role = |r: &str| vec!["--role".to_string(), r.to_string()];
     if let Some(b) = &a.leader_bin {
         anyhow::ensure!(b.is_file(), "--leader-bin {}: no such file", b.display());
-        out[1] = (b.clone(), role("leader"));
+        out[1] = (b.clone(), Vec::new());
     }
     if let Some(b) = &a.follower_bin {
         anyhow::ensure!(b.is_file(), "--follower-bin {}: no such file", b.display());
-        out[2] = (b.clone(), role("follower"));
+        out[2] = (b.clone(), Vec::new());
     }
     if let Some(c) = &a.follower_cmd {
         let mut words = c.split_whitespace().map(str::to_string);
         let program = words.next().context(
             "--follower-cmd: empty command (expected e.g. \"python3 examples/python/follower.py\")",
         )?;
-        let mut args: Vec<String> = words.collect();
-        args.extend(role("follower"));
-        out[2] = (PathBuf::from(program), args);
+        out[2] = (PathBuf::from(program), words.collect());
     }
     Ok(out)
 }
@@ -557,11 +554,13 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 }
             }
             1 => {
+                v.extend(["--role".into(), "leader".into()]);
                 v.extend(scen.clone());
                 v.extend(offset.clone());
                 v.extend(cpu(1));
             }
             _ => {
+                v.extend(["--role".into(), "follower".into()]);
                 v.extend(offset.clone());
                 v.extend(cpu(1));
             }

@@ -72,6 +72,11 @@ pub struct ControllerArgs {
     /// Realtime phase after the plant's tick, us (default: half a period; 0 with event).
     #[arg(long)]
     pub offset_us: Option<u64>,
+    /// The role the launcher starts this process as (`leader` or `follower`); a binary given
+    /// another role than its own refuses to start. Every controller takes it, so a built-in
+    /// binary and a replacement (`uam run --follower-bin`) share one command line.
+    #[arg(long)]
+    pub role: Option<String>,
 }
 
 /// The RT knobs a process asks for: SCHED_FIFO, mlockall and pinning in realtime, only a

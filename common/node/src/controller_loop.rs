@@ -80,6 +80,8 @@ pub enum LoopError {
     NoFirstState(f64),
     #[error("no state from the plant for {0:.1} s (last state seq {1})")]
     PlantSilent(f64, u64),
+    #[error("--role {given}: this process is the {ours}")]
+    WrongRole { given: String, ours: &'static str },
 }
 
 /// Validates every waiting state; the newest valid one is returned (older ones it supersedes
@@ -236,6 +238,12 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
 ) -> Result<End, LoopError> {
     use std::io::Write;
     use uam_msg::{CommandV1, StateV1};
+    if let Some(given) = a.role.as_deref().filter(|r| *r != role.name()) {
+        return Err(LoopError::WrongRole {
+            given: given.to_string(),
+            ours: role.name(),
+        });
+    }
     let pa = &a.p;
     let o = ControllerOpts::new(
         role,

@@ -38,9 +38,6 @@ use uam_node::ControllerArgs;
 struct Args {
     #[command(flatten)]
     c: ControllerArgs,
-    /// Which role this process plays; the launcher passes `follower`.
-    #[arg(long, default_value = "follower")]
-    role: String,
 }
 
 /// What the hovering pair's wrench reading means: the raw wrench, the body torque and the
@@ -169,11 +166,6 @@ impl Controller for MyFollower {
 fn main() -> ExitCode {
     let a = Args::parse();
     uam_node::exit((|| {
-        anyhow::ensure!(
-            a.role == "follower",
-            "--role {}: this example is a follower",
-            a.role
-        );
         let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
         let mut ctrl = MyFollower::new(&p);
         Ok(uam_node::serve_controller(
