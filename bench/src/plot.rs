@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
-use uam_rt::Summary;
+use uam_rt::LatencySummary;
 
 /// Installed by `apt-get install fonts-dejavu-core` (`.ci/run` does it).
 const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
@@ -25,7 +25,7 @@ fn load_font() -> Result<()> {
 pub struct Panel<'a> {
     pub title: String,
     pub mark_us: f64,
-    pub series: Vec<(String, &'a Summary)>,
+    pub series: Vec<(String, &'a LatencySummary)>,
 }
 
 /// Fraction of samples per log-spaced latency bucket, both axes logarithmic.

@@ -172,9 +172,9 @@ impl AckLog {
     }
 }
 
-/// Counters of one UAM's I/O (atomics, written by the threads).
+/// LinkCounters of one UAM's I/O (atomics, written by the threads).
 #[derive(Debug, Default)]
-pub struct Counters {
+pub struct LinkCounters {
     pub mavlink_rx: AtomicU64,
     pub mavlink_malformed: AtomicU64,
     pub mavlink_foreign: AtomicU64,
@@ -217,7 +217,7 @@ pub struct Shared {
     action_done: AtomicBool,
     /// The bring-up asked for OFFBOARD or arming: the action at finish matters.
     engaged: AtomicBool,
-    pub counters: Counters,
+    pub counters: LinkCounters,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -547,7 +547,7 @@ impl MavlinkBackend {
                 Box::new(move || wrench_rx(&sock, &sh, &stop)),
             )?);
             // tx
-            let tx = Tx {
+            let tx = Sender {
                 link: u.link.clone(),
                 arm: u.arm.clone(),
                 arm_dest: u.arm_dest,
@@ -1031,14 +1031,14 @@ impl MavlinkBackend {
         }
     }
 
-    pub fn summary(&self, failed: Option<&str>) -> Summary {
+    pub fn summary(&self, failed: Option<&str>) -> BridgeSummary {
         let per = |i: usize| {
             let u = &self.uam[i];
             let c = &u.sh.counters;
             let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
             let st = &self.stats[i];
             let t = u.sh.telem();
-            UamSummary {
+            BridgeUamSummary {
                 role: Role::ALL[i].name(),
                 endpoint: u.endpoint.clone(),
                 system_id: u.cfg.system_id,
@@ -1078,7 +1078,7 @@ impl MavlinkBackend {
                 tx_skipped: l(&c.tx_skipped),
             }
         };
-        Summary {
+        BridgeSummary {
             backend: "mavlink",
             failed: failed.map(str::to_string),
             periods: self.tick,
@@ -1116,9 +1116,9 @@ impl uam_node::Backend for MavlinkBackend {
     fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]> {
         Ok(self.do_begin_tick())
     }
-    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_node::Tick> {
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_node::TickOutcome> {
         self.do_end_tick(cmds);
-        Ok(uam_node::Tick::Continue)
+        Ok(uam_node::TickOutcome::Continue)
     }
     fn stats(&mut self) -> &mut [PortStats; 2] {
         &mut self.stats
@@ -1135,7 +1135,7 @@ impl Drop for MavlinkBackend {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct UamSummary {
+pub struct BridgeUamSummary {
     pub role: &'static str,
     pub endpoint: String,
     pub system_id: u8,
@@ -1175,7 +1175,7 @@ pub struct UamSummary {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct Summary {
+pub struct BridgeSummary {
     pub backend: &'static str,
     pub failed: Option<String>,
     pub periods: u64,
@@ -1186,11 +1186,11 @@ pub struct Summary {
     pub wall_s: f64,
     pub bringup_complete: bool,
     pub bringup: Vec<String>,
-    pub leader: UamSummary,
-    pub follower: UamSummary,
+    pub leader: BridgeUamSummary,
+    pub follower: BridgeUamSummary,
 }
 
-impl Summary {
+impl BridgeSummary {
     pub fn human(&self) -> String {
         let mut s = format!(
             "mavlink bridge: {} periods ({:.1} s in {:.1} s of loop){}\n",
@@ -1381,7 +1381,7 @@ fn wrench_rx(sock: &UdpSocket, sh: &Shared, stop: &AtomicBool) {
 }
 
 /// The sender thread of one UAM.
-struct Tx {
+struct Sender {
     link: Arc<Link>,
     arm: Arc<UdpSocket>,
     arm_dest: SocketAddr,
@@ -1397,7 +1397,7 @@ struct Tx {
     autopilot: Autopilot,
 }
 
-impl Tx {
+impl Sender {
     fn send(&self, m: &MavMessage, counter: &AtomicU64) {
         match self.link.send(m) {
             Ok(true) => inc(counter),

@@ -1,6 +1,6 @@
 //! The plant: the simulated pair as a system with typed ports ([`plant`]), what a tick
-//! records ([`record`]), the in-process pipeline of `uam sim` ([`pipeline`]), and the two
-//! backends the `uam-plant` process serves through `uam_node::serve`: the simulated pair
+//! records ([`record`]), the trajectory schema ([`trajectory`]), the in-process pipeline of
+//! `uam sim` ([`pipeline`]), and the two backends the `uam-plant` process serves through `uam_node::serve`: the simulated pair
 //! ([`sim::SimBackend`]) and a recorded run ([`replay::ReplayBackend`]).
 
 // Numeric kernels index several fixed-size arrays with one joint or axis index.
@@ -11,3 +11,4 @@ pub mod plant;
 pub mod record;
 pub mod replay;
 pub mod sim;
+pub mod trajectory;

@@ -10,7 +10,8 @@ use std::time::Instant;
 use nalgebra::Vector3;
 
 use crate::plant::{Plant, PlantError};
-use crate::record::{write_header, Metrics, Summary};
+use crate::record::{Metrics, RunSummary};
+use crate::trajectory::{write_header, Row};
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::{make_pair, RunSpec};
 use uam_model::params::Params;
@@ -38,7 +39,7 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
 
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
 /// given. A diverged run still returns its summary (with `diverged` set).
-pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<Summary, SimError> {
+pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary, SimError> {
     let start = Instant::now();
     let scenario = spec.scenario(p);
     let mut plant = Plant::new(p)?;
@@ -75,16 +76,14 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<Summary, Si
             )
             .copied()
         });
-        match plant.end_tick([ok_l.as_ref(), ok_f.as_ref()], &mut metrics) {
-            Ok(row) => {
-                if let Some((w, path)) = csv.as_mut() {
-                    row.write_csv(w).map_err(io(path))?;
-                }
-            }
-            Err(_) => {
-                diverged = Some(plant.time_s());
-                break;
-            }
+        let (rec, stepped) = plant.end_tick([ok_l.as_ref(), ok_f.as_ref()]);
+        metrics.update(&rec);
+        if stepped.is_err() {
+            diverged = Some(plant.time_s());
+            break;
+        }
+        if let Some((w, path)) = csv.as_mut() {
+            Row::from_record(&rec).write_csv(w).map_err(io(path))?;
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -252,10 +251,10 @@ pub fn open_loop(
             )
             .copied()
         });
-        let row = plant
-            .end_tick([ok_l.as_ref(), ok_f.as_ref()], &mut metrics)
-            .map_err(|e| e.to_string())?;
-        row.write_csv(&mut w)?;
+        let (rec, stepped) = plant.end_tick([ok_l.as_ref(), ok_f.as_ref()]);
+        metrics.update(&rec);
+        stepped.map_err(|e| e.to_string())?;
+        Row::from_record(&rec).write_csv(&mut w)?;
     }
     w.flush()?;
     Ok(())

@@ -12,6 +12,8 @@ use uam_model::{VecU, G};
 use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use uam_node::PortStats;
 
+use crate::record::TickRecord;
+
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
     #[error(transparent)]
@@ -47,6 +49,8 @@ pub struct Plant {
     /// Beam vertical velocity one tick ago, for the measured beam acceleration.
     prev_beam_vz: Option<f64>,
     pub beam_acc_z: f64,
+    /// The states of the current tick (`begin_tick`), recorded by `end_tick`.
+    states: [StateV1; 2],
 }
 
 impl Plant {
@@ -100,6 +104,7 @@ impl Plant {
             rk4_limit_s: report.max_rk4_dt,
             prev_beam_vz: None,
             beam_acc_z: 0.0,
+            states: [StateV1::ZERO; 2],
             model,
             data,
             x,
@@ -308,22 +313,56 @@ impl Plant {
     /// UAMs' states.
     pub fn begin_tick(&mut self) -> [StateV1; 2] {
         self.sense();
-        [self.state(Role::Leader), self.state(Role::Follower)]
+        self.states = [self.state(Role::Leader), self.state(Role::Follower)];
+        self.states
     }
 
-    /// Second half: apply whatever commands arrived (validated; stale ones lead to failsafe),
-    /// record the row and metrics of this tick, integrate one period.
+    /// Second half: apply whatever commands arrived (validated by the caller; stale ones
+    /// lead to failsafe), take this tick's record, integrate one period. The record is
+    /// returned also when the integration diverged (the error says so): the metrics count the
+    /// tick, the trajectory does not.
     pub fn end_tick(
         &mut self,
         cmds: [Option<&CommandV1>; 2],
-        metrics: &mut crate::record::Metrics,
-    ) -> Result<crate::record::Row, IntegrateError> {
+    ) -> (TickRecord, Result<(), IntegrateError>) {
         self.apply(Role::Leader, cmds[0]);
         self.apply(Role::Follower, cmds[1]);
-        let row = crate::record::Row::from_plant(self);
-        metrics.update(self, &row);
-        self.advance()?;
-        Ok(row)
+        let rec = self.record();
+        (rec, self.advance())
+    }
+
+    /// The record of the current tick (after `sense` and `apply`, before `advance`).
+    fn record(&mut self) -> TickRecord {
+        let mut states = self.states;
+        for (i, s) in states.iter_mut().enumerate() {
+            // The failsafe flag as of after `apply` (the published one is a tick older).
+            if self.failsafe[i] {
+                s.flags |= state_flags::FAILSAFE;
+            } else {
+                s.flags &= !state_flags::FAILSAFE;
+            }
+        }
+        let g = self.model.grippers(&mut self.data, &self.x);
+        let beam = match self.model.object {
+            ObjectModel::Rigid => BeamView::position(&self.x),
+            ObjectModel::Spring => (g[0].0 + g[1].0) / 2.0,
+        };
+        let axis = (g[0].0 - g[1].0).normalize();
+        let fl = self.data.wrench[0].fixed_rows::<3>(0).into_owned();
+        let ff = self.data.wrench[1].fixed_rows::<3>(0).into_owned();
+        TickRecord {
+            t: self.time_s(),
+            n_joints: self.n_joints(),
+            states,
+            commands: self.last_command,
+            rotor_speed: [self.mixed[0].rotor_speed, self.mixed[1].rotor_speed],
+            saturated: [self.mixed[0].saturated(), self.mixed[1].saturated()],
+            failsafe: self.failsafe,
+            beam_position: [beam.x, beam.y, beam.z],
+            internal_force: 0.5 * (ff - fl).dot(&axis),
+            force_sum_z: self.data.wrench[0][2] + self.data.wrench[1][2],
+            force_sum_expected_z: self.force_sum_expected_z(),
+        }
     }
 
     /// Periods in a run of `duration_s`.

@@ -1,149 +1,45 @@
-//! What a run records: one trajectory row per control period (CSV), the running metrics, and
-//! the summary. Shared by `uam sim` and the `uam-plant` process, so both write the same bytes.
+//! What a tick records ([`TickRecord`], returned by `Plant::end_tick`: everything the
+//! trajectory row, the metrics and the logs read, so nothing reaches back into the plant), the
+//! running metrics, and the run summary. Shared by `uam sim` and the `uam-plant` process, so
+//! both write the same bytes.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
-use std::io::Write;
 
 use crate::plant::Plant;
 use uam_control::scenario::Scenario;
-use uam_msg::MAX_JOINTS;
+use uam_msg::{CommandV1, StateV1};
 use uam_node::PortStats;
 
-/// Most columns a row can have (n = MAX_JOINTS).
-pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
-
-/// Column names for an arm of `n` joints.
-pub fn columns(n: usize) -> Vec<String> {
-    let mut c = vec!["t".to_string()];
-    for p in ["l_", "f_"] {
-        for s in [
-            "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
-        ] {
-            c.push(format!("{p}{s}"));
-        }
-        for k in 1..=n {
-            c.push(format!("{p}q{k}"));
-        }
-        for k in 1..=n {
-            c.push(format!("{p}qd{k}"));
-        }
-        for s in [
-            "xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz", "rotor1", "rotor2",
-            "rotor3", "rotor4", "sat", "failsafe",
-        ] {
-            c.push(format!("{p}{s}"));
-        }
-    }
-    for s in [
-        "beam_x",
-        "beam_y",
-        "beam_z",
-        "internal_force",
-        "force_sum_z",
-        "force_sum_expected_z",
-    ] {
-        c.push(s.to_string());
-    }
-    c
-}
-
-/// One trajectory row, fixed size (no allocation per tick).
+/// One tick of the plant, taken after the commands were applied and before the integration:
+/// the states published this tick, what is applied, the object's numbers.
 #[derive(Debug, Clone, Copy)]
-pub struct Row {
-    pub len: usize,
-    pub values: [f64; MAX_COLUMNS],
-}
-
-impl Row {
-    /// The row of the plant's current tick (call after `sense` and `apply`, before `advance`).
-    pub fn from_plant(plant: &mut Plant) -> Row {
-        let n = plant.n_joints();
-        let mut r = Row {
-            len: 0,
-            values: [0.0; MAX_COLUMNS],
-        };
-        let mut push = |v: f64| {
-            r.values[r.len] = v;
-            r.len += 1;
-        };
-        push(plant.time_s());
-        for i in 0..2 {
-            let role = if i == 0 {
-                uam_msg::Role::Leader
-            } else {
-                uam_msg::Role::Follower
-            };
-            let s = plant.state(role);
-            for v in s.position {
-                push(v);
-            }
-            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                s.quaternion[0],
-                s.quaternion[1],
-                s.quaternion[2],
-                s.quaternion[3],
-            ));
-            let (roll, pitch, yaw) = q.euler_angles();
-            for v in [roll, pitch, yaw] {
-                push(v);
-            }
-            for v in s.velocity.iter().chain(&s.omega) {
-                push(*v);
-            }
-            for k in 0..n {
-                push(s.q[k]);
-            }
-            for k in 0..n {
-                push(s.qd[k]);
-            }
-            let c = &plant.last_command[i];
-            for v in c.ref_position {
-                push(v);
-            }
-            push(c.ref_yaw);
-            for v in s.wrench {
-                push(v);
-            }
-            for v in plant.mixed[i].rotor_speed {
-                push(v);
-            }
-            push(if plant.mixed[i].saturated() { 1.0 } else { 0.0 });
-            push(if plant.failsafe[i] { 1.0 } else { 0.0 });
-        }
-        let b = plant.beam_position();
-        let fi = plant.internal_force();
-        let fs = plant.data.wrench[0][2] + plant.data.wrench[1][2];
-        let fe = plant.force_sum_expected_z();
-        for v in [b.x, b.y, b.z, fi, fs, fe] {
-            push(v);
-        }
-        r
-    }
-
-    pub fn as_slice(&self) -> &[f64] {
-        &self.values[..self.len]
-    }
-
-    /// Writes the row as one CSV line (shortest round-trip formatting: deterministic).
-    pub fn write_csv(&self, w: &mut impl Write) -> std::io::Result<()> {
-        for (k, v) in self.as_slice().iter().enumerate() {
-            if k > 0 {
-                w.write_all(b",")?;
-            }
-            write!(w, "{v}")?;
-        }
-        w.write_all(b"\n")
-    }
-}
-
-pub fn write_header(w: &mut impl Write, n: usize) -> std::io::Result<()> {
-    writeln!(w, "{}", columns(n).join(","))
+pub struct TickRecord {
+    /// Simulation time of the tick, s.
+    pub t: f64,
+    pub n_joints: usize,
+    /// Both UAMs' states of this tick (as published, stamps aside).
+    pub states: [StateV1; 2],
+    /// The command last applied to each UAM (its references are logged).
+    pub commands: [CommandV1; 2],
+    /// Rotor speeds the mixer gives for the applied inputs, rad/s.
+    pub rotor_speed: [[f64; 4]; 2],
+    /// Whether the mixer limited the applied command.
+    pub saturated: [bool; 2],
+    /// Whether the plant holds the UAM in failsafe.
+    pub failsafe: [bool; 2],
+    /// Beam centre (rigid) or the grippers' midpoint (spring), world, m.
+    pub beam_position: [f64; 3],
+    /// Axial force in the beam, tension positive, N.
+    pub internal_force: f64,
+    /// `F_z^l + F_z^f` and its expected value (see `Plant::force_sum_expected_z`), N.
+    pub force_sum_z: f64,
+    pub force_sum_expected_z: f64,
 }
 
 /// Per-UAM figures of a run.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct UamSummary {
+pub struct UamMetrics {
     pub rms_position_error_m: f64,
     pub max_position_error_m: f64,
     pub saturation_fraction: f64,
@@ -166,7 +62,7 @@ pub struct Settling {
 pub const SETTLING_BAND_M: f64 = 0.05;
 
 #[derive(Debug, Clone, Serialize)]
-pub struct Summary {
+pub struct RunSummary {
     pub scenario: String,
     pub controller: String,
     pub object: String,
@@ -178,8 +74,8 @@ pub struct Summary {
     pub diverged_at_s: Option<f64>,
     /// Fraction of control periods in which either UAM's mixer limited its command.
     pub saturation_fraction: f64,
-    pub leader: UamSummary,
-    pub follower: UamSummary,
+    pub leader: UamMetrics,
+    pub follower: UamMetrics,
     /// Follower position relative to the leader, against the start offset turned by the
     /// leader's yaw.
     pub formation_rms_m: f64,
@@ -236,22 +132,23 @@ impl Metrics {
         }
     }
 
-    /// Takes this tick's row (see [`columns`] for the layout).
-    pub fn update(&mut self, plant: &Plant, row: &Row) {
-        let t = plant.time_s();
-        let n = plant.n_joints();
-        let per = 12 + 2 * n + 16;
-        let v = row.as_slice();
+    /// Takes this tick's record.
+    pub fn update(&mut self, rec: &TickRecord) {
+        let t = rec.t;
         let mut pos = [Vector3::zeros(); 2];
+        let mut yaw_l = 0.0;
         for i in 0..2 {
-            let o = 1 + i * per;
-            let p = Vector3::new(v[o], v[o + 1], v[o + 2]);
+            let s = &rec.states[i];
+            let p = Vector3::from(s.position);
             pos[i] = p;
-            let r = o + 12 + 2 * n;
-            let e = (p - Vector3::new(v[r], v[r + 1], v[r + 2])).norm();
+            let (roll, pitch, yaw) = euler(s);
+            if i == 0 {
+                yaw_l = yaw;
+            }
+            let e = (p - Vector3::from(rec.commands[i].ref_position)).norm();
             self.err2[i] += e * e;
             self.err_max[i] = self.err_max[i].max(e);
-            let tilt = (v[o + 3].cos() * v[o + 4].cos()).clamp(-1.0, 1.0).acos();
+            let tilt = (roll.cos() * pitch.cos()).clamp(-1.0, 1.0).acos();
             self.tilt_max[i] = self.tilt_max[i].max(tilt);
             if i == 0 {
                 for (k, t0) in self.scenario.kind.step_times().iter().enumerate().take(8) {
@@ -268,21 +165,20 @@ impl Metrics {
                 }
             }
         }
-        let sat = plant.mixed[0].saturated() || plant.mixed[1].saturated();
-        if sat {
+        if rec.saturated[0] || rec.saturated[1] {
             self.sat_any += 1;
         }
-        let yaw_l = v[1 + 5];
         let expected = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_l) * self.offset0;
         let f = (pos[1] - pos[0] - expected).norm();
         self.form2 += f * f;
         self.form_max = self.form_max.max(f);
-        let tail = &v[v.len() - 6..];
-        let fi = tail[3];
+        let fi = rec.internal_force;
         self.fi2 += fi * fi;
         self.fi_max = self.fi_max.max(fi.abs());
         if self.periods > 1 {
-            self.fsum_max = self.fsum_max.max((tail[4] - tail[5]).abs());
+            self.fsum_max = self
+                .fsum_max
+                .max((rec.force_sum_z - rec.force_sum_expected_z).abs());
         }
         self.periods += 1;
     }
@@ -296,9 +192,9 @@ impl Metrics {
         mode: &str,
         diverged_at: Option<f64>,
         wall_s: f64,
-    ) -> Summary {
+    ) -> RunSummary {
         let n = self.periods.max(1) as f64;
-        let uam = |i: usize, st: &PortStats| UamSummary {
+        let uam = |i: usize, st: &PortStats| UamMetrics {
             rms_position_error_m: (self.err2[i] / n).sqrt(),
             max_position_error_m: self.err_max[i],
             saturation_fraction: st.saturated_periods as f64 / n,
@@ -327,7 +223,7 @@ impl Metrics {
             })
             .collect();
         let sim_s = plant.time_s();
-        Summary {
+        RunSummary {
             scenario: self.scenario.kind.name().to_string(),
             controller: controller.to_string(),
             object: format!("{:?}", plant.model.object).to_lowercase(),
@@ -356,7 +252,7 @@ impl Metrics {
     }
 }
 
-impl Summary {
+impl RunSummary {
     /// A short human summary.
     pub fn human(&self) -> String {
         let settle: Vec<String> = self
@@ -391,4 +287,15 @@ impl Summary {
             self.realtime_factor
         )
     }
+}
+
+/// Roll, pitch, yaw of a state's attitude (the trajectory's columns).
+pub fn euler(s: &StateV1) -> (f64, f64, f64) {
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        s.quaternion[0],
+        s.quaternion[1],
+        s.quaternion[2],
+        s.quaternion[3],
+    ))
+    .euler_angles()
 }

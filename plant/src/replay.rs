@@ -16,13 +16,13 @@ use anyhow::{anyhow, bail, Context, Result};
 use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
-use crate::record::columns;
+use crate::trajectory::columns;
 use uam_model::params::Params;
 use uam_msg::{state_flags, CommandV1, Role, StateV1};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
 
-use uam_node::{Backend, Tick};
+use uam_node::{Backend, TickOutcome};
 
 /// One period of the recording's outputs: the commands answered to it (absent = none).
 #[derive(Debug, Clone, Copy)]
@@ -334,7 +334,7 @@ impl Backend for ReplayBackend {
         Ok(s)
     }
 
-    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> Result<Tick> {
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> Result<TickOutcome> {
         let t = self.states[self.k.min(self.states.len() - 1)][0].sim_time_ns as f64 * 1e-9;
         for (i, c) in cmds.iter().enumerate() {
             let st = &mut self.stats[i];
@@ -364,9 +364,9 @@ impl Backend for ReplayBackend {
             self.wall_s = t0.elapsed().as_secs_f64();
         }
         Ok(if self.k >= self.states.len() {
-            Tick::Ended
+            TickOutcome::Ended
         } else {
-            Tick::Continue
+            TickOutcome::Continue
         })
     }
 

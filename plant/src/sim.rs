@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 
 use crate::plant::Plant;
-use crate::record::{write_header, Metrics, Row};
+use crate::record::Metrics;
+use crate::trajectory::{write_header, Row};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV1};
@@ -19,7 +20,7 @@ use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
 use uam_rt::now_ns;
 
-use uam_node::{Backend, Tick};
+use uam_node::{Backend, TickOutcome};
 
 /// The logger thread: the only place the plant does file I/O during a run.
 fn spawn_logger(
@@ -159,21 +160,23 @@ impl Backend for SimBackend {
         Ok(self.plant.begin_tick())
     }
 
-    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> Result<Tick> {
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> Result<TickOutcome> {
         let k = self.plant.tick;
-        match self.plant.end_tick(cmds, &mut self.metrics) {
-            Ok(row) => {
+        let (rec, stepped) = self.plant.end_tick(cmds);
+        self.metrics.update(&rec);
+        match stepped {
+            Ok(()) => {
                 if k.is_multiple_of(self.log_every) {
-                    self.log_row(row)?;
+                    self.log_row(Row::from_record(&rec))?;
                 }
                 if let Some(t) = self.started {
                     self.wall_s = t.elapsed().as_secs_f64();
                 }
-                Ok(Tick::Continue)
+                Ok(TickOutcome::Continue)
             }
             Err(_) => {
                 self.diverged = Some(self.plant.time_s());
-                Ok(Tick::Ended)
+                Ok(TickOutcome::Ended)
             }
         }
     }

@@ -106,9 +106,9 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
         let target = if k < 300 { -0.1 } else { 0.0 };
         cl.u[1] += 0.01 / 0.21 * (100.0 * (target - roll) - 18.0 * w);
         let cf = resp.answer(&mut follower, &sf, 0);
-        plant
-            .end_tick([Some(&cl), Some(&cf)], &mut metrics)
-            .unwrap();
+        let (rec, stepped) = plant.end_tick([Some(&cl), Some(&cf)]);
+        metrics.update(&rec);
+        stepped.unwrap();
     }
     let dy = plant.pose(1).0.y - y0;
     assert!(dy > 0.05, "follower moved {dy} m along +y");

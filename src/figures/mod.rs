@@ -21,7 +21,6 @@ use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::register_font;
-use std::collections::HashMap;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -30,91 +29,7 @@ use std::sync::OnceLock;
 pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
 const FONT: &str = "sans-serif";
 
-/// One run's `trajectory.csv`, held column by column.
-#[derive(Debug, Clone)]
-pub struct Trajectory {
-    source: PathBuf,
-    index: HashMap<String, usize>,
-    columns: Vec<Vec<f64>>,
-}
-
-impl Trajectory {
-    /// Reads a trajectory CSV: a header line, then one row of numbers per control period.
-    pub fn read(path: &Path) -> Result<Self> {
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .trim(csv::Trim::All)
-            .from_path(path)
-            .map_err(|e| anyhow!("cannot read {}: {e}", path.display()))?;
-        let names: Vec<String> = rdr
-            .headers()
-            .map_err(|e| anyhow!("cannot read the header of {}: {e}", path.display()))?
-            .iter()
-            .map(str::to_string)
-            .collect();
-        let mut index = HashMap::new();
-        for (i, n) in names.iter().enumerate() {
-            if index.insert(n.clone(), i).is_some() {
-                bail!("{}: column `{n}` appears twice", path.display());
-            }
-        }
-        let mut columns = vec![Vec::new(); names.len()];
-        for (row, rec) in rdr.records().enumerate() {
-            // Line numbers count the header as line 1.
-            let line = row + 2;
-            let rec = rec.map_err(|e| anyhow!("{} line {line}: {e}", path.display()))?;
-            for (i, field) in rec.iter().enumerate() {
-                let v: f64 = field.parse().map_err(|_| {
-                    anyhow!(
-                        "{} line {line}, column `{}`: `{field}` is not a number",
-                        path.display(),
-                        names[i]
-                    )
-                })?;
-                columns[i].push(v);
-            }
-        }
-        let t = Self {
-            source: path.to_path_buf(),
-            index,
-            columns,
-        };
-        t.col("t")?;
-        Ok(t)
-    }
-
-    /// Number of rows (control periods).
-    pub fn len(&self) -> usize {
-        self.columns.first().map_or(0, Vec::len)
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    pub fn has(&self, name: &str) -> bool {
-        self.index.contains_key(name)
-    }
-
-    /// A column by header name; a missing column is a one-line error naming the file.
-    pub fn col(&self, name: &str) -> Result<&[f64]> {
-        self.index
-            .get(name)
-            .map(|&i| self.columns[i].as_slice())
-            .ok_or_else(|| anyhow!("{}: no column `{name}`", self.source.display()))
-    }
-
-    /// Number of arm joints for a prefix (`l_`, `f_`): counts `Pq1`, `Pq2`, ... in the header.
-    pub fn joints(&self, prefix: &str) -> usize {
-        (1..)
-            .take_while(|i| self.has(&format!("{prefix}q{i}")))
-            .count()
-    }
-
-    pub fn source(&self) -> &Path {
-        &self.source
-    }
-}
+pub use uam_plant::trajectory::Trajectory;
 
 /// A run directory: its trajectory and (if present) its summary.
 #[derive(Debug, Clone)]

@@ -498,16 +498,6 @@ impl PairModel {
         }
         (lin, ang)
     }
-
-    /// Number of physical states: 2 (6 + n) per UAM, plus 12 for the rigid beam.
-    pub fn state_count(&self) -> usize {
-        2 * 2 * self.uam[0].nv()
-            + if self.object == ObjectModel::Rigid {
-                12
-            } else {
-                0
-            }
-    }
 }
 
 /// Moves the beam by a small pose increment: k < 3 translation, else rotation (world axes).

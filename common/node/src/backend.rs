@@ -8,7 +8,7 @@ use uam_msg::{CommandV1, RejectCounts, Role, StateV1};
 
 /// What a tick's `end_tick` tells the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Tick {
+pub enum TickOutcome {
     /// Go on with the next period.
     Continue,
     /// The backend has nothing more to give (a diverged simulation, an exhausted recording):
@@ -39,7 +39,7 @@ pub trait Backend {
     fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]>;
     /// Commands the loop has already validated (`None`: no fresh valid command this tick; the
     /// backend applies its failsafe after `timing.stale_periods` of them, as the sim does).
-    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<Tick>;
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<TickOutcome>;
     /// Per-UAM counters; the loop adds its rejects here.
     fn stats(&mut self) -> &mut [PortStats; 2];
     /// Log rows the backend dropped rather than block the loop (reported by the launcher).

@@ -15,7 +15,7 @@ use anyhow::{bail, Context, Result};
 use crate::exit::chain;
 
 use crate::args::ProcessArgs;
-use crate::backend::{Backend, Tick};
+use crate::backend::{Backend, TickOutcome};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
 use uam_msg::{state_flags, CommandV1, Role, StateV1};
 use uam_rt::{self as rt, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, WaitStrategy};
@@ -92,7 +92,7 @@ impl Loop<'_> {
         Ok(())
     }
 
-    fn apply(&mut self, cmds: [Option<CommandV1>; 2]) -> Result<Tick> {
+    fn apply(&mut self, cmds: [Option<CommandV1>; 2]) -> Result<TickOutcome> {
         let t = now_ns();
         for c in cmds.iter().flatten() {
             self.stats
@@ -178,7 +178,7 @@ impl Loop<'_> {
             }
             let tick = self.apply(got)?;
             self.stats.record_compute(t0, now_ns());
-            if tick == Tick::Ended {
+            if tick == TickOutcome::Ended {
                 break;
             }
             k += 1;
@@ -237,7 +237,7 @@ impl Loop<'_> {
                         );
                     }
                 }
-                let ended = self.apply(cmds)? == Tick::Ended;
+                let ended = self.apply(cmds)? == TickOutcome::Ended;
                 k += 1;
                 if ended || self.done(k) {
                     self.stats.record_compute(t0, now_ns());

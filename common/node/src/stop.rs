@@ -30,11 +30,6 @@ pub fn stop_requested() -> bool {
     STOP.load(Ordering::Relaxed)
 }
 
-/// Requests a stop from inside the process (e.g. a fatal error on another thread).
-pub fn request_stop() {
-    STOP.store(true, Ordering::SeqCst);
-}
-
 /// The signal that requested the stop, if one did.
 pub fn stop_signal() -> Option<i32> {
     match SIGNAL.load(Ordering::Relaxed) {

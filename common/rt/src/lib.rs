@@ -229,7 +229,7 @@ impl TryFrom<String> for WaitStrategy {
 
 /// One cycle as the pacer saw it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Tick {
+pub struct PacerTick {
     /// Cycle index k: deadline = epoch + offset + k * period. Skipped cycles leave gaps.
     pub cycle: u64,
     pub deadline_ns: u64,
@@ -263,7 +263,6 @@ pub struct Pacer<C: Clock = MonotonicClock> {
     cycles: u64,
     overruns: u64,
     skipped: u64,
-    sleep_errors: u64,
 }
 
 impl<C: Clock> Pacer<C> {
@@ -299,7 +298,6 @@ impl<C: Clock> Pacer<C> {
             cycles: 0,
             overruns: 0,
             skipped: 0,
-            sleep_errors: 0,
         })
     }
 
@@ -338,9 +336,6 @@ impl<C: Clock> Pacer<C> {
     pub fn skipped(&self) -> u64 {
         self.skipped
     }
-    pub fn sleep_errors(&self) -> u64 {
-        self.sleep_errors
-    }
 
     /// Picks this cycle's deadline at time `now`, skipping whole missed periods.
     fn target(&mut self, now: u64) -> (u64, u64, u64, bool) {
@@ -362,14 +357,14 @@ impl<C: Clock> Pacer<C> {
         skipped: u64,
         overrun: bool,
         event: Option<bool>,
-    ) -> Tick {
+    ) -> PacerTick {
         let woke = self.clock.now_ns();
         self.next_cycle = cycle + 1;
         self.last_cycle = Some(cycle);
         self.cycles += 1;
         self.skipped += skipped;
         self.overruns += u64::from(overrun);
-        Tick {
+        PacerTick {
             cycle,
             deadline_ns: deadline,
             woke_ns: woke,
@@ -382,15 +377,16 @@ impl<C: Clock> Pacer<C> {
     }
 
     fn sleep_or_spin(&mut self, t_ns: u64) {
+        // A refused sleep (never seen: clock_nanosleep on CLOCK_MONOTONIC fails only on a
+        // bad argument) still meets the deadline by spinning.
         if self.clock.sleep_until_ns(t_ns).is_err() {
-            self.sleep_errors += 1;
             self.clock.spin_until_ns(t_ns);
         }
     }
 
     /// Waits for the next deadline with the pacer's strategy ([`WaitStrategy::Event`] sleeps
     /// here; use [`Pacer::wait_event`] for it).
-    pub fn wait(&mut self) -> Tick {
+    pub fn wait(&mut self) -> PacerTick {
         let now = self.clock.now_ns();
         let (cycle, deadline, skipped, overrun) = self.target(now);
         if !overrun {
@@ -418,7 +414,7 @@ impl<C: Clock> Pacer<C> {
     /// `ipc::Rx::wait_event` bounds the wait with ppoll(2) on the listener's descriptor:
     /// iceoryx2's own bounded waits round up (WaitSet: epoll, whole milliseconds;
     /// `Listener::timed_wait`: SO_RCVTIMEO, jiffies — a 100 us timeout measured 8 ms here).
-    pub fn wait_event<F: FnOnce(u64, u64) -> bool>(&mut self, wait: F) -> Tick {
+    pub fn wait_event<F: FnOnce(u64, u64) -> bool>(&mut self, wait: F) -> PacerTick {
         let now = self.clock.now_ns();
         let (cycle, deadline, skipped, overrun) = self.target(now);
         let bound = deadline.saturating_add(self.period_ns / 2);
@@ -658,9 +654,9 @@ pub struct LateEvent {
     pub value_ns: u64,
 }
 
-/// Counters of a process, summed by [`LatencyStats::merge`].
+/// LatencyCounters of a process, summed by [`LatencyStats::merge`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Counters {
+pub struct LatencyCounters {
     /// Loop cycles recorded.
     pub cycles: u64,
     /// Cycles whose wait began after their deadline.
@@ -688,7 +684,7 @@ pub struct LatencyStats {
     period_ns: u64,
     late_threshold_ns: u64,
     hist: [Histogram<u64>; 5],
-    counters: Counters,
+    counters: LatencyCounters,
     events: Vec<LateEvent>,
 }
 
@@ -707,7 +703,7 @@ impl LatencyStats {
             period_ns,
             late_threshold_ns: period_ns / 4,
             hist: [new_hist(), new_hist(), new_hist(), new_hist(), new_hist()],
-            counters: Counters::default(),
+            counters: LatencyCounters::default(),
             events: Vec::with_capacity(EVENT_CAPACITY),
         }
     }
@@ -738,7 +734,7 @@ impl LatencyStats {
     pub fn histogram(&self, m: Metric) -> &Histogram<u64> {
         &self.hist[m as usize]
     }
-    pub fn counters(&self) -> &Counters {
+    pub fn counters(&self) -> &LatencyCounters {
         &self.counters
     }
     pub fn events(&self) -> &[LateEvent] {
@@ -821,7 +817,7 @@ impl LatencyStats {
     }
 
     /// Records one pacer cycle: lateness, skips, overruns, and a late event past the threshold.
-    pub fn record_tick(&mut self, t: &Tick) {
+    pub fn record_tick(&mut self, t: &PacerTick) {
         self.counters.cycles += 1;
         self.counters.skipped_cycles += t.skipped;
         self.counters.overruns += u64::from(t.overrun);
@@ -937,22 +933,6 @@ impl LatencyStats {
         Ok(s)
     }
 
-    pub fn write_file(&self, path: &Path) -> Result<(), RtError> {
-        let bytes = self.to_bytes()?;
-        std::fs::write(path, bytes).map_err(|source| RtError::Io {
-            path: path.display().to_string(),
-            source,
-        })
-    }
-
-    pub fn read_file(path: &Path) -> Result<LatencyStats, RtError> {
-        let bytes = std::fs::read(path).map_err(|source| RtError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        LatencyStats::from_bytes(&bytes)
-    }
-
     /// This process alone (no cross-process miss classification possible).
     pub fn report(&self) -> Report {
         Report::from_parts(std::slice::from_ref(self))
@@ -975,7 +955,7 @@ struct StatsFile {
     cpu: Option<usize>,
     period_ns: u64,
     late_threshold_ns: u64,
-    counters: Counters,
+    counters: LatencyCounters,
     events: Vec<LateEvent>,
     histograms: Vec<HistBlob>,
 }
@@ -1004,7 +984,7 @@ fn from_hex(s: &str) -> Option<Vec<u8>> {
 
 /// Percentiles of one histogram, ns.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
+pub struct LatencySummary {
     pub count: u64,
     pub p50: u64,
     pub p90: u64,
@@ -1018,10 +998,10 @@ pub struct Summary {
     pub buckets: Vec<(u64, u64)>,
 }
 
-impl Summary {
-    pub fn of(h: &Histogram<u64>) -> Summary {
+impl LatencySummary {
+    pub fn of(h: &Histogram<u64>) -> LatencySummary {
         if h.is_empty() {
-            return Summary::default();
+            return LatencySummary::default();
         }
         let q = |x: f64| h.value_at_quantile(x);
         let buckets = h
@@ -1029,7 +1009,7 @@ impl Summary {
             .filter(|v| v.count_since_last_iteration() > 0)
             .map(|v| (v.value_iterated_to(), v.count_since_last_iteration()))
             .collect();
-        Summary {
+        LatencySummary {
             count: h.len(),
             p50: q(0.5),
             p90: q(0.9),
@@ -1097,9 +1077,9 @@ impl MissReport {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProcessReport {
     pub process: String,
-    pub counters: Counters,
-    pub lateness: Summary,
-    pub compute: Summary,
+    pub counters: LatencyCounters,
+    pub lateness: LatencySummary,
+    pub compute: LatencySummary,
 }
 
 /// The merged deadline report of a run: `latency.json`.
@@ -1107,12 +1087,12 @@ pub struct ProcessReport {
 pub struct Report {
     pub processes: Vec<ProcessReport>,
     pub period_ns: u64,
-    pub lateness: Summary,
-    pub compute: Summary,
-    pub ipc_state: Summary,
-    pub ipc_command: Summary,
-    pub sensor_to_actuation: Summary,
-    pub counters: Counters,
+    pub lateness: LatencySummary,
+    pub compute: LatencySummary,
+    pub ipc_state: LatencySummary,
+    pub ipc_command: LatencySummary,
+    pub sensor_to_actuation: LatencySummary,
+    pub counters: LatencyCounters,
     pub misses: MissReport,
 }
 
@@ -1172,15 +1152,15 @@ impl Report {
         // Misses whose event was dropped (buffer full) cannot be classified.
         let classified = misses.machine_stall + misses.ours_late + misses.ours_other;
         misses.unclassified = misses.misses.saturating_sub(classified);
-        let s = |m: Metric| Summary::of(total.histogram(m));
+        let s = |m: Metric| LatencySummary::of(total.histogram(m));
         Report {
             processes: parts
                 .iter()
                 .map(|p| ProcessReport {
                     process: p.process.clone(),
                     counters: p.counters,
-                    lateness: Summary::of(p.histogram(Metric::Lateness)),
-                    compute: Summary::of(p.histogram(Metric::Compute)),
+                    lateness: LatencySummary::of(p.histogram(Metric::Lateness)),
+                    compute: LatencySummary::of(p.histogram(Metric::Compute)),
                 })
                 .collect(),
             period_ns,
@@ -1194,15 +1174,6 @@ impl Report {
         }
     }
 
-    /// Reads the stats files the processes wrote and merges them.
-    pub fn from_files<P: AsRef<Path>>(paths: &[P]) -> Result<Report, RtError> {
-        let parts = paths
-            .iter()
-            .map(|p| LatencyStats::read_file(p.as_ref()))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(Report::from_parts(&parts))
-    }
-
     /// Writes the report as pretty JSON (`latency.json`).
     pub fn write_json(&self, path: &Path) -> Result<(), RtError> {
         let bytes = serde_json::to_vec_pretty(self)?;
@@ -1212,7 +1183,7 @@ impl Report {
         })
     }
 
-    pub fn summary(&self, m: Metric) -> &Summary {
+    pub fn summary(&self, m: Metric) -> &LatencySummary {
         match m {
             Metric::Lateness => &self.lateness,
             Metric::Compute => &self.compute,
@@ -1232,7 +1203,7 @@ fn us(ns: u64) -> f64 {
     ns as f64 / 1e3
 }
 
-fn summary_row(f: &mut fmt::Formatter<'_>, name: &str, s: &Summary) -> fmt::Result {
+fn summary_row(f: &mut fmt::Formatter<'_>, name: &str, s: &LatencySummary) -> fmt::Result {
     writeln!(
         f,
         "{name:<28} {:>10} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1}",
@@ -1479,11 +1450,11 @@ mod tests {
     #[test]
     fn late_command_is_a_miss() {
         let mut plant = LatencyStats::new("plant", P);
-        // Tick 1: the answer to state 0 arrived.
+        // PacerTick 1: the answer to state 0 arrived.
         assert!(plant.check_deadline(0, Some(0), P));
-        // Tick 2: the newest command still answers state 0 -- the answer to state 1 is late.
+        // PacerTick 2: the newest command still answers state 0 -- the answer to state 1 is late.
         assert!(!plant.check_deadline(1, Some(0), 2 * P));
-        // Tick 3: nothing ever arrived for another role is a miss too.
+        // PacerTick 3: nothing ever arrived for another role is a miss too.
         assert!(!plant.check_deadline(2, None, 3 * P));
         assert_eq!(plant.counters().deadline_checks, 3);
         assert_eq!(plant.counters().deadline_misses, 2);
@@ -1494,7 +1465,7 @@ mod tests {
     }
 
     fn tick_late(s: &mut LatencyStats, cycle: u64, late: u64) {
-        s.record_tick(&Tick {
+        s.record_tick(&PacerTick {
             cycle,
             deadline_ns: cycle * P,
             woke_ns: cycle * P + late,
@@ -1517,15 +1488,15 @@ mod tests {
                 tick_late(s, k, 10_000);
             }
         }
-        // Tick 10: every loop woke 3 ms late -> machine stall.
+        // PacerTick 10: every loop woke 3 ms late -> machine stall.
         for s in [&mut plant, &mut leader, &mut follower] {
             tick_late(s, 10, 3 * P);
         }
         command_miss_at(&mut plant, 13);
-        // Tick 30: only the leader was late -> ours, late.
+        // PacerTick 30: only the leader was late -> ours, late.
         tick_late(&mut leader, 29, 600_000);
         command_miss_at(&mut plant, 30);
-        // Tick 50: nobody late -> ours, other.
+        // PacerTick 50: nobody late -> ours, other.
         command_miss_at(&mut plant, 50);
         let r = Report::from_parts(&[plant, leader, follower]);
         assert_eq!(r.misses.misses, 3);
@@ -1553,11 +1524,11 @@ mod tests {
                 tick_late(s, k, 10_000);
             }
         }
-        // Tick 20: the leader alone woke 0.6 ms late, and so did the witness on its CPU.
+        // PacerTick 20: the leader alone woke 0.6 ms late, and so did the witness on its CPU.
         tick_late(&mut leader, 19, 600_000);
         tick_late(&mut witness, 19, 600_000);
         command_miss_at(&mut plant, 20);
-        // Tick 40: the leader alone, the witness on time (late 0.1 ms: below its threshold).
+        // PacerTick 40: the leader alone, the witness on time (late 0.1 ms: below its threshold).
         tick_late(&mut leader, 39, 600_000);
         tick_late(&mut witness, 39, 100_000);
         command_miss_at(&mut plant, 40);
@@ -1582,11 +1553,11 @@ mod tests {
                 tick_late(s, k, 10_000);
             }
         }
-        // Tick 20: both loops of CPU 1 woke 0.6 ms late, the plant on time: CPU 1 stalled.
+        // PacerTick 20: both loops of CPU 1 woke 0.6 ms late, the plant on time: CPU 1 stalled.
         tick_late(&mut leader, 19, 600_000);
         tick_late(&mut follower, 19, 600_000);
         command_miss_at(&mut plant, 20);
-        // Tick 40: the same, but the leader computed 0.7 ms first: ours.
+        // PacerTick 40: the same, but the leader computed 0.7 ms first: ours.
         leader.record_compute(38 * P + 500_000, 39 * P + 200_000);
         tick_late(&mut leader, 39, 600_000);
         tick_late(&mut follower, 39, 600_000);
@@ -1690,27 +1661,25 @@ mod tests {
     }
 
     #[test]
-    fn report_from_stats_files() {
+    fn report_merges_the_processes_stats() {
         let dir = std::env::temp_dir().join(format!("uam-rt-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut paths = Vec::new();
+        let mut parts = Vec::new();
         for (i, name) in ["plant", "leader", "follower"].iter().enumerate() {
             let mut s = LatencyStats::new(name, P);
             for k in 0..=(10 * i as u64) {
                 s.record(Metric::SensorToActuation, 1_000 + k);
             }
-            let path = dir.join(format!("{name}.stats"));
-            s.write_file(&path).unwrap();
-            paths.push(path);
+            // Through the bytes a stats file carries (uam_node::stats_file).
+            parts.push(LatencyStats::from_bytes(&s.to_bytes().unwrap()).unwrap());
         }
-        let r = Report::from_files(&paths).unwrap();
+        let r = Report::from_parts(&parts);
         assert_eq!(r.sensor_to_actuation.count, 1 + 11 + 21);
         assert_eq!(r.processes.len(), 3);
         r.write_json(&dir.join("latency.json")).unwrap();
         let back: Report =
             serde_json::from_slice(&std::fs::read(dir.join("latency.json")).unwrap()).unwrap();
         assert_eq!(back, r);
-        assert!(Report::from_files(&[dir.join("missing.stats")]).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -1,0 +1,222 @@
+//! The trajectory schema, owned here: the columns of `trajectory.csv` (one row per control
+//! period; docs/ARCHITECTURE.md lists them), the row written from a [`TickRecord`], and the
+//! reader the figures, the MCAP log and the replay use.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Result};
+use uam_msg::MAX_JOINTS;
+
+use crate::record::{euler, TickRecord};
+
+/// Most columns a row can have (n = MAX_JOINTS).
+pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
+
+/// Column names for an arm of `n` joints.
+pub fn columns(n: usize) -> Vec<String> {
+    let mut c = vec!["t".to_string()];
+    for p in ["l_", "f_"] {
+        for s in [
+            "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
+        ] {
+            c.push(format!("{p}{s}"));
+        }
+        for k in 1..=n {
+            c.push(format!("{p}q{k}"));
+        }
+        for k in 1..=n {
+            c.push(format!("{p}qd{k}"));
+        }
+        for s in [
+            "xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz", "rotor1", "rotor2",
+            "rotor3", "rotor4", "sat", "failsafe",
+        ] {
+            c.push(format!("{p}{s}"));
+        }
+    }
+    for s in [
+        "beam_x",
+        "beam_y",
+        "beam_z",
+        "internal_force",
+        "force_sum_z",
+        "force_sum_expected_z",
+    ] {
+        c.push(s.to_string());
+    }
+    c
+}
+
+/// One trajectory row, fixed size (no allocation per tick).
+#[derive(Debug, Clone, Copy)]
+pub struct Row {
+    pub len: usize,
+    pub values: [f64; MAX_COLUMNS],
+}
+
+impl Row {
+    /// The row of one tick.
+    pub fn from_record(rec: &TickRecord) -> Row {
+        let n = rec.n_joints;
+        let mut r = Row {
+            len: 0,
+            values: [0.0; MAX_COLUMNS],
+        };
+        let mut push = |v: f64| {
+            r.values[r.len] = v;
+            r.len += 1;
+        };
+        push(rec.t);
+        for i in 0..2 {
+            let s = &rec.states[i];
+            for v in s.position {
+                push(v);
+            }
+            let (roll, pitch, yaw) = euler(s);
+            for v in [roll, pitch, yaw] {
+                push(v);
+            }
+            for v in s.velocity.iter().chain(&s.omega) {
+                push(*v);
+            }
+            for k in 0..n {
+                push(s.q[k]);
+            }
+            for k in 0..n {
+                push(s.qd[k]);
+            }
+            let c = &rec.commands[i];
+            for v in c.ref_position {
+                push(v);
+            }
+            push(c.ref_yaw);
+            for v in s.wrench {
+                push(v);
+            }
+            for v in rec.rotor_speed[i] {
+                push(v);
+            }
+            push(if rec.saturated[i] { 1.0 } else { 0.0 });
+            push(if rec.failsafe[i] { 1.0 } else { 0.0 });
+        }
+        let b = rec.beam_position;
+        for v in [
+            b[0],
+            b[1],
+            b[2],
+            rec.internal_force,
+            rec.force_sum_z,
+            rec.force_sum_expected_z,
+        ] {
+            push(v);
+        }
+        r
+    }
+
+    pub fn as_slice(&self) -> &[f64] {
+        &self.values[..self.len]
+    }
+
+    /// Writes the row as one CSV line (shortest round-trip formatting: deterministic).
+    pub fn write_csv(&self, w: &mut impl Write) -> std::io::Result<()> {
+        for (k, v) in self.as_slice().iter().enumerate() {
+            if k > 0 {
+                w.write_all(b",")?;
+            }
+            write!(w, "{v}")?;
+        }
+        w.write_all(b"\n")
+    }
+}
+
+pub fn write_header(w: &mut impl Write, n: usize) -> std::io::Result<()> {
+    writeln!(w, "{}", columns(n).join(","))
+}
+
+/// One run's `trajectory.csv`, held column by column.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    source: PathBuf,
+    index: HashMap<String, usize>,
+    columns: Vec<Vec<f64>>,
+}
+
+impl Trajectory {
+    /// Reads a trajectory CSV: a header line, then one row of numbers per control period.
+    pub fn read(path: &Path) -> Result<Self> {
+        let mut rdr = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .trim(csv::Trim::All)
+            .from_path(path)
+            .map_err(|e| anyhow!("cannot read {}: {e}", path.display()))?;
+        let names: Vec<String> = rdr
+            .headers()
+            .map_err(|e| anyhow!("cannot read the header of {}: {e}", path.display()))?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        let mut index = HashMap::new();
+        for (i, n) in names.iter().enumerate() {
+            if index.insert(n.clone(), i).is_some() {
+                bail!("{}: column `{n}` appears twice", path.display());
+            }
+        }
+        let mut columns = vec![Vec::new(); names.len()];
+        for (row, rec) in rdr.records().enumerate() {
+            // Line numbers count the header as line 1.
+            let line = row + 2;
+            let rec = rec.map_err(|e| anyhow!("{} line {line}: {e}", path.display()))?;
+            for (i, field) in rec.iter().enumerate() {
+                let v: f64 = field.parse().map_err(|_| {
+                    anyhow!(
+                        "{} line {line}, column `{}`: `{field}` is not a number",
+                        path.display(),
+                        names[i]
+                    )
+                })?;
+                columns[i].push(v);
+            }
+        }
+        let t = Self {
+            source: path.to_path_buf(),
+            index,
+            columns,
+        };
+        t.col("t")?;
+        Ok(t)
+    }
+
+    /// Number of rows (control periods).
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, Vec::len)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.index.contains_key(name)
+    }
+
+    /// A column by header name; a missing column is a one-line error naming the file.
+    pub fn col(&self, name: &str) -> Result<&[f64]> {
+        self.index
+            .get(name)
+            .map(|&i| self.columns[i].as_slice())
+            .ok_or_else(|| anyhow!("{}: no column `{name}`", self.source.display()))
+    }
+
+    /// Number of arm joints for a prefix (`l_`, `f_`): counts `Pq1`, `Pq2`, ... in the header.
+    pub fn joints(&self, prefix: &str) -> usize {
+        (1..)
+            .take_while(|i| self.has(&format!("{prefix}q{i}")))
+            .count()
+    }
+
+    pub fn source(&self) -> &Path {
+        &self.source
+    }
+}
