@@ -82,7 +82,7 @@ impl ScenarioArgs {
     /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
     pub fn spec(&self, p: &Params) -> Result<RunSpec> {
         let trajectory = match &self.trajectory {
-            Some(f) => Some(uam_control::trajectory::Trajectory::load_for_run(f, p)?),
+            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, p)?),
             None => None,
         };
         Ok(RunSpec {
@@ -168,7 +168,7 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>) -> Result<ExitCode> {
     if let Some(f) = trajectory {
         // One line before anything runs if the file is bad.
         let p = ScenarioArgs::study1().params()?;
-        uam_control::trajectory::Trajectory::load_for_run(f, &p)?;
+        uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
     }
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();

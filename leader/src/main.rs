@@ -39,7 +39,7 @@ fn main() -> ExitCode {
     uam_node::exit((|| {
         let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
         let trajectory = match &a.trajectory {
-            Some(f) => Some(uam_control::trajectory::Trajectory::load_for_run(f, &p)?),
+            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, &p)?),
             None => None,
         };
         let spec = RunSpec {

@@ -65,7 +65,7 @@ fn run(a: &Args) -> Result<End> {
     let mut backend: Box<dyn Backend> = match a.backend {
         Kind::Sim => {
             let trajectory = match &a.trajectory {
-                Some(f) => Some(uam_control::trajectory::Trajectory::load_for_run(f, &p)?),
+                Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, &p)?),
                 None => None,
             };
             let spec = RunSpec {

@@ -470,7 +470,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // A trajectory file is checked here, so a bad one is one line before anything starts.
     let trajectory = match &a.scenario.trajectory {
         Some(f) => {
-            uam_control::trajectory::Trajectory::load_for_run(f, &p)?;
+            uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
             Some(std::fs::canonicalize(f).with_context(|| f.display().to_string())?)
         }
         None => None,

@@ -8,7 +8,7 @@ pub mod follower;
 pub mod leader;
 pub mod lee;
 pub mod scenario;
-pub mod trajectory;
+pub mod waypoints;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 

@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 
 use uam_model::params::Params;
 
-use crate::trajectory::Trajectory;
+use crate::waypoints::Trajectory;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScenarioKind {
@@ -22,7 +22,7 @@ pub enum ScenarioKind {
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
-    /// Waypoints from a file (`--trajectory FILE`, [`crate::trajectory`]); its last
+    /// Waypoints from a file (`--trajectory FILE`, [`crate::waypoints`]); its last
     /// waypoint's time plus [`TRAJECTORY_SETTLE_S`]. Not a `--scenario` choice: the file
     /// selects it.
     #[value(skip)]

@@ -1,4 +1,4 @@
-//! Interpolation and validation of [`super::Trajectory`].
+//! Interpolation and validation of [`super::Trajectory`] (waypoint files).
 
 use super::*;
 

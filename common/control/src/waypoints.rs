@@ -477,5 +477,5 @@ fn parse_toml(text: &str, path: &str) -> Result<Vec<(String, Waypoint)>, Traject
 }
 
 #[cfg(test)]
-#[path = "trajectory_tests.rs"]
+#[path = "waypoints_tests.rs"]
 mod tests;
