@@ -264,6 +264,25 @@ fn python_follower_flies_study1_in_lockstep_and_ten_seconds_in_realtime() {
     );
     assert_eq!(follower["counters"]["holds"], 0);
     assert_eq!(follower_compute_count(&out), 15000);
+    // The replacement, too, opened only the follower's services (iceoryx2's own listing).
+    let list = json(&out.join("services.json"));
+    for svc in list.as_array().unwrap() {
+        let name = svc["name"].as_str().unwrap();
+        let nodes: Vec<&str> = svc["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap())
+            .collect();
+        if name.contains("/leader/") {
+            assert!(
+                !nodes.contains(&"uam-follower"),
+                "the Python follower is on {name}: {list}"
+            );
+        } else {
+            assert!(nodes.contains(&"uam-follower"), "{name}: {list}");
+        }
+    }
 
     let (out, o) = run(
         "py-rt",
