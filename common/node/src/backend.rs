@@ -6,6 +6,19 @@ use std::path::Path;
 
 use uam_msg::{CommandV1, RejectCounts, Role, StateV1};
 
+/// The core every backend's `summary.json` carries (`Backend::finish` writes it), the part the
+/// launcher reads: how much was run, in how long, and whether it diverged. Each backend adds
+/// its own fields beside these.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct SummaryCore {
+    /// Simulated (or flown) time, s.
+    pub duration_s: f64,
+    /// Wall time of the loop, s.
+    pub wall_s: f64,
+    pub diverged: bool,
+}
+
 /// What a tick's `end_tick` tells the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TickOutcome {

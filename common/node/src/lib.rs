@@ -17,7 +17,7 @@ pub mod transport;
 pub mod wait;
 
 pub use args::{knobs_for, read_params, ControllerArgs, ProcessArgs};
-pub use backend::{screen, Backend, PortStats, TickOutcome};
+pub use backend::{screen, Backend, PortStats, SummaryCore, TickOutcome};
 pub use controller_loop::{serve_controller, LoopError};
 pub use exit::{chain, exit};
 pub use plant_loop::{serve, LoopArgs};

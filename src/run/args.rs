@@ -1,0 +1,117 @@
+//! The launcher's command line.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// What stands behind the plant side of the contract.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantKind {
+    /// The simulated pair (uam-plant).
+    Sim,
+    /// A recorded trajectory.csv played to the controllers (uam-plant --backend replay).
+    Replay,
+    /// The MAVLink hardware bridge (uam-bridge-mavlink), realtime only.
+    Mavlink,
+}
+
+impl PlantKind {
+    /// The three binaries of a run: plant side, leader, follower.
+    pub(super) fn binaries(self) -> [&'static str; 3] {
+        match self {
+            PlantKind::Sim | PlantKind::Replay => ["uam-plant", "uam-leader", "uam-follower"],
+            PlantKind::Mavlink => ["uam-bridge-mavlink", "uam-leader", "uam-follower"],
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// lockstep (the plant is the clock; bit-identical to `uam sim`) | realtime (each process
+    /// on its own absolute-deadline CLOCK_MONOTONIC loop).
+    #[arg(long, default_value = "lockstep", value_parser = uam_node::args::choice::<Mode>("mode"))]
+    pub mode: Mode,
+    /// Control rate of plant and controllers, Hz (overrides timing.control_hz; the physics
+    /// step must still divide the period).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// How loops wait: sleep | spin (sleep, then busy-wait the last 100 us) | spin:NS | event
+    /// (iceoryx2 wake-up events: controllers wake on the plant's state).
+    #[arg(long, default_value = "sleep")]
+    pub strategy: WaitStrategy,
+    /// Output directory: trajectory.csv, summary.json, latency.json, processes.json,
+    /// services.json, params.toml, logs/.
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+    /// iceoryx2 instance name (letters, digits, _ and -); default: fresh from pid and time.
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Realtime without SCHED_FIFO, mlockall and CPU pinning.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// Controllers' phase after the plant's tick in realtime, us (default: half a period).
+    #[arg(long)]
+    pub offset_us: Option<u64>,
+    /// Lockstep: how long each waiter yield-polls before it sleeps in 20 us steps, us
+    /// (default 150: fastest on an idle machine; try 50 on a loaded one).
+    #[arg(long)]
+    pub spin_us: Option<u64>,
+    /// Seconds to wait for the three processes to report ready.
+    #[arg(long, default_value_t = 30.0)]
+    pub ready_timeout: f64,
+    /// Seconds without a progress line from the plant before the run is declared hung.
+    #[arg(long, default_value_t = 10.0)]
+    pub stall_timeout: f64,
+    /// Directory holding uam-plant, uam-leader and uam-follower (default: next to this
+    /// executable, built there with cargo if missing).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// The plant side: sim | replay (needs --replay) | mavlink (needs --bridge-config and
+    /// --mode realtime). The leader and follower are the same binaries in every case.
+    #[arg(long, value_enum, default_value = "sim")]
+    pub plant: PlantKind,
+    /// --plant replay: the trajectory.csv to play to the controllers.
+    #[arg(long, required_if_eq("plant", "replay"))]
+    pub replay: Option<PathBuf>,
+    /// --plant mavlink: the bridge's TOML (endpoints, ids, limits; docs/BRIDGE.md).
+    #[arg(long, required_if_eq("plant", "mavlink"))]
+    pub bridge_config: Option<PathBuf>,
+    /// Realtime: a witness thread per CPU at SCHED_FIFO 90 wakes every this many us and
+    /// records its own lateness, so a miss during which the machine itself stalled (kernel,
+    /// interrupts, hypervisor steal) is told from one of ours; 0 turns the witnesses off.
+    #[arg(long, default_value_t = 1000)]
+    pub witness_us: u64,
+    /// Write one trajectory row in this many periods (a 30-minute soak at 1 kHz would write
+    /// gigabytes).
+    #[arg(long, default_value_t = 1)]
+    pub log_every: u64,
+    /// Skip the figures made from the trajectory after the run (the MCAP log is still written).
+    #[arg(long)]
+    pub no_plot: bool,
+}
+
+impl RunArgs {
+    pub fn default_study1() -> RunArgs {
+        RunArgs {
+            scenario: ScenarioArgs::study1(),
+            mode: Mode::Lockstep,
+            rate: None,
+            strategy: WaitStrategy::Sleep,
+            out: PathBuf::from("out/run"),
+            instance: None,
+            no_rt: false,
+            offset_us: None,
+            spin_us: None,
+            ready_timeout: 30.0,
+            stall_timeout: 10.0,
+            bin_dir: None,
+            plant: PlantKind::Sim,
+            replay: None,
+            bridge_config: None,
+            log_every: 1,
+            witness_us: 1000,
+            no_plot: false,
+        }
+    }
+}

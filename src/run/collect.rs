@@ -1,0 +1,141 @@
+//! Collecting a run: the stats files, processes.json, latency.json and the printed report.
+
+#[allow(unused_imports)]
+use super::*;
+
+#[derive(serde::Serialize)]
+pub(super) struct ProcessEntry {
+    pub(super) name: &'static str,
+    pub(super) pid: u32,
+    pub(super) exit: String,
+    pub(super) exit_at_s: Option<f64>,
+    pub(super) end: Option<End>,
+    pub(super) counters: Option<ipc::IoCounters>,
+    pub(super) knobs: Vec<uam_rt::KnobResult>,
+    pub(super) log: String,
+}
+
+#[derive(serde::Serialize)]
+pub(super) struct ProcessesFile {
+    pub(super) instance: String,
+    pub(super) mode: Mode,
+    pub(super) strategy: String,
+    pub(super) control_hz: f64,
+    pub(super) wall_s: f64,
+    pub(super) failure: Option<String>,
+    pub(super) processes: Vec<ProcessEntry>,
+}
+
+pub(super) fn collect(
+    a: &RunArgs,
+    p: &uam_model::params::Params,
+    instance: &str,
+    procs: &[Proc],
+    witnessed: Vec<(LatencyStats, Vec<KnobResult>)>,
+    mut failure: Option<String>,
+    wall: f64,
+) -> Result<ExitCode> {
+    let out = &a.out;
+    let mut parts = Vec::new();
+    let mut entries = Vec::new();
+    for pr in procs {
+        let st = ipc::read_stats(&pr.stats);
+        let (end, counters, knobs) = match &st {
+            Ok(s) => (Some(s.end.clone()), Some(s.counters), s.knobs.clone()),
+            Err(_) => (None, None, vec![]),
+        };
+        if let Ok(s) = st {
+            parts.push(s.latency);
+        }
+        entries.push(ProcessEntry {
+            name: pr.name,
+            pid: pr.child.id(),
+            exit: pr
+                .exit
+                .map(|(s, _)| describe(&s))
+                .unwrap_or_else(|| "running".into()),
+            exit_at_s: pr.exit.map(|(_, t)| t),
+            end,
+            counters,
+            knobs,
+            log: pr.log.display().to_string(),
+        });
+    }
+    if failure.is_none() {
+        if let Some(e) = entries.iter().find(|e| e.end.is_none()) {
+            failure = Some(format!("{} wrote no stats file", e.name));
+        }
+    }
+    for (w, knobs) in witnessed {
+        for k in knobs.iter().filter(|k| !k.applied) {
+            eprintln!("uam run: witness {}: warning: {k}", w.process());
+        }
+        parts.push(w);
+    }
+    let report = Report::from_parts(&parts);
+    ipc::write_json(&out.join("latency.json"), &report).map_err(anyhow::Error::msg)?;
+    let pf = ProcessesFile {
+        instance: instance.into(),
+        mode: a.mode,
+        strategy: a.strategy.to_string(),
+        control_hz: p.timing.control_hz,
+        wall_s: wall,
+        failure: failure.clone(),
+        processes: entries,
+    };
+    ipc::write_json(&out.join("processes.json"), &pf).map_err(anyhow::Error::msg)?;
+
+    let summary: Option<uam_node::SummaryCore> = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    if let Ok(text) = std::fs::read_to_string(out.join("summary.txt")) {
+        println!("{}", text.trim_end());
+    }
+    println!(
+        "\ndeadline report ({} mode; {} process stats):",
+        a.mode.name(),
+        parts.len()
+    );
+    print!("{report}");
+    for e in &pf.processes {
+        let knobs: Vec<String> = e.knobs.iter().map(|k| k.to_string()).collect();
+        let c = e.counters.unwrap_or_default();
+        println!(
+            "  {:<13} {:<16} sent {:>6} received {:>6} rejected {} late {} stale periods {} holds {} rows dropped {}{}",
+            e.name,
+            e.exit,
+            c.sent,
+            c.received,
+            c.rejected.total(),
+            c.late_answers,
+            c.stale_periods,
+            c.holds,
+            c.rows_dropped,
+            if knobs.is_empty() { String::new() } else { format!(" [{}]", knobs.join("; ")) }
+        );
+    }
+    if let Some(s) = &summary {
+        let sim = s.duration_s;
+        let loop_wall = s.wall_s;
+        let label = if a.mode == Mode::Lockstep {
+            "lockstep speed"
+        } else {
+            "realtime pace"
+        };
+        println!(
+            "{label}: {sim:.2} s simulated in {loop_wall:.2} s of loop ({:.1}x real time; {:.1}x including start-up, {wall:.2} s wall)",
+            if loop_wall > 0.0 { sim / loop_wall } else { 0.0 },
+            if wall > 0.0 { sim / wall } else { 0.0 }
+        );
+    }
+    println!("results in {}", out.display());
+    if let Some(f) = failure {
+        bail!("run failed: {f}");
+    }
+    let diverged = summary.is_some_and(|s| s.diverged);
+    Ok(if diverged {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
+}

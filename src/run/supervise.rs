@@ -1,0 +1,140 @@
+//! Watching the children, and the realtime run's witnesses.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// The realtime run's witnesses (`uam_rt::run_witness`), one thread per CPU.
+pub(super) struct Witnesses {
+    pub(super) stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    pub(super) threads: Vec<std::thread::JoinHandle<(LatencyStats, Vec<KnobResult>)>>,
+}
+
+impl Witnesses {
+    pub(super) fn start(a: &RunArgs, ncpu: usize, control_period_ns: u64) -> Witnesses {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut threads = Vec::new();
+        if a.mode == Mode::Realtime && !a.no_rt && a.witness_us > 0 {
+            for cpu in 0..ncpu {
+                let stop = std::sync::Arc::clone(&stop);
+                let period = a.witness_us * 1000;
+                // Late means what it means for our loops (a quarter of the control period):
+                // the CPU was taken away for as long as it takes to make one of ours late.
+                let late = control_period_ns / 4;
+                threads.push(std::thread::spawn(move || {
+                    uam_rt::run_witness(cpu, period, 90, late, &stop)
+                }));
+            }
+        }
+        Witnesses { stop, threads }
+    }
+
+    pub(super) fn stop(self) -> Vec<(LatencyStats, Vec<KnobResult>)> {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.threads
+            .into_iter()
+            .filter_map(|t| t.join().ok())
+            .collect()
+    }
+}
+
+/// Watches the children until all have exited; returns the reason of a failed run.
+pub(super) fn supervise(
+    procs: &mut [Proc],
+    events: &Receiver<Event>,
+    a: &RunArgs,
+    t0: Instant,
+) -> Option<String> {
+    let ready_by = t0 + Duration::from_secs_f64(a.ready_timeout.max(0.1));
+    let stall = Duration::from_secs_f64(a.stall_timeout.max(0.5));
+    let mut last_beat = Instant::now();
+    let mut all_ready_at: Option<Instant> = None;
+    let mut plant_done_at: Option<Instant> = None;
+    loop {
+        while let Ok(ev) = events.try_recv() {
+            match ev {
+                Event::Ready(i) => procs[i].ready = true,
+                Event::Progress => last_beat = Instant::now(),
+            }
+        }
+        if all_ready_at.is_none() && procs.iter().all(|p| p.ready) {
+            all_ready_at = Some(Instant::now());
+            last_beat = Instant::now();
+        }
+        for i in poll_exits(procs, t0) {
+            let (st, at) = procs[i].exit.expect("just reaped");
+            if !st.success() {
+                // Failing before `ready` is usually a binary from another revision.
+                let last = last_line(&procs[i].log);
+                let hint = if procs[i].ready
+                    || !(last.contains("mismatch") || last.contains("unexpected argument"))
+                {
+                    ""
+                } else {
+                    " (before it was ready: if the process binaries are older than uam, rebuild them with `cargo build --release --workspace`)"
+                };
+                let why = format!(
+                    "{} failed at {at:.2} s ({}): {}{hint}",
+                    procs[i].name,
+                    describe(&st),
+                    last
+                );
+                // The survivors' duty first: they detect the silence within `stale_periods`
+                // and hold (plant failsafe, controller hold). Give them 100 ms (100 periods at
+                // 1 kHz, enough on a loaded machine) to do and record it, then stop them.
+                let grace = Instant::now() + Duration::from_millis(100);
+                while Instant::now() < grace && procs.iter().any(|p| p.exit.is_none()) {
+                    poll_exits(procs, t0);
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                tear_down(procs, t0, Duration::from_secs(1));
+                return Some(why);
+            }
+            if i == 0 {
+                plant_done_at = Some(Instant::now());
+            }
+        }
+        if procs.iter().all(|p| p.exit.is_some()) {
+            return None;
+        }
+        if ipc::stop_requested() {
+            tear_down(procs, t0, Duration::from_secs(1));
+            return Some(format!(
+                "stopped by signal {} at {:.2} s",
+                ipc::stop_signal().unwrap_or(0),
+                t0.elapsed().as_secs_f64()
+            ));
+        }
+        if let Some(t) = plant_done_at {
+            // The plant finished; controllers stop after its last state. Give them a moment.
+            if t.elapsed() > Duration::from_secs(2) {
+                let left: Vec<&str> = procs
+                    .iter()
+                    .filter(|p| p.exit.is_none())
+                    .map(|p| p.name)
+                    .collect();
+                tear_down(procs, t0, Duration::from_secs(1));
+                return Some(format!(
+                    "{} did not stop within 2 s of the plant's end",
+                    left.join(" and ")
+                ));
+            }
+        } else if all_ready_at.is_none() && Instant::now() > ready_by {
+            let late: Vec<&str> = procs.iter().filter(|p| !p.ready).map(|p| p.name).collect();
+            tear_down(procs, t0, Duration::from_secs(1));
+            return Some(format!(
+                "{} not ready within {:.0} s",
+                late.join(" and "),
+                a.ready_timeout
+            ));
+        } else if all_ready_at.is_some() && last_beat.elapsed() > stall {
+            tear_down(procs, t0, Duration::from_secs(1));
+            return Some(format!(
+                "{} stopped answering (no progress for {:.1} s) at {:.2} s",
+                procs[0].name,
+                stall.as_secs_f64(),
+                t0.elapsed().as_secs_f64()
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
