@@ -76,3 +76,59 @@ impl Responder {
         c
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uam_control::{Actuation, Controller, Measured};
+
+    /// A law that answers with fixed torques and references.
+    struct Fixed;
+    impl Controller for Fixed {
+        fn step(&mut self, _: &Measured) -> Actuation {
+            Actuation {
+                u: [20.0, 0.1, -0.1, 0.01],
+                tau: [0.5, -0.5, 0.0, 0.0, 0.0, 0.0],
+                ref_position: [1.0, 2.0, 3.0],
+                ref_yaw: 0.3,
+            }
+        }
+    }
+
+    #[test]
+    fn answers_and_holds_carry_the_headers_and_stamps_of_their_state() {
+        let p = Params::paper();
+        let mut r = Responder::new(Role::Follower, &p);
+        let s = StateV1 {
+            seq: 7,
+            stamp_pub_ns: 1_000,
+            role: Role::Follower as u32,
+            n_joints: p.n_joints() as u32,
+            ..StateV1::ZERO
+        };
+        let c = r.answer(&mut Fixed, &s, 1_500);
+        assert_eq!((c.seq, c.state_seq), (1, 7));
+        assert_eq!(
+            (c.stamp_state_pub_ns, c.stamp_state_recv_ns),
+            (1_000, 1_500)
+        );
+        assert_eq!((c.role, c.n_joints), (1, p.n_joints() as u32));
+        assert_eq!(c.flags & command_flags::HOLD, 0);
+        assert!(c.validate(Role::Follower, p.n_joints(), None).is_ok());
+        // Stale input: the HOLD answers the newest state received, with its stamps (the
+        // receive stamp was 0 when the hold copied the last command).
+        let h = r.hold(&s, 1_500);
+        assert_eq!((h.seq, h.state_seq), (2, 7));
+        assert_eq!(
+            (h.stamp_state_pub_ns, h.stamp_state_recv_ns),
+            (1_000, 1_500)
+        );
+        assert_ne!(h.flags & command_flags::HOLD, 0);
+        assert_eq!(h.u, [hover_thrust(&p), 0.0, 0.0, 0.0]);
+        assert_eq!(h.tau, c.tau, "a hold keeps the joint torques");
+        assert_eq!(h.ref_position, c.ref_position);
+        assert!(h
+            .validate(Role::Follower, p.n_joints(), Some(c.seq))
+            .is_ok());
+    }
+}

@@ -1,0 +1,264 @@
+//! The figures comparing several runs (studies II and III).
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Legend labels: the summary fields that differ between the runs (controller, beta, ...) when
+/// they tell the runs apart, else the directory names (e.g. sim vs run of one scenario).
+pub fn run_labels(runs: &[Run]) -> Vec<String> {
+    let keys = ["scenario", "controller", "object", "beta"];
+    let differing: Vec<&str> = keys
+        .iter()
+        .copied()
+        .filter(|k| {
+            let vals: Vec<Option<String>> = runs.iter().map(|r| r.summary_str(k)).collect();
+            vals.iter().any(|v| v != &vals[0])
+        })
+        .collect();
+    let labels: Vec<String> = runs
+        .iter()
+        .map(|r| {
+            differing
+                .iter()
+                .filter_map(|k| {
+                    let v = r.summary_str(k)?;
+                    Some(match *k {
+                        "beta" => format!("β = {v}"),
+                        "scenario" => study_name(&v),
+                        "object" => format!("{v} object"),
+                        _ => v,
+                    })
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .collect();
+    let unique = labels
+        .iter()
+        .enumerate()
+        .all(|(i, a)| !a.is_empty() && labels[..i].iter().all(|b| b != a));
+    if unique && !differing.is_empty() {
+        labels
+    } else {
+        runs.iter().map(|r| r.name.clone()).collect()
+    }
+}
+
+/// Title for an overlay: the study and what is compared.
+pub(super) fn compare_title(runs: &[Run]) -> String {
+    let scen: Vec<Option<String>> = runs.iter().map(|r| r.summary_str("scenario")).collect();
+    let study = match &scen[0] {
+        Some(s) if scen.iter().all(|x| x == &scen[0]) => study_name(s),
+        _ => "comparison".into(),
+    };
+    let labels = run_labels(runs);
+    let joined = labels.join(" vs ");
+    // Long legends would run off the title line; the legend names the runs anyway.
+    if joined.chars().count() > 60 {
+        format!("{study}: {} runs", runs.len())
+    } else {
+        format!("{study}: {joined}")
+    }
+}
+
+pub(super) fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
+    let title = compare_title(runs);
+    let diverged: Vec<bool> = runs
+        .iter()
+        .map(|r| {
+            r.summary
+                .as_ref()
+                .and_then(|s| s.get("diverged"))
+                .and_then(|d| d.as_bool())
+                == Some(true)
+        })
+        .collect();
+    let labels: Vec<String> = run_labels(runs)
+        .into_iter()
+        .zip(&diverged)
+        .map(|(l, &d)| {
+            if d {
+                format!("{l} (diverged, clipped)")
+            } else {
+                l
+            }
+        })
+        .collect();
+    let xl = "time (s)";
+    let color = |k: usize| PALETTE[k % PALETTE.len()];
+    // The reference is drawn once, from the longest run that did not diverge (a diverged
+    // run stops early).
+    let reference_run = runs
+        .iter()
+        .zip(&diverged)
+        .filter(|(_, &d)| !d)
+        .map(|(r, _)| r)
+        .max_by_key(|r| r.traj.len())
+        .unwrap_or(&runs[0]);
+    // One run's line in an overlay.
+    let rs = |k: usize, x, y| Series::solid(labels[k].clone(), x, y, color(k)).clipped(diverged[k]);
+    let mut written = Vec::new();
+
+    // Tracking: leader (with the reference) and follower responses.
+    let mut panels = Vec::new();
+    for (axis, unit) in [("x", "m"), ("y", "m"), ("z", "m"), ("yaw", "deg")] {
+        for (p, who) in SIDES {
+            let mut panel = Panel::new(format!("{who} {axis}"), format!("{axis} ({unit})"));
+            let conv = |v: &[f64]| if axis == "yaw" { deg(v) } else { v.to_vec() };
+            if p == "l_" {
+                let r0 = &reference_run.traj;
+                panel = panel.with(Series::dashed(
+                    "reference",
+                    r0.col("t")?,
+                    conv(r0.col(&format!("l_{axis}r"))?),
+                    BLACK,
+                ));
+            }
+            for (k, r) in runs.iter().enumerate() {
+                panel = panel.with(rs(
+                    k,
+                    r.traj.col("t")?,
+                    conv(r.traj.col(&format!("{p}{axis}"))?),
+                ));
+            }
+            panels.push(panel);
+        }
+    }
+    let path = out.join("compare_tracking.png");
+    written.push(figure(
+        &path,
+        (1600, 1400),
+        &format!("{title}: tracking"),
+        (4, 2),
+        &panels,
+        xl,
+    )?);
+
+    // Errors: leader tracking error and formation stretch.
+    let mut e_l = Panel::new("leader position error ‖p_l − p_l,ref‖", "error (m)");
+    let mut e_f = Panel::new(
+        "formation: UAV separation change ‖p_f − p_l‖ − d₀",
+        "change (m)",
+    );
+    let mut fi = Panel::new("internal force in the beam (tension positive)", "force (N)");
+    let mut fs = Panel::new("force sum error (F_z^l + F_z^f) − expected", "force (N)");
+    for (k, r) in runs.iter().enumerate() {
+        let tr = &r.traj;
+        let t = tr.col("t")?;
+        e_l = e_l.with(rs(k, t, position_error(tr, "l_")?));
+        e_f = e_f.with(rs(k, t, separation_change(tr)?));
+        fi = fi.with(rs(k, t, tr.col("internal_force")?.to_vec()));
+        let s = tr.col("force_sum_z")?;
+        let e = tr.col("force_sum_expected_z")?;
+        fs = fs.with(rs(k, t, s.iter().zip(e).map(|(a, b)| a - b).collect()));
+    }
+    let path = out.join("compare_errors.png");
+    written.push(figure(
+        &path,
+        (1200, 900),
+        &format!("{title}: errors"),
+        (2, 1),
+        &[e_l, e_f],
+        xl,
+    )?);
+    let path = out.join("compare_forces.png");
+    written.push(figure(
+        &path,
+        (1200, 900),
+        &format!("{title}: object forces"),
+        (2, 1),
+        &[fi, fs],
+        xl,
+    )?);
+
+    // Rotors: the fastest rotor per period, with each run's saturation share in the legend.
+    let mut panels = Vec::new();
+    for (p, who) in SIDES {
+        let mut panel = Panel::new(format!("{who}: fastest rotor"), "rotor speed (rad/s)");
+        for (k, r) in runs.iter().enumerate() {
+            let tr = &r.traj;
+            let sat = fraction_set(tr.col(&format!("{p}sat"))?);
+            panel = panel.with(
+                Series::solid(
+                    format!("{} (limited {:.1}%)", labels[k], 100.0 * sat),
+                    tr.col("t")?,
+                    max_rotor(tr, p)?,
+                    color(k),
+                )
+                .clipped(diverged[k]),
+            );
+        }
+        panels.push(panel);
+    }
+    let path = out.join("compare_rotors.png");
+    written.push(figure(
+        &path,
+        (1200, 900),
+        &format!("{title}: rotor speeds"),
+        (2, 1),
+        &panels,
+        xl,
+    )?);
+
+    let refs: Vec<&Run> = runs.iter().collect();
+    written.push(path3d(
+        &refs,
+        &out.join("compare_path3d.png"),
+        &format!("{title}: 3D paths"),
+    )?);
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("uam-plot-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn reads_by_header_and_reports_missing_column() {
+        let d = tmp("hdr");
+        let p = d.join("trajectory.csv");
+        std::fs::write(&p, "t,extra,l_q1,l_q2\n0,1,0.5,0.25\n0.001,2,0.5,0.25\n").unwrap();
+        let tr = Trajectory::read(&p).unwrap();
+        assert_eq!(tr.len(), 2);
+        assert_eq!(tr.col("extra").unwrap(), &[1.0, 2.0]);
+        assert_eq!(tr.joints("l_"), 2);
+        let e = tr.col("l_x").unwrap_err().to_string();
+        assert!(e.ends_with("no column `l_x`"), "{e}");
+        assert!(!e.contains('\n'));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn bad_number_is_one_line_error() {
+        let d = tmp("bad");
+        let p = d.join("trajectory.csv");
+        std::fs::write(&p, "t,a\n0,1\n0.001,abc\n").unwrap();
+        let e = Trajectory::read(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("line 3, column `a`: `abc` is not a number"),
+            "{e}"
+        );
+        let e = Trajectory::read(&d.join("nope.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("cannot read"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn intervals_merge_and_fraction() {
+        let t: Vec<f64> = (0..10).map(|i| i as f64 * 0.1).collect();
+        let f = [0., 1., 1., 0., 1., 0., 0., 0., 1., 1.];
+        let iv = flag_intervals(&t, &f, 0.15);
+        assert_eq!(iv.len(), 2);
+        assert!((iv[0].0 - 0.1).abs() < 1e-12 && (iv[0].1 - 0.5).abs() < 1e-9);
+        assert!((fraction_set(&f) - 0.5).abs() < 1e-12);
+    }
+}
