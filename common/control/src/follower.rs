@@ -100,7 +100,7 @@ impl Controller for Follower {
             &self.gains,
             self.model.total_mass,
             &self.inertia,
-            &m,
+            m,
             &self.p_ref,
             &v_d,
             &Vector3::zeros(),
@@ -118,7 +118,7 @@ impl Controller for Follower {
             out.torque.z,
         ];
         // eq. (23): computed torque, no wrench term.
-        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, &m, out.omega_dot.x);
+        let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, out.omega_dot.x);
         let base = [
             out.acc.x,
             out.acc.y,
@@ -130,7 +130,7 @@ impl Controller for Follower {
         let (tau, _) = computed_torque(
             &self.model,
             &mut self.data,
-            &m,
+            m,
             &base,
             &q_d,
             &qd_d,

@@ -3,6 +3,10 @@
 //! [41]), [`baseline`] (Study II). Controllers see only their own [`StateV1`]: the follower
 //! is never given anything of the leader's.
 
+// Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
+// chains there hide which index is which.
+#![allow(clippy::needless_range_loop)]
+
 pub mod baseline;
 pub mod follower;
 pub mod leader;

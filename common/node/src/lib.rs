@@ -4,6 +4,10 @@
 //! [`Backend`], [`controller_loop`] over a `uam_control::Controller` through its
 //! [`respond::Responder`]) and the one-line exit ([`exit`]).
 
+// Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
+// chains there hide which index is which.
+#![allow(clippy::needless_range_loop)]
+
 pub mod args;
 pub mod backend;
 pub mod controller_loop;

@@ -6,6 +6,10 @@
 //! methods of [`LatencyStats`]) allocates nothing and blocks at most until a deadline the caller
 //! chose. Definitions of every reported number: `docs/ARCHITECTURE.md`, "Deadline report".
 
+// Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
+// chains there hide which index is which.
+#![allow(clippy::needless_range_loop)]
+
 mod clock;
 mod knobs;
 mod pacer;
