@@ -9,7 +9,9 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Deserialize;
 use serde_json::json;
 
-use uam_common::config::Params;
+use uam_common::closed_loop::closed_loop_modes;
+use uam_common::config::{ObjectModel, Params};
+use uam_common::control::LeaderLaw;
 use uam_common::model::modes::modes;
 use uam_common::model::pair::{PairData, PairModel, UamView};
 use uam_common::model::{
@@ -20,10 +22,19 @@ use uam_common::model::{
 pub struct ModelArgs {
     #[command(subcommand)]
     pub what: Option<ModelWhat>,
-    #[arg(long, default_value = "paper")]
+    #[arg(long, default_value = "paper", global = true)]
     pub preset: String,
-    #[arg(long)]
+    #[arg(long, global = true)]
     pub config: Option<PathBuf>,
+    /// Object model: rigid | spring.
+    #[arg(long, global = true, value_parser = parse::<ObjectModel>)]
+    pub object: Option<ObjectModel>,
+    /// Follower admittance gain beta of eq. (21), m/s per N.
+    #[arg(long, global = true)]
+    pub beta: Option<f64>,
+    /// Leader law for --closed-loop: model | baseline.
+    #[arg(long, global = true, default_value = "model", value_parser = parse::<LeaderLaw>)]
+    pub controller: LeaderLaw,
     /// JSON state: {"leader": {"position", "rpy", "q", "nu"}, "follower": {...}}; default hover.
     #[arg(long)]
     pub state: Option<PathBuf>,
@@ -38,6 +49,13 @@ pub enum ModelWhat {
     Modes {
         #[arg(long)]
         json: bool,
+        /// The whole closed loop (plant and both controllers, discrete, one control period)
+        /// linearised at hover: discrete eigenvalues, damping, the states of each mode.
+        #[arg(long)]
+        closed_loop: bool,
+        /// How many of the least-damped modes to print.
+        #[arg(long, default_value_t = 16)]
+        top: usize,
     },
 }
 
@@ -65,10 +83,29 @@ fn matrix(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
+fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
+    s.parse()
+}
+
 pub fn run(a: ModelArgs) -> Result<ExitCode> {
-    let p = Params::load(&a.preset, a.config.as_deref())?;
+    let mut p = Params::load(&a.preset, a.config.as_deref())?;
+    if let Some(o) = a.object {
+        p.object.model = o;
+    }
+    if let Some(b) = a.beta {
+        p.control.beta = b;
+    }
+    p.validate()?;
     let pair = PairModel::new(&p);
-    if let Some(ModelWhat::Modes { json }) = a.what {
+    if let Some(ModelWhat::Modes {
+        json,
+        closed_loop: true,
+        top,
+    }) = a.what
+    {
+        return closed_loop(&p, &a.preset, a.controller, json, top);
+    }
+    if let Some(ModelWhat::Modes { json, .. }) = a.what {
         let r = modes(&pair);
         if json {
             println!("{}", serde_json::to_string_pretty(&r)?);
@@ -169,4 +206,52 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `uam model modes --closed-loop`: exit 0 when every mode is inside the unit circle, 3 when not.
+fn closed_loop(p: &Params, preset: &str, law: LeaderLaw, json: bool, top: usize) -> Result<ExitCode> {
+    let r = closed_loop_modes(p, law)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!(
+            "closed loop at hover: preset {preset}, {:?} object, {} leader, beta {}; {} states, T = {} s, physics dt {:.3e} s",
+            p.object.model,
+            law.name(),
+            p.control.beta,
+            r.states,
+            r.period_s,
+            r.physics_dt_s
+        );
+        println!(
+            "{:>10} {:>10} {:>9} {:>8}  states (share of the mode)",
+            "|z|", "Re s 1/s", "Hz", "damping"
+        );
+        for m in r.modes.iter().take(top) {
+            let states: Vec<String> = m
+                .states
+                .iter()
+                .map(|(n, w)| format!("{n} {:.0}%", 100.0 * w))
+                .collect();
+            println!(
+                "{:>10.6} {:>10.3} {:>9.3} {:>8.4}  {}",
+                m.z_abs,
+                m.s_re,
+                m.hz,
+                m.damping,
+                states.join(" / ")
+            );
+        }
+        println!(
+            "{}: max |z| = {:.6}, minimum damping ratio = {:.4}",
+            if r.stable { "STABLE" } else { "UNSTABLE" },
+            r.max_abs_z,
+            r.min_damping
+        );
+    }
+    Ok(if r.stable {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(3)
+    })
 }

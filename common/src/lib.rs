@@ -5,6 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cli;
+pub mod closed_loop;
 pub mod config;
 pub mod control;
 pub mod ipc;

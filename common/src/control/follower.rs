@@ -167,3 +167,39 @@ impl Controller for Follower {
         self.last
     }
 }
+
+impl super::Internal for Follower {
+    fn internal_states(&self) -> Vec<super::InternalState> {
+        let mut v = Vec::new();
+        for n in ["Fx", "Fy", "Fz", "Mx", "My", "Mz"] {
+            v.push(super::InternalState {
+                name: format!("follower {n} filter"),
+                scale: 1.0,
+                named: false,
+            });
+        }
+        for n in ["x", "y", "z"] {
+            v.push(super::InternalState {
+                name: format!("follower ref {n}"),
+                scale: 1.0,
+                named: true,
+            });
+        }
+        v.push(super::InternalState {
+            name: "follower ref yaw".into(),
+            scale: 1.0,
+            named: true,
+        });
+        v
+    }
+    fn internal(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(&self.wrench.y);
+        out.extend_from_slice(self.p_ref.as_slice());
+        out.push(self.yaw_ref);
+    }
+    fn set_internal(&mut self, x: &[f64]) {
+        self.wrench.y.copy_from_slice(&x[..6]);
+        self.p_ref = Vector3::new(x[6], x[7], x[8]);
+        self.yaw_ref = x[9];
+    }
+}

@@ -143,3 +143,19 @@ impl Controller for Leader {
         self.last
     }
 }
+
+impl super::Internal for Leader {
+    fn internal_states(&self) -> Vec<super::InternalState> {
+        vec![super::InternalState {
+            name: "leader force-z filter".into(),
+            scale: 1.0,
+            named: false,
+        }]
+    }
+    fn internal(&self, out: &mut Vec<f64>) {
+        out.push(self.force_z.y[0]);
+    }
+    fn set_internal(&mut self, x: &[f64]) {
+        self.force_z.y[0] = x[0];
+    }
+}

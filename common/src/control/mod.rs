@@ -5,6 +5,7 @@
 
 pub mod baseline;
 pub mod follower;
+pub mod internal;
 pub mod leader;
 pub mod lee;
 
@@ -16,6 +17,7 @@ use crate::msg::{command_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use crate::scenario::Scenario;
 
 pub use follower::Follower;
+pub use internal::{Internal, InternalState};
 pub use leader::Leader;
 
 /// Which law flies the leader.

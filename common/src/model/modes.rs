@@ -28,18 +28,107 @@ pub struct ModeReport {
 }
 
 /// Tangent coordinates in use: per UAM pose (6 + n) then velocity (6 + n); then the beam.
-struct Tangent {
-    n: usize,
-    rigid: bool,
+pub struct Tangent {
+    pub n: usize,
+    pub rigid: bool,
 }
 
 impl Tangent {
-    fn dim(&self) -> usize {
+    pub fn of(model: &PairModel) -> Tangent {
+        Tangent {
+            n: model.uam[0].n,
+            rigid: model.object == ObjectModel::Rigid,
+        }
+    }
+
+    pub fn dim(&self) -> usize {
         4 * (6 + self.n) + if self.rigid { 12 } else { 0 }
     }
 
+    /// Names of the coordinates, in order (`leader roll`, `follower q1 rate`, `beam pitch`).
+    pub fn labels(&self) -> Vec<String> {
+        let pose = |j: usize| -> String {
+            match j {
+                0..=2 => ["x", "y", "z"][j].to_string(),
+                3..=5 => ["roll", "pitch", "yaw"][j - 3].to_string(),
+                _ => format!("q{}", j - 5),
+            }
+        };
+        let mut out = Vec::with_capacity(self.dim());
+        for who in ["leader", "follower"] {
+            for j in 0..6 + self.n {
+                out.push(format!("{who} {}", pose(j)));
+            }
+            for j in 0..6 + self.n {
+                out.push(format!("{who} {} rate", pose(j)));
+            }
+        }
+        if self.rigid {
+            for j in 0..6 {
+                out.push(format!("beam {}", pose(j)));
+            }
+            for j in 0..6 {
+                out.push(format!("beam {} rate", pose(j)));
+            }
+        }
+        out
+    }
+
+    /// Whether coordinate `k` is a velocity (the time derivative of a pose coordinate).
+    pub fn is_rate(&self, k: usize) -> bool {
+        let per = 2 * (6 + self.n);
+        if k < 2 * per {
+            k % per >= 6 + self.n
+        } else {
+            k - 2 * per >= 6
+        }
+    }
+
+    /// The tangent coordinates of `x` relative to `x0` (inverse of [`Tangent::apply`] to first
+    /// order; rotations as the body-axis rotation vector of `R0^T R`).
+    pub fn difference(&self, x0: &PairState, x: &PairState, out: &mut [f64]) {
+        let mut k = 0;
+        for i in 0..2 {
+            let o = i * UAM_NX;
+            for j in 0..3 {
+                out[k] = x[o + j] - x0[o + j];
+                k += 1;
+            }
+            let d = (UamView::attitude(x0, i).inverse() * UamView::attitude(x, i)).scaled_axis();
+            for j in 0..3 {
+                out[k] = d[j];
+                k += 1;
+            }
+            for j in 0..self.n {
+                out[k] = x[o + 7 + j] - x0[o + 7 + j];
+                k += 1;
+            }
+            let (nu0, nu) = (UamView::nu(x0, i), UamView::nu(x, i));
+            for j in 0..6 + self.n {
+                out[k] = nu[j] - nu0[j];
+                k += 1;
+            }
+        }
+        if self.rigid {
+            let b = 2 * UAM_NX;
+            for j in 0..3 {
+                out[k] = x[b + j] - x0[b + j];
+                k += 1;
+            }
+            let d = (BeamView::attitude(x0).inverse() * BeamView::attitude(x)).scaled_axis();
+            for j in 0..3 {
+                out[k] = d[j];
+                k += 1;
+            }
+            for j in 0..6 {
+                out[k] = x[b + 7 + j] - x0[b + 7 + j];
+                k += 1;
+            }
+        }
+    }
+
     /// `x` moved by `e` along tangent coordinate `k`.
-    fn apply(&self, x: &PairState, k: usize, e: f64) -> PairState {
+    pub fn apply(&self, x: &PairState, k: usize, e: f64) -> PairState {
         let mut y = *x;
         let per = 2 * (6 + self.n);
         if k < 2 * per {
@@ -145,10 +234,7 @@ pub fn modes(model: &PairModel) -> ModeReport {
     let mut data = PairData::new(model);
     let x0 = model.initial;
     let u = model.hover_inputs(&mut data, &x0);
-    let t = Tangent {
-        n: model.uam[0].n,
-        rigid: model.object == ObjectModel::Rigid,
-    };
+    let t = Tangent::of(model);
     let dim = t.dim();
     let mut a = DMatrix::<f64>::zeros(dim, dim);
     for k in 0..dim {

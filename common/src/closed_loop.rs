@@ -1,0 +1,244 @@
+//! Closed-loop modes at hover: the whole loop (the pair's plant, both controllers) as the
+//! discrete one-period map `x_{k+1} = F(x_k)`, linearised, and its eigenvalues.
+//!
+//! `F` is exactly what a run executes in one control period: the plant senses the wrench at
+//! its state, both controllers do their real discrete update on it (filters, integrated
+//! references, tare held from the equilibrium), the plant mixes and applies the commands and
+//! holds them over the period through its sub-stepped RK4. The state is the plant's tangent
+//! coordinates (attitudes perturbed on the right, in body axes) plus every controller's
+//! internal state ([`Internal`]). The Jacobian is taken by central differences around the
+//! hover equilibrium, each state scaled by its unit. A discrete eigenvalue `z` maps to
+//! `s = ln(z) / T`; `|z| < 1` for every mode is asymptotic stability of the sampled loop.
+
+use nalgebra::{Complex, DMatrix, DVector};
+use serde::Serialize;
+
+use crate::config::Params;
+use crate::control::{make_pair, Controller, Follower, Internal, Leader, LeaderLaw};
+use crate::model::modes::Tangent;
+use crate::model::pair::PairState;
+use crate::msg::Role;
+use crate::plant::{Plant, PlantError};
+use crate::scenario::{Scenario, ScenarioKind};
+
+/// One closed-loop eigenvalue (one per complex-conjugate pair, `Im z >= 0`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ClosedLoopMode {
+    pub z_re: f64,
+    pub z_im: f64,
+    pub z_abs: f64,
+    /// `s = ln(z) / T`, 1/s and rad/s.
+    pub s_re: f64,
+    pub s_im: f64,
+    pub hz: f64,
+    /// `-Re s / |s|`; negative for a growing mode.
+    pub damping: f64,
+    /// The states the mode lives in: name and share of the (unit-scaled) eigenvector, largest
+    /// first, among the coordinates that move (velocities repeat their coordinate times |s|;
+    /// filter states echo the wrench, i.e. the deformation of the grasp).
+    pub states: Vec<(String, f64)>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ClosedLoopReport {
+    pub states: usize,
+    pub period_s: f64,
+    pub physics_dt_s: f64,
+    /// Least damped first.
+    pub modes: Vec<ClosedLoopMode>,
+    pub min_damping: f64,
+    pub max_abs_z: f64,
+    /// Every `|z| < 1`.
+    pub stable: bool,
+}
+
+/// The loop at its hover equilibrium, with the controllers primed (tare taken) on it.
+struct Loop {
+    plant: Plant,
+    leader: Leader,
+    follower: Follower,
+    tangent: Tangent,
+    x0: PairState,
+    c0: Vec<f64>,
+    /// Internal-state count of the leader (the follower's follow).
+    nl: usize,
+    scales: Vec<f64>,
+    labels: Vec<String>,
+    named: Vec<bool>,
+}
+
+impl Loop {
+    fn new(p: &Params, law: LeaderLaw) -> Result<Loop, PlantError> {
+        let plant = Plant::new(p)?;
+        let scenario = Scenario::new(
+            ScenarioKind::Hover,
+            nalgebra::Vector3::from(p.init.leader_position),
+            p.init.yaw_deg.to_radians(),
+        );
+        let (mut leader, mut follower) = make_pair(p, scenario, law);
+        // Prime on the equilibrium: the follower tares and starts its references there.
+        let mut primer = plant.clone();
+        let [sl, sf] = primer.begin_tick();
+        leader.step(&sl);
+        follower.step(&sf);
+        let tangent = Tangent::of(&plant.model);
+        let mut labels = tangent.labels();
+        let mut scales = vec![1.0; tangent.dim()];
+        let mut named: Vec<bool> = (0..tangent.dim()).map(|k| !tangent.is_rate(k)).collect();
+        let mut c0 = Vec::new();
+        leader.internal(&mut c0);
+        let nl = c0.len();
+        follower.internal(&mut c0);
+        for s in leader
+            .internal_states()
+            .into_iter()
+            .chain(follower.internal_states())
+        {
+            labels.push(s.name);
+            scales.push(s.scale);
+            named.push(s.named);
+        }
+        Ok(Loop {
+            x0: plant.x,
+            plant,
+            leader,
+            follower,
+            tangent,
+            c0,
+            nl,
+            scales,
+            labels,
+            named,
+        })
+    }
+
+    fn dim(&self) -> usize {
+        self.tangent.dim() + self.c0.len()
+    }
+
+    /// One period from the equilibrium moved by `e` along coordinate `k`; the result as
+    /// coordinates relative to the equilibrium.
+    fn map(&self, k: usize, e: f64, out: &mut [f64]) -> Result<(), PlantError> {
+        let np = self.tangent.dim();
+        let mut plant = self.plant.clone();
+        let mut leader = self.leader.clone();
+        let mut follower = self.follower.clone();
+        let mut c = self.c0.clone();
+        if k < np {
+            plant.x = self.tangent.apply(&self.x0, k, e);
+        } else {
+            c[k - np] += e;
+        }
+        leader.set_internal(&c[..self.nl]);
+        follower.set_internal(&c[self.nl..]);
+        let [sl, sf] = plant.begin_tick();
+        let cl = leader.step(&sl);
+        let cf = follower.step(&sf);
+        plant.apply(Role::Leader, Some(&cl));
+        plant.apply(Role::Follower, Some(&cf));
+        plant.advance()?;
+        self.tangent.difference(&self.x0, &plant.x, &mut out[..np]);
+        let mut after = Vec::with_capacity(self.c0.len());
+        leader.internal(&mut after);
+        follower.internal(&mut after);
+        for (j, v) in after.iter().enumerate() {
+            out[np + j] = v - self.c0[j];
+        }
+        Ok(())
+    }
+
+    /// The Jacobian of the one-period map in unit-scaled coordinates.
+    fn jacobian(&self) -> Result<DMatrix<f64>, PlantError> {
+        let n = self.dim();
+        let mut a = DMatrix::zeros(n, n);
+        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+        for k in 0..n {
+            let e = 1e-6 * self.scales[k];
+            self.map(k, e, &mut fp)?;
+            self.map(k, -e, &mut fm)?;
+            for r in 0..n {
+                // Scaled: row r in units of scales[r], column k per unit of scales[k].
+                a[(r, k)] = (fp[r] - fm[r]) / (2.0 * e) * self.scales[k] / self.scales[r];
+            }
+        }
+        Ok(a)
+    }
+}
+
+/// An eigenvector of `a` for eigenvalue `z` by inverse iteration in complex arithmetic.
+fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f64>> {
+    let n = a.nrows();
+    let shift = z + Complex::new(1e-9 * (1.0 + z.norm()), 1e-9 * (1.0 + z.norm()));
+    let m = a - DMatrix::<Complex<f64>>::identity(n, n) * shift;
+    let lu = m.lu();
+    let mut v = DVector::from_element(n, Complex::new(1.0, 0.3));
+    for _ in 0..4 {
+        match lu.solve(&v) {
+            Some(w) => {
+                let norm = w.norm();
+                if !(norm.is_finite() && norm > 0.0) {
+                    break;
+                }
+                v = w / Complex::new(norm, 0.0);
+            }
+            None => break,
+        }
+    }
+    v
+}
+
+/// Linearises the closed loop at hover and reports its modes.
+pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, PlantError> {
+    let lp = Loop::new(p, law)?;
+    let a = lp.jacobian()?;
+    let period = 1.0 / p.timing.control_hz;
+    let eig = a.complex_eigenvalues();
+    let ac = a.map(|x| Complex::new(x, 0.0));
+    let mut modes = Vec::new();
+    for z in eig.iter().filter(|z| z.im >= 0.0) {
+        let s = if z.norm() > 1e-300 {
+            z.ln() / period
+        } else {
+            Complex::new(f64::NEG_INFINITY, 0.0)
+        };
+        let damping = if s.norm() > 0.0 && s.re.is_finite() {
+            -s.re / s.norm()
+        } else {
+            1.0
+        };
+        let v = eigenvector(&ac, *z);
+        let mut w: Vec<(usize, f64)> = (0..lp.dim())
+            .filter(|&k| lp.named[k])
+            .map(|k| (k, v[k].norm()))
+            .collect();
+        let total: f64 = w.iter().map(|(_, x)| x * x).sum::<f64>().max(1e-300);
+        w.sort_by(|x, y| y.1.total_cmp(&x.1));
+        let states = w
+            .iter()
+            .take(3)
+            .map(|(k, x)| (lp.labels[*k].clone(), x * x / total))
+            .collect();
+        modes.push(ClosedLoopMode {
+            z_re: z.re,
+            z_im: z.im,
+            z_abs: z.norm(),
+            s_re: s.re,
+            s_im: s.im,
+            hz: s.im.abs() / (2.0 * std::f64::consts::PI),
+            damping,
+            states,
+        });
+    }
+    modes.sort_by(|x, y| x.damping.total_cmp(&y.damping));
+    let max_abs_z = eig.iter().map(|z| z.norm()).fold(0.0, f64::max);
+    let min_damping = modes.iter().map(|m| m.damping).fold(f64::INFINITY, f64::min);
+    Ok(ClosedLoopReport {
+        states: lp.dim(),
+        period_s: period,
+        physics_dt_s: p.timing.physics_dt,
+        modes,
+        min_damping,
+        max_abs_z,
+        stable: max_abs_z < 1.0,
+    })
+}
