@@ -21,6 +21,26 @@ use crate::msg::Role;
 use crate::plant::{Plant, PlantError};
 use crate::scenario::{Scenario, ScenarioKind};
 
+#[derive(Debug, thiserror::Error)]
+pub enum ClosedLoopError {
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    #[error("the closed-loop Jacobian's Schur decomposition did not converge")]
+    Eigen,
+}
+
+/// Eigenvalues through a Schur decomposition with a bounded iteration count (nalgebra's
+/// `complex_eigenvalues` iterates without bound and can hang on a defective matrix, e.g. a
+/// repeated eigenvalue 1 when beta = 0 freezes the follower's reference).
+fn eigenvalues(a: &DMatrix<f64>) -> Result<DVector<Complex<f64>>, ClosedLoopError> {
+    for eps in [f64::EPSILON, 1e-13, 1e-11] {
+        if let Some(s) = nalgebra::linalg::Schur::try_new(a.clone(), eps, 20_000) {
+            return Ok(s.complex_eigenvalues());
+        }
+    }
+    Err(ClosedLoopError::Eigen)
+}
+
 /// One closed-loop eigenvalue (one per complex-conjugate pair, `Im z >= 0`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ClosedLoopMode {
@@ -188,11 +208,14 @@ fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f6
 }
 
 /// Linearises the closed loop at hover and reports its modes.
-pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, PlantError> {
+pub fn closed_loop_modes(
+    p: &Params,
+    law: LeaderLaw,
+) -> Result<ClosedLoopReport, ClosedLoopError> {
     let lp = Loop::new(p, law)?;
     let a = lp.jacobian()?;
     let period = 1.0 / p.timing.control_hz;
-    let eig = a.complex_eigenvalues();
+    let eig = eigenvalues(&a)?;
     let ac = a.map(|x| Complex::new(x, 0.0));
     let mut modes = Vec::new();
     for z in eig.iter().filter(|z| z.im >= 0.0) {

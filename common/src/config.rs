@@ -170,6 +170,11 @@ pub struct ControlParams {
     /// The same with the `spring` object: its massless torsion spring (GJ/L, no grasp in
     /// series) locks the two UAVs' pitch so stiffly that compensating pitch saturates rotors.
     pub reaction_compensation_spring: [bool; 3],
+    /// Leader arm, eq. (19): cancel the measured gripper wrench on the joints (`-J^T F`).
+    pub leader_arm_wrench_cancel: bool,
+    /// Leader UAV, eq. (18): include the measured wrench's moment (base rows of `-J^T F`) in
+    /// the reaction-torque compensation, not only the arm's inertial reaction.
+    pub leader_reaction_wrench: bool,
     /// Low-pass cut-off for the leader's measured gripper z force in its thrust, Hz.
     pub leader_force_lpf_hz: f64,
     /// Follower admittance, eq. (21): beta (m/s per N), the pitch-torque gain (N per N m),
@@ -178,6 +183,12 @@ pub struct ControlParams {
     pub follower_pitch_torque_gain: f64,
     pub follower_lpf_hz: f64,
     pub follower_max_yaw_rate: f64,
+    /// Time constant of the follower's admittance, s: the velocity reference obeys
+    /// `tau v' + v = beta F` (a virtual mass tau/beta on the paper's damper 1/beta) instead of
+    /// jumping to `beta F` each period; 0 gives the paper's eq. (21) as printed.
+    pub follower_admittance_tau: f64,
+    /// Share of the admittance's acceleration `v'` fed forward to Lee's controller (0..1).
+    pub follower_acc_feedforward: f64,
     /// Follower Lee SE(3) gains: position, velocity, attitude (x, y, z), angular rate.
     pub lee_kx: [f64; 3],
     pub lee_kv: [f64; 3],
@@ -277,11 +288,15 @@ impl Params {
                 arm_roll_compensation: true,
                 reaction_compensation: [true, true, false],
                 reaction_compensation_spring: [true, false, false],
+                leader_arm_wrench_cancel: true,
+                leader_reaction_wrench: true,
                 leader_force_lpf_hz: 20.0,
                 beta: 1.0,
                 follower_pitch_torque_gain: 6.0,
                 follower_lpf_hz: 10.0,
                 follower_max_yaw_rate: 0.5,
+                follower_admittance_tau: 0.0,
+                follower_acc_feedforward: 0.0,
                 lee_kx: [4.0; 3],
                 lee_kv: [4.0; 3],
                 lee_kr: [100.0, 100.0, 16.0],
@@ -493,6 +508,7 @@ impl Params {
         positive("control.leader_force_lpf_hz", c.leader_force_lpf_hz)?;
         positive("control.follower_lpf_hz", c.follower_lpf_hz)?;
         positive("control.follower_max_yaw_rate", c.follower_max_yaw_rate)?;
+        non_negative("control.follower_admittance_tau", c.follower_admittance_tau)?;
         Ok(())
     }
 }

@@ -32,6 +32,9 @@ pub struct Follower {
     /// Joint torques of the tared wrench, fed forward so the arm holds its share at rest.
     tare_joints: [f64; crate::msg::MAX_JOINTS],
     yaw_ref: f64,
+    /// The admittance's velocity and yaw-rate references (its virtual mass's state).
+    v_ref: Vector3<f64>,
+    yaw_rate_ref: f64,
     seq: u64,
     last: CommandV1,
     hover_thrust: f64,
@@ -58,6 +61,8 @@ impl Follower {
             tare_torque: Vector3::zeros(),
             tare_joints: [0.0; crate::msg::MAX_JOINTS],
             yaw_ref: 0.0,
+            v_ref: Vector3::zeros(),
+            yaw_rate_ref: 0.0,
             seq: 0,
             last: CommandV1 {
                 role: Role::Follower as u32,
@@ -103,9 +108,21 @@ impl Controller for Follower {
         let dm = heading.inverse() * Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
         // eq. (21), the rows a quadrotor can follow; along x the beam's drag shows as pitch
         // torque at the gripper, not as force.
-        let v_d = heading
+        let v_adm = heading
             * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
-        let yaw_rate_d = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        let yaw_adm = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        // The admittance as a virtual mass-damper, tau v' + v = beta F, discretised exactly
+        // over the period (tau = 0: the printed law, v = beta F).
+        let k = if c.follower_admittance_tau > 0.0 {
+            1.0 - (-self.dt / c.follower_admittance_tau).exp()
+        } else {
+            1.0
+        };
+        let a_d = (v_adm - self.v_ref) * (k / self.dt);
+        self.v_ref += (v_adm - self.v_ref) * k;
+        self.yaw_rate_ref += (yaw_adm - self.yaw_rate_ref) * k;
+        let v_d = self.v_ref;
+        let yaw_rate_d = self.yaw_rate_ref;
         self.p_ref += v_d * self.dt;
         self.yaw_ref += yaw_rate_d * self.dt;
         // eq. (22) via Lee SE(3): the tared load share is fed forward in thrust.
@@ -117,7 +134,7 @@ impl Controller for Follower {
             &m,
             &self.p_ref,
             &v_d,
-            &Vector3::zeros(),
+            &(a_d * c.follower_acc_feedforward),
             self.yaw_ref,
             yaw_rate_d,
             &load,
@@ -190,16 +207,27 @@ impl super::Internal for Follower {
             scale: 1.0,
             named: true,
         });
+        for n in ["vx", "vy", "vz", "yaw rate"] {
+            v.push(super::InternalState {
+                name: format!("follower ref {n}"),
+                scale: 1.0,
+                named: false,
+            });
+        }
         v
     }
     fn internal(&self, out: &mut Vec<f64>) {
         out.extend_from_slice(&self.wrench.y);
         out.extend_from_slice(self.p_ref.as_slice());
         out.push(self.yaw_ref);
+        out.extend_from_slice(self.v_ref.as_slice());
+        out.push(self.yaw_rate_ref);
     }
     fn set_internal(&mut self, x: &[f64]) {
         self.wrench.y.copy_from_slice(&x[..6]);
         self.p_ref = Vector3::new(x[6], x[7], x[8]);
         self.yaw_ref = x[9];
+        self.v_ref = Vector3::new(x[10], x[11], x[12]);
+        self.yaw_rate_ref = x[13];
     }
 }

@@ -106,15 +106,17 @@ impl Leader {
             crate::config::ObjectModel::Rigid => c.reaction_compensation,
             crate::config::ObjectModel::Spring => c.reaction_compensation_spring,
         };
+        let wr = if c.leader_reaction_wrench { 1.0 } else { 0.0 };
         for k in 0..3 {
             if compensate[k] {
-                u[1 + k] += (reaction[3 + k] - jf[3 + k]) / if k < 2 { la } else { 1.0 };
+                u[1 + k] += (reaction[3 + k] - wr * jf[3 + k]) / if k < 2 { la } else { 1.0 };
             }
         }
+        let wc = if c.leader_arm_wrench_cancel { 1.0 } else { 0.0 };
         cmd.u = u;
         for k in 0..self.model.n {
             // eq. (19): cancel what the measured wrench does to the joints.
-            cmd.tau[k] = tau[k] - jf[6 + k];
+            cmd.tau[k] = tau[k] - wc * jf[6 + k];
         }
         cmd.ref_position = [r.position.x, r.position.y, r.position.z];
         cmd.ref_yaw = r.yaw;
