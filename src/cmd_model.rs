@@ -115,7 +115,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
                 p.object.model, r.states
             );
             println!(
-                "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {:.3e} s)",
+                "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {})",
                 r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt
             );
             println!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");

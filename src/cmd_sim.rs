@@ -154,6 +154,7 @@ pub fn study_all(out: &Path) -> Result<ExitCode> {
         a.controller = v.controller.parse().map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
+        a.preset = v.preset.clone();
         let p = a.params()?;
         sim::run(&p, &a.spec(), Some(dir))?;
         uam::mcap_log::write_mcap(dir)?;

@@ -24,6 +24,8 @@ pub struct StudyVariant {
     /// `rigid` or `spring`.
     pub object: String,
     pub beta: f64,
+    /// `paper` or `rod`.
+    pub preset: String,
 }
 
 impl StudyVariant {
@@ -34,7 +36,13 @@ impl StudyVariant {
             controller: controller.into(),
             object: object.into(),
             beta,
+            preset: "paper".into(),
         }
+    }
+
+    fn rod(mut self) -> Self {
+        self.preset = "rod".into();
+        self
     }
 }
 
@@ -48,14 +56,21 @@ pub struct StudyGroup {
     pub members: Vec<String>,
 }
 
-/// Every variant the results need: Study I (rigid and spring object), Study II (model vs
-/// baseline), Study III (beta sweep 0, 0.5, 1, 2). Defaults: model controller, rigid object, beta 1.
+/// Every variant the results need, on both presets (`paper`, `rod`): Study I (rigid and
+/// spring object), Study II (model on both objects vs baseline), Study III (both objects, and
+/// on `paper` the beta sweep 0, 0.5, 1, 2). Defaults: model controller, rigid object, beta 1.
 pub fn variants() -> Vec<StudyVariant> {
     let mut v = vec![
         StudyVariant::new("study1_rigid", "study1", "model", "rigid", 1.0),
         StudyVariant::new("study1_spring", "study1", "model", "spring", 1.0),
+        StudyVariant::new("study1_rod_rigid", "study1", "model", "rigid", 1.0).rod(),
+        StudyVariant::new("study1_rod_spring", "study1", "model", "spring", 1.0).rod(),
         StudyVariant::new("study2_model", "study2", "model", "rigid", 1.0),
+        StudyVariant::new("study2_spring", "study2", "model", "spring", 1.0),
         StudyVariant::new("study2_baseline", "study2", "baseline", "rigid", 1.0),
+        StudyVariant::new("study2_rod_model", "study2", "model", "rigid", 1.0).rod(),
+        StudyVariant::new("study2_rod_spring", "study2", "model", "spring", 1.0).rod(),
+        StudyVariant::new("study2_rod_baseline", "study2", "baseline", "rigid", 1.0).rod(),
     ];
     for beta in [0.0, 0.5, 1.0, 2.0] {
         v.push(StudyVariant::new(
@@ -66,6 +81,15 @@ pub fn variants() -> Vec<StudyVariant> {
             beta,
         ));
     }
+    v.push(StudyVariant::new(
+        "study3_spring",
+        "study3",
+        "model",
+        "spring",
+        1.0,
+    ));
+    v.push(StudyVariant::new("study3_rod_rigid", "study3", "model", "rigid", 1.0).rod());
+    v.push(StudyVariant::new("study3_rod_spring", "study3", "model", "spring", 1.0).rod());
     v
 }
 
@@ -293,14 +317,15 @@ fn diverged(s: Option<&Value>) -> &'static str {
     }
 }
 
-const TABLE_HEAD: &str = "| run | scenario | controller | object | β | diverged | leader RMS / max error (m) | leader settling (s) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) | realtime factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+const TABLE_HEAD: &str = "| run | preset | scenario | controller | object | β | diverged | leader RMS / max error (m) | leader settling (s) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) | realtime factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 
 fn table_row(o: &StudyOutcome, link: &str) -> String {
     let s = o.summary.as_ref();
     let v = &o.variant;
     if let Some(e) = &o.error {
         return format!(
-            "| {link} | {} | {} | {} | {} | failed: {} | | | | | | | | |\n",
+            "| {link} | {} | {} | {} | {} | {} | failed: {} | | | | | | | | |\n",
+            v.preset,
             study_name(&v.scenario),
             v.controller,
             v.object,
@@ -312,7 +337,8 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
         .and_then(|s| num(s, &["saturation_fraction"]))
         .map_or("–".into(), |f| format!("{:.1}", 100.0 * f));
     format!(
-        "| {link} | {} | {} | {} | {} | {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
+        "| {link} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
+        v.preset,
         study_name(&v.scenario),
         v.controller,
         v.object,
@@ -421,19 +447,19 @@ pub fn results_markdown(out: &Path, figure_prefix: &str) -> Result<String> {
     let studies = [
         (
             "study1",
-            "Study I: steps in y, x, −y (model-based controller, β = 1), both object models",
+            "Study I: steps in y, x, −y (model-based controller, β = 1), both presets and object models",
             "compare_study1_object",
             "study1_rigid",
         ),
         (
             "study2",
-            "Study II: sinusoidal path, model-based vs baseline (Lee SE(3) + joint PD)",
+            "Study II: sinusoidal path, model-based vs baseline (Lee SE(3) + joint PD), both presets",
             "compare_study2_controller",
             "study2_model",
         ),
         (
             "study3",
-            "Study III: steps in z, x, y and a 45° yaw, follower admittance gain β swept",
+            "Study III: steps in z, x, y and a 45° yaw, follower admittance gain β swept (paper), both presets and object models",
             "compare_study3_beta",
             "study3_beta1",
         ),
@@ -475,7 +501,8 @@ mod tests {
     #[test]
     fn variants_cover_the_studies_and_groups_resolve() {
         let v = variants();
-        assert_eq!(v.len(), 8);
+        assert_eq!(v.len(), 17);
+        assert_eq!(v.iter().filter(|x| x.preset == "rod").count(), 7);
         let names: Vec<&str> = v.iter().map(|x| x.name.as_str()).collect();
         for g in groups() {
             for m in &g.members {

@@ -323,6 +323,7 @@ fn study_runs_variants_plots_and_writes_index() {
             controller: "model".into(),
             object: "rigid".into(),
             beta: 1.0,
+            preset: "paper".into(),
         },
         StudyVariant {
             name: "a_base".into(),
@@ -330,6 +331,7 @@ fn study_runs_variants_plots_and_writes_index() {
             controller: "baseline".into(),
             object: "rigid".into(),
             beta: 1.0,
+            preset: "paper".into(),
         },
     ];
     let groups = vec![StudyGroup {

@@ -53,8 +53,10 @@ pub fn run(a: &Args) -> Result<()> {
         UamView::joints(&x0, 0),
         UamView::nu(&x0, 0),
     );
-    let substeps = p.substeps();
-    let dt = p.timing.physics_dt;
+    let dt = uam_common::plant::Plant::new(&p)
+        .context("plant")?
+        .physics_dt();
+    let substeps = p.substeps_for(dt);
 
     let mh = time_it(a.seconds, || {
         kinematics(

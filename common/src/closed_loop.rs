@@ -258,7 +258,7 @@ pub fn closed_loop_modes(
     Ok(ClosedLoopReport {
         states: lp.dim(),
         period_s: period,
-        physics_dt_s: p.timing.physics_dt,
+        physics_dt_s: lp.plant.physics_dt(),
         modes,
         min_damping,
         max_abs_z,

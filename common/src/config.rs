@@ -134,14 +134,61 @@ pub struct InitParams {
     pub yaw_deg: f64,
 }
 
+/// The RK4 physics step: `"auto"` (the plant picks the largest sub-step that divides the
+/// control period and keeps every open-loop mode inside half of RK4's stability limit) or
+/// seconds (must divide the period; still refused above the stability limit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PhysicsDt {
+    Auto,
+    Seconds(f64),
+}
+
+impl Serialize for PhysicsDt {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            PhysicsDt::Auto => s.serialize_str("auto"),
+            PhysicsDt::Seconds(x) => s.serialize_f64(*x),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for PhysicsDt {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Num(f64),
+            Int(i64),
+            Str(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Num(x) => Ok(PhysicsDt::Seconds(x)),
+            Raw::Int(x) => Ok(PhysicsDt::Seconds(x as f64)),
+            Raw::Str(s) if s == "auto" => Ok(PhysicsDt::Auto),
+            Raw::Str(s) => Err(serde::de::Error::custom(format!(
+                "`{s}`: expected \"auto\" or a step in seconds"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for PhysicsDt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PhysicsDt::Auto => write!(f, "auto"),
+            PhysicsDt::Seconds(x) => write!(f, "{x:.3e} s"),
+        }
+    }
+}
+
 /// Loop rates and integration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimingParams {
     /// Control rate of both controllers and the plant's publish rate, Hz.
     pub control_hz: f64,
-    /// RK4 physics step, s; must divide the control period.
-    pub physics_dt: f64,
+    /// RK4 physics step: `"auto"` or seconds dividing the control period.
+    pub physics_dt: PhysicsDt,
     /// A state or command older than this many control periods is stale.
     pub stale_periods: u32,
 }
@@ -163,6 +210,11 @@ pub struct ControlParams {
     /// Arm computed torque, eqs. (19)/(23): diagonal K_p, K_d (one per joint).
     pub arm_kp: Vec<f64>,
     pub arm_kd: Vec<f64>,
+    /// Joint impedance added to both arms' computed torque, in torque units: stiffness
+    /// (N m/rad) and damping (N m s/rad) per joint. Computed-torque gains are accelerations,
+    /// so on light links (preset `rod`) they give almost no stiffness against the beam.
+    pub arm_joint_stiffness: Vec<f64>,
+    pub arm_joint_damping: Vec<f64>,
     /// Keep the arm vertical under the UAV's roll (q_d = q_ref - phi on the first joint).
     pub arm_roll_compensation: bool,
     /// Eq. (18) reaction-torque compensation on body x, y, z, with the `rigid` object.
@@ -183,10 +235,14 @@ pub struct ControlParams {
     pub follower_pitch_torque_gain: f64,
     pub follower_lpf_hz: f64,
     pub follower_max_yaw_rate: f64,
-    /// Time constant of the follower's admittance, s: the velocity reference obeys
-    /// `tau v' + v = beta F` (a virtual mass tau/beta on the paper's damper 1/beta) instead of
-    /// jumping to `beta F` each period; 0 gives the paper's eq. (21) as printed.
-    pub follower_admittance_tau: f64,
+    /// Yaw row of the admittance: `psidot_d = beta * gain * dM_z` (1: the paper's beta in
+    /// rad/s per N m, the same number as in m/s per N).
+    pub follower_yaw_admittance_gain: f64,
+    /// Virtual mass of the follower's admittance, kg: the velocity reference obeys
+    /// `M v' + v / beta = F` (a mass on the paper's damper 1/beta, time constant M beta)
+    /// instead of jumping to `beta F` each period; 0 gives eq. (21) as printed. A mass keeps
+    /// the loop's high-frequency gain 1/M whatever beta is.
+    pub follower_virtual_mass: f64,
     /// Share of the admittance's acceleration `v'` fed forward to Lee's controller (0..1).
     pub follower_acc_feedforward: f64,
     /// Follower Lee SE(3) gains: position, velocity, attitude (x, y, z), angular rate.
@@ -272,35 +328,41 @@ impl Params {
             },
             timing: TimingParams {
                 control_hz: 1000.0,
-                physics_dt: 0.25e-3,
+                physics_dt: PhysicsDt::Auto,
                 stale_periods: 3,
             },
             control: ControlParams {
-                pos_kp: [4.0; 3],
+                // Tuned on the closed loop linearised at hover (`uam model modes
+                // --closed-loop`, docs/MODEL.md): every mode damped on both presets and both
+                // object models, and Study I's formation RMS <= 0.015 m.
+                pos_kp: [2.0; 3],
                 pos_kd: [4.0; 3],
-                tilt_kp: 100.0,
-                tilt_kd: 18.0,
-                yaw_kp: 6.0,
-                yaw_kd: 5.0,
+                tilt_kp: 50.0,
+                tilt_kd: 40.0,
+                yaw_kp: 4.0,
+                yaw_kd: 9.0,
                 max_tilt: 0.5,
-                arm_kp: vec![100.0, 100.0],
-                arm_kd: vec![20.0, 20.0],
+                arm_kp: vec![150.0, 150.0],
+                arm_kd: vec![30.0, 30.0],
+                arm_joint_stiffness: vec![16.0, 16.0],
+                arm_joint_damping: vec![0.03, 0.03],
                 arm_roll_compensation: true,
-                reaction_compensation: [true, true, false],
+                reaction_compensation: [true, true, true],
                 reaction_compensation_spring: [true, false, false],
-                leader_arm_wrench_cancel: true,
+                leader_arm_wrench_cancel: false,
                 leader_reaction_wrench: true,
                 leader_force_lpf_hz: 20.0,
                 beta: 1.0,
-                follower_pitch_torque_gain: 6.0,
-                follower_lpf_hz: 10.0,
+                follower_pitch_torque_gain: 2.0,
+                follower_lpf_hz: 20.0,
                 follower_max_yaw_rate: 0.5,
-                follower_admittance_tau: 0.0,
-                follower_acc_feedforward: 0.0,
-                lee_kx: [4.0; 3],
-                lee_kv: [4.0; 3],
-                lee_kr: [100.0, 100.0, 16.0],
-                lee_kw: [18.0, 18.0, 8.0],
+                follower_yaw_admittance_gain: 0.9,
+                follower_virtual_mass: 0.5,
+                follower_acc_feedforward: 1.0,
+                lee_kx: [2.0; 3],
+                lee_kv: [5.0; 3],
+                lee_kr: [115.0, 115.0, 5.0],
+                lee_kw: [40.0, 40.0, 30.0],
             },
             baseline: BaselineParams {
                 kx: [4.0; 3],
@@ -383,9 +445,9 @@ impl Params {
         (1e9 / self.timing.control_hz).round() as u64
     }
 
-    /// Physics sub-steps per control period.
-    pub fn substeps(&self) -> u32 {
-        (1.0 / (self.timing.control_hz * self.timing.physics_dt)).round() as u32
+    /// Physics sub-steps per control period for a step of `dt` seconds.
+    pub fn substeps_for(&self, dt: f64) -> u32 {
+        (1.0 / (self.timing.control_hz * dt)).round() as u32
     }
 
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -421,6 +483,8 @@ impl Params {
             ("arm.q_ref_deg", &self.arm.q_ref_deg),
             ("control.arm_kp", &self.control.arm_kp),
             ("control.arm_kd", &self.control.arm_kd),
+            ("control.arm_joint_stiffness", &self.control.arm_joint_stiffness),
+            ("control.arm_joint_damping", &self.control.arm_joint_damping),
             ("baseline.joint_kp", &self.baseline.joint_kp),
             ("baseline.joint_kd", &self.baseline.joint_kd),
         ] {
@@ -461,17 +525,19 @@ impl Params {
                 format!("{} Hz above 20 kHz", t.control_hz),
             ));
         }
-        positive("timing.physics_dt", t.physics_dt)?;
-        let ratio = 1.0 / (t.control_hz * t.physics_dt);
-        if ratio < 0.999 || (ratio - ratio.round()).abs() > 1e-6 {
-            return Err(invalid(
-                "timing.physics_dt",
-                format!(
-                    "{} s does not divide the control period {} s",
-                    t.physics_dt,
-                    1.0 / t.control_hz
-                ),
-            ));
+        if let PhysicsDt::Seconds(dt) = t.physics_dt {
+            positive("timing.physics_dt", dt)?;
+            let ratio = 1.0 / (t.control_hz * dt);
+            if ratio < 0.999 || (ratio - ratio.round()).abs() > 1e-6 {
+                return Err(invalid(
+                    "timing.physics_dt",
+                    format!(
+                        "{} s does not divide the control period {} s",
+                        dt,
+                        1.0 / t.control_hz
+                    ),
+                ));
+            }
         }
         if t.stale_periods == 0 {
             return Err(invalid("timing.stale_periods", "must be at least 1"));
@@ -486,6 +552,8 @@ impl Params {
             ("control.lee_kw", &c.lee_kw[..]),
             ("control.arm_kp", &c.arm_kp[..]),
             ("control.arm_kd", &c.arm_kd[..]),
+            ("control.arm_joint_stiffness", &c.arm_joint_stiffness[..]),
+            ("control.arm_joint_damping", &c.arm_joint_damping[..]),
             ("baseline.kx", &self.baseline.kx[..]),
             ("baseline.kv", &self.baseline.kv[..]),
             ("baseline.kr", &self.baseline.kr[..]),
@@ -508,7 +576,12 @@ impl Params {
         positive("control.leader_force_lpf_hz", c.leader_force_lpf_hz)?;
         positive("control.follower_lpf_hz", c.follower_lpf_hz)?;
         positive("control.follower_max_yaw_rate", c.follower_max_yaw_rate)?;
-        non_negative("control.follower_admittance_tau", c.follower_admittance_tau)?;
+        non_negative("control.follower_virtual_mass", c.follower_virtual_mass)?;
+        non_negative(
+            "control.follower_yaw_admittance_gain",
+            c.follower_yaw_admittance_gain,
+        )?;
+        non_negative("control.follower_acc_feedforward", c.follower_acc_feedforward)?;
         Ok(())
     }
 }

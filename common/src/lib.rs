@@ -13,6 +13,7 @@ pub mod model;
 pub mod msg;
 pub mod plant;
 pub mod record;
+pub mod residual;
 pub mod rt;
 pub mod scenario;
 pub mod sim;

@@ -3,8 +3,8 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::config::{ObjectModel, Params};
-use crate::model::integrate::{check_step, rk4_step, IntegrateError};
+use crate::config::{ObjectModel, Params, PhysicsDt};
+use crate::model::integrate::{auto_step, check_step, rk4_step, IntegrateError};
 use crate::model::mixer::{Mixed, Mixer};
 use crate::model::modes::modes;
 use crate::model::pair::{BeamView, PairData, PairModel, PairState, UamView};
@@ -82,11 +82,13 @@ impl Plant {
     pub fn new(params: &Params) -> Result<Plant, PlantError> {
         let model = PairModel::new(params);
         let report = modes(&model);
-        check_step(
-            params.timing.physics_dt,
-            report.max_rk4_dt,
-            report.fastest_hz,
-        )?;
+        let dt = match params.timing.physics_dt {
+            PhysicsDt::Auto => auto_step(1.0 / params.timing.control_hz, report.max_rk4_dt),
+            PhysicsDt::Seconds(dt) => {
+                check_step(dt, report.max_rk4_dt, report.fastest_hz)?;
+                dt
+            }
+        };
         let mut data = PairData::new(&model);
         let x = model.initial;
         let applied = model.hover_inputs(&mut data, &x);
@@ -123,8 +125,8 @@ impl Plant {
             tick: 0,
             time_ns: 0,
             period_ns: params.control_period_ns(),
-            dt: params.timing.physics_dt,
-            substeps: params.substeps(),
+            dt,
+            substeps: params.substeps_for(dt),
             stale_periods: params.timing.stale_periods as u64,
             rk4_limit_s: report.max_rk4_dt,
             prev_beam_vz: None,
@@ -141,6 +143,11 @@ impl Plant {
 
     pub fn period_ns(&self) -> u64 {
         self.period_ns
+    }
+
+    /// The physics sub-step in use (resolved when `physics_dt = "auto"`), s.
+    pub fn physics_dt(&self) -> f64 {
+        self.dt
     }
 
     /// The state message of one UAM at the current tick (stamps left zero: the transport sets

@@ -173,6 +173,8 @@ pub struct Summary {
     pub mode: String,
     pub duration_s: f64,
     pub periods: u64,
+    /// The physics sub-step used (chosen by the plant when `physics_dt = "auto"`), s.
+    pub physics_dt_s: f64,
     pub diverged: bool,
     pub diverged_at_s: Option<f64>,
     /// Fraction of control periods in which either UAM's mixer limited its command.
@@ -189,6 +191,8 @@ pub struct Summary {
     /// period.
     pub force_sum_error_max_n: f64,
     pub leader_settling: Vec<Settling>,
+    /// Peak-to-peaks over the last 2 s of each hold segment (see [`crate::residual`]).
+    pub residual_oscillation: Vec<crate::residual::HoldOscillation>,
     pub wall_s: f64,
     pub realtime_factor: f64,
 }
@@ -210,6 +214,7 @@ pub struct Metrics {
     fsum_max: f64,
     /// Per step: last time the leader was outside the band, and whether it is inside now.
     last_outside: [f64; 8],
+    residual: crate::residual::Residual,
 }
 
 impl Metrics {
@@ -232,6 +237,7 @@ impl Metrics {
             fi_max: 0.0,
             fsum_max: 0.0,
             last_outside: [0.0; 8],
+            residual: crate::residual::Residual::new(&scenario),
         }
     }
 
@@ -242,8 +248,14 @@ impl Metrics {
         let per = 12 + 2 * n + 16;
         let v = row.as_slice();
         let mut pos = [Vector3::zeros(); 2];
+        let mut ch = [[0.0; 13]; 2];
         for i in 0..2 {
             let o = 1 + i * per;
+            let r = o + 12 + 2 * n;
+            ch[i][..3].copy_from_slice(&v[o..o + 3]);
+            ch[i][3..6].copy_from_slice(&v[r..r + 3]);
+            ch[i][6..9].copy_from_slice(&v[o + 3..o + 6]);
+            ch[i][9..13].copy_from_slice(&v[r + 10..r + 14]);
             let p = Vector3::new(v[o], v[o + 1], v[o + 2]);
             pos[i] = p;
             let r = o + 12 + 2 * n;
@@ -267,6 +279,7 @@ impl Metrics {
                 }
             }
         }
+        self.residual.update(t, &ch);
         let sat = plant.mixed[0].saturated() || plant.mixed[1].saturated();
         if sat {
             self.sat_any += 1;
@@ -334,6 +347,7 @@ impl Metrics {
             mode: mode.to_string(),
             duration_s: sim_s,
             periods: self.periods,
+            physics_dt_s: plant.physics_dt(),
             diverged: diverged_at.is_some(),
             diverged_at_s: diverged_at,
             saturation_fraction: self.sat_any as f64 / n,
@@ -345,6 +359,7 @@ impl Metrics {
             internal_force_max_n: self.fi_max,
             force_sum_error_max_n: self.fsum_max,
             leader_settling,
+            residual_oscillation: self.residual.report(),
             wall_s,
             realtime_factor: if wall_s > 0.0 {
                 sim_s / wall_s
@@ -367,7 +382,7 @@ impl Summary {
             })
             .collect();
         format!(
-            "{} ({} controller, {} object, beta {}, {}): {}\n  leader  rms err {:.3} m, max {:.3} m, settling [{}]\n  follower formation rms {:.3} m, max {:.3} m\n  internal force rms {:.2} N, max {:.2} N; force-sum error max {:.3} N\n  saturation {:.2}% of periods; failsafe entries {}/{}\n  {:.1} s simulated in {:.2} s wall ({:.0}x real time)",
+            "{} ({} controller, {} object, beta {}, {}): {}\n  leader  rms err {:.3} m, max {:.3} m, settling [{}]\n  follower formation rms {:.3} m, max {:.3} m\n  internal force rms {:.2} N, max {:.2} N; force-sum error max {:.3} N\n  saturation {:.2}% of periods; failsafe entries {}/{}\n  {:.1} s simulated in {:.2} s wall ({:.0}x real time), physics step {:.1} us",
             self.scenario,
             self.controller,
             self.object,
@@ -387,7 +402,31 @@ impl Summary {
             self.follower.failsafe_entries,
             self.duration_s,
             self.wall_s,
-            self.realtime_factor
+            self.realtime_factor,
+            self.physics_dt_s * 1e6
+        ) + &self.residual_line()
+    }
+
+    /// The last hold's residual oscillation, one line (empty when the scenario has none).
+    fn residual_line(&self) -> String {
+        let Some(h) = self.residual_oscillation.last() else {
+            return String::new();
+        };
+        let f = |o: &crate::residual::Oscillation| {
+            format!(
+                "pos {:.2} mm, ref {:.2} mm, att {:.3} deg, rotors {:.2} %",
+                o.position_m * 1e3,
+                o.reference_m * 1e3,
+                o.attitude_deg,
+                o.rotor_pct
+            )
+        };
+        format!(
+            "\n  residual p2p {:.0}-{:.0} s: leader {}; follower {}",
+            h.from_s,
+            h.to_s,
+            f(&h.leader),
+            f(&h.follower)
         )
     }
 }

@@ -58,6 +58,19 @@ impl ScenarioKind {
         }
     }
 
+    /// Segments `[from, to)` in which the leader's reference is constant (the residual
+    /// oscillation is judged at their ends); `to` is clipped to the run's duration.
+    pub fn holds(self) -> &'static [(f64, f64)] {
+        match self {
+            ScenarioKind::Hover | ScenarioKind::Step => &[(0.0, f64::INFINITY)],
+            ScenarioKind::Study1 => &[(0.0, 5.0), (5.0, 10.0), (10.0, f64::INFINITY)],
+            // The yaw turn runs 15-20 s; the hold after it only exists in a longer run.
+            ScenarioKind::Study3 => &[(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (20.0, f64::INFINITY)],
+            // A sinusoid has no hold.
+            ScenarioKind::Study2 => &[],
+        }
+    }
+
     /// Times at which a step starts (for settling-time metrics).
     pub fn step_times(self) -> &'static [f64] {
         match self {

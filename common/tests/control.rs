@@ -2,7 +2,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use uam_common::config::Params;
+use uam_common::config::{ObjectModel, Params};
 use uam_common::control::{Controller, Follower, LeaderLaw};
 use uam_common::plant::Plant;
 use uam_common::record::Metrics;
@@ -110,4 +110,121 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
     }
     let dy = plant.pose(1).0.y - y0;
     assert!(dy > 0.05, "follower moved {dy} m along +y");
+}
+
+/// The closed loop linearised at hover (plant, both controllers' discrete updates, the
+/// one-period hold): every mode inside the unit circle with margin, every mode below 100 Hz
+/// damped. The structural modes above are the beam's and grasp's, damped by the object
+/// itself; they must still be inside the circle.
+fn assert_stable_at_hover(p: &Params, what: &str) {
+    let r = uam_common::closed_loop::closed_loop_modes(p, LeaderLaw::Model).unwrap();
+    let worst = &r.modes[0];
+    assert!(
+        r.stable && r.max_abs_z < 1.0 - 1e-5,
+        "{what}: max |z| {} (least damped: {:.2} Hz, damping {:.3}, {:?})",
+        r.max_abs_z,
+        worst.hz,
+        worst.damping,
+        worst.states
+    );
+    for m in r.modes.iter().filter(|m| m.hz < 100.0) {
+        assert!(
+            m.damping > STABILITY_MIN_DAMPING,
+            "{what}: mode {:.2} Hz has damping {:.4} ({:?})",
+            m.hz,
+            m.damping,
+            m.states
+        );
+        // Real modes: decaying at least at 0.02 1/s (no creeping integrator).
+        assert!(m.s_re < -0.02, "{what}: mode {:.2} Hz decays at {:.4} 1/s", m.hz, m.s_re);
+    }
+}
+
+const STABILITY_MIN_DAMPING: f64 = 0.01;
+
+fn with_object(mut p: Params, o: ObjectModel) -> Params {
+    // physics_dt = "auto" picks a step the object model can take (rod + spring: 83 us).
+    p.object.model = o;
+    p
+}
+
+#[test]
+fn the_closed_loop_is_asymptotically_stable_at_hover_on_both_presets_and_objects() {
+    for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
+        for o in [ObjectModel::Rigid, ObjectModel::Spring] {
+            assert_stable_at_hover(&with_object(preset.clone(), o), &format!("{name} {o:?}"));
+        }
+    }
+}
+
+/// The law before the stability work (the paper's admittance as printed, v = beta F with the
+/// pitch-torque term, the leader cancelling the measured wrench): the closed loop at hover
+/// has a growing ~4-5 Hz mode in the follower's pitch and integrated reference (the limit
+/// cycle every Study I run fell into). Shows the stability test above can fail.
+#[test]
+fn the_previous_law_has_a_growing_pitch_mode_at_hover() {
+    let mut p = Params::paper();
+    previous_law(&mut p);
+    let r = uam_common::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+    assert!(!r.stable, "max |z| {}", r.max_abs_z);
+    let m = &r.modes[0];
+    assert!(m.s_re > 1.0 && m.hz > 3.0 && m.hz < 7.0, "{m:?}");
+    assert!(m.states.iter().any(|(n, _)| n.starts_with("follower")), "{m:?}");
+}
+
+/// Study I, 30 s: after the last step (10 s) the pair comes to rest; the residual
+/// peak-to-peaks over 28-30 s are what a bounded limit cycle would show.
+#[test]
+fn study1_comes_to_rest_residual_oscillation() {
+    for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
+        let spec = RunSpec {
+            scenario: ScenarioKind::Study1,
+            law: LeaderLaw::Model,
+            duration_s: Some(30.0),
+        };
+        let s = run(&preset, &spec, None).unwrap();
+        assert!(!s.diverged, "{name}");
+        let last = s.residual_oscillation.last().expect("a hold at the end");
+        assert!((last.to_s - 30.0).abs() < 1e-9 && (last.from_s - 28.0).abs() < 1e-9);
+        for (who, o) in [("leader", &last.leader), ("follower", &last.follower)] {
+            assert!(o.position_m < 5e-3, "{name} {who} position p2p {}", o.position_m);
+            assert!(o.reference_m < 5e-3, "{name} {who} reference p2p {}", o.reference_m);
+            assert!(o.attitude_deg < 0.1, "{name} {who} attitude p2p {}", o.attitude_deg);
+            assert!(o.rotor_pct < 1.0, "{name} {who} rotor p2p {} %", o.rotor_pct);
+        }
+    }
+}
+
+/// The control parameters as they were before the closed-loop stability work.
+fn previous_law(p: &mut Params) {
+    p.control = uam_common::config::ControlParams {
+        pos_kp: [4.0; 3],
+        pos_kd: [4.0; 3],
+        tilt_kp: 100.0,
+        tilt_kd: 18.0,
+        yaw_kp: 6.0,
+        yaw_kd: 5.0,
+        max_tilt: 0.5,
+        arm_kp: vec![100.0, 100.0],
+        arm_kd: vec![20.0, 20.0],
+        arm_joint_stiffness: vec![0.0, 0.0],
+        arm_joint_damping: vec![0.0, 0.0],
+        arm_roll_compensation: true,
+        reaction_compensation: [true, true, false],
+        reaction_compensation_spring: [true, false, false],
+        leader_arm_wrench_cancel: true,
+        leader_reaction_wrench: true,
+        leader_force_lpf_hz: 20.0,
+        beta: 1.0,
+        follower_pitch_torque_gain: 6.0,
+        follower_lpf_hz: 10.0,
+        follower_max_yaw_rate: 0.5,
+        follower_yaw_admittance_gain: 1.0,
+        follower_virtual_mass: 0.0,
+        follower_acc_feedforward: 0.0,
+        lee_kx: [4.0; 3],
+        lee_kv: [4.0; 3],
+        lee_kr: [100.0, 100.0, 16.0],
+        lee_kw: [18.0, 18.0, 8.0],
+    };
 }

@@ -403,8 +403,9 @@ fn step_guard_fires_above_the_limit_only() {
     assert!(run(1.3 * r.max_rk4_dt) > 1.0);
     // The plant refuses it with a clear error.
     let mut p = Params::paper();
-    p.timing.physics_dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
-    if p.timing.physics_dt > r.max_rk4_dt {
+    let dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
+    p.timing.physics_dt = uam_common::config::PhysicsDt::Seconds(dt);
+    if dt > r.max_rk4_dt {
         p.timing.control_hz = 500.0;
         let e = uam_common::plant::Plant::new(&p).unwrap_err().to_string();
         assert!(e.contains("stability limit"), "{e}");

@@ -110,11 +110,13 @@ impl Controller for Follower {
         // torque at the gripper, not as force.
         let v_adm = heading
             * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
-        let yaw_adm = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
-        // The admittance as a virtual mass-damper, tau v' + v = beta F, discretised exactly
-        // over the period (tau = 0: the printed law, v = beta F).
-        let k = if c.follower_admittance_tau > 0.0 {
-            1.0 - (-self.dt / c.follower_admittance_tau).exp()
+        let yaw_adm = (c.beta * c.follower_yaw_admittance_gain * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        // The admittance as a virtual mass-damper, M v' + v / beta = F, i.e. tau v' + v =
+        // beta F with tau = M beta, discretised exactly over the period (M = 0 or beta = 0:
+        // the printed law, v = beta F).
+        let tau = c.follower_virtual_mass * c.beta;
+        let k = if tau > 0.0 {
+            1.0 - (-self.dt / tau).exp()
         } else {
             1.0
         };
@@ -169,8 +171,9 @@ impl Controller for Follower {
             &c.arm_kp,
             &c.arm_kd,
         );
+        let imp = super::joint_impedance(&self.p, &m, &q_d, &qd_d);
         for k in 0..self.model.n {
-            cmd.tau[k] = tau[k] - self.tare_joints[k];
+            cmd.tau[k] = tau[k] + imp[k] - self.tare_joints[k];
         }
         cmd.ref_position = [self.p_ref.x, self.p_ref.y, self.p_ref.z];
         cmd.ref_yaw = self.yaw_ref;

@@ -84,6 +84,7 @@ impl Leader {
             &c.arm_kp,
             &c.arm_kd,
         );
+        let imp = super::joint_impedance(&self.p, m, &q_d, &qd_d);
         let jf = wrench_generalised(&self.model, &mut self.data, &m.force, &m.torque);
         let fz = self.force_z.update(&[m.force.z])[0];
         let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
@@ -116,7 +117,7 @@ impl Leader {
         cmd.u = u;
         for k in 0..self.model.n {
             // eq. (19): cancel what the measured wrench does to the joints.
-            cmd.tau[k] = tau[k] - wc * jf[6 + k];
+            cmd.tau[k] = tau[k] + imp[k] - wc * jf[6 + k];
         }
         cmd.ref_position = [r.position.x, r.position.y, r.position.z];
         cmd.ref_yaw = r.yaw;

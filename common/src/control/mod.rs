@@ -191,6 +191,23 @@ pub fn computed_torque(
     (tau, [r[0], r[1], r[2], r[3], r[4], r[5]])
 }
 
+/// Joint impedance in torque units around the arm reference (added to computed torque):
+/// `K (q_d - q) + D (qdot_d - qdot)`.
+pub fn joint_impedance(
+    p: &Params,
+    m: &Measured,
+    q_d: &[f64; MAX_JOINTS],
+    qd_d: &[f64; MAX_JOINTS],
+) -> [f64; MAX_JOINTS] {
+    let c = &p.control;
+    let mut tau = [0.0; MAX_JOINTS];
+    for k in 0..p.n_joints() {
+        tau[k] = c.arm_joint_stiffness[k] * (q_d[k] - m.q[k])
+            + c.arm_joint_damping[k] * (qd_d[k] - m.nu[6 + k]);
+    }
+    tau
+}
+
 /// `J^T F`: the generalised force a gripper wrench produces: on the base (force world, torque
 /// body) and on each joint (kinematics must be current).
 pub fn wrench_generalised(

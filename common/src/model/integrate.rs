@@ -50,3 +50,13 @@ pub fn check_step(dt: f64, limit: f64, fastest_hz: f64) -> Result<(), IntegrateE
         Ok(())
     }
 }
+
+/// `physics_dt = "auto"`: the largest step `period / k` (k = 1, 2, ...) inside half of the
+/// RK4 stability limit, so every open-loop mode keeps a factor 2 of margin.
+pub fn auto_step(period: f64, limit: f64) -> f64 {
+    let mut k = 1.0;
+    while period / k > 0.5 * limit && k < 1e6 {
+        k += 1.0;
+    }
+    period / k
+}
