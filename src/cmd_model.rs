@@ -243,10 +243,16 @@ fn closed_loop(p: &Params, preset: &str, law: LeaderLaw, json: bool, top: usize)
             );
         }
         println!(
-            "{}: max |z| = {:.6}, minimum damping ratio = {:.4}",
+            "{}: max |z| = {:.6}, minimum damping ratio = {:.4}; below 100 Hz {:.4} (above: structural modes of the object); equilibrium residual {:.1e}",
             if r.stable { "STABLE" } else { "UNSTABLE" },
             r.max_abs_z,
-            r.min_damping
+            r.min_damping,
+            r.modes
+                .iter()
+                .filter(|m| m.hz < 100.0)
+                .map(|m| m.damping)
+                .fold(f64::INFINITY, f64::min),
+            r.equilibrium_residual
         );
     }
     Ok(if r.stable {

@@ -70,6 +70,9 @@ pub struct ClosedLoopReport {
     pub max_abs_z: f64,
     /// Every `|z| < 1`.
     pub stable: bool,
+    /// Largest coordinate change over one period from the start state, unit-scaled: the
+    /// linearisation is only meaningful at an equilibrium (this is ~1e-12 there).
+    pub equilibrium_residual: f64,
 }
 
 /// The loop at its hover equilibrium, with the controllers primed (tare taken) on it.
@@ -213,6 +216,13 @@ pub fn closed_loop_modes(
     law: LeaderLaw,
 ) -> Result<ClosedLoopReport, ClosedLoopError> {
     let lp = Loop::new(p, law)?;
+    let mut f0 = vec![0.0; lp.dim()];
+    lp.map(0, 0.0, &mut f0)?;
+    let equilibrium_residual = f0
+        .iter()
+        .zip(&lp.scales)
+        .map(|(x, s)| (x / s).abs())
+        .fold(0.0, f64::max);
     let a = lp.jacobian()?;
     let period = 1.0 / p.timing.control_hz;
     let eig = eigenvalues(&a)?;
@@ -263,5 +273,6 @@ pub fn closed_loop_modes(
         min_damping,
         max_abs_z,
         stable: max_abs_z < 1.0,
+        equilibrium_residual,
     })
 }

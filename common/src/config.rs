@@ -222,7 +222,10 @@ pub struct ControlParams {
     /// The same with the `spring` object: its massless torsion spring (GJ/L, no grasp in
     /// series) locks the two UAVs' pitch so stiffly that compensating pitch saturates rotors.
     pub reaction_compensation_spring: [bool; 3],
-    /// Leader arm, eq. (19): cancel the measured gripper wrench on the joints (`-J^T F`).
+    /// Leader arm, eq. (19): cancel the live measured gripper wrench on the joints
+    /// (`-J^T F`, the paper); false: cancel only the wrench measured at the first state (the
+    /// load share, held constant like the follower's tare) and let the joint impedance carry
+    /// the rest.
     pub leader_arm_wrench_cancel: bool,
     /// Leader UAV, eq. (18): include the measured wrench's moment (base rows of `-J^T F`) in
     /// the reaction-torque compensation, not only the arm's inertial reaction.

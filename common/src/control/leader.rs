@@ -26,6 +26,8 @@ pub struct Leader {
     seq: u64,
     last: CommandV1,
     hover_thrust: f64,
+    /// Joint torques of the wrench measured at the first state (the arm's load share).
+    tare_joints: Option<[f64; crate::msg::MAX_JOINTS]>,
 }
 
 impl Leader {
@@ -48,6 +50,7 @@ impl Leader {
                 ..CommandV1::ZERO
             },
             hover_thrust,
+            tare_joints: None,
         }
     }
 
@@ -113,11 +116,18 @@ impl Leader {
                 u[1 + k] += (reaction[3 + k] - wr * jf[3 + k]) / if k < 2 { la } else { 1.0 };
             }
         }
-        let wc = if c.leader_arm_wrench_cancel { 1.0 } else { 0.0 };
+        let mut cancel = [0.0; crate::msg::MAX_JOINTS];
+        for k in 0..self.model.n {
+            cancel[k] = jf[6 + k];
+        }
+        let tare = *self.tare_joints.get_or_insert(cancel);
+        if !c.leader_arm_wrench_cancel {
+            cancel = tare;
+        }
         cmd.u = u;
         for k in 0..self.model.n {
             // eq. (19): cancel what the measured wrench does to the joints.
-            cmd.tau[k] = tau[k] + imp[k] - wc * jf[6 + k];
+            cmd.tau[k] = tau[k] + imp[k] - cancel[k];
         }
         cmd.ref_position = [r.position.x, r.position.y, r.position.z];
         cmd.ref_yaw = r.yaw;
