@@ -389,6 +389,9 @@ impl Params {
             let along = l.mass * 0.005 * 0.005 / 2.0;
             l.inertia = [across, along, across];
         }
+        // The baseline's plain joint PD: kd = 0.2 on a 3e-4 kg m^2 link puts a mode at the
+        // 500 Hz Nyquist limit of the 1 kHz loop (|z| = 1.2; Study II diverged at 0.27 s).
+        p.baseline.joint_kd = vec![0.05, 0.05];
         p
     }
 

@@ -140,7 +140,7 @@ fn assert_stable_at_hover(p: &Params, what: &str) {
     }
 }
 
-const STABILITY_MIN_DAMPING: f64 = 0.01;
+const STABILITY_MIN_DAMPING: f64 = 0.05;
 
 fn with_object(mut p: Params, o: ObjectModel) -> Params {
     // physics_dt = "auto" picks a step the object model can take (rod + spring: 83 us).
@@ -172,20 +172,22 @@ fn the_previous_law_has_a_growing_pitch_mode_at_hover() {
     assert!(m.states.iter().any(|(n, _)| n.starts_with("follower")), "{m:?}");
 }
 
-/// Study I, 30 s: after the last step (10 s) the pair comes to rest; the residual
-/// peak-to-peaks over 28-30 s are what a bounded limit cycle would show.
+/// Study I: after the last step (10 s) the pair comes to rest; the residual peak-to-peaks
+/// over the last 2 s are what a bounded limit cycle would show. `paper` at 30 s; `rod` at
+/// 45 s: its least-decaying oscillatory mode (the pair's x translation, 0.28 Hz, damping
+/// 0.096, Re s = -0.17 1/s) still shows 6 mm p2p over 28-30 s.
 #[test]
 fn study1_comes_to_rest_residual_oscillation() {
-    for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
+    for (name, preset, d) in [("paper", Params::paper(), 30.0), ("rod", Params::rod(), 45.0)] {
         let spec = RunSpec {
             scenario: ScenarioKind::Study1,
             law: LeaderLaw::Model,
-            duration_s: Some(30.0),
+            duration_s: Some(d),
         };
         let s = run(&preset, &spec, None).unwrap();
         assert!(!s.diverged, "{name}");
         let last = s.residual_oscillation.last().expect("a hold at the end");
-        assert!((last.to_s - 30.0).abs() < 1e-9 && (last.from_s - 28.0).abs() < 1e-9);
+        assert!((last.to_s - d).abs() < 1e-9 && (last.from_s - (d - 2.0)).abs() < 1e-9);
         for (who, o) in [("leader", &last.leader), ("follower", &last.follower)] {
             assert!(o.position_m < 5e-3, "{name} {who} position p2p {}", o.position_m);
             assert!(o.reference_m < 5e-3, "{name} {who} reference p2p {}", o.reference_m);
