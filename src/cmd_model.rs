@@ -209,7 +209,13 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
 }
 
 /// `uam model modes --closed-loop`: exit 0 when every mode is inside the unit circle, 3 when not.
-fn closed_loop(p: &Params, preset: &str, law: LeaderLaw, json: bool, top: usize) -> Result<ExitCode> {
+fn closed_loop(
+    p: &Params,
+    preset: &str,
+    law: LeaderLaw,
+    json: bool,
+    top: usize,
+) -> Result<ExitCode> {
     let r = closed_loop_modes(p, law)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&r)?);

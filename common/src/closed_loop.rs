@@ -211,10 +211,7 @@ fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f6
 }
 
 /// Linearises the closed loop at hover and reports its modes.
-pub fn closed_loop_modes(
-    p: &Params,
-    law: LeaderLaw,
-) -> Result<ClosedLoopReport, ClosedLoopError> {
+pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, ClosedLoopError> {
     let lp = Loop::new(p, law)?;
     let mut f0 = vec![0.0; lp.dim()];
     lp.map(0, 0.0, &mut f0)?;
@@ -264,7 +261,10 @@ pub fn closed_loop_modes(
     }
     modes.sort_by(|x, y| x.damping.total_cmp(&y.damping));
     let max_abs_z = eig.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let min_damping = modes.iter().map(|m| m.damping).fold(f64::INFINITY, f64::min);
+    let min_damping = modes
+        .iter()
+        .map(|m| m.damping)
+        .fold(f64::INFINITY, f64::min);
     Ok(ClosedLoopReport {
         states: lp.dim(),
         period_s: period,

@@ -489,7 +489,10 @@ impl Params {
             ("arm.q_ref_deg", &self.arm.q_ref_deg),
             ("control.arm_kp", &self.control.arm_kp),
             ("control.arm_kd", &self.control.arm_kd),
-            ("control.arm_joint_stiffness", &self.control.arm_joint_stiffness),
+            (
+                "control.arm_joint_stiffness",
+                &self.control.arm_joint_stiffness,
+            ),
             ("control.arm_joint_damping", &self.control.arm_joint_damping),
             ("baseline.joint_kp", &self.baseline.joint_kp),
             ("baseline.joint_kd", &self.baseline.joint_kd),
@@ -587,7 +590,10 @@ impl Params {
             "control.follower_yaw_admittance_gain",
             c.follower_yaw_admittance_gain,
         )?;
-        non_negative("control.follower_acc_feedforward", c.follower_acc_feedforward)?;
+        non_negative(
+            "control.follower_acc_feedforward",
+            c.follower_acc_feedforward,
+        )?;
         Ok(())
     }
 }

@@ -136,7 +136,12 @@ fn assert_stable_at_hover(p: &Params, what: &str) {
             m.states
         );
         // Real modes: decaying at least at 0.02 1/s (no creeping integrator).
-        assert!(m.s_re < -0.02, "{what}: mode {:.2} Hz decays at {:.4} 1/s", m.hz, m.s_re);
+        assert!(
+            m.s_re < -0.02,
+            "{what}: mode {:.2} Hz decays at {:.4} 1/s",
+            m.hz,
+            m.s_re
+        );
     }
 }
 
@@ -169,7 +174,10 @@ fn the_previous_law_has_a_growing_pitch_mode_at_hover() {
     assert!(!r.stable, "max |z| {}", r.max_abs_z);
     let m = &r.modes[0];
     assert!(m.s_re > 1.0 && m.hz > 3.0 && m.hz < 7.0, "{m:?}");
-    assert!(m.states.iter().any(|(n, _)| n.starts_with("follower")), "{m:?}");
+    assert!(
+        m.states.iter().any(|(n, _)| n.starts_with("follower")),
+        "{m:?}"
+    );
 }
 
 /// Study I: after the last step (10 s) the pair comes to rest; the residual peak-to-peaks
@@ -178,7 +186,10 @@ fn the_previous_law_has_a_growing_pitch_mode_at_hover() {
 /// 0.096, Re s = -0.17 1/s) still shows 6 mm p2p over 28-30 s.
 #[test]
 fn study1_comes_to_rest_residual_oscillation() {
-    for (name, preset, d) in [("paper", Params::paper(), 30.0), ("rod", Params::rod(), 45.0)] {
+    for (name, preset, d) in [
+        ("paper", Params::paper(), 30.0),
+        ("rod", Params::rod(), 45.0),
+    ] {
         let spec = RunSpec {
             scenario: ScenarioKind::Study1,
             law: LeaderLaw::Model,
@@ -189,10 +200,26 @@ fn study1_comes_to_rest_residual_oscillation() {
         let last = s.residual_oscillation.last().expect("a hold at the end");
         assert!((last.to_s - d).abs() < 1e-9 && (last.from_s - (d - 2.0)).abs() < 1e-9);
         for (who, o) in [("leader", &last.leader), ("follower", &last.follower)] {
-            assert!(o.position_m < 5e-3, "{name} {who} position p2p {}", o.position_m);
-            assert!(o.reference_m < 5e-3, "{name} {who} reference p2p {}", o.reference_m);
-            assert!(o.attitude_deg < 0.1, "{name} {who} attitude p2p {}", o.attitude_deg);
-            assert!(o.rotor_pct < 1.0, "{name} {who} rotor p2p {} %", o.rotor_pct);
+            assert!(
+                o.position_m < 5e-3,
+                "{name} {who} position p2p {}",
+                o.position_m
+            );
+            assert!(
+                o.reference_m < 5e-3,
+                "{name} {who} reference p2p {}",
+                o.reference_m
+            );
+            assert!(
+                o.attitude_deg < 0.1,
+                "{name} {who} attitude p2p {}",
+                o.attitude_deg
+            );
+            assert!(
+                o.rotor_pct < 1.0,
+                "{name} {who} rotor p2p {} %",
+                o.rotor_pct
+            );
         }
     }
 }

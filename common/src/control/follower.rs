@@ -110,7 +110,8 @@ impl Controller for Follower {
         // torque at the gripper, not as force.
         let v_adm = heading
             * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
-        let yaw_adm = (c.beta * c.follower_yaw_admittance_gain * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        let yaw_adm = (c.beta * c.follower_yaw_admittance_gain * dm.z)
+            .clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
         // The admittance as a virtual mass-damper, M v' + v / beta = F, i.e. tau v' + v =
         // beta F with tau = M beta, discretised exactly over the period (M = 0 or beta = 0:
         // the printed law, v = beta F).
