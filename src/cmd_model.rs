@@ -26,7 +26,7 @@ pub struct ModelArgs {
     pub preset: String,
     #[arg(long, global = true)]
     pub config: Option<PathBuf>,
-    /// Object model: rigid | spring.
+    /// Object model: rigid | spring | none.
     #[arg(long, global = true, value_parser = parse::<ObjectModel>)]
     pub object: Option<ObjectModel>,
     /// Follower admittance gain beta of eq. (21), m/s per N.

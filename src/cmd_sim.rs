@@ -20,7 +20,7 @@ pub struct ScenarioArgs {
     /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
     #[arg(long, default_value = "model", value_parser = parse::<LeaderLaw>)]
     pub controller: LeaderLaw,
-    /// Object model: rigid (44 states) | spring (the paper's 32).
+    /// Object model: rigid (44 states) | spring (the paper's 32) | none (the UAMs fly free).
     #[arg(long, value_parser = parse::<ObjectModel>)]
     pub object: Option<ObjectModel>,
     /// Follower admittance gain beta of eq. (21), m/s per N.

@@ -83,6 +83,8 @@ pub enum ObjectModel {
     Spring,
     /// Rigid beam held at each end by a compliant grasp (44 states).
     Rigid,
+    /// No object: the two UAMs fly free (the follower, feeling no wrench, holds its start).
+    None,
 }
 
 impl std::str::FromStr for ObjectModel {
@@ -91,8 +93,9 @@ impl std::str::FromStr for ObjectModel {
         match s {
             "spring" => Ok(ObjectModel::Spring),
             "rigid" => Ok(ObjectModel::Rigid),
+            "none" => Ok(ObjectModel::None),
             _ => Err(format!(
-                "unknown object model `{s}` (expected `rigid` or `spring`)"
+                "unknown object model `{s}` (expected `rigid`, `spring` or `none`)"
             )),
         }
     }
@@ -440,6 +443,15 @@ impl Params {
     /// The resolved parameters as TOML (what a run hands its processes).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("parameters always serialise")
+    }
+
+    /// The object mass each UAM carries at hover (half the beam; 0 with no object).
+    pub fn load_share_mass(&self) -> f64 {
+        if self.object.model == ObjectModel::None {
+            0.0
+        } else {
+            self.object.mass / 2.0
+        }
     }
 
     pub fn n_joints(&self) -> usize {

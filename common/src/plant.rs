@@ -262,7 +262,7 @@ impl Plant {
         let nu = UamView::nu(&self.x, i);
         let pos = UamView::position(&self.x, i);
         let (roll, pitch, _) = r.euler_angles();
-        let mass = self.model.uam[i].total_mass + p.object.mass / 2.0;
+        let mass = self.model.uam[i].total_mass + p.load_share_mass();
         let ez = self.hold_position[i].z - pos.z;
         let tilt = (roll.cos() * pitch.cos()).max(0.5);
         let thrust = mass * (G + 4.0 * ez - 4.0 * nu[2]) / tilt;
@@ -320,7 +320,7 @@ impl Plant {
     pub fn beam_position(&mut self) -> Vector3<f64> {
         match self.model.object {
             ObjectModel::Rigid => BeamView::position(&self.x),
-            ObjectModel::Spring => {
+            ObjectModel::Spring | ObjectModel::None => {
                 let g = self.model.grippers(&mut self.data, &self.x);
                 (g[0].0 + g[1].0) / 2.0
             }
@@ -342,7 +342,7 @@ impl Plant {
     /// independent of the wrenches; for the massless `spring` object it is `-m_l g` by
     /// construction (errata 10).
     pub fn force_sum_expected_z(&self) -> f64 {
-        -self.params.object.mass * (self.beam_acc_z + G)
+        -2.0 * self.params.load_share_mass() * (self.beam_acc_z + G)
     }
 
     /// Updates the measured beam acceleration; call once per tick after `sense`.

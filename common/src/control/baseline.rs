@@ -28,7 +28,7 @@ impl Baseline {
     pub fn new(p: &Params) -> Baseline {
         let b = &p.baseline;
         let mass =
-            p.uav.mass + p.arm.links.iter().map(|l| l.mass).sum::<f64>() + p.object.mass / 2.0;
+            p.uav.mass + p.arm.links.iter().map(|l| l.mass).sum::<f64>() + p.load_share_mass();
         let inertia = Vector3::from(p.uav.inertia);
         Baseline {
             gains: LeeGains {

@@ -69,7 +69,7 @@ impl Follower {
                 n_joints: p.n_joints() as u32,
                 ..CommandV1::ZERO
             },
-            hover_thrust: (model.total_mass + p.object.mass / 2.0) * G,
+            hover_thrust: (model.total_mass + p.load_share_mass()) * G,
             data: UamData::new(&model),
             model,
             p: p.clone(),

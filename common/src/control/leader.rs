@@ -34,7 +34,7 @@ impl Leader {
     pub fn new(p: &Params, scenario: Scenario, law: LeaderLaw) -> Leader {
         let model = UamModel::new(p);
         let dt = 1.0 / p.timing.control_hz;
-        let hover_thrust = (model.total_mass + p.object.mass / 2.0) * G;
+        let hover_thrust = (model.total_mass + p.load_share_mass()) * G;
         Leader {
             p: p.clone(),
             law,
@@ -109,6 +109,7 @@ impl Leader {
         let compensate = match self.p.object.model {
             crate::config::ObjectModel::Rigid => c.reaction_compensation,
             crate::config::ObjectModel::Spring => c.reaction_compensation_spring,
+            crate::config::ObjectModel::None => c.reaction_compensation,
         };
         let wr = if c.leader_reaction_wrench { 1.0 } else { 0.0 };
         for k in 0..3 {

@@ -360,6 +360,10 @@ impl PairModel {
                 }
                 data.beam_acc = Vector3::zeros();
             }
+            ObjectModel::None => {
+                data.wrench = [Vec6::zeros(); 2];
+                data.beam_acc = Vector3::zeros();
+            }
             ObjectModel::Rigid => {
                 let pb = BeamView::position(x);
                 let rb = BeamView::attitude(x);
