@@ -9,14 +9,12 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Deserialize;
 use serde_json::json;
 
-use uam_common::closed_loop::closed_loop_modes;
-use uam_common::config::{ObjectModel, Params};
-use uam_common::control::LeaderLaw;
-use uam_common::model::modes::modes;
-use uam_common::model::pair::{PairData, PairModel, UamView};
-use uam_common::model::{
-    bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV,
-};
+use uam_model::modes::modes;
+use uam_model::pair::{PairData, PairModel, UamView};
+use uam_model::params::{ObjectModel, Params};
+use uam_model::{bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV};
+use uam_control::LeaderLaw;
+use uam_plant::closed_loop::closed_loop_modes;
 
 #[derive(Args, Debug)]
 pub struct ModelArgs {
@@ -33,7 +31,7 @@ pub struct ModelArgs {
     #[arg(long, global = true)]
     pub beta: Option<f64>,
     /// Leader law for --closed-loop: model | baseline.
-    #[arg(long, global = true, default_value = "model", value_parser = parse::<LeaderLaw>)]
+    #[arg(long, global = true, default_value = "model", value_parser = uam_node::args::choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
     /// JSON state: {"leader": {"position", "rpy", "q", "nu"}, "follower": {...}}; default hover.
     #[arg(long)]

@@ -3,11 +3,11 @@
 use std::hint::black_box;
 
 use anyhow::{ensure, Context, Result};
-use uam_common::config::Params;
-use uam_common::model::integrate::rk4_step;
-use uam_common::model::pair::{PairData, PairModel, UamView};
-use uam_common::model::{bias, crba, kinematics, UamData, UamModel};
-use uam_common::rt::now_ns;
+use uam_model::integrate::rk4_step;
+use uam_model::pair::{PairData, PairModel, UamView};
+use uam_model::params::Params;
+use uam_model::{bias, crba, kinematics, UamData, UamModel};
+use uam_rt::now_ns;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -53,9 +53,9 @@ pub fn run(a: &Args) -> Result<()> {
         UamView::joints(&x0, 0),
         UamView::nu(&x0, 0),
     );
-    let dt = uam_common::plant::Plant::new(&p)
-        .context("plant")?
-        .physics_dt();
+    let r = uam_model::modes::modes(&pair);
+    let dt = uam_model::integrate::physics_step(&p, r.max_rk4_dt, r.fastest_hz)
+        .context("physics step")?;
     let substeps = p.substeps_for(dt);
 
     let mh = time_it(a.seconds, || {

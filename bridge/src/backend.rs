@@ -22,11 +22,11 @@ use mavlink::dialects::common::{
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use uam_common::config::Params;
-use uam_common::model::{kinematics, UamData, UamModel};
-use uam_common::msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
-use uam_common::plant::PortStats;
-use uam_common::rt::now_ns;
+use uam_model::params::Params;
+use uam_model::{kinematics, UamData, UamModel};
+use uam_msg::{state_flags, CommandV1, RejectCounts, Role, StateV1, MAX_JOINTS};
+use uam_node::PortStats;
+use uam_rt::now_ns;
 
 use crate::config::{Autopilot, BridgeConfig, Endpoint, FailsafeAction, UamConfig};
 use crate::frames;
@@ -172,9 +172,9 @@ impl AckLog {
     }
 }
 
-/// Counters of one UAM's I/O (atomics, written by the threads).
+/// LinkCounters of one UAM's I/O (atomics, written by the threads).
 #[derive(Debug, Default)]
-pub struct Counters {
+pub struct LinkCounters {
     pub mavlink_rx: AtomicU64,
     pub mavlink_malformed: AtomicU64,
     pub mavlink_foreign: AtomicU64,
@@ -217,7 +217,7 @@ pub struct Shared {
     action_done: AtomicBool,
     /// The bring-up asked for OFFBOARD or arming: the action at finish matters.
     engaged: AtomicBool,
-    pub counters: Counters,
+    pub counters: LinkCounters,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -547,7 +547,7 @@ impl MavlinkBackend {
                 Box::new(move || wrench_rx(&sock, &sh, &stop)),
             )?);
             // tx
-            let tx = Tx {
+            let tx = Sender {
                 link: u.link.clone(),
                 arm: u.arm.clone(),
                 arm_dest: u.arm_dest,
@@ -1031,24 +1031,21 @@ impl MavlinkBackend {
         }
     }
 
-    pub fn summary(&self, failed: Option<&str>) -> Summary {
+    pub fn summary(&self, failed: Option<&str>) -> BridgeSummary {
         let per = |i: usize| {
             let u = &self.uam[i];
             let c = &u.sh.counters;
             let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
             let st = &self.stats[i];
             let t = u.sh.telem();
-            UamSummary {
+            BridgeUamSummary {
                 role: Role::ALL[i].name(),
                 endpoint: u.endpoint.clone(),
                 system_id: u.cfg.system_id,
                 accepted: st.accepted,
                 missing: st.missing,
-                rejected: st.rejected(),
-                rejected_non_finite: st.rejected_non_finite,
-                rejected_magnitude: st.rejected_magnitude,
-                rejected_sequence: st.rejected_sequence,
-                rejected_header: st.rejected_header,
+                rejected: st.rejected.total(),
+                reasons: st.rejected,
                 saturated_periods: st.saturated_periods,
                 failsafe_entries: st.failsafe_entries,
                 failsafe_periods: st.failsafe_periods,
@@ -1081,7 +1078,7 @@ impl MavlinkBackend {
                 tx_skipped: l(&c.tx_skipped),
             }
         };
-        Summary {
+        BridgeSummary {
             backend: "mavlink",
             failed: failed.map(str::to_string),
             periods: self.tick,
@@ -1096,8 +1093,8 @@ impl MavlinkBackend {
     }
 }
 
-/// The plant loop's view (`uam_plant::serve` drives it). Realtime only: hardware cannot wait.
-impl uam_plant::Backend for MavlinkBackend {
+/// The plant loop's view (`uam_node::serve` drives it). Realtime only: hardware cannot wait.
+impl uam_node::Backend for MavlinkBackend {
     fn name(&self) -> &'static str {
         "mavlink"
     }
@@ -1119,9 +1116,9 @@ impl uam_plant::Backend for MavlinkBackend {
     fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]> {
         Ok(self.do_begin_tick())
     }
-    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_plant::Tick> {
+    fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<uam_node::TickOutcome> {
         self.do_end_tick(cmds);
-        Ok(uam_plant::Tick::Continue)
+        Ok(uam_node::TickOutcome::Continue)
     }
     fn stats(&mut self) -> &mut [PortStats; 2] {
         &mut self.stats
@@ -1138,17 +1135,15 @@ impl Drop for MavlinkBackend {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct UamSummary {
+pub struct BridgeUamSummary {
     pub role: &'static str,
     pub endpoint: String,
     pub system_id: u8,
     pub accepted: u64,
     pub missing: u64,
     pub rejected: u64,
-    pub rejected_non_finite: u64,
-    pub rejected_magnitude: u64,
-    pub rejected_sequence: u64,
-    pub rejected_header: u64,
+    #[serde(flatten)]
+    pub reasons: RejectCounts,
     pub saturated_periods: u64,
     pub failsafe_entries: u64,
     pub failsafe_periods: u64,
@@ -1180,7 +1175,7 @@ pub struct UamSummary {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct Summary {
+pub struct BridgeSummary {
     pub backend: &'static str,
     pub failed: Option<String>,
     pub periods: u64,
@@ -1191,11 +1186,11 @@ pub struct Summary {
     pub wall_s: f64,
     pub bringup_complete: bool,
     pub bringup: Vec<String>,
-    pub leader: UamSummary,
-    pub follower: UamSummary,
+    pub leader: BridgeUamSummary,
+    pub follower: BridgeUamSummary,
 }
 
-impl Summary {
+impl BridgeSummary {
     pub fn human(&self) -> String {
         let mut s = format!(
             "mavlink bridge: {} periods ({:.1} s in {:.1} s of loop){}\n",
@@ -1386,7 +1381,7 @@ fn wrench_rx(sock: &UdpSocket, sh: &Shared, stop: &AtomicBool) {
 }
 
 /// The sender thread of one UAM.
-struct Tx {
+struct Sender {
     link: Arc<Link>,
     arm: Arc<UdpSocket>,
     arm_dest: SocketAddr,
@@ -1402,7 +1397,7 @@ struct Tx {
     autopilot: Autopilot,
 }
 
-impl Tx {
+impl Sender {
     fn send(&self, m: &MavMessage, counter: &AtomicU64) {
         match self.link.send(m) {
             Ok(true) => inc(counter),

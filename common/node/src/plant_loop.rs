@@ -1,0 +1,417 @@
+//! The plant side of the message contract, written once: iceoryx2 ports, stamping, command
+//! validation, lockstep and realtime pacing, deadline checks, stale-peer detection, stats.
+//! What produces the states and consumes the commands is a [`Backend`]: the simulated pair
+//! and a recorded run (the `uam-plant` crate), or a hardware bridge (the `uam-bridge-mavlink`
+//! crate). docs/BRIDGE.md is the contract a backend honours.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+
+use crate::exit::chain;
+
+use crate::args::ProcessArgs;
+use crate::backend::{Backend, TickOutcome};
+use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
+use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_rt::{self as rt, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, WaitStrategy};
+
+/// The flags every plant-side process takes (the launcher passes them).
+#[derive(clap::Args, Debug, Clone)]
+pub struct LoopArgs {
+    #[command(flatten)]
+    pub p: ProcessArgs,
+    /// Where the backend's outputs (trajectory.csv, summary.json, ...) go.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the iceoryx2 listing of this instance's services and their nodes here, once
+    /// every port is connected.
+    #[arg(long)]
+    pub services: Option<PathBuf>,
+    /// Lockstep: longest wait for one answer before the tick goes on without it, ms.
+    #[arg(long, default_value_t = 200)]
+    pub answer_timeout_ms: u64,
+}
+
+struct Ports {
+    state: [Tx<StateV1>; 2],
+    command: [Rx<CommandV1>; 2],
+}
+
+/// Why the loop ended.
+enum Outcome {
+    Completed,
+    Signal,
+    Error(anyhow::Error),
+}
+
+struct Loop<'a> {
+    a: &'a LoopArgs,
+    backend: &'a mut dyn Backend,
+    ports: Ports,
+    stats: LatencyStats,
+    io: IoCounters,
+    ticks: Option<u64>,
+    n: usize,
+    /// `seq` of the newest command accepted per role: every received command is screened
+    /// against it, so an invalid one (a rogue writer's NaN, a replayed seq) is counted in the
+    /// summary and can never displace the real command of a tick.
+    accepted: [Option<u64>; 2],
+    beat: Arc<Heartbeat>,
+}
+
+#[derive(Default)]
+struct Heartbeat {
+    ticks: AtomicU64,
+    done: AtomicBool,
+}
+
+impl Loop<'_> {
+    fn last(&self, k: u64) -> bool {
+        self.ticks.is_some_and(|t| k + 1 == t)
+    }
+
+    fn done(&self, k: u64) -> bool {
+        self.ticks.is_some_and(|t| k >= t)
+    }
+
+    fn publish(&mut self, states: &mut [StateV1; 2], last: bool) -> Result<()> {
+        let stamp = now_ns();
+        for (i, s) in states.iter_mut().enumerate() {
+            if last {
+                s.flags |= state_flags::LAST;
+            }
+            s.stamp_pub_ns = stamp;
+            self.ports.state[i].send(s)?;
+            self.io.sent += 1;
+        }
+        Ok(())
+    }
+
+    fn apply(&mut self, cmds: [Option<CommandV1>; 2]) -> Result<TickOutcome> {
+        let t = now_ns();
+        for c in cmds.iter().flatten() {
+            self.stats
+                .record_span(Metric::IpcCommand, c.stamp_pub_ns, t);
+            self.stats
+                .record_span(Metric::SensorToActuation, c.stamp_state_pub_ns, t);
+        }
+        self.beat.ticks.fetch_add(1, Ordering::Relaxed);
+        self.backend.end_tick([cmds[0].as_ref(), cmds[1].as_ref()])
+    }
+
+    fn run(&mut self) -> Outcome {
+        let r = match self.a.p.mode {
+            Mode::Lockstep => self.lockstep(),
+            Mode::Realtime => self.realtime(),
+        };
+        r.unwrap_or_else(Outcome::Error)
+    }
+
+    /// The plant is the clock: publish, wait (bounded) for both answers to this very state,
+    /// apply, repeat. Deterministic: the run is bit-identical to `uam sim`.
+    fn lockstep(&mut self) -> Result<Outcome> {
+        let answer_ns = self.a.answer_timeout_ms * 1_000_000;
+        let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
+        let mut poll = Poller::new(self.a.p.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
+        let n = self.n;
+        let mut last_answer = [now_ns(); 2];
+        let mut k = 0u64;
+        while !self.done(k) {
+            if ipc::stop_requested() {
+                return Ok(Outcome::Signal);
+            }
+            let t0 = now_ns();
+            let mut states = self.backend.begin_tick()?;
+            let seq = states[0].seq;
+            self.publish(&mut states, self.last(k))?;
+            let deadline = now_ns() + answer_ns;
+            let mut got: [Option<CommandV1>; 2] = [None; 2];
+            poll.reset();
+            loop {
+                for (i, g) in got.iter_mut().enumerate() {
+                    if g.is_none() {
+                        let late = &mut self.io.late_answers;
+                        let received = &mut self.io.received;
+                        let st = &mut self.backend.stats()[i];
+                        let acc = &mut self.accepted[i];
+                        self.ports.command[i].drain(|c| {
+                            match c.validate(Role::ALL[i], n, *acc) {
+                                Err(r) => st.rejected.count(r),
+                                Ok(()) if c.state_seq == seq => {
+                                    *received += 1;
+                                    *g = Some(*c);
+                                    *acc = Some(c.seq);
+                                }
+                                Ok(()) => *late += 1,
+                            }
+                        })?;
+                    }
+                }
+                if got.iter().all(Option::is_some) || now_ns() >= deadline || ipc::stop_requested()
+                {
+                    break;
+                }
+                let waiting = if got[0].is_none() {
+                    &self.ports.command[0]
+                } else {
+                    &self.ports.command[1]
+                };
+                poll.idle(Some(waiting), deadline);
+            }
+            let t_ans = now_ns();
+            for (i, g) in got.iter().enumerate() {
+                if g.is_some() {
+                    last_answer[i] = t_ans;
+                } else if t_ans - last_answer[i] > peer_ns {
+                    bail!(
+                        "{} has not answered for {:.1} s (no command for state {seq}, t = {:.3} s)",
+                        Role::ALL[i].name(),
+                        (t_ans - last_answer[i]) as f64 * 1e-9,
+                        states[0].sim_time_ns as f64 * 1e-9
+                    );
+                }
+            }
+            let tick = self.apply(got)?;
+            self.stats.record_compute(t0, now_ns());
+            if tick == TickOutcome::Ended {
+                break;
+            }
+            k += 1;
+        }
+        Ok(Outcome::Completed)
+    }
+
+    /// An absolute-deadline loop on the shared CLOCK_MONOTONIC grid (phase 0; controllers run
+    /// at an offset): each tick first applies whatever answered the previous state (latest
+    /// value, never waiting), then senses and publishes the next.
+    fn realtime(&mut self) -> Result<Outcome> {
+        let period = self.backend.period_ns();
+        let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
+        let mut pacer = Pacer::new(MonotonicClock, period, 0, 0, self.a.p.strategy)?;
+        let n = self.n;
+        let mut answered: [Option<u64>; 2] = [None; 2];
+        let mut last_answer = [now_ns(); 2];
+        let mut due: Option<u64> = None;
+        let mut sim_t = 0u64;
+        let mut k = 0u64;
+        loop {
+            if ipc::stop_requested() {
+                return Ok(Outcome::Signal);
+            }
+            let tick = pacer.wait();
+            self.stats.record_tick(&tick);
+            let t0 = now_ns();
+            if let Some(due_seq) = due {
+                let mut cmds: [Option<CommandV1>; 2] = [None; 2];
+                for (i, role) in Role::ALL.into_iter().enumerate() {
+                    let ans = &mut answered[i];
+                    let c = &mut cmds[i];
+                    let st = &mut self.backend.stats()[i];
+                    let acc = self.accepted[i];
+                    let received = &mut self.io.received;
+                    self.ports.command[i].drain(|m| match m.validate(role, n, acc) {
+                        Err(r) => st.rejected.count(r),
+                        Ok(()) => {
+                            *received += 1;
+                            *ans = Some(ans.map_or(m.state_seq, |a| a.max(m.state_seq)));
+                            *c = Some(*m);
+                        }
+                    })?;
+                    if let Some(m) = &cmds[i] {
+                        self.accepted[i] = Some(m.seq);
+                    }
+                    self.stats.check_deadline(due_seq, answered[i], t0);
+                    if cmds[i].is_some() {
+                        last_answer[i] = t0;
+                    } else if t0 - last_answer[i] > peer_ns {
+                        bail!(
+                            "{} has sent no command for {:.1} s (t = {:.3} s)",
+                            role.name(),
+                            (t0 - last_answer[i]) as f64 * 1e-9,
+                            sim_t as f64 * 1e-9
+                        );
+                    }
+                }
+                let ended = self.apply(cmds)? == TickOutcome::Ended;
+                k += 1;
+                if ended || self.done(k) {
+                    self.stats.record_compute(t0, now_ns());
+                    return Ok(Outcome::Completed);
+                }
+            }
+            let mut states = self.backend.begin_tick()?;
+            due = Some(states[0].seq);
+            sim_t = states[0].sim_time_ns;
+            self.publish(&mut states, self.last(k))?;
+            self.stats.record_compute(t0, now_ns());
+        }
+    }
+}
+
+/// Waits, bounded, until both controllers' ports are connected, so state 1 is not lost
+/// (history 0: a subscriber that connects later never sees earlier samples).
+fn handshake(ports: &Ports, timeout_ms: u64) -> Result<bool> {
+    let until = now_ns() + timeout_ms * 1_000_000;
+    loop {
+        if ipc::stop_requested() {
+            return Ok(false);
+        }
+        let missing: Vec<&str> = Role::ALL
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| {
+                ports.state[*i].subscribers() < 1 || ports.command[*i].publishers() < 1
+            })
+            .map(|(_, r)| r.name())
+            .collect();
+        if missing.is_empty() {
+            return Ok(true);
+        }
+        if now_ns() > until {
+            bail!(
+                "{} did not connect within {:.1} s",
+                missing.join(" and "),
+                timeout_ms as f64 / 1e3
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// Serves `backend` on the instance's four services until the backend's run ends, a signal
+/// arrives or a peer is lost; then finishes the backend's outputs and writes the stats file.
+/// `process` is this binary's name (the iceoryx2 node name, and the prefix of its messages).
+pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<End> {
+    ipc::install_signal_handlers();
+    if a.p.mode == Mode::Lockstep && !backend.lockstep_ok() {
+        bail!(
+            "the {} backend runs in realtime only (it cannot wait for the controllers)",
+            backend.name()
+        );
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
+    let (node, cleaned) = ipc::node(&a.p.instance, process)?;
+    if cleaned > 0 {
+        eprintln!(
+            "{process}: removed {cleaned} dead iceoryx2 node(s) of instance {}",
+            a.p.instance
+        );
+    }
+    let event = a.p.strategy == WaitStrategy::Event;
+    let name = |r: Role, t: Topic| ipc::service_name(&a.p.instance, r, t);
+    let ports = Ports {
+        state: [
+            Tx::new(&node, &name(Role::Leader, Topic::State), event)?,
+            Tx::new(&node, &name(Role::Follower, Topic::State), event)?,
+        ],
+        command: [
+            Rx::new(&node, &name(Role::Leader, Topic::Command), event)?,
+            Rx::new(&node, &name(Role::Follower, Topic::Command), event)?,
+        ],
+    };
+    // The launcher's heartbeat: a thread (normal scheduling, started before the loop goes
+    // FIFO) prints the loop's tick count twice a second; the loop only bumps an atomic.
+    let beat = Arc::new(Heartbeat::default());
+    let beater = {
+        let beat = Arc::clone(&beat);
+        std::thread::spawn(move || {
+            let mut shown = 0;
+            let mut k = 0u64;
+            while !beat.done.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(100));
+                k += 1;
+                let ticks = beat.ticks.load(Ordering::Relaxed);
+                // Only a loop that moves is alive: a stuck one goes quiet, and the launcher
+                // notices.
+                if k.is_multiple_of(5) && ticks != shown {
+                    shown = ticks;
+                    // A launcher that died closes the pipe: stop beating, never panic.
+                    let mut out = std::io::stdout().lock();
+                    if writeln!(out, "progress {ticks}")
+                        .and_then(|_| out.flush())
+                        .is_err()
+                    {
+                        break;
+                    }
+                }
+            }
+        })
+    };
+    let knobs = a.p.knobs(80);
+    let applied = rt::apply(&knobs);
+    for k in applied.iter().filter(|k| !k.applied) {
+        eprintln!("{process}: warning: {k}");
+    }
+    println!("ready {process} {}", std::process::id());
+    let _ = std::io::stdout().flush();
+
+    let mut lp = Loop {
+        a,
+        ticks: backend.ticks(),
+        n: backend.n_joints(),
+        stats: LatencyStats::new("plant", backend.period_ns())
+            .on_cpu(rt::pinned_cpu(&knobs, &applied)),
+        backend,
+        ports,
+        io: IoCounters::default(),
+        accepted: [None; 2],
+        beat: Arc::clone(&beat),
+    };
+    let stop = match handshake(&lp.ports, a.p.startup_timeout_ms) {
+        Err(e) => Outcome::Error(e),
+        Ok(false) => Outcome::Signal,
+        Ok(true) => match lp.backend.start(a.p.startup_timeout_ms * 1_000_000) {
+            Err(e) => Outcome::Error(e.context(format!("{} bring-up", lp.backend.name()))),
+            Ok(()) => {
+                let listed = match &a.services {
+                    Some(path) => ipc::list_services(&a.p.instance)
+                        .map_err(anyhow::Error::from)
+                        .and_then(|l| ipc::write_json(path, &l).map_err(anyhow::Error::msg)),
+                    None => Ok(()),
+                };
+                match listed {
+                    Ok(()) => lp.run(),
+                    Err(e) => Outcome::Error(e),
+                }
+            }
+        },
+    };
+
+    // Finish the outputs whatever happened: the CSV is complete lines, the summary is written.
+    beat.done.store(true, Ordering::Relaxed);
+    let _ = beater.join();
+    let failed = match &stop {
+        Outcome::Error(e) => Some(chain(e)),
+        _ => None,
+    };
+    let finished = lp.backend.finish(&a.out, failed.as_deref());
+    let end = match (&stop, &finished) {
+        (Outcome::Error(e), _) => End::Failed(chain(e)),
+        (_, Err(e)) => End::Failed(chain(e)),
+        (Outcome::Signal, _) => End::Stopped,
+        (Outcome::Completed, _) => End::Completed,
+    };
+    lp.io.rows_dropped = lp.backend.rows_dropped();
+    if let Some(path) = &a.p.stats {
+        let ps = ProcessStats {
+            process: "plant",
+            mode: a.p.mode,
+            end: end.clone(),
+            counters: lp.io,
+            knobs: &applied,
+            latency: Default::default(),
+        };
+        if let Err(e) = ipc::write_stats(path, &ps, &lp.stats) {
+            eprintln!("{process}: writing stats: {e}");
+        }
+    }
+    if let End::Failed(e) = &end {
+        bail!("{e}");
+    }
+    Ok(end)
+}

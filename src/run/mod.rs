@@ -1,0 +1,256 @@
+//! `uam run`: launches uam-plant, uam-leader and uam-follower over iceoryx2, supervises them,
+//! and collects their results into one run directory (docs/ARCHITECTURE.md).
+
+use std::fs::OpenOptions;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use uam_node::{self as ipc, End, Mode};
+use uam_rt::{KnobResult, LatencyStats, Report, WaitStrategy};
+
+use crate::cmd_sim::ScenarioArgs;
+
+mod args;
+mod binaries;
+mod children;
+mod collect;
+mod supervise;
+
+pub use args::*;
+use binaries::*;
+use children::*;
+use collect::*;
+use supervise::*;
+
+/// One process of a run, as the launcher starts it.
+struct ProcessSpec {
+    /// plant | leader | follower (the plant role is the sim, replay or bridge binary).
+    #[allow(dead_code)]
+    role: &'static str,
+    binary: &'static str,
+    args: Vec<String>,
+}
+
+pub fn run(a: RunArgs) -> Result<ExitCode> {
+    let mut p = a.scenario.params()?;
+    if let Some(r) = a.rate {
+        anyhow::ensure!(
+            r.is_finite() && r > 0.0,
+            "--rate: {r} must be a positive number of Hz"
+        );
+        p.timing.control_hz = r;
+        p.validate().context("--rate")?;
+    }
+    let instance = a.instance.clone().unwrap_or_else(fresh_instance);
+    ipc::check_instance(&instance).context("--instance")?;
+    let out = &a.out;
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("output folder {}", out.display()))?;
+    for f in [
+        "trajectory.csv",
+        "summary.json",
+        "summary.txt",
+        "latency.json",
+        "processes.json",
+        "services.json",
+    ] {
+        let _ = std::fs::remove_file(out.join(f));
+    }
+    let params_path = out.join("params.toml");
+    std::fs::write(&params_path, p.to_toml())
+        .with_context(|| format!("{}", params_path.display()))?;
+    // The processes must see exactly these numbers (bit-identical runs): check the round trip.
+    let back = ipc::read_params(&params_path).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        back == p,
+        "{}: parameters do not survive the TOML round trip",
+        params_path.display()
+    );
+
+    let exe = std::env::current_exe().context("locating the uam executable")?;
+    let dir = match &a.bin_dir {
+        Some(d) => d.clone(),
+        None => exe
+            .parent()
+            .context("executable has no directory")?
+            .to_path_buf(),
+    };
+    let bins = a.plant.binaries();
+    if a.plant == PlantKind::Mavlink && a.mode != Mode::Realtime {
+        bail!("--plant mavlink drives hardware and runs in realtime only: add --mode realtime");
+    }
+    if a.log_every == 0 {
+        bail!("--log-every: 0 must be at least 1");
+    }
+    if let Some(f) = &a.bridge_config {
+        uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
+    }
+    let dir = binaries(&dir, bins)?;
+
+    let s = |v: &dyn ToString| v.to_string();
+    let path = |p: &Path| p.display().to_string();
+    let mut common = vec![
+        "--instance".into(),
+        instance.clone(),
+        "--params".into(),
+        path(&params_path),
+        "--mode".into(),
+        s(&a.mode.name()),
+        "--strategy".into(),
+        s(&a.strategy),
+    ];
+    if a.no_rt {
+        common.push("--no-rt".into());
+    }
+    if let Some(us) = a.spin_us {
+        common.extend(["--spin-us".into(), s(&us)]);
+    }
+    let mut scen = vec![
+        "--scenario".into(),
+        s(&a.scenario.scenario.name()),
+        "--controller".into(),
+        s(&a.scenario.controller.name()),
+    ];
+    if let Some(d) = a.scenario.duration {
+        scen.extend(["--duration".into(), s(&d)]);
+    }
+    // Two cores: the plant alone on CPU 0, both controllers (phase-shifted) on CPU 1.
+    let ncpu = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let cpu = |c: usize| -> Vec<String> {
+        if a.mode == Mode::Realtime && !a.no_rt && ncpu >= 2 {
+            vec!["--cpu".into(), s(&c)]
+        } else {
+            vec![]
+        }
+    };
+    let offset: Vec<String> = a
+        .offset_us
+        .map(|o| vec!["--offset-us".into(), s(&o)])
+        .unwrap_or_default();
+    let stats_of = |n: &str| logs.join(format!("{n}.stats.json"));
+    let with = |parts: &[&[String]]| -> Vec<String> { parts.concat() };
+    let stats_arg = |bin: &str| vec!["--stats".to_string(), path(&stats_of(bin))];
+    let mut backend = vec![
+        "--out".into(),
+        path(out),
+        "--services".into(),
+        path(&out.join("services.json")),
+    ];
+    match a.plant {
+        PlantKind::Sim => {
+            backend.extend(scen.clone());
+            backend.extend(["--log-every".into(), s(&a.log_every)]);
+        }
+        PlantKind::Replay => {
+            backend.extend(scen.clone());
+            backend.extend(["--backend".into(), "replay".into()]);
+            if let Some(f) = &a.replay {
+                backend.extend(["--replay".into(), path(f)]);
+            }
+        }
+        PlantKind::Mavlink => {
+            if let Some(f) = &a.bridge_config {
+                backend.extend(["--bridge-config".into(), path(f)]);
+            }
+            if let Some(d) = a.scenario.duration {
+                backend.extend(["--duration".into(), s(&d)]);
+            }
+        }
+    }
+    // The run's three processes: role, binary, arguments. The plant side alone on CPU 0 (two
+    // cores), both controllers, phase-shifted, on CPU 1.
+    let [plant_bin, leader_bin, follower_bin] = bins;
+    let table: [ProcessSpec; 3] = [
+        ProcessSpec {
+            role: "plant",
+            binary: plant_bin,
+            args: with(&[&common, &stats_arg(plant_bin), &backend, &cpu(0)]),
+        },
+        ProcessSpec {
+            role: "leader",
+            binary: leader_bin,
+            args: with(&[&common, &stats_arg(leader_bin), &scen, &offset, &cpu(1)]),
+        },
+        ProcessSpec {
+            role: "follower",
+            binary: follower_bin,
+            args: with(&[&common, &stats_arg(follower_bin), &offset, &cpu(1)]),
+        },
+    ];
+
+    ipc::install_signal_handlers();
+    println!(
+        "uam run: {} {} at {} Hz, instance {instance}, output {}",
+        a.scenario.scenario.name(),
+        a.mode.name(),
+        p.timing.control_hz,
+        out.display()
+    );
+    let t0 = Instant::now();
+    let (etx, erx): (Sender<Event>, Receiver<Event>) = channel();
+    let mut procs: Vec<Proc> = Vec::new();
+    for (i, c) in table.iter().enumerate() {
+        let name = c.binary;
+        let log = logs.join(format!("{name}.log"));
+        let _ = std::fs::remove_file(&log);
+        let _ = std::fs::remove_file(stats_of(name));
+        match spawn(i, &dir.join(name), &c.args, &log, etx.clone()) {
+            Ok(child) => procs.push(Proc {
+                name,
+                child,
+                log,
+                stats: stats_of(name),
+                exit: None,
+                ready: false,
+            }),
+            Err(e) => {
+                tear_down(&mut procs, t0, Duration::from_secs(1));
+                return Err(e);
+            }
+        }
+    }
+    drop(etx);
+
+    let witnesses = Witnesses::start(&a, ncpu, p.control_period_ns());
+    let failure = supervise(&mut procs, &erx, &a, t0);
+    let witnessed = witnesses.stop();
+    // Every child is reaped: nothing of this instance may stay in shared memory.
+    match ipc::release_instance(&instance) {
+        Ok(r) => {
+            if r.dead_cleaned > 0 {
+                eprintln!(
+                    "uam run: cleaned up {} dead iceoryx2 node(s)",
+                    r.dead_cleaned
+                );
+            }
+            if r.alive > 0 {
+                eprintln!(
+                    "uam run: warning: {} node(s) of instance {instance} that this run did not \
+                     start are still alive; its node counter stays in /dev/shm until they have \
+                     left and the instance is released again",
+                    r.alive
+                );
+            }
+        }
+        Err(e) => eprintln!("uam run: warning: releasing instance {instance}: {e}"),
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let stopped = failure
+        .as_deref()
+        .is_some_and(|f| f.starts_with("stopped by signal"));
+    let result = collect(&a, &p, &instance, &procs, witnessed, failure.clone(), wall);
+    // The MCAP log is made from the trajectory's complete lines, so it is finalised whatever
+    // ended the run (also with --no-plot); figures only for a run that ran (not after Ctrl-C).
+    if a.plant == PlantKind::Sim && out.join("trajectory.csv").is_file() {
+        crate::cmd_sim::after_run(out, !a.no_plot && !stopped && failure.is_none());
+    }
+    result
+}
