@@ -9,11 +9,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Deserialize;
 use serde_json::json;
 
+use uam_control::LeaderLaw;
 use uam_model::modes::modes;
 use uam_model::pair::{PairData, PairModel, UamView};
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV};
-use uam_control::LeaderLaw;
 use uam_plant::closed_loop::closed_loop_modes;
 
 #[derive(Args, Debug)]
