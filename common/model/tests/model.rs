@@ -284,6 +284,7 @@ fn pair_momentum_rate_equals_external_forces() {
                     moment += pg.cross(&Vector3::new(0.0, 0.0, -model.object_mass * G / 2.0));
                 }
             }
+            ObjectModel::None => {}
         }
         assert!(
             (dl - moment).norm() < 1e-4,
