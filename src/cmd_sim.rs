@@ -21,7 +21,7 @@ pub struct ScenarioArgs {
     /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
     #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
-    /// Object model: rigid (44 states) | spring (the paper's 32).
+    /// Object model: rigid (44 states) | spring (the paper's 32) | none (the UAMs fly free).
     #[arg(long, value_parser = parse::<ObjectModel>)]
     pub object: Option<ObjectModel>,
     /// Follower admittance gain beta of eq. (21), m/s per N.
@@ -183,6 +183,7 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>) -> Result<ExitCode> {
             clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
+        a.preset = v.preset.clone();
         let p = a.params()?;
         sim::run(&p, &a.spec(&p)?, Some(dir))?;
         uam::mcap_log::write_mcap(dir)?;

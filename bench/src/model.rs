@@ -53,8 +53,10 @@ pub fn run(a: &Args) -> Result<()> {
         UamView::joints(&x0, 0),
         UamView::nu(&x0, 0),
     );
-    let substeps = p.substeps();
-    let dt = p.timing.physics_dt;
+    let r = uam_model::modes::modes(&pair);
+    let dt = uam_model::integrate::physics_step(&p, r.max_rk4_dt, r.fastest_hz)
+        .context("physics step")?;
+    let substeps = p.substeps_for(dt);
 
     let mh = time_it(a.seconds, || {
         kinematics(

@@ -6,9 +6,11 @@
 // Numeric kernels index several fixed-size arrays with one joint or axis index.
 #![allow(clippy::needless_range_loop)]
 
+pub mod closed_loop;
 pub mod pipeline;
 pub mod plant;
 pub mod record;
 pub mod replay;
+pub mod residual;
 pub mod sim;
 pub mod trajectory;

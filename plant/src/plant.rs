@@ -3,7 +3,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use uam_model::integrate::{check_step, rk4_step, IntegrateError};
+use uam_model::integrate::{physics_step, rk4_step, IntegrateError};
 use uam_model::mixer::{Mixed, Mixer};
 use uam_model::modes::modes;
 use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
@@ -58,11 +58,7 @@ impl Plant {
     pub fn new(params: &Params) -> Result<Plant, PlantError> {
         let model = PairModel::new(params);
         let report = modes(&model);
-        check_step(
-            params.timing.physics_dt,
-            report.max_rk4_dt,
-            report.fastest_hz,
-        )?;
+        let dt = physics_step(params, report.max_rk4_dt, report.fastest_hz)?;
         let mut data = PairData::new(&model);
         let x = model.initial;
         let applied = model.hover_inputs(&mut data, &x);
@@ -98,8 +94,8 @@ impl Plant {
             tick: 0,
             time_ns: 0,
             period_ns: params.control_period_ns(),
-            dt: params.timing.physics_dt,
-            substeps: params.substeps(),
+            dt,
+            substeps: params.substeps_for(dt),
             stale_periods: params.timing.stale_periods as u64,
             rk4_limit_s: report.max_rk4_dt,
             prev_beam_vz: None,
@@ -117,6 +113,11 @@ impl Plant {
 
     pub fn period_ns(&self) -> u64 {
         self.period_ns
+    }
+
+    /// The physics sub-step in use (resolved when `physics_dt = "auto"`), s.
+    pub fn physics_dt(&self) -> f64 {
+        self.dt
     }
 
     /// The state message of one UAM at the current tick (stamps left zero: the transport sets
@@ -213,7 +214,7 @@ impl Plant {
         let nu = UamView::nu(&self.x, i);
         let pos = UamView::position(&self.x, i);
         let (roll, pitch, _) = r.euler_angles();
-        let mass = self.model.uam[i].total_mass + p.object.mass / 2.0;
+        let mass = self.model.uam[i].total_mass + p.load_share_mass();
         let ez = self.hold_position[i].z - pos.z;
         let tilt = (roll.cos() * pitch.cos()).max(0.5);
         let thrust = mass * (G + 4.0 * ez - 4.0 * nu[2]) / tilt;
@@ -271,7 +272,7 @@ impl Plant {
     pub fn beam_position(&mut self) -> Vector3<f64> {
         match self.model.object {
             ObjectModel::Rigid => BeamView::position(&self.x),
-            ObjectModel::Spring => {
+            ObjectModel::Spring | ObjectModel::None => {
                 let g = self.model.grippers(&mut self.data, &self.x);
                 (g[0].0 + g[1].0) / 2.0
             }
@@ -293,7 +294,7 @@ impl Plant {
     /// independent of the wrenches; for the massless `spring` object it is `-m_l g` by
     /// construction (errata 10).
     pub fn force_sum_expected_z(&self) -> f64 {
-        -self.params.object.mass * (self.beam_acc_z + G)
+        -2.0 * self.params.load_share_mass() * (self.beam_acc_z + G)
     }
 
     /// Updates the measured beam acceleration; call once per tick after `sense`.
@@ -345,7 +346,7 @@ impl Plant {
         let g = self.model.grippers(&mut self.data, &self.x);
         let beam = match self.model.object {
             ObjectModel::Rigid => BeamView::position(&self.x),
-            ObjectModel::Spring => (g[0].0 + g[1].0) / 2.0,
+            ObjectModel::Spring | ObjectModel::None => (g[0].0 + g[1].0) / 2.0,
         };
         let axis = (g[0].0 - g[1].0).normalize();
         let fl = self.data.wrench[0].fixed_rows::<3>(0).into_owned();

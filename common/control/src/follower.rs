@@ -30,6 +30,9 @@ pub struct Follower {
     /// Joint torques of the tared wrench, fed forward so the arm holds its share at rest.
     tare_joints: [f64; uam_msg::MAX_JOINTS],
     yaw_ref: f64,
+    /// The admittance's velocity and yaw-rate references (its virtual mass's state).
+    v_ref: Vector3<f64>,
+    yaw_rate_ref: f64,
 }
 
 impl Follower {
@@ -53,6 +56,8 @@ impl Follower {
             tare_torque: Vector3::zeros(),
             tare_joints: [0.0; uam_msg::MAX_JOINTS],
             yaw_ref: 0.0,
+            v_ref: Vector3::zeros(),
+            yaw_rate_ref: 0.0,
             data: UamData::new(&model),
             model,
             p: p.clone(),
@@ -89,9 +94,24 @@ impl Controller for Follower {
         let dm = heading.inverse() * Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
         // eq. (21), the rows a quadrotor can follow; along x the beam's drag shows as pitch
         // torque at the gripper, not as force.
-        let v_d = heading
+        let v_adm = heading
             * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
-        let yaw_rate_d = (c.beta * dm.z).clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        let yaw_adm = (c.beta * c.follower_yaw_admittance_gain * dm.z)
+            .clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
+        // The admittance as a virtual mass-damper, M v' + v / beta = F, i.e. tau v' + v =
+        // beta F with tau = M beta, discretised exactly over the period (M = 0 or beta = 0:
+        // the printed law, v = beta F).
+        let tau = c.follower_virtual_mass * c.beta;
+        let k = if tau > 0.0 {
+            1.0 - (-self.dt / tau).exp()
+        } else {
+            1.0
+        };
+        let a_d = (v_adm - self.v_ref) * (k / self.dt);
+        self.v_ref += (v_adm - self.v_ref) * k;
+        self.yaw_rate_ref += (yaw_adm - self.yaw_rate_ref) * k;
+        let v_d = self.v_ref;
+        let yaw_rate_d = self.yaw_rate_ref;
         self.p_ref += v_d * self.dt;
         self.yaw_ref += yaw_rate_d * self.dt;
         // eq. (22) via Lee SE(3): the tared load share is fed forward in thrust.
@@ -103,7 +123,7 @@ impl Controller for Follower {
             m,
             &self.p_ref,
             &v_d,
-            &Vector3::zeros(),
+            &(a_d * c.follower_acc_feedforward),
             self.yaw_ref,
             yaw_rate_d,
             &load,
@@ -138,11 +158,59 @@ impl Controller for Follower {
             &c.arm_kp,
             &c.arm_kd,
         );
+        let imp = super::joint_impedance(&self.p, m, &q_d, &qd_d);
         for k in 0..self.model.n {
-            cmd.tau[k] = tau[k] - self.tare_joints[k];
+            cmd.tau[k] = tau[k] + imp[k] - self.tare_joints[k];
         }
         cmd.ref_position = [self.p_ref.x, self.p_ref.y, self.p_ref.z];
         cmd.ref_yaw = self.yaw_ref;
         cmd
+    }
+}
+
+impl super::Internal for Follower {
+    fn internal_states(&self) -> Vec<super::InternalState> {
+        let mut v = Vec::new();
+        for n in ["Fx", "Fy", "Fz", "Mx", "My", "Mz"] {
+            v.push(super::InternalState {
+                name: format!("follower {n} filter"),
+                scale: 1.0,
+                named: false,
+            });
+        }
+        for n in ["x", "y", "z"] {
+            v.push(super::InternalState {
+                name: format!("follower ref {n}"),
+                scale: 1.0,
+                named: true,
+            });
+        }
+        v.push(super::InternalState {
+            name: "follower ref yaw".into(),
+            scale: 1.0,
+            named: true,
+        });
+        for n in ["vx", "vy", "vz", "yaw rate"] {
+            v.push(super::InternalState {
+                name: format!("follower ref {n}"),
+                scale: 1.0,
+                named: false,
+            });
+        }
+        v
+    }
+    fn internal(&self, out: &mut Vec<f64>) {
+        out.extend_from_slice(&self.wrench.y);
+        out.extend_from_slice(self.p_ref.as_slice());
+        out.push(self.yaw_ref);
+        out.extend_from_slice(self.v_ref.as_slice());
+        out.push(self.yaw_rate_ref);
+    }
+    fn set_internal(&mut self, x: &[f64]) {
+        self.wrench.y.copy_from_slice(&x[..6]);
+        self.p_ref = Vector3::new(x[6], x[7], x[8]);
+        self.yaw_ref = x[9];
+        self.v_ref = Vector3::new(x[10], x[11], x[12]);
+        self.yaw_rate_ref = x[13];
     }
 }
