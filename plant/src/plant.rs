@@ -12,6 +12,7 @@ use uam_model::{VecU, G};
 use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use uam_node::PortStats;
 
+use crate::actuation::DelayLine;
 use crate::record::TickRecord;
 
 #[derive(Debug, thiserror::Error)]
@@ -31,6 +32,9 @@ pub struct Plant {
     /// Inputs the rotors and joints produce this period.
     pub applied: [VecU; 2],
     pub mixed: [Mixed; 2],
+    /// Inputs commanded this period; they act `actuation_delay_periods` later.
+    commanded: [(VecU, Mixed); 2],
+    actuators: DelayLine,
     /// The command last applied (its references are logged).
     pub last_command: [CommandV1; 2],
     /// Tick of the last accepted command.
@@ -84,11 +88,14 @@ impl Plant {
             c.ref_position = [p.x, p.y, p.z];
             c.ref_yaw = params.init.yaw_deg.to_radians();
         }
+        let trim = [(applied[0], mixed[0]), (applied[1], mixed[1])];
         Ok(Plant {
             params: params.clone(),
             mixer,
             applied,
             mixed,
+            commanded: trim,
+            actuators: DelayLine::new(params.timing.actuation_delay_periods as usize, trim),
             last_command,
             last_good_tick: [0; 2],
             failsafe: [false; 2],
@@ -194,7 +201,6 @@ impl Plant {
 
     fn set_inputs(&mut self, i: usize, u: &[f64; 4], tau: &[f64; MAX_JOINTS]) {
         let m = self.mixer.mix(*u);
-        self.mixed[i] = m;
         let mut v = VecU::zeros();
         for k in 0..4 {
             v[k] = m.u[k];
@@ -202,7 +208,17 @@ impl Plant {
         for k in 0..self.n_joints() {
             v[4 + k] = tau[k];
         }
-        self.applied[i] = v;
+        self.commanded[i] = (v, m);
+    }
+
+    /// Passes this period's commanded inputs through the actuators' delay line: what comes
+    /// out acts during this period. Inputs held (no fresh command) are commanded again.
+    fn actuate(&mut self) {
+        let acting = self.actuators.push(self.commanded);
+        for (i, (v, m)) in acting.into_iter().enumerate() {
+            self.applied[i] = v;
+            self.mixed[i] = m;
+        }
     }
 
     /// The hold an autopilot falls back to on offboard loss: level the UAV, hold yaw, hold the
@@ -327,6 +343,7 @@ impl Plant {
     ) -> (TickRecord, Result<(), IntegrateError>) {
         self.apply(Role::Leader, cmds[0]);
         self.apply(Role::Follower, cmds[1]);
+        self.actuate();
         let rec = self.record();
         (rec, self.advance())
     }

@@ -85,6 +85,7 @@ pub(super) fn collect(
     };
     ipc::write_json(&out.join("processes.json"), &pf).map_err(anyhow::Error::msg)?;
 
+    add_first_divergence(&out.join("summary.json"), &report)?;
     let summary: Option<uam_node::SummaryCore> = std::fs::read_to_string(out.join("summary.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
@@ -97,6 +98,14 @@ pub(super) fn collect(
         parts.len()
     );
     print!("{report}");
+    if a.mode == Mode::Realtime {
+        match &report.first_divergence {
+            Some(d) => println!("{d}"),
+            None => println!(
+                "every deadline met: each tick applied the answer to its own state, as lockstep does"
+            ),
+        }
+    }
     for e in &pf.processes {
         let knobs: Vec<String> = e.knobs.iter().map(|k| k.to_string()).collect();
         let c = e.counters.unwrap_or_default();
@@ -138,4 +147,19 @@ pub(super) fn collect(
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// Adds the deadline report's `first_divergence` (classified only now, from every process's
+/// stats) to the plant's summary.json; a missing summary (a failed run) is left missing.
+fn add_first_divergence(path: &std::path::Path, report: &Report) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let mut v: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    v.insert(
+        "first_divergence".into(),
+        serde_json::to_value(&report.first_divergence)?,
+    );
+    ipc::write_json(path, &v).map_err(anyhow::Error::msg)
 }

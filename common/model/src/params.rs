@@ -134,6 +134,9 @@ pub struct InitParams {
     pub yaw_deg: f64,
 }
 
+/// Longest actuation delay, periods (a delay line of this length is preallocated).
+pub const MAX_ACTUATION_DELAY: u32 = 100;
+
 /// Loop rates and integration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -144,6 +147,9 @@ pub struct TimingParams {
     pub physics_dt: f64,
     /// A state or command older than this many control periods is stale.
     pub stale_periods: u32,
+    /// Periods between a command reaching the plant and the actuators producing it (ESC and
+    /// motor latency as a pure delay, in simulated time: the same in every mode).
+    pub actuation_delay_periods: u32,
 }
 
 /// Gains of the model-based leader (eqs. 18-19) and the follower (eqs. 21-23); docs/MODEL.md gives every change.
@@ -263,6 +269,7 @@ impl Params {
                 control_hz: 1000.0,
                 physics_dt: 0.25e-3,
                 stale_periods: 3,
+                actuation_delay_periods: 0,
             },
             control: ControlParams {
                 pos_kp: [4.0; 3],
@@ -456,6 +463,12 @@ impl Params {
                     t.physics_dt,
                     1.0 / t.control_hz
                 ),
+            ));
+        }
+        if t.actuation_delay_periods > MAX_ACTUATION_DELAY {
+            return Err(invalid(
+                "timing.actuation_delay_periods",
+                format!("must be at most {MAX_ACTUATION_DELAY}"),
             ));
         }
         if t.stale_periods == 0 {

@@ -18,7 +18,10 @@ use crate::args::ProcessArgs;
 use crate::backend::{Backend, TickOutcome};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
 use uam_msg::{state_flags, CommandV1, Role, StateV1};
-use uam_rt::{self as rt, now_ns, LatencyStats, Metric, MonotonicClock, Pacer, WaitStrategy};
+use uam_rt::{
+    self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, MonotonicClock, Pacer,
+    RoleName, WaitStrategy,
+};
 
 /// The flags every plant-side process takes (the launcher passes them).
 #[derive(clap::Args, Debug, Clone)]
@@ -165,6 +168,16 @@ impl Loop<'_> {
             }
             let t_ans = now_ns();
             for (i, g) in got.iter().enumerate() {
+                if g.is_none() {
+                    // Applied without its answer: from here on the run is not deterministic.
+                    self.stats.note_divergence(Divergence {
+                        tick: k,
+                        sim_time_ns: states[0].sim_time_ns,
+                        role: RoleName::ALL[i],
+                        reason: DivergenceReason::Missed,
+                        t_ns: t_ans,
+                    });
+                }
                 if g.is_some() {
                     last_answer[i] = t_ans;
                 } else if t_ans - last_answer[i] > peer_ns {
@@ -208,14 +221,20 @@ impl Loop<'_> {
             let t0 = now_ns();
             if let Some(due_seq) = due {
                 let mut cmds: [Option<CommandV1>; 2] = [None; 2];
+                // Per role: whether an invalid command arrived (the first divergence's reason).
+                let mut rejected = [false; 2];
                 for (i, role) in Role::ALL.into_iter().enumerate() {
                     let ans = &mut answered[i];
                     let c = &mut cmds[i];
                     let st = &mut self.backend.stats()[i];
                     let acc = self.accepted[i];
                     let received = &mut self.io.received;
+                    let rej = &mut rejected[i];
                     self.ports.command[i].drain(|m| match m.validate(role, n, acc) {
-                        Err(r) => st.rejected.count(r),
+                        Err(r) => {
+                            st.rejected.count(r);
+                            *rej = true;
+                        }
                         Ok(()) => {
                             *received += 1;
                             *ans = Some(ans.map_or(m.state_seq, |a| a.max(m.state_seq)));
@@ -226,6 +245,17 @@ impl Loop<'_> {
                         self.accepted[i] = Some(m.seq);
                     }
                     self.stats.check_deadline(due_seq, answered[i], t0);
+                    if let Some(reason) =
+                        DivergenceReason::of(due_seq, cmds[i].map(|c| c.state_seq), rejected[i])
+                    {
+                        self.stats.note_divergence(Divergence {
+                            tick: k,
+                            sim_time_ns: sim_t,
+                            role: RoleName::ALL[i],
+                            reason,
+                            t_ns: t0,
+                        });
+                    }
                     if cmds[i].is_some() {
                         last_answer[i] = t0;
                     } else if t0 - last_answer[i] > peer_ns {

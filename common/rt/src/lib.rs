@@ -11,6 +11,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod clock;
+mod divergence;
 mod knobs;
 mod pacer;
 mod report;
@@ -18,6 +19,7 @@ mod stats;
 mod witness;
 
 pub use clock::*;
+pub use divergence::*;
 pub use knobs::*;
 pub use pacer::*;
 pub use report::*;

@@ -94,6 +94,26 @@ pub(crate) fn cpu_stalled(running: &[(&LatencyStats, u64)], lo: u64, hi: u64) ->
         .any(|(p, l)| p.event_within(*l, lo, hi, |k| k == EventKind::LongCompute))
 }
 
+/// The cause of one miss (the buckets of [`MissReport`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum MissClass {
+    Witnessed,
+    CpuStall,
+    MachineStall,
+    OursLate,
+    OursOther,
+}
+
+impl MissClass {
+    fn report_name(self) -> &'static str {
+        match self {
+            MissClass::Witnessed | MissClass::CpuStall | MissClass::MachineStall => "machine_stall",
+            MissClass::OursLate => "ours_late",
+            MissClass::OursOther => "ours_other",
+        }
+    }
+}
+
 impl MissReport {
     /// Misses that are ours (not a whole-machine stall): the number that should be zero.
     pub fn ours(&self) -> u64 {
@@ -121,6 +141,10 @@ pub struct Report {
     pub sensor_to_actuation: LatencySummary,
     pub counters: LatencyCounters,
     pub misses: MissReport,
+    /// Realtime: the first tick whose command was not the answer to its state (the run equals
+    /// lockstep before it); `None` when every deadline was met, or in lockstep.
+    #[serde(default)]
+    pub first_divergence: Option<FirstDivergence>,
 }
 
 impl Report {
@@ -153,29 +177,52 @@ impl Report {
         if misses.checks > 0 {
             misses.per_million = misses.misses as f64 * 1e6 / misses.checks as f64;
         }
+        let classify = |lo: u64, hi: u64| -> MissClass {
+            let late = running
+                .iter()
+                .filter(|(q, l)| q.late_within(*l, lo, hi))
+                .count();
+            if witnesses.iter().any(|(w, l)| w.late_within(*l, lo, hi)) {
+                // A witness outranks our loops: whatever delayed it was not one of them.
+                MissClass::Witnessed
+            } else if cpu_stalled(&running, lo, hi) {
+                MissClass::CpuStall
+            } else if running.len() >= 2 && late == running.len() {
+                MissClass::MachineStall
+            } else if late > 0 {
+                MissClass::OursLate
+            } else {
+                MissClass::OursOther
+            }
+        };
         for p in &ours {
             for miss in p.events.iter().filter(|e| e.kind == EventKind::Miss) {
                 let (lo, hi) = (miss.t_ns.saturating_sub(p.period_ns), miss.t_ns);
-                let late = running
-                    .iter()
-                    .filter(|(q, l)| q.late_within(*l, lo, hi))
-                    .count();
-                if witnesses.iter().any(|(w, l)| w.late_within(*l, lo, hi)) {
-                    // A witness outranks our loops: whatever delayed it was not one of them.
-                    misses.machine_stall += 1;
-                    misses.witnessed += 1;
-                } else if cpu_stalled(&running, lo, hi) {
-                    misses.machine_stall += 1;
-                    misses.cpu_stall += 1;
-                } else if running.len() >= 2 && late == running.len() {
-                    misses.machine_stall += 1;
-                } else if late > 0 {
-                    misses.ours_late += 1;
-                } else {
-                    misses.ours_other += 1;
+                match classify(lo, hi) {
+                    MissClass::Witnessed => {
+                        misses.machine_stall += 1;
+                        misses.witnessed += 1;
+                    }
+                    MissClass::CpuStall => {
+                        misses.machine_stall += 1;
+                        misses.cpu_stall += 1;
+                    }
+                    MissClass::MachineStall => misses.machine_stall += 1,
+                    MissClass::OursLate => misses.ours_late += 1,
+                    MissClass::OursOther => misses.ours_other += 1,
                 }
             }
         }
+        // The first divergence is classified like a miss over the period before it.
+        let first_divergence = total.first_divergence.map(|d| FirstDivergence {
+            tick: d.tick,
+            t_s: d.sim_time_ns as f64 / 1e9,
+            role: d.role,
+            reason: d.reason,
+            class: classify(d.t_ns.saturating_sub(period_ns), d.t_ns)
+                .report_name()
+                .to_string(),
+        });
         // Misses whose event was dropped (buffer full) cannot be classified.
         let classified = misses.machine_stall + misses.ours_late + misses.ours_other;
         misses.unclassified = misses.misses.saturating_sub(classified);
@@ -198,6 +245,7 @@ impl Report {
             sensor_to_actuation: s(Metric::SensorToActuation),
             counters: total.counters,
             misses,
+            first_divergence,
         }
     }
 

@@ -110,6 +110,8 @@ pub struct LatencyStats {
     pub(crate) hist: [Histogram<u64>; 5],
     pub(crate) counters: LatencyCounters,
     pub(crate) events: Vec<LateEvent>,
+    /// Plant only: the first tick whose command was not the answer to its state.
+    pub(crate) first_divergence: Option<Divergence>,
 }
 
 pub(crate) fn new_hist() -> Histogram<u64> {
@@ -129,6 +131,7 @@ impl LatencyStats {
             hist: [new_hist(), new_hist(), new_hist(), new_hist(), new_hist()],
             counters: LatencyCounters::default(),
             events: Vec::with_capacity(EVENT_CAPACITY),
+            first_divergence: None,
         }
     }
     /// Lateness or compute above this is kept as a [`LateEvent`] for miss classification.
@@ -163,6 +166,16 @@ impl LatencyStats {
     }
     pub fn events(&self) -> &[LateEvent] {
         &self.events
+    }
+    pub fn first_divergence(&self) -> Option<&Divergence> {
+        self.first_divergence.as_ref()
+    }
+
+    /// Plant: records `d` if it is the run's first divergence from lockstep.
+    pub fn note_divergence(&mut self, d: Divergence) {
+        if self.first_divergence.is_none() {
+            self.first_divergence = Some(d);
+        }
     }
 
     /// A witness's record (see [`run_witness`]): kept apart from our loops' in the report.
@@ -297,6 +310,11 @@ impl LatencyStats {
         a.events_dropped += b.events_dropped;
         a.event_timeouts += b.event_timeouts;
         self.events.extend_from_slice(&other.events);
+        if let Some(d) = other.first_divergence {
+            if self.first_divergence.is_none_or(|m| d.tick < m.tick) {
+                self.first_divergence = Some(d);
+            }
+        }
         if self.process != other.process {
             self.process = format!("{}+{}", self.process, other.process);
         }
@@ -324,6 +342,7 @@ impl LatencyStats {
             late_threshold_ns: self.late_threshold_ns,
             counters: self.counters,
             events: self.events.clone(),
+            first_divergence: self.first_divergence,
             histograms,
         };
         Ok(serde_json::to_vec(&file)?)
@@ -354,6 +373,7 @@ impl LatencyStats {
         }
         s.counters = file.counters;
         s.events = file.events;
+        s.first_divergence = file.first_divergence;
         Ok(s)
     }
 
@@ -381,6 +401,8 @@ pub(crate) struct StatsFile {
     pub(crate) late_threshold_ns: u64,
     pub(crate) counters: LatencyCounters,
     pub(crate) events: Vec<LateEvent>,
+    #[serde(default)]
+    pub(crate) first_divergence: Option<Divergence>,
     pub(crate) histograms: Vec<HistBlob>,
 }
 

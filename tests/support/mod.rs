@@ -1,0 +1,74 @@
+//! What the integration tests that start `uam` share: a private output folder and iceoryx2
+//! instance per test (they run in parallel), running `uam`, reading its outputs.
+
+#![allow(dead_code)] // each test file uses its own subset
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+
+pub const UAM: &str = env!("CARGO_BIN_EXE_uam");
+
+/// A fresh output folder for test `name` of this test process.
+pub fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("uam-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The iceoryx2 instance of test `name` of this test process.
+pub fn instance(name: &str) -> String {
+    format!("t{}_{name}", std::process::id())
+}
+
+pub fn uam(args: &[&str]) -> Output {
+    Command::new(UAM).args(args).output().expect("uam runs")
+}
+
+/// Starts `uam args...` with its output captured.
+pub fn spawn(args: &[&str]) -> Child {
+    Command::new(UAM)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("uam runs")
+}
+
+pub fn check(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\nstdout:\n{}\nstderr:\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+pub fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The data lines of a run's trajectory.csv (line k is tick k).
+pub fn rows(dir: &Path) -> Vec<String> {
+    let p = dir.join("trajectory.csv");
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    text.lines().skip(1).map(str::to_string).collect()
+}
+
+/// The pid a process printed on its `ready` line (in its log), waiting up to 30 s.
+pub fn pid_of(out: &Path, name: &str) -> libc::pid_t {
+    let log = out.join("logs").join(format!("{name}.log"));
+    for _ in 0..3000 {
+        if let Ok(text) = std::fs::read_to_string(&log) {
+            if let Some(l) = text
+                .lines()
+                .find(|l| l.starts_with(&format!("ready {name} ")))
+            {
+                return l.rsplit(' ').next().unwrap().parse().unwrap();
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    panic!("{name} never became ready ({})", log.display());
+}
