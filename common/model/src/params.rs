@@ -184,6 +184,9 @@ impl std::fmt::Display for PhysicsDt {
     }
 }
 
+/// Longest actuation delay, periods (a delay line of this length is preallocated).
+pub const MAX_ACTUATION_DELAY: u32 = 100;
+
 /// Loop rates and integration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -194,6 +197,9 @@ pub struct TimingParams {
     pub physics_dt: PhysicsDt,
     /// A state or command older than this many control periods is stale.
     pub stale_periods: u32,
+    /// Periods between a command reaching the plant and the actuators producing it (ESC and
+    /// motor latency as a pure delay, in simulated time: the same in every mode).
+    pub actuation_delay_periods: u32,
 }
 
 /// Gains of the model-based leader (eqs. 18-19) and the follower (eqs. 21-23); docs/MODEL.md gives every change.
@@ -336,6 +342,7 @@ impl Params {
                 control_hz: 1000.0,
                 physics_dt: PhysicsDt::Auto,
                 stale_periods: 3,
+                actuation_delay_periods: 0,
             },
             control: ControlParams {
                 // Tuned on the closed loop linearised at hover (`uam model modes
@@ -559,6 +566,12 @@ impl Params {
                     ),
                 ));
             }
+        }
+        if t.actuation_delay_periods > MAX_ACTUATION_DELAY {
+            return Err(invalid(
+                "timing.actuation_delay_periods",
+                format!("must be at most {MAX_ACTUATION_DELAY}"),
+            ));
         }
         if t.stale_periods == 0 {
             return Err(invalid("timing.stale_periods", "must be at least 1"));
