@@ -197,6 +197,7 @@ fn study1_comes_to_rest_residual_oscillation() {
             scenario: ScenarioKind::Study1,
             law: LeaderLaw::Model,
             duration_s: Some(d),
+            trajectory: None,
         };
         let s = run(&preset, &spec, None).unwrap();
         assert!(!s.diverged, "{name}");
