@@ -2,46 +2,16 @@
 //! follower on the iceoryx2 bindings), `--follower-bin` (the example Rust crate). Each test has
 //! its own iceoryx2 instance and output folder.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const UAM: &str = env!("CARGO_BIN_EXE_uam");
+use support::{check, instance, json, out_dir, uam, UAM};
+
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// The iceoryx2 version of the workspace (Cargo.toml); the Python bindings must match it.
 const ICEORYX2: &str = "0.10.0";
-
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("uam-custom-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn instance(name: &str) -> String {
-    format!("c{}_{name}", std::process::id())
-}
-
-fn uam(args: &[&str]) -> Output {
-    Command::new(UAM)
-        .args(args)
-        .current_dir(ROOT)
-        .output()
-        .expect("uam runs")
-}
-
-fn check(o: &Output, what: &str) {
-    assert!(
-        o.status.success(),
-        "{what} failed ({}):\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
 
 fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
     let out = out_dir(name);

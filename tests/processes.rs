@@ -2,34 +2,12 @@
 //! Each test has its own iceoryx2 instance and output folder, so they run in parallel.
 //! The sibling binaries come from `cargo test --release --workspace` (or `uam run` builds them).
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const UAM: &str = env!("CARGO_BIN_EXE_uam");
-
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("uam-proc-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn instance(name: &str) -> String {
-    format!("t{}_{name}", std::process::id())
-}
-
-fn uam(args: &[&str]) -> Output {
-    Command::new(UAM).args(args).output().expect("uam runs")
-}
-
-fn check(o: &Output, what: &str) {
-    assert!(
-        o.status.success(),
-        "{what} failed ({}):\nstdout:\n{}\nstderr:\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
+use support::{check, instance, json, out_dir, pid_of, uam, UAM};
 
 fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
     let out = out_dir(name);
@@ -45,11 +23,6 @@ fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
     args.extend_from_slice(extra);
     let o = uam(&args);
     (out, o)
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 #[test]
@@ -242,23 +215,6 @@ fn start(name: &str, extra: &[&str]) -> (PathBuf, String, std::process::Child) {
         .spawn()
         .expect("uam runs");
     (out, inst, child)
-}
-
-/// The pid a process printed on its `ready` line (in its log), waiting up to 30 s.
-fn pid_of(out: &Path, name: &str) -> libc::pid_t {
-    let log = out.join("logs").join(format!("{name}.log"));
-    for _ in 0..3000 {
-        if let Ok(text) = std::fs::read_to_string(&log) {
-            if let Some(l) = text
-                .lines()
-                .find(|l| l.starts_with(&format!("ready {name} ")))
-            {
-                return l.rsplit(' ').next().unwrap().parse().unwrap();
-            }
-        }
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    panic!("{name} never became ready ({})", log.display());
 }
 
 fn shm_left(inst: &str) -> Vec<String> {
