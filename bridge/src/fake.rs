@@ -24,8 +24,8 @@ use mavlink::dialects::common::{
 use uam_msg::MAX_JOINTS;
 use uam_rt::now_ns;
 
-use crate::backend::px4_custom_mode;
 use crate::link::{Link, Received};
+use crate::modes::px4_custom_mode;
 use crate::wire::{Header, JointFrame, TorqueFrame, WrenchFrame, JOINTS_LEN, WRENCH_LEN};
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {

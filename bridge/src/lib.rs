@@ -6,15 +6,27 @@
 //! wrist sensor's wrench frames. docs/BRIDGE.md is the contract.
 //!
 //! Modules: [`frames`] (ENU/NED, FLU/FRD), [`wire`] (the UDP frames), [`config`] (the TOML
-//! file), [`link`] (MAVLink over UDP), [`backend`] (threads, slots, bring-up, failsafe),
-//! [`fake`] (a fake autopilot and adapter for tests and demos).
+//! file), [`link`] (MAVLink over UDP), [`error`], [`slots`] (what the threads and the loop
+//! share, the failsafe latch), [`modes`] (flight modes and commands), [`rx`] and [`tx`] (the
+//! I/O threads), [`backend`] (the plant backend: sockets, threads, the per-tick work),
+//! [`bringup`] (the bring-up steps), [`summary`] (summary.json and summary.txt), [`fake`] (a
+//! fake autopilot and adapter for tests and demos).
 
 pub mod backend;
+pub mod bringup;
 pub mod config;
+pub mod error;
 pub mod fake;
 pub mod frames;
 pub mod link;
+pub mod modes;
+pub mod rx;
+pub mod slots;
+pub mod summary;
+pub mod tx;
 pub mod wire;
 
-pub use backend::{BridgeError, MavlinkBackend, Reason};
+pub use backend::MavlinkBackend;
 pub use config::BridgeConfig;
+pub use error::BridgeError;
+pub use slots::Reason;

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{Rotation3, Vector3};
 
-use uam_bridge_mavlink::backend::normalise;
 use uam_bridge_mavlink::fake::{Event, FakeAdapter, FakeAutopilot, FakeConfig, PoseNed};
+use uam_bridge_mavlink::tx::normalise;
 use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend, Reason};
 use uam_model::params::Params;
 use uam_msg::{state_flags, CommandV1, Role, StateV1};

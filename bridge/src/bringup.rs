@@ -1,0 +1,312 @@
+//! The bring-up of both vehicles, one step per function, each bounded by its own wait and by
+//! the overall timeout, each failure a one-line error naming the UAM and what was missing:
+//! (1) both autopilots' HEARTBEAT, (2) the telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL),
+//! (3) the first telemetry, joint state and wrench frames, (4) setpoints streamed for long
+//! enough, (5) OFFBOARD (GUIDED), (6) arming. Steps 5 and 6 are confirmed by the HEARTBEAT.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use mavlink::dialects::common::{MavCmd, MavMessage, MavResult};
+use uam_msg::Role;
+use uam_rt::now_ns;
+
+use crate::backend::MavlinkBackend;
+use crate::config::Autopilot;
+use crate::error::BridgeError;
+use crate::modes::{command_long, offboard_mode, result_name, set_mode_msg};
+use crate::slots::{inc, lock, Telem};
+
+const MS: u64 = 1_000_000;
+
+/// The two telemetry messages whose rate the bridge sets: (MAVLink message id, name).
+const TELEMETRY: [(u32, &str); 2] = [(31, "ATTITUDE_QUATERNION"), (32, "LOCAL_POSITION_NED")];
+
+impl MavlinkBackend {
+    /// The bring-up: autopilot heartbeats, message intervals, first telemetry and arm/sensor
+    /// frames, setpoint streaming, OFFBOARD, arming; every step bounded, errors one line.
+    pub fn bring_up(&mut self, timeout_ns: u64) -> Result<(), BridgeError> {
+        let t_begin = now_ns();
+        let overall = t_begin.saturating_add(timeout_ns);
+        self.wait_heartbeats(t_begin, overall)?;
+        self.set_telemetry_rates(overall)?;
+        self.wait_first_frames(t_begin, overall)?;
+        self.wait_streaming(overall)?;
+        for i in 0..2 {
+            if self.cfg.bringup.set_offboard {
+                self.set_offboard(i, overall)?;
+            }
+            if self.cfg.bringup.arm {
+                self.arm(i, overall)?;
+            }
+        }
+        self.note(format!(
+            "bring-up complete in {} ms",
+            (now_ns() - t_begin) / MS
+        ));
+        self.started = true;
+        self.t0_ns = now_ns();
+        self.tick = 0;
+        Ok(())
+    }
+
+    /// Step 1: a HEARTBEAT from each autopilot within `heartbeat_wait_ms`.
+    fn wait_heartbeats(&mut self, t_begin: u64, overall: u64) -> Result<(), BridgeError> {
+        let until = (t_begin + self.cfg.bringup.heartbeat_wait_ms * MS).min(overall);
+        for i in 0..2 {
+            if !self.wait_telem(i, until, |t| t.hb_ns != 0) {
+                let u = &self.uam[i];
+                return Err(BridgeError::Bringup(format!(
+                    "{}: no HEARTBEAT from system {} component {} via {} within {:.1} s",
+                    Role::ALL[i].name(),
+                    u.cfg.system_id,
+                    u.cfg.component_id,
+                    u.endpoint,
+                    (until - t_begin) as f64 * 1e-9
+                )));
+            }
+            let t = self.uam[i].sh.telem();
+            self.note(format!(
+                "{}: HEARTBEAT from system {} (autopilot {}, custom mode 0x{:x}, {}) after {} ms",
+                Role::ALL[i].name(),
+                self.uam[i].cfg.system_id,
+                t.autopilot,
+                t.custom_mode,
+                if t.armed() { "armed" } else { "disarmed" },
+                (now_ns() - t_begin) / MS
+            ));
+        }
+        Ok(())
+    }
+
+    /// Step 2: ask each autopilot for its attitude and position at `telemetry_hz`.
+    fn set_telemetry_rates(&mut self, overall: u64) -> Result<(), BridgeError> {
+        let interval_us = 1e6 / self.cfg.telemetry_hz;
+        for i in 0..2 {
+            let target = self.target(i);
+            for (id, name) in TELEMETRY {
+                let msg = command_long(
+                    target,
+                    MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                    [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+                );
+                let what = format!("MAV_CMD_SET_MESSAGE_INTERVAL({name}, {interval_us:.0} us)");
+                let dt = self.command_acked(
+                    i,
+                    &what,
+                    &msg,
+                    MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+                    overall,
+                )?;
+                self.note(format!(
+                    "{}: {what} accepted ({} ms)",
+                    Role::ALL[i].name(),
+                    dt / MS
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Step 3: the first attitude, position, joint state and wrench of both UAMs within
+    /// `telemetry_wait_ms`.
+    fn wait_first_frames(&mut self, t_begin: u64, overall: u64) -> Result<(), BridgeError> {
+        let t3 = now_ns();
+        let until = (t3 + self.cfg.bringup.telemetry_wait_ms * MS).min(overall);
+        for i in 0..2 {
+            loop {
+                let missing = self.missing_frames(i);
+                if missing.is_empty() {
+                    break;
+                }
+                if now_ns() >= until {
+                    return Err(BridgeError::Bringup(format!(
+                        "{}: no {} within {:.1} s",
+                        Role::ALL[i].name(),
+                        missing.join(", "),
+                        (until - t3) as f64 * 1e-9
+                    )));
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        self.note(format!(
+            "telemetry, joint states and wrench of both UAMs after {} ms",
+            (now_ns() - t_begin) / MS
+        ));
+        Ok(())
+    }
+
+    /// What UAM `i` has not received yet (empty: everything has arrived once).
+    fn missing_frames(&self, i: usize) -> Vec<String> {
+        let u = &self.uam[i];
+        let t = u.sh.telem();
+        let j = *lock(&u.sh.joints);
+        let w = *lock(&u.sh.wrench);
+        let mut missing = Vec::new();
+        if t.att_ns == 0 {
+            missing.push("ATTITUDE_QUATERNION".to_string());
+        }
+        if t.pos_ns == 0 {
+            missing.push("LOCAL_POSITION_NED".to_string());
+        }
+        if j.recv_ns == 0 {
+            missing.push(format!("joint state frame (UAMJ on {})", u.cfg.arm.listen));
+        }
+        if w.recv_ns == 0 {
+            missing.push(format!("wrench frame (UAMW on {})", u.cfg.wrench.listen));
+        }
+        missing
+    }
+
+    /// Step 4: setpoints have streamed since `new` (zero torque, zero throttle); make sure
+    /// for `stream_before_offboard_ms` and that at least one went out to each autopilot.
+    fn wait_streaming(&self, overall: u64) -> Result<(), BridgeError> {
+        let need = self.t0_ns + self.cfg.bringup.stream_before_offboard_ms * MS;
+        while now_ns() < need.min(overall) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        for i in 0..2 {
+            let n = self.uam[i].sh.counters.setpoints_tx.load(Ordering::Relaxed);
+            if n == 0 {
+                return Err(BridgeError::Bringup(format!(
+                    "{}: no setpoint could be sent to {} before OFFBOARD",
+                    Role::ALL[i].name(),
+                    self.uam[i].endpoint
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Step 5 for UAM `i`: OFFBOARD (PX4) or GUIDED (ArduPilot), acknowledged and then shown
+    /// by the HEARTBEAT's custom mode.
+    fn set_offboard(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
+        let r = Role::ALL[i].name();
+        let ap = self.cfg.autopilot;
+        let mode_name = match ap {
+            Autopilot::Px4 => "OFFBOARD",
+            Autopilot::Ardupilot => "GUIDED",
+        };
+        self.uam[i].sh.engaged.store(true, Ordering::Release);
+        let m = offboard_mode(ap);
+        let what = format!("MAV_CMD_DO_SET_MODE({mode_name})");
+        let dt = self.command_acked(
+            i,
+            &what,
+            &set_mode_msg(self.target(i), m),
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            overall,
+        )?;
+        let until = self.confirm_until(overall);
+        if !self.wait_telem(i, until, |t| t.custom_mode == m.custom_mode) {
+            let t = self.uam[i].sh.telem();
+            return Err(BridgeError::Bringup(format!(
+                "{r}: {mode_name} accepted but the HEARTBEAT shows custom mode 0x{:x}, not 0x{:x}",
+                t.custom_mode, m.custom_mode
+            )));
+        }
+        self.note(format!("{r}: {mode_name} ({} ms)", dt / MS));
+        Ok(())
+    }
+
+    /// Step 6 for UAM `i`: arm, acknowledged and then shown by the HEARTBEAT's base mode.
+    fn arm(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
+        let r = Role::ALL[i].name();
+        self.uam[i].sh.engaged.store(true, Ordering::Release);
+        let msg = command_long(
+            self.target(i),
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let dt = self.command_acked(
+            i,
+            "MAV_CMD_COMPONENT_ARM_DISARM(arm)",
+            &msg,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            overall,
+        )?;
+        let until = self.confirm_until(overall);
+        if !self.wait_telem(i, until, |t| t.armed()) {
+            return Err(BridgeError::Bringup(format!(
+                "{r}: arming accepted but the HEARTBEAT does not show armed"
+            )));
+        }
+        self.note(format!("{r}: armed ({} ms)", dt / MS));
+        Ok(())
+    }
+
+    /// (system, component) of UAM `i`'s autopilot.
+    fn target(&self, i: usize) -> (u8, u8) {
+        (self.uam[i].cfg.system_id, self.uam[i].cfg.component_id)
+    }
+
+    /// How long an accepted mode change or arming may take to show in the HEARTBEAT: the
+    /// whole retry budget from now, within the overall timeout.
+    fn confirm_until(&self, overall: u64) -> u64 {
+        let b = &self.cfg.bringup;
+        (now_ns() + b.ack_timeout_ms * MS * b.retries as u64).min(overall)
+    }
+
+    fn note(&mut self, line: String) {
+        eprintln!("uam-bridge-mavlink: {line}");
+        self.log.push(line);
+    }
+
+    /// Sends a COMMAND_LONG and waits for its COMMAND_ACK (bounded retries).
+    fn command_acked(
+        &self,
+        i: usize,
+        what: &str,
+        msg: &MavMessage,
+        command: MavCmd,
+        until: u64,
+    ) -> Result<u64, BridgeError> {
+        let u = &self.uam[i];
+        let r = Role::ALL[i].name();
+        let t_start = now_ns();
+        let per = self.cfg.bringup.ack_timeout_ms * MS;
+        for _ in 0..self.cfg.bringup.retries {
+            let sent = now_ns();
+            match u.link.send(msg) {
+                Ok(_) => inc(&u.sh.counters.commands_tx),
+                Err(e) => {
+                    return Err(BridgeError::Bringup(format!("{r}: {what}: send: {e}")));
+                }
+            }
+            let wait_until = (sent + per).min(until);
+            while now_ns() < wait_until {
+                if let Some(a) = u.sh.ack_since(command, sent) {
+                    if a.result == MavResult::MAV_RESULT_ACCEPTED as u8 {
+                        return Ok(now_ns() - t_start);
+                    }
+                    return Err(BridgeError::Bringup(format!(
+                        "{r}: {what}: refused by the autopilot ({})",
+                        result_name(a.result)
+                    )));
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            if now_ns() >= until {
+                break;
+            }
+        }
+        Err(BridgeError::Bringup(format!(
+            "{r}: {what}: no COMMAND_ACK from system {} within {} x {} ms",
+            u.cfg.system_id, self.cfg.bringup.retries, self.cfg.bringup.ack_timeout_ms
+        )))
+    }
+
+    /// Waits until `ok(telem)` holds for UAM `i`, bounded.
+    fn wait_telem(&self, i: usize, until: u64, ok: impl Fn(&Telem) -> bool) -> bool {
+        loop {
+            if ok(&self.uam[i].sh.telem()) {
+                return true;
+            }
+            if now_ns() >= until {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}

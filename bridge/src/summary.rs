@@ -1,0 +1,199 @@
+//! What a bridge run reports: per UAM the commands applied, missing and rejected, the
+//! failsafe, the vehicle's state at the end and every link counter; written as summary.json
+//! (machine-readable) and summary.txt (one paragraph per UAM).
+
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use serde::Serialize;
+use uam_msg::{RejectCounts, Role};
+
+use crate::backend::MavlinkBackend;
+use crate::error::{io_err, BridgeError};
+use crate::slots::Reason;
+
+impl MavlinkBackend {
+    pub fn summary(&self, failed: Option<&str>) -> BridgeSummary {
+        let per = |i: usize| {
+            let u = &self.uam[i];
+            let c = &u.sh.counters;
+            let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
+            let st = &self.stats[i];
+            let t = u.sh.telem();
+            BridgeUamSummary {
+                role: Role::ALL[i].name(),
+                endpoint: u.endpoint.clone(),
+                system_id: u.cfg.system_id,
+                accepted: st.accepted,
+                missing: st.missing,
+                rejected: st.rejected.total(),
+                reasons: st.rejected,
+                saturated_periods: st.saturated_periods,
+                failsafe_entries: st.failsafe_entries,
+                failsafe_periods: st.failsafe_periods,
+                failsafe: u.sh.failsafe(),
+                failsafe_at_s: u
+                    .failsafe_tick
+                    .map(|k| k as f64 * self.period_ns as f64 * 1e-9),
+                failsafe_action_acked: u.sh.action_done.load(Ordering::Acquire),
+                armed_at_end: t.armed(),
+                custom_mode_at_end: t.custom_mode,
+                mavlink_rx: l(&c.mavlink_rx),
+                mavlink_malformed: l(&c.mavlink_malformed),
+                mavlink_foreign: l(&c.mavlink_foreign),
+                heartbeats_rx: l(&c.heartbeats_rx),
+                attitude_rx: l(&c.attitude_rx),
+                position_rx: l(&c.position_rx),
+                telemetry_rejected: l(&c.telemetry_rejected),
+                acks_rx: l(&c.acks_rx),
+                heartbeats_tx: l(&c.heartbeats_tx),
+                setpoints_tx: l(&c.setpoints_tx),
+                hold_setpoints_tx: l(&c.hold_setpoints_tx),
+                commands_tx: l(&c.commands_tx),
+                torque_tx: l(&c.torque_tx),
+                send_errors: l(&c.send_errors),
+                joints_rx: l(&c.joints_rx),
+                joints_rejected: l(&c.joints_rejected),
+                wrench_rx: l(&c.wrench_rx),
+                wrench_rejected: l(&c.wrench_rejected),
+                slot_busy: l(&c.slot_busy),
+                tx_skipped: l(&c.tx_skipped),
+            }
+        };
+        BridgeSummary {
+            backend: "mavlink",
+            failed: failed.map(str::to_string),
+            periods: self.tick,
+            period_ns: self.period_ns,
+            duration_s: self.tick as f64 * self.period_ns as f64 * 1e-9,
+            wall_s: self.last_tick_ns.saturating_sub(self.t0_ns) as f64 * 1e-9,
+            bringup_complete: self.started,
+            bringup: self.log.clone(),
+            leader: per(0),
+            follower: per(1),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BridgeUamSummary {
+    pub role: &'static str,
+    pub endpoint: String,
+    pub system_id: u8,
+    pub accepted: u64,
+    pub missing: u64,
+    pub rejected: u64,
+    #[serde(flatten)]
+    pub reasons: RejectCounts,
+    pub saturated_periods: u64,
+    pub failsafe_entries: u64,
+    pub failsafe_periods: u64,
+    pub failsafe: Option<Reason>,
+    pub failsafe_at_s: Option<f64>,
+    pub failsafe_action_acked: bool,
+    pub armed_at_end: bool,
+    pub custom_mode_at_end: u32,
+    pub mavlink_rx: u64,
+    pub mavlink_malformed: u64,
+    pub mavlink_foreign: u64,
+    pub heartbeats_rx: u64,
+    pub attitude_rx: u64,
+    pub position_rx: u64,
+    pub telemetry_rejected: u64,
+    pub acks_rx: u64,
+    pub heartbeats_tx: u64,
+    pub setpoints_tx: u64,
+    pub hold_setpoints_tx: u64,
+    pub commands_tx: u64,
+    pub torque_tx: u64,
+    pub send_errors: u64,
+    pub joints_rx: u64,
+    pub joints_rejected: u64,
+    pub wrench_rx: u64,
+    pub wrench_rejected: u64,
+    pub slot_busy: u64,
+    pub tx_skipped: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BridgeSummary {
+    pub backend: &'static str,
+    pub failed: Option<String>,
+    pub periods: u64,
+    pub period_ns: u64,
+    /// Periods run times the period, s.
+    pub duration_s: f64,
+    /// The loop's wall time, end of bring-up to the last tick, s.
+    pub wall_s: f64,
+    pub bringup_complete: bool,
+    pub bringup: Vec<String>,
+    pub leader: BridgeUamSummary,
+    pub follower: BridgeUamSummary,
+}
+
+impl BridgeSummary {
+    /// Writes summary.json and summary.txt (the human summary) into `out`.
+    pub fn write(&self, out: &Path) -> Result<(), BridgeError> {
+        std::fs::create_dir_all(out).map_err(io_err(out.display().to_string()))?;
+        let json = serde_json::to_string_pretty(self)
+            .map_err(|e| BridgeError::Config(format!("summary: {e}")))?;
+        let p = out.join("summary.json");
+        std::fs::write(&p, json + "\n").map_err(io_err(p.display().to_string()))?;
+        let p = out.join("summary.txt");
+        std::fs::write(&p, self.human()).map_err(io_err(p.display().to_string()))?;
+        Ok(())
+    }
+
+    pub fn human(&self) -> String {
+        let mut s = format!(
+            "mavlink bridge: {} periods ({:.1} s in {:.1} s of loop){}\n",
+            self.periods,
+            self.duration_s,
+            self.wall_s,
+            match &self.failed {
+                Some(f) => format!(", failed: {f}"),
+                None => String::new(),
+            }
+        );
+        for u in [&self.leader, &self.follower] {
+            s += &format!(
+                "  {:8} {}: commands {} applied, {} missing, {} rejected; setpoints sent {}, \
+                 torque frames {}; rx hb {} att {} pos {} joints {} wrench {} (bad: mavlink {}, \
+                 telemetry {}, joints {}, wrench {}); saturated {} periods\n",
+                u.role,
+                u.endpoint,
+                u.accepted,
+                u.missing,
+                u.rejected,
+                u.setpoints_tx,
+                u.torque_tx,
+                u.heartbeats_rx,
+                u.attitude_rx,
+                u.position_rx,
+                u.joints_rx,
+                u.wrench_rx,
+                u.mavlink_malformed,
+                u.telemetry_rejected,
+                u.joints_rejected,
+                u.wrench_rejected,
+                u.saturated_periods
+            );
+            if let Some(r) = u.failsafe {
+                s += &format!(
+                    "  {:8} FAILSAFE: {}{}; action {}\n",
+                    u.role,
+                    r.text(),
+                    u.failsafe_at_s
+                        .map(|t| format!(" at {t:.3} s"))
+                        .unwrap_or_default(),
+                    if u.failsafe_action_acked {
+                        "acknowledged"
+                    } else {
+                        "NOT acknowledged"
+                    }
+                );
+            }
+        }
+        s
+    }
+}
