@@ -7,24 +7,24 @@
 //! blocking variant. The peer is this binary itself (hidden `echo-peer` subcommand). Service
 //! names, socket paths and the iceoryx2 prefix carry the pid, so parallel runs never collide.
 
-use std::os::unix::net::UnixDatagram;
-use std::path::{Path, PathBuf};
+mod endpoint;
+mod iox;
+mod uds;
+
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{bail, ensure, Context, Result};
 use clap::ValueEnum;
 use hdrhistogram::Histogram;
-use iceoryx2::node::Node;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
 use serde::Serialize;
 use uam_msg::{CommandV1, StateV1};
 use uam_rt::{self as rt, now_ns, RtKnobs};
+
+use endpoint::{seq_of, set_seq, Endpoint};
+use iox::Iox;
+use uds::{socket_paths, Uds};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -112,248 +112,8 @@ const PEER_IDLE_NS: u64 = 10_000_000_000;
 const HANDSHAKE_NS: u64 = 10_000_000_000;
 const WARMUP_NS: u64 = 200_000_000;
 
-/// One side of a ping-pong link.
-trait Endpoint {
-    fn send(&mut self, msg: &[u8]) -> Result<()>;
-    /// Waits for a message until `until_ns` (CLOCK_MONOTONIC); `false` on timeout.
-    fn recv(&mut self, out: &mut [u8], until_ns: u64) -> Result<bool>;
-    /// Picks up peers that appeared since the ports were created.
-    fn refresh(&mut self) -> Result<()>;
-}
-
-fn seq_of(b: &[u8]) -> u64 {
-    let mut s = [0u8; 8];
-    s.copy_from_slice(&b[..8]);
-    u64::from_le_bytes(s)
-}
-
-fn set_seq(b: &mut [u8], seq: u64) {
-    b[..8].copy_from_slice(&seq.to_le_bytes());
-}
-
 // ---------------------------------------------------------------------------------------------
-// iceoryx2
-
-struct Iox {
-    _node: Node<ipc::Service>,
-    publisher: Publisher<ipc::Service, [u8], ()>,
-    subscriber: Subscriber<ipc::Service, [u8], ()>,
-    notifier: Notifier<ipc::Service>,
-    listener: Listener<ipc::Service>,
-    wait: WaitMode,
-}
-
-fn iox_config(prefix: &str) -> Result<Config> {
-    // Defaults, not a config file found on this host: reproducible, and no lookup warning.
-    let mut config = Config::default();
-    config.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| anyhow::anyhow!("iceoryx2 prefix '{prefix}': {e:?}"))?;
-    Ok(config)
-}
-
-fn service_name(s: &str) -> Result<ServiceName> {
-    ServiceName::new(s).map_err(|e| anyhow::anyhow!("service name '{s}': {e:?}"))
-}
-
-impl Iox {
-    fn open(
-        prefix: &str,
-        base: &str,
-        tx: &str,
-        rx: &str,
-        tx_len: usize,
-        wait: WaitMode,
-    ) -> Result<Iox> {
-        let config = iox_config(prefix)?;
-        let node = NodeBuilder::new()
-            .config(&config)
-            .create::<ipc::Service>()
-            .context("creating the iceoryx2 node")?;
-        let pubsub = |dir: &str| -> Result<_> {
-            node.service_builder(&service_name(&format!("{base}/{dir}"))?)
-                .publish_subscribe::<[u8]>()
-                .history_size(0)
-                .subscriber_max_buffer_size(1)
-                .enable_safe_overflow(true)
-                .open_or_create()
-                .with_context(|| format!("opening the {dir} service"))
-        };
-        let event = |dir: &str| -> Result<_> {
-            node.service_builder(&service_name(&format!("{base}/{dir}"))?)
-                .event()
-                .open_or_create()
-                .with_context(|| format!("opening the {dir} event service"))
-        };
-        let publisher = pubsub(tx)?
-            .publisher_builder()
-            .initial_max_slice_len(tx_len)
-            .create()
-            .context("creating the publisher")?;
-        let subscriber = pubsub(rx)?
-            .subscriber_builder()
-            .buffer_size(1)
-            .create()
-            .context("creating the subscriber")?;
-        let notifier = event(tx)?
-            .notifier_builder()
-            .create()
-            .context("creating the notifier")?;
-        let listener = event(rx)?
-            .listener_builder()
-            .create()
-            .context("creating the listener")?;
-        Ok(Iox {
-            _node: node,
-            publisher,
-            subscriber,
-            notifier,
-            listener,
-            wait,
-        })
-    }
-
-    fn try_recv(&mut self, out: &mut [u8]) -> Result<bool> {
-        match self.subscriber.receive().context("receiving")? {
-            Some(s) => {
-                let p = s.payload();
-                let n = p.len().min(out.len());
-                out[..n].copy_from_slice(&p[..n]);
-                Ok(true)
-            }
-            None => Ok(false),
-        }
-    }
-}
-
-impl Endpoint for Iox {
-    fn send(&mut self, msg: &[u8]) -> Result<()> {
-        let s = self
-            .publisher
-            .loan_slice_uninit(msg.len())
-            .context("loaning a sample")?;
-        s.write_from_slice(msg).send().context("sending")?;
-        if self.wait == WaitMode::Block {
-            self.notifier.notify().context("notifying")?;
-        }
-        Ok(())
-    }
-
-    fn recv(&mut self, out: &mut [u8], until_ns: u64) -> Result<bool> {
-        loop {
-            if self.try_recv(out)? {
-                return Ok(true);
-            }
-            let now = now_ns();
-            if now >= until_ns {
-                return Ok(false);
-            }
-            match self.wait {
-                WaitMode::Busy => std::hint::spin_loop(),
-                WaitMode::Block => {
-                    let left = Duration::from_nanos((until_ns - now).min(100_000_000));
-                    // Drains every pending notification, so a stale one cannot make this spin.
-                    self.listener
-                        .timed_wait(|_| {}, left)
-                        .context("waiting on the listener")?;
-                }
-            }
-        }
-    }
-
-    fn refresh(&mut self) -> Result<()> {
-        self.publisher
-            .update_connections()
-            .map_err(|e| anyhow::anyhow!("publisher connections: {e:?}"))?;
-        self.subscriber
-            .update_connections()
-            .map_err(|e| anyhow::anyhow!("subscriber connections: {e:?}"))?;
-        self.notifier
-            .update_connections()
-            .map_err(|e| anyhow::anyhow!("notifier connections: {e:?}"))?;
-        Ok(())
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// Unix datagram socket
-
-struct Uds {
-    sock: UnixDatagram,
-    wait: WaitMode,
-    path: PathBuf,
-}
-
-impl Uds {
-    fn bind(path: &Path, wait: WaitMode) -> Result<Uds> {
-        let _ = std::fs::remove_file(path);
-        let sock =
-            UnixDatagram::bind(path).with_context(|| format!("binding {}", path.display()))?;
-        match wait {
-            WaitMode::Busy => sock.set_nonblocking(true)?,
-            // The timeout only bounds the wait; a message wakes the receiver at once.
-            WaitMode::Block => sock.set_read_timeout(Some(Duration::from_millis(100)))?,
-        }
-        Ok(Uds {
-            sock,
-            wait,
-            path: path.to_path_buf(),
-        })
-    }
-}
-
-impl Drop for Uds {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
-
-impl Endpoint for Uds {
-    fn send(&mut self, msg: &[u8]) -> Result<()> {
-        loop {
-            match self.sock.send(msg) {
-                Ok(_) => return Ok(()),
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::hint::spin_loop(),
-                Err(e) => return Err(e).context("socket send"),
-            }
-        }
-    }
-
-    fn recv(&mut self, out: &mut [u8], until_ns: u64) -> Result<bool> {
-        loop {
-            match self.sock.recv(out) {
-                Ok(_) => return Ok(true),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
-                    if now_ns() >= until_ns {
-                        return Ok(false);
-                    }
-                    if self.wait == WaitMode::Busy {
-                        std::hint::spin_loop();
-                    }
-                }
-                Err(e) => return Err(e).context("socket recv"),
-            }
-        }
-    }
-
-    fn refresh(&mut self) -> Result<()> {
-        Ok(())
-    }
-}
-
-fn socket_paths(base: &str) -> (PathBuf, PathBuf) {
-    (
-        PathBuf::from(format!("{base}.a.sock")),
-        PathBuf::from(format!("{base}.b.sock")),
-    )
-}
-
-// ---------------------------------------------------------------------------------------------
-// Peer
+// Peer (the endpoints: `endpoint`, `iox`, `uds`)
 
 /// The echo peer: answers every ping with a pong carrying the same sequence number.
 pub fn peer(a: &PeerArgs) -> Result<()> {

@@ -4,7 +4,6 @@
 //! changes what they are shown. Useful to test controller builds against a fixed input, and
 //! to rehearse the bridge's contract without hardware.
 
-use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -16,13 +15,13 @@ use anyhow::{anyhow, bail, Context, Result};
 use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
-use crate::trajectory::columns;
+use crate::trajectory::{columns, Trajectory};
 use uam_model::params::Params;
 use uam_msg::{state_flags, CommandV1, Role, StateV1};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
 
-use uam_node::{Backend, TickOutcome};
+use uam_node::{Backend, SummaryCore, TickOutcome};
 
 /// One period of the recording's outputs: the commands answered to it (absent = none).
 #[derive(Debug, Clone, Copy)]
@@ -31,40 +30,23 @@ struct Answered {
     cmds: [Option<CommandV1>; 2],
 }
 
-/// Reads the recording: one `[leader, follower]` state pair per row.
+/// Reads the recording (through the trajectory schema, `crate::trajectory`): one
+/// `[leader, follower]` state pair per row.
 pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
-    let mut rd = csv::Reader::from_path(path).with_context(|| format!("{}", path.display()))?;
-    let header = rd
-        .headers()
-        .with_context(|| format!("{}", path.display()))?
-        .clone();
-    let col: HashMap<&str, usize> = header.iter().enumerate().map(|(i, h)| (h, i)).collect();
-    let want = columns(n);
-    if let Some(missing) = want.iter().find(|c| !col.contains_key(c.as_str())) {
+    let tr = Trajectory::read(path)?;
+    if let Some(missing) = columns(n).iter().find(|c| !tr.has(c)) {
         bail!(
             "{}: no column {missing} (a trajectory of a {n}-joint arm is expected)",
             path.display()
         );
     }
-    let idx = |name: &str| col[name];
-    let mut out = Vec::new();
-    for (line, rec) in rd.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), line + 2))?;
-        let get = |name: &str| -> Result<f64> {
-            let s = rec.get(idx(name)).unwrap_or("");
-            s.trim().parse::<f64>().map_err(|_| {
-                anyhow!(
-                    "{}: row {}, column {name}: {s:?} is not a number",
-                    path.display(),
-                    line + 2
-                )
-            })
-        };
-        let t = get("t")?;
+    let t = tr.col("t")?;
+    let mut out = Vec::with_capacity(tr.len());
+    for (row, &t) in t.iter().enumerate() {
         let mut pair = [StateV1::ZERO; 2];
         for (i, role) in Role::ALL.into_iter().enumerate() {
             let p = if i == 0 { "l_" } else { "f_" };
-            let g = |s: &str| get(&format!("{p}{s}"));
+            let g = |s: &str| -> Result<f64> { Ok(tr.col(&format!("{p}{s}"))?[row]) };
             let s = &mut pair[i];
             s.seq = out.len() as u64 + 1;
             s.sim_time_ns = (t * 1e9).round() as u64;
@@ -87,7 +69,7 @@ pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
                 bail!(
                     "{}: row {}: the {} state is not a valid message ({r:?})",
                     path.display(),
-                    line + 2,
+                    row + 2,
                     role.name()
                 );
             }
@@ -174,9 +156,9 @@ struct ReplaySummary {
     mode: &'static str,
     periods: u64,
     recorded_periods: u64,
-    duration_s: f64,
-    wall_s: f64,
-    diverged: bool,
+    /// duration_s, wall_s, diverged: the fields the launcher reads.
+    #[serde(flatten)]
+    core: SummaryCore,
     commands_recorded: u64,
     rows_dropped: u64,
     leader: PortStatsOut,
@@ -394,9 +376,11 @@ impl Backend for ReplayBackend {
             mode: self.mode.name(),
             periods: self.k as u64,
             recorded_periods: self.states.len() as u64,
-            duration_s: self.k as f64 * self.period_ns as f64 * 1e-9,
-            wall_s: self.wall_s,
-            diverged: false,
+            core: SummaryCore {
+                duration_s: self.k as f64 * self.period_ns as f64 * 1e-9,
+                wall_s: self.wall_s,
+                diverged: false,
+            },
             commands_recorded: written,
             rows_dropped: self.dropped,
             leader: (&self.stats[0]).into(),
@@ -409,8 +393,8 @@ impl Backend for ReplayBackend {
             s.source,
             s.periods,
             s.recorded_periods,
-            s.duration_s,
-            s.wall_s,
+            s.core.duration_s,
+            s.core.wall_s,
             s.commands_recorded,
             s.leader.accepted,
             s.leader.missing,

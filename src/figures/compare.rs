@@ -1,7 +1,14 @@
 //! The figures comparing several runs (studies II and III).
 
-#[allow(unused_imports)]
-use super::*;
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use plotters::prelude::*;
+
+use super::draw::{figure, fraction_set, Panel, Series, PALETTE};
+use super::path3d::path3d;
+use super::run::{study_name, Run};
+use super::single::{deg, max_rotor, position_error, separation_change, SIDES};
 
 /// Legend labels: the summary fields that differ between the runs (controller, beta, ...) when
 /// they tell the runs apart, else the directory names (e.g. sim vs run of one scenario).

@@ -1,7 +1,65 @@
-//! Drawing primitives shared by every figure: series, panels, legends, flag spans.
+//! Drawing primitives shared by every figure: the font, the palette, series, panels, legends,
+//! flag spans.
 
-#[allow(unused_imports)]
-use super::*;
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use anyhow::{anyhow, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::register_font;
+
+/// Default font: Debian's `fonts-dejavu-core`. `UAM_FONT` overrides it.
+pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+pub(super) const FONT: &str = "sans-serif";
+
+/// Registers the TTF with plotters once per process; a missing font is a one-line error.
+pub fn ensure_font() -> Result<()> {
+    static DONE: OnceLock<std::result::Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let path = std::env::var("UAM_FONT").unwrap_or_else(|_| DEFAULT_FONT.to_string());
+        let bytes = std::fs::read(&path).map_err(|e| {
+            format!("font {path} not readable ({e}): install the Debian package fonts-dejavu-core or set UAM_FONT to a TTF")
+        })?;
+        // plotters keeps fonts for the life of the process and wants 'static bytes.
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        register_font(FONT, FontStyle::Normal, bytes).map_err(|_| format!("font {path} is not a valid TTF/OTF"))
+    })
+    .clone()
+    .map_err(|e| anyhow!(e))
+}
+
+pub(super) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// A point in plotters' 3D chart: (world x, world z, world y).
+pub(super) type P3 = (f64, f64, f64);
+
+/// plotters' errors are not Send + Sync; keep their message.
+pub(super) fn pe<T, E: Display>(r: std::result::Result<T, E>) -> Result<T> {
+    r.map_err(|e| anyhow!("plotting failed: {e}"))
+}
+
+pub(super) const BLUE_T: RGBColor = RGBColor(31, 119, 180);
+pub(super) const ORANGE_T: RGBColor = RGBColor(255, 127, 14);
+pub(super) const GREEN_T: RGBColor = RGBColor(44, 160, 44);
+pub(super) const RED_T: RGBColor = RGBColor(214, 39, 40);
+pub(super) const PURPLE_T: RGBColor = RGBColor(148, 103, 189);
+pub(super) const BROWN_T: RGBColor = RGBColor(140, 86, 75);
+pub(super) const PINK_T: RGBColor = RGBColor(227, 119, 194);
+pub(super) const GRAY_T: RGBColor = RGBColor(127, 127, 127);
+pub(super) const OLIVE_T: RGBColor = RGBColor(188, 189, 34);
+pub(super) const CYAN_T: RGBColor = RGBColor(23, 190, 207);
+pub(super) const PALETTE: [RGBColor; 10] = [
+    BLUE_T, ORANGE_T, GREEN_T, RED_T, PURPLE_T, BROWN_T, PINK_T, GRAY_T, OLIVE_T, CYAN_T,
+];
+/// x, y, z components.
+pub(super) const XYZ: [RGBColor; 3] = [RED_T, GREEN_T, BLUE_T];
+
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum Stroke {
+    Solid,
+    Dashed,
+}
 
 pub(super) struct Series<'a> {
     pub(super) label: String,

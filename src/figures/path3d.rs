@@ -1,7 +1,14 @@
 //! The 3D path of both UAMs.
 
-#[allow(unused_imports)]
-use super::*;
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use plotters::prelude::*;
+
+use super::draw::{
+    finite_range, pe, segments, tick_formatter, BLUE_T, FONT, GRAY_T, ORANGE_T, P3, PALETTE,
+};
+use super::run::Run;
 
 /// Fig. 9: 3D path of both UAMs. plotters' 3D y axis is vertical, so world z is drawn on it.
 pub(super) fn path3d(runs: &[&Run], path: &Path, title: &str) -> Result<PathBuf> {

@@ -1,7 +1,17 @@
 //! The figures of one run (tracking, wrench, object, rotors, joints).
 
-#[allow(unused_imports)]
-use super::*;
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use plotters::prelude::*;
+use uam_plant::trajectory::Trajectory;
+
+use super::draw::{
+    figure, flag_intervals, fraction_set, Panel, Series, Spans, BLUE_T, GRAY_T, ORANGE_T, PALETTE,
+    PURPLE_T, RED_T, XYZ,
+};
+use super::path3d::path3d;
+use super::run::Run;
 
 pub(super) const SIDES: [(&str, &str); 2] = [("l_", "leader"), ("f_", "follower")];
 

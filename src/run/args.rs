@@ -1,7 +1,12 @@
 //! The launcher's command line.
 
-#[allow(unused_imports)]
-use super::*;
+use std::path::PathBuf;
+
+use clap::Args;
+use uam_node::Mode;
+use uam_rt::WaitStrategy;
+
+use crate::cmd_sim::ScenarioArgs;
 
 /// What stands behind the plant side of the contract.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

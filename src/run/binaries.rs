@@ -1,7 +1,9 @@
 //! Where the process binaries come from (built if missing).
 
-#[allow(unused_imports)]
-use super::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{bail, Context, Result};
 
 /// Finds the three binaries next to `dir`, building them into the same target directory and
 /// profile if any is missing (a fresh clone running `cargo run --release -- run`).

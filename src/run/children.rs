@@ -1,7 +1,13 @@
 //! The child processes: spawning with their log and ready/progress lines, exits, signals.
 
-#[allow(unused_imports)]
-use super::*;
+use std::fs::OpenOptions;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::Sender;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
 
 /// A fresh instance name: pid and time, so parallel and successive runs never share one.
 pub(super) fn fresh_instance() -> String {
@@ -18,6 +24,9 @@ pub(super) enum Event {
 }
 
 pub(super) struct Proc {
+    /// plant | leader | follower.
+    pub(super) role: &'static str,
+    /// The binary (its log is `logs/<name>.log`).
     pub(super) name: &'static str,
     pub(super) child: Child,
     pub(super) log: PathBuf,

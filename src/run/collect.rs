@@ -1,10 +1,17 @@
 //! Collecting a run: the stats files, processes.json, latency.json and the printed report.
 
-#[allow(unused_imports)]
-use super::*;
+use std::process::ExitCode;
+
+use anyhow::{bail, Result};
+use uam_node::{self as ipc, End, Mode};
+use uam_rt::{KnobResult, LatencyStats, Report};
+
+use super::args::RunArgs;
+use super::children::{describe, Proc};
 
 #[derive(serde::Serialize)]
 pub(super) struct ProcessEntry {
+    pub(super) role: &'static str,
     pub(super) name: &'static str,
     pub(super) pid: u32,
     pub(super) exit: String,
@@ -48,6 +55,7 @@ pub(super) fn collect(
             parts.push(s.latency);
         }
         entries.push(ProcessEntry {
+            role: pr.role,
             name: pr.name,
             pid: pr.child.id(),
             exit: pr

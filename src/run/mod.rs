@@ -1,20 +1,14 @@
 //! `uam run`: launches uam-plant, uam-leader and uam-follower over iceoryx2, supervises them,
 //! and collects their results into one run directory (docs/ARCHITECTURE.md).
 
-use std::fs::OpenOptions;
-use std::io::{BufRead, BufReader, Write};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
+use std::path::Path;
+use std::process::ExitCode;
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use clap::Args;
 
-use uam_node::{self as ipc, End, Mode};
-use uam_rt::{KnobResult, LatencyStats, Report, WaitStrategy};
-
-use crate::cmd_sim::ScenarioArgs;
+use uam_node::{self as ipc, Mode};
 
 mod args;
 mod binaries;
@@ -22,16 +16,16 @@ mod children;
 mod collect;
 mod supervise;
 
-pub use args::*;
-use binaries::*;
-use children::*;
-use collect::*;
-use supervise::*;
+pub use args::{PlantKind, RunArgs};
+use binaries::binaries;
+use children::{fresh_instance, spawn, tear_down, Event, Proc};
+use collect::collect;
+use supervise::{supervise, Witnesses};
 
 /// One process of a run, as the launcher starts it.
 struct ProcessSpec {
-    /// plant | leader | follower (the plant role is the sim, replay or bridge binary).
-    #[allow(dead_code)]
+    /// plant | leader | follower (the plant role is the sim, replay or bridge binary); named
+    /// in processes.json beside the binary.
     role: &'static str,
     binary: &'static str,
     args: Vec<String>,
@@ -204,6 +198,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         let _ = std::fs::remove_file(stats_of(name));
         match spawn(i, &dir.join(name), &c.args, &log, etx.clone()) {
             Ok(child) => procs.push(Proc {
+                role: c.role,
                 name,
                 child,
                 log,

@@ -1,7 +1,13 @@
 //! Watching the children, and the realtime run's witnesses.
 
-#[allow(unused_imports)]
-use super::*;
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+
+use uam_node::{self as ipc, Mode};
+use uam_rt::{KnobResult, LatencyStats};
+
+use super::args::RunArgs;
+use super::children::{describe, last_line, poll_exits, tear_down, Event, Proc};
 
 /// The realtime run's witnesses (`uam_rt::run_witness`), one thread per CPU.
 pub(super) struct Witnesses {

@@ -4,9 +4,6 @@
 use std::cell::{Cell, RefCell};
 use std::collections::VecDeque;
 
-#[allow(unused_imports)]
-use crate::*;
-
 /// Errors of this module; none of them is raised on a per-cycle path except [`RtError::Sleep`].
 #[derive(Debug, thiserror::Error)]
 pub enum RtError {
@@ -88,7 +85,7 @@ pub trait Clock {
     }
 }
 
-/// A shared clock: lets a test keep driving the [`FakeClock`] a [`Pacer`] uses.
+/// A shared clock: lets a test keep driving the [`FakeClock`] a [`crate::Pacer`] uses.
 impl<C: Clock + ?Sized> Clock for &C {
     fn now_ns(&self) -> u64 {
         (**self).now_ns()

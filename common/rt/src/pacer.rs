@@ -5,8 +5,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-#[allow(unused_imports)]
-use crate::*;
+use crate::clock::{Clock, MonotonicClock, RtError};
 
 /// Default spin window of [`WaitStrategy::SpinThenSleep`]: above the measured p99 sleep
 /// lateness here (40-70 us), so the spin usually absorbs the wake-up jitter.

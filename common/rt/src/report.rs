@@ -6,8 +6,8 @@ use std::path::Path;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
-#[allow(unused_imports)]
-use crate::*;
+use crate::clock::RtError;
+use crate::stats::{EventKind, LatencyCounters, LatencyStats, Metric};
 
 /// Percentiles of one histogram, ns.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -283,5 +283,12 @@ impl fmt::Display for Report {
             m.ours_other,
             m.unclassified
         )
+    }
+}
+
+impl LatencyStats {
+    /// This process alone (no cross-process miss classification possible).
+    pub fn report(&self) -> Report {
+        Report::from_parts(std::slice::from_ref(self))
     }
 }

@@ -7,8 +7,8 @@ use hdrhistogram::serialization::{Deserializer, Serializer, V2Serializer};
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
-#[allow(unused_imports)]
-use crate::*;
+use crate::clock::{RtError, NS_PER_S};
+use crate::pacer::PacerTick;
 
 /// Histogram bounds: 1 ns .. 10 s at 3 significant digits, fixed so recording never resizes.
 pub const HIST_LOW_NS: u64 = 1;
@@ -17,6 +17,9 @@ pub const HIST_SIGFIG: u8 = 3;
 /// Late-event records kept per process (6 MB, preallocated); further ones are counted in
 /// `events_dropped`. A 10-minute 1 kHz run on a loaded host produced 52 708 misses.
 pub const EVENT_CAPACITY: usize = 1 << 18;
+
+/// Process name prefix of a witness's [`LatencyStats`].
+pub const WITNESS_PREFIX: &str = "witness";
 
 /// The histograms of a process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -165,7 +168,7 @@ impl LatencyStats {
         &self.events
     }
 
-    /// A witness's record (see [`run_witness`]): kept apart from our loops' in the report.
+    /// A witness's record (see [`crate::run_witness`]): kept apart from our loops' in the report.
     pub fn is_witness(&self) -> bool {
         self.process.starts_with(WITNESS_PREFIX)
     }
@@ -355,11 +358,6 @@ impl LatencyStats {
         s.counters = file.counters;
         s.events = file.events;
         Ok(s)
-    }
-
-    /// This process alone (no cross-process miss classification possible).
-    pub fn report(&self) -> Report {
-        Report::from_parts(std::slice::from_ref(self))
     }
 }
 

@@ -1,10 +1,9 @@
 //! The witness: a thread per CPU that only measures its own lateness (cyclictest's idea).
 
-#[allow(unused_imports)]
-use crate::*;
-
-/// Process name prefix of a witness's [`LatencyStats`].
-pub const WITNESS_PREFIX: &str = "witness";
+use crate::clock::MonotonicClock;
+use crate::knobs::{apply, KnobResult, RtKnobs};
+use crate::pacer::{Pacer, WaitStrategy};
+use crate::stats::{LatencyStats, WITNESS_PREFIX};
 
 /// A probe that tells the machine's stalls from ours (cyclictest's idea): a thread pinned to
 /// `cpu` at SCHED_FIFO `priority`, above every loop of ours, that wakes every `period_ns` and

@@ -1,0 +1,183 @@
+//! The rules a parameter set must satisfy; every error names the field and the rule.
+
+use crate::MAX_JOINTS;
+
+use super::{ConfigError, Params};
+
+impl Params {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("uav.mass", self.uav.mass)?;
+        inertia("uav.inertia", self.uav.inertia)?;
+        positive("uav.arm_length", self.uav.arm_length)?;
+        positive("uav.thrust_coeff", self.uav.thrust_coeff)?;
+        positive("uav.drag_coeff", self.uav.drag_coeff)?;
+        positive("uav.max_rotor_speed", self.uav.max_rotor_speed)?;
+        let n = self.arm.links.len();
+        if n == 0 || n > MAX_JOINTS {
+            return Err(invalid(
+                "arm.links",
+                format!("{n} links; between 1 and {MAX_JOINTS} supported"),
+            ));
+        }
+        for (i, l) in self.arm.links.iter().enumerate() {
+            positive(&format!("arm.links[{i}].mass"), l.mass)?;
+            inertia(&format!("arm.links[{i}].inertia"), l.inertia)?;
+            finite(&format!("arm.links[{i}].joint_offset"), &l.joint_offset)?;
+            finite(&format!("arm.links[{i}].com"), &l.com)?;
+            let a = l.joint_axis;
+            let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            if !(norm.is_finite() && norm > 1e-9) {
+                return Err(invalid(
+                    format!("arm.links[{i}].joint_axis"),
+                    "must be a non-zero finite vector",
+                ));
+            }
+        }
+        finite("arm.tool", &self.arm.tool)?;
+        for (field, v) in [
+            ("arm.q_ref_deg", &self.arm.q_ref_deg),
+            ("control.arm_kp", &self.control.arm_kp),
+            ("control.arm_kd", &self.control.arm_kd),
+            ("baseline.joint_kp", &self.baseline.joint_kp),
+            ("baseline.joint_kd", &self.baseline.joint_kd),
+        ] {
+            if v.len() != n {
+                return Err(invalid(field, format!("{} values for {n} joints", v.len())));
+            }
+            finite(field, v)?;
+        }
+        let o = &self.object;
+        positive("object.mass", o.mass)?;
+        positive("object.length", o.length)?;
+        positive("object.section", o.section)?;
+        positive("object.youngs_modulus", o.youngs_modulus)?;
+        if !(o.poisson_ratio > -1.0 && o.poisson_ratio < 0.5) {
+            return Err(invalid(
+                "object.poisson_ratio",
+                format!("{} outside (-1, 0.5)", o.poisson_ratio),
+            ));
+        }
+        non_negative("object.damping_linear", o.damping_linear)?;
+        non_negative("object.damping_rotational", o.damping_rotational)?;
+        positive("object.grasp_stiffness_linear", o.grasp_stiffness_linear)?;
+        positive(
+            "object.grasp_stiffness_rotational",
+            o.grasp_stiffness_rotational,
+        )?;
+        non_negative("object.grasp_damping_linear", o.grasp_damping_linear)?;
+        for (i, c) in o.grasp_damping_rotational.iter().enumerate() {
+            non_negative(&format!("object.grasp_damping_rotational[{i}]"), *c)?;
+        }
+        finite("init.leader_position", &self.init.leader_position)?;
+        finite("init.yaw_deg", &[self.init.yaw_deg])?;
+        let t = &self.timing;
+        positive("timing.control_hz", t.control_hz)?;
+        if t.control_hz > 20_000.0 {
+            return Err(invalid(
+                "timing.control_hz",
+                format!("{} Hz above 20 kHz", t.control_hz),
+            ));
+        }
+        positive("timing.physics_dt", t.physics_dt)?;
+        let ratio = 1.0 / (t.control_hz * t.physics_dt);
+        if ratio < 0.999 || (ratio - ratio.round()).abs() > 1e-6 {
+            return Err(invalid(
+                "timing.physics_dt",
+                format!(
+                    "{} s does not divide the control period {} s",
+                    t.physics_dt,
+                    1.0 / t.control_hz
+                ),
+            ));
+        }
+        if t.stale_periods == 0 {
+            return Err(invalid("timing.stale_periods", "must be at least 1"));
+        }
+        let c = &self.control;
+        for (f, v) in [
+            ("control.pos_kp", &c.pos_kp[..]),
+            ("control.pos_kd", &c.pos_kd[..]),
+            ("control.lee_kx", &c.lee_kx[..]),
+            ("control.lee_kv", &c.lee_kv[..]),
+            ("control.lee_kr", &c.lee_kr[..]),
+            ("control.lee_kw", &c.lee_kw[..]),
+            ("control.arm_kp", &c.arm_kp[..]),
+            ("control.arm_kd", &c.arm_kd[..]),
+            ("baseline.kx", &self.baseline.kx[..]),
+            ("baseline.kv", &self.baseline.kv[..]),
+            ("baseline.kr", &self.baseline.kr[..]),
+            ("baseline.kw", &self.baseline.kw[..]),
+        ] {
+            for x in v {
+                non_negative(f, *x)?;
+            }
+        }
+        for (f, x) in [
+            ("control.tilt_kp", c.tilt_kp),
+            ("control.tilt_kd", c.tilt_kd),
+            ("control.yaw_kp", c.yaw_kp),
+            ("control.yaw_kd", c.yaw_kd),
+            ("control.beta", c.beta),
+        ] {
+            non_negative(f, x)?;
+        }
+        positive("control.max_tilt", c.max_tilt)?;
+        positive("control.leader_force_lpf_hz", c.leader_force_lpf_hz)?;
+        positive("control.follower_lpf_hz", c.follower_lpf_hz)?;
+        positive("control.follower_max_yaw_rate", c.follower_max_yaw_rate)?;
+        Ok(())
+    }
+}
+
+fn invalid(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+fn finite(field: &str, v: &[f64]) -> Result<(), ConfigError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(invalid(field, "must be finite"))
+    }
+}
+
+fn positive(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("{x} must be positive")))
+    }
+}
+
+fn non_negative(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("{x} must be non-negative")))
+    }
+}
+
+/// Principal moments of a real body: positive and each at most the sum of the other two.
+fn inertia(field: &str, m: [f64; 3]) -> Result<(), ConfigError> {
+    for x in m {
+        positive(field, x)?;
+    }
+    let [a, b, c] = m;
+    let names = [
+        (a, b, c, "A + B >= C"),
+        (b, c, a, "B + C >= A"),
+        (c, a, b, "C + A >= B"),
+    ];
+    for (p, q, r, rule) in names {
+        if p + q < r * (1.0 - 1e-12) {
+            return Err(invalid(
+                field,
+                format!("principal moments {a}, {b}, {c} violate {rule}"),
+            ));
+        }
+    }
+    Ok(())
+}
