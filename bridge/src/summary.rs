@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::Serialize;
 use uam_msg::{RejectCounts, Role};
+use uam_node::SummaryCore;
 
 use crate::backend::MavlinkBackend;
 use crate::error::{io_err, BridgeError};
@@ -65,8 +66,11 @@ impl MavlinkBackend {
             failed: failed.map(str::to_string),
             periods: self.tick,
             period_ns: self.period_ns,
-            duration_s: self.tick as f64 * self.period_ns as f64 * 1e-9,
-            wall_s: self.last_tick_ns.saturating_sub(self.t0_ns) as f64 * 1e-9,
+            core: SummaryCore {
+                duration_s: self.tick as f64 * self.period_ns as f64 * 1e-9,
+                wall_s: self.last_tick_ns.saturating_sub(self.t0_ns) as f64 * 1e-9,
+                diverged: false,
+            },
             bringup_complete: self.started,
             bringup: self.log.clone(),
             leader: per(0),
@@ -121,10 +125,10 @@ pub struct BridgeSummary {
     pub failed: Option<String>,
     pub periods: u64,
     pub period_ns: u64,
-    /// Periods run times the period, s.
-    pub duration_s: f64,
-    /// The loop's wall time, end of bring-up to the last tick, s.
-    pub wall_s: f64,
+    /// duration_s: periods run times the period, s; wall_s: the loop's wall time, end of
+    /// bring-up to the last tick, s; diverged: always false (hardware does not diverge).
+    #[serde(flatten)]
+    pub core: SummaryCore,
     pub bringup_complete: bool,
     pub bringup: Vec<String>,
     pub leader: BridgeUamSummary,
@@ -148,8 +152,8 @@ impl BridgeSummary {
         let mut s = format!(
             "mavlink bridge: {} periods ({:.1} s in {:.1} s of loop){}\n",
             self.periods,
-            self.duration_s,
-            self.wall_s,
+            self.core.duration_s,
+            self.core.wall_s,
             match &self.failed {
                 Some(f) => format!(", failed: {f}"),
                 None => String::new(),
