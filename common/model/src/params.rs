@@ -3,15 +3,11 @@
 //!
 //! A file is merged onto the preset as TOML tables (arrays replace whole), then deserialised
 //! with `deny_unknown_fields` and validated; every error names the field and the rule.
-//!
-//! This file: the parameter structs, the error, loading and TOML. The presets are in
-//! `params/presets.rs`, the rules in `params/validate.rs`.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-mod presets;
-mod validate;
+use crate::MAX_JOINTS;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -27,6 +23,13 @@ pub enum ConfigError {
     Invalid { field: String, message: String },
     #[error("unknown preset `{0}` (expected `paper` or `rod`)")]
     UnknownPreset(String),
+}
+
+fn invalid(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field: field.into(),
+        message: message.into(),
+    }
 }
 
 /// The quadrotor body (Table 1 and eq. 24).
@@ -206,7 +209,117 @@ pub struct Params {
     pub baseline: BaselineParams,
 }
 
+fn link(mass: f64, length: f64, inertia: [f64; 3], first: bool) -> LinkParams {
+    // Links hang along their local -y; joint axes along body x, so the arm swings in the body
+    // y-z plane. With q1 = 90 deg, R_x(q1) turns -y into -z: straight down.
+    LinkParams {
+        joint_offset: if first { [0.0; 3] } else { [0.0, -length, 0.0] },
+        joint_axis: [1.0, 0.0, 0.0],
+        mass,
+        com: [0.0, -length / 2.0, 0.0],
+        inertia,
+    }
+}
+
 impl Params {
+    /// The paper's Table 1 plus our choices for what it leaves open (docs/MODEL.md).
+    pub fn paper() -> Params {
+        Params {
+            uav: UavParams {
+                mass: 1.0,
+                inertia: [0.01, 0.01, 0.02],
+                arm_length: 0.21,
+                thrust_coeff: 8e-5,
+                drag_coeff: 1e-6,
+                max_rotor_speed: 838.0,
+            },
+            arm: ArmParams {
+                links: vec![
+                    link(0.1, 0.1, [0.02; 3], true),
+                    link(0.1, 0.1, [0.02; 3], false),
+                ],
+                tool: [0.0, -0.1, 0.0],
+                q_ref_deg: vec![90.0, 0.0],
+            },
+            object: ObjectParams {
+                model: ObjectModel::Rigid,
+                mass: 0.8,
+                length: 1.0,
+                section: 0.02,
+                youngs_modulus: 1e10,
+                poisson_ratio: 0.3,
+                damping_linear: 0.2,
+                damping_rotational: 0.2,
+                grasp_stiffness_linear: 2e4,
+                grasp_stiffness_rotational: 50.0,
+                grasp_damping_linear: 20.0,
+                grasp_damping_rotational: [0.2, 0.02, 0.2],
+            },
+            init: InitParams {
+                leader_position: [0.0, 0.5, 2.0],
+                yaw_deg: 0.0,
+            },
+            timing: TimingParams {
+                control_hz: 1000.0,
+                physics_dt: 0.25e-3,
+                stale_periods: 3,
+            },
+            control: ControlParams {
+                pos_kp: [4.0; 3],
+                pos_kd: [4.0; 3],
+                tilt_kp: 100.0,
+                tilt_kd: 18.0,
+                yaw_kp: 6.0,
+                yaw_kd: 5.0,
+                max_tilt: 0.5,
+                arm_kp: vec![100.0, 100.0],
+                arm_kd: vec![20.0, 20.0],
+                arm_roll_compensation: true,
+                reaction_compensation: [true, true, false],
+                reaction_compensation_spring: [true, false, false],
+                leader_force_lpf_hz: 20.0,
+                beta: 1.0,
+                follower_pitch_torque_gain: 6.0,
+                follower_lpf_hz: 10.0,
+                follower_max_yaw_rate: 0.5,
+                lee_kx: [4.0; 3],
+                lee_kv: [4.0; 3],
+                lee_kr: [100.0, 100.0, 16.0],
+                lee_kw: [18.0, 18.0, 8.0],
+            },
+            baseline: BaselineParams {
+                kx: [4.0; 3],
+                kv: [2.7; 3],
+                kr: [1.0, 1.0, 0.035],
+                kw: [0.22, 0.22, 0.01],
+                // A plain PD between a 0.01 kg m^2 body and 0.04 kg m^2 of links: kd = 20 puts a
+                // real mode near -2500 1/s, beyond a 1 kHz loop (diverged in 0.7 s at hover).
+                joint_kp: vec![2.0, 2.0],
+                joint_kd: vec![0.2, 0.2],
+            },
+        }
+    }
+
+    /// Table 1 with link inertias of a thin rod (m l^2 / 12 across, m r^2 / 2 along, r = 5 mm).
+    pub fn rod() -> Params {
+        let mut p = Params::paper();
+        for l in &mut p.arm.links {
+            let len = 0.1;
+            let across = l.mass * len * len / 12.0;
+            let along = l.mass * 0.005 * 0.005 / 2.0;
+            l.inertia = [across, along, across];
+        }
+        p
+    }
+
+    pub fn preset(name: &str) -> Result<Params, ConfigError> {
+        match name {
+            "paper" => Ok(Params::paper()),
+            "rod" => Ok(Params::rod()),
+            other => Err(ConfigError::UnknownPreset(other.to_string())),
+        }
+    }
+
     /// A preset with a TOML file's values laid over it, validated.
     pub fn load(preset: &str, file: Option<&Path>) -> Result<Params, ConfigError> {
         let base = Params::preset(preset)?;
@@ -259,6 +372,129 @@ impl Params {
     pub fn substeps(&self) -> u32 {
         (1.0 / (self.timing.control_hz * self.timing.physics_dt)).round() as u32
     }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("uav.mass", self.uav.mass)?;
+        inertia("uav.inertia", self.uav.inertia)?;
+        positive("uav.arm_length", self.uav.arm_length)?;
+        positive("uav.thrust_coeff", self.uav.thrust_coeff)?;
+        positive("uav.drag_coeff", self.uav.drag_coeff)?;
+        positive("uav.max_rotor_speed", self.uav.max_rotor_speed)?;
+        let n = self.arm.links.len();
+        if n == 0 || n > MAX_JOINTS {
+            return Err(invalid(
+                "arm.links",
+                format!("{n} links; between 1 and {MAX_JOINTS} supported"),
+            ));
+        }
+        for (i, l) in self.arm.links.iter().enumerate() {
+            positive(&format!("arm.links[{i}].mass"), l.mass)?;
+            inertia(&format!("arm.links[{i}].inertia"), l.inertia)?;
+            finite(&format!("arm.links[{i}].joint_offset"), &l.joint_offset)?;
+            finite(&format!("arm.links[{i}].com"), &l.com)?;
+            let a = l.joint_axis;
+            let norm = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+            if !(norm.is_finite() && norm > 1e-9) {
+                return Err(invalid(
+                    format!("arm.links[{i}].joint_axis"),
+                    "must be a non-zero finite vector",
+                ));
+            }
+        }
+        finite("arm.tool", &self.arm.tool)?;
+        for (field, v) in [
+            ("arm.q_ref_deg", &self.arm.q_ref_deg),
+            ("control.arm_kp", &self.control.arm_kp),
+            ("control.arm_kd", &self.control.arm_kd),
+            ("baseline.joint_kp", &self.baseline.joint_kp),
+            ("baseline.joint_kd", &self.baseline.joint_kd),
+        ] {
+            if v.len() != n {
+                return Err(invalid(field, format!("{} values for {n} joints", v.len())));
+            }
+            finite(field, v)?;
+        }
+        let o = &self.object;
+        positive("object.mass", o.mass)?;
+        positive("object.length", o.length)?;
+        positive("object.section", o.section)?;
+        positive("object.youngs_modulus", o.youngs_modulus)?;
+        if !(o.poisson_ratio > -1.0 && o.poisson_ratio < 0.5) {
+            return Err(invalid(
+                "object.poisson_ratio",
+                format!("{} outside (-1, 0.5)", o.poisson_ratio),
+            ));
+        }
+        non_negative("object.damping_linear", o.damping_linear)?;
+        non_negative("object.damping_rotational", o.damping_rotational)?;
+        positive("object.grasp_stiffness_linear", o.grasp_stiffness_linear)?;
+        positive(
+            "object.grasp_stiffness_rotational",
+            o.grasp_stiffness_rotational,
+        )?;
+        non_negative("object.grasp_damping_linear", o.grasp_damping_linear)?;
+        for (i, c) in o.grasp_damping_rotational.iter().enumerate() {
+            non_negative(&format!("object.grasp_damping_rotational[{i}]"), *c)?;
+        }
+        finite("init.leader_position", &self.init.leader_position)?;
+        finite("init.yaw_deg", &[self.init.yaw_deg])?;
+        let t = &self.timing;
+        positive("timing.control_hz", t.control_hz)?;
+        if t.control_hz > 20_000.0 {
+            return Err(invalid(
+                "timing.control_hz",
+                format!("{} Hz above 20 kHz", t.control_hz),
+            ));
+        }
+        positive("timing.physics_dt", t.physics_dt)?;
+        let ratio = 1.0 / (t.control_hz * t.physics_dt);
+        if ratio < 0.999 || (ratio - ratio.round()).abs() > 1e-6 {
+            return Err(invalid(
+                "timing.physics_dt",
+                format!(
+                    "{} s does not divide the control period {} s",
+                    t.physics_dt,
+                    1.0 / t.control_hz
+                ),
+            ));
+        }
+        if t.stale_periods == 0 {
+            return Err(invalid("timing.stale_periods", "must be at least 1"));
+        }
+        let c = &self.control;
+        for (f, v) in [
+            ("control.pos_kp", &c.pos_kp[..]),
+            ("control.pos_kd", &c.pos_kd[..]),
+            ("control.lee_kx", &c.lee_kx[..]),
+            ("control.lee_kv", &c.lee_kv[..]),
+            ("control.lee_kr", &c.lee_kr[..]),
+            ("control.lee_kw", &c.lee_kw[..]),
+            ("control.arm_kp", &c.arm_kp[..]),
+            ("control.arm_kd", &c.arm_kd[..]),
+            ("baseline.kx", &self.baseline.kx[..]),
+            ("baseline.kv", &self.baseline.kv[..]),
+            ("baseline.kr", &self.baseline.kr[..]),
+            ("baseline.kw", &self.baseline.kw[..]),
+        ] {
+            for x in v {
+                non_negative(f, *x)?;
+            }
+        }
+        for (f, x) in [
+            ("control.tilt_kp", c.tilt_kp),
+            ("control.tilt_kd", c.tilt_kd),
+            ("control.yaw_kp", c.yaw_kp),
+            ("control.yaw_kd", c.yaw_kd),
+            ("control.beta", c.beta),
+        ] {
+            non_negative(f, x)?;
+        }
+        positive("control.max_tilt", c.max_tilt)?;
+        positive("control.leader_force_lpf_hz", c.leader_force_lpf_hz)?;
+        positive("control.follower_lpf_hz", c.follower_lpf_hz)?;
+        positive("control.follower_max_yaw_rate", c.follower_max_yaw_rate)?;
+        Ok(())
+    }
 }
 
 fn one_line(s: &str) -> String {
@@ -274,6 +510,52 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
             }
         }
     }
+}
+
+fn finite(field: &str, v: &[f64]) -> Result<(), ConfigError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(invalid(field, "must be finite"))
+    }
+}
+
+fn positive(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("{x} must be positive")))
+    }
+}
+
+fn non_negative(field: &str, x: f64) -> Result<(), ConfigError> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, format!("{x} must be non-negative")))
+    }
+}
+
+/// Principal moments of a real body: positive and each at most the sum of the other two.
+fn inertia(field: &str, m: [f64; 3]) -> Result<(), ConfigError> {
+    for x in m {
+        positive(field, x)?;
+    }
+    let [a, b, c] = m;
+    let names = [
+        (a, b, c, "A + B >= C"),
+        (b, c, a, "B + C >= A"),
+        (c, a, b, "C + A >= B"),
+    ];
+    for (p, q, r, rule) in names {
+        if p + q < r * (1.0 - 1e-12) {
+            return Err(invalid(
+                field,
+                format!("principal moments {a}, {b}, {c} violate {rule}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
