@@ -22,6 +22,7 @@ use serde::Serialize;
 use uam_msg::{CommandV1, StateV1};
 use uam_rt::{self as rt, now_ns, RtKnobs};
 
+pub use endpoint::WaitMode;
 use endpoint::{seq_of, set_seq, Endpoint};
 use iox::Iox;
 use uds::{socket_paths, Uds};
@@ -55,15 +56,6 @@ pub struct Args {
 pub enum Transport {
     Iceoryx2,
     Socket,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum WaitMode {
-    /// Spin on a non-blocking receive.
-    Busy,
-    /// Block in the kernel (iceoryx2 listener / blocking recv) until woken.
-    Block,
 }
 
 #[derive(clap::Args)]

@@ -218,7 +218,9 @@ pub(super) fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::draw::flag_intervals;
     use super::*;
+    use uam_plant::trajectory::Trajectory;
 
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("uam-plot-{name}-{}", std::process::id()));

@@ -2,6 +2,18 @@
 //! number every message carries in its first 8 bytes.
 
 use anyhow::Result;
+use clap::ValueEnum;
+use serde::Serialize;
+
+/// How a receiver waits for the next message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WaitMode {
+    /// Spin on a non-blocking receive.
+    Busy,
+    /// Block in the kernel (iceoryx2 listener / blocking recv) until woken.
+    Block,
+}
 
 /// One side of a ping-pong link.
 pub(super) trait Endpoint {

@@ -13,8 +13,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use uam_rt::now_ns;
 
-use super::endpoint::Endpoint;
-use super::WaitMode;
+use super::endpoint::{Endpoint, WaitMode};
 
 pub(super) struct Iox {
     _node: Node<ipc::Service>,

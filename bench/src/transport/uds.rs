@@ -8,8 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use uam_rt::now_ns;
 
-use super::endpoint::Endpoint;
-use super::WaitMode;
+use super::endpoint::{Endpoint, WaitMode};
 
 pub(super) struct Uds {
     pub(super) sock: UnixDatagram,
