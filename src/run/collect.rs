@@ -1,10 +1,17 @@
 //! Collecting a run: the stats files, processes.json, latency.json and the printed report.
 
-#[allow(unused_imports)]
-use super::*;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use uam_node::{self as ipc, End, Mode};
+use uam_rt::{KnobResult, LatencyStats, Report};
+
+use super::args::RunArgs;
+use super::children::{describe, Proc};
 
 #[derive(serde::Serialize)]
 pub(super) struct ProcessEntry {
+    pub(super) role: &'static str,
     pub(super) name: &'static str,
     pub(super) command: String,
     pub(super) pid: u32,
@@ -49,6 +56,7 @@ pub(super) fn collect(
             parts.push(s.latency);
         }
         entries.push(ProcessEntry {
+            role: pr.role,
             name: pr.name,
             command: pr.command.clone(),
             pid: pr.child.id(),
