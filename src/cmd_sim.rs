@@ -152,7 +152,7 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
 }
 
 /// `uam study all`: every variant in process, figures, index.md and docs-ready tables.
-pub fn study_all(out: &Path) -> Result<ExitCode> {
+pub fn study_all(out: &Path, jobs: usize) -> Result<ExitCode> {
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();
         a.scenario = choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?;
@@ -165,7 +165,7 @@ pub fn study_all(out: &Path) -> Result<ExitCode> {
         uam::mcap_log::write_mcap(dir)?;
         Ok(())
     };
-    let report = uam::study::study_all(out, &runner)?;
+    let report = uam::study::study_all(out, jobs, &runner)?;
     println!("index: {}", report.index.display());
     // Links relative to the study directory itself.
     let md = uam::study::results_markdown(out, "")?;

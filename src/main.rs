@@ -51,6 +51,10 @@ enum StudyWhich {
     All {
         #[arg(long, default_value = "out/study")]
         out: PathBuf,
+        /// Variants run at once, one pipeline per thread (0: one per core); the outputs do not
+        /// depend on it.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
     },
 }
 
@@ -63,8 +67,8 @@ fn main() -> ExitCode {
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {
-            which: StudyWhich::All { out },
-        }) => cmd_sim::study_all(&out),
+            which: StudyWhich::All { out, jobs },
+        }) => cmd_sim::study_all(&out, jobs),
     };
     match result {
         Ok(code) => code,

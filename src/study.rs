@@ -10,6 +10,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// One run of a study.
@@ -121,22 +123,79 @@ pub struct StudyReport {
     pub index: PathBuf,
 }
 
+/// The runner of one variant: runs it into the directory given. Called from several threads
+/// at once (each call owns its pipeline).
+pub type Runner<'a> = dyn Fn(&StudyVariant, &Path) -> Result<()> + Sync + 'a;
+
 /// Runs every variant into `out/<name>` with `runner`, plots each run and each comparison, and
 /// writes `out/index.md`. A failing variant does not stop the others; the call fails at the
-/// end, after index.md is written, naming the variants that failed.
-pub fn study_all(
-    out: &Path,
-    runner: &dyn Fn(&StudyVariant, &Path) -> Result<()>,
-) -> Result<StudyReport> {
-    run_variants(out, &variants(), &groups(), runner)
+/// end, after index.md is written, naming the variants that failed. `jobs` variants run at
+/// once (0: one per core); the outputs do not depend on it.
+pub fn study_all(out: &Path, jobs: usize, runner: &Runner) -> Result<StudyReport> {
+    run_variants_on(out, &variants(), &groups(), jobs, runner)
 }
 
-/// [`study_all`] for an explicit list (tests, partial reruns).
+/// [`study_all`] for an explicit list (tests, partial reruns), on every core.
 pub fn run_variants(
     out: &Path,
     variants: &[StudyVariant],
     groups: &[StudyGroup],
-    runner: &dyn Fn(&StudyVariant, &Path) -> Result<()>,
+    runner: &Runner,
+) -> Result<StudyReport> {
+    run_variants_on(out, variants, groups, 0, runner)
+}
+
+/// Worker threads for `jobs` (0: the cores available) and `n` variants.
+pub fn worker_count(jobs: usize, n: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let j = if jobs == 0 { cores } else { jobs };
+    j.clamp(1, n.max(1))
+}
+
+/// One variant: run, plot, read its summary.
+fn run_one(v: &StudyVariant, out: &Path, pb: &ProgressBar, runner: &Runner) -> StudyOutcome {
+    let dir = out.join(&v.name);
+    let start = Instant::now();
+    let result = std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create {}", dir.display()))
+        .and_then(|_| runner(v, &dir))
+        .and_then(|_| plot_runs(std::slice::from_ref(&dir), &dir));
+    let wall_s = start.elapsed().as_secs_f64();
+    let (figures, error) = match result {
+        Ok(f) => (f, None),
+        Err(e) => {
+            pb.println(format!("{}: failed: {e:#}", v.name));
+            (Vec::new(), Some(format!("{e:#}").replace('\n', " ")))
+        }
+    };
+    let summary = read_summary(&dir).ok().flatten();
+    if error.is_none() {
+        pb.println(format!(
+            "{}: done in {wall_s:.1} s{}",
+            v.name,
+            headline(summary.as_ref())
+        ));
+    }
+    pb.inc(1);
+    StudyOutcome {
+        variant: v.clone(),
+        dir,
+        figures,
+        summary,
+        wall_s,
+        error,
+    }
+}
+
+/// [`run_variants`] with `jobs` worker threads (0: one per core). The workers take variants
+/// from a shared counter (longest first is not needed: the list is short and the runs
+/// similar); the outcomes are kept in the list's order, so index.md does not depend on `jobs`.
+pub fn run_variants_on(
+    out: &Path,
+    variants: &[StudyVariant],
+    groups: &[StudyGroup],
+    jobs: usize,
+    runner: &Runner,
 ) -> Result<StudyReport> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let pb = ProgressBar::new(variants.len() as u64);
@@ -145,45 +204,30 @@ pub fn run_variants(
             .map_err(|e| anyhow!("progress bar template: {e}"))?,
     );
     pb.enable_steady_tick(std::time::Duration::from_millis(200));
+    let workers = worker_count(jobs, variants.len());
+    pb.set_message(format!(
+        "running {} variants on {workers} threads",
+        variants.len()
+    ));
 
-    let mut outcomes = Vec::new();
-    for v in variants {
-        pb.set_message(format!("running {}", v.name));
-        let dir = out.join(&v.name);
-        let start = Instant::now();
-        let result = std::fs::create_dir_all(&dir)
-            .with_context(|| format!("cannot create {}", dir.display()))
-            .and_then(|_| runner(v, &dir))
-            .and_then(|_| {
-                pb.set_message(format!("plotting {}", v.name));
-                plot_runs(std::slice::from_ref(&dir), &dir)
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<StudyOutcome>>> =
+        variants.iter().map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(v) = variants.get(k) else { break };
+                let o = run_one(v, out, &pb, runner);
+                *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
             });
-        let wall_s = start.elapsed().as_secs_f64();
-        let (figures, error) = match result {
-            Ok(f) => (f, None),
-            Err(e) => {
-                pb.println(format!("{}: failed: {e:#}", v.name));
-                (Vec::new(), Some(format!("{e:#}").replace('\n', " ")))
-            }
-        };
-        let summary = read_summary(&dir).ok().flatten();
-        if error.is_none() {
-            pb.println(format!(
-                "{}: done in {wall_s:.1} s{}",
-                v.name,
-                headline(summary.as_ref())
-            ));
         }
-        outcomes.push(StudyOutcome {
-            variant: v.clone(),
-            dir,
-            figures,
-            summary,
-            wall_s,
-            error,
-        });
-        pb.inc(1);
-    }
+    });
+    let outcomes: Vec<StudyOutcome> = slots
+        .into_iter()
+        .map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
+        .collect::<Option<Vec<_>>>()
+        .ok_or_else(|| anyhow!("a study worker stopped without its outcome"))?;
 
     let mut comparisons = Vec::new();
     for g in groups {

@@ -4,6 +4,7 @@ mod deadlines;
 mod model;
 mod plot;
 mod soak;
+mod speed;
 mod transport;
 
 use std::path::PathBuf;
@@ -32,6 +33,9 @@ enum Cmd {
     Deadlines(deadlines::Args),
     /// A long realtime run beside CPU hogs: deadline misses, failsafe entries, memory growth.
     Soak(soak::Args),
+    /// Every speed figure from one run: in-process Study I against its physics floor, the
+    /// three-process lockstep handoff, `uam study all` on one core and on all.
+    Speed(speed::Args),
     /// The echo peer `transport` spawns (internal).
     #[command(hide = true)]
     EchoPeer(transport::PeerArgs),
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
         Cmd::Model(a) => model::run(&a),
         Cmd::Deadlines(a) => deadlines::run(&a),
         Cmd::Soak(a) => soak::run(&a),
+        Cmd::Speed(a) => speed::run(&a),
         Cmd::EchoPeer(a) => transport::peer(&a),
     };
     match result {

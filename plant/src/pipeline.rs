@@ -5,13 +5,14 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
+use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use nalgebra::Vector3;
 
 use crate::plant::{Plant, PlantError};
 use crate::record::{Metrics, RunSummary};
-use crate::trajectory::{write_header, Row};
+use crate::trajectory::{spawn_logger, write_header, Row};
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::{make_pair, RunSpec};
 use uam_model::params::Params;
@@ -37,6 +38,9 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
     }
 }
 
+/// Rows the logger queue holds (allocated once, before the loop).
+const LOG_QUEUE: usize = 1024;
+
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
 /// given. A diverged run still returns its summary (with `diverged` set).
 pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary, SimError> {
@@ -45,13 +49,15 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
     let mut plant = Plant::new(p)?;
     let (mut leader, mut follower) = make_pair(p, scenario, spec.law);
     let mut metrics = Metrics::new(&plant, scenario);
-    let mut csv = match out {
+    // The rows go to a logger thread through a preallocated bounded queue: the loop copies a
+    // row of numbers, the logger formats it (the bytes are those of an inline writer).
+    let csv = match out {
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(io(dir))?;
             let path = dir.join("trajectory.csv");
-            let mut w = BufWriter::new(File::create(&path).map_err(io(&path))?);
-            write_header(&mut w, p.n_joints()).map_err(io(&path))?;
-            Some((w, path))
+            let (tx, rx) = sync_channel::<Row>(LOG_QUEUE);
+            let logger = spawn_logger(path.clone(), p.n_joints(), rx);
+            Some((tx, logger, path))
         }
         None => None,
     };
@@ -82,8 +88,11 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
             diverged = Some(plant.time_s());
             break;
         }
-        if let Some((w, path)) = csv.as_mut() {
-            Row::from_record(&rec).write_csv(w).map_err(io(path))?;
+        if let Some((tx, _, _)) = csv.as_ref() {
+            if tx.send(Row::from_record(&rec)).is_err() {
+                // The logger stopped on an I/O error: its result says which.
+                break;
+            }
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -95,8 +104,18 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
         diverged,
         wall,
     );
-    if let Some((mut w, path)) = csv {
-        w.flush().map_err(io(&path))?;
+    if let Some((tx, logger, path)) = csv {
+        drop(tx);
+        match logger.join() {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => {
+                return Err(SimError::Io {
+                    path: path.display().to_string(),
+                    source: std::io::Error::other(e),
+                })
+            }
+            Err(_) => panic!("trajectory logger panicked"),
+        }
         let dir = out.expect("csv implies out");
         let sp = dir.join("summary.json");
         std::fs::write(

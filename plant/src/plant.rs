@@ -3,7 +3,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use uam_model::integrate::{check_step, rk4_step, IntegrateError};
+use uam_model::integrate::{check_step, rk4_finish, rk4_step, IntegrateError};
 use uam_model::mixer::{Mixed, Mixer};
 use uam_model::modes::modes;
 use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
@@ -51,6 +51,9 @@ pub struct Plant {
     pub beam_acc_z: f64,
     /// The states of the current tick (`begin_tick`), recorded by `end_tick`.
     states: [StateV1; 2],
+    /// What `sense` computed, and at which state: the first RK4 stage reuses it while the
+    /// state is unchanged (`data` then still holds that state's kinematics and Jacobians).
+    sensed: Option<(PairState, PairState)>,
 }
 
 impl Plant {
@@ -105,6 +108,7 @@ impl Plant {
             prev_beam_vz: None,
             beam_acc_z: 0.0,
             states: [StateV1::ZERO; 2],
+            sensed: None,
             model,
             data,
             x,
@@ -154,10 +158,11 @@ impl Plant {
     }
 
     /// Refreshes the object wrenches at the current state (the sensor reading of this tick).
+    /// Only the input-independent half of the derivative runs here; the first RK4 stage of
+    /// `advance` completes it (the tick computes its derivative once).
     pub fn sense(&mut self) {
-        let _ = self
-            .model
-            .derivative(&mut self.data, &self.x, &self.applied);
+        let dx = self.model.sense(&mut self.data, &self.x);
+        self.sensed = Some((self.x, dx));
         self.measure_beam();
     }
 
@@ -240,16 +245,31 @@ impl Plant {
                 self.stats[i].saturated_periods += 1;
             }
         }
-        for _ in 0..self.substeps {
-            if rk4_step(
-                &self.model,
-                &mut self.data,
-                &mut self.x,
-                &self.applied,
-                self.dt,
-            )
-            .is_none()
-            {
+        let sensed = self.sensed.take();
+        for s in 0..self.substeps {
+            let stepped = match sensed {
+                Some((x0, dx)) if s == 0 && x0 == self.x => self
+                    .model
+                    .derivative_sensed(&mut self.data, &self.x, &self.applied, dx)
+                    .and_then(|k1| {
+                        rk4_finish(
+                            &self.model,
+                            &mut self.data,
+                            &mut self.x,
+                            &self.applied,
+                            self.dt,
+                            k1,
+                        )
+                    }),
+                _ => rk4_step(
+                    &self.model,
+                    &mut self.data,
+                    &mut self.x,
+                    &self.applied,
+                    self.dt,
+                ),
+            };
+            if stepped.is_none() {
                 return Err(IntegrateError::Diverged { t: self.time_s() });
             }
         }
@@ -342,12 +362,23 @@ impl Plant {
                 s.flags &= !state_flags::FAILSAFE;
             }
         }
-        let g = self.model.grippers(&mut self.data, &self.x);
+        // The gripper points `sense` left in the workspace at this very state (the tick
+        // computes kinematics once).
+        let g = match self.sensed {
+            Some((x0, _)) if x0 == self.x => [
+                self.data.uam[0].tool_position,
+                self.data.uam[1].tool_position,
+            ],
+            _ => {
+                let g = self.model.grippers(&mut self.data, &self.x);
+                [g[0].0, g[1].0]
+            }
+        };
         let beam = match self.model.object {
             ObjectModel::Rigid => BeamView::position(&self.x),
-            ObjectModel::Spring => (g[0].0 + g[1].0) / 2.0,
+            ObjectModel::Spring => (g[0] + g[1]) / 2.0,
         };
-        let axis = (g[0].0 - g[1].0).normalize();
+        let axis = (g[0] - g[1]).normalize();
         let fl = self.data.wrench[0].fixed_rows::<3>(0).into_owned();
         let ff = self.data.wrench[1].fixed_rows::<3>(0).into_owned();
         TickRecord {

@@ -1,10 +1,8 @@
 //! The simulated pair as a backend: `crate::plant::Plant` (the same one `uam sim` drives)
 //! plus its trajectory logger thread and run metrics.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::path::Path;
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -12,7 +10,7 @@ use anyhow::{anyhow, bail, Context, Result};
 
 use crate::plant::Plant;
 use crate::record::Metrics;
-use crate::trajectory::{write_header, Row};
+use crate::trajectory::{spawn_logger, Row};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV1};
@@ -21,26 +19,6 @@ use uam_node::{self as ipc, Mode};
 use uam_rt::now_ns;
 
 use uam_node::{Backend, TickOutcome};
-
-/// The logger thread: the only place the plant does file I/O during a run.
-fn spawn_logger(
-    path: PathBuf,
-    n_joints: usize,
-    rx: Receiver<Row>,
-) -> JoinHandle<Result<u64, String>> {
-    std::thread::spawn(move || {
-        let io = |e: std::io::Error| format!("{}: {e}", path.display());
-        let mut w = BufWriter::new(File::create(&path).map_err(io)?);
-        write_header(&mut w, n_joints).map_err(io)?;
-        let mut rows = 0u64;
-        for row in rx {
-            row.write_csv(&mut w).map_err(io)?;
-            rows += 1;
-        }
-        w.flush().map_err(io)?;
-        Ok(rows)
-    })
-}
 
 pub struct SimBackend {
     plant: Plant,

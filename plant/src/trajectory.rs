@@ -3,8 +3,12 @@
 //! reader the figures, the MCAP log and the replay use.
 
 use std::collections::HashMap;
+use std::fs::File;
+use std::io::BufWriter;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::Receiver;
+use std::thread::JoinHandle;
 
 use anyhow::{anyhow, bail, Result};
 use uam_msg::MAX_JOINTS;
@@ -129,6 +133,27 @@ impl Row {
         }
         w.write_all(b"\n")
     }
+}
+
+/// The logger thread: formats and writes the rows it receives, so the simulation thread
+/// never formats a number or touches the file. Returns the rows written.
+pub fn spawn_logger(
+    path: PathBuf,
+    n_joints: usize,
+    rx: Receiver<Row>,
+) -> JoinHandle<Result<u64, String>> {
+    std::thread::spawn(move || {
+        let io = |e: std::io::Error| format!("{}: {e}", path.display());
+        let mut w = BufWriter::new(File::create(&path).map_err(io)?);
+        write_header(&mut w, n_joints).map_err(io)?;
+        let mut rows = 0u64;
+        for row in rx {
+            row.write_csv(&mut w).map_err(io)?;
+            rows += 1;
+        }
+        w.flush().map_err(io)?;
+        Ok(rows)
+    })
 }
 
 pub fn write_header(w: &mut impl Write, n: usize) -> std::io::Result<()> {

@@ -26,6 +26,19 @@ pub fn rk4_step(
     dt: f64,
 ) -> Option<()> {
     let k1 = model.derivative(data, x, u)?;
+    rk4_finish(model, data, x, u, dt, k1)
+}
+
+/// The same step with its first stage already computed (`k1 = f(x, u)`, e.g. completed from
+/// the tick's [`PairModel::sense`]): bit-identical to [`rk4_step`].
+pub fn rk4_finish(
+    model: &PairModel,
+    data: &mut PairData,
+    x: &mut PairState,
+    u: &[VecU; 2],
+    dt: f64,
+    k1: PairState,
+) -> Option<()> {
     let k2 = model.derivative(data, &(*x + k1 * (dt / 2.0)), u)?;
     let k3 = model.derivative(data, &(*x + k2 * (dt / 2.0)), u)?;
     let k4 = model.derivative(data, &(*x + k3 * dt), u)?;

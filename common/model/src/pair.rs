@@ -416,8 +416,30 @@ impl PairModel {
         x: &PairState,
         u: &[VecU; 2],
     ) -> Option<PairState> {
+        let dx = self.sense(data, x);
+        self.derivative_sensed(data, x, u, dx)
+    }
+
+    /// The input-independent half of [`derivative`](Self::derivative): kinematics and gripper
+    /// Jacobians of both UAMs (left in `data.uam`), the object wrenches (`data.wrench`), and
+    /// the beam's part of the state derivative (returned; the UAM rows are zero). What a tick
+    /// senses; [`derivative_sensed`](Self::derivative_sensed) completes it without redoing it.
+    pub fn sense(&self, data: &mut PairData, x: &PairState) -> PairState {
         let mut dx = PairState::zeros();
         self.object_wrenches(data, x, &mut dx);
+        dx
+    }
+
+    /// Completes the derivative from what [`sense`](Self::sense) left at the same `x`
+    /// (`data` untouched since): the forward dynamics of both UAMs under `u` (eq. 17).
+    /// Bit-identical to [`derivative`](Self::derivative).
+    pub fn derivative_sensed(
+        &self,
+        data: &mut PairData,
+        x: &PairState,
+        u: &[VecU; 2],
+        mut dx: PairState,
+    ) -> Option<PairState> {
         for i in 0..2 {
             let nu = UamView::nu(x, i);
             // object_wrenches left kinematics and the Jacobian current for this state.

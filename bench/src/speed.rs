@@ -1,0 +1,190 @@
+//! `uam-bench speed`: every speed figure of the project from one run, so the ratios compare
+//! numbers taken in the same minute on the same (possibly loaded) machine.
+//!
+//! 1. The physics floor: one control period of physics (the RK4 sub-steps of the default
+//!    parameters) timed alone, times the periods of Study I.
+//! 2. In-process Study I (`uam sim --scenario study1 --no-plot`, rigid, defaults, through the
+//!    library: the same pipeline) against that floor.
+//! 3. Three-process lockstep Study I (`uam run --no-plot`): its loop wall time (the plant's
+//!    `summary.json`, start-up excluded) minus the in-process one, per period: the handoff.
+//! 4. `uam study all` with one worker and with one per core.
+
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{bail, ensure, Context, Result};
+use uam_control::scenario::ScenarioKind;
+use uam_control::{LeaderLaw, RunSpec};
+use uam_model::integrate::rk4_step;
+use uam_model::pair::{PairData, PairModel};
+use uam_model::params::Params;
+use uam_rt::now_ns;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Repetitions of each Study I run (the fastest counts: noise only adds time).
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Skip the two `uam study all` runs (the longest part).
+    #[arg(long)]
+    no_study: bool,
+    /// Scratch directory for the runs' outputs.
+    #[arg(long, default_value = "/tmp/uam-bench-speed")]
+    out: PathBuf,
+}
+
+/// Fastest of `n` timings of `f`, s.
+fn best_of(n: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
+    let mut best = f64::INFINITY;
+    for _ in 0..n.max(1) {
+        best = best.min(f()?);
+    }
+    Ok(best)
+}
+
+/// ns of one control period of physics (the plant's sub-steps at its step), best of 5 batches.
+fn period_physics_ns(p: &Params) -> f64 {
+    let pair = PairModel::new(p);
+    let mut pd = PairData::new(&pair);
+    let x0 = pair.initial;
+    let u = pair.hover_inputs(&mut pd, &x0);
+    let (substeps, dt) = (p.substeps(), p.timing.physics_dt);
+    let mut best = f64::INFINITY;
+    for _ in 0..6 {
+        let (t0, n) = (now_ns(), 2000u64);
+        let mut x = x0;
+        for _ in 0..n {
+            for _ in 0..substeps {
+                black_box(rk4_step(&pair, &mut pd, &mut x, black_box(&u), dt));
+            }
+        }
+        black_box(&x);
+        best = best.min((now_ns() - t0) as f64 / n as f64);
+    }
+    best
+}
+
+fn wall_of(summary: &Path) -> Result<f64> {
+    let text =
+        std::fs::read_to_string(summary).with_context(|| format!("{}", summary.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).context("summary.json")?;
+    v["wall_s"]
+        .as_f64()
+        .with_context(|| format!("{}: no wall_s", summary.display()))
+}
+
+fn uam(args: &[&str]) -> Result<()> {
+    let bin = crate::exe_dir()?.join("uam");
+    let out = Command::new(&bin)
+        .args(args)
+        .output()
+        .with_context(|| format!("starting {}", bin.display()))?;
+    if !out.status.success() {
+        bail!(
+            "uam {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(())
+}
+
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    ensure!(a.repeat <= 50, "--repeat {}: at most 50", a.repeat);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
+    let p = Params::paper();
+    let spec = RunSpec {
+        scenario: ScenarioKind::Study1,
+        law: LeaderLaw::Model,
+        duration_s: None,
+    };
+    let scenario = spec.scenario(&p);
+    let periods = (scenario.duration_s * p.timing.control_hz).round();
+    let period_us = 1e6 / p.timing.control_hz;
+    println!(
+        "uam-bench speed: Study I, rigid, paper preset, {} periods of {period_us} us, {} RK4 sub-steps of {} us; cores {}; load average before: {}",
+        periods,
+        p.substeps(),
+        p.timing.physics_dt * 1e6,
+        std::thread::available_parallelism().map_or(1, |c| c.get()),
+        load()
+    );
+
+    let phys_ns = period_physics_ns(&p);
+    let floor_s = phys_ns * 1e-9 * periods;
+    let dir = a.out.join("inproc");
+    let inproc = best_of(a.repeat, || {
+        let s = uam_plant::pipeline::run(&p, &spec, Some(&dir))?;
+        ensure!(!s.diverged, "in-process Study I diverged");
+        Ok(s.wall_s)
+    })?;
+    let us = |s: f64| s / periods * 1e6;
+    println!(
+        "physics floor        {:>8.3} s  {:>6.2} us/period  ({:.0} ns per period of physics)",
+        floor_s,
+        us(floor_s),
+        phys_ns
+    );
+    println!(
+        "in-process Study I   {:>8.3} s  {:>6.2} us/period  {:>6.1}x real time  {:.2}x the floor",
+        inproc,
+        us(inproc),
+        scenario.duration_s / inproc,
+        inproc / floor_s
+    );
+
+    let ls_dir = a.out.join("lockstep");
+    let ls_dir_s = ls_dir.display().to_string();
+    let lockstep = best_of(a.repeat, || {
+        uam(&[
+            "run",
+            "--scenario",
+            "study1",
+            "--no-plot",
+            "--out",
+            &ls_dir_s,
+        ])?;
+        wall_of(&ls_dir.join("summary.json"))
+    })?;
+    println!(
+        "lockstep Study I     {:>8.3} s  {:>6.2} us/period  {:>6.1}x real time  {:.2}x in-process speed; handoff {:.2} us/period",
+        lockstep,
+        us(lockstep),
+        scenario.duration_s / lockstep,
+        inproc / lockstep,
+        us(lockstep - inproc)
+    );
+
+    if !a.no_study {
+        let mut walls = [0.0; 2];
+        for (k, jobs) in ["1", "0"].iter().enumerate() {
+            let d = a.out.join(format!("study_jobs{jobs}"));
+            let t0 = Instant::now();
+            uam(&[
+                "study",
+                "all",
+                "--jobs",
+                jobs,
+                "--out",
+                &d.display().to_string(),
+            ])?;
+            walls[k] = t0.elapsed().as_secs_f64();
+        }
+        println!(
+            "study all            {:>8.2} s on 1 worker, {:.2} s on all cores: {:.2}x",
+            walls[0],
+            walls[1],
+            walls[0] / walls[1]
+        );
+    }
+    println!("load average after: {}", load());
+    Ok(())
+}
