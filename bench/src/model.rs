@@ -6,6 +6,7 @@ use anyhow::{ensure, Context, Result};
 use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel, UamView};
 use uam_model::params::Params;
+use uam_model::uam::forward_dynamics_kinematics_done;
 use uam_model::{bias, crba, kinematics, UamData, UamModel};
 use uam_rt::now_ns;
 
@@ -71,6 +72,25 @@ pub fn run(a: &Args) -> Result<()> {
     let deriv = time_it(a.seconds, || {
         black_box(pair.derivative(&mut pd, black_box(&x0), black_box(&u)));
     });
+    // The derivative's parts, timed alone in the same run: the object half (`sense`: both
+    // UAMs' kinematics and gripper Jacobians, the object wrenches, the beam rows) and each
+    // UAM's M + h + Cholesky solve (`forward_dynamics_kinematics_done`).
+    let sense = time_it(a.seconds, || {
+        black_box(pair.sense(&mut pd, black_box(&x0)));
+    });
+    let nu1 = UamView::nu(&x0, 1);
+    let fd = time_it(a.seconds, || {
+        for (i, n) in [(0, &nu), (1, &nu1)] {
+            black_box(forward_dynamics_kinematics_done(
+                &pair.uam[i],
+                &mut pd.uam[i],
+                black_box(n),
+                black_box(&u[i]),
+                &pd.wrench[i],
+            ));
+        }
+    });
+    let parts = (sense.0 + fd.0, sense.1.min(fd.1));
     let mut x = x0;
     let step = time_it(a.seconds, || {
         x = x0;
@@ -91,11 +111,14 @@ pub fn run(a: &Args) -> Result<()> {
         p.timing.control_hz
     );
     println!(
-        "{:<44} {:>10} {:>12} {:>10}",
+        "{:<46} {:>10} {:>12} {:>10}",
         "", "ns/call", "calls", "% period"
     );
     for (name, (ns, n)) in [
         ("M + h of one UAM (kinematics, CRBA, RNE)", mh),
+        ("object half (kinematics, Jacobians, wrenches)", sense),
+        ("M + h + Cholesky solve of both UAMs", fd),
+        ("sum of the derivative's parts", parts),
         ("pair derivative (2 UAMs + object)", deriv),
         ("one RK4 step (4 derivatives)", step),
         (
@@ -104,9 +127,13 @@ pub fn run(a: &Args) -> Result<()> {
         ),
     ] {
         println!(
-            "{name:<44} {ns:>10.0} {n:>12} {:>9.2}%",
+            "{name:<46} {ns:>10.0} {n:>12} {:>9.2}%",
             100.0 * ns / period_ns
         );
     }
+    println!(
+        "pair derivative / sum of its parts: {:.3} (the rest is assembling the state derivative)",
+        deriv.0 / parts.0
+    );
     Ok(())
 }
