@@ -374,6 +374,60 @@ fn study_runs_variants_plots_and_writes_index() {
 }
 
 #[test]
+fn study_on_several_threads_writes_what_the_serial_run_writes() {
+    let variants: Vec<StudyVariant> = (0..5)
+        .map(|k| StudyVariant {
+            name: format!("v{k}"),
+            scenario: "study3".into(),
+            controller: "model".into(),
+            object: "rigid".into(),
+            beta: k as f64 * 0.5,
+        })
+        .collect();
+    let groups = vec![StudyGroup {
+        name: "compare_v".into(),
+        title: "V".into(),
+        members: variants.iter().map(|v| v.name.clone()).collect(),
+    }];
+    // Each variant's rows depend on its beta, so a run written into the wrong directory shows.
+    let runner = |v: &StudyVariant, dir: &Path| -> anyhow::Result<()> {
+        synthetic_run(
+            dir,
+            300 + (v.beta * 100.0) as usize,
+            &v.scenario,
+            &v.controller,
+            v.beta,
+        );
+        Ok(())
+    };
+    let serial = tmp("study-serial");
+    let parallel = tmp("study-parallel");
+    uam::study::run_variants_on(&serial, &variants, &groups, 1, &runner).unwrap();
+    let report = uam::study::run_variants_on(&parallel, &variants, &groups, 3, &runner).unwrap();
+    assert_eq!(
+        report
+            .outcomes
+            .iter()
+            .map(|o| o.variant.name.as_str())
+            .collect::<Vec<_>>(),
+        ["v0", "v1", "v2", "v3", "v4"]
+    );
+    for v in &variants {
+        let a = std::fs::read(serial.join(&v.name).join("trajectory.csv")).unwrap();
+        let b = std::fs::read(parallel.join(&v.name).join("trajectory.csv")).unwrap();
+        assert_eq!(a, b, "{}", v.name);
+    }
+    let strip = |d: &Path| {
+        std::fs::read_to_string(d.join("index.md"))
+            .unwrap()
+            .replace(&d.display().to_string(), "OUT")
+    };
+    // The index differs only in the wall times of the runs, which this table does not hold
+    // for synthetic runs; everything else, order included, must match.
+    assert_eq!(strip(&serial), strip(&parallel));
+}
+
+#[test]
 fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
     let d = tmp("nan");
     synthetic_run(&d, 500, "study3", "model", 0.0);
