@@ -6,6 +6,7 @@
 // Numeric kernels index several fixed-size arrays with one joint or axis index.
 #![allow(clippy::needless_range_loop)]
 
+pub mod accuracy;
 pub mod pipeline;
 pub mod plant;
 pub mod record;

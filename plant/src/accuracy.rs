@@ -1,0 +1,110 @@
+//! The accuracy of the physics step (docs/MODEL.md, "Integration and the step guard"): a
+//! closed-loop run at one step beside the same run at a finer step, both plants and both
+//! controller pairs stepped in lockstep, compared on every UAV and beam position every period.
+
+use uam_control::{make_pair, RunSpec};
+use uam_model::pair::{BeamView, UamView};
+use uam_model::params::{ObjectModel, Params, PhysicsDt};
+use uam_msg::Role;
+use uam_node::{screen, Responder};
+
+use crate::plant::{Plant, PlantError};
+
+/// Result of [`step_gap`].
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct StepGap {
+    /// The step the parameters resolve to (`physics_dt = "auto"` resolved), s.
+    pub dt_s: f64,
+    /// The reference's step, `dt_s / fine`, s.
+    pub reference_dt_s: f64,
+    /// Largest distance between the two runs' UAV positions (and, rigid, beam centres), m.
+    pub max_gap_m: f64,
+    pub periods: u64,
+}
+
+/// One closed loop: plant, responders, controllers, screening, as `uam sim` runs them.
+struct Loop {
+    plant: Plant,
+    leader: uam_control::Leader,
+    follower: uam_control::Follower,
+    resp: [Responder; 2],
+    accepted: [Option<uam_msg::CommandV1>; 2],
+}
+
+impl Loop {
+    fn new(p: &Params, spec: &RunSpec) -> Result<Loop, PlantError> {
+        let plant = Plant::new(p)?;
+        let (leader, follower) = make_pair(p, spec.scenario(p), spec.law);
+        Ok(Loop {
+            plant,
+            leader,
+            follower,
+            resp: Role::ALL.map(|r| Responder::new(r, p)),
+            accepted: [None; 2],
+        })
+    }
+
+    /// One period; false once the integration diverged.
+    fn tick(&mut self) -> bool {
+        let n = self.plant.n_joints();
+        let [sl, sf] = self.plant.begin_tick();
+        let cmds = [
+            self.resp[0].answer(&mut self.leader, &sl, 0),
+            self.resp[1].answer(&mut self.follower, &sf, 0),
+        ];
+        let ok = [0, 1].map(|i| {
+            screen(
+                &cmds[i],
+                Role::ALL[i],
+                n,
+                &mut self.accepted[i],
+                &mut self.plant.stats[i],
+            )
+            .copied()
+        });
+        let (_, stepped) = self.plant.end_tick([ok[0].as_ref(), ok[1].as_ref()]);
+        stepped.is_ok()
+    }
+}
+
+/// Runs `spec` at the step `p` resolves to and at `fine` times finer, side by side, and
+/// returns the largest position gap over the run. A diverged run gives an infinite gap.
+pub fn step_gap(p: &Params, spec: &RunSpec, fine: u32) -> Result<StepGap, PlantError> {
+    let mut a = Loop::new(p, spec)?;
+    let dt = a.plant.physics_dt();
+    let mut pf = p.clone();
+    pf.timing.physics_dt = PhysicsDt::Seconds(dt / fine.max(1) as f64);
+    let mut b = Loop::new(&pf, spec)?;
+    let periods = a.plant.ticks_for(spec.scenario(p).duration_s);
+    let mut gap: f64 = 0.0;
+    for _ in 0..periods {
+        if !(a.tick() && b.tick()) {
+            gap = f64::INFINITY;
+            break;
+        }
+        let (xa, xb) = (&a.plant.x, &b.plant.x);
+        for i in 0..2 {
+            gap = gap.max((UamView::position(xa, i) - UamView::position(xb, i)).norm());
+        }
+        if p.object.model == ObjectModel::Rigid {
+            gap = gap.max((BeamView::position(xa) - BeamView::position(xb)).norm());
+        }
+    }
+    Ok(StepGap {
+        dt_s: dt,
+        reference_dt_s: b.plant.physics_dt(),
+        max_gap_m: gap,
+        periods,
+    })
+}
+
+/// The position error of the step `p` resolves to over `spec`, estimated from a run at half
+/// the step: RK4's global error scales as dt^4, so the error at dt is 16/15 of the gap between
+/// dt and dt/2 (Richardson).
+pub fn step_error(p: &Params, spec: &RunSpec) -> Result<StepGap, PlantError> {
+    let g = step_gap(p, spec, 2)?;
+    Ok(StepGap {
+        max_gap_m: g.max_gap_m * 16.0 / 15.0,
+        ..g
+    })
+}
