@@ -21,7 +21,7 @@ pub struct ScenarioArgs {
     /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
     #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
-    /// Object model: rigid (44 states) | spring (the paper's 32).
+    /// Object model: rigid (44 states) | spring (the paper's 32) | none (the UAMs fly free).
     #[arg(long, value_parser = parse::<ObjectModel>)]
     pub object: Option<ObjectModel>,
     /// Follower admittance gain beta of eq. (21), m/s per N.
@@ -36,6 +36,10 @@ pub struct ScenarioArgs {
     /// Override the scenario's duration, s.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Fly the leader along a file's waypoints instead of a scenario: CSV `t,x,y,z,yaw` (yaw in
+    /// degrees) or TOML `[[waypoint]]`, offsets from the start pose (examples/trajectories/).
+    #[arg(long, conflicts_with = "scenario")]
+    pub trajectory: Option<PathBuf>,
 }
 
 fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
@@ -52,6 +56,7 @@ impl ScenarioArgs {
             preset: "paper".into(),
             config: None,
             duration: None,
+            trajectory: None,
         }
     }
 
@@ -74,12 +79,18 @@ impl ScenarioArgs {
         Ok(p)
     }
 
-    pub fn spec(&self) -> RunSpec {
-        RunSpec {
+    /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
+    pub fn spec(&self, p: &Params) -> Result<RunSpec> {
+        let trajectory = match &self.trajectory {
+            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, p)?),
+            None => None,
+        };
+        Ok(RunSpec {
             scenario: self.scenario,
             law: self.controller,
             duration_s: self.duration,
-        }
+            trajectory,
+        })
     }
 }
 
@@ -113,7 +124,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    let summary = sim::run(&p, &a.scenario.spec(), Some(&a.out))?;
+    let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
     println!("{}", summary.human());
     {
         after_run(&a.out, !a.no_plot);
@@ -151,20 +162,44 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `uam study all`: every variant in process, figures, index.md and docs-ready tables.
-pub fn study_all(out: &Path, jobs: usize) -> Result<ExitCode> {
+/// `uam study all`: every variant in process, figures, index.md and docs-ready tables; with
+/// a trajectory file, the comparisons on its path ([`uam::study::trajectory_variants`]).
+pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<ExitCode> {
+    if let Some(f) = trajectory {
+        // One line before anything runs if the file is bad.
+        let p = ScenarioArgs::study1().params()?;
+        uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
+    }
     let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
         let mut a = ScenarioArgs::study1();
-        a.scenario = choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?;
+        match trajectory {
+            Some(f) => a.trajectory = Some(f.to_path_buf()),
+            None => {
+                a.scenario =
+                    choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?
+            }
+        }
         a.controller =
             clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
+        a.preset = v.preset.clone();
         let p = a.params()?;
-        sim::run(&p, &a.spec(), Some(dir))?;
+        sim::run(&p, &a.spec(&p)?, Some(dir))?;
         uam::mcap_log::write_mcap(dir)?;
         Ok(())
     };
+    if trajectory.is_some() {
+        let report = uam::study::run_variants_on(
+            out,
+            &uam::study::trajectory_variants(),
+            &uam::study::trajectory_groups(),
+            jobs,
+            &runner,
+        )?;
+        println!("index: {}", report.index.display());
+        return Ok(ExitCode::SUCCESS);
+    }
     let report = uam::study::study_all(out, jobs, &runner)?;
     println!("index: {}", report.index.display());
     // Links relative to the study directory itself.

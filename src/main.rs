@@ -24,7 +24,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Launch plant, leader and follower as three processes over iceoryx2 (default: Study I).
-    Run(run::RunArgs),
+    Run(Box<run::RunArgs>),
     /// Run a scenario in one process (the same pipeline, lockstep).
     Sim(cmd_sim::SimArgs),
     /// Print the resolved parameters and the model at a state, or its open-loop modes.
@@ -55,6 +55,10 @@ enum StudyWhich {
         /// depend on it.
         #[arg(long, default_value_t = 0)]
         jobs: usize,
+        /// Run the comparisons (object, leader law, beta) on a trajectory file's path instead
+        /// of the paper's three studies.
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
     },
 }
 
@@ -62,13 +66,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         None => run::run(run::RunArgs::default_study1()),
-        Some(Command::Run(a)) => run::run(a),
+        Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {
-            which: StudyWhich::All { out, jobs },
-        }) => cmd_sim::study_all(&out, jobs),
+            which:
+                StudyWhich::All {
+                    out,
+                    trajectory,
+                    jobs,
+                },
+        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs),
     };
     match result {
         Ok(code) => code,

@@ -17,7 +17,7 @@ use std::time::Instant;
 use anyhow::{bail, ensure, Context, Result};
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
-use uam_model::integrate::rk4_step;
+use uam_model::integrate::{physics_step, rk4_step};
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
 use uam_rt::now_ns;
@@ -44,13 +44,19 @@ fn best_of(n: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
     Ok(best)
 }
 
-/// ns of one control period of physics (the plant's sub-steps at its step), best of 5 batches.
-fn period_physics_ns(p: &Params) -> f64 {
+/// The plant's step and sub-steps per period (`physics_dt = "auto"` resolved).
+fn step_of(p: &Params) -> Result<(f64, u32)> {
+    let r = uam_model::modes::modes(&PairModel::new(p));
+    let dt = physics_step(p, r.max_rk4_dt, r.fastest_hz).context("physics step")?;
+    Ok((dt, p.substeps_for(dt)))
+}
+
+/// ns of one control period of physics (the plant's sub-steps at its step), best of 6 batches.
+fn period_physics_ns(p: &Params, dt: f64, substeps: u32) -> f64 {
     let pair = PairModel::new(p);
     let mut pd = PairData::new(&pair);
     let x0 = pair.initial;
     let u = pair.hover_inputs(&mut pd, &x0);
-    let (substeps, dt) = (p.substeps(), p.timing.physics_dt);
     let mut best = f64::INFINITY;
     for _ in 0..6 {
         let (t0, n) = (now_ns(), 2000u64);
@@ -105,20 +111,22 @@ pub fn run(a: &Args) -> Result<()> {
         scenario: ScenarioKind::Study1,
         law: LeaderLaw::Model,
         duration_s: None,
+        trajectory: None,
     };
     let scenario = spec.scenario(&p);
     let periods = (scenario.duration_s * p.timing.control_hz).round();
+    let (dt, substeps) = step_of(&p)?;
     let period_us = 1e6 / p.timing.control_hz;
     println!(
         "uam-bench speed: Study I, rigid, paper preset, {} periods of {period_us} us, {} RK4 sub-steps of {} us; cores {}; load average before: {}",
         periods,
-        p.substeps(),
-        p.timing.physics_dt * 1e6,
+        substeps,
+        dt * 1e6,
         std::thread::available_parallelism().map_or(1, |c| c.get()),
         load()
     );
 
-    let phys_ns = period_physics_ns(&p);
+    let phys_ns = period_physics_ns(&p, dt, substeps);
     let floor_s = phys_ns * 1e-9 * periods;
     let dir = a.out.join("inproc");
     let inproc = best_of(a.repeat, || {

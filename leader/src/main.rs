@@ -23,6 +23,9 @@ struct Args {
     /// study1 | study2 | study3 | hover | step
     #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
     scenario: ScenarioKind,
+    /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
+    #[arg(long)]
+    trajectory: Option<std::path::PathBuf>,
     /// model | baseline
     #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
     controller: LeaderLaw,
@@ -35,10 +38,15 @@ fn main() -> ExitCode {
     let a = Args::parse();
     uam_node::exit((|| {
         let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
+        let trajectory = match &a.trajectory {
+            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, &p)?),
+            None => None,
+        };
         let spec = RunSpec {
             scenario: a.scenario,
             law: a.controller,
             duration_s: a.duration,
+            trajectory,
         };
         let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
         Ok(uam_node::serve_controller(

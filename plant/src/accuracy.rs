@@ -28,7 +28,7 @@ struct Loop {
     leader: uam_control::Leader,
     follower: uam_control::Follower,
     resp: [Responder; 2],
-    accepted: [Option<uam_msg::CommandV1>; 2],
+    accepted: [Option<u64>; 2],
 }
 
 impl Loop {

@@ -7,9 +7,11 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod accuracy;
+pub mod closed_loop;
 pub mod pipeline;
 pub mod plant;
 pub mod record;
 pub mod replay;
+pub mod residual;
 pub mod sim;
 pub mod trajectory;

@@ -70,6 +70,8 @@ pub struct RunSummary {
     pub mode: String,
     pub duration_s: f64,
     pub periods: u64,
+    /// The physics sub-step used (chosen by the plant when `physics_dt = "auto"`), s.
+    pub physics_dt_s: f64,
     pub diverged: bool,
     pub diverged_at_s: Option<f64>,
     /// Fraction of control periods in which either UAM's mixer limited its command.
@@ -86,6 +88,8 @@ pub struct RunSummary {
     /// period.
     pub force_sum_error_max_n: f64,
     pub leader_settling: Vec<Settling>,
+    /// Peak-to-peaks over the last 2 s of each hold segment (see [`crate::residual`]).
+    pub residual_oscillation: Vec<crate::residual::HoldOscillation>,
     pub wall_s: f64,
     pub realtime_factor: f64,
 }
@@ -107,6 +111,7 @@ pub struct Metrics {
     fsum_max: f64,
     /// Per step: last time the leader was outside the band, and whether it is inside now.
     last_outside: [f64; 8],
+    residual: crate::residual::Residual,
 }
 
 impl Metrics {
@@ -129,6 +134,7 @@ impl Metrics {
             fi_max: 0.0,
             fsum_max: 0.0,
             last_outside: [0.0; 8],
+            residual: crate::residual::Residual::new(&scenario),
         }
     }
 
@@ -137,11 +143,16 @@ impl Metrics {
         let t = rec.t;
         let mut pos = [Vector3::zeros(); 2];
         let mut yaw_l = 0.0;
+        let mut ch = [[0.0; 13]; 2];
         for i in 0..2 {
             let s = &rec.states[i];
             let p = Vector3::from(s.position);
             pos[i] = p;
             let (roll, pitch, yaw) = euler(s);
+            ch[i][..3].copy_from_slice(&s.position);
+            ch[i][3..6].copy_from_slice(&rec.commands[i].ref_position);
+            ch[i][6..9].copy_from_slice(&[roll, pitch, yaw]);
+            ch[i][9..13].copy_from_slice(&rec.rotor_speed[i]);
             if i == 0 {
                 yaw_l = yaw;
             }
@@ -165,6 +176,7 @@ impl Metrics {
                 }
             }
         }
+        self.residual.update(t, &ch);
         if rec.saturated[0] || rec.saturated[1] {
             self.sat_any += 1;
         }
@@ -231,6 +243,7 @@ impl Metrics {
             mode: mode.to_string(),
             duration_s: sim_s,
             periods: self.periods,
+            physics_dt_s: plant.physics_dt(),
             diverged: diverged_at.is_some(),
             diverged_at_s: diverged_at,
             saturation_fraction: self.sat_any as f64 / n,
@@ -242,6 +255,7 @@ impl Metrics {
             internal_force_max_n: self.fi_max,
             force_sum_error_max_n: self.fsum_max,
             leader_settling,
+            residual_oscillation: self.residual.report(),
             wall_s,
             realtime_factor: if wall_s > 0.0 {
                 sim_s / wall_s
@@ -264,7 +278,7 @@ impl RunSummary {
             })
             .collect();
         format!(
-            "{} ({} controller, {} object, beta {}, {}): {}\n  leader  rms err {:.3} m, max {:.3} m, settling [{}]\n  follower formation rms {:.3} m, max {:.3} m\n  internal force rms {:.2} N, max {:.2} N; force-sum error max {:.3} N\n  saturation {:.2}% of periods; failsafe entries {}/{}\n  {:.1} s simulated in {:.2} s wall ({:.0}x real time)",
+            "{} ({} controller, {} object, beta {}, {}): {}\n  leader  rms err {:.3} m, max {:.3} m, settling [{}]\n  follower formation rms {:.3} m, max {:.3} m\n  internal force rms {:.2} N, max {:.2} N; force-sum error max {:.3} N\n  saturation {:.2}% of periods; failsafe entries {}/{}\n  {:.1} s simulated in {:.2} s wall ({:.0}x real time), physics step {:.1} us",
             self.scenario,
             self.controller,
             self.object,
@@ -284,7 +298,31 @@ impl RunSummary {
             self.follower.failsafe_entries,
             self.duration_s,
             self.wall_s,
-            self.realtime_factor
+            self.realtime_factor,
+            self.physics_dt_s * 1e6
+        ) + &self.residual_line()
+    }
+
+    /// The last hold's residual oscillation, one line (empty when the scenario has none).
+    fn residual_line(&self) -> String {
+        let Some(h) = self.residual_oscillation.last() else {
+            return String::new();
+        };
+        let f = |o: &crate::residual::Oscillation| {
+            format!(
+                "pos {:.2} mm, ref {:.2} mm, att {:.3} deg, rotors {:.2} %",
+                o.position_m * 1e3,
+                o.reference_m * 1e3,
+                o.attitude_deg,
+                o.rotor_pct
+            )
+        };
+        format!(
+            "\n  residual p2p {:.0}-{:.0} s: leader {}; follower {}",
+            h.from_s,
+            h.to_s,
+            f(&h.leader),
+            f(&h.follower)
         )
     }
 }

@@ -89,6 +89,19 @@ pub struct RunArgs {
     /// Skip the figures made from the trajectory after the run (the MCAP log is still written).
     #[arg(long)]
     pub no_plot: bool,
+    /// Run this command as the follower instead of uam-follower, split at whitespace, e.g.
+    /// "python3 examples/python/follower.py". It is given what uam-follower is given (the
+    /// instance, `--role follower`, parameters, mode and loop flags; never anything of the
+    /// leader's) and must keep its duties (docs/CONTROLLERS.md).
+    #[arg(long, conflicts_with = "follower_bin")]
+    pub follower_cmd: Option<String>,
+    /// Run this binary as the follower instead of uam-follower (e.g. target/release/my-follower).
+    #[arg(long)]
+    pub follower_bin: Option<PathBuf>,
+    /// Run this binary as the leader instead of uam-leader; it gets the leader's flags
+    /// (scenario or trajectory, law, duration) as well.
+    #[arg(long)]
+    pub leader_bin: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -112,6 +125,9 @@ impl RunArgs {
             log_every: 1,
             witness_us: 1000,
             no_plot: false,
+            follower_cmd: None,
+            follower_bin: None,
+            leader_bin: None,
         }
     }
 }

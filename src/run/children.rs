@@ -19,6 +19,8 @@ pub(super) enum Event {
 
 pub(super) struct Proc {
     pub(super) name: &'static str,
+    /// What ran in this slot: the built-in binary or a replacement, with its own arguments.
+    pub(super) command: String,
     pub(super) child: Child,
     pub(super) log: PathBuf,
     pub(super) stats: PathBuf,

@@ -6,6 +6,7 @@ use super::*;
 #[derive(serde::Serialize)]
 pub(super) struct ProcessEntry {
     pub(super) name: &'static str,
+    pub(super) command: String,
     pub(super) pid: u32,
     pub(super) exit: String,
     pub(super) exit_at_s: Option<f64>,
@@ -49,6 +50,7 @@ pub(super) fn collect(
         }
         entries.push(ProcessEntry {
             name: pr.name,
+            command: pr.command.clone(),
             pid: pr.child.id(),
             exit: pr
                 .exit

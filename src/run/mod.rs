@@ -33,7 +33,13 @@ struct ProcessSpec {
     /// plant | leader | follower (the plant role is the sim, replay or bridge binary).
     #[allow(dead_code)]
     role: &'static str,
+    /// The slot's built-in binary: names its log and stats file.
     binary: &'static str,
+    /// What runs: that binary, or a replacement (`--leader-bin`, `--follower-bin`,
+    /// `--follower-cmd`), and the replacement's own leading arguments.
+    program: PathBuf,
+    lead: Vec<String>,
+    /// The slot's flags (the same for a built-in binary and a replacement).
     args: Vec<String>,
 }
 
@@ -91,7 +97,17 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if let Some(f) = &a.bridge_config {
         uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
     }
-    let dir = binaries(&dir, bins)?;
+    // Only the built-in binaries that run are looked for (and built if missing).
+    let dir = binaries(&dir, &builtin(&a, bins))?;
+    let [plant_prog, leader_prog, follower_prog] = programs(&a, &dir, bins)?;
+    // A trajectory file is checked here, so a bad one is one line before anything starts.
+    let trajectory = match &a.scenario.trajectory {
+        Some(f) => {
+            uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
+            Some(std::fs::canonicalize(f).with_context(|| f.display().to_string())?)
+        }
+        None => None,
+    };
 
     let s = |v: &dyn ToString| v.to_string();
     let path = |p: &Path| p.display().to_string();
@@ -111,12 +127,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if let Some(us) = a.spin_us {
         common.extend(["--spin-us".into(), s(&us)]);
     }
-    let mut scen = vec![
-        "--scenario".into(),
-        s(&a.scenario.scenario.name()),
-        "--controller".into(),
-        s(&a.scenario.controller.name()),
-    ];
+    let mut scen: Vec<String> = match &trajectory {
+        Some(f) => vec!["--trajectory".into(), path(f)],
+        None => vec!["--scenario".into(), s(&a.scenario.scenario.name())],
+    };
+    scen.extend(["--controller".into(), s(&a.scenario.controller.name())]);
     if let Some(d) = a.scenario.duration {
         scen.extend(["--duration".into(), s(&d)]);
     }
@@ -166,30 +181,54 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
     }
     // The run's three processes: role, binary, arguments. The plant side alone on CPU 0 (two
-    // cores), both controllers, phase-shifted, on CPU 1.
+    // cores), both controllers, phase-shifted, on CPU 1. Each controller is told its role; the
+    // follower is told nothing of the leader's, whatever program fills its slot.
     let [plant_bin, leader_bin, follower_bin] = bins;
+    let role = |r: &str| vec!["--role".to_string(), r.to_string()];
     let table: [ProcessSpec; 3] = [
         ProcessSpec {
             role: "plant",
             binary: plant_bin,
+            program: plant_prog.0,
+            lead: plant_prog.1,
             args: with(&[&common, &stats_arg(plant_bin), &backend, &cpu(0)]),
         },
         ProcessSpec {
             role: "leader",
             binary: leader_bin,
-            args: with(&[&common, &stats_arg(leader_bin), &scen, &offset, &cpu(1)]),
+            program: leader_prog.0,
+            lead: leader_prog.1,
+            args: with(&[
+                &common,
+                &role("leader"),
+                &stats_arg(leader_bin),
+                &scen,
+                &offset,
+                &cpu(1),
+            ]),
         },
         ProcessSpec {
             role: "follower",
             binary: follower_bin,
-            args: with(&[&common, &stats_arg(follower_bin), &offset, &cpu(1)]),
+            program: follower_prog.0,
+            lead: follower_prog.1,
+            args: with(&[
+                &common,
+                &role("follower"),
+                &stats_arg(follower_bin),
+                &offset,
+                &cpu(1),
+            ]),
         },
     ];
 
     ipc::install_signal_handlers();
+    let what = match &trajectory {
+        Some(f) => format!("trajectory {}", f.display()),
+        None => a.scenario.scenario.name().to_string(),
+    };
     println!(
-        "uam run: {} {} at {} Hz, instance {instance}, output {}",
-        a.scenario.scenario.name(),
+        "uam run: {what} {} at {} Hz, instance {instance}, output {}",
         a.mode.name(),
         p.timing.control_hz,
         out.display()
@@ -202,9 +241,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         let log = logs.join(format!("{name}.log"));
         let _ = std::fs::remove_file(&log);
         let _ = std::fs::remove_file(stats_of(name));
-        match spawn(i, &dir.join(name), &c.args, &log, etx.clone()) {
+        let args: Vec<String> = c.lead.iter().chain(c.args.iter()).cloned().collect();
+        match spawn(i, &c.program, &args, &log, etx.clone()) {
             Ok(child) => procs.push(Proc {
                 name,
+                command: std::iter::once(c.program.display().to_string())
+                    .chain(c.lead.iter().cloned())
+                    .collect::<Vec<_>>()
+                    .join(" "),
                 child,
                 log,
                 stats: stats_of(name),

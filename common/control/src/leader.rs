@@ -12,6 +12,7 @@ use super::{
 use crate::scenario::Scenario;
 use uam_model::params::Params;
 use uam_model::{UamData, UamModel, G};
+use uam_msg::MAX_JOINTS;
 
 #[derive(Debug, Clone)]
 pub struct Leader {
@@ -22,6 +23,8 @@ pub struct Leader {
     scenario: Scenario,
     force_z: LowPass<1>,
     baseline: Baseline,
+    /// Joint torques of the wrench measured at the first state (the arm's load share).
+    tare_joints: Option<[f64; MAX_JOINTS]>,
 }
 
 impl Leader {
@@ -36,6 +39,7 @@ impl Leader {
             scenario,
             force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
             baseline: Baseline::new(p),
+            tare_joints: None,
         }
     }
 
@@ -72,6 +76,7 @@ impl Leader {
             &c.arm_kp,
             &c.arm_kd,
         );
+        let imp = super::joint_impedance(&self.p, m, &q_d, &qd_d);
         let jf = wrench_generalised(&self.model, &mut self.data, &m.force, &m.torque);
         let fz = self.force_z.update(&[m.force.z])[0];
         let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
@@ -93,16 +98,26 @@ impl Leader {
         let compensate = match self.p.object.model {
             uam_model::params::ObjectModel::Rigid => c.reaction_compensation,
             uam_model::params::ObjectModel::Spring => c.reaction_compensation_spring,
+            uam_model::params::ObjectModel::None => c.reaction_compensation,
         };
+        let wr = if c.leader_reaction_wrench { 1.0 } else { 0.0 };
         for k in 0..3 {
             if compensate[k] {
-                u[1 + k] += (reaction[3 + k] - jf[3 + k]) / if k < 2 { la } else { 1.0 };
+                u[1 + k] += (reaction[3 + k] - wr * jf[3 + k]) / if k < 2 { la } else { 1.0 };
             }
+        }
+        let mut cancel = [0.0; MAX_JOINTS];
+        for k in 0..self.model.n {
+            cancel[k] = jf[6 + k];
+        }
+        let tare = *self.tare_joints.get_or_insert(cancel);
+        if !c.leader_arm_wrench_cancel {
+            cancel = tare;
         }
         cmd.u = u;
         for k in 0..self.model.n {
             // eq. (19): cancel what the measured wrench does to the joints.
-            cmd.tau[k] = tau[k] - jf[6 + k];
+            cmd.tau[k] = tau[k] + imp[k] - cancel[k];
         }
         cmd.ref_position = [r.position.x, r.position.y, r.position.z];
         cmd.ref_yaw = r.yaw;
@@ -120,5 +135,21 @@ impl Controller for Leader {
             }
         }
         cmd
+    }
+}
+
+impl super::Internal for Leader {
+    fn internal_states(&self) -> Vec<super::InternalState> {
+        vec![super::InternalState {
+            name: "leader force-z filter".into(),
+            scale: 1.0,
+            named: false,
+        }]
+    }
+    fn internal(&self, out: &mut Vec<f64>) {
+        out.push(self.force_z.y[0]);
+    }
+    fn set_internal(&mut self, x: &[f64]) {
+        self.force_z.y[0] = x[0];
     }
 }

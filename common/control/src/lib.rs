@@ -9,9 +9,11 @@
 
 pub mod baseline;
 pub mod follower;
+pub mod internal;
 pub mod leader;
 pub mod lee;
 pub mod scenario;
+pub mod waypoints;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -26,6 +28,7 @@ pub use scenario::RunSpec;
 const _: () = assert!(MAX_JOINTS == uam_model::MAX_JOINTS);
 
 pub use follower::Follower;
+pub use internal::{Internal, InternalState};
 pub use leader::Leader;
 
 /// Which law flies the leader.
@@ -189,6 +192,23 @@ pub fn computed_torque(
     (tau, [r[0], r[1], r[2], r[3], r[4], r[5]])
 }
 
+/// Joint impedance in torque units around the arm reference (added to computed torque):
+/// `K (q_d - q) + D (qdot_d - qdot)`.
+pub fn joint_impedance(
+    p: &Params,
+    m: &Measured,
+    q_d: &[f64; MAX_JOINTS],
+    qd_d: &[f64; MAX_JOINTS],
+) -> [f64; MAX_JOINTS] {
+    let c = &p.control;
+    let mut tau = [0.0; MAX_JOINTS];
+    for k in 0..p.n_joints() {
+        tau[k] = c.arm_joint_stiffness[k] * (q_d[k] - m.q[k])
+            + c.arm_joint_damping[k] * (qd_d[k] - m.nu[6 + k]);
+    }
+    tau
+}
+
 /// `J^T F`: the generalised force a gripper wrench produces: on the base (force world, torque
 /// body) and on each joint (kinematics must be current).
 pub fn wrench_generalised(
@@ -258,7 +278,7 @@ pub trait Controller {
 
 /// The thrust a HOLD command carries: the UAM's weight plus its half of the object.
 pub fn hover_thrust(p: &Params) -> f64 {
-    (UamModel::new(p).total_mass + p.object.mass / 2.0) * uam_model::G
+    (UamModel::new(p).total_mass + p.load_share_mass()) * uam_model::G
 }
 
 /// Builds the leader and follower of a run.

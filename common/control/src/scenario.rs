@@ -5,6 +5,8 @@ use std::f64::consts::PI;
 
 use uam_model::params::Params;
 
+use crate::waypoints::Trajectory;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScenarioKind {
     /// Hold the start pose.
@@ -20,7 +22,16 @@ pub enum ScenarioKind {
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
+    /// Waypoints from a file (`--trajectory FILE`, [`crate::waypoints`]); its last
+    /// waypoint's time plus [`TRAJECTORY_SETTLE_S`]. Not a `--scenario` choice: the file
+    /// selects it.
+    #[value(skip)]
+    Trajectory,
 }
+
+/// How long a file's path is held after its last waypoint, s (the pair settles; the figures
+/// show that it does).
+pub const TRAJECTORY_SETTLE_S: f64 = 3.0;
 
 impl ScenarioKind {
     pub fn name(self) -> &'static str {
@@ -30,10 +41,11 @@ impl ScenarioKind {
             ScenarioKind::Study2 => "study2",
             ScenarioKind::Study3 => "study3",
             ScenarioKind::Step => "step",
+            ScenarioKind::Trajectory => "trajectory",
         }
     }
 
-    /// Default duration, s.
+    /// Default duration, s (a trajectory's comes from its file: [`Scenario::with_trajectory`]).
     pub fn duration_s(self) -> f64 {
         match self {
             ScenarioKind::Hover => 10.0,
@@ -41,6 +53,20 @@ impl ScenarioKind {
             ScenarioKind::Study2 => 20.0,
             ScenarioKind::Study3 => 20.0,
             ScenarioKind::Step => 6.0,
+            ScenarioKind::Trajectory => TRAJECTORY_SETTLE_S,
+        }
+    }
+
+    /// Segments `[from, to)` in which the leader's reference is constant (the residual
+    /// oscillation is judged at their ends); `to` is clipped to the run's duration.
+    pub fn holds(self) -> &'static [(f64, f64)] {
+        match self {
+            ScenarioKind::Hover | ScenarioKind::Step => &[(0.0, f64::INFINITY)],
+            ScenarioKind::Study1 => &[(0.0, 5.0), (5.0, 10.0), (10.0, f64::INFINITY)],
+            // The yaw turn runs 15-20 s; the hold after it only exists in a longer run.
+            ScenarioKind::Study3 => &[(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (20.0, f64::INFINITY)],
+            // A sinusoid has no hold; a trajectory file's holds are not known here.
+            ScenarioKind::Study2 | ScenarioKind::Trajectory => &[],
         }
     }
 
@@ -73,6 +99,10 @@ pub struct Scenario {
     pub origin: Vector3<f64>,
     pub yaw0: f64,
     pub duration_s: f64,
+    /// The file's path when `kind` is [`ScenarioKind::Trajectory`]. Loaded once per process
+    /// and kept for its lifetime, so a scenario stays a plain `Copy` value the loops pass
+    /// around.
+    pub trajectory: Option<&'static Trajectory>,
 }
 
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
@@ -87,10 +117,25 @@ impl Scenario {
             origin,
             yaw0,
             duration_s: kind.duration_s(),
+            trajectory: None,
+        }
+    }
+
+    /// The path of a trajectory file, held for [`TRAJECTORY_SETTLE_S`] after its end.
+    pub fn with_trajectory(tr: &'static Trajectory, origin: Vector3<f64>, yaw0: f64) -> Scenario {
+        Scenario {
+            kind: ScenarioKind::Trajectory,
+            origin,
+            yaw0,
+            duration_s: tr.end_time() + TRAJECTORY_SETTLE_S,
+            trajectory: Some(tr),
         }
     }
 
     pub fn reference(&self, t: f64) -> Reference {
+        if let Some(tr) = self.trajectory {
+            return tr.reference(&self.origin, self.yaw0, t);
+        }
         let z = Vector3::zeros();
         let step = |t0: f64| if t >= t0 { 1.0 } else { 0.0 };
         let (offset, vel, acc, yaw) = match self.kind {
@@ -126,6 +171,8 @@ impl Scenario {
                 return r;
             }
             ScenarioKind::Step => (Vector3::new(step(0.0), 0.0, 0.0), z, z, 0.0),
+            // Without its file: hold the start pose.
+            ScenarioKind::Trajectory => (z, z, z, 0.0),
         };
         Reference {
             position: self.origin + offset,
@@ -144,15 +191,20 @@ pub struct RunSpec {
     pub law: crate::LeaderLaw,
     /// Overrides the scenario's duration.
     pub duration_s: Option<f64>,
+    /// Fly this file's path instead of `scenario` (`--trajectory FILE`).
+    pub trajectory: Option<&'static Trajectory>,
 }
 
 impl RunSpec {
     pub fn scenario(&self, p: &Params) -> Scenario {
-        let mut s = Scenario::new(
-            self.scenario,
+        let (origin, yaw0) = (
             Vector3::from(p.init.leader_position),
             p.init.yaw_deg.to_radians(),
         );
+        let mut s = match self.trajectory {
+            Some(tr) => Scenario::with_trajectory(tr, origin, yaw0),
+            None => Scenario::new(self.scenario, origin, yaw0),
+        };
         if let Some(d) = self.duration_s {
             s.duration_s = d;
         }
