@@ -116,6 +116,21 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
                 "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {})",
                 r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt
             );
+            // The step in use and the position error it implies over Study I (closed loop,
+            // model-based leader): Richardson from a run at half the step (docs/MODEL.md).
+            let spec = uam_control::RunSpec {
+                scenario: uam_control::scenario::ScenarioKind::Study1,
+                law: uam_control::LeaderLaw::Model,
+                duration_s: None,
+                trajectory: None,
+            };
+            let e = uam_plant::accuracy::step_error(&p, &spec)?;
+            println!(
+                "physics step {:.4e} s ({} per period); implied position error over Study I {:.2e} m (contract 1e-6 m; estimated from a run at half the step)",
+                e.dt_s,
+                p.substeps_for(e.dt_s),
+                e.max_gap_m
+            );
             println!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
             for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {
                 println!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
