@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 
 use crate::plant::{Plant, PlantError};
 use crate::record::{Metrics, RunSummary};
-use crate::trajectory::{spawn_logger, write_header, Row};
+use crate::trajectory::{spawn_batch_logger, write_header, Row, RowBatch, BATCH_ROWS};
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::{make_pair, RunSpec};
 use uam_model::params::Params;
@@ -38,8 +38,8 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
     }
 }
 
-/// Rows the logger queue holds (allocated once, before the loop).
-const LOG_QUEUE: usize = 1024;
+/// Batches the logger queue holds (allocated once, before the loop): 1024 rows.
+const LOG_QUEUE: usize = 1024 / BATCH_ROWS;
 
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
 /// given. A diverged run still returns its summary (with `diverged` set).
@@ -55,8 +55,8 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(io(dir))?;
             let path = dir.join("trajectory.csv");
-            let (tx, rx) = sync_channel::<Row>(LOG_QUEUE);
-            let logger = spawn_logger(path.clone(), p.n_joints(), rx);
+            let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
+            let logger = spawn_batch_logger(path.clone(), p.n_joints(), rx);
             Some((tx, logger, path))
         }
         None => None,
@@ -65,6 +65,7 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
     let n = p.n_joints();
     let mut accepted = [None; 2];
     let mut resp = Role::ALL.map(|r| Responder::new(r, p));
+    let mut batch = RowBatch::EMPTY;
     for _ in 0..plant.ticks_for(scenario.duration_s) {
         let [sl, sf] = plant.begin_tick();
         // The processes' harness answers the same way (no stamps in one process).
@@ -89,7 +90,11 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
             break;
         }
         if let Some((tx, _, _)) = csv.as_ref() {
-            if tx.send(Row::from_record(&rec)).is_err() {
+            if batch.push(Row::from_record(&rec))
+                && tx
+                    .send(std::mem::replace(&mut batch, RowBatch::EMPTY))
+                    .is_err()
+            {
                 // The logger stopped on an I/O error: its result says which.
                 break;
             }
@@ -105,6 +110,10 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
         wall,
     );
     if let Some((tx, logger, path)) = csv {
+        if batch.len > 0 {
+            // An error here shows in the logger's result below.
+            let _ = tx.send(batch);
+        }
         drop(tx);
         match logger.join() {
             Ok(Ok(_)) => {}

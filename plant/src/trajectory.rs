@@ -135,6 +135,54 @@ impl Row {
     }
 }
 
+/// Rows handed to the logger at once: one wake-up of the logger per this many periods.
+pub const BATCH_ROWS: usize = 32;
+
+/// A batch of consecutive rows (a fixed array: sending it copies, never allocates).
+#[derive(Clone, Copy)]
+pub struct RowBatch {
+    pub len: usize,
+    pub rows: [Row; BATCH_ROWS],
+}
+
+impl RowBatch {
+    pub const EMPTY: RowBatch = RowBatch {
+        len: 0,
+        rows: [Row {
+            len: 0,
+            values: [0.0; MAX_COLUMNS],
+        }; BATCH_ROWS],
+    };
+    /// Appends a row; true when the batch is full.
+    pub fn push(&mut self, row: Row) -> bool {
+        self.rows[self.len] = row;
+        self.len += 1;
+        self.len == BATCH_ROWS
+    }
+}
+
+/// [`spawn_logger`] for batches of rows (the in-process pipeline).
+pub fn spawn_batch_logger(
+    path: PathBuf,
+    n_joints: usize,
+    rx: Receiver<RowBatch>,
+) -> JoinHandle<Result<u64, String>> {
+    std::thread::spawn(move || {
+        let io = |e: std::io::Error| format!("{}: {e}", path.display());
+        let mut w = BufWriter::new(File::create(&path).map_err(io)?);
+        write_header(&mut w, n_joints).map_err(io)?;
+        let mut rows = 0u64;
+        for batch in rx {
+            for row in &batch.rows[..batch.len] {
+                row.write_csv(&mut w).map_err(io)?;
+                rows += 1;
+            }
+        }
+        w.flush().map_err(io)?;
+        Ok(rows)
+    })
+}
+
 /// The logger thread: formats and writes the rows it receives, so the simulation thread
 /// never formats a number or touches the file. Returns the rows written.
 pub fn spawn_logger(
