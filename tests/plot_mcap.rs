@@ -384,6 +384,7 @@ fn study_on_several_threads_writes_what_the_serial_run_writes() {
             controller: "model".into(),
             object: "rigid".into(),
             beta: k as f64 * 0.5,
+            preset: "paper".into(),
         })
         .collect();
     let groups = vec![StudyGroup {
