@@ -28,6 +28,8 @@ pub enum ClosedLoopError {
     Plant(#[from] PlantError),
     #[error("the closed-loop Jacobian's Schur decomposition did not converge")]
     Eigen,
+    #[error("timing.actuation_delay_periods = {0}: the closed-loop analysis does not model the actuators' delay line yet (simulate it instead)")]
+    Delay(u32),
 }
 
 /// Eigenvalues through a Schur decomposition with a bounded iteration count (nalgebra's
@@ -163,9 +165,7 @@ impl Loop {
         let [sl, sf] = plant.begin_tick();
         let cl = resp[0].answer(&mut leader, &sl, 0);
         let cf = resp[1].answer(&mut follower, &sf, 0);
-        plant.apply(Role::Leader, Some(&cl));
-        plant.apply(Role::Follower, Some(&cf));
-        plant.advance()?;
+        plant.end_tick([Some(&cl), Some(&cf)]).1?;
         self.tangent.difference(&self.x0, &plant.x, &mut out[..np]);
         let mut after = Vec::with_capacity(self.c0.len());
         leader.internal(&mut after);
@@ -218,6 +218,9 @@ fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f6
 
 /// Linearises the closed loop at hover and reports its modes.
 pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, ClosedLoopError> {
+    if p.timing.actuation_delay_periods > 0 {
+        return Err(ClosedLoopError::Delay(p.timing.actuation_delay_periods));
+    }
     let lp = Loop::new(p, law)?;
     let mut f0 = vec![0.0; lp.dim()];
     lp.map(0, 0.0, &mut f0)?;

@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod accuracy;
+pub mod actuation;
 pub mod closed_loop;
 pub mod pipeline;
 pub mod plant;

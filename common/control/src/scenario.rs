@@ -65,7 +65,7 @@ impl ScenarioKind {
             ScenarioKind::Study1 => &[(0.0, 5.0), (5.0, 10.0), (10.0, f64::INFINITY)],
             // The yaw turn runs 15-20 s; the hold after it only exists in a longer run.
             ScenarioKind::Study3 => &[(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (20.0, f64::INFINITY)],
-            // A sinusoid has no hold; a trajectory file's holds are not known here.
+            // A sinusoid has no hold; a file's final hold depends on the file (not judged yet).
             ScenarioKind::Study2 | ScenarioKind::Trajectory => &[],
         }
     }
