@@ -164,7 +164,7 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
 
 /// `uam study all`: every variant in process, figures, index.md and docs-ready tables; with
 /// a trajectory file, the comparisons on its path ([`uam::study::trajectory_variants`]).
-pub fn study_all(out: &Path, trajectory: Option<&Path>) -> Result<ExitCode> {
+pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<ExitCode> {
     if let Some(f) = trajectory {
         // One line before anything runs if the file is bad.
         let p = ScenarioArgs::study1().params()?;
@@ -190,16 +190,17 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>) -> Result<ExitCode> {
         Ok(())
     };
     if trajectory.is_some() {
-        let report = uam::study::run_variants(
+        let report = uam::study::run_variants_on(
             out,
             &uam::study::trajectory_variants(),
             &uam::study::trajectory_groups(),
+            jobs,
             &runner,
         )?;
         println!("index: {}", report.index.display());
         return Ok(ExitCode::SUCCESS);
     }
-    let report = uam::study::study_all(out, &runner)?;
+    let report = uam::study::study_all(out, jobs, &runner)?;
     println!("index: {}", report.index.display());
     // Links relative to the study directory itself.
     let md = uam::study::results_markdown(out, "")?;

@@ -51,6 +51,10 @@ enum StudyWhich {
     All {
         #[arg(long, default_value = "out/study")]
         out: PathBuf,
+        /// Variants run at once, one pipeline per thread (0: one per core); the outputs do not
+        /// depend on it.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
         /// Run the comparisons (object, leader law, beta) on a trajectory file's path instead
         /// of the paper's three studies.
         #[arg(long)]
@@ -67,8 +71,13 @@ fn main() -> ExitCode {
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {
-            which: StudyWhich::All { out, trajectory },
-        }) => cmd_sim::study_all(&out, trajectory.as_deref()),
+            which:
+                StudyWhich::All {
+                    out,
+                    trajectory,
+                    jobs,
+                },
+        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs),
     };
     match result {
         Ok(code) => code,
