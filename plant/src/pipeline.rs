@@ -11,12 +11,13 @@ use std::time::Instant;
 use nalgebra::Vector3;
 
 use crate::plant::{Plant, PlantError};
-use crate::record::{Metrics, RunSummary};
-use crate::trajectory::{spawn_batch_logger, write_header, Row, RowBatch, BATCH_ROWS};
+use crate::record::{Metrics, RunSummary, TickRecord};
+use crate::trajectory::{spawn_logger, write_header, Row, RowBatch, BATCH_ROWS};
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::{make_pair, RunSpec};
+use uam_model::integrate::IntegrateError;
 use uam_model::params::Params;
-use uam_msg::Role;
+use uam_msg::{CommandV1, Role};
 use uam_node::{screen, Responder};
 
 #[derive(Debug, thiserror::Error)]
@@ -56,13 +57,12 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
             std::fs::create_dir_all(dir).map_err(io(dir))?;
             let path = dir.join("trajectory.csv");
             let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
-            let logger = spawn_batch_logger(path.clone(), p.n_joints(), rx);
+            let logger = spawn_logger(path.clone(), p.n_joints(), rx);
             Some((tx, logger, path))
         }
         None => None,
     };
     let mut diverged = None;
-    let n = p.n_joints();
     let mut accepted = [None; 2];
     let mut resp = Role::ALL.map(|r| Responder::new(r, p));
     let mut batch = RowBatch::EMPTY;
@@ -73,17 +73,7 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
             resp[0].answer(&mut leader, &sl, 0),
             resp[1].answer(&mut follower, &sf, 0),
         ];
-        let [ok_l, ok_f] = [0, 1].map(|i| {
-            screen(
-                &cmds[i],
-                Role::ALL[i],
-                n,
-                &mut accepted[i],
-                &mut plant.stats[i],
-            )
-            .copied()
-        });
-        let (rec, stepped) = plant.end_tick([ok_l.as_ref(), ok_f.as_ref()]);
+        let (rec, stepped) = screened_tick(&mut plant, &cmds, &mut accepted);
         metrics.update(&rec);
         if stepped.is_err() {
             diverged = Some(plant.time_s());
@@ -269,21 +259,33 @@ pub fn open_loop(
             c.tau = table.tau[row_idx][i];
             c.ref_position = plant.last_command[i].ref_position;
         }
-        let [ok_l, ok_f] = [0, 1].map(|i| {
-            screen(
-                &cmds[i],
-                Role::ALL[i],
-                n,
-                &mut accepted[i],
-                &mut plant.stats[i],
-            )
-            .copied()
-        });
-        let (rec, stepped) = plant.end_tick([ok_l.as_ref(), ok_f.as_ref()]);
+        let (rec, stepped) = screened_tick(&mut plant, &cmds, &mut accepted);
         metrics.update(&rec);
         stepped.map_err(|e| e.to_string())?;
         Row::from_record(&rec).write_csv(&mut w)?;
     }
     w.flush()?;
     Ok(())
+}
+
+/// The second half of a tick as the plant-side loop does it: each command screened once
+/// (against the newest accepted one of its role; a rejected one is counted and applied as
+/// missing), then `end_tick`.
+fn screened_tick(
+    plant: &mut Plant,
+    cmds: &[CommandV1; 2],
+    accepted: &mut [Option<u64>; 2],
+) -> (TickRecord, Result<(), IntegrateError>) {
+    let n = plant.n_joints();
+    let [ok_l, ok_f] = [0, 1].map(|i| {
+        screen(
+            &cmds[i],
+            Role::ALL[i],
+            n,
+            &mut accepted[i],
+            &mut plant.stats[i],
+        )
+        .copied()
+    });
+    plant.end_tick([ok_l.as_ref(), ok_f.as_ref()])
 }

@@ -161,43 +161,41 @@ impl RowBatch {
     }
 }
 
-/// [`spawn_logger`] for batches of rows (the in-process pipeline).
-pub fn spawn_batch_logger(
-    path: PathBuf,
-    n_joints: usize,
-    rx: Receiver<RowBatch>,
-) -> JoinHandle<Result<u64, String>> {
-    std::thread::spawn(move || {
-        let io = |e: std::io::Error| format!("{}: {e}", path.display());
-        let mut w = BufWriter::new(File::create(&path).map_err(io)?);
-        write_header(&mut w, n_joints).map_err(io)?;
-        let mut rows = 0u64;
-        for batch in rx {
-            for row in &batch.rows[..batch.len] {
-                row.write_csv(&mut w).map_err(io)?;
-                rows += 1;
-            }
-        }
-        w.flush().map_err(io)?;
-        Ok(rows)
-    })
+/// What the logger thread receives: one row (the `uam-plant` process) or a batch of rows (the
+/// in-process pipeline, which saves a wake-up per row).
+pub trait LoggedRows: Send + 'static {
+    fn rows(&self) -> &[Row];
+}
+
+impl LoggedRows for Row {
+    fn rows(&self) -> &[Row] {
+        std::slice::from_ref(self)
+    }
+}
+
+impl LoggedRows for RowBatch {
+    fn rows(&self) -> &[Row] {
+        &self.rows[..self.len]
+    }
 }
 
 /// The logger thread: formats and writes the rows it receives, so the simulation thread
 /// never formats a number or touches the file. Returns the rows written.
-pub fn spawn_logger(
+pub fn spawn_logger<T: LoggedRows>(
     path: PathBuf,
     n_joints: usize,
-    rx: Receiver<Row>,
+    rx: Receiver<T>,
 ) -> JoinHandle<Result<u64, String>> {
     std::thread::spawn(move || {
         let io = |e: std::io::Error| format!("{}: {e}", path.display());
         let mut w = BufWriter::new(File::create(&path).map_err(io)?);
         write_header(&mut w, n_joints).map_err(io)?;
         let mut rows = 0u64;
-        for row in rx {
-            row.write_csv(&mut w).map_err(io)?;
-            rows += 1;
+        for msg in rx {
+            for row in msg.rows() {
+                row.write_csv(&mut w).map_err(io)?;
+                rows += 1;
+            }
         }
         w.flush().map_err(io)?;
         Ok(rows)
