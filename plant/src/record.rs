@@ -7,7 +7,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::plant::Plant;
-use uam_control::scenario::Scenario;
+use uam_control::scenario::{Scenario, ScenarioKind, STUDY3_YAW_RAD, STUDY3_YAW_START_S};
 use uam_msg::{CommandV1, StateV1};
 use uam_node::PortStats;
 
@@ -88,6 +88,9 @@ pub struct RunSummary {
     /// period.
     pub force_sum_error_max_n: f64,
     pub leader_settling: Vec<Settling>,
+    /// Study III: seconds from the start of the yaw turn until both UAVs' yaw first reach
+    /// 90 % of the commanded turn (None: never, or no turn in this scenario).
+    pub yaw_turn_90_s: Option<f64>,
     /// Peak-to-peaks over the last 2 s of each hold segment (see [`crate::residual`]).
     pub residual_oscillation: Vec<crate::residual::HoldOscillation>,
     pub wall_s: f64,
@@ -111,6 +114,8 @@ pub struct Metrics {
     fsum_max: f64,
     /// Per step: last time the leader was outside the band, and whether it is inside now.
     last_outside: [f64; 8],
+    yaw0: [f64; 2],
+    yaw_90_at: Option<f64>,
     residual: crate::residual::Residual,
 }
 
@@ -119,6 +124,7 @@ impl Metrics {
         let (pl, ql) = plant.pose(0);
         let (pf, _) = plant.pose(1);
         let yaw0 = ql.euler_angles().2;
+        let yaw0_f = plant.pose(1).1.euler_angles().2;
         let offset0 = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw0) * (pf - pl);
         Metrics {
             scenario,
@@ -134,6 +140,8 @@ impl Metrics {
             fi_max: 0.0,
             fsum_max: 0.0,
             last_outside: [0.0; 8],
+            yaw0: [yaw0, yaw0_f],
+            yaw_90_at: None,
             residual: crate::residual::Residual::new(&scenario),
         }
     }
@@ -143,6 +151,7 @@ impl Metrics {
         let t = rec.t;
         let mut pos = [Vector3::zeros(); 2];
         let mut yaw_l = 0.0;
+        let mut turned = true;
         let mut ch = [[0.0; 13]; 2];
         for i in 0..2 {
             let s = &rec.states[i];
@@ -156,6 +165,7 @@ impl Metrics {
             if i == 0 {
                 yaw_l = yaw;
             }
+            turned &= uam_control::wrap(yaw - self.yaw0[i]) >= 0.9 * STUDY3_YAW_RAD;
             let e = (p - Vector3::from(rec.commands[i].ref_position)).norm();
             self.err2[i] += e * e;
             self.err_max[i] = self.err_max[i].max(e);
@@ -175,6 +185,13 @@ impl Metrics {
                     }
                 }
             }
+        }
+        if self.scenario.kind == ScenarioKind::Study3
+            && t >= STUDY3_YAW_START_S
+            && turned
+            && self.yaw_90_at.is_none()
+        {
+            self.yaw_90_at = Some(t - STUDY3_YAW_START_S);
         }
         self.residual.update(t, &ch);
         if rec.saturated[0] || rec.saturated[1] {
@@ -255,6 +272,7 @@ impl Metrics {
             internal_force_max_n: self.fi_max,
             force_sum_error_max_n: self.fsum_max,
             leader_settling,
+            yaw_turn_90_s: self.yaw_90_at,
             residual_oscillation: self.residual.report(),
             wall_s,
             realtime_factor: if wall_s > 0.0 {

@@ -251,6 +251,7 @@ fn previous_law(p: &mut Params) {
         beta: 1.0,
         follower_pitch_torque_gain: 6.0,
         follower_lpf_hz: 10.0,
+        follower_lpf_order: 1,
         follower_max_yaw_rate: 0.5,
         follower_yaw_admittance_gain: 1.0,
         follower_virtual_mass: 0.0,
@@ -264,13 +265,58 @@ fn previous_law(p: &mut Params) {
 
 #[test]
 fn plant_refuses_a_physics_step_above_the_rk4_limit() {
-    let mut p = Params::paper();
+    // The spring object's fastest open-loop mode (575 Hz) limits RK4 to ~0.78 ms: a 1 ms step
+    // is above it and must be refused, one step below it accepted.
+    let mut p = with_object(Params::paper(), ObjectModel::Spring);
     let r = uam_model::modes::modes(&uam_model::pair::PairModel::new(&p));
-    let dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
-    p.timing.physics_dt = PhysicsDt::Seconds(dt);
-    if dt > r.max_rk4_dt {
-        p.timing.control_hz = 500.0;
-        let e = Plant::new(&p).unwrap_err().to_string();
-        assert!(e.contains("stability limit"), "{e}");
+    assert!(
+        r.max_rk4_dt < 1e-3 && r.max_rk4_dt > 0.5e-3,
+        "{}",
+        r.max_rk4_dt
+    );
+    p.timing.physics_dt = PhysicsDt::Seconds(1e-3);
+    let e = Plant::new(&p).unwrap_err().to_string();
+    assert!(e.contains("stability limit"), "{e}");
+    p.timing.physics_dt = PhysicsDt::Seconds(0.5e-3);
+    assert!(Plant::new(&p).is_ok());
+}
+
+/// The spring object at a step far finer than RK4 needs (83 us, no numerical damping left):
+/// the closed loop is still stable. Its ~575 Hz structural mode (seen at 424 Hz through the
+/// 1 kHz sampling) is lightly damped by the object itself (0.0006) and fed by the follower's
+/// admittance through its wrench filter; the second-order filter keeps it inside the circle,
+/// the first-order one of the same cut-off does not (so this test can fail).
+#[test]
+fn the_spring_object_is_stable_at_a_fine_physics_step() {
+    for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
+        let mut p = with_object(preset, ObjectModel::Spring);
+        p.timing.physics_dt = PhysicsDt::Seconds(1e-3 / 12.0);
+        let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+        assert!(
+            r.stable && r.max_abs_z < 1.0 - 1e-5,
+            "{name}: max |z| {}",
+            r.max_abs_z
+        );
+        if name == "paper" {
+            p.control.follower_lpf_order = 1;
+            let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+            assert!(
+                !r.stable,
+                "{name}, first-order filter: max |z| {}",
+                r.max_abs_z
+            );
+        }
     }
+}
+
+/// Study I on the spring object at that fine step flies through without diverging (the loop
+/// used to survive only on RK4's numerical damping at the coarser auto step).
+#[test]
+fn study1_on_the_spring_object_at_a_fine_step_does_not_diverge() {
+    let mut p = with_object(Params::paper(), ObjectModel::Spring);
+    p.timing.physics_dt = PhysicsDt::Seconds(1e-3 / 12.0);
+    let s = run(&p, &spec(ScenarioKind::Study1, LeaderLaw::Model), None).unwrap();
+    assert!(!s.diverged, "diverged at {:?}", s.diverged_at_s);
+    assert!(s.formation_rms_m < 0.015, "{}", s.formation_rms_m);
+    assert!(s.saturation_fraction < 0.01, "{}", s.saturation_fraction);
 }

@@ -8,7 +8,8 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
 use super::{
-    arm_reference, computed_torque, wrench_generalised, Actuation, Controller, LowPass, Measured,
+    arm_reference, computed_torque, wrench_generalised, Actuation, Controller, Measured,
+    WrenchFilter,
 };
 use uam_model::params::Params;
 use uam_model::{UamData, UamModel};
@@ -21,7 +22,7 @@ pub struct Follower {
     gains: LeeGains,
     inertia: Matrix3<f64>,
     dt: f64,
-    wrench: LowPass<6>,
+    wrench: WrenchFilter<6>,
     /// Tare taken at the first state: what the sensor reads while the pair hovers.
     tare: Option<[f64; 6]>,
     p_ref: Vector3<f64>,
@@ -50,7 +51,7 @@ impl Follower {
             },
             inertia: Matrix3::from_diagonal(&Vector3::from(p.uav.inertia)),
             dt,
-            wrench: LowPass::new(c.follower_lpf_hz, dt),
+            wrench: WrenchFilter::new(c.follower_lpf_order, c.follower_lpf_hz, dt),
             tare: None,
             p_ref: Vector3::zeros(),
             tare_torque: Vector3::zeros(),
@@ -172,11 +173,13 @@ impl super::Internal for Follower {
     fn internal_states(&self) -> Vec<super::InternalState> {
         let mut v = Vec::new();
         for n in ["Fx", "Fy", "Fz", "Mx", "My", "Mz"] {
-            v.push(super::InternalState {
-                name: format!("follower {n} filter"),
-                scale: 1.0,
-                named: false,
-            });
+            for s in 0..self.wrench.states_per_channel() {
+                v.push(super::InternalState {
+                    name: format!("follower {n} filter {s}"),
+                    scale: 1.0,
+                    named: false,
+                });
+            }
         }
         for n in ["x", "y", "z"] {
             v.push(super::InternalState {
@@ -200,17 +203,19 @@ impl super::Internal for Follower {
         v
     }
     fn internal(&self, out: &mut Vec<f64>) {
-        out.extend_from_slice(&self.wrench.y);
+        self.wrench.states(out);
         out.extend_from_slice(self.p_ref.as_slice());
         out.push(self.yaw_ref);
         out.extend_from_slice(self.v_ref.as_slice());
         out.push(self.yaw_rate_ref);
     }
     fn set_internal(&mut self, x: &[f64]) {
-        self.wrench.y.copy_from_slice(&x[..6]);
-        self.p_ref = Vector3::new(x[6], x[7], x[8]);
-        self.yaw_ref = x[9];
-        self.v_ref = Vector3::new(x[10], x[11], x[12]);
-        self.yaw_rate_ref = x[13];
+        let n = 6 * self.wrench.states_per_channel();
+        self.wrench.set_states(&x[..n]);
+        let x = &x[n..];
+        self.p_ref = Vector3::new(x[0], x[1], x[2]);
+        self.yaw_ref = x[3];
+        self.v_ref = Vector3::new(x[4], x[5], x[6]);
+        self.yaw_rate_ref = x[7];
     }
 }

@@ -8,6 +8,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod baseline;
+pub mod filter;
 pub mod follower;
 pub mod internal;
 pub mod leader;
@@ -27,6 +28,7 @@ pub use scenario::RunSpec;
 // The message types and the model's workspaces carry the same largest arm.
 const _: () = assert!(MAX_JOINTS == uam_model::MAX_JOINTS);
 
+pub use filter::{LowPass, WrenchFilter};
 pub use follower::Follower;
 pub use internal::{Internal, InternalState};
 pub use leader::Leader;
@@ -46,35 +48,6 @@ impl LeaderLaw {
             LeaderLaw::Model => "model",
             LeaderLaw::Baseline => "baseline",
         }
-    }
-}
-
-/// First-order low-pass, discretised exactly for a fixed step.
-#[derive(Debug, Clone, Copy)]
-pub struct LowPass<const N: usize> {
-    alpha: f64,
-    pub y: [f64; N],
-    primed: bool,
-}
-
-impl<const N: usize> LowPass<N> {
-    pub fn new(cutoff_hz: f64, dt: f64) -> Self {
-        LowPass {
-            alpha: 1.0 - (-2.0 * std::f64::consts::PI * cutoff_hz * dt).exp(),
-            y: [0.0; N],
-            primed: false,
-        }
-    }
-    /// Starts at the first sample, so a tared signal starts at zero.
-    pub fn update(&mut self, x: &[f64; N]) -> [f64; N] {
-        if !self.primed {
-            self.y = *x;
-            self.primed = true;
-        }
-        for k in 0..N {
-            self.y[k] += self.alpha * (x[k] - self.y[k]);
-        }
-        self.y
     }
 }
 

@@ -17,8 +17,11 @@ pub enum ScenarioKind {
     /// y = A (1 - cos(wt)), A = 0.5 m, period 10 s, two periods).
     Study2,
     /// Study III: 0.5 m steps in z, x, y at 0, 5, 10 s, then a yaw command of 45 deg at 15 s,
-    /// shaped as a smoothstep over 5 s (a raw 45 deg step asks for more yaw torque than four
-    /// rotors at hover thrust can give: the mixer then drops yaw in 10% of periods); 20 s.
+    /// shaped as a smoothstep over 8 s, and 3 s of hold; 26 s. Turning the pair drags the
+    /// follower's admittance damper (1/beta) around a 1 m lever: it takes L^2/beta = 1 N m s
+    /// per rad/s of yaw torque at beta = 1, and four rotors at hover thrust give at most
+    /// ~0.195 N m, so the turn's peak rate must stay below ~0.2 rad/s (over 5 s it is 0.236
+    /// and the mixer drops yaw in 1.2% of periods; docs/RESULTS.md).
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
@@ -51,7 +54,7 @@ impl ScenarioKind {
             ScenarioKind::Hover => 10.0,
             ScenarioKind::Study1 => 15.0,
             ScenarioKind::Study2 => 20.0,
-            ScenarioKind::Study3 => 20.0,
+            ScenarioKind::Study3 => 26.0,
             ScenarioKind::Step => 6.0,
             ScenarioKind::Trajectory => TRAJECTORY_SETTLE_S,
         }
@@ -63,8 +66,8 @@ impl ScenarioKind {
         match self {
             ScenarioKind::Hover | ScenarioKind::Step => &[(0.0, f64::INFINITY)],
             ScenarioKind::Study1 => &[(0.0, 5.0), (5.0, 10.0), (10.0, f64::INFINITY)],
-            // The yaw turn runs 15-20 s; the hold after it only exists in a longer run.
-            ScenarioKind::Study3 => &[(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (20.0, f64::INFINITY)],
+            // The yaw turn runs 15-23 s, then the pair holds.
+            ScenarioKind::Study3 => &[(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (23.0, f64::INFINITY)],
             // A sinusoid has no hold; a file's final hold depends on the file (not judged yet).
             ScenarioKind::Study2 | ScenarioKind::Trajectory => &[],
         }
@@ -108,7 +111,8 @@ pub struct Scenario {
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
 pub const STUDY2_PERIOD_S: f64 = 10.0;
 pub const STUDY3_YAW_RAD: f64 = PI / 4.0;
-pub const STUDY3_YAW_RAMP_S: f64 = 5.0;
+pub const STUDY3_YAW_RAMP_S: f64 = 8.0;
+pub const STUDY3_YAW_START_S: f64 = 15.0;
 
 impl Scenario {
     pub fn new(kind: ScenarioKind, origin: Vector3<f64>, yaw0: f64) -> Scenario {
@@ -157,7 +161,7 @@ impl Scenario {
                 )
             }
             ScenarioKind::Study3 => {
-                let tau = ((t - 15.0) / STUDY3_YAW_RAMP_S).clamp(0.0, 1.0);
+                let tau = ((t - STUDY3_YAW_START_S) / STUDY3_YAW_RAMP_S).clamp(0.0, 1.0);
                 let yaw = STUDY3_YAW_RAD * tau * tau * (3.0 - 2.0 * tau);
                 let rate = STUDY3_YAW_RAD * 6.0 * tau * (1.0 - tau) / STUDY3_YAW_RAMP_S;
                 let r = Reference {

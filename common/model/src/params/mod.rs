@@ -247,6 +247,9 @@ pub struct ControlParams {
     pub beta: f64,
     pub follower_pitch_torque_gain: f64,
     pub follower_lpf_hz: f64,
+    /// Order of that low-pass: 1 (first order) or 2 (Butterworth). The second order keeps
+    /// the grasp's structural vibration out of the admittance (docs/MODEL.md).
+    pub follower_lpf_order: u8,
     pub follower_max_yaw_rate: f64,
     /// Yaw row of the admittance: `psidot_d = beta * gain * dM_z` (1: the paper's beta in
     /// rad/s per N m, the same number as in m/s per N).

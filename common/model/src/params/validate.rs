@@ -138,6 +138,22 @@ impl Params {
         positive("control.max_tilt", c.max_tilt)?;
         positive("control.leader_force_lpf_hz", c.leader_force_lpf_hz)?;
         positive("control.follower_lpf_hz", c.follower_lpf_hz)?;
+        if !matches!(c.follower_lpf_order, 1 | 2) {
+            return Err(invalid(
+                "control.follower_lpf_order",
+                format!("{} must be 1 or 2", c.follower_lpf_order),
+            ));
+        }
+        if c.follower_lpf_hz >= 0.5 * self.timing.control_hz {
+            return Err(invalid(
+                "control.follower_lpf_hz",
+                format!(
+                    "{} Hz must be below the Nyquist rate {} Hz of the control loop",
+                    c.follower_lpf_hz,
+                    0.5 * self.timing.control_hz
+                ),
+            ));
+        }
         positive("control.follower_max_yaw_rate", c.follower_max_yaw_rate)?;
         non_negative("control.follower_virtual_mass", c.follower_virtual_mass)?;
         non_negative(
