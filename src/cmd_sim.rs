@@ -124,11 +124,10 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
+    let start = std::time::SystemTime::now();
     let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
     println!("{}", summary.human());
-    {
-        after_run(&a.out, !a.no_plot);
-    }
+    after_run(&a.out, &p, start, !a.no_plot);
     Ok(if summary.diverged {
         ExitCode::from(2)
     } else {
@@ -136,16 +135,16 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     })
 }
 
-/// The MCAP log of a finished run, and its figures unless `--no-plot`; failures here are
-/// reported, not fatal.
-pub fn after_run(dir: &Path, figures: bool) {
+/// The MCAP log of a finished run (log times from its wall-clock `start`), and its figures
+/// unless `--no-plot`; failures here are reported, not fatal.
+pub fn after_run(dir: &Path, p: &Params, start: std::time::SystemTime, figures: bool) {
     if figures {
         match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
             Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
             Err(e) => eprintln!("warning: figures not written: {e:#}"),
         }
     }
-    match uam::mcap_log::write_mcap(dir) {
+    match uam::mcap_log::write_mcap(dir, p, uam::mcap_log::unix_ns(start)) {
         Ok(p) => println!("MCAP log {}", p.display()),
         Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
     }
@@ -185,8 +184,9 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<E
         a.beta = Some(v.beta);
         a.preset = v.preset.clone();
         let p = a.params()?;
+        let start = std::time::SystemTime::now();
         sim::run(&p, &a.spec(&p)?, Some(dir))?;
-        uam::mcap_log::write_mcap(dir)?;
+        uam::mcap_log::write_mcap(dir, &p, uam::mcap_log::unix_ns(start))?;
         Ok(())
     };
     if trajectory.is_some() {

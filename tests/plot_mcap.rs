@@ -255,12 +255,27 @@ fn plot_reports_a_missing_column_in_one_line() {
     assert!(e.starts_with("cannot read") && !e.contains('\n'), "{e}");
 }
 
+/// Wall-clock start the synthetic logs are stamped with (2025-12-08, epoch ns).
+const START_NS: u64 = 1_765_152_000_000_000_000;
+
+/// Messages a topic gets from `rows` rows 1 ms apart: every stride-th row and the last one.
+fn expected_count(topic: &str, rows: usize) -> usize {
+    let [data, scene] = uam::mcap_log::strides(1e-3);
+    let s = if matches!(topic, "/tf" | "/scene") {
+        scene
+    } else {
+        data
+    };
+    rows.div_ceil(s) + usize::from(!(rows - 1).is_multiple_of(s))
+}
+
 #[test]
 fn mcap_reads_back_with_expected_channels_and_counts() {
     let d = tmp("mcap");
     let rows = 1234;
     synthetic_run(&d, rows, "study1", "model", 1.0);
-    let path = write_mcap(&d).unwrap();
+    let p = uam_model::params::Params::paper();
+    let path = write_mcap(&d, &p, START_NS).unwrap();
     assert_eq!(path, d.join("run.mcap"));
 
     let buf = std::fs::read(&path).unwrap();
@@ -271,37 +286,47 @@ fn mcap_reads_back_with_expected_channels_and_counts() {
     expected.sort();
     assert_eq!(topics, expected);
     for c in summary.channels.values() {
-        assert_eq!(c.message_encoding, "json");
+        // Protobuf with its descriptor set as the schema: Foxglove decodes it without plugins.
+        assert_eq!(c.message_encoding, "protobuf", "{}", c.topic);
         let schema = c.schema.as_ref().expect("every channel has a schema");
-        assert_eq!(schema.encoding, "jsonschema");
-        let _: serde_json::Value = serde_json::from_slice(&schema.data).expect("schema is JSON");
+        assert_eq!(schema.encoding, "protobuf");
+        let want = match c.topic.as_str() {
+            "/tf" => "foxglove.FrameTransforms",
+            "/scene" => "foxglove.SceneUpdate",
+            "/object" => "object.Object",
+            t if t.ends_with("/state") => "uamstate.UamState",
+            _ => "uamcommand.UamCommand",
+        };
+        assert_eq!(schema.name, want);
     }
-    assert_eq!(
-        summary.stats.as_ref().unwrap().message_count,
-        (rows * CHANNELS.len()) as u64
-    );
+    let total: usize = CHANNELS.iter().map(|t| expected_count(t, rows)).sum();
+    assert_eq!(summary.stats.as_ref().unwrap().message_count, total as u64);
 
     let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
     let mut last_time = std::collections::BTreeMap::<String, u64>::new();
+    let end_ns = START_NS + ((rows - 1) as f64 * 1e-3 * 1e9).round() as u64;
     for m in mcap::MessageStream::new(&buf).unwrap() {
         let m = m.unwrap();
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        assert!(
+            (START_NS..=end_ns).contains(&m.log_time),
+            "log time {} is the wall-clock start + sim time",
+            m.log_time
+        );
         if m.channel.topic == "/tf" {
-            let tf = v["transforms"].as_array().unwrap();
-            assert_eq!(tf.len(), uam::mcap_log::FRAMES.len());
-            let ts = &tf[0]["timestamp"];
-            let ns = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
-            assert_eq!(m.log_time, ns, "transform stamps are the log time");
-        } else {
-            let t = v["t"].as_f64().unwrap();
+            let tf = <foxglove::messages::FrameTransforms as prost::Message>::decode(&m.data[..])
+                .unwrap();
+            assert_eq!(tf.transforms.len(), uam::viz::scene::all_frames(2).len());
+            let ts = tf.transforms[0].timestamp.unwrap();
             assert_eq!(
                 m.log_time,
-                (t * 1e9).round() as u64,
-                "log time is sim time in ns"
+                ts.total_nanos(),
+                "transform stamps are the log time"
             );
-        }
-        if m.channel.topic == "/leader/state" {
-            assert_eq!(v["q"].as_array().unwrap().len(), 2);
+        } else if m.channel.topic != "/scene" {
+            // Field 1 of every typed message is `t` (a double: tag 0x09, 8 bytes LE).
+            assert_eq!(m.data[0], 0x09, "{}", m.channel.topic);
+            let t = f64::from_le_bytes(m.data[1..9].try_into().unwrap());
+            assert_eq!(m.log_time, START_NS + (t * 1e9).round() as u64);
         }
         let last = last_time.entry(m.channel.topic.clone()).or_insert(0);
         assert!(m.log_time >= *last);
@@ -309,7 +334,9 @@ fn mcap_reads_back_with_expected_channels_and_counts() {
         *per_topic.entry(m.channel.topic.clone()).or_insert(0) += 1;
     }
     assert_eq!(per_topic.len(), CHANNELS.len());
-    assert!(per_topic.values().all(|&n| n == rows), "{per_topic:?}");
+    for (t, n) in &per_topic {
+        assert_eq!(*n, expected_count(t, rows), "{t}");
+    }
     assert_eq!(uam::mcap_log::count_messages(&path).unwrap(), per_topic);
 }
 
@@ -451,8 +478,12 @@ fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
         &plot_runs(&[d.to_path_buf(), other.to_path_buf()], &d.join("cmp")).unwrap(),
         5,
     );
-    let counts = uam::mcap_log::count_messages(&write_mcap(&d).unwrap()).unwrap();
-    assert!(counts.values().all(|&n| n == 501), "{counts:?}");
+    let p = uam_model::params::Params::paper();
+    let counts = uam::mcap_log::count_messages(&write_mcap(&d, &p, START_NS).unwrap()).unwrap();
+    assert!(
+        counts.iter().all(|(t, &n)| n == expected_count(t, 501)),
+        "{counts:?}"
+    );
 }
 
 /// The same checks on a real (short) `uam sim` run, which plots and logs at its end.
@@ -484,7 +515,7 @@ fn a_real_uam_sim_run_leaves_figures_and_a_readable_mcap() {
     expected.sort();
     assert_eq!(topics, expected);
     assert!(
-        counts.values().all(|&n| n == rows),
+        counts.iter().all(|(t, &n)| n == expected_count(t, rows)),
         "{counts:?} vs {rows} rows"
     );
 }

@@ -228,6 +228,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         out.display()
     );
     let t0 = Instant::now();
+    let started = std::time::SystemTime::now();
     let (etx, erx): (Sender<Event>, Receiver<Event>) = channel();
     let mut procs: Vec<Proc> = Vec::new();
     for (i, c) in table.iter().enumerate() {
@@ -289,7 +290,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // The MCAP log is made from the trajectory's complete lines, so it is finalised whatever
     // ended the run (also with --no-plot); figures only for a run that ran (not after Ctrl-C).
     if a.plant == PlantKind::Sim && out.join("trajectory.csv").is_file() {
-        crate::cmd_sim::after_run(out, !a.no_plot && !stopped && failure.is_none());
+        crate::cmd_sim::after_run(
+            out,
+            &p,
+            started,
+            !a.no_plot && !stopped && failure.is_none(),
+        );
     }
     result
 }

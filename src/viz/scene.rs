@@ -1,0 +1,483 @@
+//! What Foxglove's 3D panel draws, built from one [`Sample`] and the model's geometry:
+//! `foxglove.FrameTransforms` (each UAV, every arm link, the gripper and the beam) and a
+//! `foxglove.SceneUpdate` (quadrotor body, four rotors, arm links as cylinders, gripper, the beam
+//! as a box, the gripper wrenches as arrows). The entities sit in their own frames, so the
+//! transforms move them; only the rotor colours and the wrench arrows change with the data.
+
+use foxglove::messages::{
+    ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, Duration, FrameTransform,
+    FrameTransforms, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive,
+    Timestamp, Vector3 as FgVec3,
+};
+use nalgebra::{Unit, UnitQuaternion, Vector3};
+
+use super::row::Sample;
+use uam_model::params::Params;
+use uam_model::{kinematics, UamData, UamModel, MAX_JOINTS};
+
+/// Arrow length per newton of gripper force, m/N.
+pub const FORCE_SCALE_M_PER_N: f64 = 0.05;
+/// Arrow length per newton metre of gripper torque, m/(N m).
+pub const TORQUE_SCALE_M_PER_NM: f64 = 0.5;
+
+/// The two UAMs' frame prefixes (and their `/tf` parents' children).
+pub const UAMS: [&str; 2] = ["leader", "follower"];
+
+/// Frame names of one UAM with `n` joints: body, link1..linkn, gripper.
+pub fn uam_frames(uam: &str, n: usize) -> Vec<String> {
+    let mut f = vec![uam.to_string()];
+    f.extend((1..=n).map(|k| format!("{uam}/link{k}")));
+    f.push(format!("{uam}/gripper"));
+    f
+}
+
+/// Every frame on `/tf`, in the order each message lists them.
+pub fn all_frames(n: usize) -> Vec<String> {
+    let mut f: Vec<String> = UAMS.iter().flat_map(|u| uam_frames(u, n)).collect();
+    f.push("beam".into());
+    f
+}
+
+/// The fixed geometry and a kinematics workspace (one per writer; nothing allocated per row
+/// but the messages themselves).
+pub struct SceneBuilder {
+    model: UamModel,
+    data: Box<UamData>,
+    frames: Vec<String>,
+    beam_length: f64,
+    beam_section: f64,
+    has_beam: bool,
+    /// Cylinder of each link in its own frame: from the joint to the next joint (or the tool).
+    link_ends: [Vector3<f64>; MAX_JOINTS],
+}
+
+fn v3(v: &Vector3<f64>) -> FgVec3 {
+    FgVec3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+fn quat(q: &UnitQuaternion<f64>) -> Quaternion {
+    Quaternion {
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
+    }
+}
+
+fn pose(p: Vector3<f64>, q: UnitQuaternion<f64>) -> Option<Pose> {
+    Some(Pose {
+        position: Some(v3(&p)),
+        orientation: Some(quat(&q)),
+    })
+}
+
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+/// The rotation taking `from` onto `to` (unit or not); identity for a zero vector.
+fn align(from: Vector3<f64>, to: Vector3<f64>) -> UnitQuaternion<f64> {
+    if to.norm() < 1e-12 {
+        return UnitQuaternion::identity();
+    }
+    UnitQuaternion::rotation_between(&from, &to).unwrap_or_else(|| {
+        // Antiparallel: half a turn about any axis normal to `from`.
+        let n = from
+            .cross(&Vector3::x())
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::y());
+        UnitQuaternion::from_axis_angle(&Unit::new_normalize(n), std::f64::consts::PI)
+    })
+}
+
+/// A cylinder from `a` to `b` in the entity's frame.
+fn rod(a: Vector3<f64>, b: Vector3<f64>, diameter: f64, color: Option<Color>) -> CylinderPrimitive {
+    let d = b - a;
+    CylinderPrimitive {
+        pose: pose((a + b) / 2.0, align(Vector3::z(), d)),
+        size: Some(FgVec3 {
+            x: diameter,
+            y: diameter,
+            z: d.norm(),
+        }),
+        bottom_scale: 1.0,
+        top_scale: 1.0,
+        color,
+    }
+}
+
+/// Rotor k's position in the body frame (plus configuration): with eq. (24),
+/// `U2 = b(w4^2 - w2^2)` is the roll torque (rotor 4 at +y, 2 at -y) and
+/// `U3 = b(w1^2 - w3^2)` the pitch torque (rotor 1 at -x, 3 at +x, since tau_y = -x F).
+pub fn rotor_position(k: usize, arm: f64) -> Vector3<f64> {
+    match k {
+        0 => Vector3::new(-arm, 0.0, 0.0),
+        1 => Vector3::new(0.0, -arm, 0.0),
+        2 => Vector3::new(arm, 0.0, 0.0),
+        _ => Vector3::new(0.0, arm, 0.0),
+    }
+}
+
+/// Seconds and nanoseconds of an epoch time in ns.
+pub fn stamp(ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (ns / 1_000_000_000) as u32,
+        (ns % 1_000_000_000) as u32,
+    ))
+}
+
+const UAM_COLOR: [[f64; 3]; 2] = [[0.12, 0.47, 0.71], [1.0, 0.5, 0.05]];
+
+impl SceneBuilder {
+    pub fn new(p: &Params) -> SceneBuilder {
+        let model = UamModel::new(p);
+        let n = model.n;
+        let mut link_ends = [Vector3::zeros(); MAX_JOINTS];
+        for (k, end) in link_ends.iter_mut().enumerate().take(n) {
+            *end = if k + 1 < n {
+                model.links[k + 1].offset
+            } else {
+                model.tool
+            };
+        }
+        SceneBuilder {
+            data: Box::new(UamData::new(&model)),
+            model,
+            frames: all_frames(n),
+            beam_length: p.object.length,
+            beam_section: p.object.section,
+            has_beam: p.object.model != uam_model::params::ObjectModel::None,
+            link_ends,
+        }
+    }
+
+    pub fn n_joints(&self) -> usize {
+        self.model.n
+    }
+
+    /// The gripper's world position of UAM `i` in `s`.
+    pub fn gripper(&mut self, s: &Sample, i: usize) -> Vector3<f64> {
+        let u = &s.sides[i];
+        let att = UnitQuaternion::from_euler_angles(u.rpy[0], u.rpy[1], u.rpy[2]);
+        kinematics(
+            &self.model,
+            &mut self.data,
+            &Vector3::from(u.position),
+            &att,
+            &u.q,
+        );
+        self.data.tool_position
+    }
+
+    /// The beam's orientation: its long (x) axis along the line from the follower's gripper to
+    /// the leader's (the trajectory holds the beam's position only; its roll about that line is
+    /// not drawn).
+    pub fn beam_rotation(&mut self, s: &Sample) -> UnitQuaternion<f64> {
+        let d = self.gripper(s, 0) - self.gripper(s, 1);
+        align(Vector3::x(), d)
+    }
+
+    /// Every frame's transform to its parent at `ns` (epoch ns).
+    pub fn transforms(&mut self, s: &Sample, ns: u64) -> FrameTransforms {
+        let n = self.model.n;
+        let mut out = Vec::with_capacity(self.frames.len());
+        let mut f = 0;
+        let mut push = |out: &mut Vec<FrameTransform>, parent: &str, p, q| {
+            out.push(FrameTransform {
+                timestamp: stamp(ns),
+                parent_frame_id: parent.to_string(),
+                child_frame_id: self.frames[f].clone(),
+                translation: Some(v3(&p)),
+                rotation: Some(quat(&q)),
+            });
+            f += 1;
+        };
+        for u in &s.sides {
+            let att = UnitQuaternion::from_euler_angles(u.rpy[0], u.rpy[1], u.rpy[2]);
+            push(&mut out, "world", Vector3::from(u.position), att);
+            for k in 0..n {
+                let l = &self.model.links[k];
+                let parent = out[out.len() - 1].child_frame_id.clone();
+                let rot = UnitQuaternion::from_axis_angle(&Unit::new_normalize(l.axis), u.q[k]);
+                push(&mut out, &parent, l.offset, rot);
+            }
+            let parent = out[out.len() - 1].child_frame_id.clone();
+            push(
+                &mut out,
+                &parent,
+                self.model.tool,
+                UnitQuaternion::identity(),
+            );
+        }
+        let beam = self.beam_rotation(s);
+        out.push(FrameTransform {
+            timestamp: stamp(ns),
+            parent_frame_id: "world".into(),
+            child_frame_id: "beam".into(),
+            translation: Some(v3(&Vector3::from(s.beam_position))),
+            rotation: Some(quat(&beam)),
+        });
+        FrameTransforms { transforms: out }
+    }
+
+    /// The drawing at `ns`: each entity replaces the one of the same id.
+    pub fn scene(&mut self, s: &Sample, ns: u64) -> SceneUpdate {
+        let n = self.model.n;
+        let arm = self.model.arm_length;
+        let mut entities = Vec::new();
+        let entity = |frame: &str, id: &str| SceneEntity {
+            timestamp: stamp(ns),
+            frame_id: frame.to_string(),
+            id: id.to_string(),
+            lifetime: Some(Duration::new(0, 0)),
+            frame_locked: true,
+            ..SceneEntity::default()
+        };
+        for (i, name) in UAMS.iter().enumerate() {
+            let [r, g, b] = UAM_COLOR[i];
+            let u = &s.sides[i];
+            // Body: a flat box, two crossed arms, a rotor disc at each tip whose colour goes
+            // from grey (stopped) to the UAM's colour (at the speed limit).
+            let mut body = entity(name, &format!("{name}/body"));
+            body.cubes.push(CubePrimitive {
+                pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
+                size: Some(FgVec3 {
+                    x: 0.3 * arm,
+                    y: 0.3 * arm,
+                    z: 0.06,
+                }),
+                color: rgba(r, g, b, 1.0),
+            });
+            for k in [0, 1] {
+                body.cylinders.push(rod(
+                    rotor_position(k, arm),
+                    rotor_position(k + 2, arm),
+                    0.015,
+                    rgba(0.2, 0.2, 0.2, 1.0),
+                ));
+            }
+            entities.push(body);
+            let mut rotors = entity(name, &format!("{name}/rotors"));
+            for k in 0..4 {
+                let c = rotor_position(k, arm);
+                let f = (u.rotors[k] / self.model.max_rotor_speed).clamp(0.0, 1.0);
+                let mix = |x: f64| 0.6 * (1.0 - f) + x * f;
+                rotors.cylinders.push(CylinderPrimitive {
+                    pose: pose(c + Vector3::new(0.0, 0.0, 0.03), UnitQuaternion::identity()),
+                    size: Some(FgVec3 {
+                        x: 0.8 * arm,
+                        y: 0.8 * arm,
+                        z: 0.01,
+                    }),
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color: rgba(mix(r), mix(g), mix(b), 0.6),
+                });
+            }
+            entities.push(rotors);
+            for k in 0..n {
+                let frame = format!("{name}/link{}", k + 1);
+                let mut link = entity(&frame, &frame);
+                link.cylinders.push(rod(
+                    Vector3::zeros(),
+                    self.link_ends[k],
+                    0.02,
+                    rgba(0.35, 0.35, 0.35, 1.0),
+                ));
+                link.spheres.push(SpherePrimitive {
+                    pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
+                    size: Some(FgVec3 {
+                        x: 0.035,
+                        y: 0.035,
+                        z: 0.035,
+                    }),
+                    color: rgba(0.1, 0.1, 0.1, 1.0),
+                });
+                entities.push(link);
+            }
+            let frame = format!("{name}/gripper");
+            let mut gripper = entity(&frame, &frame);
+            gripper.spheres.push(SpherePrimitive {
+                pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
+                size: Some(FgVec3 {
+                    x: 0.05,
+                    y: 0.05,
+                    z: 0.05,
+                }),
+                color: rgba(r, g, b, 1.0),
+            });
+            entities.push(gripper);
+            // The wrench on the gripper (world axes, at the gripper), arrows scaled in N and N m.
+            let at = self.gripper(s, i);
+            let mut wrench = entity("world", &format!("{name}/wrench"));
+            wrench.frame_locked = false;
+            for (v, scale, color, label) in [
+                (u.force, FORCE_SCALE_M_PER_N, rgba(0.85, 0.1, 0.1, 1.0), "N"),
+                (
+                    u.torque,
+                    TORQUE_SCALE_M_PER_NM,
+                    rgba(0.5, 0.1, 0.7, 1.0),
+                    "N m",
+                ),
+            ] {
+                let v = Vector3::from(v);
+                let len = v.norm() * scale;
+                if !len.is_finite() || len < 1e-4 {
+                    continue;
+                }
+                let head = (0.25 * len).min(0.06);
+                wrench.arrows.push(ArrowPrimitive {
+                    pose: pose(at, align(Vector3::x(), v)),
+                    shaft_length: (len - head).max(0.0),
+                    shaft_diameter: 0.012,
+                    head_length: head,
+                    head_diameter: 0.03,
+                    color,
+                });
+                if label == "N" {
+                    wrench.texts.push(TextPrimitive {
+                        pose: pose(at + v * scale, UnitQuaternion::identity()),
+                        billboard: true,
+                        font_size: 14.0,
+                        scale_invariant: true,
+                        color,
+                        text: format!("{:.1} {label}", v.norm()),
+                    });
+                }
+            }
+            entities.push(wrench);
+        }
+        if self.has_beam {
+            let mut beam = entity("beam", "beam");
+            let side = self.beam_section.max(0.02);
+            beam.cubes.push(CubePrimitive {
+                pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
+                size: Some(FgVec3 {
+                    x: self.beam_length,
+                    y: side,
+                    z: side,
+                }),
+                color: rgba(0.55, 0.4, 0.25, 1.0),
+            });
+            entities.push(beam);
+        }
+        SceneUpdate {
+            deletions: vec![],
+            entities,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Matrix3;
+
+    fn sample(rpy: [f64; 3], q: [f64; 2]) -> Sample {
+        let mut s = Sample {
+            n_joints: 2,
+            ..Sample::default()
+        };
+        for (i, u) in s.sides.iter_mut().enumerate() {
+            u.position = [0.3, 0.5 - i as f64, 2.0];
+            u.rpy = rpy;
+            u.q[..2].copy_from_slice(&q);
+            u.force = [1.0, -2.0, 3.0];
+        }
+        s
+    }
+
+    fn iso(t: &FrameTransform) -> nalgebra::Isometry3<f64> {
+        let (p, q) = (t.translation.unwrap(), t.rotation.unwrap());
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(p.x, p.y, p.z),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
+        )
+    }
+
+    #[test]
+    fn body_rotation_is_the_zyx_euler_attitude() {
+        let (r, p, y) = (0.3_f64, -0.2_f64, 1.1_f64);
+        let mut b = SceneBuilder::new(&Params::paper());
+        let tf = b.transforms(&sample([r, p, y], [1.2, 0.3]), 7);
+        let from_q = iso(&tf.transforms[0])
+            .rotation
+            .to_rotation_matrix()
+            .into_inner();
+        let (sr, cr) = r.sin_cos();
+        let (sp, cp) = p.sin_cos();
+        let (sy, cy) = y.sin_cos();
+        #[rustfmt::skip]
+        let zyx = Matrix3::new(
+            cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr,
+        );
+        assert!((from_q - zyx).abs().max() < 1e-12, "{from_q} vs {zyx}");
+        assert_eq!(tf.transforms[0].timestamp.unwrap().total_nanos(), 7);
+    }
+
+    #[test]
+    fn the_frame_tree_puts_each_gripper_where_the_kinematics_does() {
+        let mut b = SceneBuilder::new(&Params::paper());
+        let s = sample([0.1, -0.3, 0.7], [1.4, -0.6]);
+        let tf = b.transforms(&s, 0);
+        let names: Vec<&str> = tf
+            .transforms
+            .iter()
+            .map(|t| t.child_frame_id.as_str())
+            .collect();
+        assert_eq!(names, all_frames(2));
+        for (i, uam) in UAMS.iter().enumerate() {
+            // Compose child-to-parent transforms up to the world.
+            let mut frame = format!("{uam}/gripper");
+            let mut pose = nalgebra::Isometry3::identity();
+            while frame != "world" {
+                let t = tf
+                    .transforms
+                    .iter()
+                    .find(|t| t.child_frame_id == frame)
+                    .unwrap();
+                pose = iso(t) * pose;
+                frame = t.parent_frame_id.clone();
+            }
+            let want = b.gripper(&s, i);
+            assert!(
+                (pose.translation.vector - want).norm() < 1e-12,
+                "{uam}: {} vs {want}",
+                pose.translation.vector
+            );
+        }
+        // The beam's long axis runs from the follower's gripper to the leader's.
+        let beam = iso(tf.transforms.last().unwrap());
+        let d = (b.gripper(&s, 0) - b.gripper(&s, 1)).normalize();
+        assert!((beam.rotation * Vector3::x() - d).norm() < 1e-12);
+    }
+
+    #[test]
+    fn wrench_arrows_are_scaled_in_newtons() {
+        let mut b = SceneBuilder::new(&Params::paper());
+        let s = sample([0.0; 3], [1.5, 0.0]);
+        let scene = b.scene(&s, 0);
+        let w = scene
+            .entities
+            .iter()
+            .find(|e| e.id == "leader/wrench")
+            .unwrap();
+        let f = w.arrows[0].shaft_length + w.arrows[0].head_length;
+        let norm = 14f64.sqrt();
+        assert!((f - norm * FORCE_SCALE_M_PER_N).abs() < 1e-12, "{f}");
+        let rotors = scene
+            .entities
+            .iter()
+            .find(|e| e.id == "follower/rotors")
+            .unwrap();
+        assert_eq!(rotors.cylinders.len(), 4);
+        let beam = scene.entities.iter().find(|e| e.id == "beam").unwrap();
+        assert_eq!(beam.cubes[0].size.unwrap().x, Params::paper().object.length);
+    }
+}

@@ -1,0 +1,175 @@
+//! A real Study I run's MCAP read back with the mcap reader: the well-known Foxglove channels
+//! decode, the beam's frame rotates over the run, log times are wall-clock epoch ns, and the
+//! typed channels' schemas name the fields the Plot panel reads.
+
+use std::collections::BTreeSet;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use foxglove::messages::{FrameTransforms, SceneUpdate};
+use prost::Message;
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+#[test]
+fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
+    let d = std::env::temp_dir().join(format!("uam-test-fox-mcap-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    let before = now_ns();
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+        .args(["sim", "--no-plot", "--out"])
+        .arg(&d)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "uam sim failed: {status}");
+    let after = now_ns();
+    let buf = std::fs::read(d.join("run.mcap")).unwrap();
+
+    let summary = mcap::Summary::read(&buf).unwrap().expect("summary section");
+    // Each channel's schema is a protobuf FileDescriptorSet: the field names it declares.
+    fn names(m: &prost_types::DescriptorProto, out: &mut BTreeSet<String>) {
+        out.extend(m.field.iter().filter_map(|f| f.name.clone()));
+        m.nested_type.iter().for_each(|n| names(n, out));
+    }
+    let mut fields_of = std::collections::BTreeMap::new();
+    for c in summary.channels.values() {
+        let schema = c.schema.as_ref().unwrap();
+        let fds = prost_types::FileDescriptorSet::decode(&schema.data[..]).unwrap();
+        let mut fields = BTreeSet::new();
+        for m in fds.file.iter().flat_map(|f| &f.message_type) {
+            names(m, &mut fields);
+        }
+        fields_of.insert(c.topic.clone(), fields.clone());
+        if c.topic == "/leader/command" {
+            for f in [
+                "t",
+                "reference_position",
+                "tracking_error",
+                "tracking_error_norm",
+                "rotor_speeds",
+                "x",
+                "y",
+                "z",
+            ] {
+                assert!(fields.contains(f), "no field `{f}` in {fields:?}");
+            }
+        }
+    }
+
+    let mut first_beam: Option<nalgebra::UnitQuaternion<f64>> = None;
+    let mut max_turn: f64 = 0.0;
+    let (mut tfs, mut scenes) = (0, 0);
+    let mut first_log = u64::MAX;
+    let mut last_log = 0;
+    for m in mcap::MessageStream::new(&buf).unwrap() {
+        let m = m.unwrap();
+        // The run's wall-clock start + sim time: inside [before, after + 15 s of sim time].
+        assert!(
+            m.log_time >= before && m.log_time <= after + 15_000_000_000,
+            "log time {} outside [{before}, {after} + 15 s]",
+            m.log_time
+        );
+        first_log = first_log.min(m.log_time);
+        last_log = last_log.max(m.log_time);
+        match m.channel.topic.as_str() {
+            "/tf" => {
+                tfs += 1;
+                let tf = FrameTransforms::decode(&m.data[..]).unwrap();
+                assert_eq!(
+                    tf.transforms.len(),
+                    9,
+                    "2 x (body, 2 links, gripper) + beam"
+                );
+                let b = tf
+                    .transforms
+                    .iter()
+                    .find(|t| t.child_frame_id == "beam")
+                    .unwrap();
+                assert_eq!(b.parent_frame_id, "world");
+                let q = b.rotation.unwrap();
+                let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    q.w, q.x, q.y, q.z,
+                ));
+                let q0 = *first_beam.get_or_insert(q);
+                max_turn = max_turn.max(q0.angle_to(&q));
+            }
+            "/scene" => {
+                scenes += 1;
+                let s = SceneUpdate::decode(&m.data[..]).unwrap();
+                let ids: BTreeSet<&str> = s.entities.iter().map(|e| e.id.as_str()).collect();
+                for id in [
+                    "leader/body",
+                    "leader/rotors",
+                    "leader/link1",
+                    "leader/link2",
+                    "leader/gripper",
+                    "leader/wrench",
+                    "follower/body",
+                    "follower/wrench",
+                    "beam",
+                ] {
+                    assert!(ids.contains(id), "no entity {id} in {ids:?}");
+                }
+            }
+            _ => {}
+        }
+    }
+    // 15 s of Study I: /tf and /scene at the file's scene rate.
+    let want = (15.0 * uam::mcap_log::SCENE_HZ) as usize;
+    assert!(tfs >= want && scenes >= want, "{tfs} /tf, {scenes} /scene");
+    assert!(
+        (last_log - first_log) as f64 > 14.9e9,
+        "log times span the run"
+    );
+    // The beam lies along the line from the follower's gripper to the leader's: +y at the
+    // start (the follower starts one beam length along -y), not the world's orientation.
+    let x0 = first_beam.unwrap() * nalgebra::Vector3::x();
+    assert!(
+        x0.angle(&nalgebra::Vector3::y()).to_degrees() < 2.0,
+        "beam axis at start {x0}"
+    );
+    // The pair's steps tilt and turn that line (a few tenths of a degree in Study I, as the
+    // grasps drag the follower along): the beam's frame rotates over the run.
+    assert!(
+        max_turn.to_degrees() > 0.05,
+        "beam turned only {:.3} deg",
+        max_turn.to_degrees()
+    );
+    eprintln!("beam turned up to {:.2} deg", max_turn.to_degrees());
+
+    // Every plot of the shipped layout names a channel of the file and fields its schema has.
+    let layout: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/docs/foxglove/uam-layout.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let mut plotted = 0;
+    for (id, panel) in layout["configById"].as_object().unwrap() {
+        for p in panel["paths"].as_array().into_iter().flatten() {
+            let path = p["value"].as_str().unwrap();
+            let (topic, rest) = path.split_once('.').unwrap();
+            let fields = fields_of
+                .get(topic)
+                .unwrap_or_else(|| panic!("{id}: no channel {topic}"));
+            for f in rest.split('.') {
+                let f = f.split('[').next().unwrap();
+                assert!(fields.contains(f), "{id}: {path}: no field `{f}`");
+            }
+            plotted += 1;
+        }
+    }
+    assert!(plotted >= 10, "{plotted} plotted paths");
+    let topics = layout["configById"]["3D!pair"]["topics"]
+        .as_object()
+        .unwrap();
+    assert!(topics.contains_key("/scene") && topics.contains_key("/tf"));
+    let _ = std::fs::remove_dir_all(&d);
+}
