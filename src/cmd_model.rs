@@ -39,6 +39,13 @@ pub struct ModelArgs {
     /// Print JSON (the schema is in docs/MODEL.md).
     #[arg(long)]
     pub json: bool,
+    /// Print one UAM as a URDF (body, arm links, joint axes and limits, inertias, gripper
+    /// frame; link names are the MCAP's /tf frames).
+    #[arg(long, conflicts_with = "json")]
+    pub urdf: bool,
+    /// With --urdf: which UAM (they share the parameters; the names differ).
+    #[arg(long, default_value = "leader", value_parser = ["leader", "follower"], requires = "urdf")]
+    pub role: String,
 }
 
 #[derive(Subcommand, Debug)]
@@ -94,6 +101,14 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         p.control.beta = b;
     }
     p.validate()?;
+    if a.urdf {
+        anyhow::ensure!(
+            a.what.is_none(),
+            "--urdf prints the URDF only: drop `modes`"
+        );
+        print!("{}", uam::urdf::urdf(&p, &a.role));
+        return Ok(ExitCode::SUCCESS);
+    }
     let pair = PairModel::new(&p);
     if let Some(ModelWhat::Modes {
         json,

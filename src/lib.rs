@@ -4,4 +4,5 @@
 pub mod figures;
 pub mod mcap_log;
 pub mod study;
+pub mod urdf;
 pub mod viz;

@@ -1,0 +1,207 @@
+//! `uam model --urdf` parsed back with an XML reader: every mass, centre of mass, inertia,
+//! joint placement and axis equals the model's (`UamModel::new`), and the URDF's joint chain
+//! puts the gripper where the model's kinematics does.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use quick_xml::events::Event;
+use uam_model::params::Params;
+use uam_model::{kinematics, UamData, UamModel, MAX_JOINTS};
+
+#[derive(Debug, Default)]
+struct Link {
+    mass: Option<f64>,
+    com: Vector3<f64>,
+    /// ixx, ixy, ixz, iyy, iyz, izz.
+    inertia: [f64; 6],
+}
+
+#[derive(Debug, Default)]
+struct Joint {
+    kind: String,
+    parent: String,
+    child: String,
+    origin: Vector3<f64>,
+    axis: Vector3<f64>,
+}
+
+fn attrs(e: &quick_xml::events::BytesStart) -> BTreeMap<String, String> {
+    e.attributes()
+        .map(|a| {
+            let a = a.unwrap();
+            (
+                String::from_utf8(a.key.as_ref().to_vec()).unwrap(),
+                String::from_utf8(a.value.to_vec()).unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn vec3(s: &str) -> Vector3<f64> {
+    let v: Vec<f64> = s.split_whitespace().map(|x| x.parse().unwrap()).collect();
+    Vector3::new(v[0], v[1], v[2])
+}
+
+fn parse(xml: &str) -> (BTreeMap<String, Link>, Vec<Joint>) {
+    let mut r = quick_xml::Reader::from_str(xml);
+    let (mut links, mut joints) = (BTreeMap::new(), Vec::new());
+    let mut link: Option<String> = None;
+    let (mut in_inertial, mut in_joint) = (false, false);
+    loop {
+        match r.read_event().unwrap() {
+            Event::Eof => break,
+            Event::Start(e) | Event::Empty(e) => {
+                let a = attrs(&e);
+                match e.name().as_ref() {
+                    b"link" => {
+                        let name = a["name"].clone();
+                        links.insert(name.clone(), Link::default());
+                        link = Some(name);
+                    }
+                    b"joint" => {
+                        in_joint = true;
+                        joints.push(Joint {
+                            kind: a["type"].clone(),
+                            ..Joint::default()
+                        });
+                    }
+                    b"inertial" => in_inertial = true,
+                    b"parent" if in_joint => joints.last_mut().unwrap().parent = a["link"].clone(),
+                    b"child" if in_joint => joints.last_mut().unwrap().child = a["link"].clone(),
+                    b"axis" if in_joint => joints.last_mut().unwrap().axis = vec3(&a["xyz"]),
+                    b"origin" if in_joint => joints.last_mut().unwrap().origin = vec3(&a["xyz"]),
+                    b"origin" if in_inertial => {
+                        links.get_mut(link.as_ref().unwrap()).unwrap().com = vec3(&a["xyz"])
+                    }
+                    b"mass" if in_inertial => {
+                        links.get_mut(link.as_ref().unwrap()).unwrap().mass =
+                            Some(a["value"].parse().unwrap())
+                    }
+                    b"inertia" if in_inertial => {
+                        let l = links.get_mut(link.as_ref().unwrap()).unwrap();
+                        for (k, n) in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"]
+                            .iter()
+                            .enumerate()
+                        {
+                            l.inertia[k] = a[*n].parse().unwrap();
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            Event::End(e) => match e.name().as_ref() {
+                b"inertial" => in_inertial = false,
+                b"joint" => in_joint = false,
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+    (links, joints)
+}
+
+fn urdf(args: &[&str]) -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+        .args(["model", "--urdf"])
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn check(xml: &str, p: &Params, role: &str) {
+    let m = UamModel::new(p);
+    let (links, joints) = parse(xml);
+    // Body, n links and the gripper; n revolute joints and the fixed gripper joint.
+    assert_eq!(links.len(), m.n + 2, "{:?}", links.keys());
+    assert_eq!(joints.len(), m.n + 1);
+    let body = &links[role];
+    assert_eq!(body.mass, Some(m.uav_mass));
+    let diag = |i: &[f64; 6]| [i[0], i[3], i[5]];
+    let off = |i: &[f64; 6]| [i[1], i[2], i[4]];
+    assert_eq!(
+        diag(&body.inertia),
+        [0, 1, 2].map(|k| m.uav_inertia[(k, k)])
+    );
+    assert_eq!(off(&body.inertia), [0.0; 3]);
+    let mut total = body.mass.unwrap();
+    let mut parent = role.to_string();
+    for k in 0..m.n {
+        let name = format!("{role}/link{}", k + 1);
+        let (l, j, ml) = (&links[&name], &joints[k], &m.links[k]);
+        assert_eq!(l.mass, Some(ml.mass), "{name}");
+        assert_eq!(l.com, ml.com, "{name}");
+        assert_eq!(
+            diag(&l.inertia),
+            [0, 1, 2].map(|i| ml.inertia[(i, i)]),
+            "{name}"
+        );
+        assert_eq!(off(&l.inertia), [0.0; 3], "{name}");
+        assert_eq!(
+            (j.parent.as_str(), j.child.as_str()),
+            (parent.as_str(), name.as_str())
+        );
+        assert_eq!(j.kind, "continuous");
+        assert_eq!(j.origin, ml.offset, "{name}");
+        assert!((j.axis - ml.axis).norm() < 1e-15, "{name}");
+        total += l.mass.unwrap();
+        parent = name;
+    }
+    let g = &joints[m.n];
+    assert_eq!(
+        (g.kind.as_str(), g.parent.as_str()),
+        ("fixed", parent.as_str())
+    );
+    assert_eq!(g.child, format!("{role}/gripper"));
+    assert_eq!(g.origin, m.tool);
+    assert!((total - m.total_mass).abs() < 1e-12);
+
+    // The URDF chain at a bent pose puts the gripper where the model's kinematics does.
+    let mut q = [0.0; MAX_JOINTS];
+    q[..m.n].copy_from_slice(&[0.9, -0.4, 0.3, 0.2, 0.1, 0.05][..m.n]);
+    let (pos, att) = (
+        Vector3::new(0.3, -1.0, 2.0),
+        UnitQuaternion::from_euler_angles(0.1, -0.2, 0.7),
+    );
+    let mut data = UamData::new(&m);
+    kinematics(&m, &mut data, &pos, &att, &q);
+    let mut pose = Isometry3::from_parts(Translation3::from(pos), att);
+    for (k, j) in joints.iter().enumerate() {
+        let rot = if j.kind == "fixed" {
+            UnitQuaternion::identity()
+        } else {
+            UnitQuaternion::from_axis_angle(&Unit::new_normalize(j.axis), q[k])
+        };
+        pose *= Isometry3::from_parts(Translation3::from(j.origin), rot);
+    }
+    assert!(
+        (pose.translation.vector - data.tool_position).norm() < 1e-12,
+        "{} vs {}",
+        pose.translation.vector,
+        data.tool_position
+    );
+}
+
+#[test]
+fn the_urdf_has_the_models_masses_inertias_and_joints() {
+    let p = Params::paper();
+    check(&urdf(&[]), &p, "leader");
+    check(&urdf(&["--role", "follower"]), &p, "follower");
+    let rod = Params::load("rod", None).unwrap();
+    check(&urdf(&["--preset", "rod"]), &rod, "leader");
+}
+
+#[test]
+fn urdf_flags_are_checked() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+        .args(["model", "--urdf", "--role", "pilot"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+}
