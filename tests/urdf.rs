@@ -132,9 +132,9 @@ fn check(xml: &str, p: &Params, role: &str) {
     assert_eq!(off(&body.inertia), [0.0; 3]);
     let mut total = body.mass.unwrap();
     let mut parent = role.to_string();
-    for k in 0..m.n {
+    for (k, (j, ml)) in joints.iter().zip(&m.links[..m.n]).enumerate() {
         let name = format!("{role}/link{}", k + 1);
-        let (l, j, ml) = (&links[&name], &joints[k], &m.links[k]);
+        let l = &links[&name];
         assert_eq!(l.mass, Some(ml.mass), "{name}");
         assert_eq!(l.com, ml.com, "{name}");
         assert_eq!(
