@@ -104,9 +104,11 @@ pub struct SimArgs {
     /// Open-loop: integrate the pair under inputs from a CSV (see docs/MODEL.md).
     #[arg(long)]
     pub open_loop: Option<PathBuf>,
-    /// Skip the figures.
+    /// Skip the figures (the MCAP log is still written).
     #[arg(long)]
     pub no_plot: bool,
+    #[command(flatten)]
+    pub live: crate::cmd_live::LiveArgs,
 }
 
 pub fn run(a: SimArgs) -> Result<ExitCode> {
@@ -124,8 +126,13 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
+    let spec = a.scenario.spec(&p)?;
+    let pace = a.live.pace()?;
     let start = std::time::SystemTime::now();
-    let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
+    let live = a.live.start(&a.out, &p, start)?;
+    let summary = sim::run_paced(&p, &spec, Some(&a.out), pace);
+    crate::cmd_live::finish(live);
+    let summary = summary?;
     println!("{}", summary.human());
     after_run(&a.out, &p, start, !a.no_plot);
     Ok(if summary.diverged {

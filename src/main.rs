@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod cmd_live;
 mod cmd_model;
 mod cmd_sim;
 mod run;

@@ -58,6 +58,9 @@ struct Args {
     /// Trajectory rows the logger queue holds (preallocated).
     #[arg(long, default_value_t = 8192)]
     log_queue: usize,
+    /// Lockstep: pace the run to this many sim seconds per wall second (1.0: real time).
+    #[arg(long)]
+    pace: Option<f64>,
 }
 
 fn run(a: &Args) -> Result<End> {
@@ -74,14 +77,10 @@ fn run(a: &Args) -> Result<End> {
                 duration_s: a.duration,
                 trajectory,
             };
-            Box::new(SimBackend::new(
-                &p,
-                spec,
-                a.lp.p.mode,
-                &a.lp.out,
-                a.log_every,
-                a.log_queue,
-            )?)
+            Box::new(
+                SimBackend::new(&p, spec, a.lp.p.mode, &a.lp.out, a.log_every, a.log_queue)?
+                    .with_pace(a.pace),
+            )
         }
         Kind::Replay => {
             let src = a.replay.as_deref().context("--replay FILE is required")?;

@@ -45,6 +45,17 @@ const LOG_QUEUE: usize = 1024 / BATCH_ROWS;
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
 /// given. A diverged run still returns its summary (with `diverged` set).
 pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary, SimError> {
+    run_paced(p, spec, out, None)
+}
+
+/// [`run`], each tick held back until `sim time / pace` of wall time has passed (`pace` 1.0:
+/// real time, so a live view can be watched); `None` runs as fast as it can.
+pub fn run_paced(
+    p: &Params,
+    spec: &RunSpec,
+    out: Option<&Path>,
+    pace: Option<f64>,
+) -> Result<RunSummary, SimError> {
     let start = Instant::now();
     let scenario = spec.scenario(p);
     let mut plant = Plant::new(p)?;
@@ -67,6 +78,9 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
     let mut resp = Role::ALL.map(|r| Responder::new(r, p));
     let mut batch = RowBatch::EMPTY;
     for _ in 0..plant.ticks_for(scenario.duration_s) {
+        if let Some(f) = pace {
+            crate::pace::hold_until(start, plant.time_s() / f);
+        }
         let [sl, sf] = plant.begin_tick();
         // The processes' harness answers the same way (no stamps in one process).
         let cmds = [

@@ -36,6 +36,8 @@ pub struct SimBackend {
     diverged: Option<f64>,
     started: Option<Instant>,
     wall_s: f64,
+    /// Lockstep `--pace`: sim seconds per wall second.
+    pace: Option<f64>,
 }
 
 impl SimBackend {
@@ -72,7 +74,15 @@ impl SimBackend {
             diverged: None,
             started: None,
             wall_s: 0.0,
+            pace: None,
         })
+    }
+
+    /// Holds each tick back until `sim time / pace` of wall time has passed since the first
+    /// (lockstep `--pace`; the plant is the clock, so the controllers follow).
+    pub fn with_pace(mut self, pace: Option<f64>) -> SimBackend {
+        self.pace = pace;
+        self
     }
 
     /// Hands a row to the logger. Realtime never blocks: a full queue drops the row (counted).
@@ -134,7 +144,10 @@ impl Backend for SimBackend {
     }
 
     fn begin_tick(&mut self) -> Result<[StateV1; 2]> {
-        self.started.get_or_insert_with(Instant::now);
+        let started = *self.started.get_or_insert_with(Instant::now);
+        if let Some(f) = self.pace {
+            crate::pace::hold_until(started, self.plant.time_s() / f);
+        }
         Ok(self.plant.begin_tick())
     }
 

@@ -94,6 +94,10 @@ pub struct RunArgs {
     /// Skip the figures made from the trajectory after the run (the MCAP log is still written).
     #[arg(long)]
     pub no_plot: bool,
+    /// `--live [ADDR]` (the trajectory streamed to Foxglove as the plant's logger writes it)
+    /// and `--pace F` (lockstep, sim plant only).
+    #[command(flatten)]
+    pub live: crate::cmd_live::LiveArgs,
     /// Run this command as the follower instead of uam-follower, split at whitespace, e.g.
     /// "python3 examples/python/follower.py". It is given what uam-follower is given (the
     /// instance, `--role follower`, parameters, mode and loop flags; never anything of the
@@ -130,6 +134,7 @@ impl RunArgs {
             log_every: 1,
             witness_us: 1000,
             no_plot: false,
+            live: Default::default(),
             follower_cmd: None,
             follower_bin: None,
             leader_bin: None,

@@ -85,6 +85,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if a.plant == PlantKind::Mavlink && a.mode != Mode::Realtime {
         bail!("--plant mavlink drives hardware and runs in realtime only: add --mode realtime");
     }
+    let pace = a.live.pace()?;
+    if pace.is_some() && (a.mode != Mode::Lockstep || a.plant != PlantKind::Sim) {
+        bail!(
+            "--pace paces a lockstep run of the simulated plant: add --mode lockstep, --plant sim"
+        );
+    }
     if a.log_every == 0 {
         bail!("--log-every: 0 must be at least 1");
     }
@@ -157,6 +163,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         PlantKind::Sim => {
             backend.extend(scen.clone());
             backend.extend(["--log-every".into(), s(&a.log_every)]);
+            if let Some(f) = pace {
+                backend.extend(["--pace".into(), s(&f)]);
+            }
         }
         PlantKind::Replay => {
             backend.extend(scen.clone());
@@ -229,6 +238,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     );
     let t0 = Instant::now();
     let started = std::time::SystemTime::now();
+    // The live view follows trajectory.csv, which the plant's logger writes (never the loops).
+    let live = a.live.start(out, &p, started)?;
     let (etx, erx): (Sender<Event>, Receiver<Event>) = channel();
     let mut procs: Vec<Proc> = Vec::new();
     for (i, c) in table.iter().enumerate() {
@@ -262,6 +273,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let witnesses = Witnesses::start(&a, ncpu, p.control_period_ns());
     let failure = supervise(&mut procs, &erx, &a, t0);
     let witnessed = witnesses.stop();
+    crate::cmd_live::finish(live);
     // Every child is reaped: nothing of this instance may stay in shared memory.
     match ipc::release_instance(&instance) {
         Ok(r) => {

@@ -1,0 +1,201 @@
+//! `--live`: a Foxglove WebSocket client (subprotocol `foxglove.sdk.v1`) subscribes to `/tf`
+//! and receives frame transforms while the run goes, for `uam sim` and for the three-process
+//! `uam run` (loopback only; port 0, so each run gets a free port and prints it).
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpStream;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use foxglove::messages::FrameTransforms;
+use prost::Message as _;
+use tungstenite::client::IntoClientRequest;
+use tungstenite::Message;
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+/// What the client saw: `/tf` messages received while the run was still going, their log
+/// times, and the transforms of the last one.
+struct Seen {
+    during_run: usize,
+    stamps: Vec<u64>,
+    last: Option<FrameTransforms>,
+}
+
+fn watch(args: &[&str], out: &std::path::Path) -> Seen {
+    let before = now_ns();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_uam"))
+        .args(args)
+        .args(["--live", "127.0.0.1:0", "--no-plot", "--out"])
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let addr = loop {
+        let l = lines
+            .next()
+            .expect("uam exited before the live view")
+            .unwrap();
+        if let Some(rest) = l.strip_prefix("live view: ws://") {
+            break rest.split_whitespace().next().unwrap().to_string();
+        }
+    };
+    // Drain the rest of stdout so the child never blocks on a full pipe.
+    let drain = std::thread::spawn(move || lines.count());
+
+    let stream = TcpStream::connect(&addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let mut req = format!("ws://{addr}").into_client_request().unwrap();
+    req.headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut ws, resp) = tungstenite::client(req, stream).unwrap();
+    assert_eq!(
+        resp.headers()["sec-websocket-protocol"],
+        "foxglove.sdk.v1",
+        "negotiated subprotocol"
+    );
+    let mut seen = Seen {
+        during_run: 0,
+        stamps: vec![],
+        last: None,
+    };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut subscribed = false;
+    loop {
+        assert!(Instant::now() < deadline, "no end of run within 60 s");
+        let running = child.try_wait().unwrap().is_none();
+        match ws.read() {
+            Ok(Message::Text(t)) => {
+                let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
+                if v["op"] == "advertise" && !subscribed {
+                    let tf = v["channels"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .find(|c| c["topic"] == "/tf")
+                        .expect("/tf advertised");
+                    assert_eq!(tf["schemaName"], "foxglove.FrameTransforms");
+                    let sub = serde_json::json!({
+                        "op": "subscribe",
+                        "subscriptions": [{"id": 7, "channelId": tf["id"]}],
+                    });
+                    ws.send(Message::Text(sub.to_string().into())).unwrap();
+                    subscribed = true;
+                }
+            }
+            Ok(Message::Binary(b)) => {
+                // Message data: opcode 1, subscription id (u32 LE), log time (u64 LE), payload.
+                assert_eq!(b[0], 1, "message data opcode");
+                assert_eq!(u32::from_le_bytes(b[1..5].try_into().unwrap()), 7);
+                seen.stamps
+                    .push(u64::from_le_bytes(b[5..13].try_into().unwrap()));
+                seen.last = Some(FrameTransforms::decode(&b[13..]).unwrap());
+                if running {
+                    seen.during_run += 1;
+                }
+            }
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                if !running {
+                    break;
+                }
+            }
+            // The run ended and its server closed the connection.
+            Err(_) => break,
+        }
+    }
+    let status = child.wait().unwrap();
+    assert!(status.success(), "uam failed: {status}");
+    drain.join().unwrap();
+    let after = now_ns();
+    for &t in &seen.stamps {
+        assert!(
+            t >= before && t <= after,
+            "log time {t} is the run's wall-clock start + sim time"
+        );
+    }
+    assert!(
+        seen.stamps.windows(2).all(|w| w[0] < w[1]),
+        "stamps increase"
+    );
+    eprintln!(
+        "{}: {} /tf messages, {} while the run went",
+        args[0],
+        seen.stamps.len(),
+        seen.during_run
+    );
+    seen
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("uam-test-live-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn a_live_client_receives_tf_while_uam_sim_runs() {
+    let d = tmp("sim");
+    // 2 s paced to real time: about 40 rows a second are streamed.
+    let seen = watch(&["sim", "--duration", "2", "--pace", "1"], &d);
+    assert!(
+        seen.during_run >= 20,
+        "{} /tf messages during the run",
+        seen.during_run
+    );
+    let tf = seen.last.unwrap();
+    assert_eq!(tf.transforms.len(), 9);
+    assert!(tf.transforms.iter().any(|t| t.child_frame_id == "beam"));
+    // --no-plot skips the figures only: the MCAP log is written.
+    assert!(d.join("run.mcap").is_file(), "--no-plot dropped run.mcap");
+    let pngs = std::fs::read_dir(&d)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert_eq!(pngs, 0, "--no-plot wrote figures");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_live_client_receives_tf_while_uam_run_runs() {
+    let d = tmp("run");
+    let instance = format!("live_test_{}", std::process::id());
+    let seen = watch(
+        &[
+            "run",
+            "--duration",
+            "2",
+            "--pace",
+            "1",
+            "--instance",
+            &instance,
+        ],
+        &d,
+    );
+    assert!(
+        seen.during_run >= 20,
+        "{} /tf messages during the run",
+        seen.during_run
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
