@@ -1,6 +1,7 @@
 //! `uam-bench`: transport, model and deadline benchmarks.
 
 mod deadlines;
+mod live;
 mod model;
 mod plot;
 mod soak;
@@ -31,6 +32,9 @@ enum Cmd {
     Model(model::Args),
     /// Runs the three processes in realtime mode across rates and wait strategies.
     Deadlines(deadlines::Args),
+    /// The same realtime run without and with `--live` and a connected Foxglove client: misses
+    /// of ours and loop lateness p99, with ratios.
+    Live(live::Args),
     /// A long realtime run beside CPU hogs: deadline misses, failsafe entries, memory growth.
     Soak(soak::Args),
     /// Every speed figure from one run: in-process Study I against its physics floor, the
@@ -47,6 +51,7 @@ fn main() -> ExitCode {
         Cmd::Transport(a) => transport::run(&a),
         Cmd::Model(a) => model::run(&a),
         Cmd::Deadlines(a) => deadlines::run(&a),
+        Cmd::Live(a) => live::run(&a),
         Cmd::Soak(a) => soak::run(&a),
         Cmd::Speed(a) => speed::run(&a),
         Cmd::EchoPeer(a) => transport::peer(&a),
