@@ -168,6 +168,22 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `uam plot --scene-at T DIR...`: each run's 3D scene at T.
+pub fn plot_scene(dirs: &[PathBuf], out: Option<&Path>, t: f64, preset: &str) -> Result<ExitCode> {
+    anyhow::ensure!(t.is_finite(), "--scene-at: {t} is not a time");
+    for d in dirs {
+        let pt = d.join("params.toml");
+        let p = if pt.is_file() {
+            uam_node::read_params(&pt).map_err(anyhow::Error::msg)?
+        } else {
+            Params::load(preset, None)?
+        };
+        let dest = out.unwrap_or(d).join(format!("scene_{t}.png"));
+        println!("{}", uam::figures::scene_png(d, &p, t, &dest)?.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `uam study all`: every variant in process, figures, index.md and docs-ready tables; with
 /// a trajectory file, the comparisons on its path ([`uam::study::trajectory_variants`]).
 pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<ExitCode> {

@@ -38,6 +38,13 @@ enum Command {
         /// Where comparison figures go (default: the first directory).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Instead: draw the 3D scene the MCAP holds (what Foxglove's 3D panel is given) at
+        /// this time, s, into DIR/scene_<t>.png (geometry from DIR/params.toml, else --preset).
+        #[arg(long, value_name = "T")]
+        scene_at: Option<f64>,
+        /// With --scene-at and no params.toml: the parameter preset.
+        #[arg(long, default_value = "paper")]
+        preset: String,
     },
     /// Run every study variant the results need.
     Study {
@@ -70,7 +77,13 @@ fn main() -> ExitCode {
         Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
-        Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
+        Some(Command::Plot {
+            dirs,
+            out,
+            scene_at: Some(t),
+            preset,
+        }) => cmd_sim::plot_scene(&dirs, out.as_deref(), t, &preset),
+        Some(Command::Plot { dirs, out, .. }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {
             which:
                 StudyWhich::All {

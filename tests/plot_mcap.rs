@@ -519,3 +519,17 @@ fn a_real_uam_sim_run_leaves_figures_and_a_readable_mcap() {
         "{counts:?} vs {rows} rows"
     );
 }
+
+#[test]
+fn the_3d_scene_is_drawn_from_the_scene_messages() {
+    let d = tmp("scene");
+    synthetic_run(&d, 600, "study1", "model", 1.0);
+    let p = uam_model::params::Params::paper();
+    let png = d.join("scene.png");
+    uam::figures::scene_png(&d, &p, 0.45, &png).unwrap();
+    assert_pngs(&[png], 1);
+    let e = uam::figures::scene_png(&d.join("nonexistent"), &p, 0.0, &d.join("x.png"))
+        .unwrap_err()
+        .to_string();
+    assert!(!e.contains('\n'), "{e}");
+}

@@ -25,11 +25,13 @@ mod compare;
 mod draw;
 mod path3d;
 mod run;
+mod scene3d;
 mod single;
 
 pub use compare::run_labels;
 pub use draw::{ensure_font, DEFAULT_FONT};
 pub use run::{read_summary, study_name, Run};
+pub use scene3d::scene_png;
 pub use uam_plant::trajectory::Trajectory;
 
 use compare::plot_compare;
