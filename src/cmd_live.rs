@@ -17,7 +17,8 @@ pub struct LiveArgs {
     /// port 0 picks a free one (printed).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_ADDR, value_parser = parse_addr)]
     pub live: Option<SocketAddr>,
-    /// Lockstep: run at this many sim seconds per wall second (1.0: real time, to watch it).
+    /// Lockstep: run at this many sim seconds per wall second (1.0: real time, to watch it;
+    /// the plant's compute figures then include the hold).
     #[arg(long, value_name = "F")]
     pub pace: Option<f64>,
 }
