@@ -288,18 +288,18 @@ pub fn scene_png(dir: &Path, p: &Params, t: f64, out: &Path) -> Result<PathBuf> 
     {
         let root = BitMapBackend::new(&path, (w as u32, h as u32)).into_drawing_area();
         pe(root.fill(&WHITE))?;
-        // A 0.25 m grid on the horizontal plane 0.6 m below the beam, for scale.
-        let gz = centre.z - 0.6;
-        for k in -6..=6 {
+        // A 2 m square grid of 0.25 m on the horizontal plane 0.35 m below the beam, for scale.
+        let gz = centre.z - 0.35;
+        for k in -4..=4 {
             let o = k as f64 * 0.25;
             for (a, bq) in [
                 (
-                    Point3::new(centre.x + o, centre.y - 1.5, gz),
-                    Point3::new(centre.x + o, centre.y + 1.5, gz),
+                    Point3::new(centre.x + o, centre.y - 1.0, gz),
+                    Point3::new(centre.x + o, centre.y + 1.0, gz),
                 ),
                 (
-                    Point3::new(centre.x - 1.5, centre.y + o, gz),
-                    Point3::new(centre.x + 1.5, centre.y + o, gz),
+                    Point3::new(centre.x - 1.0, centre.y + o, gz),
+                    Point3::new(centre.x + 1.0, centre.y + o, gz),
                 ),
             ] {
                 pe(root.draw(&PathElement::new(
