@@ -104,9 +104,11 @@ pub struct SimArgs {
     /// Open-loop: integrate the pair under inputs from a CSV (see docs/MODEL.md).
     #[arg(long)]
     pub open_loop: Option<PathBuf>,
-    /// Skip the figures.
+    /// Skip the figures (the MCAP log is still written).
     #[arg(long)]
     pub no_plot: bool,
+    #[command(flatten)]
+    pub live: crate::cmd_live::LiveArgs,
 }
 
 pub fn run(a: SimArgs) -> Result<ExitCode> {
@@ -124,11 +126,15 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
+    let spec = a.scenario.spec(&p)?;
+    let pace = a.live.pace()?;
+    let start = std::time::SystemTime::now();
+    let live = a.live.start(&a.out, &p, start)?;
+    let summary = sim::run_paced(&p, &spec, Some(&a.out), pace);
+    crate::cmd_live::finish(live);
+    let summary = summary?;
     println!("{}", summary.human());
-    {
-        after_run(&a.out, !a.no_plot);
-    }
+    after_run(&a.out, &p, start, !a.no_plot);
     Ok(if summary.diverged {
         ExitCode::from(2)
     } else {
@@ -136,16 +142,16 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     })
 }
 
-/// The MCAP log of a finished run, and its figures unless `--no-plot`; failures here are
-/// reported, not fatal.
-pub fn after_run(dir: &Path, figures: bool) {
+/// The MCAP log of a finished run (log times from its wall-clock `start`), and its figures
+/// unless `--no-plot`; failures here are reported, not fatal.
+pub fn after_run(dir: &Path, p: &Params, start: std::time::SystemTime, figures: bool) {
     if figures {
         match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
             Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
             Err(e) => eprintln!("warning: figures not written: {e:#}"),
         }
     }
-    match uam::mcap_log::write_mcap(dir) {
+    match uam::mcap_log::write_mcap(dir, p, uam::mcap_log::unix_ns(start)) {
         Ok(p) => println!("MCAP log {}", p.display()),
         Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
     }
@@ -158,6 +164,22 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
     let figs = uam::figures::plot_runs(dirs, &out)?;
     for f in &figs {
         println!("{}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `uam plot --scene-at T DIR...`: each run's 3D scene at T.
+pub fn plot_scene(dirs: &[PathBuf], out: Option<&Path>, t: f64, preset: &str) -> Result<ExitCode> {
+    anyhow::ensure!(t.is_finite(), "--scene-at: {t} is not a time");
+    for d in dirs {
+        let pt = d.join("params.toml");
+        let p = if pt.is_file() {
+            uam_node::read_params(&pt).map_err(anyhow::Error::msg)?
+        } else {
+            Params::load(preset, None)?
+        };
+        let dest = out.unwrap_or(d).join(format!("scene_{t}.png"));
+        println!("{}", uam::figures::scene_png(d, &p, t, &dest)?.display());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -185,8 +207,9 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<E
         a.beta = Some(v.beta);
         a.preset = v.preset.clone();
         let p = a.params()?;
+        let start = std::time::SystemTime::now();
         sim::run(&p, &a.spec(&p)?, Some(dir))?;
-        uam::mcap_log::write_mcap(dir)?;
+        uam::mcap_log::write_mcap(dir, &p, uam::mcap_log::unix_ns(start))?;
         Ok(())
     };
     if trajectory.is_some() {
