@@ -8,7 +8,7 @@ use clap::Args;
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::LeaderLaw;
-use uam_model::params::{ObjectModel, Params};
+use uam_model::params::{ObjectModel, Params, SensorParams};
 use uam_node::args::choice;
 use {uam_control::RunSpec, uam_plant::pipeline as sim};
 
@@ -40,6 +40,18 @@ pub struct ScenarioArgs {
     /// degrees) or TOML `[[waypoint]]`, offsets from the start pose (examples/trajectories/).
     #[arg(long, conflicts_with = "scenario")]
     pub trajectory: Option<PathBuf>,
+    /// What the state and wrench messages carry: ideal (the true values) | realistic (wrist
+    /// F/T noise and bias, motion capture at 240 Hz with latency, IMU noise and bias, joint
+    /// encoders; docs/MODEL.md). Replaces the `[sensors]` section of --config.
+    #[arg(long, value_parser = parse_sensors)]
+    pub sensors: Option<String>,
+    /// Seed of the plant's sensor noise (sensors.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+fn parse_sensors(s: &str) -> Result<String, String> {
+    SensorParams::preset(s).map(|_| s.to_string())
 }
 
 fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
@@ -57,6 +69,8 @@ impl ScenarioArgs {
             config: None,
             duration: None,
             trajectory: None,
+            sensors: None,
+            seed: None,
         }
     }
 
@@ -68,6 +82,12 @@ impl ScenarioArgs {
         }
         if let Some(b) = self.beta {
             p.control.beta = b;
+        }
+        if let Some(s) = &self.sensors {
+            p.sensors = SensorParams::preset(s).map_err(anyhow::Error::msg)?;
+        }
+        if let Some(seed) = self.seed {
+            p.sensors.seed = seed;
         }
         if let Some(d) = self.duration {
             anyhow::ensure!(
@@ -164,7 +184,13 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
 
 /// `uam study all`: every variant in process, figures, index.md and docs-ready tables; with
 /// a trajectory file, the comparisons on its path ([`uam::study::trajectory_variants`]).
-pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<ExitCode> {
+pub fn study_all(
+    out: &Path,
+    trajectory: Option<&Path>,
+    jobs: usize,
+    sensors: Option<&str>,
+    seed: Option<u64>,
+) -> Result<ExitCode> {
     if let Some(f) = trajectory {
         // One line before anything runs if the file is bad.
         let p = ScenarioArgs::study1().params()?;
@@ -184,6 +210,8 @@ pub fn study_all(out: &Path, trajectory: Option<&Path>, jobs: usize) -> Result<E
         a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
         a.beta = Some(v.beta);
         a.preset = v.preset.clone();
+        a.sensors = sensors.map(str::to_string);
+        a.seed = seed;
         let p = a.params()?;
         sim::run(&p, &a.spec(&p)?, Some(dir))?;
         uam::mcap_log::write_mcap(dir)?;

@@ -59,6 +59,12 @@ enum StudyWhich {
         /// of the paper's three studies.
         #[arg(long)]
         trajectory: Option<PathBuf>,
+        /// Sensors of every variant: ideal | realistic (see `uam sim --help`).
+        #[arg(long, value_parser = ["ideal", "realistic"])]
+        sensors: Option<String>,
+        /// Seed of the plant's sensor noise, the same for every variant.
+        #[arg(long)]
+        seed: Option<u64>,
     },
 }
 
@@ -76,8 +82,10 @@ fn main() -> ExitCode {
                     out,
                     trajectory,
                     jobs,
+                    sensors,
+                    seed,
                 },
-        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs),
+        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs, sensors.as_deref(), seed),
     };
     match result {
         Ok(code) => code,

@@ -710,3 +710,24 @@ fn kill9_of_the_other_process_and_mode_pairs_are_reported_and_cleaned_up() {
     );
     kill_mid_run("k6", "uam-leader", &["--scenario", "study3"], 500);
 }
+
+#[test]
+fn lockstep_with_realistic_sensors_is_bit_identical_to_sim() {
+    let sim = out_dir("sensors-sim");
+    let noisy = ["--sensors", "realistic", "--seed", "5", "--duration", "2"];
+    let mut args = vec!["sim", "--no-plot", "--out", sim.to_str().unwrap()];
+    args.extend_from_slice(&noisy);
+    check(&uam(&args), "uam sim");
+    let (out, o) = run("sensors", &noisy);
+    check(&o, "uam run");
+    let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert!(a == b, "noisy trajectory.csv of `uam run` differs from `uam sim`");
+    // The plant drew the noise: the same run without it is another trajectory.
+    let ideal = out_dir("sensors-ideal");
+    check(
+        &uam(&["sim", "--no-plot", "--duration", "2", "--out", ideal.to_str().unwrap()]),
+        "uam sim ideal",
+    );
+    assert!(a != std::fs::read(ideal.join("trajectory.csv")).unwrap());
+}

@@ -14,5 +14,6 @@ pub mod plant;
 pub mod record;
 pub mod replay;
 pub mod residual;
+pub mod sensors;
 pub mod sim;
 pub mod trajectory;

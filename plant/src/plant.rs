@@ -14,6 +14,7 @@ use uam_node::PortStats;
 
 use crate::actuation::DelayLine;
 use crate::record::TickRecord;
+use crate::sensors::Sensors;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
@@ -58,6 +59,8 @@ pub struct Plant {
     /// What `sense` computed, and at which state: the first RK4 stage reuses it while the
     /// state is unchanged (`data` then still holds that state's kinematics and Jacobians).
     sensed: Option<(PairState, PairState)>,
+    /// What the published states carry instead of the truth (`[sensors]`).
+    pub sensors: Sensors,
 }
 
 impl Plant {
@@ -112,6 +115,7 @@ impl Plant {
             beam_acc_z: 0.0,
             states: [StateV1::ZERO; 2],
             sensed: None,
+            sensors: Sensors::new(&params.sensors, params.timing.control_hz, n),
             model,
             data,
             x,
@@ -347,11 +351,11 @@ impl Plant {
 
 impl Plant {
     /// First half of a tick: sense the object's wrench at the current state and publish both
-    /// UAMs' states.
+    /// UAMs' states as the sensors measure them (the record keeps the true ones).
     pub fn begin_tick(&mut self) -> [StateV1; 2] {
         self.sense();
         self.states = [self.state(Role::Leader), self.state(Role::Follower)];
-        self.states
+        self.sensors.measure(self.tick, &self.states)
     }
 
     /// Second half: apply whatever commands arrived (validated by the caller; stale ones

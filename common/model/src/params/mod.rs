@@ -8,7 +8,13 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 mod presets;
+mod sensors;
 mod validate;
+
+pub use sensors::{
+    delay_periods, EncoderSensor, ImuSensor, PoseSensor, SensorParams, WrenchSensor,
+    MAX_SENSOR_DELAY,
+};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -287,6 +293,9 @@ pub struct Params {
     pub timing: TimingParams,
     pub control: ControlParams,
     pub baseline: BaselineParams,
+    /// What the state and wrench messages carry (default: the true values).
+    #[serde(default)]
+    pub sensors: SensorParams,
 }
 
 impl Params {

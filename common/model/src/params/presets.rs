@@ -3,7 +3,7 @@
 
 use super::{
     ArmParams, BaselineParams, ControlParams, InitParams, LinkParams, ObjectModel, ObjectParams,
-    Params, PhysicsDt, TimingParams, UavParams,
+    Params, PhysicsDt, SensorParams, TimingParams, UavParams,
 };
 
 fn link(mass: f64, length: f64, inertia: [f64; 3], first: bool) -> LinkParams {
@@ -105,6 +105,7 @@ impl Params {
                 joint_kp: vec![2.0, 2.0],
                 joint_kd: vec![0.2, 0.2],
             },
+            sensors: SensorParams::ideal(),
         }
     }
 

@@ -148,6 +148,7 @@ impl Params {
             "control.follower_acc_feedforward",
             c.follower_acc_feedforward,
         )?;
+        self.sensors.validate(self.timing.control_hz)?;
         Ok(())
     }
 }

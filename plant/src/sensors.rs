@@ -1,0 +1,374 @@
+//! The sensor model: what the state and wrench messages carry instead of the true values
+//! (`[sensors]`, docs/MODEL.md "Sensors"). It runs inside the plant, on the plant's tick, from
+//! generators seeded with `sensors.seed`, so `uam sim` and the three processes in lockstep
+//! publish the very same measurements; the controllers never draw noise.
+//!
+//! Each sensor draws from its own ChaCha stream (biases 0, wrench 1, pose 2, IMU 3, encoders
+//! 4): changing one sensor's numbers leaves the others' noise sequences unchanged. Everything
+//! is preallocated in `new`; `measure` allocates nothing.
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal, Uniform};
+
+use uam_model::params::{delay_periods, SensorParams};
+use uam_msg::StateV1;
+
+/// A pure delay of `d` samples over a preallocated ring (before `d` samples have passed it
+/// repeats the first one, as a sensor whose buffer starts full of its first reading).
+#[derive(Debug, Clone)]
+struct DelayLine<T: Copy> {
+    buf: Vec<T>,
+    pos: usize,
+    primed: bool,
+}
+
+impl<T: Copy> DelayLine<T> {
+    fn new(d: usize, fill: T) -> Self {
+        DelayLine {
+            buf: vec![fill; d],
+            pos: 0,
+            primed: false,
+        }
+    }
+
+    fn push(&mut self, x: T) -> T {
+        if self.buf.is_empty() {
+            return x;
+        }
+        if !self.primed {
+            self.buf.fill(x);
+            self.primed = true;
+        }
+        let out = self.buf[self.pos];
+        self.buf[self.pos] = x;
+        self.pos = (self.pos + 1) % self.buf.len();
+        out
+    }
+}
+
+/// One UAV's pose as the motion capture reports it: position, quaternion (w, x, y, z).
+type Pose = ([f64; 3], [f64; 4]);
+
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    cfg: SensorParams,
+    ideal: bool,
+    n_joints: usize,
+    control_hz: f64,
+    wrench_rng: ChaCha8Rng,
+    pose_rng: ChaCha8Rng,
+    imu_rng: ChaCha8Rng,
+    encoder_rng: ChaCha8Rng,
+    /// Per UAM: the run's constant biases (wrench; velocity; body rate).
+    wrench_bias: [[f64; 6]; 2],
+    velocity_bias: [[f64; 3]; 2],
+    rate_bias: [[f64; 3]; 2],
+    /// Low-pass state of each wrench and its gain per period (`None` before the first sample).
+    wrench_lpf: Option<[[f64; 6]; 2]>,
+    lpf_gain: f64,
+    wrench_delay: DelayLine<[[f64; 6]; 2]>,
+    /// The motion-capture sample held between samples, the index of the last sample taken.
+    pose_held: [Pose; 2],
+    pose_sample: Option<u64>,
+    pose_delay: DelayLine<[Pose; 2]>,
+}
+
+impl Sensors {
+    /// The sensors of a run (parameters already validated), every buffer allocated here.
+    pub fn new(cfg: &SensorParams, control_hz: f64, n_joints: usize) -> Sensors {
+        let stream = |k: u64| {
+            let mut r = ChaCha8Rng::seed_from_u64(cfg.seed);
+            r.set_stream(k);
+            r
+        };
+        let mut bias_rng = stream(0);
+        let mut uniform = |b: f64| {
+            if b > 0.0 {
+                Uniform::new_inclusive(-b, b)
+                    .expect("bias bound validated finite")
+                    .sample(&mut bias_rng)
+            } else {
+                0.0
+            }
+        };
+        let mut wrench_bias = [[0.0; 6]; 2];
+        let mut velocity_bias = [[0.0; 3]; 2];
+        let mut rate_bias = [[0.0; 3]; 2];
+        for i in 0..2 {
+            for k in 0..6 {
+                let b = if k < 3 {
+                    cfg.wrench.force_bias
+                } else {
+                    cfg.wrench.torque_bias
+                };
+                wrench_bias[i][k] = uniform(b);
+            }
+            for k in 0..3 {
+                velocity_bias[i][k] = uniform(cfg.imu.velocity_bias);
+                rate_bias[i][k] = uniform(cfg.imu.rate_bias);
+            }
+        }
+        let lpf_gain = if cfg.wrench.lpf_hz > 0.0 {
+            1.0 - (-std::f64::consts::TAU * cfg.wrench.lpf_hz / control_hz).exp()
+        } else {
+            1.0
+        };
+        let zero_pose: Pose = ([0.0; 3], [1.0, 0.0, 0.0, 0.0]);
+        Sensors {
+            ideal: cfg.is_ideal(),
+            n_joints,
+            control_hz,
+            wrench_rng: stream(1),
+            pose_rng: stream(2),
+            imu_rng: stream(3),
+            encoder_rng: stream(4),
+            wrench_bias,
+            velocity_bias,
+            rate_bias,
+            wrench_lpf: None,
+            lpf_gain,
+            wrench_delay: DelayLine::new(
+                delay_periods(cfg.wrench.delay_s, control_hz),
+                [[0.0; 6]; 2],
+            ),
+            pose_held: [zero_pose; 2],
+            pose_sample: None,
+            pose_delay: DelayLine::new(
+                delay_periods(cfg.pose.latency_s, control_hz),
+                [zero_pose; 2],
+            ),
+            cfg: cfg.clone(),
+        }
+    }
+
+    /// True when the messages carry the true state (nothing is drawn).
+    pub fn is_ideal(&self) -> bool {
+        self.ideal
+    }
+
+    /// The run's constant biases of one UAM: wrench (N, N m), velocity (m/s), body rate (rad/s).
+    pub fn biases(&self, i: usize) -> ([f64; 6], [f64; 3], [f64; 3]) {
+        (
+            self.wrench_bias[i],
+            self.velocity_bias[i],
+            self.rate_bias[i],
+        )
+    }
+
+    /// The measured states of tick `tick` from the true ones (header, flags, stamps kept).
+    pub fn measure(&mut self, tick: u64, truth: &[StateV1; 2]) -> [StateV1; 2] {
+        let mut out = *truth;
+        if self.ideal {
+            return out;
+        }
+        self.wrench(truth, &mut out);
+        self.pose(tick, truth, &mut out);
+        self.imu(&mut out);
+        self.encoders(&mut out);
+        out
+    }
+
+    /// Wrist F/T: truth + bias + white noise, then the electronics' low-pass, then the
+    /// sample delay. Noise and bias are drawn in the world axes the message uses (the
+    /// grippers stay near level, so the sensor frame's rotation is neglected).
+    fn wrench(&mut self, truth: &[StateV1; 2], out: &mut [StateV1; 2]) {
+        let w = &self.cfg.wrench;
+        let mut raw = [[0.0; 6]; 2];
+        for i in 0..2 {
+            for k in 0..6 {
+                let sigma = if k < 3 { w.force_sigma } else { w.torque_sigma };
+                raw[i][k] = truth[i].wrench[k]
+                    + self.wrench_bias[i][k]
+                    + normal(&mut self.wrench_rng, sigma);
+            }
+        }
+        let filtered = match self.wrench_lpf.as_mut() {
+            None => {
+                self.wrench_lpf = Some(raw);
+                raw
+            }
+            Some(y) => {
+                for i in 0..2 {
+                    for k in 0..6 {
+                        y[i][k] += self.lpf_gain * (raw[i][k] - y[i][k]);
+                    }
+                }
+                *y
+            }
+        };
+        let seen = self.wrench_delay.push(filtered);
+        for i in 0..2 {
+            out[i].wrench = seen[i];
+        }
+    }
+
+    /// Motion capture: a noisy sample at `rate_hz` (sample k at the first tick with
+    /// floor(tick rate / control_hz) = k), held until the next, seen `latency_s` later.
+    fn pose(&mut self, tick: u64, truth: &[StateV1; 2], out: &mut [StateV1; 2]) {
+        let p = &self.cfg.pose;
+        let k = if p.rate_hz > 0.0 {
+            (tick as f64 * p.rate_hz / self.control_hz).floor() as u64
+        } else {
+            tick
+        };
+        if self.pose_sample != Some(k) {
+            self.pose_sample = Some(k);
+            let sa = p.attitude_sigma_deg.to_radians();
+            for i in 0..2 {
+                let mut pos = truth[i].position;
+                for x in &mut pos {
+                    *x += normal(&mut self.pose_rng, p.position_sigma);
+                }
+                let [w, x, y, z] = truth[i].quaternion;
+                let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+                let d = Vector3::new(
+                    normal(&mut self.pose_rng, sa),
+                    normal(&mut self.pose_rng, sa),
+                    normal(&mut self.pose_rng, sa),
+                );
+                // A small rotation in the body frame.
+                let c = (q * UnitQuaternion::from_scaled_axis(d)).into_inner().coords;
+                self.pose_held[i] = (pos, [c.w, c.x, c.y, c.z]);
+            }
+        }
+        let seen = self.pose_delay.push(self.pose_held);
+        for i in 0..2 {
+            out[i].position = seen[i].0;
+            out[i].quaternion = seen[i].1;
+        }
+    }
+
+    /// Velocity as an estimator gives it and the gyro's body rates: truth + bias + noise,
+    /// every period, no latency.
+    fn imu(&mut self, out: &mut [StateV1; 2]) {
+        let m = &self.cfg.imu;
+        for (i, s) in out.iter_mut().enumerate() {
+            for k in 0..3 {
+                s.velocity[k] +=
+                    self.velocity_bias[i][k] + normal(&mut self.imu_rng, m.velocity_sigma);
+                s.omega[k] += self.rate_bias[i][k] + normal(&mut self.imu_rng, m.rate_sigma);
+            }
+        }
+    }
+
+    /// Joint encoders: angle + noise, quantised to `resolution`; rate + noise.
+    fn encoders(&mut self, out: &mut [StateV1; 2]) {
+        let e = &self.cfg.encoder;
+        for s in out.iter_mut() {
+            for k in 0..self.n_joints {
+                let q = s.q[k] + normal(&mut self.encoder_rng, e.angle_sigma);
+                s.q[k] = if e.resolution > 0.0 {
+                    (q / e.resolution).round() * e.resolution
+                } else {
+                    q
+                };
+                s.qd[k] += normal(&mut self.encoder_rng, e.rate_sigma);
+            }
+        }
+    }
+}
+
+/// `sigma * N(0, 1)`; nothing drawn for sigma 0.
+fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
+    if sigma > 0.0 {
+        let z: f64 = StandardNormal.sample(rng);
+        sigma * z
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uam_msg::StateV1;
+
+    fn level(n: usize) -> [StateV1; 2] {
+        let mut s = StateV1 {
+            n_joints: n as u32,
+            quaternion: [1.0, 0.0, 0.0, 0.0],
+            ..StateV1::ZERO
+        };
+        s.wrench = [0.0, 0.0, -2.0, 0.0, 0.0, 0.0];
+        s.q[0] = 1.0;
+        [s, s]
+    }
+
+    #[test]
+    fn ideal_sensors_pass_the_truth_through() {
+        let mut s = Sensors::new(&SensorParams::ideal(), 1000.0, 2);
+        let t = level(2);
+        let m = s.measure(0, &t);
+        assert_eq!(m[0].wrench, t[0].wrench);
+        assert_eq!(m[1].q, t[1].q);
+    }
+
+    #[test]
+    fn noise_has_the_configured_spread_and_the_bias_stays() {
+        let cfg = SensorParams::realistic();
+        let mut s = Sensors::new(&cfg, 1000.0, 2);
+        let t = level(2);
+        let (bias, _, _) = s.biases(0);
+        let n = 20000;
+        let (mut sum, mut sum2) = (0.0, 0.0);
+        for k in 0..n {
+            let m = s.measure(k, &t);
+            let e = m[0].wrench[0] - t[0].wrench[0];
+            sum += e;
+            sum2 += e * e;
+        }
+        let mean = sum / n as f64;
+        let sd = (sum2 / n as f64 - mean * mean).sqrt();
+        assert!((mean - bias[0]).abs() < 0.003, "mean {mean}, bias {}", bias[0]);
+        assert!((sd - cfg.wrench.force_sigma).abs() < 0.003, "sd {sd}");
+        assert!(bias[0].abs() <= cfg.wrench.force_bias);
+    }
+
+    #[test]
+    fn motion_capture_holds_between_samples_and_lags() {
+        let mut cfg = SensorParams::ideal();
+        cfg.pose.position_sigma = 1e-3;
+        cfg.pose.rate_hz = 250.0;
+        cfg.pose.latency_s = 0.002;
+        let mut s = Sensors::new(&cfg, 1000.0, 2);
+        let mut xs = vec![];
+        for k in 0..12 {
+            let mut t = level(2);
+            t[0].position[0] = k as f64;
+            xs.push(s.measure(k, &t)[0].position[0]);
+        }
+        // Samples at ticks 0, 4, 8, seen two ticks later; the first sample fills the line.
+        let near = |a: f64, b: f64| (a - b).abs() < 0.01;
+        assert!(near(xs[0], 0.0) && near(xs[3], 0.0), "{xs:?}");
+        assert!(near(xs[6], 4.0) && near(xs[9], 4.0) && near(xs[10], 8.0), "{xs:?}");
+        assert_eq!(xs[6], xs[7]);
+    }
+
+    #[test]
+    fn encoders_quantise() {
+        let mut cfg = SensorParams::ideal();
+        cfg.encoder.resolution = 0.01;
+        let mut s = Sensors::new(&cfg, 1000.0, 2);
+        let mut t = level(2);
+        t[0].q[0] = 0.123456;
+        let m = s.measure(0, &t);
+        assert!((m[0].q[0] - 0.12).abs() < 1e-12, "{}", m[0].q[0]);
+    }
+
+    #[test]
+    fn a_seed_reproduces_and_another_differs() {
+        let mut a = SensorParams::realistic();
+        let b = a.clone();
+        let run = |c: &SensorParams| {
+            let mut s = Sensors::new(c, 1000.0, 2);
+            (0..50).map(|k| s.measure(k, &level(2))[1]).collect::<Vec<_>>()
+        };
+        let (ra, rb) = (run(&a), run(&b));
+        assert!(ra.iter().zip(&rb).all(|(x, y)| x.wrench == y.wrench && x.omega == y.omega));
+        a.seed = 1;
+        let rc = run(&a);
+        assert!(ra.iter().zip(&rc).any(|(x, y)| x.wrench != y.wrench));
+    }
+}
