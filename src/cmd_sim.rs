@@ -127,10 +127,31 @@ pub struct SimArgs {
     /// Skip the figures.
     #[arg(long)]
     pub no_plot: bool,
+    /// Replay run K of a sweep alone (its parameters, sensor seed and scenario):
+    /// DIR/sweep.csv:K.
+    #[arg(long, conflicts_with_all = ["config", "open_loop", "trajectory"])]
+    pub sweep_row: Option<String>,
 }
 
-pub fn run(a: SimArgs) -> Result<ExitCode> {
-    let p = a.scenario.params()?;
+pub fn run(mut a: SimArgs) -> Result<ExitCode> {
+    let p = match &a.sweep_row {
+        Some(row) => {
+            let (p, meta, k) = uam::sweep::row_params(row)?;
+            a.scenario.scenario =
+                choice::<ScenarioKind>("scenario")(&meta.scenario).map_err(anyhow::Error::msg)?;
+            a.scenario.controller =
+                clap::ValueEnum::from_str(&meta.controller, false).map_err(anyhow::Error::msg)?;
+            a.scenario.duration = meta.duration_s;
+            println!(
+                "run {k} of the sweep: {} ({} controller), sensors seed {}",
+                meta.scenario, meta.controller, p.sensors.seed
+            );
+            std::fs::create_dir_all(&a.out)?;
+            std::fs::write(a.out.join("params.toml"), p.to_toml())?;
+            p
+        }
+        None => a.scenario.params()?,
+    };
     if let Some(inputs) = &a.open_loop {
         let d = a
             .scenario

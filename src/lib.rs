@@ -3,4 +3,6 @@
 
 pub mod figures;
 pub mod mcap_log;
+pub mod pool;
 pub mod study;
+pub mod sweep;

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cmd_model;
 mod cmd_sim;
+mod cmd_sweep;
 mod run;
 
 #[derive(Parser)]
@@ -38,6 +39,9 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Monte Carlo over an uncertainty file: N runs of a scenario on every core
+    /// (`uam sweep merge` joins shards).
+    Sweep(Box<cmd_sweep::SweepArgs>),
     /// Run every study variant the results need.
     Study {
         #[command(subcommand)]
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
+        Some(Command::Sweep(a)) => cmd_sweep::run(*a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {
             which:

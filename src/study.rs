@@ -10,8 +10,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// One run of a study.
@@ -222,12 +220,7 @@ pub fn run_variants(
     run_variants_on(out, variants, groups, 0, runner)
 }
 
-/// Worker threads for `jobs` (0: the cores available) and `n` variants.
-pub fn worker_count(jobs: usize, n: usize) -> usize {
-    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
-    let j = if jobs == 0 { cores } else { jobs };
-    j.clamp(1, n.max(1))
-}
+pub use crate::pool::worker_count;
 
 /// One variant: run, plot, read its summary.
 fn run_one(v: &StudyVariant, out: &Path, pb: &ProgressBar, runner: &Runner) -> StudyOutcome {
@@ -287,24 +280,8 @@ pub fn run_variants_on(
         variants.len()
     ));
 
-    let next = AtomicUsize::new(0);
-    let slots: Vec<Mutex<Option<StudyOutcome>>> =
-        variants.iter().map(|_| Mutex::new(None)).collect();
-    std::thread::scope(|s| {
-        for _ in 0..workers {
-            s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(v) = variants.get(k) else { break };
-                let o = run_one(v, out, &pb, runner);
-                *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
-            });
-        }
-    });
-    let outcomes: Vec<StudyOutcome> = slots
-        .into_iter()
-        .map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()))
-        .collect::<Option<Vec<_>>>()
-        .ok_or_else(|| anyhow!("a study worker stopped without its outcome"))?;
+    let outcomes: Vec<StudyOutcome> =
+        crate::pool::parallel_map(variants, jobs, |_, v| run_one(v, out, &pb, runner));
 
     let mut comparisons = Vec::new();
     for g in groups {

@@ -722,11 +722,21 @@ fn lockstep_with_realistic_sensors_is_bit_identical_to_sim() {
     check(&o, "uam run");
     let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
     let b = std::fs::read(out.join("trajectory.csv")).unwrap();
-    assert!(a == b, "noisy trajectory.csv of `uam run` differs from `uam sim`");
+    assert!(
+        a == b,
+        "noisy trajectory.csv of `uam run` differs from `uam sim`"
+    );
     // The plant drew the noise: the same run without it is another trajectory.
     let ideal = out_dir("sensors-ideal");
     check(
-        &uam(&["sim", "--no-plot", "--duration", "2", "--out", ideal.to_str().unwrap()]),
+        &uam(&[
+            "sim",
+            "--no-plot",
+            "--duration",
+            "2",
+            "--out",
+            ideal.to_str().unwrap(),
+        ]),
         "uam sim ideal",
     );
     assert!(a != std::fs::read(ideal.join("trajectory.csv")).unwrap());

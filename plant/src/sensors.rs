@@ -229,7 +229,9 @@ impl Sensors {
                     normal(&mut self.pose_rng, sa),
                 );
                 // A small rotation in the body frame.
-                let c = (q * UnitQuaternion::from_scaled_axis(d)).into_inner().coords;
+                let c = (q * UnitQuaternion::from_scaled_axis(d))
+                    .into_inner()
+                    .coords;
                 self.pose_held[i] = (pos, [c.w, c.x, c.y, c.z]);
             }
         }
@@ -321,7 +323,11 @@ mod tests {
         }
         let mean = sum / n as f64;
         let sd = (sum2 / n as f64 - mean * mean).sqrt();
-        assert!((mean - bias[0]).abs() < 0.003, "mean {mean}, bias {}", bias[0]);
+        assert!(
+            (mean - bias[0]).abs() < 0.003,
+            "mean {mean}, bias {}",
+            bias[0]
+        );
         assert!((sd - cfg.wrench.force_sigma).abs() < 0.003, "sd {sd}");
         assert!(bias[0].abs() <= cfg.wrench.force_bias);
     }
@@ -342,7 +348,10 @@ mod tests {
         // Samples at ticks 0, 4, 8, seen two ticks later; the first sample fills the line.
         let near = |a: f64, b: f64| (a - b).abs() < 0.01;
         assert!(near(xs[0], 0.0) && near(xs[3], 0.0), "{xs:?}");
-        assert!(near(xs[6], 4.0) && near(xs[9], 4.0) && near(xs[10], 8.0), "{xs:?}");
+        assert!(
+            near(xs[6], 4.0) && near(xs[9], 4.0) && near(xs[10], 8.0),
+            "{xs:?}"
+        );
         assert_eq!(xs[6], xs[7]);
     }
 
@@ -363,10 +372,15 @@ mod tests {
         let b = a.clone();
         let run = |c: &SensorParams| {
             let mut s = Sensors::new(c, 1000.0, 2);
-            (0..50).map(|k| s.measure(k, &level(2))[1]).collect::<Vec<_>>()
+            (0..50)
+                .map(|k| s.measure(k, &level(2))[1])
+                .collect::<Vec<_>>()
         };
         let (ra, rb) = (run(&a), run(&b));
-        assert!(ra.iter().zip(&rb).all(|(x, y)| x.wrench == y.wrench && x.omega == y.omega));
+        assert!(ra
+            .iter()
+            .zip(&rb)
+            .all(|(x, y)| x.wrench == y.wrench && x.omega == y.omega));
         a.seed = 1;
         let rc = run(&a);
         assert!(ra.iter().zip(&rc).any(|(x, y)| x.wrench != y.wrench));
