@@ -8,6 +8,8 @@
 //! 3. Three-process lockstep Study I (`uam run --no-plot`): its loop wall time (the plant's
 //!    `summary.json`, start-up excluded) minus the in-process one, per period: the handoff.
 //! 4. `uam study all` with one worker and with one per core.
+//! 5. `uam sweep` of Study I over examples/uncertainty/realistic.toml with realistic sensors,
+//!    `--jobs 1` and on every core.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -30,6 +32,9 @@ pub struct Args {
     /// Skip the two `uam study all` runs (the longest part).
     #[arg(long)]
     no_study: bool,
+    /// Runs of the sweep timed with `--jobs 1` and on all cores (0: skip it).
+    #[arg(long, default_value_t = 40)]
+    sweep_runs: u64,
     /// Scratch directory for the runs' outputs.
     #[arg(long, default_value = "/tmp/uam-bench-speed")]
     out: PathBuf,
@@ -193,6 +198,49 @@ pub fn run(a: &Args) -> Result<()> {
             walls[0] / walls[1]
         );
     }
+    if a.sweep_runs > 0 {
+        sweep(a)?;
+    }
     println!("load average after: {}", load());
+    Ok(())
+}
+
+/// The sweep on one worker, then on every core, in the same minute.
+fn sweep(a: &Args) -> Result<()> {
+    let file = a.out.join("uncertainty.toml");
+    std::fs::write(
+        &file,
+        include_str!("../../examples/uncertainty/realistic.toml"),
+    )
+    .with_context(|| file.display().to_string())?;
+    let runs = a.sweep_runs.to_string();
+    let mut walls = [0.0; 2];
+    for (k, jobs) in ["1", "0"].iter().enumerate() {
+        let d = a.out.join(format!("sweep_jobs{jobs}"));
+        let t0 = Instant::now();
+        uam(&[
+            "sweep",
+            "--quiet",
+            "--uncertainty",
+            &file.display().to_string(),
+            "--runs",
+            &runs,
+            "--sensors",
+            "realistic",
+            "--jobs",
+            jobs,
+            "--out",
+            &d.display().to_string(),
+        ])?;
+        walls[k] = t0.elapsed().as_secs_f64();
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    println!(
+        "sweep {runs} x study1   {:>8.2} s with --jobs 1, {:.2} s on all {cores} cores: {:.2}x (load average now {})",
+        walls[0],
+        walls[1],
+        walls[0] / walls[1],
+        load()
+    );
     Ok(())
 }

@@ -202,8 +202,9 @@ pub fn write(
     Ok(verdict)
 }
 
-/// Formation RMS against the most influential parameters, one panel each: successes green,
-/// failures red, diverged runs at the top edge; the 2 cm limit dashed.
+/// The outcome against the most influential parameters, one column each: formation RMS (mm,
+/// top) and mixer-limited periods (%, bottom), each with its limit dashed; successes green,
+/// failures red, diverged runs at the top edge.
 fn figure(
     path: &Path,
     o: &[Outcome],
@@ -212,100 +213,119 @@ fn figure(
 ) -> Result<()> {
     crate::figures::ensure_font()?;
     let pe = |e: String| anyhow::anyhow!("plotting failed: {e}");
-    let root = BitMapBackend::new(path, (600 * top.len() as u32, 480)).into_drawing_area();
+    let root = BitMapBackend::new(path, (600 * top.len() as u32, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| pe(e.to_string()))?;
-    let panels = root.split_evenly((1, top.len()));
-    let finite: Vec<f64> = o
-        .iter()
-        .filter(|r| !r.diverged && r.formation_rms.is_finite())
-        .map(|r| r.formation_rms * 1000.0)
-        .collect();
-    let ymax = finite
-        .iter()
-        .cloned()
-        .fold(MAX_FORMATION_RMS_M * 1000.0 * 1.5, f64::max)
-        * 1.1;
-    for (panel, (i, name)) in panels.iter().zip(top) {
-        let xs: Vec<f64> = o
+    let panels = root.split_evenly((2, top.len()));
+    let green = RGBColor(44, 160, 44);
+    let red = RGBColor(214, 39, 40);
+    // (label, value of a run, limit), both in display units.
+    type Metric = (&'static str, fn(&Outcome) -> f64, f64);
+    let metrics: [Metric; 2] = [
+        (
+            "formation RMS, mm",
+            |r| r.formation_rms * 1000.0,
+            MAX_FORMATION_RMS_M * 1000.0,
+        ),
+        (
+            "mixer limited, % of periods",
+            |r| r.saturation * 100.0,
+            MAX_SATURATION * 100.0,
+        ),
+    ];
+    for (row, (label, value, limit)) in metrics.iter().enumerate() {
+        let ymax = o
             .iter()
-            .map(|r| r.values[*i])
+            .filter(|r| !r.diverged)
+            .map(value)
             .filter(|v| v.is_finite())
-            .collect();
-        let (x0, x1) = xs
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        let pad = ((x1 - x0) * 0.05).max(1e-9);
-        let rho = influence
-            .iter()
-            .find(|(c, _)| c == name)
-            .map_or(0.0, |x| x.1);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(
-                format!("{name} (Spearman ρ = {rho:.2})"),
-                ("sans-serif", 18),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0 - pad..x1 + pad, 0.0..ymax)
-            .map_err(|e| pe(e.to_string()))?;
-        chart
-            .configure_mesh()
-            .x_desc(name.as_str())
-            .y_desc("formation RMS, mm")
-            .label_style(("sans-serif", 13))
-            .draw()
-            .map_err(|e| pe(e.to_string()))?;
-        let limit = MAX_FORMATION_RMS_M * 1000.0;
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(x0 - pad, limit), (x1 + pad, limit)],
-                6,
-                4,
-                BLACK.stroke_width(1),
-            ))
-            .map_err(|e| pe(e.to_string()))?
-            .label("2 cm limit");
-        let pts = |ok: bool| {
-            o.iter()
-                .filter(move |r| r.success == ok)
-                .map(|r| {
-                    let y = if r.diverged || !r.formation_rms.is_finite() {
-                        ymax * 0.98
-                    } else {
-                        (r.formation_rms * 1000.0).min(ymax * 0.98)
-                    };
-                    (r.values[*i], y)
-                })
-                .collect::<Vec<_>>()
-        };
-        chart
-            .draw_series(
-                pts(true)
-                    .into_iter()
-                    .map(|p| Circle::new(p, 3, RGBColor(44, 160, 44).filled())),
-            )
-            .map_err(|e| pe(e.to_string()))?
-            .label("success")
-            .legend(|(x, y)| Circle::new((x, y), 3, RGBColor(44, 160, 44).filled()));
-        chart
-            .draw_series(
-                pts(false)
-                    .into_iter()
-                    .map(|p| Cross::new(p, 4, RGBColor(214, 39, 40).stroke_width(2))),
-            )
-            .map_err(|e| pe(e.to_string()))?
-            .label("failure (diverged: top edge)")
-            .legend(|(x, y)| Cross::new((x, y), 4, RGBColor(214, 39, 40).stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(|e| pe(e.to_string()))?;
+            .fold(limit * 1.5, f64::max)
+            * 1.1;
+        for (col, (i, name)) in top.iter().enumerate() {
+            let panel = &panels[row * top.len() + col];
+            let xs: Vec<f64> = o
+                .iter()
+                .map(|r| r.values[*i])
+                .filter(|v| v.is_finite())
+                .collect();
+            let (x0, x1) = xs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            let pad = ((x1 - x0) * 0.05).max(1e-9);
+            let rho = influence
+                .iter()
+                .find(|(c, _)| c == name)
+                .map_or(0.0, |x| x.1);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(
+                    format!("{name} (Spearman ρ = {rho:.2})"),
+                    ("sans-serif", 18),
+                )
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(x0 - pad..x1 + pad, 0.0..ymax)
+                .map_err(|e| pe(e.to_string()))?;
+            chart
+                .configure_mesh()
+                .light_line_style(TRANSPARENT)
+                .x_desc(name.as_str())
+                .y_desc(*label)
+                .label_style(("sans-serif", 13))
+                .draw()
+                .map_err(|e| pe(e.to_string()))?;
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(x0 - pad, *limit), (x1 + pad, *limit)],
+                    6,
+                    4,
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(|e| pe(e.to_string()))?
+                .label("limit")
+                .legend(|(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], BLACK));
+            let pts = |ok: bool| {
+                o.iter()
+                    .filter(move |r| r.success == ok)
+                    .map(|r| {
+                        let v = value(r);
+                        let y = if r.diverged || !v.is_finite() {
+                            ymax * 0.98
+                        } else {
+                            v.min(ymax * 0.98)
+                        };
+                        (r.values[*i], y)
+                    })
+                    .collect::<Vec<_>>()
+            };
+            chart
+                .draw_series(
+                    pts(true)
+                        .into_iter()
+                        .map(|p| Circle::new(p, 3, green.filled())),
+                )
+                .map_err(|e| pe(e.to_string()))?
+                .label("success")
+                .legend(move |(x, y)| Circle::new((x, y), 3, green.filled()));
+            chart
+                .draw_series(
+                    pts(false)
+                        .into_iter()
+                        .map(|p| Cross::new(p, 4, red.stroke_width(2))),
+                )
+                .map_err(|e| pe(e.to_string()))?
+                .label("failure (diverged: top edge)")
+                .legend(move |(x, y)| Cross::new((x, y), 4, red.stroke_width(2)));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(|e| pe(e.to_string()))?;
+        }
     }
     root.present().map_err(|e| pe(e.to_string()))?;
     Ok(())
