@@ -149,6 +149,20 @@ fn unknown_config_key_is_named() {
 }
 
 #[test]
+fn bad_sensor_section_is_named() {
+    bad_config(
+        "sensors",
+        "[sensors.pose]\nrate_hz = 5000.0\n",
+        &["sensors.pose.rate_hz", "above the control rate"],
+    );
+    bad_config(
+        "sensorkey",
+        "[sensors.wrench]\nsigma = 0.1\n",
+        &["sensors.wrench", "unknown field `sigma`"],
+    );
+}
+
+#[test]
 fn wrong_type_in_config_is_named() {
     bad_config(
         "type",
