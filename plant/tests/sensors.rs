@@ -1,12 +1,37 @@
 //! The sensor model in the pipeline: a seed reproduces a run byte for byte, another seed
 //! changes it, and the ideal sensors leave the true states untouched.
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
 use uam_model::params::{Params, SensorParams};
 use uam_plant::pipeline::run;
+use uam_plant::plant::Plant;
+
+/// Counts the allocations of the thread that asked (the test harness's own threads allocate
+/// whenever they like).
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
 
 fn study1(duration_s: f64) -> RunSpec {
     RunSpec {
@@ -45,4 +70,34 @@ fn ideal_sensors_with_any_seed_are_the_truth() {
     let mut p = Params::paper();
     p.sensors.seed = 99;
     assert!(trajectory(&p, "seed99") == trajectory(&Params::paper(), "seed0"));
+}
+
+#[test]
+fn realistic_sensors_allocate_nothing_per_tick() {
+    let mut p = Params::rod();
+    p.sensors = SensorParams::realistic();
+    p.sensors.wrench.lpf_hz = 100.0;
+    let mut plant = Plant::new(&p).unwrap();
+    let mut last = plant.begin_tick();
+    let (_, r) = plant.end_tick([None, None]);
+    r.unwrap();
+    COUNTING.with(|c| c.set(true));
+    // 300 ticks: the 240 Hz pose samples, the delay lines wrap many times.
+    for _ in 0..300 {
+        last = plant.begin_tick();
+        let (_, r) = plant.end_tick([None, None]);
+        r.unwrap();
+    }
+    COUNTING.with(|c| c.set(false));
+    assert_eq!(
+        ALLOCS.load(Ordering::SeqCst),
+        0,
+        "the sensor model allocated"
+    );
+    // The counter works, and the ticks measured something.
+    COUNTING.with(|c| c.set(true));
+    std::hint::black_box(Vec::<u8>::with_capacity(8));
+    COUNTING.with(|c| c.set(false));
+    assert!(ALLOCS.load(Ordering::SeqCst) > 0);
+    assert!(last[0].wrench != [0.0; 6] && plant.tick == 301);
 }
