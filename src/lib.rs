@@ -3,6 +3,8 @@
 
 pub mod figures;
 pub mod mcap_log;
+pub mod pool;
 pub mod study;
+pub mod sweep;
 pub mod urdf;
 pub mod viz;

@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod cmd_live;
 mod cmd_model;
 mod cmd_sim;
+mod cmd_sweep;
 mod run;
 
 #[derive(Parser)]
@@ -46,6 +47,9 @@ enum Command {
         #[arg(long, default_value = "paper")]
         preset: String,
     },
+    /// Monte Carlo over an uncertainty file: N runs of a scenario on every core
+    /// (`uam sweep merge` joins shards).
+    Sweep(Box<cmd_sweep::SweepArgs>),
     /// Run every study variant the results need.
     Study {
         #[command(subcommand)]
@@ -67,6 +71,12 @@ enum StudyWhich {
         /// of the paper's three studies.
         #[arg(long)]
         trajectory: Option<PathBuf>,
+        /// Sensors of every variant: ideal | realistic (see `uam sim --help`).
+        #[arg(long, value_parser = ["ideal", "realistic"])]
+        sensors: Option<String>,
+        /// Seed of the plant's sensor noise, the same for every variant.
+        #[arg(long)]
+        seed: Option<u64>,
     },
 }
 
@@ -77,6 +87,7 @@ fn main() -> ExitCode {
         Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
+        Some(Command::Sweep(a)) => cmd_sweep::run(*a),
         Some(Command::Plot {
             dirs,
             out,
@@ -90,8 +101,10 @@ fn main() -> ExitCode {
                     out,
                     trajectory,
                     jobs,
+                    sensors,
+                    seed,
                 },
-        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs),
+        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs, sensors.as_deref(), seed),
     };
     match result {
         Ok(code) => code,
