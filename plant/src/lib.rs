@@ -9,6 +9,7 @@
 pub mod accuracy;
 pub mod actuation;
 pub mod closed_loop;
+pub mod float_text;
 pub mod pipeline;
 pub mod plant;
 pub mod record;

@@ -13,6 +13,7 @@ use std::thread::JoinHandle;
 use anyhow::{anyhow, bail, Result};
 use uam_msg::MAX_JOINTS;
 
+use crate::float_text;
 use crate::record::{euler, TickRecord};
 
 /// Most columns a row can have (n = MAX_JOINTS).
@@ -123,13 +124,15 @@ impl Row {
         &self.values[..self.len]
     }
 
-    /// Writes the row as one CSV line (shortest round-trip formatting: deterministic).
+    /// Writes the row as one CSV line (shortest round-trip formatting: deterministic; the
+    /// bytes of `{}`, written by [`float_text`](crate::float_text)).
     pub fn write_csv(&self, w: &mut impl Write) -> std::io::Result<()> {
+        let mut buf = [0u8; float_text::MAX_LEN];
         for (k, v) in self.as_slice().iter().enumerate() {
             if k > 0 {
                 w.write_all(b",")?;
             }
-            write!(w, "{v}")?;
+            w.write_all(float_text::format_f64(*v, &mut buf))?;
         }
         w.write_all(b"\n")
     }
