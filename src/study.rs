@@ -5,6 +5,7 @@
 //! only knows the list, the layout and the reporting.
 
 use crate::figures::{plot_runs, read_summary, study_name};
+use crate::study_schedule::longest_first;
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
@@ -264,9 +265,44 @@ fn run_one(v: &StudyVariant, out: &Path, pb: &ProgressBar, runner: &Runner) -> S
     }
 }
 
+/// One comparison overlay of a group's successful runs; `None` (and a line on the progress
+/// bar) when fewer than two succeeded or the plot failed.
+fn overlay(
+    g: &StudyGroup,
+    outcomes: &[StudyOutcome],
+    out: &Path,
+    pb: &ProgressBar,
+) -> Option<Vec<PathBuf>> {
+    let dirs: Vec<PathBuf> = g
+        .members
+        .iter()
+        .filter_map(|m| {
+            outcomes
+                .iter()
+                .find(|o| &o.variant.name == m && o.error.is_none())
+        })
+        .map(|o| o.dir.clone())
+        .collect();
+    if dirs.len() < 2 {
+        pb.println(format!(
+            "{}: fewer than two successful runs, no overlay",
+            g.name
+        ));
+        return None;
+    }
+    match plot_runs(&dirs, &out.join(&g.name)) {
+        Ok(f) => Some(f),
+        Err(e) => {
+            pb.println(format!("{}: overlay failed: {e:#}", g.name));
+            None
+        }
+    }
+}
+
 /// [`run_variants`] with `jobs` worker threads (0: one per core). The workers take variants
-/// from a shared counter (longest first is not needed: the list is short and the runs
-/// similar); the outcomes are kept in the list's order, so index.md does not depend on `jobs`.
+/// from a shared counter, longest first ([`longest_first`]: the runs differ by 10x in cost),
+/// then draw the comparison overlays the same way; the outcomes are kept in the list's order,
+/// so index.md does not depend on `jobs`.
 pub fn run_variants_on(
     out: &Path,
     variants: &[StudyVariant],
@@ -287,15 +323,17 @@ pub fn run_variants_on(
         variants.len()
     ));
 
+    let order = longest_first(variants);
     let next = AtomicUsize::new(0);
     let slots: Vec<Mutex<Option<StudyOutcome>>> =
         variants.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|s| {
         for _ in 0..workers {
             s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(v) = variants.get(k) else { break };
-                let o = run_one(v, out, &pb, runner);
+                let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                    break;
+                };
+                let o = run_one(&variants[k], out, &pb, runner);
                 *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
             });
         }
@@ -306,31 +344,28 @@ pub fn run_variants_on(
         .collect::<Option<Vec<_>>>()
         .ok_or_else(|| anyhow!("a study worker stopped without its outcome"))?;
 
-    let mut comparisons = Vec::new();
-    for g in groups {
-        let dirs: Vec<PathBuf> = g
-            .members
-            .iter()
-            .filter_map(|m| {
-                outcomes
-                    .iter()
-                    .find(|o| &o.variant.name == m && o.error.is_none())
-            })
-            .map(|o| o.dir.clone())
-            .collect();
-        if dirs.len() < 2 {
-            pb.println(format!(
-                "{}: fewer than two successful runs, no overlay",
-                g.name
-            ));
-            continue;
+    // The overlays, on the same workers (each reads its members' trajectories and renders).
+    let next = AtomicUsize::new(0);
+    let drawn: Vec<Mutex<Option<Vec<PathBuf>>>> = groups.iter().map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|s| {
+        for _ in 0..worker_count(jobs, groups.len()) {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(g) = groups.get(k) else { break };
+                let f = overlay(g, &outcomes, out, &pb);
+                *drawn[k].lock().unwrap_or_else(|e| e.into_inner()) = f;
+            });
         }
-        pb.set_message(format!("overlay {}", g.name));
-        match plot_runs(&dirs, &out.join(&g.name)) {
-            Ok(f) => comparisons.push((g.clone(), f)),
-            Err(e) => pb.println(format!("{}: overlay failed: {e:#}", g.name)),
-        }
-    }
+    });
+    let comparisons: Vec<(StudyGroup, Vec<PathBuf>)> = groups
+        .iter()
+        .zip(drawn)
+        .filter_map(|(g, f)| {
+            f.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .map(|f| (g.clone(), f))
+        })
+        .collect();
     pb.finish_with_message("done");
 
     let index = out.join("index.md");

@@ -1,0 +1,77 @@
+//! The order in which `uam study all`'s workers take the variants: longest first.
+//!
+//! The variants differ by an order of magnitude in cost: a `rod` + `spring` run integrates at
+//! 83 us (12 sub-steps per period) where a rigid one takes one step, and Study II/III last 20 s
+//! against Study I's 15 s. Taken in list order, the last long run starts when the other
+//! workers are nearly done and the wall time is that run alone; taken longest first (the
+//! classic LPT rule), the short runs fill in around the long ones at the end.
+
+use crate::study::StudyVariant;
+use uam_control::scenario::ScenarioKind;
+use uam_model::integrate::physics_step;
+use uam_model::modes::modes;
+use uam_model::pair::PairModel;
+use uam_model::params::{ObjectModel, Params};
+
+/// Per-period cost that does not scale with the sub-steps (controllers, record, the row, the
+/// figures and the MCAP log written after the run), in units of one RK4 step: measured on
+/// Study I, rigid, ~4 of them.
+const FIXED_PER_PERIOD: f64 = 4.0;
+
+/// Relative cost of one variant: periods x (RK4 sub-steps + the fixed share). Unknown
+/// presets or scenarios (the runner reports those) count as the cheapest.
+pub fn estimated_cost(v: &StudyVariant) -> f64 {
+    let Ok(mut p) = Params::preset(&v.preset) else {
+        return 0.0;
+    };
+    let Ok(object) = v.object.parse::<ObjectModel>() else {
+        return 0.0;
+    };
+    p.object.model = object;
+    let duration = match <ScenarioKind as clap::ValueEnum>::from_str(&v.scenario, false) {
+        Ok(k) => k.duration_s(),
+        // A trajectory file: every variant flies the same one.
+        Err(_) => 1.0,
+    };
+    let r = modes(&PairModel::new(&p));
+    let substeps = physics_step(&p, r.max_rk4_dt, r.fastest_hz)
+        .map(|dt| f64::from(p.substeps_for(dt)))
+        .unwrap_or(1.0);
+    duration * p.timing.control_hz * (substeps + FIXED_PER_PERIOD)
+}
+
+/// Indices of `variants`, most expensive first (ties keep the list's order).
+pub fn longest_first(variants: &[StudyVariant]) -> Vec<usize> {
+    let cost: Vec<f64> = variants.iter().map(estimated_cost).collect();
+    let mut order: Vec<usize> = (0..variants.len()).collect();
+    order.sort_by(|&a, &b| cost[b].total_cmp(&cost[a]));
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::variants;
+
+    #[test]
+    fn rod_spring_runs_come_first_and_rigid_study1_last() {
+        let v = variants();
+        let order = longest_first(&v);
+        assert_eq!(order.len(), v.len());
+        let names: Vec<&str> = order.iter().map(|&k| v[k].name.as_str()).collect();
+        // The 20 s rod + spring runs (12 sub-steps) lead; the 15 s rigid Study I runs trail.
+        assert!(
+            names[..2]
+                .iter()
+                .all(|n| n.contains("rod_spring") && !n.starts_with("study1")),
+            "{names:?}"
+        );
+        assert!(names[2].contains("rod_spring"), "{names:?}");
+        assert!(
+            names[names.len() - 2..]
+                .iter()
+                .all(|n| n.starts_with("study1") && n.contains("rigid")),
+            "{names:?}"
+        );
+    }
+}
