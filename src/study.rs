@@ -329,12 +329,11 @@ pub fn run_variants_on(
         variants.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|s| {
         for _ in 0..workers {
-            s.spawn(|| loop {
-                let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
-                    break;
-                };
-                let o = run_one(&variants[k], out, &pb, runner);
-                *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
+            s.spawn(|| {
+                while let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let o = run_one(&variants[k], out, &pb, runner);
+                    *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
+                }
             });
         }
     });
