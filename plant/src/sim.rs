@@ -10,7 +10,7 @@ use anyhow::{anyhow, bail, Context, Result};
 
 use crate::plant::Plant;
 use crate::record::Metrics;
-use crate::trajectory::{spawn_logger, Row};
+use crate::trajectory::{spawn_logger, Row, RowBatch, BATCH_ROWS};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV1};
@@ -29,7 +29,12 @@ pub struct SimBackend {
     ticks: u64,
     /// Log one row in this many (a long soak would otherwise write gigabytes).
     log_every: u64,
+    /// Realtime: row by row (a full queue drops the row, never blocks the loop).
     rows: Option<SyncSender<Row>>,
+    /// Lockstep: rows in batches of [`BATCH_ROWS`], one wake-up of the logger per batch
+    /// instead of one per period on the plant's critical path (the handoff).
+    batches: Option<SyncSender<RowBatch>>,
+    batch: RowBatch,
     logger: Option<JoinHandle<Result<u64, String>>>,
     rows_sent: u64,
     rows_dropped: u64,
@@ -55,8 +60,14 @@ impl SimBackend {
         let ticks = plant.ticks_for(scenario.duration_s);
         std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
         // The logger thread first, so it keeps normal scheduling when the loop goes FIFO.
-        let (rows, rows_rx) = sync_channel::<Row>(log_queue.max(1));
-        let logger = spawn_logger(out.join("trajectory.csv"), p.n_joints(), rows_rx);
+        let path = out.join("trajectory.csv");
+        let (rows, batches, logger) = if mode == Mode::Lockstep {
+            let (tx, rx) = sync_channel::<RowBatch>((log_queue / BATCH_ROWS).max(1));
+            (None, Some(tx), spawn_logger(path, p.n_joints(), rx))
+        } else {
+            let (tx, rx) = sync_channel::<Row>(log_queue.max(1));
+            (Some(tx), None, spawn_logger(path, p.n_joints(), rx))
+        };
         Ok(SimBackend {
             plant,
             metrics,
@@ -65,7 +76,9 @@ impl SimBackend {
             mode,
             ticks,
             log_every: log_every.max(1),
-            rows: Some(rows),
+            rows,
+            batches,
+            batch: RowBatch::EMPTY,
             logger: Some(logger),
             rows_sent: 0,
             rows_dropped: 0,
@@ -76,27 +89,22 @@ impl SimBackend {
     }
 
     /// Hands a row to the logger. Realtime never blocks: a full queue drops the row (counted).
-    /// Lockstep must not lose rows, so it waits, bounded.
+    /// Lockstep must not lose rows: it collects them into a batch and, the queue full, waits
+    /// (bounded).
     fn log_row(&mut self, row: Row) -> Result<()> {
+        if self.batches.is_some() {
+            self.rows_sent += 1;
+            if self.batch.push(row) {
+                self.send_batch()?;
+            }
+            return Ok(());
+        }
         let Some(tx) = &self.rows else {
             bail!("trajectory logger stopped")
         };
         match tx.try_send(row) {
             Ok(()) => {}
             Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
-            Err(TrySendError::Full(row)) if self.mode == Mode::Lockstep => {
-                let until = now_ns() + 10_000_000_000;
-                let mut row = row;
-                loop {
-                    std::thread::sleep(Duration::from_micros(200));
-                    match tx.try_send(row) {
-                        Ok(()) => break,
-                        Err(TrySendError::Full(r)) if now_ns() < until => row = r,
-                        Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
-                        Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
-                    }
-                }
-            }
             Err(TrySendError::Full(_)) => {
                 self.rows_dropped += 1;
                 return Ok(());
@@ -105,12 +113,31 @@ impl SimBackend {
         self.rows_sent += 1;
         Ok(())
     }
+
+    /// Lockstep: the batch so far to the logger, waiting up to 10 s for room.
+    fn send_batch(&mut self) -> Result<()> {
+        let Some(tx) = &self.batches else {
+            bail!("trajectory logger stopped")
+        };
+        let mut batch = std::mem::replace(&mut self.batch, RowBatch::EMPTY);
+        let until = now_ns() + 10_000_000_000;
+        loop {
+            match tx.try_send(batch) {
+                Ok(()) => return Ok(()),
+                Err(TrySendError::Full(b)) if now_ns() < until => batch = b,
+                Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
+                Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
 }
 
 impl SimBackend {
     /// Why the logger thread stopped (its own error names the file).
     fn logger_error(&mut self) -> anyhow::Error {
         self.rows = None;
+        self.batches = None;
         match self.logger.take().map(JoinHandle::join) {
             Some(Ok(Err(e))) => anyhow!(e),
             Some(Err(_)) => anyhow!("trajectory logger panicked"),
@@ -168,7 +195,11 @@ impl Backend for SimBackend {
     }
 
     fn finish(&mut self, out: &Path, _failed: Option<&str>) -> Result<()> {
+        if self.batch.len > 0 && self.batches.is_some() {
+            self.send_batch()?;
+        }
         self.rows = None;
+        self.batches = None;
         let logged = match self.logger.take() {
             Some(h) => h
                 .join()
