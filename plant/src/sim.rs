@@ -146,9 +146,42 @@ impl SimBackend {
     }
 }
 
+/// Moves the logger thread off the CPU the calling (loop) thread is pinned to, when it is
+/// pinned to one of several: formatting a batch of rows takes ~100 us, which on the plant's
+/// own core would stall the lockstep loop while the other core idles in the controllers'
+/// waits. Best effort: nothing happens if the loop is not pinned or the call fails.
+fn keep_off_loop_cpu(logger: &JoinHandle<Result<u64, String>>) {
+    use std::os::unix::thread::JoinHandleExt;
+    // SAFETY: cpu_set_t is plain data; the calls read/write only the sets given, and the
+    // pthread_t is that of a live thread (the handle is held).
+    unsafe {
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        let mut mine: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, size, &mut mine) != 0 || libc::CPU_COUNT(&mine) != 1 {
+            return;
+        }
+        let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut others: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..ncpu.min(8 * size) {
+            if !libc::CPU_ISSET(c, &mine) {
+                libc::CPU_SET(c, &mut others);
+            }
+        }
+        if libc::CPU_COUNT(&others) > 0 {
+            libc::pthread_setaffinity_np(logger.as_pthread_t(), size, &others);
+        }
+    }
+}
+
 impl Backend for SimBackend {
     fn name(&self) -> &'static str {
         "sim"
+    }
+    fn start(&mut self, _timeout_ns: u64) -> Result<()> {
+        if let Some(h) = &self.logger {
+            keep_off_loop_cpu(h);
+        }
+        Ok(())
     }
     fn period_ns(&self) -> u64 {
         self.plant.period_ns()
