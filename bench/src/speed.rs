@@ -8,6 +8,11 @@
 //! 3. Three-process lockstep Study I (`uam run --no-plot`): its loop wall time (the plant's
 //!    `summary.json`, start-up excluded) minus the in-process one, per period: the handoff.
 //! 4. `uam study all` with one worker and with one per core.
+//!
+//! Beside each wall time it prints CPU times where they tell more on a shared machine: the
+//! floor's and the in-process simulation thread's (thread CPU time does not count the periods
+//! other processes held the core), and the p50 of the handoff's parts from the lockstep
+//! run's `latency.json`.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -51,15 +56,28 @@ fn step_of(p: &Params) -> Result<(f64, u32)> {
     Ok((dt, p.substeps_for(dt)))
 }
 
-/// ns of one control period of physics (the plant's sub-steps at its step), best of 6 batches.
-fn period_physics_ns(p: &Params, dt: f64, substeps: u32) -> f64 {
+/// CPU time of the calling thread, ns: unlike the wall clock it does not count the time other
+/// processes hold the core, so on a loaded machine it still shows what a run costs.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// One control period of physics (the plant's sub-steps at its step), best of 6 batches:
+/// (wall ns, CPU ns).
+fn period_physics_ns(p: &Params, dt: f64, substeps: u32) -> (f64, f64) {
     let pair = PairModel::new(p);
     let mut pd = PairData::new(&pair);
     let x0 = pair.initial;
     let u = pair.hover_inputs(&mut pd, &x0);
-    let mut best = f64::INFINITY;
+    let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..6 {
-        let (t0, n) = (now_ns(), 2000u64);
+        let (t0, c0, n) = (now_ns(), thread_cpu_ns(), 2000u64);
         let mut x = x0;
         for _ in 0..n {
             for _ in 0..substeps {
@@ -68,8 +86,33 @@ fn period_physics_ns(p: &Params, dt: f64, substeps: u32) -> f64 {
         }
         black_box(&x);
         best = best.min((now_ns() - t0) as f64 / n as f64);
+        best_cpu = best_cpu.min((thread_cpu_ns() - c0) as f64 / n as f64);
     }
-    best
+    (best, best_cpu)
+}
+
+/// `latency.json` of a `uam run`: the p50 of the handoff's parts, us: the state's trip to a
+/// controller, each controller's compute, the command's trip back, state to command applied.
+fn handoff_parts(latency: &Path) -> Result<String> {
+    let text =
+        std::fs::read_to_string(latency).with_context(|| format!("{}", latency.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).context("latency.json")?;
+    let p50 = |x: &serde_json::Value| x["p50"].as_f64().unwrap_or(f64::NAN) * 1e-3;
+    let compute = |name: &str| {
+        v["processes"]
+            .as_array()
+            .and_then(|a| a.iter().find(|p| p["process"] == name))
+            .map_or(f64::NAN, |p| p50(&p["compute"]))
+    };
+    Ok(format!(
+        "state to controller {:.1}, leader compute {:.1}, follower compute {:.1}, command to plant {:.1}, state to command applied {:.1}; plant tick incl. the wait {:.1}",
+        p50(&v["ipc_state"]),
+        compute("leader"),
+        compute("follower"),
+        p50(&v["ipc_command"]),
+        p50(&v["sensor_to_actuation"]),
+        compute("plant"),
+    ))
 }
 
 fn wall_of(summary: &Path) -> Result<f64> {
@@ -126,11 +169,14 @@ pub fn run(a: &Args) -> Result<()> {
         load()
     );
 
-    let phys_ns = period_physics_ns(&p, dt, substeps);
+    let (phys_ns, phys_cpu_ns) = period_physics_ns(&p, dt, substeps);
     let floor_s = phys_ns * 1e-9 * periods;
     let dir = a.out.join("inproc");
+    let mut inproc_cpu = f64::INFINITY;
     let inproc = best_of(a.repeat, || {
+        let c0 = thread_cpu_ns();
         let s = uam_plant::pipeline::run(&p, &spec, Some(&dir))?;
+        inproc_cpu = inproc_cpu.min((thread_cpu_ns() - c0) as f64 * 1e-9);
         ensure!(!s.diverged, "in-process Study I diverged");
         Ok(s.wall_s)
     })?;
@@ -147,6 +193,15 @@ pub fn run(a: &Args) -> Result<()> {
         us(inproc),
         scenario.duration_s / inproc,
         inproc / floor_s
+    );
+    // CPU time of the simulation thread (the logger thread runs on the other core): what the
+    // wall time would be on an idle machine, to compare with the floor's own CPU time.
+    let floor_cpu_s = phys_cpu_ns * 1e-9 * periods;
+    println!(
+        "  CPU time: floor {:.2} us/period, simulation thread {:.2} us/period: {:.2}x the floor",
+        us(floor_cpu_s),
+        us(inproc_cpu),
+        inproc_cpu / floor_cpu_s
     );
 
     let ls_dir = a.out.join("lockstep");
@@ -169,6 +224,10 @@ pub fn run(a: &Args) -> Result<()> {
         scenario.duration_s / lockstep,
         inproc / lockstep,
         us(lockstep - inproc)
+    );
+    println!(
+        "  handoff parts (p50, us): {}",
+        handoff_parts(&ls_dir.join("latency.json"))?
     );
 
     if !a.no_study {

@@ -218,7 +218,7 @@ mod tests {
             f64::INFINITY,
             f64::NEG_INFINITY,
             0.001,
-            9.999999999999999e22,
+            f64::from_bits(0x44b5_2d02_c7e1_4af6), // ~1e23, the classic hard case
             2.0_f64.powi(53),
             2.0_f64.powi(-1022) * 0.5,
         ] {
