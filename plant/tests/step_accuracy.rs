@@ -59,16 +59,21 @@ fn auto_step_meets_the_contract_paper_spring() {
     check("paper", ObjectModel::Spring);
 }
 
-/// Open: measured 1.76e-5 m at the auto step (1 ms).
+/// Open: measured 1.76e-5 m at the auto step (1 ms). Pure RK4 step error, converging as
+/// dt^4.5: 6.4e-7 m at 0.5 ms, 3.1e-8 m at 0.25 ms, 1.7e-9 m at 0.125 ms (each against its own
+/// dt/16). The rod's light links give overdamped joint modes at -1240 1/s (|lambda dt| = 1.24
+/// at 1 ms) that every period's torque step excites; the stability rule alone cannot see
+/// that (docs/MODEL.md).
 #[test]
-#[ignore = "fails: 1.8e-5 m at the auto step; auto does not yet choose its step for accuracy"]
+#[ignore = "fails: 1.8e-5 m at the auto step (1 ms); 0.5 ms would meet it; auto does not choose its step for accuracy"]
 fn auto_step_meets_the_contract_rod_rigid() {
     check("rod", ObjectModel::Rigid);
 }
 
-/// Open: measured 2.78e-5 m at the auto step (83.3 us).
+/// Open: measured 2.78e-5 m at the auto step (83.3 us); 3.4e-7 m at 41.7 us, 9.3e-8 m at
+/// 20.8 us (no longer dt^4: the finer closed loop is less damped, as on `paper`).
 #[test]
-#[ignore = "fails: 2.8e-5 m at the auto step; auto does not yet choose its step for accuracy"]
+#[ignore = "fails: 2.8e-5 m at the auto step (83 us); 41.7 us would meet it; auto does not choose its step for accuracy"]
 fn auto_step_meets_the_contract_rod_spring() {
     check("rod", ObjectModel::Spring);
 }
