@@ -13,7 +13,7 @@ use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use uam_node::PortStats;
 
 use crate::actuation::DelayLine;
-use crate::record::TickRecord;
+use crate::record::{euler, TickRecord};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
@@ -58,6 +58,12 @@ pub struct Plant {
     /// What `sense` computed, and at which state: the first RK4 stage reuses it while the
     /// state is unchanged (`data` then still holds that state's kinematics and Jacobians).
     sensed: Option<(PairState, PairState)>,
+}
+
+/// Whether two states are equal, element by element (as `==`, on the flat slices: nalgebra's
+/// iterator-based `==` costs more than the rest of the check's tick bookkeeping).
+fn same(a: &PairState, b: &PairState) -> bool {
+    a.as_slice() == b.as_slice()
 }
 
 impl Plant {
@@ -265,7 +271,7 @@ impl Plant {
         let sensed = self.sensed.take();
         for s in 0..self.substeps {
             let stepped = match sensed {
-                Some((x0, dx)) if s == 0 && x0 == self.x => self
+                Some((x0, dx)) if s == 0 && same(&x0, &self.x) => self
                     .model
                     .derivative_sensed(&mut self.data, &self.x, &self.applied, dx)
                     .and_then(|k1| {
@@ -383,7 +389,7 @@ impl Plant {
         // The gripper points `sense` left in the workspace at this very state (the tick
         // computes kinematics once).
         let g = match self.sensed {
-            Some((x0, _)) if x0 == self.x => [
+            Some((x0, _)) if same(&x0, &self.x) => [
                 self.data.uam[0].tool_position,
                 self.data.uam[1].tool_position,
             ],
@@ -402,6 +408,7 @@ impl Plant {
         TickRecord {
             t: self.time_s(),
             n_joints: self.n_joints(),
+            attitude: [euler(&states[0]), euler(&states[1])],
             states,
             commands: self.last_command,
             rotor_speed: [self.mixed[0].rotor_speed, self.mixed[1].rotor_speed],

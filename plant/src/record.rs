@@ -20,6 +20,9 @@ pub struct TickRecord {
     pub n_joints: usize,
     /// Both UAMs' states of this tick (as published, stamps aside).
     pub states: [StateV1; 2],
+    /// Roll, pitch, yaw of each state ([`euler`]), taken once per tick for the metrics and the
+    /// trajectory row alike.
+    pub attitude: [(f64, f64, f64); 2],
     /// The command last applied to each UAM (its references are logged).
     pub commands: [CommandV1; 2],
     /// Rotor speeds the mixer gives for the applied inputs, rad/s.
@@ -148,7 +151,7 @@ impl Metrics {
             let s = &rec.states[i];
             let p = Vector3::from(s.position);
             pos[i] = p;
-            let (roll, pitch, yaw) = euler(s);
+            let (roll, pitch, yaw) = rec.attitude[i];
             ch[i][..3].copy_from_slice(&s.position);
             ch[i][3..6].copy_from_slice(&rec.commands[i].ref_position);
             ch[i][6..9].copy_from_slice(&[roll, pitch, yaw]);

@@ -14,7 +14,7 @@ use anyhow::{anyhow, bail, Result};
 use uam_msg::MAX_JOINTS;
 
 use crate::float_text;
-use crate::record::{euler, TickRecord};
+use crate::record::TickRecord;
 
 /// Most columns a row can have (n = MAX_JOINTS).
 pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
@@ -79,7 +79,7 @@ impl Row {
             for v in s.position {
                 push(v);
             }
-            let (roll, pitch, yaw) = euler(s);
+            let (roll, pitch, yaw) = rec.attitude[i];
             for v in [roll, pitch, yaw] {
                 push(v);
             }
