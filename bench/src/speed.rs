@@ -68,16 +68,16 @@ fn thread_cpu_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// One control period of physics (the plant's sub-steps at its step), best of 6 batches:
-/// (wall ns, CPU ns).
+/// One control period of physics (the plant's sub-steps at its step), best of 40 batches of
+/// 250 periods (short batches: on a loaded machine some escape preemption): (wall ns, CPU ns).
 fn period_physics_ns(p: &Params, dt: f64, substeps: u32) -> (f64, f64) {
     let pair = PairModel::new(p);
     let mut pd = PairData::new(&pair);
     let x0 = pair.initial;
     let u = pair.hover_inputs(&mut pd, &x0);
     let (mut best, mut best_cpu) = (f64::INFINITY, f64::INFINITY);
-    for _ in 0..6 {
-        let (t0, c0, n) = (now_ns(), thread_cpu_ns(), 2000u64);
+    for _ in 0..40 {
+        let (t0, c0, n) = (now_ns(), thread_cpu_ns(), 250u64);
         let mut x = x0;
         for _ in 0..n {
             for _ in 0..substeps {
