@@ -80,13 +80,14 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
             break;
         }
         if let Some((tx, _, _)) = csv.as_ref() {
-            if batch.push(Row::from_record(&rec))
-                && tx
-                    .send(std::mem::replace(&mut batch, RowBatch::EMPTY))
-                    .is_err()
-            {
-                // The logger stopped on an I/O error: its result says which.
-                break;
+            if batch.push_record(&rec) {
+                // Sent by copy (a batch is plain data); the slots are then reused.
+                let full = tx.send(batch);
+                batch.len = 0;
+                if full.is_err() {
+                    // The logger stopped on an I/O error: its result says which.
+                    break;
+                }
             }
         }
     }

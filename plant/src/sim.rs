@@ -88,17 +88,10 @@ impl SimBackend {
         })
     }
 
-    /// Hands a row to the logger. Realtime never blocks: a full queue drops the row (counted).
-    /// Lockstep must not lose rows: it collects them into a batch and, the queue full, waits
-    /// (bounded).
+    /// Realtime: hands a row to the logger, never blocking: a full queue drops the row
+    /// (counted). (Lockstep must not lose rows: `end_tick` writes them into the batch, and
+    /// [`send_batch`](Self::send_batch) waits, bounded, for room.)
     fn log_row(&mut self, row: Row) -> Result<()> {
-        if self.batches.is_some() {
-            self.rows_sent += 1;
-            if self.batch.push(row) {
-                self.send_batch()?;
-            }
-            return Ok(());
-        }
         let Some(tx) = &self.rows else {
             bail!("trajectory logger stopped")
         };
@@ -119,12 +112,14 @@ impl SimBackend {
         let Some(tx) = &self.batches else {
             bail!("trajectory logger stopped")
         };
-        let mut batch = std::mem::replace(&mut self.batch, RowBatch::EMPTY);
+        // Sent by copy (a batch is plain data); the slots are then reused.
+        let batch = self.batch;
+        self.batch.len = 0;
         let until = now_ns() + 10_000_000_000;
         loop {
             match tx.try_send(batch) {
                 Ok(()) => return Ok(()),
-                Err(TrySendError::Full(b)) if now_ns() < until => batch = b,
+                Err(TrySendError::Full(_)) if now_ns() < until => {}
                 Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
                 Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
             }
@@ -205,7 +200,14 @@ impl Backend for SimBackend {
         match stepped {
             Ok(()) => {
                 if k.is_multiple_of(self.log_every) {
-                    self.log_row(Row::from_record(&rec))?;
+                    if self.batches.is_some() {
+                        self.rows_sent += 1;
+                        if self.batch.push_record(&rec) {
+                            self.send_batch()?;
+                        }
+                    } else {
+                        self.log_row(Row::from_record(&rec))?;
+                    }
                 }
                 if let Some(t) = self.started {
                     self.wall_s = t.elapsed().as_secs_f64();

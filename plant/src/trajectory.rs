@@ -64,11 +64,20 @@ pub struct Row {
 impl Row {
     /// The row of one tick.
     pub fn from_record(rec: &TickRecord) -> Row {
-        let n = rec.n_joints;
         let mut r = Row {
             len: 0,
             values: [0.0; MAX_COLUMNS],
         };
+        r.fill(rec);
+        r
+    }
+
+    /// Overwrites this row with the row of `rec`, in place (a batch's next slot: no
+    /// temporary row is built and copied).
+    pub fn fill(&mut self, rec: &TickRecord) {
+        let n = rec.n_joints;
+        let r = self;
+        r.len = 0;
         let mut push = |v: f64| {
             r.values[r.len] = v;
             r.len += 1;
@@ -117,7 +126,6 @@ impl Row {
         ] {
             push(v);
         }
-        r
     }
 
     pub fn as_slice(&self) -> &[f64] {
@@ -159,6 +167,13 @@ impl RowBatch {
     /// Appends a row; true when the batch is full.
     pub fn push(&mut self, row: Row) -> bool {
         self.rows[self.len] = row;
+        self.len += 1;
+        self.len == BATCH_ROWS
+    }
+
+    /// Appends the row of `rec`, written in place; true when the batch is full.
+    pub fn push_record(&mut self, rec: &TickRecord) -> bool {
+        self.rows[self.len].fill(rec);
         self.len += 1;
         self.len == BATCH_ROWS
     }
