@@ -5,6 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -23,9 +24,22 @@ use uam_plant::trajectory::Row;
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the test threads count (set by `counted`): the test harness's own thread allocates
+    /// whenever another test finishes, and with two tests at once that landed inside a count.
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Marks the calling thread as one whose allocations count.
+fn counted() {
+    COUNTED.with(|c| c.set(true));
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.try_with(Cell::get).unwrap_or(false) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
@@ -42,6 +56,7 @@ static SERIAL: Mutex<()> = Mutex::new(());
 #[test]
 fn derivative_step_and_controllers_do_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    counted();
     let p = Params::paper();
     let model = PairModel::new(&p);
     let mut data = PairData::new(&model);
@@ -78,6 +93,7 @@ fn derivative_step_and_controllers_do_not_allocate() {
 #[test]
 fn pipeline_ticks_do_not_allocate() {
     let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    counted();
     let p = Params::paper();
     let n = p.n_joints();
     let mut plant = Plant::new(&p).unwrap();
