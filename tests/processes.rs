@@ -286,13 +286,23 @@ fn kill9_of_the_leader_in_realtime_is_reported_and_cleaned_up() {
 
 #[test]
 fn kill9_of_the_plant_and_follower_in_lockstep_are_reported_and_cleaned_up() {
-    kill_mid_run("k2", "uam-plant", &["--scenario", "study3"], 500);
-    kill_mid_run("k3", "uam-follower", &["--scenario", "study3"], 500);
+    kill_mid_run(
+        "k2",
+        "uam-plant",
+        &["--scenario", "study3", "--duration", "600"],
+        500,
+    );
+    kill_mid_run(
+        "k3",
+        "uam-follower",
+        &["--scenario", "study3", "--duration", "600"],
+        500,
+    );
 }
 
 #[test]
 fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
-    let (out, inst, child) = start("st", &["--scenario", "study3"]);
+    let (out, inst, child) = start("st", &["--scenario", "study3", "--duration", "600"]);
     let pid = pid_of(&out, "uam-leader");
     std::thread::sleep(std::time::Duration::from_millis(300));
     // SAFETY: kill(2) on a pid our own run started; the launcher SIGKILLs it at teardown.
@@ -404,7 +414,9 @@ fn rogue_publishers_are_rejected_and_counted() {
 
 #[test]
 fn sigterm_stops_all_three_within_a_second_with_complete_outputs() {
-    let (out, inst, child) = start("term", &["--scenario", "study3"]);
+    // Long enough to be running when the signal comes: lockstep Study III (20 s) can finish
+    // in half a second on this machine.
+    let (out, inst, child) = start("term", &["--scenario", "study3", "--duration", "600"]);
     pid_of(&out, "uam-plant");
     std::thread::sleep(std::time::Duration::from_millis(400));
     let t0 = std::time::Instant::now();
@@ -708,5 +720,10 @@ fn kill9_of_the_other_process_and_mode_pairs_are_reported_and_cleaned_up() {
         s["follower"]["failsafe_entries"].as_u64().unwrap() >= 1,
         "{s}"
     );
-    kill_mid_run("k6", "uam-leader", &["--scenario", "study3"], 500);
+    kill_mid_run(
+        "k6",
+        "uam-leader",
+        &["--scenario", "study3", "--duration", "600"],
+        500,
+    );
 }

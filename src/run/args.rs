@@ -52,7 +52,7 @@ pub struct RunArgs {
     /// iceoryx2 instance name (letters, digits, _ and -); default: fresh from pid and time.
     #[arg(long)]
     pub instance: Option<String>,
-    /// Realtime without SCHED_FIFO and mlockall; either mode without CPU pinning.
+    /// Realtime without SCHED_FIFO, mlockall and CPU pinning.
     #[arg(long)]
     pub no_rt: bool,
     /// Controllers' phase after the plant's tick in realtime, us (default: half a period).

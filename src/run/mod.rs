@@ -129,14 +129,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if let Some(d) = a.scenario.duration {
         scen.extend(["--duration".into(), s(&d)]);
     }
-    // Two cores: the plant alone on CPU 0, both controllers (phase-shifted in realtime) on
-    // CPU 1, in both modes (lockstep too: a controller spinning on the plant's core halves
-    // its physics); `--no-rt` leaves placement to the kernel.
+    // Two cores: the plant alone on CPU 0, both controllers (phase-shifted) on CPU 1.
     let ncpu = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
     let cpu = |c: usize| -> Vec<String> {
-        if !a.no_rt && ncpu >= 2 {
+        if a.mode == Mode::Realtime && !a.no_rt && ncpu >= 2 {
             vec!["--cpu".into(), s(&c)]
         } else {
             vec![]
