@@ -5,6 +5,7 @@ pub mod figures;
 pub mod mcap_log;
 pub mod pool;
 pub mod study;
+pub mod study_schedule;
 pub mod sweep;
 pub mod urdf;
 pub mod viz;

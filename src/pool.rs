@@ -18,15 +18,29 @@ pub fn parallel_map<T: Sync, R: Send>(
     jobs: usize,
     f: impl Fn(usize, &T) -> R + Sync,
 ) -> Vec<R> {
+    let order: Vec<usize> = (0..items.len()).collect();
+    parallel_map_ordered(items, &order, jobs, f)
+}
+
+/// The same, the workers taking the items in `order` (e.g. longest first, so the last one to
+/// start is a short one); results still in the items' order. `order` is a permutation of the
+/// item indices.
+pub fn parallel_map_ordered<T: Sync, R: Send>(
+    items: &[T],
+    order: &[usize],
+    jobs: usize,
+    f: impl Fn(usize, &T) -> R + Sync,
+) -> Vec<R> {
     let workers = worker_count(jobs, items.len());
     let next = AtomicUsize::new(0);
     let slots: Vec<Mutex<Option<R>>> = items.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|s| {
         for _ in 0..workers {
             s.spawn(|| loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(item) = items.get(k) else { break };
-                let r = f(k, item);
+                let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                    break;
+                };
+                let r = f(k, &items[k]);
                 *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
             });
         }
@@ -48,6 +62,9 @@ mod tests {
         let items: Vec<u64> = (0..50).collect();
         for jobs in [1, 2, 7] {
             let r = super::parallel_map(&items, jobs, |k, x| (k as u64) * 100 + x);
+            assert_eq!(r, (0..50).map(|x| x * 101).collect::<Vec<_>>());
+            let rev: Vec<usize> = (0..50).rev().collect();
+            let r = super::parallel_map_ordered(&items, &rev, jobs, |k, x| (k as u64) * 100 + x);
             assert_eq!(r, (0..50).map(|x| x * 101).collect::<Vec<_>>());
         }
     }

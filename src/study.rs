@@ -5,6 +5,7 @@
 //! only knows the list, the layout and the reporting.
 
 use crate::figures::{plot_runs, read_summary, study_name};
+use crate::study_schedule::longest_first;
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
@@ -257,9 +258,44 @@ fn run_one(v: &StudyVariant, out: &Path, pb: &ProgressBar, runner: &Runner) -> S
     }
 }
 
+/// One comparison overlay of a group's successful runs; `None` (and a line on the progress
+/// bar) when fewer than two succeeded or the plot failed.
+fn overlay(
+    g: &StudyGroup,
+    outcomes: &[StudyOutcome],
+    out: &Path,
+    pb: &ProgressBar,
+) -> Option<Vec<PathBuf>> {
+    let dirs: Vec<PathBuf> = g
+        .members
+        .iter()
+        .filter_map(|m| {
+            outcomes
+                .iter()
+                .find(|o| &o.variant.name == m && o.error.is_none())
+        })
+        .map(|o| o.dir.clone())
+        .collect();
+    if dirs.len() < 2 {
+        pb.println(format!(
+            "{}: fewer than two successful runs, no overlay",
+            g.name
+        ));
+        return None;
+    }
+    match plot_runs(&dirs, &out.join(&g.name)) {
+        Ok(f) => Some(f),
+        Err(e) => {
+            pb.println(format!("{}: overlay failed: {e:#}", g.name));
+            None
+        }
+    }
+}
+
 /// [`run_variants`] with `jobs` worker threads (0: one per core). The workers take variants
-/// from a shared counter (longest first is not needed: the list is short and the runs
-/// similar); the outcomes are kept in the list's order, so index.md does not depend on `jobs`.
+/// from a shared counter, longest first ([`longest_first`]: the runs differ by 10x in cost),
+/// then draw the comparison overlays the same way; the outcomes are kept in the list's order,
+/// so index.md does not depend on `jobs`.
 pub fn run_variants_on(
     out: &Path,
     variants: &[StudyVariant],
@@ -280,34 +316,19 @@ pub fn run_variants_on(
         variants.len()
     ));
 
+    let order = longest_first(variants);
     let outcomes: Vec<StudyOutcome> =
-        crate::pool::parallel_map(variants, jobs, |_, v| run_one(v, out, &pb, runner));
+        crate::pool::parallel_map_ordered(variants, &order, jobs, |_, v| {
+            run_one(v, out, &pb, runner)
+        });
 
-    let mut comparisons = Vec::new();
-    for g in groups {
-        let dirs: Vec<PathBuf> = g
-            .members
-            .iter()
-            .filter_map(|m| {
-                outcomes
-                    .iter()
-                    .find(|o| &o.variant.name == m && o.error.is_none())
-            })
-            .map(|o| o.dir.clone())
-            .collect();
-        if dirs.len() < 2 {
-            pb.println(format!(
-                "{}: fewer than two successful runs, no overlay",
-                g.name
-            ));
-            continue;
-        }
-        pb.set_message(format!("overlay {}", g.name));
-        match plot_runs(&dirs, &out.join(&g.name)) {
-            Ok(f) => comparisons.push((g.clone(), f)),
-            Err(e) => pb.println(format!("{}: overlay failed: {e:#}", g.name)),
-        }
-    }
+    // The overlays, on the same pool (each reads its members' trajectories and renders).
+    let drawn = crate::pool::parallel_map(groups, jobs, |_, g| overlay(g, &outcomes, out, &pb));
+    let comparisons: Vec<(StudyGroup, Vec<PathBuf>)> = groups
+        .iter()
+        .zip(drawn)
+        .filter_map(|(g, f)| f.map(|f| (g.clone(), f)))
+        .collect();
     pb.finish_with_message("done");
 
     let index = out.join("index.md");

@@ -10,7 +10,7 @@ use anyhow::{anyhow, bail, Context, Result};
 
 use crate::plant::Plant;
 use crate::record::Metrics;
-use crate::trajectory::{spawn_logger, Row};
+use crate::trajectory::{spawn_logger, Row, RowBatch, BATCH_ROWS};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV1};
@@ -29,7 +29,12 @@ pub struct SimBackend {
     ticks: u64,
     /// Log one row in this many (a long soak would otherwise write gigabytes).
     log_every: u64,
+    /// Realtime: row by row (a full queue drops the row, never blocks the loop).
     rows: Option<SyncSender<Row>>,
+    /// Lockstep: rows in batches of [`BATCH_ROWS`], one wake-up of the logger per batch
+    /// instead of one per period on the plant's critical path (the handoff).
+    batches: Option<SyncSender<RowBatch>>,
+    batch: RowBatch,
     logger: Option<JoinHandle<Result<u64, String>>>,
     rows_sent: u64,
     rows_dropped: u64,
@@ -57,8 +62,14 @@ impl SimBackend {
         let ticks = plant.ticks_for(scenario.duration_s);
         std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
         // The logger thread first, so it keeps normal scheduling when the loop goes FIFO.
-        let (rows, rows_rx) = sync_channel::<Row>(log_queue.max(1));
-        let logger = spawn_logger(out.join("trajectory.csv"), p.n_joints(), rows_rx);
+        let path = out.join("trajectory.csv");
+        let (rows, batches, logger) = if mode == Mode::Lockstep {
+            let (tx, rx) = sync_channel::<RowBatch>((log_queue / BATCH_ROWS).max(1));
+            (None, Some(tx), spawn_logger(path, p.n_joints(), rx))
+        } else {
+            let (tx, rx) = sync_channel::<Row>(log_queue.max(1));
+            (Some(tx), None, spawn_logger(path, p.n_joints(), rx))
+        };
         Ok(SimBackend {
             plant,
             metrics,
@@ -67,7 +78,9 @@ impl SimBackend {
             mode,
             ticks,
             log_every: log_every.max(1),
-            rows: Some(rows),
+            rows,
+            batches,
+            batch: RowBatch::EMPTY,
             logger: Some(logger),
             rows_sent: 0,
             rows_dropped: 0,
@@ -85,8 +98,9 @@ impl SimBackend {
         self
     }
 
-    /// Hands a row to the logger. Realtime never blocks: a full queue drops the row (counted).
-    /// Lockstep must not lose rows, so it waits, bounded.
+    /// Realtime: hands a row to the logger, never blocking: a full queue drops the row
+    /// (counted). (Lockstep must not lose rows: `end_tick` writes them into the batch, and
+    /// [`send_batch`](Self::send_batch) waits, bounded, for room.)
     fn log_row(&mut self, row: Row) -> Result<()> {
         let Some(tx) = &self.rows else {
             bail!("trajectory logger stopped")
@@ -94,19 +108,6 @@ impl SimBackend {
         match tx.try_send(row) {
             Ok(()) => {}
             Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
-            Err(TrySendError::Full(row)) if self.mode == Mode::Lockstep => {
-                let until = now_ns() + 10_000_000_000;
-                let mut row = row;
-                loop {
-                    std::thread::sleep(Duration::from_micros(200));
-                    match tx.try_send(row) {
-                        Ok(()) => break,
-                        Err(TrySendError::Full(r)) if now_ns() < until => row = r,
-                        Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
-                        Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
-                    }
-                }
-            }
             Err(TrySendError::Full(_)) => {
                 self.rows_dropped += 1;
                 return Ok(());
@@ -115,12 +116,33 @@ impl SimBackend {
         self.rows_sent += 1;
         Ok(())
     }
+
+    /// Lockstep: the batch so far to the logger, waiting up to 10 s for room.
+    fn send_batch(&mut self) -> Result<()> {
+        let Some(tx) = &self.batches else {
+            bail!("trajectory logger stopped")
+        };
+        // Sent by copy (a batch is plain data); the slots are then reused.
+        let batch = self.batch;
+        self.batch.len = 0;
+        let until = now_ns() + 10_000_000_000;
+        loop {
+            match tx.try_send(batch) {
+                Ok(()) => return Ok(()),
+                Err(TrySendError::Full(_)) if now_ns() < until => {}
+                Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
+                Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
 }
 
 impl SimBackend {
     /// Why the logger thread stopped (its own error names the file).
     fn logger_error(&mut self) -> anyhow::Error {
         self.rows = None;
+        self.batches = None;
         match self.logger.take().map(JoinHandle::join) {
             Some(Ok(Err(e))) => anyhow!(e),
             Some(Err(_)) => anyhow!("trajectory logger panicked"),
@@ -129,9 +151,42 @@ impl SimBackend {
     }
 }
 
+/// Moves the logger thread off the CPU the calling (loop) thread is pinned to, when it is
+/// pinned to one of several: formatting a batch of rows takes ~100 us, which on the plant's
+/// own core would stall the lockstep loop while the other core idles in the controllers'
+/// waits. Best effort: nothing happens if the loop is not pinned or the call fails.
+fn keep_off_loop_cpu(logger: &JoinHandle<Result<u64, String>>) {
+    use std::os::unix::thread::JoinHandleExt;
+    // SAFETY: cpu_set_t is plain data; the calls read/write only the sets given, and the
+    // pthread_t is that of a live thread (the handle is held).
+    unsafe {
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        let mut mine: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, size, &mut mine) != 0 || libc::CPU_COUNT(&mine) != 1 {
+            return;
+        }
+        let ncpu = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut others: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..ncpu.min(8 * size) {
+            if !libc::CPU_ISSET(c, &mine) {
+                libc::CPU_SET(c, &mut others);
+            }
+        }
+        if libc::CPU_COUNT(&others) > 0 {
+            libc::pthread_setaffinity_np(logger.as_pthread_t(), size, &others);
+        }
+    }
+}
+
 impl Backend for SimBackend {
     fn name(&self) -> &'static str {
         "sim"
+    }
+    fn start(&mut self, _timeout_ns: u64) -> Result<()> {
+        if let Some(h) = &self.logger {
+            keep_off_loop_cpu(h);
+        }
+        Ok(())
     }
     fn period_ns(&self) -> u64 {
         self.plant.period_ns()
@@ -158,7 +213,14 @@ impl Backend for SimBackend {
         match stepped {
             Ok(()) => {
                 if k.is_multiple_of(self.log_every) {
-                    self.log_row(Row::from_record(&rec))?;
+                    if self.batches.is_some() {
+                        self.rows_sent += 1;
+                        if self.batch.push_record(&rec) {
+                            self.send_batch()?;
+                        }
+                    } else {
+                        self.log_row(Row::from_record(&rec))?;
+                    }
                 }
                 if let Some(t) = self.started {
                     self.wall_s = t.elapsed().as_secs_f64();
@@ -181,7 +243,11 @@ impl Backend for SimBackend {
     }
 
     fn finish(&mut self, out: &Path, _failed: Option<&str>) -> Result<()> {
+        if self.batch.len > 0 && self.batches.is_some() {
+            self.send_batch()?;
+        }
         self.rows = None;
+        self.batches = None;
         let logged = match self.logger.take() {
             Some(h) => h
                 .join()

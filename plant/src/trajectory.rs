@@ -13,7 +13,8 @@ use std::thread::JoinHandle;
 use anyhow::{anyhow, bail, Result};
 use uam_msg::MAX_JOINTS;
 
-use crate::record::{euler, TickRecord};
+use crate::float_text;
+use crate::record::TickRecord;
 
 /// Most columns a row can have (n = MAX_JOINTS).
 pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
@@ -63,11 +64,20 @@ pub struct Row {
 impl Row {
     /// The row of one tick.
     pub fn from_record(rec: &TickRecord) -> Row {
-        let n = rec.n_joints;
         let mut r = Row {
             len: 0,
             values: [0.0; MAX_COLUMNS],
         };
+        r.fill(rec);
+        r
+    }
+
+    /// Overwrites this row with the row of `rec`, in place (a batch's next slot: no
+    /// temporary row is built and copied).
+    pub fn fill(&mut self, rec: &TickRecord) {
+        let n = rec.n_joints;
+        let r = self;
+        r.len = 0;
         let mut push = |v: f64| {
             r.values[r.len] = v;
             r.len += 1;
@@ -78,7 +88,7 @@ impl Row {
             for v in s.position {
                 push(v);
             }
-            let (roll, pitch, yaw) = euler(s);
+            let (roll, pitch, yaw) = rec.attitude[i];
             for v in [roll, pitch, yaw] {
                 push(v);
             }
@@ -116,20 +126,21 @@ impl Row {
         ] {
             push(v);
         }
-        r
     }
 
     pub fn as_slice(&self) -> &[f64] {
         &self.values[..self.len]
     }
 
-    /// Writes the row as one CSV line (shortest round-trip formatting: deterministic).
+    /// Writes the row as one CSV line (shortest round-trip formatting: deterministic; the
+    /// bytes of `{}`, written by [`float_text`](crate::float_text)).
     pub fn write_csv(&self, w: &mut impl Write) -> std::io::Result<()> {
+        let mut buf = [0u8; float_text::MAX_LEN];
         for (k, v) in self.as_slice().iter().enumerate() {
             if k > 0 {
                 w.write_all(b",")?;
             }
-            write!(w, "{v}")?;
+            w.write_all(float_text::format_f64(*v, &mut buf))?;
         }
         w.write_all(b"\n")
     }
@@ -156,6 +167,13 @@ impl RowBatch {
     /// Appends a row; true when the batch is full.
     pub fn push(&mut self, row: Row) -> bool {
         self.rows[self.len] = row;
+        self.len += 1;
+        self.len == BATCH_ROWS
+    }
+
+    /// Appends the row of `rec`, written in place; true when the batch is full.
+    pub fn push_record(&mut self, rec: &TickRecord) -> bool {
+        self.rows[self.len].fill(rec);
         self.len += 1;
         self.len == BATCH_ROWS
     }
