@@ -431,6 +431,22 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
     let sat = s
         .and_then(|s| num(s, &["saturation_fraction"]))
         .map_or("–".into(), |f| format!("{:.1}", 100.0 * f));
+    // A diverged run's errors are numbers from a state that has left the physics: say when
+    // it diverged instead.
+    if let Some(t) = s
+        .filter(|s| s.get("diverged").and_then(Value::as_bool) == Some(true))
+        .and_then(|s| num(s, &["diverged_at_s"]))
+    {
+        return format!(
+            "| {link} | {} | {} | {} | {} | {} | **yes**, at {t:.2} s | – | – | – | – | – | – | {sat} | {} |\n",
+            v.preset,
+            study_name(&v.scenario),
+            v.controller,
+            v.object,
+            v.beta,
+            cell(s, &["realtime_factor"], 1),
+        );
+    }
     format!(
         "| {link} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
         v.preset,

@@ -54,7 +54,7 @@ fn auto_step_meets_the_contract_paper_rigid() {
 /// while the auto step (0.333 ms) completes with a 150 mm peak-to-peak leader oscillation at
 /// 13-15 s: the closed loop is not stable, and what the auto run shows is numerical damping.
 #[test]
-#[ignore = "fails: the closed loop of paper + spring diverges at the fine step (docs/MODEL.md)"]
+#[ignore = "fails: 1.13e-6 m at the auto step (0.333 ms; the fine reference no longer diverges); 0.25 ms would meet it; auto does not choose its step for accuracy"]
 fn auto_step_meets_the_contract_paper_spring() {
     check("paper", ObjectModel::Spring);
 }
