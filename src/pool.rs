@@ -36,12 +36,11 @@ pub fn parallel_map_ordered<T: Sync, R: Send>(
     let slots: Vec<Mutex<Option<R>>> = items.iter().map(|_| Mutex::new(None)).collect();
     std::thread::scope(|s| {
         for _ in 0..workers {
-            s.spawn(|| loop {
-                let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) else {
-                    break;
-                };
-                let r = f(k, &items[k]);
-                *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+            s.spawn(|| {
+                while let Some(&k) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let r = f(k, &items[k]);
+                    *slots[k].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+                }
             });
         }
     });
