@@ -4,11 +4,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Duration;
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use serde::Serialize;
-use uam_rt::{now_ns, Report, WaitStrategy};
+use uam_rt::{Report, WaitStrategy};
 
 use crate::plot;
 
@@ -120,21 +119,11 @@ fn run_one(a: &Args, uam: &Path, rate: f64, strategy: WaitStrategy) -> Result<Ro
         .spawn()
         .with_context(|| format!("starting {} run", uam.display()))?;
     // Bounded: the run's own duration plus generous start-up and shutdown time.
-    let until = now_ns() + ((a.duration + 60.0) * 1e9) as u64;
-    let status = loop {
-        if let Some(s) = child.try_wait()? {
-            break s;
-        }
-        if now_ns() > until {
-            let _ = child.kill();
-            let _ = child.wait();
-            bail!(
-                "uam run at {rate} Hz / {strategy} did not finish within {:.0} s",
-                a.duration + 60.0
-            );
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = crate::child::wait_bounded(
+        &mut child,
+        a.duration + 60.0,
+        &format!("uam run at {rate} Hz / {strategy}"),
+    )?;
     let mut stderr = Vec::new();
     if let Some(mut e) = child.stderr.take() {
         use std::io::Read;

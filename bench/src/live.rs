@@ -11,10 +11,10 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::Message;
-use uam_rt::{now_ns, Report};
+use uam_rt::Report;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -122,18 +122,7 @@ fn run_one(a: &Args, uam: &Path, live: bool) -> Result<(Report, Option<Received>
     } else {
         None
     };
-    let until = now_ns() + ((a.duration + 60.0) * 1e9) as u64;
-    let status = loop {
-        if let Some(s) = child.try_wait()? {
-            break s;
-        }
-        if now_ns() > until {
-            let _ = child.kill();
-            let _ = child.wait();
-            bail!("uam run did not finish within {:.0} s", a.duration + 60.0);
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = crate::child::wait_bounded(&mut child, a.duration + 60.0, "uam run")?;
     let _ = copier.join();
     let mut stderr = String::new();
     if let Some(mut e) = child.stderr.take() {

@@ -1,5 +1,6 @@
 //! `uam-bench`: transport, model and deadline benchmarks.
 
+mod child;
 mod deadlines;
 mod live;
 mod model;

@@ -236,20 +236,16 @@ pub fn run(a: &Args) -> Result<()> {
     );
 
     if !a.no_study {
-        let mut walls = [0.0; 2];
-        for (k, jobs) in ["1", "0"].iter().enumerate() {
-            let d = a.out.join(format!("study_jobs{jobs}"));
-            let t0 = Instant::now();
-            uam(&[
-                "study",
-                "all",
-                "--jobs",
-                jobs,
-                "--out",
-                &d.display().to_string(),
-            ])?;
-            walls[k] = t0.elapsed().as_secs_f64();
-        }
+        let walls = one_worker_then_all(a, "study_jobs", |jobs, out| {
+            vec![
+                "study".into(),
+                "all".into(),
+                "--jobs".into(),
+                jobs.into(),
+                "--out".into(),
+                out,
+            ]
+        })?;
         println!(
             "study all            {:>8.2} s on 1 worker, {:.2} s on all cores: {:.2}x",
             walls[0],
@@ -273,15 +269,13 @@ fn sweep(a: &Args) -> Result<()> {
     )
     .with_context(|| file.display().to_string())?;
     let runs = a.sweep_runs.to_string();
-    let mut walls = [0.0; 2];
-    for (k, jobs) in ["1", "0"].iter().enumerate() {
-        let d = a.out.join(format!("sweep_jobs{jobs}"));
-        let t0 = Instant::now();
-        uam(&[
+    let file = file.display().to_string();
+    let walls = one_worker_then_all(a, "sweep_jobs", |jobs, out| {
+        [
             "sweep",
             "--quiet",
             "--uncertainty",
-            &file.display().to_string(),
+            &file,
             "--runs",
             &runs,
             "--sensors",
@@ -289,10 +283,12 @@ fn sweep(a: &Args) -> Result<()> {
             "--jobs",
             jobs,
             "--out",
-            &d.display().to_string(),
-        ])?;
-        walls[k] = t0.elapsed().as_secs_f64();
-    }
+            &out,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    })?;
     let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
     println!(
         "sweep {runs} x study1   {:>8.2} s with --jobs 1, {:.2} s on all {cores} cores: {:.2}x (load average now {})",
@@ -302,4 +298,23 @@ fn sweep(a: &Args) -> Result<()> {
         load()
     );
     Ok(())
+}
+
+/// Wall time of the `uam` command `args(jobs, out)` with `--jobs 1`, then `--jobs 0` (every
+/// core), each into `a.out/<prefix><jobs>`, one right after the other.
+fn one_worker_then_all(
+    a: &Args,
+    prefix: &str,
+    args: impl Fn(&str, String) -> Vec<String>,
+) -> Result<[f64; 2]> {
+    let mut walls = [0.0; 2];
+    for (k, jobs) in ["1", "0"].iter().enumerate() {
+        let d = a.out.join(format!("{prefix}{jobs}"));
+        let v = args(jobs, d.display().to_string());
+        let refs: Vec<&str> = v.iter().map(String::as_str).collect();
+        let t0 = Instant::now();
+        uam(&refs)?;
+        walls[k] = t0.elapsed().as_secs_f64();
+    }
+    Ok(walls)
 }
