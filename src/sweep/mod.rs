@@ -67,6 +67,18 @@ pub fn parse_shard(s: &str) -> Result<(u64, u64), String> {
     Ok((k, n))
 }
 
+/// Physics sub-steps per period of run `run` (its plant's step): its relative cost.
+fn estimated_cost(base: &Params, u: &Uncertainty, run: u64) -> f64 {
+    let s = u.sample(run, base.sensors.seed);
+    apply(base, &u.factors, &s.values, Some(s.sensors_seed))
+        .ok()
+        .and_then(|p| {
+            let dt = uam_plant::plant::Plant::new(&p).ok()?.physics_dt();
+            Some(1.0 / (p.timing.control_hz * dt))
+        })
+        .unwrap_or(1.0)
+}
+
 /// One run's row: index, sensor seed, values, outcome (as CSV fields).
 fn run_row(base: &Params, spec: &RunSpec, u: &Uncertainty, run: u64) -> Vec<String> {
     let s = u.sample(run, base.sensors.seed);
@@ -143,7 +155,12 @@ pub fn run_sweep(
         crate::pool::worker_count(jobs, mine.len())
     ));
     let start = Instant::now();
-    let rows = crate::pool::parallel_map(&mine, jobs, |_, &r| {
+    // Longest first: a stiffer grasp makes `physics_dt = "auto"` take several sub-steps per
+    // period, so runs differ a few times in cost; the last one to start should be short.
+    let cost: Vec<f64> = mine.iter().map(|&r| estimated_cost(base, u, r)).collect();
+    let mut order: Vec<usize> = (0..mine.len()).collect();
+    order.sort_by(|&a, &b| cost[b].total_cmp(&cost[a]));
+    let rows = crate::pool::parallel_map_ordered(&mine, &order, jobs, |_, &r| {
         let row = run_row(base, spec, u, r);
         pb.inc(1);
         row
