@@ -69,7 +69,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 10.0)]
     pub stall_timeout: f64,
     /// Directory holding uam-plant, uam-leader and uam-follower (default: next to this
-    /// executable, built there with cargo if missing).
+    /// executable; built there with cargo if this uam was built in its source tree; else on
+    /// PATH).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
     /// The plant side: sim | replay (needs --replay) | mavlink (needs --bridge-config and

@@ -73,14 +73,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         params_path.display()
     );
 
-    let exe = std::env::current_exe().context("locating the uam executable")?;
-    let dir = match &a.bin_dir {
-        Some(d) => d.clone(),
-        None => exe
-            .parent()
-            .context("executable has no directory")?
-            .to_path_buf(),
-    };
     let bins = a.plant.binaries();
     if a.plant == PlantKind::Mavlink && a.mode != Mode::Realtime {
         bail!("--plant mavlink drives hardware and runs in realtime only: add --mode realtime");
@@ -92,8 +84,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
     }
     // Only the built-in binaries that run are looked for (and built if missing).
-    let dir = binaries(&dir, &builtin(&a, bins))?;
-    let [plant_prog, leader_prog, follower_prog] = programs(&a, &dir, bins)?;
+    let found = binaries(a.bin_dir.as_deref(), &builtin(&a, bins))?;
+    let [plant_prog, leader_prog, follower_prog] = programs(&a, &found, bins)?;
     // A trajectory file is checked here, so a bad one is one line before anything starts.
     let trajectory = match &a.scenario.trajectory {
         Some(f) => {
