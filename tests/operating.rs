@@ -53,3 +53,93 @@ fn installed_uam_finds_its_processes_on_path() {
     assert_eq!(rows(&cwd.join("o")).len(), 200);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Whether this test process runs as root (the tests that switch users or mount need it).
+fn is_root() -> bool {
+    // SAFETY: geteuid(2) cannot fail.
+    unsafe { libc::geteuid() == 0 }
+}
+
+/// The uid and gid of an unprivileged user for the tests, created with useradd if missing.
+fn test_user() -> Option<(u32, u32)> {
+    let name = "uam-ci";
+    let ids = || -> Option<(u32, u32)> {
+        let id = |flag: &str| -> Option<u32> {
+            let o = Command::new("id").args([flag, name]).output().ok()?;
+            String::from_utf8_lossy(&o.stdout).trim().parse().ok()
+        };
+        Some((id("-u")?, id("-g")?))
+    };
+    if ids().is_none() {
+        let o = Command::new("useradd")
+            .args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", name])
+            .output();
+        match o {
+            Ok(o) if o.status.success() => {}
+            // Another test process may have created it meanwhile.
+            Ok(o) if ids().is_some() => drop(o),
+            other => {
+                eprintln!("\n*** SKIPPED: useradd {name} failed: {other:?}\n");
+                return None;
+            }
+        }
+    }
+    ids()
+}
+
+/// Root's runs and an unprivileged user's, one after the other and at once: each user's
+/// iceoryx2 files live under a root of their own, so none is refused, and each run writes
+/// its own complete results.
+#[test]
+fn root_and_a_user_run_side_by_side() {
+    if !is_root() {
+        eprintln!("\n*** SKIPPED: root_and_a_user_run_side_by_side needs root (it switches users)\n");
+        return;
+    }
+    let Some((uid, gid)) = test_user() else { return };
+    use std::os::unix::fs::{chown, PermissionsExt};
+    use std::os::unix::process::CommandExt;
+    let root = out_dir("users");
+    // Binaries and folders the user can reach (the build tree may not be).
+    let bin = root.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    for b in ["uam", "uam-plant", "uam-leader", "uam-follower"] {
+        std::fs::copy(built_dir().join(b), bin.join(b)).unwrap();
+    }
+    for d in [&root, &bin] {
+        std::fs::set_permissions(d, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+    let start = |who: &str, as_user: bool| {
+        let out = root.join(who);
+        std::fs::create_dir_all(&out).unwrap();
+        if as_user {
+            chown(&out, Some(uid), Some(gid)).unwrap();
+        }
+        let mut c = Command::new(bin.join("uam"));
+        c.args(["run", "--duration", "0.3", "--no-plot", "--out"])
+            .arg(&out)
+            .args(["--instance", &instance(who)])
+            .env_remove("XDG_RUNTIME_DIR")
+            .env_remove(uam_node::root::ROOT_ENV)
+            .env("HOME", &out);
+        if as_user {
+            c.uid(uid).gid(gid);
+        }
+        (out, c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap())
+    };
+    let finish = |(out, child): (PathBuf, std::process::Child), what: &str| {
+        check(&child.wait_with_output().unwrap(), what);
+        assert_eq!(rows(&out).len(), 300, "{what}: rows");
+        assert!(out.join("summary.json").is_file(), "{what}: no summary");
+    };
+    finish(start("root1", false), "root's run");
+    finish(start("user1", true), "the user's run after root's");
+    let (a, b) = (start("root2", false), start("user2", true));
+    finish(a, "root's run beside the user's");
+    finish(b, "the user's run beside root's");
+    let mine = Path::new("/tmp").join(format!("uam-{uid}"));
+    let m = std::fs::metadata(&mine).expect("the user's own iceoryx2 root");
+    use std::os::unix::fs::MetadataExt;
+    assert_eq!((m.uid(), m.mode() & 0o777), (uid, 0o700), "{}", mine.display());
+    let _ = std::fs::remove_dir_all(&root);
+}

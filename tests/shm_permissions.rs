@@ -43,11 +43,13 @@ fn entries_of(dir: &Path, prefix: &str, found: &mut Vec<(PathBuf, u32)>) {
     }
 }
 
-/// The directories of the instance's nodes: `/tmp/iceoryx2/nodes/<node id>` holding its files
-/// (named by the node's id, not by the instance). `/tmp/iceoryx2`, `nodes` and `services`
+/// The directories of the instance's nodes: `<root>/nodes/<node id>` (the user's iceoryx2 root) holding its files
+/// (named by the node's id, not by the instance). The root, `nodes` and `services`
 /// themselves are shared by every iceoryx2 user of the machine, not the instance's.
 fn node_dirs(files: &[(PathBuf, u32)]) -> Vec<(PathBuf, u32)> {
-    let nodes = Path::new("/tmp/iceoryx2/nodes");
+    let root = uam_node::root::user_root();
+    let nodes = root.join("nodes");
+    let nodes = nodes.as_path();
     let mut dirs: Vec<PathBuf> = files
         .iter()
         .filter_map(|(p, _)| p.parent())
@@ -93,7 +95,7 @@ fn check_run(name: &str, extra: &[&str]) {
     let mut shm = Vec::new();
     entries_of(Path::new("/dev/shm"), &prefix, &mut shm);
     let mut files = Vec::new();
-    entries_of(Path::new("/tmp/iceoryx2"), &prefix, &mut files);
+    entries_of(&uam_node::root::user_root(), &prefix, &mut files);
     let dirs = node_dirs(&files);
     let o = child.wait_with_output().unwrap();
     assert!(
@@ -117,7 +119,7 @@ fn check_run(name: &str, extra: &[&str]) {
         files
             .iter()
             .any(|(p, _)| p.to_string_lossy().ends_with(".service")),
-        "no service file of {inst} under /tmp/iceoryx2: {files:?}"
+        "no service file of {inst} under {}: {files:?}", uam_node::root::user_root().display()
     );
     assert!(dirs.len() >= 3, "{} node directories: {dirs:?}", dirs.len());
     files.extend(dirs);

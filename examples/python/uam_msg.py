@@ -159,9 +159,13 @@ def service_name(instance, role, topic):
 
 
 def config(instance):
-    """The instance's iceoryx2 config: its own file prefix, as uam_node::config builds it."""
+    """The instance's iceoryx2 config: its own file prefix, as uam_node::config builds it, under
+    the user's root the launcher names in UAM_IPC_ROOT (iceoryx2's default root otherwise)."""
     check_instance(instance)
     c = iox2.config.default()
+    root = os.environ.get("UAM_IPC_ROOT")
+    if root:
+        c.global_cfg.root_path = iox2.Path.new(root if root.endswith("/") else root + "/")
     c.global_cfg.prefix = iox2.FileName.new(f"uam_{instance}_")
     return c
 

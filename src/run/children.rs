@@ -83,7 +83,9 @@ pub(super) fn spawn(
         .open(log)
         .with_context(|| format!("{}", log.display()))?;
     let mut cmd = Command::new(bin);
+    // Every process of the run, a replacement too, works under the launcher's iceoryx2 root.
     cmd.args(args)
+        .env(uam_node::root::ROOT_ENV, uam_node::root::user_root())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(err);

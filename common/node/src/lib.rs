@@ -14,6 +14,7 @@ pub mod controller_loop;
 pub mod exit;
 pub mod plant_loop;
 pub mod respond;
+pub mod root;
 pub mod shm;
 pub mod stats_file;
 pub mod stop;

@@ -113,10 +113,14 @@ pub fn service_name(instance: &str, role: Role, topic: Topic) -> String {
 }
 
 /// The iceoryx2 config of one instance: its own file prefix, so parallel runs never see each
-/// other's services or nodes.
+/// other's services or nodes, under this user's root ([`crate::root`]).
 pub fn config(instance: &str) -> Result<Config, IpcError> {
     check_instance(instance)?;
     let mut c = Config::default();
+    let root = crate::root::ensure_user_root().map_err(IpcError::Config)?;
+    let root_path = iceoryx2::prelude::Path::new(root.as_os_str().as_encoded_bytes())
+        .map_err(|e| IpcError::Config(format!("root `{}`: {e:?}", root.display())))?;
+    c.global.set_root_path(&root_path);
     let prefix = format!("uam_{instance}_");
     c.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;

@@ -51,6 +51,15 @@ pub(crate) fn knob(knob: String, rc: libc::c_int) -> KnobResult {
     }
 }
 
+/// A refused knob's error with what would grant it to a user who is not root.
+fn with_remedy(mut r: KnobResult, remedy: &str) -> KnobResult {
+    if let Some(e) = &mut r.error {
+        e.push_str("; ");
+        e.push_str(remedy);
+    }
+    r
+}
+
 /// Applies the requested knobs to the calling process (its main thread and threads created
 /// afterwards), in the order affinity, timer slack, mlockall, SCHED_FIFO. Never panics.
 /// The CPU the caller runs pinned to: the one `k` asked for, if `applied` says it was granted.
@@ -88,7 +97,11 @@ pub fn apply(k: &RtKnobs) -> Vec<KnobResult> {
     if k.mlockall {
         // SAFETY: plain syscall.
         let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        out.push(knob("mlockall".to_string(), rc));
+        out.push(with_remedy(
+            knob("mlockall".to_string(), rc),
+            "without root: raise the memlock limit (`ulimit -l unlimited`, or `memlock` in \
+             /etc/security/limits.conf), or give the binary CAP_IPC_LOCK",
+        ));
     }
     if let Some(prio) = k.fifo_priority {
         let param = libc::sched_param {
@@ -96,7 +109,12 @@ pub fn apply(k: &RtKnobs) -> Vec<KnobResult> {
         };
         // SAFETY: valid sched_param pointer.
         let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-        out.push(knob(format!("SCHED_FIFO priority {prio}"), rc));
+        out.push(with_remedy(
+            knob(format!("SCHED_FIFO priority {prio}"), rc),
+            "without root: an rtprio limit of at least the priority (`ulimit -r 99`, or \
+             `rtprio` in /etc/security/limits.conf), or \
+             `sudo setcap cap_sys_nice+ep` on the binary; --no-rt runs without",
+        ));
     }
     out
 }
