@@ -124,7 +124,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    let summary = sim::run(&p, &a.scenario.spec(&p)?, Some(&a.out))?;
+    let spec = a.scenario.spec(&p)?;
+    let summary = with_progress(&p, &spec, &a.out)?;
     println!("{}", summary.human());
     {
         after_run(&a.out, !a.no_plot);
@@ -134,6 +135,32 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// The pipeline on a thread of its own while this one shows its progress.
+fn with_progress(p: &Params, spec: &RunSpec, out: &Path) -> Result<uam_plant::record::RunSummary> {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let period_ns = p.control_period_ns();
+    let total = (spec.scenario(p).duration_s * 1e9 / period_ns as f64).round() as u64;
+    let (done, finished) = (AtomicU64::new(0), AtomicBool::new(false));
+    let summary = std::thread::scope(|s| {
+        let worker = s.spawn(|| {
+            let r = sim::run_observed(p, spec, Some(out), Some(&done));
+            finished.store(true, Ordering::Relaxed);
+            r
+        });
+        let mut progress = crate::progress::Progress::new("uam sim", total, period_ns);
+        while !finished.load(Ordering::Relaxed) {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            progress.update(done.load(Ordering::Relaxed));
+        }
+        progress.finish();
+        worker.join()
+    });
+    match summary {
+        Ok(r) => Ok(r?),
+        Err(e) => std::panic::resume_unwind(e),
+    }
 }
 
 /// The MCAP log of a finished run, and its figures unless `--no-plot`; failures here are

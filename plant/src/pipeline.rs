@@ -5,6 +5,7 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
@@ -45,6 +46,17 @@ const LOG_QUEUE: usize = 1024 / BATCH_ROWS;
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
 /// given. A diverged run still returns its summary (with `diverged` set).
 pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary, SimError> {
+    run_observed(p, spec, out, None)
+}
+
+/// [`run`], storing the number of ticks done into `done` after each tick (a progress display
+/// reads it from another thread).
+pub fn run_observed(
+    p: &Params,
+    spec: &RunSpec,
+    out: Option<&Path>,
+    done: Option<&AtomicU64>,
+) -> Result<RunSummary, SimError> {
     let start = Instant::now();
     let scenario = spec.scenario(p);
     let mut plant = Plant::new(p)?;
@@ -66,7 +78,10 @@ pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary,
     let mut accepted = [None; 2];
     let mut resp = Role::ALL.map(|r| Responder::new(r, p));
     let mut batch = RowBatch::EMPTY;
-    for _ in 0..plant.ticks_for(scenario.duration_s) {
+    for k in 0..plant.ticks_for(scenario.duration_s) {
+        if let Some(d) = done {
+            d.store(k, Ordering::Relaxed);
+        }
         let [sl, sf] = plant.begin_tick();
         // The processes' harness answers the same way (no stamps in one process).
         let cmds = [

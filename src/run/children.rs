@@ -20,7 +20,8 @@ pub(super) fn fresh_instance() -> String {
 
 pub(super) enum Event {
     Ready(usize),
-    Progress,
+    /// The plant's heartbeat: ticks done.
+    Progress(u64),
 }
 
 pub(super) struct Proc {
@@ -118,8 +119,8 @@ pub(super) fn spawn(
             let _ = writeln!(logf, "{line}");
             let ev = if line.starts_with("ready ") {
                 Some(Event::Ready(i))
-            } else if line.starts_with("progress ") {
-                Some(Event::Progress)
+            } else if let Some(t) = line.strip_prefix("progress ") {
+                Some(Event::Progress(t.trim().parse().unwrap_or(0)))
             } else {
                 None
             };

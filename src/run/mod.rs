@@ -94,6 +94,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         None => None,
     };
+    // The run's length in periods, when known (a bridge run without --duration has none).
+    let run_ticks = match (&a.plant, &a.scenario.duration) {
+        (PlantKind::Mavlink, None) => None,
+        _ => Some(
+            (a.scenario.spec(&p)?.scenario(&p).duration_s * 1e9 / p.control_period_ns() as f64)
+                .round() as u64,
+        ),
+    };
 
     let s = |v: &dyn ToString| v.to_string();
     let path = |p: &Path| p.display().to_string();
@@ -251,7 +259,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     drop(etx);
 
     let witnesses = Witnesses::start(&a, ncpu, p.control_period_ns());
-    let failure = supervise(&mut procs, &erx, &a, t0);
+    let mut progress =
+        run_ticks.map(|n| crate::progress::Progress::new("uam run", n, p.control_period_ns()));
+    let failure = supervise(&mut procs, &erx, &a, t0, progress.as_mut());
+    if let Some(pr) = progress {
+        pr.finish();
+    }
     let witnessed = witnesses.stop();
     // Every child is reaped: nothing of this instance may stay in shared memory.
     match ipc::release_instance(&instance) {

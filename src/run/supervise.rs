@@ -49,6 +49,7 @@ pub(super) fn supervise(
     events: &Receiver<Event>,
     a: &RunArgs,
     t0: Instant,
+    mut progress: Option<&mut crate::progress::Progress>,
 ) -> Option<String> {
     let ready_by = t0 + Duration::from_secs_f64(a.ready_timeout.max(0.1));
     let stall = Duration::from_secs_f64(a.stall_timeout.max(0.5));
@@ -59,7 +60,12 @@ pub(super) fn supervise(
         while let Ok(ev) = events.try_recv() {
             match ev {
                 Event::Ready(i) => procs[i].ready = true,
-                Event::Progress => last_beat = Instant::now(),
+                Event::Progress(ticks) => {
+                    last_beat = Instant::now();
+                    if let Some(p) = progress.as_deref_mut() {
+                        p.update(ticks);
+                    }
+                }
             }
         }
         if all_ready_at.is_none() && procs.iter().all(|p| p.ready) {
