@@ -107,6 +107,8 @@ pub struct SimArgs {
     /// Skip the figures.
     #[arg(long)]
     pub no_plot: bool,
+    #[command(flatten)]
+    pub disk: crate::disk::DiskArgs,
 }
 
 pub fn run(a: SimArgs) -> Result<ExitCode> {
@@ -125,6 +127,14 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let spec = a.scenario.spec(&p)?;
+    let ticks = (spec.scenario(&p).duration_s * 1e9 / p.control_period_ns() as f64).round() as u64;
+    crate::disk::check(
+        &a.disk,
+        &a.out,
+        crate::disk::estimate(ticks, p.n_joints(), !a.no_plot),
+        "run shorter (--duration), or through the processes writing one row in N \
+         (uam run --log-every N)",
+    )?;
     let summary = with_progress(&p, &spec, &a.out)?;
     println!("{}", summary.human());
     {
@@ -174,7 +184,11 @@ pub fn after_run(dir: &Path, figures: bool) {
     }
     match uam::mcap_log::write_mcap(dir) {
         Ok(p) => println!("MCAP log {}", p.display()),
-        Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
+        Err(e) => {
+            // A half-written log (a full disk) is no log: never leave one behind.
+            let _ = std::fs::remove_file(dir.join("run.mcap"));
+            eprintln!("warning: MCAP log not written: {e:#}");
+        }
     }
 }
 

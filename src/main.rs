@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cmd_model;
 mod cmd_sim;
+mod disk;
 mod progress;
 mod run;
 

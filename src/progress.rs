@@ -23,6 +23,9 @@ pub struct Progress {
     bar: Option<ProgressBar>,
     tty: bool,
     last_line: Option<Instant>,
+    /// When the first tick was reported, and which: speed is measured from there, not from
+    /// the processes' start-up.
+    first: Option<(Instant, u64)>,
 }
 
 impl Progress {
@@ -37,17 +40,21 @@ impl Progress {
             bar: None,
             tty: std::io::stderr().is_terminal(),
             last_line: None,
+            first: None,
         }
     }
 
     /// `ticks` periods done so far (call as often as convenient).
     pub fn update(&mut self, ticks: u64) {
         self.ticks = ticks.min(self.total_ticks);
-        let wall = self.t0.elapsed();
-        if wall < QUIET {
+        if self.first.is_none() && ticks > 0 {
+            self.first = Some((Instant::now(), self.ticks));
+        }
+        if self.t0.elapsed() < QUIET {
             return;
         }
-        let msg = self.message(wall.as_secs_f64());
+        let (since, from) = self.first.unwrap_or((self.t0, 0));
+        let msg = self.message(since.elapsed().as_secs_f64(), from);
         if self.tty {
             let bar = self.bar.get_or_insert_with(|| {
                 let b = ProgressBar::new(self.total_ticks);
@@ -65,10 +72,11 @@ impl Progress {
     }
 
     /// "12.3 / 3600.0 s simulated, 31.2x real time, ETA 1m54s".
-    fn message(&self, wall_s: f64) -> String {
+    /// `wall_s` seconds after tick `from`.
+    fn message(&self, wall_s: f64, from: u64) -> String {
         let sim = self.ticks as f64 * self.period_s;
         let total = self.total_ticks as f64 * self.period_s;
-        let speed = sim / wall_s.max(1e-9);
+        let speed = self.ticks.saturating_sub(from) as f64 * self.period_s / wall_s.max(1e-9);
         let eta = if speed > 0.0 {
             hms((total - sim) / speed)
         } else {
@@ -108,7 +116,7 @@ mod tests {
         p.ticks = 36_000;
         // 36 s simulated in 2 s of wall: 18x, the other 3564 s take 198 s.
         assert_eq!(
-            p.message(2.0),
+            p.message(2.0, 0),
             "36.0 / 3600.0 s simulated, 18.0x real time, ETA 3m18s"
         );
     }

@@ -143,3 +143,91 @@ fn root_and_a_user_run_side_by_side() {
     assert_eq!((m.uid(), m.mode() & 0o777), (uid, 0o700), "{}", mine.display());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// A run whose output cannot fit is refused before it starts, in one line naming the estimate,
+/// the free space and the remedy.
+#[test]
+fn a_run_too_big_for_the_disk_is_refused_at_once() {
+    let out = out_dir("huge");
+    let o = uam(&["sim", "--duration", "1e9", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success(), "a 1e9 s sim started");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "not one line: {err}");
+    for w in ["would write about", "PB", "free", "--duration", "--log-every"] {
+        assert!(err.contains(w), "no `{w}` in: {err}");
+    }
+    assert!(!out.join("trajectory.csv").exists(), "it started writing");
+}
+
+/// Filling the output disk during a run (a 2 MB tmpfs): the run stops with a one-line error
+/// saying so, trajectory.csv holds only complete rows, and the summaries and reports are
+/// whole (the space held back is given to them); no half-written MCAP log stays.
+#[test]
+fn a_full_disk_stops_the_run_cleanly() {
+    if !is_root() {
+        eprintln!("\n*** SKIPPED: a_full_disk_stops_the_run_cleanly needs root (it mounts a tmpfs)\n");
+        return;
+    }
+    let mnt = out_dir("fulldisk");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let m = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
+        .arg(&mnt)
+        .output()
+        .unwrap();
+    if !m.status.success() {
+        eprintln!(
+            "\n*** SKIPPED: mounting a tmpfs failed: {}\n",
+            String::from_utf8_lossy(&m.stderr)
+        );
+        return;
+    }
+    let out = mnt.join("run");
+    let o = uam(&[
+        "run",
+        "--duration",
+        "5",
+        "--no-plot",
+        "--no-disk-check",
+        "--instance",
+        &instance("fulldisk"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let files = |f: &str| std::fs::read_to_string(out.join(f));
+    let (csv, summary, processes) = (
+        files("trajectory.csv"),
+        files("summary.json"),
+        files("processes.json"),
+    );
+    let mcap = out.join("run.mcap").exists();
+    let reserve = out.join(".uam-reserve").exists();
+    let _ = Command::new("umount").arg(&mnt).status();
+    let _ = std::fs::remove_dir_all(&mnt);
+    assert!(!o.status.success(), "a run on a full disk succeeded");
+    let err = String::from_utf8_lossy(&o.stderr);
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(errors.len(), 1, "{err}");
+    assert!(errors[0].contains("output disk is full"), "{err}");
+    let csv = csv.expect("trajectory.csv");
+    assert!(csv.ends_with('\n'), "a partial row stayed");
+    let mut lines = csv.lines();
+    let width = lines.next().unwrap().split(',').count();
+    let rows: Vec<&str> = lines.collect();
+    assert!(
+        !rows.is_empty() && rows.len() < 5000,
+        "{} rows on a 2 MB disk",
+        rows.len()
+    );
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r.split(',').count(), width, "row {k} is incomplete");
+        assert!(r.split(',').all(|v| v.parse::<f64>().is_ok()), "row {k}: {r}");
+    }
+    for (name, text) in [("summary.json", summary), ("processes.json", processes)] {
+        let text = text.unwrap_or_else(|e| panic!("{name}: {e}"));
+        serde_json::from_str::<serde_json::Value>(&text)
+            .unwrap_or_else(|e| panic!("{name} is not whole: {e}"));
+    }
+    assert!(!mcap, "a half-written run.mcap stayed");
+    assert!(!reserve, "the reserve file stayed");
+}

@@ -12,6 +12,7 @@ pub mod closed_loop;
 pub mod pipeline;
 pub mod plant;
 pub mod record;
+pub mod reserve;
 pub mod replay;
 pub mod residual;
 pub mod sim;

@@ -31,6 +31,9 @@ pub enum SimError {
         path: String,
         source: std::io::Error,
     },
+    /// The trajectory logger's error (it names the file).
+    #[error("{0}")]
+    Logger(String),
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
@@ -114,22 +117,18 @@ pub fn run_observed(
         diverged,
         wall,
     );
-    if let Some((tx, logger, path)) = csv {
+    if let Some((tx, logger, _)) = csv {
         if batch.len > 0 {
             // An error here shows in the logger's result below.
             let _ = tx.send(batch);
         }
         drop(tx);
-        match logger.join() {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => {
-                return Err(SimError::Io {
-                    path: path.display().to_string(),
-                    source: std::io::Error::other(e),
-                })
-            }
+        let logged = match logger.join() {
+            Ok(r) => r,
             Err(_) => panic!("trajectory logger panicked"),
-        }
+        };
+        // The summary of the rows that were run is written also when the logger failed (a
+        // full disk: it gave back the space it held for this).
         let dir = out.expect("csv implies out");
         let sp = dir.join("summary.json");
         std::fs::write(
@@ -137,6 +136,8 @@ pub fn run_observed(
             serde_json::to_string_pretty(&summary).expect("summary serialises"),
         )
         .map_err(io(&sp))?;
+        // The logger's message names the file.
+        logged.map_err(SimError::Logger)?;
     }
     Ok(summary)
 }

@@ -14,6 +14,7 @@ use anyhow::{anyhow, bail, Result};
 use uam_msg::MAX_JOINTS;
 
 use crate::record::{euler, TickRecord};
+use crate::reserve::{is_disk_full, truncate_to_last_line, Reserve};
 
 /// Most columns a row can have (n = MAX_JOINTS).
 pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
@@ -180,25 +181,49 @@ impl LoggedRows for RowBatch {
 }
 
 /// The logger thread: formats and writes the rows it receives, so the simulation thread
-/// never formats a number or touches the file. Returns the rows written.
+/// never formats a number or touches the file. Returns the rows written. When the disk fills,
+/// the file keeps its complete rows and the space held back ([`Reserve`]) is given to the files
+/// written after the loop; the error says so.
 pub fn spawn_logger<T: LoggedRows>(
     path: PathBuf,
     n_joints: usize,
     rx: Receiver<T>,
 ) -> JoinHandle<Result<u64, String>> {
     std::thread::spawn(move || {
-        let io = |e: std::io::Error| format!("{}: {e}", path.display());
-        let mut w = BufWriter::new(File::create(&path).map_err(io)?);
-        write_header(&mut w, n_joints).map_err(io)?;
+        let mut reserve = Reserve::claim(path.parent().unwrap_or(Path::new(".")));
         let mut rows = 0u64;
-        for msg in rx {
-            for row in msg.rows() {
-                row.write_csv(&mut w).map_err(io)?;
-                rows += 1;
+        let written = (|| -> std::io::Result<()> {
+            let mut w = BufWriter::new(File::create(&path)?);
+            let end = (|| {
+                write_header(&mut w, n_joints)?;
+                for msg in &rx {
+                    for row in msg.rows() {
+                        row.write_csv(&mut w)?;
+                        rows += 1;
+                    }
+                }
+                w.flush()
+            })();
+            // On an error the unwritten rest is dropped here, while the reserve still holds.
+            drop(w);
+            end
+        })();
+        let result = match written {
+            Ok(()) => Ok(rows),
+            Err(e) if is_disk_full(&e) => {
+                let kept = truncate_to_last_line(&path)
+                    .map(|b| format!("it keeps its complete rows ({b} bytes)"))
+                    .unwrap_or_else(|t| format!("cutting its last partial row failed: {t}"));
+                Err(format!(
+                    "{}: the output disk is full ({e}); {kept}; shorten the run or write fewer \
+                     rows (--log-every N)",
+                    path.display()
+                ))
             }
-        }
-        w.flush().map_err(io)?;
-        Ok(rows)
+            Err(e) => Err(format!("{}: {e}", path.display())),
+        };
+        reserve.release();
+        result
     })
 }
 

@@ -95,6 +95,8 @@ pub struct RunArgs {
     /// Skip the figures made from the trajectory after the run (the MCAP log is still written).
     #[arg(long)]
     pub no_plot: bool,
+    #[command(flatten)]
+    pub disk: crate::disk::DiskArgs,
     /// Run this command as the follower instead of uam-follower, split at whitespace, e.g.
     /// "python3 examples/python/follower.py". It is given what uam-follower is given (the
     /// instance, `--role follower`, parameters, mode and loop flags; never anything of the
@@ -131,6 +133,7 @@ impl RunArgs {
             log_every: 1,
             witness_us: 1000,
             no_plot: false,
+            disk: crate::disk::DiskArgs::default(),
             follower_cmd: None,
             follower_bin: None,
             leader_bin: None,

@@ -102,6 +102,18 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 .round() as u64,
         ),
     };
+    if let (Some(n), PlantKind::Sim | PlantKind::Replay) = (run_ticks, a.plant) {
+        let rows = match a.plant {
+            PlantKind::Sim => n / a.log_every,
+            _ => n,
+        };
+        crate::disk::check(
+            &a.disk,
+            out,
+            crate::disk::estimate(rows, p.n_joints(), !a.no_plot && a.plant == PlantKind::Sim),
+            "write one row in N (--log-every N) or run shorter (--duration)",
+        )?;
+    }
 
     let s = |v: &dyn ToString| v.to_string();
     let path = |p: &Path| p.display().to_string();
