@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod cmd_model;
 mod cmd_sim;
 mod disk;
+mod ls;
 mod progress;
 mod run;
 
@@ -27,6 +28,8 @@ struct Cli {
 enum Command {
     /// Launch plant, leader and follower as three processes over iceoryx2 (default: Study I).
     Run(Box<run::RunArgs>),
+    /// The runs of this user alive on this machine (and dead leftovers: --clean).
+    Ls(ls::LsArgs),
     /// Run a scenario in one process (the same pipeline, lockstep).
     Sim(cmd_sim::SimArgs),
     /// Print the resolved parameters and the model at a state, or its open-loop modes.
@@ -70,6 +73,7 @@ fn main() -> ExitCode {
         None => run::run(run::RunArgs::default_study1()),
         Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
+        Some(Command::Ls(a)) => ls::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {

@@ -231,3 +231,97 @@ fn a_full_disk_stops_the_run_cleanly() {
     assert!(!mcap, "a half-written run.mcap stayed");
     assert!(!reserve, "the reserve file stayed");
 }
+
+/// `uam ls --json INSTANCE...` as JSON.
+fn ls(args: &[&str]) -> Vec<serde_json::Value> {
+    let mut all = vec!["ls", "--json"];
+    all.extend_from_slice(args);
+    let o = uam(&all);
+    check(&o, "uam ls");
+    serde_json::from_slice::<serde_json::Value>(&o.stdout)
+        .expect("uam ls --json prints JSON")
+        .as_array()
+        .expect("an array")
+        .clone()
+}
+
+/// Two runs started in parallel are listed with their processes' pids; after a kill -9 of one
+/// launcher and its children that run shows dead, and `--clean` removes what it left (its
+/// entry, dead nodes, the node counter in /dev/shm) while the other run goes on.
+#[test]
+fn ls_lists_parallel_runs_and_cleans_a_killed_one() {
+    let (ia, ib) = (instance("ls_a"), instance("ls_b"));
+    let (oa, ob) = (out_dir("ls-a"), out_dir("ls-b"));
+    let start = |inst: &str, out: &Path| {
+        spawn(&[
+            "run",
+            "--mode",
+            "realtime",
+            "--no-rt",
+            "--duration",
+            "4",
+            "--no-plot",
+            "--instance",
+            inst,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let (a, mut b) = (start(&ia, &oa), start(&ib, &ob));
+    let pids_a: Vec<i32> = ["uam-plant", "uam-leader", "uam-follower"]
+        .iter()
+        .map(|n| pid_of(&oa, n))
+        .collect();
+    let pids_b: Vec<i32> = ["uam-plant", "uam-leader", "uam-follower"]
+        .iter()
+        .map(|n| pid_of(&ob, n))
+        .collect();
+    let listed = ls(&[&ia, &ib]);
+    let find = |rows: &[serde_json::Value], inst: &str| {
+        rows.iter()
+            .find(|r| r["instance"] == inst)
+            .cloned()
+            .unwrap_or_else(|| panic!("{inst} not listed: {rows:?}"))
+    };
+    for (inst, pids, pid, out) in [(&ia, &pids_a, a.id(), &oa), (&ib, &pids_b, b.id(), &ob)] {
+        let r = find(&listed, inst);
+        assert_eq!(r["state"], "alive", "{r}");
+        assert_eq!(r["launcher_pid"], pid, "{r}");
+        assert_eq!(r["mode"], "realtime", "{r}");
+        assert_eq!(r["scenario"], "study1", "{r}");
+        assert_eq!(r["out"], out.display().to_string(), "{r}");
+        let listed_pids: Vec<i64> = r["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["pid"].as_i64().unwrap())
+            .collect();
+        assert_eq!(listed_pids, pids.iter().map(|&p| p as i64).collect::<Vec<_>>(), "{r}");
+    }
+    // SAFETY: kill(2) of processes this test started (the launcher) and its children.
+    unsafe {
+        libc::kill(b.id() as i32, libc::SIGKILL);
+        for &p in &pids_b {
+            libc::kill(p, libc::SIGKILL);
+        }
+    }
+    let _ = b.wait();
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let after = ls(&[&ia, &ib]);
+    assert_eq!(find(&after, &ib)["state"], "dead", "{after:?}");
+    assert_eq!(find(&after, &ia)["state"], "alive", "{after:?}");
+    let cleaned = ls(&["--clean", &ib]);
+    assert_eq!(find(&cleaned, &ib)["cleaned"], true, "{cleaned:?}");
+    assert!(ls(&[&ib]).is_empty(), "{ib} still listed after --clean");
+    let shm_left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter_map(|f| f.file_name().into_string().ok())
+        .filter(|n| n.starts_with(&format!("uam_{ib}_")))
+        .collect();
+    assert!(shm_left.is_empty(), "left in /dev/shm: {shm_left:?}");
+    check(&a.wait_with_output().unwrap(), "the run beside the killed one");
+    assert!(ls(&[&ia]).is_empty(), "{ia} still listed after it ended");
+    let _ = std::fs::remove_dir_all(&oa);
+    let _ = std::fs::remove_dir_all(&ob);
+}

@@ -14,6 +14,7 @@ mod args;
 mod binaries;
 mod children;
 mod collect;
+pub(crate) mod registry;
 mod supervise;
 
 pub use args::{PlantKind, RunArgs};
@@ -269,6 +270,30 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
     }
     drop(etx);
+    // Listed for `uam ls` while it runs; the entry goes when `_listed` drops (a launcher
+    // killed meanwhile leaves it, and is then shown dead).
+    let _listed = registry::Registration::write(&registry::Entry {
+        instance: instance.clone(),
+        launcher_pid: std::process::id(),
+        mode: a.mode.name().to_string(),
+        scenario: what.clone(),
+        out: std::path::absolute(out)
+            .unwrap_or_else(|_| out.clone())
+            .display()
+            .to_string(),
+        started_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0),
+        processes: procs
+            .iter()
+            .map(|p| registry::EntryProcess {
+                role: p.role.to_string(),
+                binary: p.name.to_string(),
+                pid: p.child.id(),
+            })
+            .collect(),
+    });
 
     let witnesses = Witnesses::start(&a, ncpu, p.control_period_ns());
     let mut progress =
