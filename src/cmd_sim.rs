@@ -131,7 +131,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     crate::disk::check(
         &a.disk,
         &a.out,
-        crate::disk::estimate(ticks, p.n_joints(), !a.no_plot),
+        crate::disk::estimate(ticks, p.n_joints(), !a.no_plot, 0.0),
         "run shorter (--duration), or through the processes writing one row in N \
          (uam run --log-every N)",
     )?;

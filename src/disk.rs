@@ -4,7 +4,9 @@
 //! A row of trajectory.csv is about 22 bytes per column (measured: 1565 bytes for the 71 columns
 //! of two 3-joint arms); 24 are counted. The MCAP log made from it takes 0.5-0.6 of the CSV
 //! (measured 0.51 and 0.59); 0.6 is counted. The figures take ~1.4 MB (2 counted), the JSON
-//! files and logs well under 1 MB (1 counted).
+//! files and logs of a short run well under 1 MB (1 counted); a three-process run's stats
+//! files grow with its length (their list of long-compute and late events: 6.2 MB for a loaded
+//! one-hour lockstep run), 2 kB per simulated second counted.
 
 use std::path::Path;
 
@@ -15,6 +17,7 @@ const BYTES_PER_COLUMN: u64 = 24;
 const MCAP_PER_CSV: f64 = 0.6;
 const FIGURES: u64 = 2 << 20;
 const SMALL_FILES: u64 = 1 << 20;
+const STATS_PER_S: f64 = 2000.0;
 
 #[derive(Args, Debug, Clone)]
 pub struct DiskArgs {
@@ -37,14 +40,15 @@ impl Default for DiskArgs {
 }
 
 /// Bytes a run of `rows` trajectory rows of `n_joints`-joint arms writes, with or without its
-/// figures.
-pub fn estimate(rows: u64, n_joints: usize, figures: bool) -> u64 {
+/// figures, with `stats_s` seconds of the processes' stats files (0 in one process).
+pub fn estimate(rows: u64, n_joints: usize, figures: bool, stats_s: f64) -> u64 {
     let row = BYTES_PER_COLUMN * uam_plant::trajectory::columns(n_joints).len() as u64;
     let csv = rows.saturating_add(1).saturating_mul(row);
     let mcap = (csv as f64 * MCAP_PER_CSV) as u64;
     csv.saturating_add(mcap)
         .saturating_add(if figures { FIGURES } else { 0 })
         .saturating_add(SMALL_FILES)
+        .saturating_add((stats_s.max(0.0) * STATS_PER_S) as u64)
 }
 
 /// Free bytes (for an unprivileged user) of the file system holding `dir`, or its nearest
@@ -115,10 +119,10 @@ mod tests {
 
     #[test]
     fn estimate_scales_with_rows_and_refuses_what_cannot_fit() {
-        let hour = estimate(3_600_000, 3, false);
+        let hour = estimate(3_600_000, 3, false, 0.0);
         // 71 columns x 24 bytes x 1.6 per row, 3.6 M rows: ~9.8 GB.
         assert!((9.0e9..11.0e9).contains(&(hour as f64)), "{}", human(hour));
-        let thinned = estimate(3_600, 3, false);
+        let thinned = estimate(3_600, 3, false, 3600.0);
         assert!(thinned < 20_000_000, "{}", human(thinned));
         assert_eq!(human(1_500_000_000), "1.5 GB");
         let d = DiskArgs::default();

@@ -49,7 +49,10 @@ fn installed_uam_finds_its_processes_on_path() {
     check(&o, "installed uam run");
     let procs = json(&cwd.join("o/processes.json"));
     let text = procs.to_string();
-    assert!(text.contains(&bin.join("uam-plant").display().to_string()), "{text}");
+    assert!(
+        text.contains(&bin.join("uam-plant").display().to_string()),
+        "{text}"
+    );
     assert_eq!(rows(&cwd.join("o")).len(), 200);
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -72,7 +75,13 @@ fn test_user() -> Option<(u32, u32)> {
     };
     if ids().is_none() {
         let o = Command::new("useradd")
-            .args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", name])
+            .args([
+                "--system",
+                "--no-create-home",
+                "--shell",
+                "/usr/sbin/nologin",
+                name,
+            ])
             .output();
         match o {
             Ok(o) if o.status.success() => {}
@@ -93,10 +102,14 @@ fn test_user() -> Option<(u32, u32)> {
 #[test]
 fn root_and_a_user_run_side_by_side() {
     if !is_root() {
-        eprintln!("\n*** SKIPPED: root_and_a_user_run_side_by_side needs root (it switches users)\n");
+        eprintln!(
+            "\n*** SKIPPED: root_and_a_user_run_side_by_side needs root (it switches users)\n"
+        );
         return;
     }
-    let Some((uid, gid)) = test_user() else { return };
+    let Some((uid, gid)) = test_user() else {
+        return;
+    };
     use std::os::unix::fs::{chown, PermissionsExt};
     use std::os::unix::process::CommandExt;
     let root = out_dir("users");
@@ -125,7 +138,13 @@ fn root_and_a_user_run_side_by_side() {
         if as_user {
             c.uid(uid).gid(gid);
         }
-        (out, c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().unwrap())
+        (
+            out,
+            c.stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap(),
+        )
     };
     let finish = |(out, child): (PathBuf, std::process::Child), what: &str| {
         check(&child.wait_with_output().unwrap(), what);
@@ -140,7 +159,12 @@ fn root_and_a_user_run_side_by_side() {
     let mine = Path::new("/tmp").join(format!("uam-{uid}"));
     let m = std::fs::metadata(&mine).expect("the user's own iceoryx2 root");
     use std::os::unix::fs::MetadataExt;
-    assert_eq!((m.uid(), m.mode() & 0o777), (uid, 0o700), "{}", mine.display());
+    assert_eq!(
+        (m.uid(), m.mode() & 0o777),
+        (uid, 0o700),
+        "{}",
+        mine.display()
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -153,7 +177,13 @@ fn a_run_too_big_for_the_disk_is_refused_at_once() {
     assert!(!o.status.success(), "a 1e9 s sim started");
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim().lines().count(), 1, "not one line: {err}");
-    for w in ["would write about", "PB", "free", "--duration", "--log-every"] {
+    for w in [
+        "would write about",
+        "PB",
+        "free",
+        "--duration",
+        "--log-every",
+    ] {
         assert!(err.contains(w), "no `{w}` in: {err}");
     }
     assert!(!out.join("trajectory.csv").exists(), "it started writing");
@@ -165,7 +195,9 @@ fn a_run_too_big_for_the_disk_is_refused_at_once() {
 #[test]
 fn a_full_disk_stops_the_run_cleanly() {
     if !is_root() {
-        eprintln!("\n*** SKIPPED: a_full_disk_stops_the_run_cleanly needs root (it mounts a tmpfs)\n");
+        eprintln!(
+            "\n*** SKIPPED: a_full_disk_stops_the_run_cleanly needs root (it mounts a tmpfs)\n"
+        );
         return;
     }
     let mnt = out_dir("fulldisk");
@@ -221,7 +253,10 @@ fn a_full_disk_stops_the_run_cleanly() {
     );
     for (k, r) in rows.iter().enumerate() {
         assert_eq!(r.split(',').count(), width, "row {k} is incomplete");
-        assert!(r.split(',').all(|v| v.parse::<f64>().is_ok()), "row {k}: {r}");
+        assert!(
+            r.split(',').all(|v| v.parse::<f64>().is_ok()),
+            "row {k}: {r}"
+        );
     }
     for (name, text) in [("summary.json", summary), ("processes.json", processes)] {
         let text = text.unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -296,7 +331,11 @@ fn ls_lists_parallel_runs_and_cleans_a_killed_one() {
             .iter()
             .map(|p| p["pid"].as_i64().unwrap())
             .collect();
-        assert_eq!(listed_pids, pids.iter().map(|&p| p as i64).collect::<Vec<_>>(), "{r}");
+        assert_eq!(
+            listed_pids,
+            pids.iter().map(|&p| p as i64).collect::<Vec<_>>(),
+            "{r}"
+        );
     }
     // SAFETY: kill(2) of processes this test started (the launcher) and its children.
     unsafe {
@@ -320,7 +359,10 @@ fn ls_lists_parallel_runs_and_cleans_a_killed_one() {
         .filter(|n| n.starts_with(&format!("uam_{ib}_")))
         .collect();
     assert!(shm_left.is_empty(), "left in /dev/shm: {shm_left:?}");
-    check(&a.wait_with_output().unwrap(), "the run beside the killed one");
+    check(
+        &a.wait_with_output().unwrap(),
+        "the run beside the killed one",
+    );
     assert!(ls(&[&ia]).is_empty(), "{ia} still listed after it ended");
     let _ = std::fs::remove_dir_all(&oa);
     let _ = std::fs::remove_dir_all(&ob);

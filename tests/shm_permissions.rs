@@ -1,6 +1,7 @@
 //! The shared memory and files of a run are owner-only (issue 7, docs/ARCHITECTURE.md "Shared
 //! memory and trust"): during a realtime run every file of the instance in `/dev/shm` and
-//! under `/tmp/iceoryx2` (and each directory holding them) has no group or other bits.
+//! under the user's iceoryx2 root (`/tmp/iceoryx2` for root; each directory holding them too)
+//! has no group or other bits.
 
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
@@ -43,9 +44,9 @@ fn entries_of(dir: &Path, prefix: &str, found: &mut Vec<(PathBuf, u32)>) {
     }
 }
 
-/// The directories of the instance's nodes: `<root>/nodes/<node id>` (the user's iceoryx2 root) holding its files
-/// (named by the node's id, not by the instance). The root, `nodes` and `services`
-/// themselves are shared by every iceoryx2 user of the machine, not the instance's.
+/// The directories of the instance's nodes: `<root>/nodes/<node id>` (the user's iceoryx2
+/// root) holding its files (named by the node's id, not by the instance). The root, `nodes`
+/// and `services` themselves are shared by all of the user's instances, not the instance's.
 fn node_dirs(files: &[(PathBuf, u32)]) -> Vec<(PathBuf, u32)> {
     let root = uam_node::root::user_root();
     let nodes = root.join("nodes");
@@ -119,7 +120,8 @@ fn check_run(name: &str, extra: &[&str]) {
         files
             .iter()
             .any(|(p, _)| p.to_string_lossy().ends_with(".service")),
-        "no service file of {inst} under {}: {files:?}", uam_node::root::user_root().display()
+        "no service file of {inst} under {}: {files:?}",
+        uam_node::root::user_root().display()
     );
     assert!(dirs.len() >= 3, "{} node directories: {dirs:?}", dirs.len());
     files.extend(dirs);

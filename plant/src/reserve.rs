@@ -16,8 +16,10 @@ impl Reserve {
     /// holds nothing (the budget check refuses such runs before they start).
     pub fn claim(dir: &Path) -> Reserve {
         let path = dir.join(".uam-reserve");
-        let ok = std::fs::File::create(&path)
-            .and_then(|mut f| f.write_all(&vec![0u8; RESERVE_BYTES]).and_then(|_| f.sync_data()));
+        let ok = std::fs::File::create(&path).and_then(|mut f| {
+            f.write_all(&vec![0u8; RESERVE_BYTES])
+                .and_then(|_| f.sync_data())
+        });
         if ok.is_err() {
             let _ = std::fs::remove_file(&path);
             return Reserve(None);
@@ -42,7 +44,10 @@ impl Drop for Reserve {
 /// Cuts `path` after its last newline, so a row that was half written when the disk filled
 /// is gone and every remaining line is complete. Returns the file's new length.
 pub fn truncate_to_last_line(path: &Path) -> std::io::Result<u64> {
-    let mut f = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
     let len = f.metadata()?.len();
     // A row is under 4 kB: the last newline is in the last 64 kB.
     let from = len.saturating_sub(64 << 10);

@@ -17,7 +17,11 @@ pub(crate) const INSTALL_HINT: &str = "./install.sh from a uam checkout";
 /// on `PATH`, so an older installed uam-plant never runs beside a newer launcher.
 pub(super) fn binaries(bin_dir: Option<&Path>, bins: &[&str]) -> Result<Vec<PathBuf>> {
     if let Some(d) = bin_dir {
-        let missing: Vec<&str> = bins.iter().copied().filter(|b| !d.join(b).is_file()).collect();
+        let missing: Vec<&str> = bins
+            .iter()
+            .copied()
+            .filter(|b| !d.join(b).is_file())
+            .collect();
         if !missing.is_empty() {
             bail!("--bin-dir {}: no {}", d.display(), missing.join(", "));
         }
@@ -35,7 +39,12 @@ pub(super) fn binaries(bin_dir: Option<&Path>, bins: &[&str]) -> Result<Vec<Path
     let mut found = Vec::new();
     let mut missing = Vec::new();
     for b in bins {
-        match dir.join(b).is_file().then(|| dir.join(b)).or_else(|| on_path(b)) {
+        match dir
+            .join(b)
+            .is_file()
+            .then(|| dir.join(b))
+            .or_else(|| on_path(b))
+        {
             Some(f) => found.push(f),
             None => missing.push(*b),
         }
@@ -55,7 +64,8 @@ pub(super) fn binaries(bin_dir: Option<&Path>, bins: &[&str]) -> Result<Vec<Path
 /// and the tree this `uam` was built from is still there.
 fn build_tree(dir: &Path) -> Option<PathBuf> {
     let target = dir.parent()?;
-    let cargo_made = target.join("CACHEDIR.TAG").is_file() || target.join(".rustc_info.json").is_file();
+    let cargo_made =
+        target.join("CACHEDIR.TAG").is_file() || target.join(".rustc_info.json").is_file();
     let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
     (cargo_made && manifest.is_file()).then_some(manifest)
 }

@@ -119,10 +119,9 @@ pub(super) fn spawn(
             let _ = writeln!(logf, "{line}");
             let ev = if line.starts_with("ready ") {
                 Some(Event::Ready(i))
-            } else if let Some(t) = line.strip_prefix("progress ") {
-                Some(Event::Progress(t.trim().parse().unwrap_or(0)))
             } else {
-                None
+                line.strip_prefix("progress ")
+                    .map(|t| Event::Progress(t.trim().parse().unwrap_or(0)))
             };
             if let Some(ev) = ev {
                 if events.send(ev).is_err() {

@@ -111,7 +111,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         crate::disk::check(
             &a.disk,
             out,
-            crate::disk::estimate(rows, p.n_joints(), !a.no_plot && a.plant == PlantKind::Sim),
+            crate::disk::estimate(
+                rows,
+                p.n_joints(),
+                !a.no_plot && a.plant == PlantKind::Sim,
+                n as f64 * p.control_period_ns() as f64 * 1e-9,
+            ),
             "write one row in N (--log-every N) or run shorter (--duration)",
         )?;
     }
