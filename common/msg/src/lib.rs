@@ -7,6 +7,9 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+mod stats;
+pub use stats::{live_flags, stats_flags, Process, StatsV1, UamLiveV1, WindowV1};
+
 /// Largest arm the fixed-size types can carry; the configured arm may use fewer joints.
 pub const MAX_JOINTS: usize = 6;
 
@@ -200,7 +203,7 @@ pub mod limits {
     pub const TORQUE_NM: f64 = 1.0e4;
 }
 
-fn all_below(values: &[f64], bound: f64) -> Result<(), Reject> {
+pub(crate) fn all_below(values: &[f64], bound: f64) -> Result<(), Reject> {
     for v in values {
         if !v.is_finite() {
             return Err(Reject::NonFinite);

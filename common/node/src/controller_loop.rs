@@ -6,6 +6,7 @@ use uam_model::params::Params;
 use uam_msg::Role;
 
 use crate::args::ControllerArgs;
+use crate::live::{note_state, Live};
 use crate::respond::Responder;
 use crate::stats_file::{write_stats, End, IoCounters, ProcessStats};
 use crate::stop::{install_signal_handlers, stop_requested};
@@ -107,6 +108,7 @@ fn fresh_state(
 /// The controller loop of `uam-leader` and `uam-follower`: answer each fresh state; in
 /// realtime, a state older than `stale_periods` gets the harness's HOLD instead. Returns
 /// when the plant's last state has been answered, on a stop request, or with an error.
+#[allow(clippy::too_many_arguments)]
 pub fn run_controller<C: uam_control::Controller + ?Sized>(
     ctrl: &mut C,
     resp: &mut Responder,
@@ -115,6 +117,7 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
     tx: &Tx<uam_msg::CommandV1>,
     stats: &mut uam_rt::LatencyStats,
     io: &mut IoCounters,
+    live: &mut Live,
 ) -> Result<End, LoopError> {
     use uam_msg::state_flags;
     use uam_rt::{now_ns, Metric, MonotonicClock, Pacer, WaitStrategy};
@@ -149,6 +152,33 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
         io.sent += 1;
         Ok(())
     };
+    // The stats service, a few times a second (one comparison per cycle otherwise).
+    let i = o.role.index();
+    let show = |live: &mut Live,
+                last: &Option<uam_msg::StateV1>,
+                stale: bool,
+                stats: &mut uam_rt::LatencyStats,
+                io: &IoCounters,
+                ended: bool| {
+        let now = now_ns();
+        if !(ended || live.due(now)) {
+            return;
+        }
+        let u = live.uam(i);
+        if let Some(s) = last {
+            note_state(u, s);
+        }
+        u.flags = (u.flags & !uam_msg::live_flags::FAILSAFE)
+            | if stale {
+                uam_msg::live_flags::FAILSAFE
+            } else {
+                0
+            };
+        u.failsafe_entries = io.stale_entries;
+        u.failsafe_periods = io.stale_periods;
+        let sim = last.map_or(0, |s| s.sim_time_ns);
+        live.publish(now, io.sent, sim, stats, io, ended);
+    };
     match o.mode {
         Mode::Lockstep => {
             let mut poll = Poller::new(o.spin_ns, LOCKSTEP_SLEEP_NS);
@@ -163,11 +193,14 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
                     stats.record_compute(t0, now_ns());
                     last = Some(s);
                     last_fresh_ns = t0;
-                    if s.flags & state_flags::LAST != 0 {
+                    let ended = s.flags & state_flags::LAST != 0;
+                    show(live, &last, false, stats, io, ended);
+                    if ended {
                         return Ok(End::Completed);
                     }
                     continue;
                 }
+                show(live, &last, false, stats, io, false);
                 silent(&last, last_fresh_ns, t0)?;
                 // Bounded: at most until the next stop/timeout check.
                 poll.idle(Some(rx), t0 + 10_000_000);
@@ -200,7 +233,9 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
                     last = Some(s);
                     last_fresh_ns = t0;
                     stale = false;
-                    if s.flags & state_flags::LAST != 0 {
+                    let ended = s.flags & state_flags::LAST != 0;
+                    show(live, &last, stale, stats, io, ended);
+                    if ended {
                         return Ok(End::Completed);
                     }
                     continue;
@@ -221,6 +256,7 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
                         stats.record_compute(t0, now_ns());
                     }
                 }
+                show(live, &last, stale, stats, io, false);
                 silent(&last, last_fresh_ns, t0)?;
             }
         }
@@ -276,7 +312,18 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
     let mut resp = Responder::new(role, p);
     println!("ready uam-{name} {}", std::process::id());
     let _ = std::io::stdout().flush();
-    let result = run_controller(ctrl, &mut resp, &o, &rx, &tx, &mut stats, &mut io);
+    let mut live = Live::new(
+        &node,
+        instance,
+        uam_msg::Process::of_role(role),
+        o.mode,
+        o.period_ns,
+        o.n_joints,
+        &format!("uam-{name}"),
+    );
+    let result = run_controller(
+        ctrl, &mut resp, &o, &rx, &tx, &mut stats, &mut io, &mut live,
+    );
     if let Some(path) = &pa.stats {
         let end = match &result {
             Ok(e) => e.clone(),

@@ -12,6 +12,7 @@ pub mod args;
 pub mod backend;
 pub mod controller_loop;
 pub mod exit;
+pub mod live;
 pub mod plant_loop;
 pub mod respond;
 pub mod root;
@@ -25,6 +26,7 @@ pub use args::{knobs_for, read_params, ControllerArgs, ProcessArgs};
 pub use backend::{screen, Backend, PortStats, SummaryCore, TickOutcome};
 pub use controller_loop::{serve_controller, LoopError};
 pub use exit::{chain, exit};
+pub use live::{stats_service_name, Live};
 pub use plant_loop::{serve, LoopArgs};
 pub use respond::Responder;
 pub use stats_file::{

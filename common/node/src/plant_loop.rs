@@ -16,8 +16,9 @@ use crate::exit::chain;
 
 use crate::args::ProcessArgs;
 use crate::backend::{Backend, TickOutcome};
+use crate::live::{note_state, Live};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
-use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV1};
 use uam_rt::{
     self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, MonotonicClock, Pacer,
     RoleName, WaitStrategy,
@@ -65,6 +66,9 @@ struct Loop<'a> {
     /// summary and can never displace the real command of a tick.
     accepted: [Option<u64>; 2],
     beat: Arc<Heartbeat>,
+    /// The stats service, and the newest states published (their poses go into it).
+    live: Live,
+    newest: [StateV1; 2],
 }
 
 #[derive(Default)]
@@ -92,7 +96,42 @@ impl Loop<'_> {
             self.ports.state[i].send(s)?;
             self.io.sent += 1;
         }
+        self.newest = *states;
         Ok(())
+    }
+
+    /// Publishes the live figures when due (every tick: one comparison) or at the end.
+    fn show(&mut self, ended: bool) {
+        let now = now_ns();
+        if !(ended || self.live.due(now)) {
+            return;
+        }
+        let mut io = self.io;
+        let mut rejected = RejectCounts::default();
+        let st = *self.backend.stats();
+        for (i, p) in st.iter().enumerate() {
+            rejected.rejected_non_finite += p.rejected.rejected_non_finite;
+            rejected.rejected_magnitude += p.rejected.rejected_magnitude;
+            rejected.rejected_sequence += p.rejected.rejected_sequence;
+            rejected.rejected_header += p.rejected.rejected_header;
+            let u = self.live.uam(i);
+            note_state(u, &self.newest[i]);
+            u.flags = (u.flags & !live_flags::FAILSAFE)
+                | if self.newest[i].flags & state_flags::FAILSAFE != 0 {
+                    live_flags::FAILSAFE
+                } else {
+                    0
+                };
+            u.failsafe_entries = p.failsafe_entries;
+            u.failsafe_periods = p.failsafe_periods;
+            u.saturated_periods = p.saturated_periods;
+            u.missing = p.missing;
+        }
+        io.rejected = rejected;
+        let ticks = self.beat.ticks.load(Ordering::Relaxed);
+        let sim = self.newest[0].sim_time_ns;
+        self.live
+            .publish(now, ticks, sim, &mut self.stats, &io, ended);
     }
 
     fn apply(&mut self, cmds: [Option<CommandV1>; 2]) -> Result<TickOutcome> {
@@ -191,6 +230,7 @@ impl Loop<'_> {
             }
             let tick = self.apply(got)?;
             self.stats.record_compute(t0, now_ns());
+            self.show(false);
             if tick == TickOutcome::Ended {
                 break;
             }
@@ -279,6 +319,7 @@ impl Loop<'_> {
             sim_t = states[0].sim_time_ns;
             self.publish(&mut states, self.last(k))?;
             self.stats.record_compute(t0, now_ns());
+            self.show(false);
         }
     }
 }
@@ -380,6 +421,15 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
     println!("ready {process} {}", std::process::id());
     let _ = std::io::stdout().flush();
 
+    let live = Live::new(
+        &node,
+        &a.p.instance,
+        Process::Plant,
+        a.p.mode,
+        backend.period_ns(),
+        backend.n_joints(),
+        process,
+    );
     let mut lp = Loop {
         a,
         ticks: backend.ticks(),
@@ -391,6 +441,8 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         io: IoCounters::default(),
         accepted: [None; 2],
         beat: Arc::clone(&beat),
+        live,
+        newest: [StateV1::ZERO; 2],
     };
     let stop = match handshake(&lp.ports, a.p.startup_timeout_ms) {
         Err(e) => Outcome::Error(e),
@@ -412,6 +464,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         },
     };
 
+    lp.show(true);
     // Finish the outputs whatever happened: the CSV is complete lines, the summary is written.
     beat.done.store(true, Ordering::Relaxed);
     let _ = beater.join();

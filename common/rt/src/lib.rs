@@ -16,6 +16,7 @@ mod knobs;
 mod pacer;
 mod report;
 mod stats;
+mod window;
 mod witness;
 
 pub use clock::*;
@@ -24,6 +25,7 @@ pub use knobs::*;
 pub use pacer::*;
 pub use report::*;
 pub use stats::*;
+pub use window::*;
 pub use witness::*;
 
 #[cfg(test)]

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::clock::{RtError, NS_PER_S};
 use crate::divergence::Divergence;
 use crate::pacer::PacerTick;
+use crate::window::{Window, WindowSummary};
 
 /// Histogram bounds: 1 ns .. 10 s at 3 significant digits, fixed so recording never resizes.
 pub const HIST_LOW_NS: u64 = 1;
@@ -116,6 +117,27 @@ pub struct LatencyStats {
     pub(crate) events: Vec<LateEvent>,
     /// Plant only: the first tick whose command was not the answer to its state.
     pub(crate) first_divergence: Option<Divergence>,
+    /// The last second, for live monitors (not serialised, not merged).
+    pub(crate) live: LiveWindows,
+}
+
+/// The last second of lateness and compute, and the whole run's late wake-ups and long
+/// computes (values past the late threshold), as the stats service publishes them.
+#[derive(Debug, Clone, Default)]
+pub struct LiveWindows {
+    pub lateness: Window,
+    pub compute: Window,
+    pub late_wakes: u64,
+    pub long_computes: u64,
+}
+
+/// [`LatencyStats::live_summary`]: the window figures and the late counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LiveSummary {
+    pub lateness: WindowSummary,
+    pub compute: WindowSummary,
+    pub late_wakes: u64,
+    pub long_computes: u64,
 }
 
 pub(crate) fn new_hist() -> Histogram<u64> {
@@ -136,7 +158,24 @@ impl LatencyStats {
             counters: LatencyCounters::default(),
             events: Vec::with_capacity(EVENT_CAPACITY),
             first_divergence: None,
+            live: LiveWindows::default(),
         }
+    }
+
+    /// The live window's figures (a sweep of fixed counters: no allocation).
+    pub fn live_summary(&self) -> LiveSummary {
+        LiveSummary {
+            lateness: self.live.lateness.summary(),
+            compute: self.live.compute.summary(),
+            late_wakes: self.live.late_wakes,
+            long_computes: self.live.long_computes,
+        }
+    }
+
+    /// Starts a new slot of the live window, forgetting its oldest.
+    pub fn rotate_live(&mut self) {
+        self.live.lateness.rotate();
+        self.live.compute.rotate();
     }
     /// Lateness or compute above this is kept as a [`LateEvent`] for miss classification.
     pub fn with_late_threshold(mut self, ns: u64) -> LatencyStats {
@@ -270,7 +309,9 @@ impl LatencyStats {
         }
         let late = t.lateness_ns.max(0) as u64;
         self.record(Metric::Lateness, late);
+        self.live.lateness.record(late);
         if late > self.late_threshold_ns {
+            self.live.late_wakes += 1;
             self.push_event(EventKind::LateWake, t.woke_ns, late);
         }
     }
@@ -279,7 +320,9 @@ impl LatencyStats {
     pub fn record_compute(&mut self, start_ns: u64, end_ns: u64) {
         let d = end_ns.saturating_sub(start_ns);
         self.record(Metric::Compute, d);
+        self.live.compute.record(d);
         if d > self.late_threshold_ns {
+            self.live.long_computes += 1;
             self.push_event(EventKind::LongCompute, end_ns, d);
         }
     }

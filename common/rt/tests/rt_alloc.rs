@@ -62,6 +62,11 @@ fn recording_and_pacing_never_allocate() {
         }
         stats.record_span(Metric::IpcState, now, now + 1_500);
         stats.check_deadline(k + 1, Some(k), now);
+        // The live window of the stats service, summarised and rotated as `uam top` sees it.
+        if k % 200 == 0 {
+            std::hint::black_box(stats.live_summary());
+            stats.rotate_live();
+        }
     }
     let after = ALLOCS.load(Ordering::Relaxed);
     COUNTING.with(|c| c.set(false));
@@ -76,6 +81,11 @@ fn recording_and_pacing_never_allocate() {
     assert_eq!(stats.counters().deadline_misses, 300_000);
     assert!(stats.counters().events_dropped > 0);
     assert!(stats.counters().skipped_cycles > 0);
+    let live = stats.live_summary();
+    assert!(
+        live.compute.n > 0 && live.compute.max_ns >= 2_600_000,
+        "{live:?}"
+    );
     // And the counter does see allocations: the check above can fail.
     COUNTING.with(|c| c.set(true));
     let v = std::hint::black_box(vec![1u8; 64]);
