@@ -4,3 +4,4 @@
 pub mod figures;
 pub mod mcap_log;
 pub mod study;
+pub mod top;

@@ -70,7 +70,7 @@ fn proc_state(pid: u32) -> String {
     .into()
 }
 
-fn alive(pid: u32) -> bool {
+pub(crate) fn alive(pid: u32) -> bool {
     !matches!(proc_state(pid).as_str(), "gone" | "zombie")
 }
 

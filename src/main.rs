@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod cmd_model;
 mod cmd_sim;
+mod cmd_top;
 mod disk;
 mod ls;
 mod progress;
@@ -30,6 +31,8 @@ enum Command {
     Run(Box<run::RunArgs>),
     /// The runs of this user alive on this machine (and dead leftovers: --clean).
     Ls(ls::LsArgs),
+    /// A live view of one run: loop lateness and compute, misses, failsafe, the UAMs (q quits).
+    Top(cmd_top::TopArgs),
     /// Run a scenario in one process (the same pipeline, lockstep).
     Sim(cmd_sim::SimArgs),
     /// Print the resolved parameters and the model at a state, or its open-loop modes.
@@ -74,6 +77,7 @@ fn main() -> ExitCode {
         Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Ls(a)) => ls::run(a),
+        Some(Command::Top(a)) => cmd_top::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Plot { dirs, out }) => cmd_sim::plot(&dirs, out.as_deref()),
         Some(Command::Study {

@@ -302,6 +302,17 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
     let event = o.strategy == uam_rt::WaitStrategy::Event;
     let rx = Rx::<StateV1>::new(&node, &service_name(instance, role, Topic::State), event)?;
     let tx = Tx::<CommandV1>::new(&node, &service_name(instance, role, Topic::Command), event)?;
+    // Opened before the loop turns SCHED_FIFO, like the data ports: creating a service can
+    // wait on a peer creating it, which a FIFO spinner on a shared CPU would starve.
+    let mut live = Live::new(
+        &node,
+        instance,
+        uam_msg::Process::of_role(role),
+        o.mode,
+        o.period_ns,
+        o.n_joints,
+        &format!("uam-{name}"),
+    );
     let applied = uam_rt::apply(&knobs);
     for k in applied.iter().filter(|k| !k.applied) {
         eprintln!("uam-{name}: warning: {k}");
@@ -312,15 +323,6 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
     let mut resp = Responder::new(role, p);
     println!("ready uam-{name} {}", std::process::id());
     let _ = std::io::stdout().flush();
-    let mut live = Live::new(
-        &node,
-        instance,
-        uam_msg::Process::of_role(role),
-        o.mode,
-        o.period_ns,
-        o.n_joints,
-        &format!("uam-{name}"),
-    );
     let result = run_controller(
         ctrl, &mut resp, &o, &rx, &tx, &mut stats, &mut io, &mut live,
     );

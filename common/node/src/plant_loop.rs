@@ -413,14 +413,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
             }
         })
     };
-    let knobs = a.p.knobs(80);
-    let applied = rt::apply(&knobs);
-    for k in applied.iter().filter(|k| !k.applied) {
-        eprintln!("{process}: warning: {k}");
-    }
-    println!("ready {process} {}", std::process::id());
-    let _ = std::io::stdout().flush();
-
+    // Before the RT knobs, like the data ports (see the controller loop).
     let live = Live::new(
         &node,
         &a.p.instance,
@@ -430,6 +423,14 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         backend.n_joints(),
         process,
     );
+    let knobs = a.p.knobs(80);
+    let applied = rt::apply(&knobs);
+    for k in applied.iter().filter(|k| !k.applied) {
+        eprintln!("{process}: warning: {k}");
+    }
+    println!("ready {process} {}", std::process::id());
+    let _ = std::io::stdout().flush();
+
     let mut lp = Loop {
         a,
         ticks: backend.ticks(),
