@@ -220,6 +220,8 @@ mod tests {
 
     #[test]
     fn stats_reject_wrong_process_disordered_window_and_nan_pose() {
+        // The size docs/BRIDGE.md gives third-party clients.
+        assert_eq!(std::mem::size_of::<StatsV1>(), 648);
         let mut s = StatsV1 {
             seq: 3,
             process: Process::Plant as u32,
