@@ -249,8 +249,11 @@ fn python_follower_flies_study1_in_lockstep_and_ten_seconds_in_realtime() {
                 !nodes.contains(&"uam-follower"),
                 "the Python follower is on {name}: {list}"
             );
-        } else {
+        } else if name.contains("/follower/") {
             assert!(nodes.contains(&"uam-follower"), "{name}: {list}");
+        } else {
+            // The plant's own services (its stats): the plant alone.
+            assert_eq!(nodes, ["uam-plant"], "{name}: {list}");
         }
     }
 

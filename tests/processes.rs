@@ -159,9 +159,16 @@ fn follower_never_opens_a_leader_service() {
         !follower.contains(&"uam-leader".to_string()),
         "the leader is connected to a follower service: {list:?}"
     );
-    // Every service of the instance is one of the four (nothing else for the follower to use).
+    // Every service of the instance is one of the four (nothing else for the follower to use),
+    // or a process's own stats service, which only that process has opened.
     for s in list {
         let n = s["name"].as_str().unwrap();
+        let nodes = s["nodes"].as_array().unwrap();
+        if let Some(who) = n.strip_suffix("/stats").and_then(|p| p.rsplit('/').next()) {
+            assert_eq!(nodes.len(), 1, "{n}: {nodes:?}");
+            assert_eq!(nodes[0], format!("uam-{who}"), "{n}: {nodes:?}");
+            continue;
+        }
         assert!(
             n.ends_with("/state") || n.ends_with("/command"),
             "unexpected service {n}"
