@@ -133,6 +133,8 @@ pub struct SimArgs {
     /// DIR/sweep.csv:K.
     #[arg(long, conflicts_with_all = ["config", "open_loop", "trajectory"])]
     pub sweep_row: Option<String>,
+    #[command(flatten)]
+    pub disk: crate::disk::DiskArgs,
 }
 
 pub fn run(mut a: SimArgs) -> Result<ExitCode> {
@@ -168,10 +170,18 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let spec = a.scenario.spec(&p)?;
+    let ticks = (spec.scenario(&p).duration_s * 1e9 / p.control_period_ns() as f64).round() as u64;
+    crate::disk::check(
+        &a.disk,
+        &a.out,
+        crate::disk::estimate(ticks, p.n_joints(), !a.no_plot, 0.0),
+        "run shorter (--duration), or through the processes writing one row in N \
+         (uam run --log-every N)",
+    )?;
     let pace = a.live.pace()?;
     let start = std::time::SystemTime::now();
     let live = a.live.start(&a.out, &p, start)?;
-    let summary = sim::run_paced(&p, &spec, Some(&a.out), pace);
+    let summary = with_progress(&p, &spec, &a.out, pace);
     crate::cmd_live::finish(live);
     let summary = summary?;
     println!("{}", summary.human());
@@ -181,6 +191,41 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// The pipeline on a thread of its own while this one shows its progress.
+fn with_progress(
+    p: &Params,
+    spec: &RunSpec,
+    out: &Path,
+    pace: Option<f64>,
+) -> Result<uam_plant::record::RunSummary> {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let period_ns = p.control_period_ns();
+    let total = (spec.scenario(p).duration_s * 1e9 / period_ns as f64).round() as u64;
+    let (done, finished) = (AtomicU64::new(0), AtomicBool::new(false));
+    let summary = std::thread::scope(|s| {
+        let worker = s.spawn(|| {
+            let opts = sim::RunOptions {
+                pace,
+                done: Some(&done),
+            };
+            let r = sim::run_with(p, spec, Some(out), &opts);
+            finished.store(true, Ordering::Relaxed);
+            r
+        });
+        let mut progress = crate::progress::Progress::new("uam sim", total, period_ns);
+        while !finished.load(Ordering::Relaxed) {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            progress.update(done.load(Ordering::Relaxed));
+        }
+        progress.finish();
+        worker.join()
+    });
+    match summary {
+        Ok(r) => Ok(r?),
+        Err(e) => std::panic::resume_unwind(e),
+    }
 }
 
 /// The MCAP log of a finished run (log times from its wall-clock `start`), and its figures
@@ -194,7 +239,11 @@ pub fn after_run(dir: &Path, p: &Params, start: std::time::SystemTime, figures: 
     }
     match uam::mcap_log::write_mcap(dir, p, uam::mcap_log::unix_ns(start)) {
         Ok(p) => println!("MCAP log {}", p.display()),
-        Err(e) => eprintln!("warning: MCAP log not written: {e:#}"),
+        Err(e) => {
+            // A half-written log (a full disk) is no log: never leave one behind.
+            let _ = std::fs::remove_file(dir.join("run.mcap"));
+            eprintln!("warning: MCAP log not written: {e:#}");
+        }
     }
 }
 

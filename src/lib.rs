@@ -9,3 +9,4 @@ pub mod study_schedule;
 pub mod sweep;
 pub mod urdf;
 pub mod viz;
+pub mod top;

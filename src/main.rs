@@ -10,6 +10,10 @@ mod cmd_live;
 mod cmd_model;
 mod cmd_sim;
 mod cmd_sweep;
+mod cmd_top;
+mod disk;
+mod ls;
+mod progress;
 mod run;
 
 #[derive(Parser)]
@@ -27,6 +31,10 @@ struct Cli {
 enum Command {
     /// Launch plant, leader and follower as three processes over iceoryx2 (default: Study I).
     Run(Box<run::RunArgs>),
+    /// The runs of this user alive on this machine (and dead leftovers: --clean).
+    Ls(ls::LsArgs),
+    /// A live view of one run: loop lateness and compute, misses, failsafe, the UAMs (q quits).
+    Top(cmd_top::TopArgs),
     /// Run a scenario in one process (the same pipeline, lockstep).
     Sim(cmd_sim::SimArgs),
     /// Print the resolved parameters and the model at a state, or its open-loop modes.
@@ -86,6 +94,8 @@ fn main() -> ExitCode {
         None => run::run(run::RunArgs::default_study1()),
         Some(Command::Run(a)) => run::run(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
+        Some(Command::Ls(a)) => ls::run(a),
+        Some(Command::Top(a)) => cmd_top::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Sweep(a)) => cmd_sweep::run(*a),
         Some(Command::Plot {

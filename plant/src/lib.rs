@@ -15,6 +15,7 @@ pub mod pipeline;
 pub mod plant;
 pub mod record;
 pub mod replay;
+pub mod reserve;
 pub mod residual;
 pub mod sensors;
 pub mod sim;

@@ -5,6 +5,7 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
@@ -30,6 +31,9 @@ pub enum SimError {
         path: String,
         source: std::io::Error,
     },
+    /// The trajectory logger's error (it names the file).
+    #[error("{0}")]
+    Logger(String),
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> SimError + '_ {
@@ -45,16 +49,26 @@ const LOG_QUEUE: usize = 1024 / BATCH_ROWS;
 /// Runs a scenario in one process; writes `trajectory.csv` and `summary.json` into `out` if
 /// given. A diverged run still returns its summary (with `diverged` set).
 pub fn run(p: &Params, spec: &RunSpec, out: Option<&Path>) -> Result<RunSummary, SimError> {
-    run_paced(p, spec, out, None)
+    run_with(p, spec, out, &RunOptions::default())
 }
 
-/// [`run`], each tick held back until `sim time / pace` of wall time has passed (`pace` 1.0:
-/// real time, so a live view can be watched); `None` runs as fast as it can.
-pub fn run_paced(
+/// How [`run_with`] runs besides the defaults of [`run`].
+#[derive(Debug, Default, Clone, Copy)]
+pub struct RunOptions<'a> {
+    /// Hold each tick back until `sim time / pace` of wall time has passed (1.0: real time,
+    /// so a live view can be watched); `None` runs as fast as it can.
+    pub pace: Option<f64>,
+    /// Store the number of ticks done here after each tick (a progress display reads it
+    /// from another thread).
+    pub done: Option<&'a AtomicU64>,
+}
+
+/// [`run`] with [`RunOptions`].
+pub fn run_with(
     p: &Params,
     spec: &RunSpec,
     out: Option<&Path>,
-    pace: Option<f64>,
+    opts: &RunOptions,
 ) -> Result<RunSummary, SimError> {
     let start = Instant::now();
     let scenario = spec.scenario(p);
@@ -77,9 +91,12 @@ pub fn run_paced(
     let mut accepted = [None; 2];
     let mut resp = Role::ALL.map(|r| Responder::new(r, p));
     let mut batch = RowBatch::EMPTY;
-    for _ in 0..plant.ticks_for(scenario.duration_s) {
-        if let Some(f) = pace {
+    for k in 0..plant.ticks_for(scenario.duration_s) {
+        if let Some(f) = opts.pace {
             crate::pace::hold_until(start, plant.time_s() / f);
+        }
+        if let Some(d) = opts.done {
+            d.store(k, Ordering::Relaxed);
         }
         let [sl, sf] = plant.begin_tick();
         // The processes' harness answers the same way (no stamps in one process).
@@ -114,22 +131,18 @@ pub fn run_paced(
         diverged,
         wall,
     );
-    if let Some((tx, logger, path)) = csv {
+    if let Some((tx, logger, _)) = csv {
         if batch.len > 0 {
             // An error here shows in the logger's result below.
             let _ = tx.send(batch);
         }
         drop(tx);
-        match logger.join() {
-            Ok(Ok(_)) => {}
-            Ok(Err(e)) => {
-                return Err(SimError::Io {
-                    path: path.display().to_string(),
-                    source: std::io::Error::other(e),
-                })
-            }
+        let logged = match logger.join() {
+            Ok(r) => r,
             Err(_) => panic!("trajectory logger panicked"),
-        }
+        };
+        // The summary of the rows that were run is written also when the logger failed (a
+        // full disk: it gave back the space it held for this).
         let dir = out.expect("csv implies out");
         let sp = dir.join("summary.json");
         std::fs::write(
@@ -137,6 +150,8 @@ pub fn run_paced(
             serde_json::to_string_pretty(&summary).expect("summary serialises"),
         )
         .map_err(io(&sp))?;
+        // The logger's message names the file.
+        logged.map_err(SimError::Logger)?;
     }
     Ok(summary)
 }

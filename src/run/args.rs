@@ -69,7 +69,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 10.0)]
     pub stall_timeout: f64,
     /// Directory holding uam-plant, uam-leader and uam-follower (default: next to this
-    /// executable, built there with cargo if missing).
+    /// executable; built there with cargo if this uam was built in its source tree; else on
+    /// PATH).
     #[arg(long)]
     pub bin_dir: Option<PathBuf>,
     /// The plant side: sim | replay (needs --replay) | mavlink (needs --bridge-config and
@@ -98,6 +99,8 @@ pub struct RunArgs {
     /// and `--pace F` (lockstep, sim plant only).
     #[command(flatten)]
     pub live: crate::cmd_live::LiveArgs,
+    #[command(flatten)]
+    pub disk: crate::disk::DiskArgs,
     /// Run this command as the follower instead of uam-follower, split at whitespace, e.g.
     /// "python3 examples/python/follower.py". It is given what uam-follower is given (the
     /// instance, `--role follower`, parameters, mode and loop flags; never anything of the
@@ -135,6 +138,7 @@ impl RunArgs {
             witness_us: 1000,
             no_plot: false,
             live: Default::default(),
+            disk: crate::disk::DiskArgs::default(),
             follower_cmd: None,
             follower_bin: None,
             leader_bin: None,

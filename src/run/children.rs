@@ -20,7 +20,8 @@ pub(super) fn fresh_instance() -> String {
 
 pub(super) enum Event {
     Ready(usize),
-    Progress,
+    /// The plant's heartbeat: ticks done.
+    Progress(u64),
 }
 
 pub(super) struct Proc {
@@ -83,7 +84,9 @@ pub(super) fn spawn(
         .open(log)
         .with_context(|| format!("{}", log.display()))?;
     let mut cmd = Command::new(bin);
+    // Every process of the run, a replacement too, works under the launcher's iceoryx2 root.
     cmd.args(args)
+        .env(uam_node::root::ROOT_ENV, uam_node::root::user_root())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(err);
@@ -116,10 +119,9 @@ pub(super) fn spawn(
             let _ = writeln!(logf, "{line}");
             let ev = if line.starts_with("ready ") {
                 Some(Event::Ready(i))
-            } else if line.starts_with("progress ") {
-                Some(Event::Progress)
             } else {
-                None
+                line.strip_prefix("progress ")
+                    .map(|t| Event::Progress(t.trim().parse().unwrap_or(0)))
             };
             if let Some(ev) = ev {
                 if events.send(ev).is_err() {

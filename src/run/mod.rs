@@ -14,6 +14,7 @@ mod args;
 mod binaries;
 mod children;
 mod collect;
+pub(crate) mod registry;
 mod supervise;
 
 pub use args::{PlantKind, RunArgs};
@@ -73,14 +74,6 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         params_path.display()
     );
 
-    let exe = std::env::current_exe().context("locating the uam executable")?;
-    let dir = match &a.bin_dir {
-        Some(d) => d.clone(),
-        None => exe
-            .parent()
-            .context("executable has no directory")?
-            .to_path_buf(),
-    };
     let bins = a.plant.binaries();
     if a.plant == PlantKind::Mavlink && a.mode != Mode::Realtime {
         bail!("--plant mavlink drives hardware and runs in realtime only: add --mode realtime");
@@ -98,8 +91,8 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
     }
     // Only the built-in binaries that run are looked for (and built if missing).
-    let dir = binaries(&dir, &builtin(&a, bins))?;
-    let [plant_prog, leader_prog, follower_prog] = programs(&a, &dir, bins)?;
+    let found = binaries(a.bin_dir.as_deref(), &builtin(&a, bins))?;
+    let [plant_prog, leader_prog, follower_prog] = programs(&a, &found, bins)?;
     // A trajectory file is checked here, so a bad one is one line before anything starts.
     let trajectory = match &a.scenario.trajectory {
         Some(f) => {
@@ -108,6 +101,31 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
         None => None,
     };
+    // The run's length in periods, when known (a bridge run without --duration has none).
+    let run_ticks = match (&a.plant, &a.scenario.duration) {
+        (PlantKind::Mavlink, None) => None,
+        _ => Some(
+            (a.scenario.spec(&p)?.scenario(&p).duration_s * 1e9 / p.control_period_ns() as f64)
+                .round() as u64,
+        ),
+    };
+    if let (Some(n), PlantKind::Sim | PlantKind::Replay) = (run_ticks, a.plant) {
+        let rows = match a.plant {
+            PlantKind::Sim => n / a.log_every,
+            _ => n,
+        };
+        crate::disk::check(
+            &a.disk,
+            out,
+            crate::disk::estimate(
+                rows,
+                p.n_joints(),
+                !a.no_plot && a.plant == PlantKind::Sim,
+                n as f64 * p.control_period_ns() as f64 * 1e-9,
+            ),
+            "write one row in N (--log-every N) or run shorter (--duration)",
+        )?;
+    }
 
     let s = |v: &dyn ToString| v.to_string();
     let path = |p: &Path| p.display().to_string();
@@ -269,9 +287,38 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         }
     }
     drop(etx);
+    // Listed for `uam ls` while it runs; the entry goes when `_listed` drops (a launcher
+    // killed meanwhile leaves it, and is then shown dead).
+    let _listed = registry::Registration::write(&registry::Entry {
+        instance: instance.clone(),
+        launcher_pid: std::process::id(),
+        mode: a.mode.name().to_string(),
+        scenario: what.clone(),
+        out: std::path::absolute(out)
+            .unwrap_or_else(|_| out.clone())
+            .display()
+            .to_string(),
+        started_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs_f64())
+            .unwrap_or(0.0),
+        processes: procs
+            .iter()
+            .map(|p| registry::EntryProcess {
+                role: p.role.to_string(),
+                binary: p.name.to_string(),
+                pid: p.child.id(),
+            })
+            .collect(),
+    });
 
     let witnesses = Witnesses::start(&a, ncpu, p.control_period_ns());
-    let failure = supervise(&mut procs, &erx, &a, t0);
+    let mut progress =
+        run_ticks.map(|n| crate::progress::Progress::new("uam run", n, p.control_period_ns()));
+    let failure = supervise(&mut procs, &erx, &a, t0, progress.as_mut());
+    if let Some(pr) = progress {
+        pr.finish();
+    }
     let witnessed = witnesses.stop();
     crate::cmd_live::finish(live);
     // Every child is reaped: nothing of this instance may stay in shared memory.
