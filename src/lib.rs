@@ -7,6 +7,6 @@ pub mod pool;
 pub mod study;
 pub mod study_schedule;
 pub mod sweep;
+pub mod top;
 pub mod urdf;
 pub mod viz;
-pub mod top;
