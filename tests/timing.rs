@@ -98,14 +98,17 @@ fn first_divergence_is_where_the_rows_part(realtime: &Path, lockstep: &Path) -> 
         );
         return None;
     }
-    let tick = d["tick"].as_u64().unwrap();
-    // Rows before the divergence are the same run; its own row logs the other command.
-    assert_eq!(
-        first_diff,
-        Some(tick as usize),
-        "first differing row vs reported first divergence {d}"
+    let tick = d["tick"].as_u64().unwrap() as usize;
+    // Rows before the divergence are the same run; its own row logs the other command, or,
+    // when the command missed is the very first (tick 0: the HOLD a controller would have
+    // sent at the exact hover it starts from is bitwise the same), the next row shows it (the
+    // controller's filters were primed a period late).
+    let f = first_diff.unwrap_or_else(|| panic!("reported first divergence {d}, rows identical"));
+    assert!(
+        f == tick || (tick == 0 && f == 1),
+        "first differing row {f} vs reported first divergence {d}"
     );
-    Some(tick)
+    Some(tick as u64)
 }
 
 #[test]

@@ -64,6 +64,11 @@ pub struct Settling {
 
 pub const SETTLING_BAND_M: f64 = 0.05;
 
+/// A UAV tilted past this (rad) or this far from its reference (m) is lost: the run is
+/// reported as diverged from the first period it happens.
+pub const LOST_TILT_RAD: f64 = std::f64::consts::FRAC_PI_2;
+pub const LOST_ERROR_M: f64 = 10.0;
+
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
     pub scenario: String,
@@ -119,6 +124,7 @@ pub struct Metrics {
     last_outside: [f64; 8],
     yaw0: [f64; 2],
     yaw_90_at: Option<f64>,
+    lost_at: Option<f64>,
     residual: crate::residual::Residual,
 }
 
@@ -145,6 +151,7 @@ impl Metrics {
             last_outside: [0.0; 8],
             yaw0: [yaw0, yaw0_f],
             yaw_90_at: None,
+            lost_at: None,
             residual: crate::residual::Residual::new(&scenario),
         }
     }
@@ -174,6 +181,11 @@ impl Metrics {
             self.err_max[i] = self.err_max[i].max(e);
             let tilt = (roll.cos() * pitch.cos()).clamp(-1.0, 1.0).acos();
             self.tilt_max[i] = self.tilt_max[i].max(tilt);
+            // A UAV upside down or 10 m from its reference is lost even while the numbers
+            // stay finite (nothing stops a fall here): the run counts as diverged from then.
+            if self.lost_at.is_none() && (tilt > LOST_TILT_RAD || e > LOST_ERROR_M) {
+                self.lost_at = Some(t);
+            }
             if i == 0 {
                 for (k, t0) in self.scenario.kind.step_times().iter().enumerate().take(8) {
                     let next = self
@@ -264,8 +276,11 @@ impl Metrics {
             duration_s: sim_s,
             periods: self.periods,
             physics_dt_s: plant.physics_dt(),
-            diverged: diverged_at.is_some(),
-            diverged_at_s: diverged_at,
+            diverged: diverged_at.is_some() || self.lost_at.is_some(),
+            diverged_at_s: match (diverged_at, self.lost_at) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            },
             saturation_fraction: self.sat_any as f64 / n,
             leader: uam(0, &plant.stats[0]),
             follower: uam(1, &plant.stats[1]),

@@ -247,6 +247,7 @@ fn previous_law(p: &mut Params) {
         reaction_compensation_spring: [true, false, false],
         leader_arm_wrench_cancel: true,
         leader_reaction_wrench: true,
+        leader_wrench_filter: false,
         leader_force_lpf_hz: 20.0,
         beta: 1.0,
         follower_pitch_torque_gain: 6.0,
@@ -319,4 +320,23 @@ fn study1_on_the_spring_object_at_a_fine_step_does_not_diverge() {
     assert!(!s.diverged, "diverged at {:?}", s.diverged_at_s);
     assert!(s.formation_rms_m < 0.015, "{}", s.formation_rms_m);
     assert!(s.saturation_fraction < 0.01, "{}", s.saturation_fraction);
+}
+
+/// A pair that falls is lost even while every number stays finite (nothing stops a fall in
+/// the simulation): rotors that cannot reach hover speed drop it, and the summary reports it
+/// diverged once a UAV tips past 90 deg or is 10 m from its reference, not "completed".
+#[test]
+fn a_falling_pair_is_reported_diverged() {
+    let mut p = Params::paper();
+    p.uav.max_rotor_speed = 150.0; // hover needs ~221 rad/s
+    let spec = RunSpec {
+        scenario: ScenarioKind::Hover,
+        law: LeaderLaw::Model,
+        duration_s: Some(3.0),
+        trajectory: None,
+    };
+    let s = run(&p, &spec, None).unwrap();
+    assert!(s.diverged, "a falling pair reported as {s:?}");
+    let t = s.diverged_at_s.unwrap();
+    assert!(t > 0.0 && t < 3.0, "lost at {t} s");
 }

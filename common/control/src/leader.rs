@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use super::baseline::Baseline;
 use super::{
     arm_reference, computed_torque, tilt_reference, wrap, wrench_generalised, Actuation,
-    Controller, LeaderLaw, LowPass, Measured,
+    Controller, LeaderLaw, LowPass, Measured, WrenchFilter,
 };
 use crate::scenario::Scenario;
 use uam_model::params::Params;
@@ -22,6 +22,9 @@ pub struct Leader {
     data: UamData,
     scenario: Scenario,
     force_z: LowPass<1>,
+    /// The whole measured wrench, low-passed (second order) when
+    /// `leader_wrench_filter` is on: what the reaction compensation and the thrust read.
+    wrench: WrenchFilter<6>,
     baseline: Baseline,
     /// Joint torques of the wrench measured at the first state (the arm's load share).
     tare_joints: Option<[f64; MAX_JOINTS]>,
@@ -38,6 +41,7 @@ impl Leader {
             model,
             scenario,
             force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
+            wrench: WrenchFilter::new(2, p.control.leader_force_lpf_hz, dt),
             baseline: Baseline::new(p),
             tare_joints: None,
         }
@@ -77,8 +81,21 @@ impl Leader {
             &c.arm_kd,
         );
         let imp = super::joint_impedance(&self.p, m, &q_d, &qd_d);
-        let jf = wrench_generalised(&self.model, &mut self.data, &m.force, &m.torque);
-        let fz = self.force_z.update(&[m.force.z])[0];
+        // A wrist F/T sensor's noise would go straight into the yaw torque (whose authority is
+        // tiny) through the reaction compensation: with `leader_wrench_filter` the measured
+        // wrench is low-passed before the thrust and the compensation read it.
+        let (force, torque, fz) = if c.leader_wrench_filter {
+            let w = self.wrench.update(&m.wrench);
+            (
+                Vector3::new(w[0], w[1], w[2]),
+                Vector3::new(w[3], w[4], w[5]),
+                w[2],
+            )
+        } else {
+            let fz = self.force_z.update(&[m.force.z])[0];
+            (m.force, m.torque, fz)
+        };
+        let jf = wrench_generalised(&self.model, &mut self.data, &force, &torque);
         let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
         let a = [
             (ib[1] - ib[2]) / ib[0],
@@ -139,17 +156,36 @@ impl Controller for Leader {
 }
 
 impl super::Internal for Leader {
+    // Only the filter in use carries state (an idle one would show as a neutral mode).
     fn internal_states(&self) -> Vec<super::InternalState> {
-        vec![super::InternalState {
-            name: "leader force-z filter".into(),
-            scale: 1.0,
-            named: false,
-        }]
+        let names: Vec<String> = if self.p.control.leader_wrench_filter {
+            (0..12)
+                .map(|k| format!("leader wrench filter {k}"))
+                .collect()
+        } else {
+            vec!["leader force-z filter".into()]
+        };
+        names
+            .into_iter()
+            .map(|name| super::InternalState {
+                name,
+                scale: 1.0,
+                named: false,
+            })
+            .collect()
     }
     fn internal(&self, out: &mut Vec<f64>) {
-        out.push(self.force_z.y[0]);
+        if self.p.control.leader_wrench_filter {
+            self.wrench.states(out);
+        } else {
+            out.push(self.force_z.y[0]);
+        }
     }
     fn set_internal(&mut self, x: &[f64]) {
-        self.force_z.y[0] = x[0];
+        if self.p.control.leader_wrench_filter {
+            self.wrench.set_states(&x[..12]);
+        } else {
+            self.force_z.y[0] = x[0];
+        }
     }
 }

@@ -246,6 +246,10 @@ pub struct ControlParams {
     /// Leader UAV, eq. (18): include the measured wrench's moment (base rows of `-J^T F`) in
     /// the reaction-torque compensation, not only the arm's inertial reaction.
     pub leader_reaction_wrench: bool,
+    /// Leader: low-pass the whole measured wrench (second-order Butterworth at
+    /// `leader_force_lpf_hz`) before its thrust and reaction compensation read it; false:
+    /// only the z force (first order), the rest raw.
+    pub leader_wrench_filter: bool,
     /// Low-pass cut-off for the leader's measured gripper z force in its thrust, Hz.
     pub leader_force_lpf_hz: f64,
     /// Follower admittance, eq. (21): beta (m/s per N), the pitch-torque gain (N per N m),

@@ -82,6 +82,7 @@ impl Params {
                 reaction_compensation_spring: [true, false, false],
                 leader_arm_wrench_cancel: false,
                 leader_reaction_wrench: true,
+                leader_wrench_filter: false,
                 leader_force_lpf_hz: 20.0,
                 beta: 1.0,
                 follower_pitch_torque_gain: 1.75,
