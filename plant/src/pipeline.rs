@@ -301,7 +301,7 @@ pub fn open_loop(
 /// The second half of a tick as the plant-side loop does it: each command screened once
 /// (against the newest accepted one of its role; a rejected one is counted and applied as
 /// missing), then `end_tick`.
-fn screened_tick(
+pub fn screened_tick(
     plant: &mut Plant,
     cmds: &[CommandV1; 2],
     accepted: &mut [Option<u64>; 2],

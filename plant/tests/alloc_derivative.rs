@@ -4,11 +4,6 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
-
 use std::sync::mpsc::sync_channel;
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::{make_pair, Controller, LeaderLaw, Measured};
@@ -16,47 +11,18 @@ use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
 use uam_msg::Role;
-use uam_node::{screen, Responder};
+use uam_node::Responder;
+use uam_plant::pipeline::screened_tick;
 use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
-use uam_plant::trajectory::Row;
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Only the test threads count (set by `counted`): the test harness's own thread allocates
-    /// whenever another test finishes, and with two tests at once that landed inside a count.
-    static COUNTED: Cell<bool> = const { Cell::new(false) };
-}
-
-/// Marks the calling thread as one whose allocations count.
-fn counted() {
-    COUNTED.with(|c| c.set(true));
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTED.try_with(Cell::get).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+use uam_plant::trajectory::RowBatch;
+use uam_rt::alloc_count::{allocations, CountingAlloc};
 
 #[global_allocator]
-static A: Counting = Counting;
-
-/// The counter is global: the tests of this file take turns.
-static SERIAL: Mutex<()> = Mutex::new(());
+static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn derivative_step_and_controllers_do_not_allocate() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    counted();
     let p = Params::paper();
     let model = PairModel::new(&p);
     let mut data = PairData::new(&model);
@@ -74,28 +40,24 @@ fn derivative_step_and_controllers_do_not_allocate() {
     let _ = model.derivative(&mut data, &x, &u);
     let _ = leader.step(&Measured::from(&sl));
     let _ = follower.step(&Measured::from(&sf));
-    let before = ALLOCS.load(Ordering::SeqCst);
-    for _ in 0..100 {
-        let d = model.derivative(&mut data, &x, &u).unwrap();
-        std::hint::black_box(d);
-        rk4_step(&model, &mut data, &mut x, &u, 0.25e-3).unwrap();
-        std::hint::black_box(leader.step(&Measured::from(&sl)));
-        std::hint::black_box(follower.step(&Measured::from(&sf)));
-    }
-    let after = ALLOCS.load(Ordering::SeqCst);
-    assert_eq!(after - before, 0, "allocations in the hot path");
+    let ((), n) = allocations(|| {
+        for _ in 0..100 {
+            let d = model.derivative(&mut data, &x, &u).unwrap();
+            std::hint::black_box(d);
+            rk4_step(&model, &mut data, &mut x, &u, 0.25e-3).unwrap();
+            std::hint::black_box(leader.step(&Measured::from(&sl)));
+            std::hint::black_box(follower.step(&Measured::from(&sf)));
+        }
+    });
+    assert_eq!(n, 0, "allocations in the hot path");
     // The counter works: a Vec allocates.
-    let v: Vec<u8> = Vec::with_capacity(16);
-    std::hint::black_box(&v);
-    assert!(ALLOCS.load(Ordering::SeqCst) > after);
+    let (_, n) = allocations(|| std::hint::black_box(Vec::<u8>::with_capacity(16)));
+    assert!(n > 0);
 }
 
 #[test]
 fn pipeline_ticks_do_not_allocate() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    counted();
     let p = Params::paper();
-    let n = p.n_joints();
     let mut plant = Plant::new(&p).unwrap();
     let scen = Scenario::new(
         ScenarioKind::Study1,
@@ -106,39 +68,35 @@ fn pipeline_ticks_do_not_allocate() {
     let mut metrics = Metrics::new(&plant, scen);
     let mut resp = Role::ALL.map(|r| Responder::new(r, &p));
     let mut accepted = [None; 2];
-    // The logger's queue, preallocated; nobody drains it while counting.
-    let (tx, rx) = sync_channel::<Row>(300);
+    // The logger's queue, preallocated; nobody drains it while counting. Rows go in batches,
+    // as the pipeline sends them.
+    let (tx, rx) = sync_channel::<RowBatch>(16);
+    let mut batch = RowBatch::EMPTY;
     let mut tick = |plant: &mut Plant, metrics: &mut Metrics| {
         let [sl, sf] = plant.begin_tick();
         let cmds = [
             resp[0].answer(&mut leader, &sl, 0),
             resp[1].answer(&mut follower, &sf, 0),
         ];
-        let [ok_l, ok_f] = [0, 1].map(|i| {
-            screen(
-                &cmds[i],
-                Role::ALL[i],
-                n,
-                &mut accepted[i],
-                &mut plant.stats[i],
-            )
-            .copied()
-        });
-        let (rec, stepped) = plant.end_tick([ok_l.as_ref(), ok_f.as_ref()]);
+        let (rec, stepped) = screened_tick(plant, &cmds, &mut accepted);
         metrics.update(&rec);
         stepped.unwrap();
-        tx.try_send(Row::from_record(&rec)).unwrap();
+        if batch.push_record(&rec) {
+            tx.try_send(batch).unwrap();
+            batch.len = 0;
+        }
     };
     for _ in 0..10 {
         tick(&mut plant, &mut metrics);
     }
-    let before = ALLOCS.load(Ordering::SeqCst);
-    for _ in 0..250 {
-        tick(&mut plant, &mut metrics);
-    }
-    let after = ALLOCS.load(Ordering::SeqCst);
-    assert_eq!(after - before, 0, "allocations in the pipeline's tick");
-    assert_eq!(rx.try_iter().count(), 260);
+    let ((), n) = allocations(|| {
+        for _ in 0..250 {
+            tick(&mut plant, &mut metrics);
+        }
+    });
+    assert_eq!(n, 0, "allocations in the pipeline's tick");
+    let sent: usize = rx.try_iter().map(|b| b.len).sum();
+    assert_eq!(sent, 256, "whole batches of 32 rows reached the queue");
     // The ticks did run: the plant's clock moved.
     assert_eq!(plant.tick, 260);
 }

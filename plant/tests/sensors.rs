@@ -1,37 +1,17 @@
 //! The sensor model in the pipeline: a seed reproduces a run byte for byte, another seed
 //! changes it, and the ideal sensors leave the true states untouched.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
 use uam_model::params::{Params, SensorParams};
 use uam_plant::pipeline::run;
 use uam_plant::plant::Plant;
+use uam_rt::alloc_count::{allocations, CountingAlloc};
 
-/// Counts the allocations of the thread that asked (the test harness's own threads allocate
-/// whenever they like).
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCS.fetch_add(1, Ordering::SeqCst);
-        }
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-}
 #[global_allocator]
-static A: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 fn study1(duration_s: f64) -> RunSpec {
     RunSpec {
@@ -81,23 +61,17 @@ fn realistic_sensors_allocate_nothing_per_tick() {
     let mut last = plant.begin_tick();
     let (_, r) = plant.end_tick([None, None]);
     r.unwrap();
-    COUNTING.with(|c| c.set(true));
-    // 300 ticks: the 240 Hz pose samples, the delay lines wrap many times.
-    for _ in 0..300 {
-        last = plant.begin_tick();
-        let (_, r) = plant.end_tick([None, None]);
-        r.unwrap();
-    }
-    COUNTING.with(|c| c.set(false));
-    assert_eq!(
-        ALLOCS.load(Ordering::SeqCst),
-        0,
-        "the sensor model allocated"
-    );
+    let ((), n) = allocations(|| {
+        // 300 ticks: the 240 Hz pose samples, the delay lines wrap many times.
+        for _ in 0..300 {
+            last = plant.begin_tick();
+            let (_, r) = plant.end_tick([None, None]);
+            r.unwrap();
+        }
+    });
+    assert_eq!(n, 0, "the sensor model allocated");
     // The counter works, and the ticks measured something.
-    COUNTING.with(|c| c.set(true));
-    std::hint::black_box(Vec::<u8>::with_capacity(8));
-    COUNTING.with(|c| c.set(false));
-    assert!(ALLOCS.load(Ordering::SeqCst) > 0);
+    let (_, n) = allocations(|| std::hint::black_box(Vec::<u8>::with_capacity(8)));
+    assert!(n > 0);
     assert!(last[0].wrench != [0.0; 6] && plant.tick == 301);
 }

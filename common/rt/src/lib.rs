@@ -10,6 +10,7 @@
 // chains there hide which index is which.
 #![allow(clippy::needless_range_loop)]
 
+pub mod alloc_count;
 mod clock;
 mod divergence;
 mod knobs;
