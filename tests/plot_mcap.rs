@@ -36,48 +36,12 @@ fn tmp(name: &str) -> Tmp {
     Tmp(d)
 }
 
-/// Column names of trajectory.csv for `n` joints, in the writer's order.
-fn header(n: usize) -> Vec<String> {
-    let mut h = vec!["t".to_string()];
-    for p in ["l_", "f_"] {
-        let mut names: Vec<String> = [
-            "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        names.extend((1..=n).map(|i| format!("q{i}")));
-        names.extend((1..=n).map(|i| format!("qd{i}")));
-        names.extend(
-            ["xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz"]
-                .iter()
-                .map(|s| s.to_string()),
-        );
-        names.extend((1..=4).map(|i| format!("rotor{i}")));
-        names.extend(["sat", "failsafe"].iter().map(|s| s.to_string()));
-        h.extend(names.into_iter().map(|s| format!("{p}{s}")));
-    }
-    h.extend(
-        [
-            "beam_x",
-            "beam_y",
-            "beam_z",
-            "internal_force",
-            "force_sum_z",
-            "force_sum_expected_z",
-        ]
-        .iter()
-        .map(|s| s.to_string()),
-    );
-    h
-}
-
 /// A plausible Study I-like run: leader steps in y then x, follower 1 m behind along -y,
 /// first-order responses, a brief saturation burst. `rows` control periods at 1 kHz.
 pub fn synthetic_run(dir: &Path, rows: usize, scenario: &str, controller: &str, beta: f64) {
     std::fs::create_dir_all(dir).unwrap();
     let n = 2;
-    let h = header(n);
+    let h = uam_plant::trajectory::columns(n);
     let mut csv = h.join(",");
     csv.push('\n');
     let dt = 1e-3;

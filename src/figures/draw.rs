@@ -95,12 +95,8 @@ impl<'a> Series<'a> {
         color: RGBColor,
     ) -> Self {
         Self {
-            label: label.into(),
-            x,
-            y,
-            color,
             stroke: Stroke::Dashed,
-            clip: false,
+            ..Self::solid(label, x, y, color)
         }
     }
     pub(super) fn clipped(mut self, clip: bool) -> Self {
