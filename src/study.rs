@@ -417,43 +417,34 @@ const TABLE_HEAD: &str = "| run | preset | scenario | controller | object | β |
 fn table_row(o: &StudyOutcome, link: &str) -> String {
     let s = o.summary.as_ref();
     let v = &o.variant;
+    let head = format!(
+        "| {link} | {} | {} | {} | {} | {} |",
+        v.preset,
+        study_name(&v.scenario),
+        v.controller,
+        v.object,
+        v.beta
+    );
     if let Some(e) = &o.error {
         return format!(
-            "| {link} | {} | {} | {} | {} | {} | failed: {} | | | | | | | | |\n",
-            v.preset,
-            study_name(&v.scenario),
-            v.controller,
-            v.object,
-            v.beta,
+            "{head} failed: {} | | | | | | | | |\n",
             e.replace('|', "\\|")
         );
     }
     let sat = s
         .and_then(|s| num(s, &["saturation_fraction"]))
         .map_or("–".into(), |f| format!("{:.1}", 100.0 * f));
+    let rtf = cell(s, &["realtime_factor"], 1);
     // A diverged run's errors are numbers from a state that has left the physics: say when
     // it diverged instead.
     if let Some(t) = s
         .filter(|s| s.get("diverged").and_then(Value::as_bool) == Some(true))
         .and_then(|s| num(s, &["diverged_at_s"]))
     {
-        return format!(
-            "| {link} | {} | {} | {} | {} | {} | **yes**, at {t:.2} s | – | – | – | – | – | – | {sat} | {} |\n",
-            v.preset,
-            study_name(&v.scenario),
-            v.controller,
-            v.object,
-            v.beta,
-            cell(s, &["realtime_factor"], 1),
-        );
+        return format!("{head} **yes**, at {t:.2} s | – | – | – | – | – | – | {sat} | {rtf} |\n");
     }
     format!(
-        "| {link} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {} |\n",
-        v.preset,
-        study_name(&v.scenario),
-        v.controller,
-        v.object,
-        v.beta,
+        "{head} {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {rtf} |\n",
         diverged(s),
         cell(s, &["leader", "rms_position_error_m"], 3),
         cell(s, &["leader", "max_position_error_m"], 3),
@@ -463,7 +454,6 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
         cell(s, &["formation_rms_m"], 4),
         cell(s, &["internal_force_rms_n"], 3),
         cell(s, &["force_sum_error_max_n"], 3),
-        cell(s, &["realtime_factor"], 1),
     )
 }
 
