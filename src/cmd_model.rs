@@ -131,8 +131,24 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
                 "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {})",
                 r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt
             );
-            // The step in use and the position error it implies over Study I (closed loop,
-            // model-based leader): Richardson from a run at half the step (docs/MODEL.md).
+            // The step in use, how it was chosen, and the position error it implies over all
+            // of Study I (closed loop, model-based leader): Richardson from a run at half the
+            // step (docs/MODEL.md, "Integration and the step guard").
+            let c = uam_plant::step::resolve(&p, &r)?;
+            match c.window_error_m {
+                Some(w) => println!(
+                    "physics_dt auto: stability alone {:.4e} s; accuracy search ({}): {:.4e} s, {} per period, window error {:.2e} m x {} {} the contract {:.0e} m",
+                    c.stable_dt_s,
+                    if c.source == uam_plant::step::StepSource::Cached { "cached" } else { "searched now" },
+                    c.dt_s,
+                    c.substeps,
+                    w,
+                    uam_plant::step::MARGIN,
+                    if c.meets_contract { "within" } else { "OVER" },
+                    uam_plant::step::CONTRACT_M
+                ),
+                None => println!("physics_dt configured: {:.4e} s, {} per period", c.dt_s, c.substeps),
+            }
             let spec = uam_control::RunSpec {
                 scenario: uam_control::scenario::ScenarioKind::Study1,
                 law: uam_control::LeaderLaw::Model,
@@ -141,10 +157,8 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
             };
             let e = uam_plant::accuracy::step_error(&p, &spec)?;
             println!(
-                "physics step {:.4e} s ({} per period); implied position error over Study I {:.2e} m (contract 1e-6 m; estimated from a run at half the step)",
-                e.dt_s,
-                p.substeps_for(e.dt_s),
-                e.max_gap_m
+                "implied position error over all of Study I at {:.4e} s: {:.2e} m (estimated from a run at half the step)",
+                e.dt_s, e.max_gap_m
             );
             println!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
             for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {

@@ -1,14 +1,14 @@
 //! The order in which `uam study all`'s workers take the variants: longest first.
 //!
 //! The variants differ by an order of magnitude in cost: a `rod` + `spring` run integrates at
-//! 83 us (12 sub-steps per period) where a rigid one takes one step, and Study II/III last 20 s
+//! 50 us (20 sub-steps per period) where the default rigid one takes one step, and Study II/III last 20 s
 //! against Study I's 15 s. Taken in list order, the last long run starts when the other
 //! workers are nearly done and the wall time is that run alone; taken longest first (the
 //! classic LPT rule), the short runs fill in around the long ones at the end.
 
 use crate::study::StudyVariant;
 use uam_control::scenario::ScenarioKind;
-use uam_model::integrate::physics_step;
+use uam_model::integrate::auto_step;
 use uam_model::modes::modes;
 use uam_model::pair::PairModel;
 use uam_model::params::{ObjectModel, Params};
@@ -34,9 +34,10 @@ pub fn estimated_cost(v: &StudyVariant) -> f64 {
         Err(_) => 1.0,
     };
     let r = modes(&PairModel::new(&p));
-    let substeps = physics_step(&p, r.max_rk4_dt, r.fastest_hz)
-        .map(|dt| f64::from(p.substeps_for(dt)))
-        .unwrap_or(1.0);
+    // The stability rule's sub-steps: a proxy that costs nothing, where the plant's accuracy
+    // search costs closed-loop runs (it takes 2-3x more sub-steps on `rod` and `paper` + `spring`).
+    let period = 1.0 / p.timing.control_hz;
+    let substeps = f64::from(p.substeps_for(auto_step(period, r.max_rk4_dt)));
     duration * p.timing.control_hz * (substeps + FIXED_PER_PERIOD)
 }
 

@@ -55,9 +55,8 @@ pub fn run(a: &Args) -> Result<()> {
         UamView::nu(&x0, 0),
     );
     let r = uam_model::modes::modes(&pair);
-    let dt = uam_model::integrate::physics_step(&p, r.max_rk4_dt, r.fastest_hz)
-        .context("physics step")?;
-    let substeps = p.substeps_for(dt);
+    let step = uam_plant::step::resolve(&p, &r).context("physics step")?;
+    let (dt, substeps) = (step.dt_s, step.substeps);
 
     let mh = time_it(a.seconds, || {
         kinematics(

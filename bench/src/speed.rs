@@ -24,7 +24,7 @@ use std::time::Instant;
 use anyhow::{bail, ensure, Context, Result};
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
-use uam_model::integrate::{physics_step, rk4_step};
+use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
 use uam_rt::now_ns;
@@ -54,11 +54,13 @@ fn best_of(n: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
     Ok(best)
 }
 
-/// The plant's step and sub-steps per period (`physics_dt = "auto"` resolved).
-fn step_of(p: &Params) -> Result<(f64, u32)> {
+/// The plant's step and sub-steps per period (`physics_dt = "auto"` resolved), and the time
+/// the resolution took (an accuracy search once per parameter set, or a cached choice), s.
+fn step_of(p: &Params) -> Result<(f64, u32, f64, uam_plant::step::StepSource)> {
+    let t0 = now_ns();
     let r = uam_model::modes::modes(&PairModel::new(p));
-    let dt = physics_step(p, r.max_rk4_dt, r.fastest_hz).context("physics step")?;
-    Ok((dt, p.substeps_for(dt)))
+    let s = uam_plant::step::resolve(p, &r).context("physics step")?;
+    Ok((s.dt_s, s.substeps, (now_ns() - t0) as f64 * 1e-9, s.source))
 }
 
 /// CPU time of the calling thread, ns: unlike the wall clock it does not count the time other
@@ -163,7 +165,7 @@ pub fn run(a: &Args) -> Result<()> {
     };
     let scenario = spec.scenario(&p);
     let periods = (scenario.duration_s * p.timing.control_hz).round();
-    let (dt, substeps) = step_of(&p)?;
+    let (dt, substeps, resolve_s, source) = step_of(&p)?;
     let period_us = 1e6 / p.timing.control_hz;
     println!(
         "uam-bench speed: Study I, rigid, paper preset, {} periods of {period_us} us, {} RK4 sub-steps of {} us; cores {}; load average before: {}",
@@ -174,6 +176,10 @@ pub fn run(a: &Args) -> Result<()> {
         load()
     );
 
+    println!(
+        "physics_dt auto     {:>8.3} s  to resolve the step ({source:?}: an accuracy search runs once per parameter set and executable, then it is read back; UAM_CACHE_DIR= forces a search)",
+        resolve_s
+    );
     let (phys_ns, phys_cpu_ns) = period_physics_ns(&p, dt, substeps);
     let floor_s = phys_ns * 1e-9 * periods;
     let dir = a.out.join("inproc");

@@ -19,4 +19,5 @@ pub mod reserve;
 pub mod residual;
 pub mod sensors;
 pub mod sim;
+pub mod step;
 pub mod trajectory;

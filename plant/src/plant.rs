@@ -3,7 +3,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use uam_model::integrate::{physics_step, rk4_finish, rk4_step, IntegrateError};
+use uam_model::integrate::{rk4_finish, rk4_step, IntegrateError};
 use uam_model::mixer::{Mixed, Mixer};
 use uam_model::modes::modes;
 use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
@@ -15,6 +15,7 @@ use uam_node::PortStats;
 use crate::actuation::DelayLine;
 use crate::record::{euler, TickRecord};
 use crate::sensors::Sensors;
+use crate::step::{resolve, StepChoice};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
@@ -48,6 +49,8 @@ pub struct Plant {
     pub time_ns: u64,
     period_ns: u64,
     dt: f64,
+    /// How `dt` was chosen (`physics_dt = "auto"`: stability and accuracy).
+    pub step: StepChoice,
     substeps: u32,
     stale_periods: u64,
     pub rk4_limit_s: f64,
@@ -74,7 +77,8 @@ impl Plant {
     pub fn new(params: &Params) -> Result<Plant, PlantError> {
         let model = PairModel::new(params);
         let report = modes(&model);
-        let dt = physics_step(params, report.max_rk4_dt, report.fastest_hz)?;
+        let step = resolve(params, &report)?;
+        let dt = step.dt_s;
         let mut data = PairData::new(&model);
         let x = model.initial;
         let applied = model.hover_inputs(&mut data, &x);
@@ -114,7 +118,8 @@ impl Plant {
             time_ns: 0,
             period_ns: params.control_period_ns(),
             dt,
-            substeps: params.substeps_for(dt),
+            step,
+            substeps: step.substeps,
             stale_periods: params.timing.stale_periods as u64,
             rk4_limit_s: report.max_rk4_dt,
             prev_beam_vz: None,

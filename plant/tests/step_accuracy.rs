@@ -6,8 +6,8 @@ use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
 use uam_model::params::{ObjectModel, Params, PhysicsDt};
 use uam_plant::accuracy::{step_error, step_gap};
-
-const CONTRACT_M: f64 = 1e-6;
+use uam_plant::plant::Plant;
+use uam_plant::step::{CONTRACT_M, MARGIN, WINDOW_S};
 
 fn study1() -> RunSpec {
     RunSpec {
@@ -39,9 +39,31 @@ fn check(preset: &str, object: ObjectModel) {
         g.dt_s,
         g.max_gap_m
     );
+    // The largest such step: one sub-step fewer fails the search's own test (unless that is
+    // beyond the stability rule).
+    let plant = Plant::new(&p).unwrap();
+    let c = plant.step;
+    assert_eq!(c.dt_s, g.dt_s);
+    assert!(c.meets_contract, "{c:?}");
+    let stable_k = p.substeps_for(c.stable_dt_s);
+    if c.substeps > stable_k {
+        let mut q = p.clone();
+        q.timing.physics_dt =
+            PhysicsDt::Seconds(1.0 / p.timing.control_hz / f64::from(c.substeps - 1));
+        let spec = RunSpec {
+            duration_s: Some(WINDOW_S),
+            ..study1()
+        };
+        let coarser = step_error(&q, &spec).unwrap().max_gap_m;
+        assert!(
+            coarser * MARGIN > CONTRACT_M,
+            "{} sub-steps would pass too: {coarser:.3e} m",
+            c.substeps - 1
+        );
+    }
     println!(
-        "{preset} {object:?}: dt {:.4e} s, gap to dt/16 {:.3e} m",
-        g.dt_s, g.max_gap_m
+        "{preset} {object:?}: dt {:.4e} s ({} sub-steps, stability alone {stable_k}), gap to dt/16 {:.3e} m",
+        g.dt_s, c.substeps, g.max_gap_m
     );
 }
 
@@ -50,30 +72,20 @@ fn auto_step_meets_the_contract_paper_rigid() {
     check("paper", ObjectModel::Rigid);
 }
 
-/// Open: the paper preset's spring pair at a 16x finer step (20.8 us) diverges at t = 5.05 s,
-/// while the auto step (0.333 ms) completes with a 150 mm peak-to-peak leader oscillation at
-/// 13-15 s: the closed loop is not stable, and what the auto run shows is numerical damping.
+/// The spring's 575 Hz mode: the stable 0.333 ms step is 1.13e-6 m off; the search refines it.
 #[test]
-#[ignore = "fails: 1.13e-6 m at the auto step (0.333 ms; the fine reference no longer diverges); 0.25 ms would meet it; auto does not choose its step for accuracy"]
 fn auto_step_meets_the_contract_paper_spring() {
     check("paper", ObjectModel::Spring);
 }
 
-/// Open: measured 1.76e-5 m at the auto step (1 ms). Pure RK4 step error, converging as
-/// dt^4.5: 6.4e-7 m at 0.5 ms, 3.1e-8 m at 0.25 ms, 1.7e-9 m at 0.125 ms (each against its own
-/// dt/16). The rod's light links give overdamped joint modes at -1240 1/s (|lambda dt| = 1.24
-/// at 1 ms) that every period's torque step excites; the stability rule alone cannot see
-/// that (docs/MODEL.md).
+/// The rod's light links: the stable 1 ms step is 2.4e-5 m off; the search refines it.
 #[test]
-#[ignore = "fails: 1.8e-5 m at the auto step (1 ms); 0.5 ms would meet it; auto does not choose its step for accuracy"]
 fn auto_step_meets_the_contract_rod_rigid() {
     check("rod", ObjectModel::Rigid);
 }
 
-/// Open: measured 2.78e-5 m at the auto step (83.3 us); 3.4e-7 m at 41.7 us, 9.3e-8 m at
-/// 20.8 us (no longer dt^4: the finer closed loop is less damped, as on `paper`).
+/// The stiffest pair: the stable 83 us step is 2.8e-5 m off; the search refines it.
 #[test]
-#[ignore = "fails: 2.8e-5 m at the auto step (83 us); 41.7 us would meet it; auto does not choose its step for accuracy"]
 fn auto_step_meets_the_contract_rod_spring() {
     check("rod", ObjectModel::Spring);
 }

@@ -63,6 +63,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     ] {
         let _ = std::fs::remove_file(out.join(f));
     }
+    // `physics_dt = "auto"` is resolved here, once, and the processes get the number: a cold
+    // accuracy search costs seconds on the stiffest pair and must not delay the first period
+    // (`uam sim` resolves the same parameters to the same step, so the runs stay identical).
+    if p.timing.physics_dt == uam_model::params::PhysicsDt::Auto {
+        let report = uam_model::modes::modes(&uam_model::pair::PairModel::new(&p));
+        let step = uam_plant::step::resolve(&p, &report).context("physics step")?;
+        p.timing.physics_dt = uam_model::params::PhysicsDt::Seconds(step.dt_s);
+    }
     let params_path = out.join("params.toml");
     std::fs::write(&params_path, p.to_toml())
         .with_context(|| format!("{}", params_path.display()))?;

@@ -19,7 +19,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
 use uam_control::RunSpec;
-use uam_model::params::Params;
+use uam_model::integrate::auto_step;
+use uam_model::modes::modes;
+use uam_model::pair::PairModel;
+use uam_model::params::{Params, PhysicsDt};
 use uncertainty::{apply, Uncertainty};
 
 /// What was run, shared by every row (written in sweep.json, read back by `--sweep-row`).
@@ -67,10 +70,29 @@ pub fn parse_shard(s: &str) -> Result<(u64, u64), String> {
     Ok((k, n))
 }
 
+/// The physics step of a sweep's run: with `physics_dt = "auto"`, every run integrates at the
+/// nominal's step (resolved once, for stability and accuracy), or at its own stability step
+/// where a perturbation (a stiffer grasp) makes that finer. One accuracy search for the sweep,
+/// not one per run; `--sweep-row` replays a run with the same step.
+pub fn pin_step(base: &Params, mut p: Params) -> Result<Params, String> {
+    if p.timing.physics_dt != PhysicsDt::Auto || p.timing.control_hz != base.timing.control_hz {
+        return Ok(p);
+    }
+    let nominal =
+        uam_plant::step::resolve(base, &modes(&PairModel::new(base))).map_err(|e| e.to_string())?;
+    let own = auto_step(
+        1.0 / p.timing.control_hz,
+        modes(&PairModel::new(&p)).max_rk4_dt,
+    );
+    p.timing.physics_dt = PhysicsDt::Seconds(nominal.dt_s.min(own));
+    Ok(p)
+}
+
 /// Physics sub-steps per period of run `run` (its plant's step): its relative cost.
 fn estimated_cost(base: &Params, u: &Uncertainty, run: u64) -> f64 {
     let s = u.sample(run, base.sensors.seed);
     apply(base, &u.factors, &s.values, Some(s.sensors_seed))
+        .and_then(|p| pin_step(base, p))
         .ok()
         .and_then(|p| {
             let dt = uam_plant::plant::Plant::new(&p).ok()?.physics_dt();
@@ -85,6 +107,7 @@ fn run_row(base: &Params, spec: &RunSpec, u: &Uncertainty, run: u64) -> Vec<Stri
     let mut row = vec![run.to_string(), s.sensors_seed.to_string()];
     row.extend(s.values.iter().map(|v| v.to_string()));
     let outcome = apply(base, &u.factors, &s.values, Some(s.sensors_seed))
+        .and_then(|p| pin_step(base, p))
         .map_err(|e| format!("parameters: {e}"))
         .and_then(|p| uam_plant::pipeline::run(&p, spec, None).map_err(|e| e.to_string()));
     match outcome {
@@ -324,5 +347,7 @@ pub fn params_of_row(base: &Params, header: &[String], row: &[String]) -> Result
         .get(1)
         .and_then(|s| s.parse().ok())
         .ok_or_else(|| anyhow!("sweep.csv: sensors_seed missing"))?;
-    apply(base, &factors, &values, Some(seed)).map_err(anyhow::Error::msg)
+    apply(base, &factors, &values, Some(seed))
+        .and_then(|p| pin_step(base, p))
+        .map_err(anyhow::Error::msg)
 }

@@ -64,28 +64,13 @@ pub fn check_step(dt: f64, limit: f64, fastest_hz: f64) -> Result<(), IntegrateE
     }
 }
 
-/// `physics_dt = "auto"`: the largest step `period / k` (k = 1, 2, ...) inside half of the
-/// RK4 stability limit, so every open-loop mode keeps a factor 2 of margin.
+/// The stability rule of `physics_dt = "auto"`: the largest step `period / k` (k = 1, 2, ...)
+/// inside half of the RK4 stability limit, so every open-loop mode keeps a factor 2 of margin.
+/// The plant then refines it for accuracy (`uam_plant::step`).
 pub fn auto_step(period: f64, limit: f64) -> f64 {
     let mut k = 1.0;
     while period / k > 0.5 * limit && k < 1e6 {
         k += 1.0;
     }
     period / k
-}
-
-/// The physics step of a run: `"auto"` resolved by [`auto_step`], or the configured step
-/// checked against the stability limit (`limit`, `fastest_hz` from [`modes`](super::modes)).
-pub fn physics_step(
-    p: &crate::params::Params,
-    limit: f64,
-    fastest_hz: f64,
-) -> Result<f64, IntegrateError> {
-    match p.timing.physics_dt {
-        crate::params::PhysicsDt::Auto => Ok(auto_step(1.0 / p.timing.control_hz, limit)),
-        crate::params::PhysicsDt::Seconds(dt) => {
-            check_step(dt, limit, fastest_hz)?;
-            Ok(dt)
-        }
-    }
 }

@@ -1,0 +1,255 @@
+//! `physics_dt = "auto"`: the physics step of a run, chosen for stability and for accuracy
+//! (docs/MODEL.md, "Integration and the step guard").
+//!
+//! Stability alone (the largest `T/k` inside half of RK4's limit, [`auto_step`]) is not enough:
+//! on the `rod` links every period's torque step excites joint modes at -1240 1/s, and at the
+//! stable 1 ms step Study I's positions are 2.4e-5 m off the converged run. So the step is
+//! the largest `T/k` that is stable *and* whose position error, estimated closed loop over
+//! the first segment of Study I, stays under [`CONTRACT_M`] with a margin.
+//!
+//! The estimate needs closed-loop runs (milliseconds on the default pair, seconds on
+//! `rod` + `spring`), so a choice is kept per parameter set: in memory for the process, and on
+//! disk per executable (`$UAM_CACHE_DIR`, else `$XDG_CACHE_HOME/uam`, else `~/.cache/uam`;
+//! `UAM_CACHE_DIR=` empty turns the disk cache off). The search is deterministic, so a cached
+//! and a recomputed choice are the same number.
+
+use std::hash::{Hash, Hasher};
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use uam_control::scenario::ScenarioKind;
+use uam_control::{LeaderLaw, RunSpec};
+use uam_model::integrate::{auto_step, check_step};
+use uam_model::modes::ModeReport;
+use uam_model::params::{Params, PhysicsDt};
+
+use crate::accuracy::step_error;
+use crate::plant::PlantError;
+
+/// The stated accuracy: every UAV position and the beam centre within this of the converged
+/// run (in practice: a run at a 16x finer step), every period of Study I, m.
+pub const CONTRACT_M: f64 = 1e-6;
+
+/// The calibration window: Study I's first segment (the first waypoint step and its settling),
+/// where the error builds (80-100 % of the whole run's, measured on the four preset x object
+/// cases), s.
+pub const WINDOW_S: f64 = 5.0;
+
+/// What the later segments may add to the window's error.
+pub const MARGIN: f64 = 1.5;
+
+/// The finest step the search goes to, in sub-steps per period.
+pub const MAX_SUBSTEPS: u32 = 64;
+
+/// Where a step came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepSource {
+    /// `physics_dt` in seconds, as configured.
+    Configured,
+    /// Chosen by the accuracy search in this process.
+    Searched,
+    /// Chosen by an earlier search with the same parameters and executable.
+    Cached,
+}
+
+/// The resolved physics step.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepChoice {
+    /// The step, s.
+    pub dt_s: f64,
+    /// Sub-steps per control period.
+    pub substeps: u32,
+    /// The stability rule's step (half of RK4's limit), s.
+    pub stable_dt_s: f64,
+    /// The window's position error at `dt_s` (Richardson from half the step), m; `None` for a
+    /// configured step.
+    pub window_error_m: Option<f64>,
+    /// Whether `window_error_m * MARGIN <= CONTRACT_M` (false: the finest step tried, or a
+    /// closed loop that diverges at any step).
+    pub meets_contract: bool,
+    pub source: StepSource,
+}
+
+/// The physics step of `p`: a configured one checked against the stability limit, or
+/// `"auto"` resolved by stability and the accuracy search.
+pub fn resolve(p: &Params, report: &ModeReport) -> Result<StepChoice, PlantError> {
+    let period = 1.0 / p.timing.control_hz;
+    let stable = auto_step(period, report.max_rk4_dt);
+    match p.timing.physics_dt {
+        PhysicsDt::Seconds(dt) => {
+            check_step(dt, report.max_rk4_dt, report.fastest_hz)?;
+            Ok(StepChoice {
+                dt_s: dt,
+                substeps: p.substeps_for(dt),
+                stable_dt_s: stable,
+                window_error_m: None,
+                meets_contract: false,
+                source: StepSource::Configured,
+            })
+        }
+        PhysicsDt::Auto => {
+            let key = cache_key(p);
+            if let Some(c) = recall(key) {
+                return Ok(c);
+            }
+            let c = search(p, period, p.substeps_for(stable))?;
+            remember(key, &c);
+            Ok(c)
+        }
+    }
+}
+
+/// The window's error estimate at `k` sub-steps per period (infinite when a run diverges).
+fn window_error(p: &Params, period: f64, k: u32) -> Result<f64, PlantError> {
+    let mut q = p.clone();
+    q.timing.physics_dt = PhysicsDt::Seconds(period / f64::from(k));
+    let spec = RunSpec {
+        scenario: ScenarioKind::Study1,
+        law: LeaderLaw::Model,
+        duration_s: Some(WINDOW_S),
+        trajectory: None,
+    };
+    Ok(step_error(&q, &spec)?.max_gap_m)
+}
+
+fn passes(e: f64) -> bool {
+    e * MARGIN <= CONTRACT_M
+}
+
+/// Sub-steps that should bring an error `e` at `k` under the contract (RK4: error ~ k^-4),
+/// at least one more than `k`.
+fn predicted(k: u32, e: f64) -> u32 {
+    let want = if e.is_finite() {
+        (f64::from(k) * (e * MARGIN / CONTRACT_M).powf(0.25)).ceil() as u32
+    } else {
+        2 * k
+    };
+    want.max(k + 1)
+}
+
+/// The fewest sub-steps (from the stability rule's `k0` up) whose window error passes: a jump
+/// by RK4's order to a passing count, then bisection down to the smallest passing one.
+fn search(p: &Params, period: f64, k0: u32) -> Result<StepChoice, PlantError> {
+    let k0 = k0.max(1);
+    let choice = |k: u32, e: f64| StepChoice {
+        dt_s: period / f64::from(k),
+        substeps: k,
+        stable_dt_s: period / f64::from(k0),
+        window_error_m: Some(e),
+        meets_contract: passes(e),
+        source: StepSource::Searched,
+    };
+    let e0 = window_error(p, period, k0)?;
+    if passes(e0) {
+        return Ok(choice(k0, e0));
+    }
+    // Diverging at the stable step and at twice its sub-steps: the closed loop itself is
+    // unstable, and a finer step will not save it (the run reports the divergence).
+    let (mut lo, mut hi) = (k0, predicted(k0, e0).min(MAX_SUBSTEPS));
+    let mut e_hi = loop {
+        let e = window_error(p, period, hi)?;
+        if passes(e) {
+            break e;
+        }
+        if !e.is_finite() && !e0.is_finite() && hi >= 2 * k0 {
+            return Ok(choice(k0, e0));
+        }
+        if hi >= MAX_SUBSTEPS {
+            return Ok(choice(hi, e));
+        }
+        lo = hi;
+        hi = predicted(hi, e).min(MAX_SUBSTEPS);
+    };
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        let e = window_error(p, period, mid)?;
+        if passes(e) {
+            (hi, e_hi) = (mid, e);
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(choice(hi, e_hi))
+}
+
+/// Parameters and executable: a rebuilt binary (another model) never reads an old choice.
+fn cache_key(p: &Params) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    p.to_toml().hash(&mut h);
+    if let Ok(exe) = std::env::current_exe() {
+        exe.hash(&mut h);
+        if let Ok(m) = std::fs::metadata(&exe) {
+            m.len().hash(&mut h);
+            if let Ok(t) = m.modified() {
+                t.hash(&mut h);
+            }
+        }
+    }
+    h.finish()
+}
+
+static MEMORY: Mutex<Vec<(u64, StepChoice)>> = Mutex::new(Vec::new());
+
+fn cache_dir() -> Option<PathBuf> {
+    match std::env::var_os("UAM_CACHE_DIR") {
+        Some(d) if d.is_empty() => None,
+        Some(d) => Some(PathBuf::from(d)),
+        None => std::env::var_os("XDG_CACHE_HOME")
+            .filter(|d| !d.is_empty())
+            .map(|d| PathBuf::from(d).join("uam"))
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/uam"))),
+    }
+}
+
+fn cache_file(key: u64) -> Option<PathBuf> {
+    cache_dir().map(|d| d.join(format!("physics-step-{key:016x}.json")))
+}
+
+fn recall(key: u64) -> Option<StepChoice> {
+    if let Some((_, c)) = MEMORY.lock().ok()?.iter().find(|(k, _)| *k == key) {
+        return Some(*c);
+    }
+    let text = std::fs::read_to_string(cache_file(key)?).ok()?;
+    let c: StepChoice = serde_json::from_str(&text).ok()?;
+    let sane = c.dt_s.is_finite() && c.dt_s > 0.0 && c.substeps >= 1;
+    sane.then_some(StepChoice {
+        source: StepSource::Cached,
+        ..c
+    })
+}
+
+/// Best effort: a cache that cannot be written costs the next process a search, nothing more.
+fn remember(key: u64, c: &StepChoice) {
+    if let Ok(mut m) = MEMORY.lock() {
+        m.push((key, *c));
+    }
+    let Some(path) = cache_file(key) else {
+        return;
+    };
+    let Some(dir) = path.parent() else {
+        return;
+    };
+    let tmp = dir.join(format!(".{}.{}", std::process::id(), key));
+    let ok = std::fs::create_dir_all(dir).is_ok()
+        && serde_json::to_vec(c)
+            .ok()
+            .is_some_and(|b| std::fs::write(&tmp, b).is_ok());
+    // Rename is atomic: a reader sees the whole file or none (parallel tests share the dir).
+    if !(ok && std::fs::rename(&tmp, &path).is_ok()) {
+        let _ = std::fs::remove_file(&tmp);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_prediction_follows_rk4_order_and_always_moves() {
+        // 16x the contract over the margin needs twice the sub-steps (16 = 2^4).
+        assert_eq!(predicted(3, 16.0 * CONTRACT_M / MARGIN), 6);
+        assert_eq!(predicted(3, 1.01 * CONTRACT_M / MARGIN), 4);
+        assert_eq!(predicted(5, f64::INFINITY), 10);
+    }
+}
