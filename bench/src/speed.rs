@@ -307,12 +307,19 @@ fn sweep(a: &Args) -> Result<()> {
 }
 
 /// Wall time of the `uam` command `args(jobs, out)` with `--jobs 1`, then `--jobs 0` (every
-/// core), each into `a.out/<prefix><jobs>`, one right after the other.
+/// core), each into `a.out/<prefix><jobs>`, one right after the other. An untimed run on every
+/// core goes first: it leaves each parameter set's physics step in the disk cache, so neither
+/// timed run pays an accuracy search (`physics_dt = "auto"`, docs/MODEL.md) the other does not.
 fn one_worker_then_all(
     a: &Args,
     prefix: &str,
     args: impl Fn(&str, String) -> Vec<String>,
 ) -> Result<[f64; 2]> {
+    let warm = args(
+        "0",
+        a.out.join(format!("{prefix}warm")).display().to_string(),
+    );
+    uam(&warm.iter().map(String::as_str).collect::<Vec<_>>())?;
     let mut walls = [0.0; 2];
     for (k, jobs) in ["1", "0"].iter().enumerate() {
         let d = a.out.join(format!("{prefix}{jobs}"));

@@ -67,6 +67,65 @@ impl Loop {
     }
 }
 
+/// Every UAV position (and, rigid, the beam centre) of one closed-loop run, period by period.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    pub positions: Vec<[f64; 9]>,
+    /// Whether the run diverged (the trace then stops there).
+    pub diverged: bool,
+}
+
+/// Runs `spec` closed loop at the step `p` resolves to and records its [`Trace`].
+pub fn trace(p: &Params, spec: &RunSpec) -> Result<Trace, PlantError> {
+    let mut l = Loop::new(p, spec)?;
+    let periods = l.plant.ticks_for(spec.scenario(p).duration_s);
+    let rigid = p.object.model == ObjectModel::Rigid;
+    let mut t = Trace {
+        positions: Vec::with_capacity(periods as usize),
+        diverged: false,
+    };
+    for _ in 0..periods {
+        if !l.tick() {
+            t.diverged = true;
+            break;
+        }
+        let x = &l.plant.x;
+        let (a, b) = (UamView::position(x, 0), UamView::position(x, 1));
+        let c = if rigid {
+            BeamView::position(x)
+        } else {
+            nalgebra::Vector3::zeros()
+        };
+        t.positions
+            .push([a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z]);
+    }
+    Ok(t)
+}
+
+/// The largest distance between two traces' UAV (and beam) positions; infinite if either
+/// diverged.
+pub fn trace_gap(a: &Trace, b: &Trace) -> f64 {
+    if a.diverged || b.diverged || a.positions.len() != b.positions.len() {
+        return f64::INFINITY;
+    }
+    let d = |u: &[f64], v: &[f64]| {
+        u.iter()
+            .zip(v)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            .sqrt()
+    };
+    a.positions
+        .iter()
+        .zip(&b.positions)
+        .map(|(u, v)| {
+            (0..3)
+                .map(|i| d(&u[3 * i..3 * i + 3], &v[3 * i..3 * i + 3]))
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
+}
+
 /// Runs `spec` at the step `p` resolves to and at `fine` times finer, side by side, and
 /// returns the largest position gap over the run. A diverged run gives an infinite gap.
 pub fn step_gap(p: &Params, spec: &RunSpec, fine: u32) -> Result<StepGap, PlantError> {

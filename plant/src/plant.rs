@@ -17,7 +17,7 @@ use crate::record::{euler, TickRecord};
 use crate::sensors::Sensors;
 use crate::step::{resolve, StepChoice};
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum PlantError {
     #[error(transparent)]
     Step(#[from] IntegrateError),

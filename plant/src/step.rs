@@ -15,7 +15,7 @@
 
 use std::hash::{Hash, Hasher};
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
@@ -23,7 +23,7 @@ use uam_model::integrate::{auto_step, check_step};
 use uam_model::modes::ModeReport;
 use uam_model::params::{Params, PhysicsDt};
 
-use crate::accuracy::step_error;
+use crate::accuracy::{trace, trace_gap, Trace};
 use crate::plant::PlantError;
 
 /// The stated accuracy: every UAV position and the beam centre within this of the converged
@@ -90,18 +90,34 @@ pub fn resolve(p: &Params, report: &ModeReport) -> Result<StepChoice, PlantError
         }
         PhysicsDt::Auto => {
             let key = cache_key(p);
-            if let Some(c) = recall(key) {
-                return Ok(c);
-            }
-            let c = search(p, period, p.substeps_for(stable))?;
-            remember(key, &c);
-            Ok(c)
+            // One search per key in a process: threads asking for the same parameters at once
+            // (`uam study all`'s workers) wait for the first one's answer.
+            let slot = {
+                let mut m = MEMORY.lock().unwrap_or_else(|e| e.into_inner());
+                match m.iter().find(|(k, _)| *k == key) {
+                    Some((_, s)) => s.clone(),
+                    None => {
+                        let s = Arc::new(OnceLock::new());
+                        m.push((key, s.clone()));
+                        s
+                    }
+                }
+            };
+            slot.get_or_init(|| {
+                if let Some(c) = recall(key) {
+                    return Ok(c);
+                }
+                let c = search(p, period, p.substeps_for(stable))?;
+                remember(key, &c);
+                Ok(c)
+            })
+            .clone()
         }
     }
 }
 
-/// The window's error estimate at `k` sub-steps per period (infinite when a run diverges).
-fn window_error(p: &Params, period: f64, k: u32) -> Result<f64, PlantError> {
+/// The calibration window's run at `k` sub-steps per period.
+fn window_trace(p: &Params, period: f64, k: u32) -> Result<Trace, PlantError> {
     let mut q = p.clone();
     q.timing.physics_dt = PhysicsDt::Seconds(period / f64::from(k));
     let spec = RunSpec {
@@ -110,18 +126,26 @@ fn window_error(p: &Params, period: f64, k: u32) -> Result<f64, PlantError> {
         duration_s: Some(WINDOW_S),
         trajectory: None,
     };
-    Ok(step_error(&q, &spec)?.max_gap_m)
+    trace(&q, &spec)
+}
+
+/// The window's error at `k` sub-steps: Richardson from the run at `2k` (RK4's error goes as
+/// dt^4, so the error at dt is 16/15 of the gap to dt/2; infinite when a run diverges), and
+/// that finer run, a reference for coarser candidates.
+fn richardson(p: &Params, period: f64, k: u32) -> Result<(f64, Trace), PlantError> {
+    let (a, b) = (window_trace(p, period, k)?, window_trace(p, period, 2 * k)?);
+    Ok((trace_gap(&a, &b) * 16.0 / 15.0, b))
 }
 
 fn passes(e: f64) -> bool {
     e * MARGIN <= CONTRACT_M
 }
 
-/// Sub-steps that should bring an error `e` at `k` under the contract (RK4: error ~ k^-4),
-/// at least one more than `k`.
-fn predicted(k: u32, e: f64) -> u32 {
+/// Sub-steps that should bring an error `e` at `k` under the contract if the error goes as
+/// `k^-order` (RK4: 4), at least one more than `k`.
+fn predicted(k: u32, e: f64, order: f64) -> u32 {
     let want = if e.is_finite() {
-        (f64::from(k) * (e * MARGIN / CONTRACT_M).powf(0.25)).ceil() as u32
+        (f64::from(k) * (e * MARGIN / CONTRACT_M).powf(1.0 / order)).ceil() as u32
     } else {
         2 * k
     };
@@ -129,7 +153,8 @@ fn predicted(k: u32, e: f64) -> u32 {
 }
 
 /// The fewest sub-steps (from the stability rule's `k0` up) whose window error passes: a jump
-/// by RK4's order to a passing count, then bisection down to the smallest passing one.
+/// by RK4's order to a passing count, then down by the order the two counts measured, each
+/// guess checked, until one sub-step fewer fails.
 fn search(p: &Params, period: f64, k0: u32) -> Result<StepChoice, PlantError> {
     let k0 = k0.max(1);
     let choice = |k: u32, e: f64| StepChoice {
@@ -140,34 +165,47 @@ fn search(p: &Params, period: f64, k0: u32) -> Result<StepChoice, PlantError> {
         meets_contract: passes(e),
         source: StepSource::Searched,
     };
-    let e0 = window_error(p, period, k0)?;
+    let (e0, _) = richardson(p, period, k0)?;
     if passes(e0) {
         return Ok(choice(k0, e0));
     }
-    // Diverging at the stable step and at twice its sub-steps: the closed loop itself is
-    // unstable, and a finer step will not save it (the run reports the divergence).
-    let (mut lo, mut hi) = (k0, predicted(k0, e0).min(MAX_SUBSTEPS));
-    let mut e_hi = loop {
-        let e = window_error(p, period, hi)?;
+    // Up: the first passing count.
+    let (mut lo, mut e_lo) = (k0, e0);
+    let mut hi = predicted(k0, e0, 4.0).min(MAX_SUBSTEPS);
+    let (mut e_hi, reference) = loop {
+        let (e, fine) = richardson(p, period, hi)?;
         if passes(e) {
-            break e;
+            break (e, fine);
         }
+        // Diverging at the stable step and at twice its sub-steps: the closed loop itself is
+        // unstable, and a finer step will not save it (the run reports the divergence).
         if !e.is_finite() && !e0.is_finite() && hi >= 2 * k0 {
             return Ok(choice(k0, e0));
         }
         if hi >= MAX_SUBSTEPS {
             return Ok(choice(hi, e));
         }
-        lo = hi;
-        hi = predicted(hi, e).min(MAX_SUBSTEPS);
+        (lo, e_lo) = (hi, e);
+        hi = predicted(hi, e, 4.0).min(MAX_SUBSTEPS);
     };
+    // Down: between a failing `lo` and a passing `hi`, guess from the order the pair shows
+    // (the rod's error falls faster than RK4's 4th order), check, and bisect what is left.
+    // Each guess is one run, measured against the passing count's finer run (its own error
+    // is about 1/16 of the passing count's, under the contract).
     while hi - lo > 1 {
-        let mid = lo + (hi - lo) / 2;
-        let e = window_error(p, period, mid)?;
+        let guess = if e_lo.is_finite() && e_hi > 0.0 {
+            let order = (e_lo / e_hi).ln() / (f64::from(hi) / f64::from(lo)).ln();
+            predicted(lo, e_lo, order.clamp(2.0, 12.0))
+        } else {
+            lo + (hi - lo) / 2
+        };
+        // A guess at `hi` itself still needs `hi - 1` checked.
+        let mid = guess.clamp(lo + 1, hi - 1);
+        let e = trace_gap(&window_trace(p, period, mid)?, &reference);
         if passes(e) {
             (hi, e_hi) = (mid, e);
         } else {
-            lo = mid;
+            (lo, e_lo) = (mid, e);
         }
     }
     Ok(choice(hi, e_hi))
@@ -189,7 +227,9 @@ fn cache_key(p: &Params) -> u64 {
     h.finish()
 }
 
-static MEMORY: Mutex<Vec<(u64, StepChoice)>> = Mutex::new(Vec::new());
+/// The choices of this process, by key (a search in progress holds its slot).
+type Slot = Arc<OnceLock<Result<StepChoice, PlantError>>>;
+static MEMORY: Mutex<Vec<(u64, Slot)>> = Mutex::new(Vec::new());
 
 fn cache_dir() -> Option<PathBuf> {
     match std::env::var_os("UAM_CACHE_DIR") {
@@ -206,10 +246,8 @@ fn cache_file(key: u64) -> Option<PathBuf> {
     cache_dir().map(|d| d.join(format!("physics-step-{key:016x}.json")))
 }
 
+/// A choice an earlier process kept on disk.
 fn recall(key: u64) -> Option<StepChoice> {
-    if let Some((_, c)) = MEMORY.lock().ok()?.iter().find(|(k, _)| *k == key) {
-        return Some(*c);
-    }
     let text = std::fs::read_to_string(cache_file(key)?).ok()?;
     let c: StepChoice = serde_json::from_str(&text).ok()?;
     let sane = c.dt_s.is_finite() && c.dt_s > 0.0 && c.substeps >= 1;
@@ -221,9 +259,6 @@ fn recall(key: u64) -> Option<StepChoice> {
 
 /// Best effort: a cache that cannot be written costs the next process a search, nothing more.
 fn remember(key: u64, c: &StepChoice) {
-    if let Ok(mut m) = MEMORY.lock() {
-        m.push((key, *c));
-    }
     let Some(path) = cache_file(key) else {
         return;
     };
@@ -248,8 +283,10 @@ mod tests {
     #[test]
     fn the_prediction_follows_rk4_order_and_always_moves() {
         // 16x the contract over the margin needs twice the sub-steps (16 = 2^4).
-        assert_eq!(predicted(3, 16.0 * CONTRACT_M / MARGIN), 6);
-        assert_eq!(predicted(3, 1.01 * CONTRACT_M / MARGIN), 4);
-        assert_eq!(predicted(5, f64::INFINITY), 10);
+        assert_eq!(predicted(3, 16.0 * CONTRACT_M / MARGIN, 4.0), 6);
+        assert_eq!(predicted(3, 1.01 * CONTRACT_M / MARGIN, 4.0), 4);
+        assert_eq!(predicted(5, f64::INFINITY, 4.0), 10);
+        // A faster measured order asks for fewer sub-steps.
+        assert_eq!(predicted(4, 64.0 * CONTRACT_M / MARGIN, 6.0), 8);
     }
 }
