@@ -107,6 +107,8 @@ pub struct UamData {
     pub composite: [SMatrix<f64, 6, 6>; MAX_JOINTS],
     /// Results.
     pub mass_matrix: MatV,
+    /// Workspace of the forward dynamics' solve.
+    pub cholesky: Cholesky,
     pub bias: VecV,
     pub jacobian: SMatrix<f64, 6, NV>,
     pub input: SMatrix<f64, NV, NU>,
@@ -135,6 +137,7 @@ impl UamData {
             base_reaction: Vec6::zeros(),
             composite: [SMatrix::zeros(); MAX_JOINTS],
             mass_matrix: MatV::zeros(),
+            cholesky: Cholesky::default(),
             bias: VecV::zeros(),
             jacobian: SMatrix::zeros(),
             input: SMatrix::zeros(),
@@ -192,16 +195,18 @@ pub fn forward_dynamics_kinematics_done(
     for r in rhs.iter_mut().skip(nv) {
         *r = 0.0;
     }
-    solve_spd(&data.mass_matrix, nv, &mut rhs)?;
+    solve_spd(&data.mass_matrix, &mut data.cholesky, nv, &mut rhs)?;
     Some(rhs)
 }
 
 /// Solves `M x = b` in place for the leading `nv` x `nv` block of a symmetric positive-definite
-/// `M` (Cholesky, `M = L L^T`). Written out rather than nalgebra's fixed 12x12 factorisation:
-/// a 2-joint arm uses an 8x8 block, and the padded factorisation was a third of the pair
-/// derivative's time. Returns `None` if the block is not positive-definite.
-fn solve_spd(m: &MatV, nv: usize, b: &mut VecV) -> Option<()> {
-    let mut l = [[0.0f64; NV]; NV];
+/// `M` (Cholesky, `M = L L^T`), `L` kept in the workspace `l` (every entry read is written
+/// first, so it is never cleared). Written out rather than nalgebra's fixed 12x12
+/// factorisation: a 2-joint arm uses an 8x8 block, and the padded factorisation was a third of
+/// the pair derivative's time; each pivot's reciprocal is taken once (one division a column
+/// instead of one an entry). Returns `None` if the block is not positive-definite.
+fn solve_spd(m: &MatV, l: &mut Cholesky, nv: usize, b: &mut VecV) -> Option<()> {
+    let Cholesky { l, inv_diag } = l;
     for j in 0..nv {
         let mut d = m[(j, j)];
         for k in 0..j {
@@ -211,14 +216,14 @@ fn solve_spd(m: &MatV, nv: usize, b: &mut VecV) -> Option<()> {
         if d.is_nan() || d <= 0.0 {
             return None;
         }
-        let d = d.sqrt();
-        l[j][j] = d;
+        let inv = 1.0 / d.sqrt();
+        inv_diag[j] = inv;
         for i in j + 1..nv {
             let mut s = m[(i, j)];
             for k in 0..j {
                 s -= l[i][k] * l[j][k];
             }
-            l[i][j] = s / d;
+            l[i][j] = s * inv;
         }
     }
     for i in 0..nv {
@@ -226,16 +231,32 @@ fn solve_spd(m: &MatV, nv: usize, b: &mut VecV) -> Option<()> {
         for k in 0..i {
             s -= l[i][k] * b[k];
         }
-        b[i] = s / l[i][i];
+        b[i] = s * inv_diag[i];
     }
     for i in (0..nv).rev() {
         let mut s = b[i];
         for k in i + 1..nv {
             s -= l[k][i] * b[k];
         }
-        b[i] = s / l[i][i];
+        b[i] = s * inv_diag[i];
     }
     Some(())
+}
+
+/// The factor of [`solve_spd`]: the strictly lower triangle of `L` and its pivots' reciprocals.
+#[derive(Debug, Clone)]
+pub struct Cholesky {
+    l: [[f64; NV]; NV],
+    inv_diag: [f64; NV],
+}
+
+impl Default for Cholesky {
+    fn default() -> Self {
+        Cholesky {
+            l: [[0.0; NV]; NV],
+            inv_diag: [0.0; NV],
+        }
+    }
 }
 
 /// Kinetic plus potential energy of one UAM (after [`crba`] at this configuration).
