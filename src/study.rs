@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use std::time::Instant;
 
 /// One run of a study.
@@ -258,24 +259,9 @@ fn run_one(v: &StudyVariant, out: &Path, pb: &ProgressBar, runner: &Runner) -> S
     }
 }
 
-/// One comparison overlay of a group's successful runs; `None` (and a line on the progress
-/// bar) when fewer than two succeeded or the plot failed.
-fn overlay(
-    g: &StudyGroup,
-    outcomes: &[StudyOutcome],
-    out: &Path,
-    pb: &ProgressBar,
-) -> Option<Vec<PathBuf>> {
-    let dirs: Vec<PathBuf> = g
-        .members
-        .iter()
-        .filter_map(|m| {
-            outcomes
-                .iter()
-                .find(|o| &o.variant.name == m && o.error.is_none())
-        })
-        .map(|o| o.dir.clone())
-        .collect();
+/// One comparison overlay of a group's successful runs (`dirs`); `None` (and a line on the
+/// progress bar) when fewer than two succeeded or the plot failed.
+fn overlay(g: &StudyGroup, dirs: &[PathBuf], out: &Path, pb: &ProgressBar) -> Option<Vec<PathBuf>> {
     if dirs.len() < 2 {
         pb.println(format!(
             "{}: fewer than two successful runs, no overlay",
@@ -283,7 +269,7 @@ fn overlay(
         ));
         return None;
     }
-    match plot_runs(&dirs, &out.join(&g.name)) {
+    match plot_runs(dirs, &out.join(&g.name)) {
         Ok(f) => Some(f),
         Err(e) => {
             pb.println(format!("{}: overlay failed: {e:#}", g.name));
@@ -292,10 +278,22 @@ fn overlay(
     }
 }
 
+/// A task of `uam study all`'s pool: a variant (run and plot), or a comparison overlay, which
+/// waits for its members.
+enum Task<'a> {
+    Run(&'a StudyVariant),
+    Overlay(&'a StudyGroup),
+}
+
+enum Done {
+    Run(Box<StudyOutcome>),
+    Drawn(Option<Vec<PathBuf>>),
+}
+
 /// [`run_variants`] with `jobs` worker threads (0: one per core). The workers take variants
-/// from a shared counter, longest first ([`longest_first`]: the runs differ by 10x in cost),
-/// then draw the comparison overlays the same way; the outcomes are kept in the list's order,
-/// so index.md does not depend on `jobs`.
+/// longest first ([`longest_first`]: the runs differ by 10x in cost), and each comparison
+/// overlay as soon as its members are done; the outcomes are kept in the list's order, so
+/// index.md does not depend on `jobs`.
 pub fn run_variants_on(
     out: &Path,
     variants: &[StudyVariant],
@@ -316,14 +314,45 @@ pub fn run_variants_on(
         variants.len()
     ));
 
-    let order = longest_first(variants);
-    let outcomes: Vec<StudyOutcome> =
-        crate::pool::parallel_map_ordered(variants, &order, jobs, |_, v| {
-            run_one(v, out, &pb, runner)
-        });
-
-    // The overlays, on the same pool (each reads its members' trajectories and renders).
-    let drawn = crate::pool::parallel_map(groups, jobs, |_, g| overlay(g, &outcomes, out, &pb));
+    // One pool for runs and overlays: the runs longest first, each overlay as soon as its
+    // members are done (it reads their trajectories), so no worker waits at a phase's end.
+    let mut tasks: Vec<Task> = variants.iter().map(Task::Run).collect();
+    tasks.extend(groups.iter().map(Task::Overlay));
+    let member = |m: &String| variants.iter().position(|v| &v.name == m);
+    let after: Vec<Vec<usize>> = tasks
+        .iter()
+        .map(|t| match t {
+            Task::Run(_) => vec![],
+            Task::Overlay(g) => g.members.iter().filter_map(member).collect(),
+        })
+        .collect();
+    let mut order = longest_first(variants);
+    order.extend(variants.len()..tasks.len());
+    // A run's directory once it succeeded, for the overlays that wait on it.
+    let succeeded: Vec<OnceLock<Option<PathBuf>>> =
+        variants.iter().map(|_| OnceLock::new()).collect();
+    let done = crate::pool::parallel_map_after(&tasks, &order, &after, jobs, |k, t| match t {
+        Task::Run(v) => {
+            let o = run_one(v, out, &pb, runner);
+            let _ = succeeded[k].set(o.error.is_none().then(|| o.dir.clone()));
+            Done::Run(Box::new(o))
+        }
+        Task::Overlay(g) => {
+            let dirs: Vec<PathBuf> = after[k]
+                .iter()
+                .filter_map(|&i| succeeded[i].get().cloned().flatten())
+                .collect();
+            Done::Drawn(overlay(g, &dirs, out, &pb))
+        }
+    });
+    let mut outcomes = Vec::with_capacity(variants.len());
+    let mut drawn = Vec::with_capacity(groups.len());
+    for d in done {
+        match d {
+            Done::Run(o) => outcomes.push(*o),
+            Done::Drawn(f) => drawn.push(f),
+        }
+    }
     let comparisons: Vec<(StudyGroup, Vec<PathBuf>)> = groups
         .iter()
         .zip(drawn)
