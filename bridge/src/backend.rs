@@ -31,9 +31,10 @@ use uam_rt::now_ns;
 use crate::config::{resolve, BridgeConfig, Endpoint, FailsafeAction, UamConfig};
 use crate::error::{io_err, BridgeError};
 use crate::frames;
-use crate::link::{Link, Received};
+use crate::link::Link;
+use crate::mavframe::Parsed;
 use crate::rx::{arm_rx, handle_mavlink, wrench_rx};
-use crate::slots::{inc, Joints, Reason, Setpoint, Shared, Telem, Wrench};
+use crate::slots::{inc, Confirm, Joints, Reason, Setpoint, Shared, Telem, Wrench};
 use crate::tx::{normalise, Sender};
 
 /// The loop's private copy of the last values read from the slots.
@@ -58,6 +59,8 @@ pub(crate) struct Uam {
     pub(crate) stale: u64,
     pub(crate) failsafe_tick: Option<u64>,
     pub(crate) data: Box<UamData>,
+    /// What the HEARTBEAT must still confirm after the bring-up.
+    pub(crate) confirm: Confirm,
 }
 
 /// Addresses the backend bound (for tests and logs).
@@ -144,6 +147,7 @@ impl MavlinkBackend {
                 stale: 0,
                 failsafe_tick: None,
                 data: Box::new(UamData::new(&model)),
+                confirm: Confirm::default(),
             });
         }
         let follower = uams.pop().expect("two");
@@ -211,12 +215,15 @@ impl MavlinkBackend {
             self.threads.push(spawn(
                 format!("{r}-mav-rx"),
                 Box::new(move || {
+                    let c = &sh.counters;
                     while !stop.load(Ordering::Relaxed) {
-                        match reader.recv() {
-                            Received::Message(h, m) => handle_mavlink(&sh, ids, h, &m),
-                            Received::Timeout => {}
-                            Received::Malformed => inc(&sh.counters.mavlink_malformed),
-                        }
+                        reader.recv(|p| match p {
+                            Parsed::Message(h, m) => handle_mavlink(&sh, ids, h, &m),
+                            Parsed::BadCrc => inc(&c.mavlink_bad_crc),
+                            Parsed::Malformed => inc(&c.mavlink_malformed),
+                            Parsed::Unsigned => inc(&c.mavlink_unsigned),
+                            Parsed::BadSignature => inc(&c.mavlink_bad_signature),
+                        });
                     }
                 }),
             )?);
@@ -300,6 +307,7 @@ impl MavlinkBackend {
         if let Some(r) = reason {
             u.sh.trigger(r);
         }
+        self.check_confirmation(i, now);
     }
 
     /// The state of UAM `i` from the cache (world z up, FLU rates, world wrench).
@@ -452,6 +460,12 @@ impl MavlinkBackend {
                     .iter()
                     .all(|s| s.action_done.load(Ordering::Acquire))
             {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            // The mode at the end is the HEARTBEAT's after the action's acknowledgement (PX4:
+            // up to a second later at 1 Hz, more if one is lost): wait for it, bounded.
+            let until = now_ns() + self.cfg.bringup.confirm_ms * 1_000_000;
+            while now_ns() < until && !waited_for.iter().all(|s| s.heartbeat_after_action()) {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }

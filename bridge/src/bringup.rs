@@ -2,7 +2,10 @@
 //! the overall timeout, each failure a one-line error naming the UAM and what was missing:
 //! (1) both autopilots' HEARTBEAT, (2) the telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL),
 //! (3) the first telemetry, joint state and wrench frames, (4) setpoints streamed for long
-//! enough, (5) OFFBOARD (GUIDED), (6) arming. Steps 5 and 6 are confirmed by the HEARTBEAT.
+//! enough, (5) OFFBOARD (GUIDED), (6) arming, both vehicles right before the loop. Steps 5 and
+//! 6 go on their COMMAND_ACK; the HEARTBEAT confirms them afterwards, within `confirm_ms`
+//! (checked by the loop, [`MavlinkBackend::check_confirmation`]), so a 1 Hz HEARTBEAT with
+//! one lost neither slows nor fails the bring-up.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -15,7 +18,7 @@ use crate::backend::MavlinkBackend;
 use crate::config::Autopilot;
 use crate::error::BridgeError;
 use crate::modes::{command_long, offboard_mode, result_name, set_mode_msg};
-use crate::slots::{inc, lock, Telem};
+use crate::slots::{inc, lock, Confirm, Reason, Telem};
 
 const MS: u64 = 1_000_000;
 
@@ -32,12 +35,48 @@ impl MavlinkBackend {
         self.set_telemetry_rates(overall)?;
         self.wait_first_frames(t_begin, overall)?;
         self.wait_streaming(overall)?;
-        for i in 0..2 {
-            if self.cfg.bringup.set_offboard {
-                self.set_offboard(i, overall)?;
+        // OFFBOARD, then arming, on the COMMAND_ACK: the autopilot's answer to the command is
+        // the primary signal. The HEARTBEAT (1 Hz on PX4, and one may be lost) confirms later:
+        // the loop checks it within `confirm_ms` (`MavlinkBackend::check_confirmation`).
+        // Arming comes last, one vehicle right after the other, so that no vehicle idles armed
+        // at zero throttle while the other is being brought up.
+        let mut want_mode = [None; 2];
+        // When the last acknowledgement of each UAM came: the confirming HEARTBEAT is a later one.
+        let mut acked_at = [0u64; 2];
+        if self.cfg.bringup.set_offboard {
+            for i in 0..2 {
+                want_mode[i] = Some(self.set_offboard(i, overall)?);
+                acked_at[i] = now_ns();
             }
-            if self.cfg.bringup.arm {
+        }
+        let mut armed_at = [0u64; 2];
+        if self.cfg.bringup.arm {
+            for i in 0..2 {
                 self.arm(i, overall)?;
+                armed_at[i] = now_ns();
+                acked_at[i] = armed_at[i];
+            }
+        }
+        let confirm_ns = self.cfg.bringup.confirm_ms * MS;
+        for i in 0..2 {
+            if acked_at[i] != 0 {
+                self.uam[i].confirm = Confirm {
+                    mode: want_mode[i],
+                    armed: armed_at[i] != 0,
+                    since_ns: acked_at[i],
+                    until_ns: acked_at[i] + confirm_ns,
+                    confirmed_ns: None,
+                };
+            }
+        }
+        let t_loop = now_ns();
+        for (i, t) in armed_at.iter().enumerate() {
+            if *t != 0 {
+                self.note(format!(
+                    "{}: armed {} ms before the loop starts",
+                    Role::ALL[i].name(),
+                    (t_loop - t) / MS
+                ));
             }
         }
         self.note(format!(
@@ -179,9 +218,9 @@ impl MavlinkBackend {
         Ok(())
     }
 
-    /// Step 5 for UAM `i`: OFFBOARD (PX4) or GUIDED (ArduPilot), acknowledged and then shown
-    /// by the HEARTBEAT's custom mode.
-    fn set_offboard(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
+    /// Step 5 for UAM `i`: OFFBOARD (PX4) or GUIDED (ArduPilot), acknowledged; returns the
+    /// HEARTBEAT custom mode that will confirm it.
+    fn set_offboard(&mut self, i: usize, overall: u64) -> Result<u32, BridgeError> {
         let r = Role::ALL[i].name();
         let ap = self.cfg.autopilot;
         let mode_name = match ap {
@@ -198,19 +237,11 @@ impl MavlinkBackend {
             MavCmd::MAV_CMD_DO_SET_MODE,
             overall,
         )?;
-        let until = self.confirm_until(overall);
-        if !self.wait_telem(i, until, |t| t.custom_mode == m.custom_mode) {
-            let t = self.uam[i].sh.telem();
-            return Err(BridgeError::Bringup(format!(
-                "{r}: {mode_name} accepted but the HEARTBEAT shows custom mode 0x{:x}, not 0x{:x}",
-                t.custom_mode, m.custom_mode
-            )));
-        }
-        self.note(format!("{r}: {mode_name} ({} ms)", dt / MS));
-        Ok(())
+        self.note(format!("{r}: {mode_name} accepted ({} ms)", dt / MS));
+        Ok(m.custom_mode)
     }
 
-    /// Step 6 for UAM `i`: arm, acknowledged and then shown by the HEARTBEAT's base mode.
+    /// Step 6 for UAM `i`: arm, acknowledged.
     fn arm(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
         let r = Role::ALL[i].name();
         self.uam[i].sh.engaged.store(true, Ordering::Release);
@@ -226,26 +257,13 @@ impl MavlinkBackend {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             overall,
         )?;
-        let until = self.confirm_until(overall);
-        if !self.wait_telem(i, until, |t| t.armed()) {
-            return Err(BridgeError::Bringup(format!(
-                "{r}: arming accepted but the HEARTBEAT does not show armed"
-            )));
-        }
-        self.note(format!("{r}: armed ({} ms)", dt / MS));
+        self.note(format!("{r}: arming accepted ({} ms)", dt / MS));
         Ok(())
     }
 
     /// (system, component) of UAM `i`'s autopilot.
     fn target(&self, i: usize) -> (u8, u8) {
         (self.uam[i].cfg.system_id, self.uam[i].cfg.component_id)
-    }
-
-    /// How long an accepted mode change or arming may take to show in the HEARTBEAT: the
-    /// whole retry budget from now, within the overall timeout.
-    fn confirm_until(&self, overall: u64) -> u64 {
-        let b = &self.cfg.bringup;
-        (now_ns() + b.ack_timeout_ms * MS * b.retries as u64).min(overall)
     }
 
     fn note(&mut self, line: String) {
@@ -307,6 +325,30 @@ impl MavlinkBackend {
                 return false;
             }
             std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}
+
+impl MavlinkBackend {
+    /// Called by the loop each tick (no allocation): the HEARTBEAT must show what the bring-up
+    /// had acknowledged (OFFBOARD, armed) within `confirm_ms`; otherwise the UAM fails safe
+    /// (`not_confirmed`). A HEARTBEAT that does not show it yet is not an error by itself (it
+    /// may have been sent before the command was handled).
+    pub(crate) fn check_confirmation(&mut self, i: usize, now: u64) {
+        let u = &mut self.uam[i];
+        let c = &mut u.confirm;
+        if c.until_ns == 0 || c.confirmed_ns.is_some() {
+            return;
+        }
+        let t = &u.cache.telem;
+        if t.hb_ns > c.since_ns
+            && c.mode.is_none_or(|m| t.custom_mode == m)
+            && (!c.armed || t.armed())
+        {
+            c.confirmed_ns = Some(t.hb_ns);
+        } else if now > c.until_ns {
+            u.sh.trigger(Reason::NotConfirmed);
+            c.until_ns = 0;
         }
     }
 }

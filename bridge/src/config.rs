@@ -108,6 +108,10 @@ pub struct Bringup {
     pub set_offboard: bool,
     /// Arm. false: the operator arms.
     pub arm: bool,
+    /// How long after the acknowledgement of OFFBOARD / arming the HEARTBEAT may take to show
+    /// it (PX4 sends 1 Hz: 2500 covers one lost HEARTBEAT); also how long finish() waits for
+    /// the HEARTBEAT after the failsafe action, for the mode at the end.
+    pub confirm_ms: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -217,6 +221,7 @@ impl Default for Bringup {
             stream_before_offboard_ms: 1000,
             set_offboard: true,
             arm: true,
+            confirm_ms: 2500,
         }
     }
 }
@@ -323,6 +328,7 @@ impl BridgeConfig {
             ("bringup.heartbeat_wait_ms", self.bringup.heartbeat_wait_ms),
             ("bringup.telemetry_wait_ms", self.bringup.telemetry_wait_ms),
             ("bringup.ack_timeout_ms", self.bringup.ack_timeout_ms),
+            ("bringup.confirm_ms", self.bringup.confirm_ms),
         ] {
             if v == 0 || v > 600_000 {
                 return Err(format!("{n} must be 1 .. 600000 ms (got {v})"));

@@ -3,7 +3,7 @@
 //! the same UDP frames as the bridge.
 //!
 //! The autopilot (PX4-like): HEARTBEAT at `heartbeat_hz` (custom mode and armed flag as PX4
-//! encodes them); answers MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_DO_SET_MODE,
+//! encodes them; [`FakeConfig::px4`]: 1 Hz as PX4; `drop_heartbeat` loses one of them); answers MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_DO_SET_MODE,
 //! MAV_CMD_COMPONENT_ARM_DISARM and MAV_CMD_NAV_LAND with COMMAND_ACK; accepts OFFBOARD only
 //! after at least `min_setpoints` SET_ACTUATOR_CONTROL_TARGET arrived within the last second
 //! (PX4 refuses it otherwise), arming only in OFFBOARD; streams ATTITUDE_QUATERNION and
@@ -24,8 +24,10 @@ use mavlink::dialects::common::{
 use uam_msg::MAX_JOINTS;
 use uam_rt::now_ns;
 
-use crate::link::{Link, Received};
+use crate::link::Link;
+use crate::mavframe::Parsed;
 use crate::modes::px4_custom_mode;
+use crate::signing::Signing;
 use crate::wire::{Header, JointFrame, TorqueFrame, WrenchFrame, JOINTS_LEN, WRENCH_LEN};
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -92,6 +94,8 @@ pub struct Record {
     pub events: Vec<(u64, Event)>,
     pub setpoints: Vec<SetpointRx>,
     pub heartbeats_tx: u64,
+    /// HEARTBEATs not sent (`drop_heartbeat`): (when it was due, its number).
+    pub heartbeats_dropped: Vec<(u64, u64)>,
     pub attitude_tx: u64,
     pub position_tx: u64,
 }
@@ -110,6 +114,20 @@ pub struct FakeConfig {
     pub connect: Option<SocketAddr>,
     /// Start silent (as `set_silent(true)` before the first datagram).
     pub silent: bool,
+    /// Do not send the Nth HEARTBEAT (1-based; 0: send all), as a lossy radio would lose it.
+    pub drop_heartbeat: u64,
+    /// Acknowledge arming but stay disarmed (a faulty autopilot: the HEARTBEAT never confirms).
+    pub ack_arm_only: bool,
+}
+
+impl FakeConfig {
+    /// PX4's own rates: HEARTBEAT at 1 Hz (the rest as the default).
+    pub fn px4() -> FakeConfig {
+        FakeConfig {
+            heartbeat_hz: 1.0,
+            ..FakeConfig::default()
+        }
+    }
 }
 
 impl Default for FakeConfig {
@@ -123,6 +141,8 @@ impl Default for FakeConfig {
             bind: "127.0.0.1:0".parse().expect("literal"),
             connect: None,
             silent: false,
+            drop_heartbeat: 0,
+            ack_arm_only: false,
         }
     }
 }
@@ -151,6 +171,15 @@ pub struct FakeAutopilot {
 
 impl FakeAutopilot {
     pub fn spawn(cfg: FakeConfig) -> std::io::Result<FakeAutopilot> {
+        FakeAutopilot::spawn_signed(cfg, None)
+    }
+
+    /// With `signing = Some((key, link id))` the fake signs everything it sends and accepts
+    /// only frames signed with the same key, as a PX4 with MAVLink signing set up.
+    pub fn spawn_signed(
+        cfg: FakeConfig,
+        signing: Option<([u8; 32], u8)>,
+    ) -> std::io::Result<FakeAutopilot> {
         let link = match cfg.connect {
             Some(to) => Link::open_to(cfg.bind, to, cfg.system_id, cfg.component_id)?,
             None => Link::open(
@@ -159,6 +188,7 @@ impl FakeAutopilot {
                 cfg.component_id,
             )?,
         };
+        let link = link.with_signing(signing.map(|(k, id)| Arc::new(Signing::new(k, id, false))));
         let addr = link.local_addr()?;
         let iv = (1e9 / cfg.default_stream_hz) as u64;
         let sh = Arc::new(FakeShared {
@@ -230,10 +260,13 @@ fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &Fa
     let t0 = now_ns();
     let hb_ns = (1e9 / cfg.heartbeat_hz) as u64;
     let (mut next_hb, mut next_att, mut next_pos) = (t0, t0, t0);
+    let mut hb_count = 0u64;
     while !sh.stop.load(Ordering::Relaxed) {
-        if let Received::Message(h, m) = reader.recv() {
-            handle(&link, &cfg, sh, h, &m);
-        }
+        reader.recv(|p| {
+            if let Parsed::Message(h, m) = p {
+                handle(&link, &cfg, sh, h, &m);
+            }
+        });
         let now = now_ns();
         if sh.silent.load(Ordering::Acquire) {
             continue;
@@ -255,6 +288,11 @@ fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &Fa
         let pose = *lock(&sh.pose);
         if now >= next_hb {
             next_hb += hb_ns;
+            hb_count += 1;
+            if hb_count == cfg.drop_heartbeat {
+                lock(&sh.record).heartbeats_dropped.push((now, hb_count));
+                continue;
+            }
             let _ = link.send(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: custom,
                 mavtype: MavType::MAV_TYPE_QUADROTOR,
@@ -375,7 +413,7 @@ fn handle(link: &Link, cfg: &FakeConfig, sh: &FakeShared, h: mavlink::MavHeader,
                     let arm = d.param1 > 0.5;
                     let mut s = lock(&sh.state);
                     ok = !arm || s.main == 6;
-                    if ok {
+                    if ok && !cfg.ack_arm_only {
                         s.armed = arm;
                     }
                     ev = Event::Arm { arm, accepted: ok };

@@ -6,7 +6,8 @@
 //! wrist sensor's wrench frames. docs/BRIDGE.md is the contract.
 //!
 //! Modules: [`frames`] (ENU/NED, FLU/FRD), [`wire`] (the UDP frames), [`config`] (the TOML
-//! file), [`link`] (MAVLink over UDP), [`error`], [`slots`] (what the threads and the loop
+//! file), [`link`] (MAVLink over UDP), [`mavframe`] (MAVLink frames, every drop counted), [`signing`]
+//! (MAVLink 2 message signing), [`error`], [`slots`] (what the threads and the loop
 //! share, the failsafe latch), [`modes`] (flight modes and commands), [`rx`] and [`tx`] (the
 //! I/O threads), [`backend`] (the plant backend: sockets, threads, the per-tick work),
 //! [`bringup`] (the bring-up steps), [`summary`] (summary.json and summary.txt), [`fake`] (a
@@ -19,8 +20,10 @@ pub mod error;
 pub mod fake;
 pub mod frames;
 pub mod link;
+pub mod mavframe;
 pub mod modes;
 pub mod rx;
+pub mod signing;
 pub mod slots;
 pub mod summary;
 pub mod tx;

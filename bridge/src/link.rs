@@ -1,58 +1,39 @@
 //! One MAVLink 2 endpoint over UDP, on a plain `std::net::UdpSocket` (so ports can be
-//! ephemeral and the bound address is known), with the `mavlink` crate's framing and CRC.
+//! ephemeral and the bound address is known), framed by [`crate::mavframe`] (every dropped
+//! frame counted by reason) and, when configured, signed and verified by [`crate::signing`].
 //! `udpout`: bind an ephemeral port and send to the peer; `udpin`: bind the address and reply to
 //! whoever sent the last datagram. Sending serialises into a stack buffer (no allocation).
 
-use std::io::{self, Read};
+use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::MavHeader;
 
 use crate::config::Endpoint;
+use crate::mavframe::{self, Parsed, MAX_FRAME};
+use crate::signing::Signing;
 
 pub struct Link {
     socket: UdpSocket,
     dest: Arc<Mutex<Option<SocketAddr>>>,
     learn: bool,
     seq: AtomicU8,
+    signing: Option<Arc<Signing>>,
     pub system_id: u8,
     pub component_id: u8,
 }
 
-/// Reads one datagram per `read`, remembering the sender for `udpin` replies.
-struct DatagramRead {
-    socket: UdpSocket,
-    dest: Option<Arc<Mutex<Option<SocketAddr>>>>,
-}
-
-impl Read for DatagramRead {
-    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
-        let (n, from) = self.socket.recv_from(buf)?;
-        if let Some(d) = &self.dest {
-            if let Ok(mut g) = d.lock() {
-                *g = Some(from);
-            }
-        }
-        Ok(n)
-    }
-}
-
+/// The receiving side of a link (its own clone of the socket, for the rx thread).
 pub struct LinkReader {
-    reader: MavlinkReader<DatagramRead>,
-}
-
-/// What one `recv` gave.
-pub enum Received {
-    Message(MavHeader, Box<MavMessage>),
-    /// Nothing within the read timeout.
-    Timeout,
-    /// A frame that failed to parse (unknown id, bad payload); counted, dropped.
-    Malformed,
+    socket: UdpSocket,
+    /// `udpin`: where replies go, learnt from each datagram.
+    dest: Option<Arc<Mutex<Option<SocketAddr>>>>,
+    signing: Option<Arc<Signing>>,
+    buf: Box<[u8; 65536]>,
 }
 
 impl Link {
@@ -73,6 +54,7 @@ impl Link {
             dest: Arc::new(Mutex::new(dest)),
             learn,
             seq: AtomicU8::new(0),
+            signing: None,
             system_id,
             component_id,
         })
@@ -91,9 +73,16 @@ impl Link {
             dest: Arc::new(Mutex::new(Some(dest))),
             learn: true,
             seq: AtomicU8::new(0),
+            signing: None,
             system_id,
             component_id,
         })
+    }
+
+    /// Signs every frame sent from now on and makes readers created after this verify.
+    pub fn with_signing(mut self, s: Option<Arc<Signing>>) -> Link {
+        self.signing = s;
+        self
     }
 
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
@@ -104,15 +93,15 @@ impl Link {
         self.dest.lock().ok().and_then(|g| *g)
     }
 
-    /// A reader on a clone of the socket, returning `Timeout` after `timeout` without data.
+    /// A reader on a clone of the socket; `recv` returns after `timeout` without data.
     pub fn reader(&self, timeout: Duration) -> io::Result<LinkReader> {
         let socket = self.socket.try_clone()?;
         socket.set_read_timeout(Some(timeout))?;
         Ok(LinkReader {
-            reader: MavlinkReader::new(DatagramRead {
-                socket,
-                dest: self.learn.then(|| self.dest.clone()),
-            }),
+            socket,
+            dest: self.learn.then(|| self.dest.clone()),
+            signing: self.signing.clone(),
+            buf: Box::new([0u8; 65536]),
         })
     }
 
@@ -127,36 +116,54 @@ impl Link {
             component_id: self.component_id,
             sequence: self.seq.fetch_add(1, Ordering::Relaxed),
         };
-        let mut buf = [0u8; 300];
-        let n = {
-            let mut w: &mut [u8] = &mut buf;
-            mavlink::write_v2_msg(&mut w, header, msg)
-                .map_err(|e| io::Error::other(e.to_string()))?
-        };
+        let mut buf = [0u8; MAX_FRAME];
+        let n = mavframe::encode(header, msg, self.signing.as_deref(), &mut buf);
         self.socket.send_to(&buf[..n], dest)?;
+        Ok(true)
+    }
+
+    /// Sends raw bytes to the peer (tests inject corrupted or foreign frames with it).
+    pub fn send_raw(&self, bytes: &[u8]) -> io::Result<bool> {
+        let Some(dest) = self.peer() else {
+            return Ok(false);
+        };
+        self.socket.send_to(bytes, dest)?;
         Ok(true)
     }
 }
 
 impl LinkReader {
-    pub fn recv(&mut self) -> Received {
-        match self.reader.read_any_message::<MavMessage>() {
-            Ok((h, m)) => Received::Message(h, Box::new(m)),
-            Err(MessageReadError::Io(e))
-                if matches!(
+    /// Waits (up to the read timeout) for one datagram and hands each of its frames to `f`;
+    /// false if nothing arrived.
+    pub fn recv(&mut self, mut f: impl FnMut(Parsed)) -> bool {
+        let (n, from) = match self.socket.recv_from(&mut self.buf[..]) {
+            Ok(x) => x,
+            Err(e) => {
+                // Socket errors other than the timeout (e.g. ICMP port unreachable reported on
+                // the next recv) are transient on UDP: treat them as a quiet period.
+                if !matches!(
                     e.kind(),
                     io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-                ) =>
-            {
-                Received::Timeout
+                ) {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                return false;
             }
-            // Socket errors (e.g. ICMP port unreachable reported on the next recv) are transient
-            // on UDP: treat them as a quiet period.
-            Err(MessageReadError::Io(_)) => {
-                std::thread::sleep(Duration::from_millis(1));
-                Received::Timeout
+        };
+        let mut good = false;
+        mavframe::decode(&self.buf[..n], self.signing.as_deref(), |p| {
+            good |= matches!(p, Parsed::Message(..));
+            f(p)
+        });
+        // Replies go to the last sender of a frame that was accepted: a stray, corrupted or
+        // unsigned datagram cannot redirect them.
+        if good {
+            if let Some(d) = &self.dest {
+                if let Ok(mut g) = d.lock() {
+                    *g = Some(from);
+                }
             }
-            Err(MessageReadError::Parse(_)) => Received::Malformed,
         }
+        true
     }
 }

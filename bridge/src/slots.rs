@@ -24,6 +24,7 @@ pub enum Reason {
     StaleCommand = 6,
     LoopStalled = 7,
     Finish = 8,
+    NotConfirmed = 9,
 }
 
 impl Reason {
@@ -38,6 +39,7 @@ impl Reason {
             6 => StaleCommand,
             7 => LoopStalled,
             8 => Finish,
+            9 => NotConfirmed,
             _ => return None,
         })
     }
@@ -51,6 +53,9 @@ impl Reason {
             Reason::StaleCommand => "no valid command for stale_periods",
             Reason::LoopStalled => "the loop stopped updating setpoints (watchdog)",
             Reason::Finish => "end of run",
+            Reason::NotConfirmed => {
+                "the HEARTBEAT did not confirm the acknowledged OFFBOARD / arming within confirm_ms"
+            }
         }
     }
 }
@@ -77,6 +82,21 @@ impl Telem {
     pub fn armed(&self) -> bool {
         self.base_mode & MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED.bits() != 0
     }
+}
+
+/// What the HEARTBEAT must still confirm after the bring-up's acknowledged commands (the
+/// loop's copy; `until_ns` 0: nothing pending).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Confirm {
+    /// The custom mode the HEARTBEAT must show (OFFBOARD / GUIDED), if it was set.
+    pub mode: Option<u32>,
+    /// Whether it must show armed.
+    pub armed: bool,
+    /// The last acknowledgement: only a HEARTBEAT received after it confirms.
+    pub since_ns: u64,
+    pub until_ns: u64,
+    /// Receive time of the confirming HEARTBEAT.
+    pub confirmed_ns: Option<u64>,
 }
 
 /// What the loop last asked for (loop writes, tx thread copies).
@@ -136,7 +156,14 @@ impl AckLog {
 #[derive(Debug, Default)]
 pub struct LinkCounters {
     pub mavlink_rx: AtomicU64,
+    /// Frames cut short, with unknown flags or message id, or an unparsable payload.
     pub mavlink_malformed: AtomicU64,
+    /// Frames whose CRC did not match.
+    pub mavlink_bad_crc: AtomicU64,
+    /// Signing on: frames without a signature (or MAVLink 1), dropped.
+    pub mavlink_unsigned: AtomicU64,
+    /// Signing on: frames with a wrong signature (another key) or a replayed timestamp.
+    pub mavlink_bad_signature: AtomicU64,
     pub mavlink_foreign: AtomicU64,
     pub heartbeats_rx: AtomicU64,
     pub attitude_rx: AtomicU64,
@@ -173,8 +200,9 @@ pub struct Shared {
     /// `Reason as u32`, 0: not in failsafe. Latched: only a restart clears it.
     pub(crate) failsafe: AtomicU32,
     pub(crate) failsafe_ns: AtomicU64,
-    /// The failsafe action's command was acknowledged (ACCEPTED).
+    /// The failsafe action's command was acknowledged (ACCEPTED), and when (CLOCK_MONOTONIC).
     pub(crate) action_done: AtomicBool,
+    pub(crate) action_ack_ns: AtomicU64,
     /// The bring-up asked for OFFBOARD or arming: the action at finish matters.
     pub(crate) engaged: AtomicBool,
     pub counters: LinkCounters,
@@ -204,6 +232,12 @@ impl Shared {
     }
     pub fn setpoint(&self) -> Setpoint {
         *lock(&self.setpoint)
+    }
+    /// A HEARTBEAT arrived after the failsafe action was acknowledged (so the mode it shows is
+    /// the one after it); true as well if no action was acknowledged (nothing to wait for).
+    pub fn heartbeat_after_action(&self) -> bool {
+        !self.action_done.load(Ordering::Acquire)
+            || self.telem().hb_ns > self.action_ack_ns.load(Ordering::Acquire)
     }
     pub(crate) fn ack_since(&self, command: MavCmd, since: u64) -> Option<Ack> {
         lock(&self.acks).find(command as u32, since)

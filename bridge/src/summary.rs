@@ -39,8 +39,17 @@ impl MavlinkBackend {
                 failsafe_action_acked: u.sh.action_done.load(Ordering::Acquire),
                 armed_at_end: t.armed(),
                 custom_mode_at_end: t.custom_mode,
+                mode_at_end_after_action: u.sh.action_done.load(Ordering::Acquire)
+                    && u.sh.heartbeat_after_action(),
+                heartbeat_confirmed_ms: u
+                    .confirm
+                    .confirmed_ns
+                    .map(|t| t.saturating_sub(u.confirm.since_ns) / 1_000_000),
                 mavlink_rx: l(&c.mavlink_rx),
                 mavlink_malformed: l(&c.mavlink_malformed),
+                mavlink_bad_crc: l(&c.mavlink_bad_crc),
+                mavlink_unsigned: l(&c.mavlink_unsigned),
+                mavlink_bad_signature: l(&c.mavlink_bad_signature),
                 mavlink_foreign: l(&c.mavlink_foreign),
                 heartbeats_rx: l(&c.heartbeats_rx),
                 attitude_rx: l(&c.attitude_rx),
@@ -96,9 +105,19 @@ pub struct BridgeUamSummary {
     pub failsafe_at_s: Option<f64>,
     pub failsafe_action_acked: bool,
     pub armed_at_end: bool,
+    /// The HEARTBEAT's custom mode and armed flag at the end.
     pub custom_mode_at_end: u32,
+    /// `custom_mode_at_end` / `armed_at_end` come from a HEARTBEAT received after the failsafe
+    /// action's acknowledgement (false: none came within `confirm_ms`, or no action was acked).
+    pub mode_at_end_after_action: bool,
+    /// How long after the bring-up's last acknowledgement the HEARTBEAT confirmed OFFBOARD and
+    /// armed, ms (none: not confirmed, or nothing to confirm).
+    pub heartbeat_confirmed_ms: Option<u64>,
     pub mavlink_rx: u64,
     pub mavlink_malformed: u64,
+    pub mavlink_bad_crc: u64,
+    pub mavlink_unsigned: u64,
+    pub mavlink_bad_signature: u64,
     pub mavlink_foreign: u64,
     pub heartbeats_rx: u64,
     pub attitude_rx: u64,
@@ -162,8 +181,9 @@ impl BridgeSummary {
         for u in [&self.leader, &self.follower] {
             s += &format!(
                 "  {:8} {}: commands {} applied, {} missing, {} rejected; setpoints sent {}, \
-                 torque frames {}; rx hb {} att {} pos {} joints {} wrench {} (bad: mavlink {}, \
-                 telemetry {}, joints {}, wrench {}); saturated {} periods\n",
+                 torque frames {}; rx hb {} att {} pos {} joints {} wrench {} (bad: mavlink crc {}, \
+                 malformed {}, unsigned {}, bad signature {}; telemetry {}, joints {}, wrench {}); \
+                 saturated {} periods\n",
                 u.role,
                 u.endpoint,
                 u.accepted,
@@ -176,7 +196,10 @@ impl BridgeSummary {
                 u.position_rx,
                 u.joints_rx,
                 u.wrench_rx,
+                u.mavlink_bad_crc,
                 u.mavlink_malformed,
+                u.mavlink_unsigned,
+                u.mavlink_bad_signature,
                 u.telemetry_rejected,
                 u.joints_rejected,
                 u.wrench_rejected,

@@ -179,6 +179,7 @@ impl Sender {
         }
         if let Some(a) = sent.and_then(|t| self.sh.ack_since(cmd, t)) {
             if a.result == MavResult::MAV_RESULT_ACCEPTED as u8 {
+                self.sh.action_ack_ns.store(a.recv_ns, Ordering::Release);
                 self.sh.action_done.store(true, Ordering::Release);
                 return;
             }

@@ -1,144 +1,29 @@
 //! The bridge backend against a fake autopilot and a fake arm/wrench adapter on UDP loopback
-//! (ephemeral ports: the tests run in parallel). The backend is driven directly
-//! (bring_up / begin_tick / end_tick / finish), without iceoryx2.
+//! (ephemeral ports: the tests run in parallel; the rig is in `support/`). The backend is driven
+//! directly (bring_up / begin_tick / end_tick / finish), without iceoryx2.
 
 use std::time::{Duration, Instant};
 
 use nalgebra::{Rotation3, Vector3};
 
-use uam_bridge_mavlink::fake::{Event, FakeAdapter, FakeAutopilot, FakeConfig, PoseNed};
+use uam_bridge_mavlink::fake::{Event, PoseNed};
 use uam_bridge_mavlink::tx::normalise;
-use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend, Reason};
-use uam_model::params::Params;
-use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_bridge_mavlink::Reason;
+use uam_msg::{state_flags, Role};
 use uam_rt::now_ns;
 
-struct Rig {
-    bridge: MavlinkBackend,
-    ap: [FakeAutopilot; 2],
-    adapter: [FakeAdapter; 2],
-    cfg: BridgeConfig,
-    params: Params,
-}
-
-struct Opts {
-    setpoint_hz: f64,
-    telemetry_ms: u64,
-    min_setpoints: usize,
-    leader_silent: bool,
-    extra: &'static str,
-    failsafe: &'static str,
-}
-
-impl Default for Opts {
-    fn default() -> Self {
-        Opts {
-            setpoint_hz: 200.0,
-            telemetry_ms: 300,
-            min_setpoints: 10,
-            leader_silent: false,
-            extra: "",
-            failsafe: "action = \"hover_then_land\"\nhover_thrust = 0.45\nhover_hold_s = 0.2\n",
-        }
-    }
-}
-
-fn config_text(o: &Opts, ap: &[FakeAutopilot; 2], ad: &[FakeAdapter; 2]) -> String {
-    let mut s = format!(
-        "setpoint_hz = {}\ntelemetry_hz = 100.0\n{}\n\
-         [timeouts]\nheartbeat_ms = 1500\ntelemetry_ms = {}\njoints_ms = 300\nwrench_ms = 300\nwatchdog_ms = 100\n\
-         [bringup]\nheartbeat_wait_ms = 2000\ntelemetry_wait_ms = 2000\nack_timeout_ms = 300\nretries = 3\n\
-         stream_before_offboard_ms = 300\nset_offboard = true\narm = true\n\
-         [failsafe]\n{}on_finish = true\nfinish_wait_ms = 1000\n",
-        o.setpoint_hz, o.extra, o.telemetry_ms, o.failsafe
-    );
-    for (i, role) in ["leader", "follower"].iter().enumerate() {
-        s += &format!(
-            "[[uam]]\nrole = \"{role}\"\nmavlink = \"udpout:{}\"\nsystem_id = {}\n\
-             max_thrust_n = 40.0\nmax_roll_torque_nm = 2.0\nmax_pitch_torque_nm = 1.5\nmax_yaw_torque_nm = 0.5\n\
-             origin_enu_m = [{}, 0.0, 0.0]\n\
-             arm = {{ listen = \"127.0.0.1:0\", send_to = \"{}\" }}\n\
-             wrench = {{ listen = \"127.0.0.1:0\", sensor_rpy_deg = [0.0, 0.0, {}] }}\n",
-            ap[i].addr,
-            i + 1,
-            10.0 * i as f64,
-            ad[i].torque_addr,
-            90.0 * i as f64
-        );
-    }
-    s
-}
-
-fn rig(o: Opts) -> Rig {
-    let ap = [1u8, 2].map(|id| {
-        FakeAutopilot::spawn(FakeConfig {
-            system_id: id,
-            min_setpoints: o.min_setpoints,
-            silent: o.leader_silent && id == 1,
-            ..FakeConfig::default()
-        })
-        .expect("fake autopilot")
-    });
-    let mut adapter = [0, 1].map(|_| FakeAdapter::bind("127.0.0.1:0".parse().unwrap(), 2).unwrap());
-    let text = config_text(&o, &ap, &adapter);
-    let cfg = BridgeConfig::from_toml(&text, "test.toml").expect("config");
-    let params = Params::paper();
-    let bridge = MavlinkBackend::new(cfg.clone(), &params).expect("bridge");
-    for (i, a) in adapter.iter_mut().enumerate() {
-        let addrs = bridge.local_addrs(Role::ALL[i]);
-        a.start(addrs.arm, addrs.wrench, 200.0).unwrap();
-    }
-    Rig {
-        bridge,
-        ap,
-        adapter,
-        cfg,
-        params,
-    }
-}
-
-fn command(role: Role, seq: u64, u: [f64; 4], tau: [f64; 2]) -> CommandV1 {
-    let mut c = CommandV1 {
-        seq,
-        state_seq: seq,
-        role: role as u32,
-        n_joints: 2,
-        u,
-        ..CommandV1::ZERO
-    };
-    c.tau[..2].copy_from_slice(&tau);
-    c
-}
-
-const U_LEADER: [f64; 4] = [20.0, 2.0, -1.0, 0.1];
-const TAU_LEADER: [f64; 2] = [0.3, -0.2];
-const U_FOLLOWER: [f64; 4] = [25.0, -1.0, 0.5, -0.2];
-
-/// Runs the loop at 1 kHz for `dur`, leader commands from `leader` (None: missing).
-fn run_loop(
-    r: &mut Rig,
-    dur: Duration,
-    seq: &mut u64,
-    mut leader: impl FnMut(u64) -> bool,
-    mut on_state: impl FnMut(&[StateV1; 2]),
-) {
-    let t0 = Instant::now();
-    while t0.elapsed() < dur {
-        let states = r.bridge.do_begin_tick();
-        on_state(&states);
-        *seq += 1;
-        let l = command(Role::Leader, *seq, U_LEADER, TAU_LEADER);
-        let f = command(Role::Follower, *seq, U_FOLLOWER, [0.0, 0.0]);
-        let lo = if leader(*seq) { Some(&l) } else { None };
-        r.bridge.do_end_tick([lo, Some(&f)]);
-        std::thread::sleep(Duration::from_millis(1));
-    }
-}
+mod support;
+use support::*;
 
 #[test]
 fn heartbeats_both_ways_then_offboard_then_arm_in_order() {
     let mut r = rig(Opts::default());
     r.bridge.bring_up(10_000_000_000).expect("bring-up");
+    // OFFBOARD and arming go on their COMMAND_ACK; the HEARTBEAT (5 Hz here) shows them a
+    // little later.
+    for role in Role::ALL {
+        assert!(wait_armed_offboard(&r, role, Duration::from_secs(1)));
+    }
     for (i, ap) in r.ap.iter().enumerate() {
         let rec = ap.record();
         // Our HEARTBEAT: onboard controller (18), the vehicle's system id, component 191.

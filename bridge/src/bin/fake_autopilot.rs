@@ -6,6 +6,7 @@
 //! move: each reports the scenario's start pose (with `--params`) or NED (0, 0, -1).
 //!
 //!     uam-fake-autopilot --bridge-config bridge.toml [--params params.toml] [--duration S]
+//!         [--heartbeat-hz 1] [--drop-heartbeat N]
 
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::process::ExitCode;
@@ -42,6 +43,12 @@ struct Args {
     /// Telemetry rate before the bridge asks for one, Hz.
     #[arg(long, default_value_t = 50.0)]
     stream_hz: f64,
+    /// The autopilots' HEARTBEAT rate, Hz (PX4 sends 1 Hz).
+    #[arg(long, default_value_t = 1.0)]
+    heartbeat_hz: f64,
+    /// Lose the Nth HEARTBEAT of each autopilot (1-based), as a lossy radio would.
+    #[arg(long)]
+    drop_heartbeat: Option<u64>,
 }
 
 /// An unspecified address (0.0.0.0) is reached on loopback.
@@ -55,6 +62,10 @@ fn reachable(a: SocketAddr) -> SocketAddr {
 
 fn run(a: &Args) -> Result<()> {
     ipc::install_signal_handlers();
+    anyhow::ensure!(
+        a.heartbeat_hz.is_finite() && a.heartbeat_hz > 0.0,
+        "--heartbeat-hz must be a positive number"
+    );
     let cfg = BridgeConfig::load(&a.bridge_config)?;
     let params = match &a.params {
         Some(p) => Some(
@@ -71,6 +82,8 @@ fn run(a: &Args) -> Result<()> {
             system_id: u.system_id,
             component_id: u.component_id,
             default_stream_hz: a.stream_hz,
+            heartbeat_hz: a.heartbeat_hz,
+            drop_heartbeat: a.drop_heartbeat.unwrap_or(0),
             ..FakeConfig::default()
         };
         match Endpoint::parse(&u.mavlink).map_err(anyhow::Error::msg)? {
