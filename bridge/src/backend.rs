@@ -78,7 +78,8 @@ pub struct MavlinkBackend {
     pub(crate) arm_length: f64,
     pub(crate) stale_periods: u64,
     pub(crate) model: UamModel,
-    pub(crate) uam: [Uam; 2],
+    /// Per role (leader, follower); `None` for a vehicle this bridge does not serve.
+    pub(crate) uam: [Option<Uam>; 2],
     pub(crate) stop: Arc<AtomicBool>,
     pub(crate) threads: Vec<JoinHandle<()>>,
     pub(crate) stats: [PortStats; 2],
@@ -105,9 +106,12 @@ impl MavlinkBackend {
         }
         let model = UamModel::new(params);
         let stop = Arc::new(AtomicBool::new(false));
-        let roles = cfg.by_role();
-        let mut uams = Vec::with_capacity(2);
-        for (i, c) in roles.iter().enumerate() {
+        let mut uam: [Option<Uam>; 2] = [None, None];
+        for (i, c) in cfg.served().into_iter().enumerate() {
+            // A vehicle this process does not serve (`vehicle`): nothing of it is opened.
+            let Some(c) = c else {
+                continue;
+            };
             let r = Role::ALL[i].name();
             let ep = Endpoint::parse(&c.mavlink).map_err(BridgeError::Config)?;
             let link = Link::open(
@@ -134,8 +138,8 @@ impl MavlinkBackend {
             )
             .to_rotation_matrix()
             .into_inner();
-            uams.push(Uam {
-                cfg: (*c).clone(),
+            uam[i] = Some(Uam {
+                cfg: c.clone(),
                 endpoint: c.mavlink.clone(),
                 link: Arc::new(link),
                 arm: Arc::new(arm),
@@ -150,8 +154,6 @@ impl MavlinkBackend {
                 confirm: Confirm::default(),
             });
         }
-        let follower = uams.pop().expect("two");
-        let leader = uams.pop().expect("two");
         let mut b = MavlinkBackend {
             period_ns: params.control_period_ns(),
             n_joints,
@@ -161,7 +163,7 @@ impl MavlinkBackend {
                 .unwrap_or(params.timing.stale_periods)
                 .max(1) as u64,
             model,
-            uam: [leader, follower],
+            uam,
             stop,
             threads: Vec::new(),
             stats: [PortStats::default(); 2],
@@ -176,8 +178,19 @@ impl MavlinkBackend {
         Ok(b)
     }
 
+    /// The UAM of role index `i`; only for a role this bridge serves.
+    pub(crate) fn u(&self, i: usize) -> &Uam {
+        self.uam[i].as_ref().expect("a served role")
+    }
+
+    /// The role indices this bridge serves (both, or the one of `vehicle`).
+    pub fn served(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..2).filter(|&i| self.uam[i].is_some())
+    }
+
+    /// Panics for a role this bridge does not serve (tests and the bring-up only).
     pub fn local_addrs(&self, role: Role) -> LocalAddrs {
-        let u = &self.uam[role.index()];
+        let u = self.u(role.index());
         let any: SocketAddr = "0.0.0.0:0".parse().expect("literal");
         LocalAddrs {
             mavlink: u.link.local_addr().unwrap_or(any),
@@ -186,8 +199,9 @@ impl MavlinkBackend {
         }
     }
 
+    /// Panics for a role this bridge does not serve.
     pub fn shared(&self, role: Role) -> &Shared {
-        &self.uam[role.index()].sh
+        &self.u(role.index()).sh
     }
 
     /// Bring-up log lines (also printed to stderr).
@@ -198,7 +212,9 @@ impl MavlinkBackend {
     fn spawn(&mut self) -> Result<(), BridgeError> {
         for i in 0..2 {
             let r = Role::ALL[i].name();
-            let u = &self.uam[i];
+            let Some(u) = &self.uam[i] else {
+                continue;
+            };
             let spawn = |name: String, f: Box<dyn FnOnce() + Send>| {
                 std::thread::Builder::new()
                     .name(name.clone())
@@ -270,7 +286,9 @@ impl MavlinkBackend {
     fn refresh(&mut self, i: usize, now: u64) {
         let to = &self.cfg.timeouts;
         let ms = 1_000_000u64;
-        let u = &mut self.uam[i];
+        let Some(u) = self.uam[i].as_mut() else {
+            return;
+        };
         let c = &u.sh.counters;
         match u.sh.telem.try_lock() {
             Ok(g) => u.cache.telem = *g,
@@ -313,8 +331,6 @@ impl MavlinkBackend {
     /// The state of UAM `i` from the cache (world z up, FLU rates, world wrench).
     fn state(&mut self, i: usize, now: u64) -> StateV1 {
         let n = self.n_joints;
-        let u = &mut self.uam[i];
-        let k = u.cache;
         let mut s = StateV1 {
             seq: self.tick + 1,
             sim_time_ns: now.saturating_sub(self.t0_ns),
@@ -323,6 +339,11 @@ impl MavlinkBackend {
             flags: state_flags::HARDWARE,
             ..StateV1::ZERO
         };
+        // A role not served: a placeholder the loop never publishes.
+        let Some(u) = self.uam[i].as_mut() else {
+            return s;
+        };
+        let k = u.cache;
         if u.sh.failsafe.load(Ordering::Acquire) != 0 {
             s.flags |= state_flags::FAILSAFE;
         }
@@ -359,7 +380,7 @@ impl MavlinkBackend {
 
     /// Writes a setpoint into the slot: short bounded retry, never a blocking lock.
     fn write_setpoint(&self, i: usize, sp: &Setpoint) {
-        let sh = &self.uam[i].sh;
+        let sh = &self.u(i).sh;
         for _ in 0..64 {
             if let Ok(mut g) = sh.setpoint.try_lock() {
                 *g = *sp;
@@ -379,14 +400,18 @@ impl MavlinkBackend {
 
     pub fn do_end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) {
         for (i, cmd) in cmds.into_iter().enumerate() {
-            let in_failsafe = self.uam[i].sh.failsafe.load(Ordering::Acquire) != 0;
+            if self.uam[i].is_none() {
+                continue;
+            }
+            let in_failsafe = self.u(i).sh.failsafe.load(Ordering::Acquire) != 0;
             match cmd {
                 Some(c) => {
                     self.stats[i].accepted += 1;
-                    self.uam[i].stale = 0;
+                    if let Some(u) = self.uam[i].as_mut() {
+                        u.stale = 0;
+                    }
                     if !in_failsafe {
-                        let (controls, clipped) =
-                            normalise(&c.u, self.arm_length, &self.uam[i].cfg);
+                        let (controls, clipped) = normalise(&c.u, self.arm_length, &self.u(i).cfg);
                         if clipped {
                             self.stats[i].saturated_periods += 1;
                         }
@@ -400,15 +425,22 @@ impl MavlinkBackend {
                 }
                 None => {
                     self.stats[i].missing += 1;
-                    self.uam[i].stale += 1;
-                    if self.started && self.uam[i].stale >= self.stale_periods {
-                        self.uam[i].sh.trigger(Reason::StaleCommand);
+                    let (started, limit) = (self.started, self.stale_periods);
+                    if let Some(u) = self.uam[i].as_mut() {
+                        u.stale += 1;
+                        if started && u.stale >= limit {
+                            u.sh.trigger(Reason::StaleCommand);
+                        }
                     }
                 }
             }
-            if self.uam[i].sh.failsafe.load(Ordering::Acquire) != 0 {
-                if self.uam[i].failsafe_tick.is_none() {
-                    self.uam[i].failsafe_tick = Some(self.tick);
+            let tick = self.tick;
+            let Some(u) = self.uam[i].as_mut() else {
+                continue;
+            };
+            if u.sh.failsafe.load(Ordering::Acquire) != 0 {
+                if u.failsafe_tick.is_none() {
+                    u.failsafe_tick = Some(tick);
                     self.stats[i].failsafe_entries += 1;
                 }
                 self.stats[i].failsafe_periods += 1;
@@ -442,7 +474,7 @@ impl MavlinkBackend {
         let fs = self.cfg.failsafe.clone();
         let mut waited_for = Vec::new();
         if fs.on_finish {
-            for u in &self.uam {
+            for u in self.uam.iter().flatten() {
                 if u.sh.engaged.load(Ordering::Acquire) {
                     u.sh.trigger(Reason::Finish);
                     waited_for.push(u.sh.clone());
@@ -497,6 +529,9 @@ impl Backend for MavlinkBackend {
     }
     fn lockstep_ok(&self) -> bool {
         false
+    }
+    fn roles(&self) -> [bool; 2] {
+        [self.uam[0].is_some(), self.uam[1].is_some()]
     }
     fn start(&mut self, timeout_ns: u64) -> anyhow::Result<()> {
         Ok(self.bring_up(timeout_ns)?)

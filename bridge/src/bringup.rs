@@ -44,23 +44,23 @@ impl MavlinkBackend {
         // When the last acknowledgement of each UAM came: the confirming HEARTBEAT is a later one.
         let mut acked_at = [0u64; 2];
         if self.cfg.bringup.set_offboard {
-            for i in 0..2 {
+            for i in self.served_vec() {
                 want_mode[i] = Some(self.set_offboard(i, overall)?);
                 acked_at[i] = now_ns();
             }
         }
         let mut armed_at = [0u64; 2];
         if self.cfg.bringup.arm {
-            for i in 0..2 {
+            for i in self.served_vec() {
                 self.arm(i, overall)?;
                 armed_at[i] = now_ns();
                 acked_at[i] = armed_at[i];
             }
         }
         let confirm_ns = self.cfg.bringup.confirm_ms * MS;
-        for i in 0..2 {
+        for i in self.served_vec() {
             if acked_at[i] != 0 {
-                self.uam[i].confirm = Confirm {
+                self.uam[i].as_mut().expect("served").confirm = Confirm {
                     mode: want_mode[i],
                     armed: armed_at[i] != 0,
                     since_ns: acked_at[i],
@@ -92,9 +92,9 @@ impl MavlinkBackend {
     /// Step 1: a HEARTBEAT from each autopilot within `heartbeat_wait_ms`.
     fn wait_heartbeats(&mut self, t_begin: u64, overall: u64) -> Result<(), BridgeError> {
         let until = (t_begin + self.cfg.bringup.heartbeat_wait_ms * MS).min(overall);
-        for i in 0..2 {
+        for i in self.served_vec() {
             if !self.wait_telem(i, until, |t| t.hb_ns != 0) {
-                let u = &self.uam[i];
+                let u = self.u(i);
                 return Err(BridgeError::Bringup(format!(
                     "{}: no HEARTBEAT from system {} component {} via {} within {:.1} s",
                     Role::ALL[i].name(),
@@ -104,11 +104,11 @@ impl MavlinkBackend {
                     (until - t_begin) as f64 * 1e-9
                 )));
             }
-            let t = self.uam[i].sh.telem();
+            let t = self.u(i).sh.telem();
             self.note(format!(
                 "{}: HEARTBEAT from system {} (autopilot {}, custom mode 0x{:x}, {}) after {} ms",
                 Role::ALL[i].name(),
-                self.uam[i].cfg.system_id,
+                self.u(i).cfg.system_id,
                 t.autopilot,
                 t.custom_mode,
                 if t.armed() { "armed" } else { "disarmed" },
@@ -121,7 +121,7 @@ impl MavlinkBackend {
     /// Step 2: ask each autopilot for its attitude and position at `telemetry_hz`.
     fn set_telemetry_rates(&mut self, overall: u64) -> Result<(), BridgeError> {
         let interval_us = 1e6 / self.cfg.telemetry_hz;
-        for i in 0..2 {
+        for i in self.served_vec() {
             let target = self.target(i);
             for (id, name) in TELEMETRY {
                 let msg = command_long(
@@ -152,7 +152,7 @@ impl MavlinkBackend {
     fn wait_first_frames(&mut self, t_begin: u64, overall: u64) -> Result<(), BridgeError> {
         let t3 = now_ns();
         let until = (t3 + self.cfg.bringup.telemetry_wait_ms * MS).min(overall);
-        for i in 0..2 {
+        for i in self.served_vec() {
             loop {
                 let missing = self.missing_frames(i);
                 if missing.is_empty() {
@@ -178,7 +178,7 @@ impl MavlinkBackend {
 
     /// What UAM `i` has not received yet (empty: everything has arrived once).
     fn missing_frames(&self, i: usize) -> Vec<String> {
-        let u = &self.uam[i];
+        let u = self.u(i);
         let t = u.sh.telem();
         let j = *lock(&u.sh.joints);
         let w = *lock(&u.sh.wrench);
@@ -205,13 +205,13 @@ impl MavlinkBackend {
         while now_ns() < need.min(overall) {
             std::thread::sleep(Duration::from_millis(1));
         }
-        for i in 0..2 {
-            let n = self.uam[i].sh.counters.setpoints_tx.load(Ordering::Relaxed);
+        for i in self.served_vec() {
+            let n = self.u(i).sh.counters.setpoints_tx.load(Ordering::Relaxed);
             if n == 0 {
                 return Err(BridgeError::Bringup(format!(
                     "{}: no setpoint could be sent to {} before OFFBOARD",
                     Role::ALL[i].name(),
-                    self.uam[i].endpoint
+                    self.u(i).endpoint
                 )));
             }
         }
@@ -227,7 +227,7 @@ impl MavlinkBackend {
             Autopilot::Px4 => "OFFBOARD",
             Autopilot::Ardupilot => "GUIDED",
         };
-        self.uam[i].sh.engaged.store(true, Ordering::Release);
+        self.u(i).sh.engaged.store(true, Ordering::Release);
         let m = offboard_mode(ap);
         let what = format!("MAV_CMD_DO_SET_MODE({mode_name})");
         let dt = self.command_acked(
@@ -244,7 +244,7 @@ impl MavlinkBackend {
     /// Step 6 for UAM `i`: arm, acknowledged.
     fn arm(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
         let r = Role::ALL[i].name();
-        self.uam[i].sh.engaged.store(true, Ordering::Release);
+        self.u(i).sh.engaged.store(true, Ordering::Release);
         let msg = command_long(
             self.target(i),
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
@@ -261,9 +261,14 @@ impl MavlinkBackend {
         Ok(())
     }
 
+    /// The served role indices, as a list the bring-up can hold while it borrows `self`.
+    fn served_vec(&self) -> Vec<usize> {
+        self.served().collect()
+    }
+
     /// (system, component) of UAM `i`'s autopilot.
     fn target(&self, i: usize) -> (u8, u8) {
-        (self.uam[i].cfg.system_id, self.uam[i].cfg.component_id)
+        (self.u(i).cfg.system_id, self.u(i).cfg.component_id)
     }
 
     fn note(&mut self, line: String) {
@@ -280,7 +285,7 @@ impl MavlinkBackend {
         command: MavCmd,
         until: u64,
     ) -> Result<u64, BridgeError> {
-        let u = &self.uam[i];
+        let u = self.u(i);
         let r = Role::ALL[i].name();
         let t_start = now_ns();
         let per = self.cfg.bringup.ack_timeout_ms * MS;
@@ -318,7 +323,7 @@ impl MavlinkBackend {
     /// Waits until `ok(telem)` holds for UAM `i`, bounded.
     fn wait_telem(&self, i: usize, until: u64, ok: impl Fn(&Telem) -> bool) -> bool {
         loop {
-            if ok(&self.uam[i].sh.telem()) {
+            if ok(&self.u(i).sh.telem()) {
                 return true;
             }
             if now_ns() >= until {
@@ -335,7 +340,9 @@ impl MavlinkBackend {
     /// (`not_confirmed`). A HEARTBEAT that does not show it yet is not an error by itself (it
     /// may have been sent before the command was handled).
     pub(crate) fn check_confirmation(&mut self, i: usize, now: u64) {
-        let u = &mut self.uam[i];
+        let Some(u) = self.uam[i].as_mut() else {
+            return;
+        };
         let c = &mut u.confirm;
         if c.until_ns == 0 || c.confirmed_ns.is_some() {
             return;

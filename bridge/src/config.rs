@@ -71,7 +71,12 @@ pub struct BridgeConfig {
     pub bringup: Bringup,
     #[serde(default)]
     pub failsafe: Failsafe,
-    /// Exactly two: the leader's and the follower's.
+    /// Serve only this vehicle ("leader" or "follower"; `--vehicle` overrides): the bridge of
+    /// one vehicle's own computer. Only its `[[uam]]` table is needed and read; the other
+    /// vehicle's services, sockets and threads never exist. None: both vehicles.
+    #[serde(default)]
+    pub vehicle: Option<String>,
+    /// The leader's and the follower's (with `vehicle`, at least that one's).
     pub uam: Vec<UamConfig>,
 }
 
@@ -355,7 +360,13 @@ impl BridgeConfig {
         if !(f.hover_hold_s.is_finite() && (0.0..=30.0).contains(&f.hover_hold_s)) {
             return Err("failsafe.hover_hold_s must be in 0 .. 30".into());
         }
-        if self.uam.len() != 2 {
+        let only = match self.vehicle.as_deref() {
+            None => None,
+            Some("leader") => Some(0),
+            Some("follower") => Some(1),
+            Some(v) => return Err(format!("vehicle must be leader or follower (got {v:?})")),
+        };
+        if only.is_none() && self.uam.len() != 2 {
             return Err(format!(
                 "exactly two [[uam]] tables are needed (leader, follower), got {}",
                 self.uam.len()
@@ -372,6 +383,11 @@ impl BridgeConfig {
                 return Err(format!("two [[uam]] tables with role {}", u.role));
             }
             seen[i] = true;
+            // The other vehicle's table of a one-vehicle bridge is not read (its addresses may
+            // not even resolve on this computer).
+            if only.is_some_and(|k| k != i) {
+                continue;
+            }
             let r = &u.role;
             Endpoint::parse(&u.mavlink).map_err(|e| format!("{r}: mavlink: {e}"))?;
             resolve(&u.arm.listen).map_err(|e| format!("{r}: arm.listen: {e}"))?;
@@ -398,7 +414,27 @@ impl BridgeConfig {
                 ));
             }
         }
+        if let Some(k) = only {
+            if !seen[k] {
+                return Err(format!(
+                    "vehicle = {:?} but there is no [[uam]] table with that role",
+                    self.vehicle.as_deref().unwrap_or("")
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The tables of the vehicles served, in role order (leader, follower): both, or with
+    /// `vehicle` only that one; call after `validate`.
+    pub fn served(&self) -> [Option<&UamConfig>; 2] {
+        let find = |r: &str| {
+            if self.vehicle.as_deref().is_some_and(|v| v != r) {
+                return None;
+            }
+            self.uam.iter().find(|u| u.role == r)
+        };
+        [find("leader"), find("follower")]
     }
 
     /// The two UAMs' tables in role order (leader, follower); call after `validate`.

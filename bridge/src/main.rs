@@ -4,7 +4,7 @@
 //! force/torque sensors over the UDP frames of docs/BRIDGE.md. Realtime only.
 //!
 //!     uam-bridge-mavlink --instance X --params P --mode realtime --out DIR \
-//!         --bridge-config bridge.toml [--duration S] [loop flags]
+//!         --bridge-config bridge.toml [--vehicle leader|follower] [--duration S] [loop flags]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -31,11 +31,22 @@ struct Args {
     /// Stop after this many seconds (overrides the file's duration_s); default: until stopped.
     #[arg(long)]
     duration: Option<f64>,
+    /// Bring up and drive only this vehicle of the config (leader | follower; overrides the
+    /// file's `vehicle`): the plant side of one vehicle's own computer. Nothing of the other
+    /// vehicle (its services, sockets, threads) is opened.
+    #[arg(long)]
+    vehicle: Option<String>,
 }
 
 fn run(a: &Args) -> Result<End> {
     let p = a.lp.p.read_params().map_err(anyhow::Error::msg)?;
     let mut cfg = BridgeConfig::load(&a.bridge_config)?;
+    if let Some(v) = &a.vehicle {
+        cfg.vehicle = Some(v.clone());
+        cfg.validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", a.bridge_config.display()))
+            .context("--vehicle")?;
+    }
     if let Some(d) = a.duration {
         anyhow::ensure!(
             d.is_finite() && d > 0.0,

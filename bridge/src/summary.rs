@@ -16,12 +16,12 @@ use crate::slots::Reason;
 impl MavlinkBackend {
     pub fn summary(&self, failed: Option<&str>) -> BridgeSummary {
         let per = |i: usize| {
-            let u = &self.uam[i];
+            let u = self.uam[i].as_ref()?;
             let c = &u.sh.counters;
             let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
             let st = &self.stats[i];
             let t = u.sh.telem();
-            BridgeUamSummary {
+            Some(BridgeUamSummary {
                 role: Role::ALL[i].name(),
                 endpoint: u.endpoint.clone(),
                 system_id: u.cfg.system_id,
@@ -68,7 +68,7 @@ impl MavlinkBackend {
                 wrench_rejected: l(&c.wrench_rejected),
                 slot_busy: l(&c.slot_busy),
                 tx_skipped: l(&c.tx_skipped),
-            }
+            })
         };
         BridgeSummary {
             backend: "mavlink",
@@ -82,6 +82,7 @@ impl MavlinkBackend {
             },
             bringup_complete: self.started,
             bringup: self.log.clone(),
+            vehicle: self.cfg.vehicle.clone(),
             leader: per(0),
             follower: per(1),
         }
@@ -150,8 +151,14 @@ pub struct BridgeSummary {
     pub core: SummaryCore,
     pub bringup_complete: bool,
     pub bringup: Vec<String>,
-    pub leader: BridgeUamSummary,
-    pub follower: BridgeUamSummary,
+    /// The one vehicle this bridge served (`--vehicle`); none: both.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle: Option<String>,
+    /// Absent for a vehicle not served.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leader: Option<BridgeUamSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub follower: Option<BridgeUamSummary>,
 }
 
 impl BridgeSummary {
@@ -178,7 +185,7 @@ impl BridgeSummary {
                 None => String::new(),
             }
         );
-        for u in [&self.leader, &self.follower] {
+        for u in [&self.leader, &self.follower].into_iter().flatten() {
             s += &format!(
                 "  {:8} {}: commands {} applied, {} missing, {} rejected; setpoints sent {}, \
                  torque frames {}; rx hb {} att {} pos {} joints {} wrench {} (bad: mavlink crc {}, \

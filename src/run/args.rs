@@ -83,6 +83,11 @@ pub struct RunArgs {
     /// --plant mavlink: the bridge's TOML (endpoints, ids, limits; docs/BRIDGE.md).
     #[arg(long, required_if_eq("plant", "mavlink"))]
     pub bridge_config: Option<PathBuf>,
+    /// --plant mavlink: bring up and drive only this vehicle (leader | follower), with only its
+    /// controller: one vehicle's own computer. Nothing of the other vehicle is started, opened
+    /// or named.
+    #[arg(long, value_parser = ["leader", "follower"])]
+    pub vehicle: Option<String>,
     /// Realtime: a witness thread per CPU at SCHED_FIFO 90 wakes every this many us and
     /// records its own lateness, so a miss during which the machine itself stalled (kernel,
     /// interrupts, hypervisor steal) is told from one of ours; 0 turns the witnesses off.
@@ -134,6 +139,7 @@ impl RunArgs {
             plant: PlantKind::Sim,
             replay: None,
             bridge_config: None,
+            vehicle: None,
             log_every: 1,
             witness_us: 1000,
             no_plot: false,

@@ -87,8 +87,20 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if a.log_every == 0 {
         bail!("--log-every: 0 must be at least 1");
     }
+    if a.vehicle.is_some() && a.plant != PlantKind::Mavlink {
+        bail!("--vehicle picks one vehicle of a hardware bridge: add --plant mavlink");
+    }
+    // The one vehicle of this computer, if any: `--vehicle`, else the config's `vehicle`.
+    let mut vehicle = None;
     if let Some(f) = &a.bridge_config {
-        uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
+        let mut c = uam_bridge_mavlink::BridgeConfig::load(f).context("--bridge-config")?;
+        if let Some(v) = &a.vehicle {
+            c.vehicle = Some(v.clone());
+            c.validate()
+                .map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))
+                .context("--vehicle")?;
+        }
+        vehicle = c.vehicle;
     }
     // Only the built-in binaries that run are looked for (and built if missing).
     let found = binaries(a.bin_dir.as_deref(), &builtin(&a, bins))?;
@@ -196,6 +208,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             if let Some(f) = &a.bridge_config {
                 backend.extend(["--bridge-config".into(), path(f)]);
             }
+            if let Some(v) = &a.vehicle {
+                backend.extend(["--vehicle".into(), v.clone()]);
+            }
             if let Some(d) = a.scenario.duration {
                 backend.extend(["--duration".into(), s(&d)]);
             }
@@ -206,7 +221,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // follower is told nothing of the leader's, whatever program fills its slot.
     let [plant_bin, leader_bin, follower_bin] = bins;
     let role = |r: &str| vec!["--role".to_string(), r.to_string()];
-    let table: [ProcessSpec; 3] = [
+    let table: Vec<ProcessSpec> = vec![
         ProcessSpec {
             role: "plant",
             binary: plant_bin,
@@ -242,6 +257,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             ]),
         },
     ];
+    // One vehicle's computer (`--vehicle`): the plant side and that vehicle's controller only.
+    let table: Vec<ProcessSpec> = table
+        .into_iter()
+        .filter(|c| c.role == "plant" || vehicle.as_deref().is_none_or(|v| v == c.role))
+        .collect();
 
     ipc::install_signal_handlers();
     let what = match &trajectory {

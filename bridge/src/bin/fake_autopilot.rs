@@ -77,7 +77,13 @@ fn run(a: &Args) -> Result<()> {
     };
     let mut aps = Vec::new();
     let mut adapters = Vec::new();
-    for (i, u) in cfg.by_role().iter().enumerate() {
+    let mut roles = Vec::new();
+    for (i, u) in cfg.served().into_iter().enumerate() {
+        // A one-vehicle config (`vehicle`): play only that vehicle.
+        let Some(u) = u else {
+            continue;
+        };
+        roles.push(i);
         let mut fc = FakeConfig {
             system_id: u.system_id,
             component_id: u.component_id,
@@ -140,7 +146,7 @@ fn run(a: &Args) -> Result<()> {
             .collect();
         println!(
             "{}: {} setpoints received, {} torque frames; mode {main}.{sub}, {}; events: {}",
-            ["leader", "follower"][i],
+            ["leader", "follower"][roles[i]],
             r.setpoints.len(),
             adapters[i].torques().len(),
             if armed { "armed" } else { "disarmed" },

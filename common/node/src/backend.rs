@@ -41,6 +41,12 @@ pub trait Backend {
     fn lockstep_ok(&self) -> bool {
         true
     }
+    /// Which UAMs (leader, follower) this process serves. A hardware bridge on one vehicle's
+    /// own computer serves one: the loop then opens, waits for and publishes only that role's
+    /// services, and ignores the other entry of `begin_tick`'s states.
+    fn roles(&self) -> [bool; 2] {
+        [true, true]
+    }
     /// Bring-up before the loop (connect, handshake, arm), bounded by `timeout_ns`.
     fn start(&mut self, timeout_ns: u64) -> anyhow::Result<()> {
         let _ = timeout_ns;

@@ -41,9 +41,21 @@ pub struct LoopArgs {
     pub answer_timeout_ms: u64,
 }
 
+/// Per role (leader, follower) the state publisher and command subscriber; `None` for a role
+/// this process does not serve (`Backend::roles`): its services are never opened.
 struct Ports {
-    state: [Tx<StateV1>; 2],
-    command: [Rx<CommandV1>; 2],
+    state: [Option<Tx<StateV1>>; 2],
+    command: [Option<Rx<CommandV1>>; 2],
+}
+
+impl Ports {
+    fn serves(&self, i: usize) -> bool {
+        self.state[i].is_some()
+    }
+    /// The first role served: its state's `seq` and time stand for the tick.
+    fn first(&self) -> usize {
+        usize::from(!self.serves(0))
+    }
 }
 
 /// Why the loop ended.
@@ -89,11 +101,14 @@ impl Loop<'_> {
     fn publish(&mut self, states: &mut [StateV1; 2], last: bool) -> Result<()> {
         let stamp = now_ns();
         for (i, s) in states.iter_mut().enumerate() {
+            let Some(tx) = &self.ports.state[i] else {
+                continue;
+            };
             if last {
                 s.flags |= state_flags::LAST;
             }
             s.stamp_pub_ns = stamp;
-            self.ports.state[i].send(s)?;
+            tx.send(s)?;
             self.io.sent += 1;
         }
         self.newest = *states;
@@ -129,7 +144,7 @@ impl Loop<'_> {
         }
         io.rejected = rejected;
         let ticks = self.beat.ticks.load(Ordering::Relaxed);
-        let sim = self.newest[0].sim_time_ns;
+        let sim = self.newest[self.ports.first()].sim_time_ns;
         self.live
             .publish(now, ticks, sim, &mut self.stats, &io, ended);
     }
@@ -169,44 +184,43 @@ impl Loop<'_> {
             }
             let t0 = now_ns();
             let mut states = self.backend.begin_tick()?;
-            let seq = states[0].seq;
+            let seq = states[self.ports.first()].seq;
             self.publish(&mut states, self.last(k))?;
             let deadline = now_ns() + answer_ns;
             let mut got: [Option<CommandV1>; 2] = [None; 2];
             poll.reset();
             loop {
                 for (i, g) in got.iter_mut().enumerate() {
-                    if g.is_none() {
+                    if let (None, Some(port)) = (&g, &self.ports.command[i]) {
                         let late = &mut self.io.late_answers;
                         let received = &mut self.io.received;
                         let st = &mut self.backend.stats()[i];
                         let acc = &mut self.accepted[i];
-                        self.ports.command[i].drain(|c| {
-                            match c.validate(Role::ALL[i], n, *acc) {
-                                Err(r) => st.rejected.count(r),
-                                Ok(()) if c.state_seq == seq => {
-                                    *received += 1;
-                                    *g = Some(*c);
-                                    *acc = Some(c.seq);
-                                }
-                                Ok(()) => *late += 1,
+                        port.drain(|c| match c.validate(Role::ALL[i], n, *acc) {
+                            Err(r) => st.rejected.count(r),
+                            Ok(()) if c.state_seq == seq => {
+                                *received += 1;
+                                *g = Some(*c);
+                                *acc = Some(c.seq);
                             }
+                            Ok(()) => *late += 1,
                         })?;
                     }
                 }
-                if got.iter().all(Option::is_some) || now_ns() >= deadline || ipc::stop_requested()
-                {
+                let pending = (0..2).find(|&i| got[i].is_none() && self.ports.serves(i));
+                let Some(waiting) = pending.and_then(|i| self.ports.command[i].as_ref()) else {
+                    break;
+                };
+                if now_ns() >= deadline || ipc::stop_requested() {
                     break;
                 }
-                let waiting = if got[0].is_none() {
-                    &self.ports.command[0]
-                } else {
-                    &self.ports.command[1]
-                };
                 poll.idle(Some(waiting), deadline);
             }
             let t_ans = now_ns();
             for (i, g) in got.iter().enumerate() {
+                if !self.ports.serves(i) {
+                    continue;
+                }
                 if g.is_none() {
                     // Applied without its answer: from here on the run is not deterministic.
                     self.stats.note_divergence(Divergence {
@@ -264,13 +278,16 @@ impl Loop<'_> {
                 // Per role: whether an invalid command arrived (the first divergence's reason).
                 let mut rejected = [false; 2];
                 for (i, role) in Role::ALL.into_iter().enumerate() {
+                    let Some(port) = &self.ports.command[i] else {
+                        continue;
+                    };
                     let ans = &mut answered[i];
                     let c = &mut cmds[i];
                     let st = &mut self.backend.stats()[i];
                     let acc = self.accepted[i];
                     let received = &mut self.io.received;
                     let rej = &mut rejected[i];
-                    self.ports.command[i].drain(|m| match m.validate(role, n, acc) {
+                    port.drain(|m| match m.validate(role, n, acc) {
                         Err(r) => {
                             st.rejected.count(r);
                             *rej = true;
@@ -315,8 +332,9 @@ impl Loop<'_> {
                 }
             }
             let mut states = self.backend.begin_tick()?;
-            due = Some(states[0].seq);
-            sim_t = states[0].sim_time_ns;
+            let first = self.ports.first();
+            due = Some(states[first].seq);
+            sim_t = states[first].sim_time_ns;
             self.publish(&mut states, self.last(k))?;
             self.stats.record_compute(t0, now_ns());
             self.show(false);
@@ -324,7 +342,7 @@ impl Loop<'_> {
     }
 }
 
-/// Waits, bounded, until both controllers' ports are connected, so state 1 is not lost
+/// Waits, bounded, until the served controllers' ports are connected, so state 1 is not lost
 /// (history 0: a subscriber that connects later never sees earlier samples).
 fn handshake(ports: &Ports, timeout_ms: u64) -> Result<bool> {
     let until = now_ns() + timeout_ms * 1_000_000;
@@ -335,8 +353,9 @@ fn handshake(ports: &Ports, timeout_ms: u64) -> Result<bool> {
         let missing: Vec<&str> = Role::ALL
             .iter()
             .enumerate()
-            .filter(|(i, _)| {
-                ports.state[*i].subscribers() < 1 || ports.command[*i].publishers() < 1
+            .filter(|(i, _)| match (&ports.state[*i], &ports.command[*i]) {
+                (Some(s), Some(c)) => s.subscribers() < 1 || c.publishers() < 1,
+                _ => false,
             })
             .map(|(_, r)| r.name())
             .collect();
@@ -375,16 +394,22 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
     }
     let event = a.p.strategy == WaitStrategy::Event;
     let name = |r: Role, t: Topic| ipc::service_name(&a.p.instance, r, t);
-    let ports = Ports {
-        state: [
-            Tx::new(&node, &name(Role::Leader, Topic::State), event)?,
-            Tx::new(&node, &name(Role::Follower, Topic::State), event)?,
-        ],
-        command: [
-            Rx::new(&node, &name(Role::Leader, Topic::Command), event)?,
-            Rx::new(&node, &name(Role::Follower, Topic::Command), event)?,
-        ],
+    let serves = backend.roles();
+    anyhow::ensure!(
+        serves.iter().any(|s| *s),
+        "the {} backend serves no UAM",
+        backend.name()
+    );
+    let mut ports = Ports {
+        state: [None, None],
+        command: [None, None],
     };
+    for (i, role) in Role::ALL.into_iter().enumerate() {
+        if serves[i] {
+            ports.state[i] = Some(Tx::new(&node, &name(role, Topic::State), event)?);
+            ports.command[i] = Some(Rx::new(&node, &name(role, Topic::Command), event)?);
+        }
+    }
     // The launcher's heartbeat: a thread (normal scheduling, started before the loop goes
     // FIFO) prints the loop's tick count twice a second; the loop only bumps an atomic.
     let beat = Arc::new(Heartbeat::default());

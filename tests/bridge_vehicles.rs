@@ -1,0 +1,178 @@
+//! One vehicle per computer: two single-vehicle bridges side by side, each `uam run --plant
+//! mavlink` of its own (own instance, own controller process, own fake autopilot on ports of
+//! its own), as the leader's and the follower's companion computers would run them. The
+//! follower's side must never open or name a leader service.
+
+mod support;
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use support::{check, instance, json, out_dir, UAM};
+
+/// `bridge/examples/loopback.toml` with its ports moved to a block of this test's own.
+fn moved_config(base: u16) -> String {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
+    )
+    .unwrap();
+    let mut out = text.clone();
+    for (old, off) in [
+        ("24540", 0),
+        ("24541", 1),
+        ("24600", 10),
+        ("24601", 11),
+        ("24602", 12),
+        ("24610", 20),
+        ("24611", 21),
+        ("24612", 22),
+    ] {
+        out = out.replace(old, &(base + off).to_string());
+    }
+    assert_ne!(out, text);
+    out
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let f = dir.join(name);
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+/// Starts a fake autopilot process for `cfg`; returns it and its stdout lines.
+fn fake(
+    cfg: &Path,
+) -> (
+    std::process::Child,
+    std::io::Lines<std::io::BufReader<std::process::ChildStdout>>,
+) {
+    let bin = Path::new(UAM).parent().unwrap();
+    let mut f = Command::new(bin.join("uam-fake-autopilot"))
+        .args(["--bridge-config", cfg.to_str().unwrap(), "--duration", "60"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("uam-fake-autopilot (cargo build --release --workspace)");
+    let mut lines = std::io::BufReader::new(f.stdout.take().unwrap()).lines();
+    let ready = lines.next().unwrap().unwrap();
+    assert!(ready.starts_with("ready uam-fake-autopilot"), "{ready}");
+    (f, lines)
+}
+
+/// Setpoints the fake received for `role`, from its report line.
+fn setpoints(report: &[String], role: &str) -> usize {
+    let line = report
+        .iter()
+        .find(|l| l.starts_with(&format!("{role}:")))
+        .unwrap_or_else(|| panic!("no {role} line in {report:?}"));
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
+    let work = out_dir("vehicles-cfg");
+    let base = 20_000 + (std::process::id() % 200) as u16 * 50;
+    // The leader's computer: the full config and `--vehicle leader`.
+    let cfg_l = write(&work, "leader.toml", &moved_config(base));
+    // The follower's computer: a config of its own vehicle only (no leader table at all), on
+    // other ports, saying `vehicle = "follower"` itself (no flag).
+    let full = moved_config(base + 25);
+    let (head, tables) = full.split_at(full.find("[[uam]]").unwrap());
+    let follower_table = &tables[tables.rfind("[[uam]]").unwrap()..];
+    assert!(follower_table.contains("role = \"follower\"") && !follower_table.contains("leader"));
+    let cfg_f = write(
+        &work,
+        "follower.toml",
+        &format!("vehicle = \"follower\"\n{head}{follower_table}"),
+    );
+    let (mut fake_l, lines_l) = fake(&cfg_l);
+    let (mut fake_f, lines_f) = fake(&cfg_f);
+    let run = |role: &str, cfg: &Path, extra: &[&str]| {
+        let out = out_dir(&format!("vehicles-{role}"));
+        let inst = instance(&format!("veh_{role}"));
+        let mut args = vec![
+            "run",
+            "--no-plot",
+            "--instance",
+            &inst,
+            "--out",
+            out.to_str().unwrap(),
+            "--plant",
+            "mavlink",
+            "--bridge-config",
+            cfg.to_str().unwrap(),
+            "--mode",
+            "realtime",
+            "--duration",
+            "3",
+        ];
+        args.extend_from_slice(extra);
+        let child = Command::new(UAM)
+            .args(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("uam runs");
+        (out, child)
+    };
+    // Side by side: both computers' runs at once.
+    let (out_l, child_l) = run("leader", &cfg_l, &["--vehicle", "leader"]);
+    let (out_f, child_f) = run("follower", &cfg_f, &[]);
+    let o_l = child_l.wait_with_output().unwrap();
+    let o_f = child_f.wait_with_output().unwrap();
+    for f in [&mut fake_l, &mut fake_f] {
+        // SAFETY: kill(2) on our own child: SIGTERM makes the fake print what it received.
+        unsafe { libc::kill(f.id() as libc::pid_t, libc::SIGTERM) };
+    }
+    let report_l: Vec<String> = lines_l.map_while(Result::ok).collect();
+    let report_f: Vec<String> = lines_f.map_while(Result::ok).collect();
+    let _ = (fake_l.wait(), fake_f.wait());
+    check(&o_l, "the leader's computer");
+    check(&o_f, "the follower's computer");
+    for (role, other, out, report) in [
+        ("leader", "follower", &out_l, &report_l),
+        ("follower", "leader", &out_f, &report_f),
+    ] {
+        let s = json(&out.join("summary.json"));
+        assert_eq!(s["backend"], "mavlink");
+        assert_eq!(s["vehicle"], role, "{s}");
+        assert_eq!(s["bringup_complete"], true, "{s}");
+        assert_eq!(s["periods"], 3000, "{s}");
+        assert!(s[role]["accepted"].as_u64().unwrap() > 2000, "{s}");
+        assert!(
+            s.get(other).is_none(),
+            "{role}'s bridge reports a {other}: {s}"
+        );
+        // Setpoints streamed to this computer's vehicle: about 250 Hz for 3 s.
+        let n = setpoints(report, role);
+        assert!(n >= 600, "{role}: {n} setpoints");
+        // Two processes: the bridge and this vehicle's controller.
+        let p = json(&out.join("processes.json"));
+        let names: Vec<&str> = p["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["uam-bridge-mavlink", &format!("uam-{role}")[..]]);
+        // The instance's services: this vehicle's state and command (and the plant's stats),
+        // nothing that names the other vehicle.
+        let services = std::fs::read_to_string(out.join("services.json")).unwrap();
+        assert!(services.contains(&format!("{role}/state")), "{services}");
+        assert!(services.contains(&format!("{role}/command")), "{services}");
+        assert!(
+            !services.contains(other),
+            "{role}'s instance names {other}: {services}"
+        );
+        // Nor do its bridge's log lines.
+        let log = std::fs::read_to_string(out.join("logs/uam-bridge-mavlink.log")).unwrap();
+        assert!(!log.contains(other), "{log}");
+    }
+    // The follower's computer's fake played only the follower (its config has no leader).
+    assert!(
+        !report_f.iter().any(|l| l.starts_with("leader:")),
+        "{report_f:?}"
+    );
+}
