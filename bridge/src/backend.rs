@@ -34,6 +34,7 @@ use crate::frames;
 use crate::link::Link;
 use crate::mavframe::Parsed;
 use crate::rx::{arm_rx, handle_mavlink, wrench_rx};
+use crate::signing::Signing;
 use crate::slots::{inc, Confirm, Joints, Reason, Setpoint, Shared, Telem, Wrench};
 use crate::tx::{normalise, Sender};
 
@@ -106,6 +107,10 @@ impl MavlinkBackend {
         }
         let model = UamModel::new(params);
         let stop = Arc::new(AtomicBool::new(false));
+        let key = match &cfg.signing {
+            Some(sc) => Some(sc.load_key().map_err(BridgeError::Config)?),
+            None => None,
+        };
         let mut uam: [Option<Uam>; 2] = [None, None];
         for (i, c) in cfg.served().into_iter().enumerate() {
             // A vehicle this process does not serve (`vehicle`): nothing of it is opened.
@@ -119,7 +124,12 @@ impl MavlinkBackend {
                 c.own_system_id.unwrap_or(c.system_id),
                 c.own_component_id,
             )
-            .map_err(io_err(format!("{r}: {}", c.mavlink)))?;
+            .map_err(io_err(format!("{r}: {}", c.mavlink)))?
+            // One signing state per link: its own timestamps and streams.
+            .with_signing(key.map(|k| {
+                let sc = cfg.signing.as_ref().expect("key from it");
+                Arc::new(Signing::new(k, sc.link_id, sc.accept_unsigned))
+            }));
             let bind = |a: &str| -> Result<UdpSocket, BridgeError> {
                 let addr = resolve(a).map_err(BridgeError::Config)?;
                 let s = UdpSocket::bind(addr).map_err(io_err(format!("{r}: bind {a}")))?;

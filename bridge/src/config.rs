@@ -71,6 +71,9 @@ pub struct BridgeConfig {
     pub bringup: Bringup,
     #[serde(default)]
     pub failsafe: Failsafe,
+    /// MAVLink 2 message signing of the autopilot links (none: off).
+    #[serde(default)]
+    pub signing: Option<SigningConfig>,
     /// Serve only this vehicle ("leader" or "follower"; `--vehicle` overrides): the bridge of
     /// one vehicle's own computer. Only its `[[uam]]` table is needed and read; the other
     /// vehicle's services, sockets and threads never exist. None: both vehicles.
@@ -131,6 +134,55 @@ pub struct Failsafe {
     pub on_finish: bool,
     /// How long finish() waits for the action's COMMAND_ACK, ms.
     pub finish_wait_ms: u64,
+}
+
+/// MAVLink 2 message signing (mavlink.io, "Message Signing"; `crate::signing`): the secret
+/// key shared with the autopilots (set it there too: PX4 and ArduPilot keep it in their own
+/// storage, e.g. with a ground station's "setup signing"). Exactly one of `key` and `key_file`.
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningConfig {
+    /// The 32-byte key as 64 hex digits or 44 base64 characters. Never written out or logged.
+    #[serde(default, skip_serializing)]
+    pub key: Option<String>,
+    /// A file holding the key in the same form (keep it readable by this user only).
+    #[serde(default)]
+    pub key_file: Option<std::path::PathBuf>,
+    /// Our link id in the signature (0 .. 255), one per link of the autopilot.
+    #[serde(default = "d_link_id")]
+    pub link_id: u8,
+    /// Also accept unsigned frames (migration only: an attacker's frames are then accepted).
+    #[serde(default)]
+    pub accept_unsigned: bool,
+}
+
+impl std::fmt::Debug for SigningConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SigningConfig")
+            .field("key", &self.key.as_ref().map(|_| "<not shown>"))
+            .field("key_file", &self.key_file)
+            .field("link_id", &self.link_id)
+            .field("accept_unsigned", &self.accept_unsigned)
+            .finish()
+    }
+}
+
+impl SigningConfig {
+    /// The 32-byte key (from `key` or read from `key_file`); errors never contain it.
+    pub fn load_key(&self) -> Result<[u8; 32], String> {
+        match (&self.key, &self.key_file) {
+            (Some(k), None) => {
+                crate::signing::parse_key(k).map_err(|e| format!("signing.key: {e}"))
+            }
+            (None, Some(f)) => {
+                let text = std::fs::read_to_string(f)
+                    .map_err(|e| format!("signing.key_file: {}: {e}", f.display()))?;
+                crate::signing::parse_key(&text)
+                    .map_err(|e| format!("signing.key_file: {}: {e}", f.display()))
+            }
+            _ => Err("signing: give exactly one of key and key_file".into()),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -202,6 +254,9 @@ fn d_one() -> u8 {
 }
 fn d_own_comp() -> u8 {
     191
+}
+fn d_link_id() -> u8 {
+    1
 }
 
 impl Default for Timeouts {
@@ -359,6 +414,9 @@ impl BridgeConfig {
         }
         if !(f.hover_hold_s.is_finite() && (0.0..=30.0).contains(&f.hover_hold_s)) {
             return Err("failsafe.hover_hold_s must be in 0 .. 30".into());
+        }
+        if let Some(sc) = &self.signing {
+            sc.load_key()?;
         }
         let only = match self.vehicle.as_deref() {
             None => None,
@@ -526,5 +584,47 @@ wrench = { listen = "127.0.0.1:15612", sensor_rpy_deg = [0.0, 0.0, 90.0] }
             .unwrap_err()
             .to_string();
         assert!(e.contains("watchdog_ms"), "{e}");
+    }
+
+    #[test]
+    fn signing_key_from_text_or_file_never_shown() {
+        let hex = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
+        let with = |t: &str| EXAMPLE.replace("[timeouts]", &format!("{t}\n[timeouts]"));
+        let c = BridgeConfig::from_toml(&with(&format!("[signing]\nkey = \"{hex}\"")), "x.toml")
+            .unwrap();
+        let s = c.signing.as_ref().unwrap();
+        assert_eq!(s.load_key().unwrap()[1], 0x11);
+        assert_eq!(s.link_id, 1);
+        assert!(!s.accept_unsigned);
+        // Neither Debug nor serialising shows it.
+        assert!(!format!("{c:?}").contains("aabbcc"), "{c:?}");
+        assert!(!serde_json::to_string(&c).unwrap().contains("aabbcc"));
+        // From a file.
+        let f = std::env::temp_dir().join(format!("uam-key-{}", std::process::id()));
+        std::fs::write(&f, format!("{hex}\n")).unwrap();
+        let t = with(&format!(
+            "[signing]\nkey_file = \"{}\"\nlink_id = 9",
+            f.display()
+        ));
+        let c = BridgeConfig::from_toml(&t, "x.toml").unwrap();
+        assert_eq!(c.signing.as_ref().unwrap().load_key().unwrap()[31], 0xff);
+        assert_eq!(c.signing.as_ref().unwrap().link_id, 9);
+        let _ = std::fs::remove_file(&f);
+        // A bad key is a one-line error that does not repeat it; both or neither is an error.
+        let e = BridgeConfig::from_toml(&with("[signing]\nkey = \"hunter2hunter2\""), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("x.toml: signing.key: expected 32 bytes"),
+            "{e}"
+        );
+        assert!(!e.contains("hunter2"), "{e}");
+        let e = BridgeConfig::from_toml(
+            &with(&format!("[signing]\nkey = \"{hex}\"\nkey_file = \"/k\"")),
+            "x.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("exactly one of key and key_file"), "{e}");
     }
 }

@@ -39,7 +39,7 @@ pub enum Parsed {
     BadSignature,
 }
 
-/// Serialises `msg` as one MAVLink 2 frame into `buf`, signed if `signing` says so; returns
+/// Serialises `msg` as one MAVLink 2 frame into `buf`, signed when `signing` is given; returns
 /// its length. No allocation.
 pub fn encode(
     header: MavHeader,
@@ -49,7 +49,7 @@ pub fn encode(
 ) -> usize {
     let id = msg.message_id();
     let n = msg.ser(MavlinkVersion::V2, &mut buf[V2_HEADER..V2_HEADER + 255]);
-    let signed = signing.is_some_and(Signing::signs_outgoing);
+    let signed = signing.is_some();
     buf[0] = STX_V2;
     buf[1] = n as u8;
     buf[2] = if signed { IFLAG_SIGNED } else { 0 };
@@ -62,7 +62,7 @@ pub fn encode(
     let crc = calculate_crc(&buf[1..end], MavMessage::extra_crc(id));
     buf[end..end + 2].copy_from_slice(&crc.to_le_bytes());
     match signing {
-        Some(s) if signed => {
+        Some(s) => {
             s.sign(&mut buf[..end + 2 + SIGNATURE_LEN]);
             end + 2 + SIGNATURE_LEN
         }

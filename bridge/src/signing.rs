@@ -108,10 +108,6 @@ impl Signing {
         }
     }
 
-    pub fn signs_outgoing(&self) -> bool {
-        true
-    }
-
     /// Fills the last 13 bytes of `f` (a frame with the signed flag set and its CRC written):
     /// link id, a fresh timestamp, the signature.
     pub fn sign(&self, f: &mut [u8]) {

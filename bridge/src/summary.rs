@@ -81,6 +81,7 @@ impl MavlinkBackend {
                 diverged: false,
             },
             bringup_complete: self.started,
+            signing: self.cfg.signing.is_some(),
             bringup: self.log.clone(),
             vehicle: self.cfg.vehicle.clone(),
             leader: per(0),
@@ -150,6 +151,9 @@ pub struct BridgeSummary {
     #[serde(flatten)]
     pub core: SummaryCore,
     pub bringup_complete: bool,
+    /// MAVLink 2 signing was on (each UAM's `mavlink_unsigned`, `mavlink_bad_signature` count
+    /// what it dropped).
+    pub signing: bool,
     pub bringup: Vec<String>,
     /// The one vehicle this bridge served (`--vehicle`); none: both.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -96,7 +96,13 @@ fn run(a: &Args) -> Result<()> {
             Endpoint::Out(addr) => fc.bind = addr,
             Endpoint::In(addr) => fc.connect = Some(reachable(addr)),
         }
-        let ap = FakeAutopilot::spawn(fc).with_context(|| format!("{}: {}", u.role, u.mavlink))?;
+        // With the bridge's signing on, the fake signs too, with the same key (link id 0).
+        let key = match &cfg.signing {
+            Some(sc) => Some((sc.load_key().map_err(anyhow::Error::msg)?, 0u8)),
+            None => None,
+        };
+        let ap = FakeAutopilot::spawn_signed(fc, key)
+            .with_context(|| format!("{}: {}", u.role, u.mavlink))?;
         let n_joints = params.as_ref().map_or(2, |p| p.n_joints()) as u16;
         let mut ad = FakeAdapter::bind(
             resolve(&u.arm.send_to).map_err(anyhow::Error::msg)?,
