@@ -8,6 +8,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::signing::SigningConfig;
+
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("{path}: {source}")]
@@ -136,55 +138,6 @@ pub struct Failsafe {
     pub finish_wait_ms: u64,
 }
 
-/// MAVLink 2 message signing (mavlink.io, "Message Signing"; `crate::signing`): the secret
-/// key shared with the autopilots (set it there too: PX4 and ArduPilot keep it in their own
-/// storage, e.g. with a ground station's "setup signing"). Exactly one of `key` and `key_file`.
-#[derive(Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SigningConfig {
-    /// The 32-byte key as 64 hex digits or 44 base64 characters. Never written out or logged.
-    #[serde(default, skip_serializing)]
-    pub key: Option<String>,
-    /// A file holding the key in the same form (keep it readable by this user only).
-    #[serde(default)]
-    pub key_file: Option<std::path::PathBuf>,
-    /// Our link id in the signature (0 .. 255), one per link of the autopilot.
-    #[serde(default = "d_link_id")]
-    pub link_id: u8,
-    /// Also accept unsigned frames (migration only: an attacker's frames are then accepted).
-    #[serde(default)]
-    pub accept_unsigned: bool,
-}
-
-impl std::fmt::Debug for SigningConfig {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SigningConfig")
-            .field("key", &self.key.as_ref().map(|_| "<not shown>"))
-            .field("key_file", &self.key_file)
-            .field("link_id", &self.link_id)
-            .field("accept_unsigned", &self.accept_unsigned)
-            .finish()
-    }
-}
-
-impl SigningConfig {
-    /// The 32-byte key (from `key` or read from `key_file`); errors never contain it.
-    pub fn load_key(&self) -> Result<[u8; 32], String> {
-        match (&self.key, &self.key_file) {
-            (Some(k), None) => {
-                crate::signing::parse_key(k).map_err(|e| format!("signing.key: {e}"))
-            }
-            (None, Some(f)) => {
-                let text = std::fs::read_to_string(f)
-                    .map_err(|e| format!("signing.key_file: {}: {e}", f.display()))?;
-                crate::signing::parse_key(&text)
-                    .map_err(|e| format!("signing.key_file: {}: {e}", f.display()))
-            }
-            _ => Err("signing: give exactly one of key and key_file".into()),
-        }
-    }
-}
-
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UamConfig {
@@ -254,9 +207,6 @@ fn d_one() -> u8 {
 }
 fn d_own_comp() -> u8 {
     191
-}
-fn d_link_id() -> u8 {
-    1
 }
 
 impl Default for Timeouts {

@@ -10,12 +10,14 @@
 //! stream (link id, system, component); the first frame of a new stream must not be more than
 //! a minute behind our own timestamp (the newest of the clock and every accepted timestamp).
 //! Unsigned frames (and MAVLink 1) are rejected unless `accept_unsigned`. The key is never
-//! printed (`Debug` shows its length only).
+//! printed (`Debug` shows its length only). [`SigningConfig`] is the bridge config's
+//! `[signing]` table.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::{SystemTime, UNIX_EPOCH};
 
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 /// link id + timestamp + signature.
@@ -227,6 +229,56 @@ fn base64_decode(t: &str) -> Option<Vec<u8>> {
     Some(out)
 }
 
+/// MAVLink 2 message signing (mavlink.io, "Message Signing"; `crate::signing`): the secret
+/// key shared with the autopilots (set it there too: PX4 and ArduPilot keep it in their own
+/// storage, e.g. with a ground station's "setup signing"). Exactly one of `key` and `key_file`.
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningConfig {
+    /// The 32-byte key as 64 hex digits or 44 base64 characters. Never written out or logged.
+    #[serde(default, skip_serializing)]
+    pub key: Option<String>,
+    /// A file holding the key in the same form (keep it readable by this user only).
+    #[serde(default)]
+    pub key_file: Option<std::path::PathBuf>,
+    /// Our link id in the signature (0 .. 255), one per link of the autopilot.
+    #[serde(default = "d_link_id")]
+    pub link_id: u8,
+    /// Also accept unsigned frames (migration only: an attacker's frames are then accepted).
+    #[serde(default)]
+    pub accept_unsigned: bool,
+}
+
+impl std::fmt::Debug for SigningConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SigningConfig")
+            .field("key", &self.key.as_ref().map(|_| "<not shown>"))
+            .field("key_file", &self.key_file)
+            .field("link_id", &self.link_id)
+            .field("accept_unsigned", &self.accept_unsigned)
+            .finish()
+    }
+}
+
+impl SigningConfig {
+    /// The 32-byte key (from `key` or read from `key_file`); errors never contain it.
+    pub fn load_key(&self) -> Result<[u8; 32], String> {
+        match (&self.key, &self.key_file) {
+            (Some(k), None) => parse_key(k).map_err(|e| format!("signing.key: {e}")),
+            (None, Some(f)) => {
+                let text = std::fs::read_to_string(f)
+                    .map_err(|e| format!("signing.key_file: {}: {e}", f.display()))?;
+                parse_key(&text).map_err(|e| format!("signing.key_file: {}: {e}", f.display()))
+            }
+            _ => Err("signing: give exactly one of key and key_file".into()),
+        }
+    }
+}
+
+fn d_link_id() -> u8 {
+    1
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,6 +366,37 @@ mod tests {
         assert!(ts(&b) > ts(&a));
         // Roughly now: within a day of the clock.
         assert!(ts(&a).abs_diff(clock_timestamp()) < 8_640_000_000);
+    }
+
+    /// A signed HEARTBEAT made by pymavlink 2.4.50 (the reference implementation): key bytes
+    /// 0..32, link id 3, timestamp 0x0123456789, system 1, component 1, sequence 42.
+    const PYMAVLINK_HEARTBEAT: &str =
+        "fd0901002a010100000000000600020c510403b99e03896745230100fc069e0444f2";
+
+    fn unhex(t: &str) -> Vec<u8> {
+        (0..t.len() / 2)
+            .map(|k| u8::from_str_radix(&t[2 * k..2 * k + 2], 16).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn agrees_with_the_reference_implementation() {
+        let f = unhex(PYMAVLINK_HEARTBEAT);
+        let mut key = [0u8; 32];
+        for (k, b) in key.iter_mut().enumerate() {
+            *b = k as u8;
+        }
+        let n = f.len();
+        assert_eq!(
+            signature(&key, &f),
+            f[n - 6..],
+            "the signature pymavlink made"
+        );
+        // Its CRC and framing hold; with signing on, only its age (2015) is refused.
+        let mut v = Vec::new();
+        decode(&f, None, |p| v.push(matches!(p, Parsed::Message(..))));
+        assert_eq!(v, [true]);
+        assert_eq!(verdicts(&f, &Signing::new(key, 1, false)), ["signature"]);
     }
 
     #[test]
