@@ -121,15 +121,6 @@ impl Link {
         self.socket.send_to(&buf[..n], dest)?;
         Ok(true)
     }
-
-    /// Sends raw bytes to the peer (tests inject corrupted or foreign frames with it).
-    pub fn send_raw(&self, bytes: &[u8]) -> io::Result<bool> {
-        let Some(dest) = self.peer() else {
-            return Ok(false);
-        };
-        self.socket.send_to(bytes, dest)?;
-        Ok(true)
-    }
 }
 
 impl LinkReader {
