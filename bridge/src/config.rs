@@ -279,7 +279,12 @@ impl Endpoint {
 
 impl BridgeConfig {
     pub fn from_toml(text: &str, origin: &str) -> Result<BridgeConfig, ConfigError> {
-        let c: BridgeConfig = toml::from_str(text).map_err(|e| {
+        BridgeConfig::parse(text, origin, None)
+    }
+
+    /// `dir`: where a relative `signing.key_file` is (the config file's folder).
+    fn parse(text: &str, origin: &str, dir: Option<&Path>) -> Result<BridgeConfig, ConfigError> {
+        let mut c: BridgeConfig = toml::from_str(text).map_err(|e| {
             // toml's messages span lines; keep one line.
             let msg = e.message().replace('\n', " ");
             match e.span() {
@@ -290,6 +295,11 @@ impl BridgeConfig {
                 None => ConfigError::Parse(format!("{origin}: {msg}")),
             }
         })?;
+        if let (Some(d), Some(f)) = (dir, c.signing.as_mut().and_then(|s| s.key_file.as_mut())) {
+            if f.is_relative() {
+                *f = d.join(&*f);
+            }
+        }
         c.validate()
             .map_err(|e| ConfigError::Invalid(format!("{origin}: {e}")))?;
         Ok(c)
@@ -300,7 +310,7 @@ impl BridgeConfig {
             path: path.display().to_string(),
             source,
         })?;
-        BridgeConfig::from_toml(&text, &path.display().to_string())
+        BridgeConfig::parse(&text, &path.display().to_string(), path.parent())
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -559,6 +569,15 @@ wrench = { listen = "127.0.0.1:15612", sensor_rpy_deg = [0.0, 0.0, 90.0] }
         let c = BridgeConfig::from_toml(&t, "x.toml").unwrap();
         assert_eq!(c.signing.as_ref().unwrap().load_key().unwrap()[31], 0xff);
         assert_eq!(c.signing.as_ref().unwrap().link_id, 9);
+        // Relative to the config file's folder.
+        let dir = std::env::temp_dir().join(format!("uam-keydir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("mav.key"), hex).unwrap();
+        let cf = dir.join("bridge.toml");
+        std::fs::write(&cf, with("[signing]\nkey_file = \"mav.key\"")).unwrap();
+        let c = BridgeConfig::load(&cf).unwrap();
+        assert_eq!(c.signing.unwrap().key_file.unwrap(), dir.join("mav.key"));
+        let _ = std::fs::remove_dir_all(&dir);
         let _ = std::fs::remove_file(&f);
         // A bad key is a one-line error that does not repeat it; both or neither is an error.
         let e = BridgeConfig::from_toml(&with("[signing]\nkey = \"hunter2hunter2\""), "x.toml")

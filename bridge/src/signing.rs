@@ -238,7 +238,8 @@ pub struct SigningConfig {
     /// The 32-byte key as 64 hex digits or 44 base64 characters. Never written out or logged.
     #[serde(default, skip_serializing)]
     pub key: Option<String>,
-    /// A file holding the key in the same form (keep it readable by this user only).
+    /// A file holding the key in the same form (keep it readable by this user only); a
+    /// relative path is relative to the config file's folder.
     #[serde(default)]
     pub key_file: Option<std::path::PathBuf>,
     /// Our link id in the signature (0 .. 255), one per link of the autopilot.
