@@ -31,9 +31,11 @@ use uam_rt::now_ns;
 use crate::config::{resolve, BridgeConfig, Endpoint, FailsafeAction, UamConfig};
 use crate::error::{io_err, BridgeError};
 use crate::frames;
-use crate::link::{Link, Received};
+use crate::link::Link;
+use crate::mavframe::Parsed;
 use crate::rx::{arm_rx, handle_mavlink, wrench_rx};
-use crate::slots::{inc, Joints, Reason, Setpoint, Shared, Telem, Wrench};
+use crate::signing::Signing;
+use crate::slots::{inc, Confirm, Joints, Reason, Setpoint, Shared, Telem, Wrench};
 use crate::tx::{normalise, Sender};
 
 /// The loop's private copy of the last values read from the slots.
@@ -58,6 +60,8 @@ pub(crate) struct Uam {
     pub(crate) stale: u64,
     pub(crate) failsafe_tick: Option<u64>,
     pub(crate) data: Box<UamData>,
+    /// What the HEARTBEAT must still confirm after the bring-up.
+    pub(crate) confirm: Confirm,
 }
 
 /// Addresses the backend bound (for tests and logs).
@@ -75,7 +79,8 @@ pub struct MavlinkBackend {
     pub(crate) arm_length: f64,
     pub(crate) stale_periods: u64,
     pub(crate) model: UamModel,
-    pub(crate) uam: [Uam; 2],
+    /// Per role (leader, follower); `None` for a vehicle this bridge does not serve.
+    pub(crate) uam: [Option<Uam>; 2],
     pub(crate) stop: Arc<AtomicBool>,
     pub(crate) threads: Vec<JoinHandle<()>>,
     pub(crate) stats: [PortStats; 2],
@@ -102,9 +107,16 @@ impl MavlinkBackend {
         }
         let model = UamModel::new(params);
         let stop = Arc::new(AtomicBool::new(false));
-        let roles = cfg.by_role();
-        let mut uams = Vec::with_capacity(2);
-        for (i, c) in roles.iter().enumerate() {
+        let key = match &cfg.signing {
+            Some(sc) => Some(sc.load_key().map_err(BridgeError::Config)?),
+            None => None,
+        };
+        let mut uam: [Option<Uam>; 2] = [None, None];
+        for (i, c) in cfg.served().into_iter().enumerate() {
+            // A vehicle this process does not serve (`vehicle`): nothing of it is opened.
+            let Some(c) = c else {
+                continue;
+            };
             let r = Role::ALL[i].name();
             let ep = Endpoint::parse(&c.mavlink).map_err(BridgeError::Config)?;
             let link = Link::open(
@@ -112,7 +124,12 @@ impl MavlinkBackend {
                 c.own_system_id.unwrap_or(c.system_id),
                 c.own_component_id,
             )
-            .map_err(io_err(format!("{r}: {}", c.mavlink)))?;
+            .map_err(io_err(format!("{r}: {}", c.mavlink)))?
+            // One signing state per link: its own timestamps and streams.
+            .with_signing(key.map(|k| {
+                let sc = cfg.signing.as_ref().expect("key from it");
+                Arc::new(Signing::new(k, sc.link_id, sc.accept_unsigned))
+            }));
             let bind = |a: &str| -> Result<UdpSocket, BridgeError> {
                 let addr = resolve(a).map_err(BridgeError::Config)?;
                 let s = UdpSocket::bind(addr).map_err(io_err(format!("{r}: bind {a}")))?;
@@ -131,8 +148,8 @@ impl MavlinkBackend {
             )
             .to_rotation_matrix()
             .into_inner();
-            uams.push(Uam {
-                cfg: (*c).clone(),
+            uam[i] = Some(Uam {
+                cfg: c.clone(),
                 endpoint: c.mavlink.clone(),
                 link: Arc::new(link),
                 arm: Arc::new(arm),
@@ -144,10 +161,9 @@ impl MavlinkBackend {
                 stale: 0,
                 failsafe_tick: None,
                 data: Box::new(UamData::new(&model)),
+                confirm: Confirm::default(),
             });
         }
-        let follower = uams.pop().expect("two");
-        let leader = uams.pop().expect("two");
         let mut b = MavlinkBackend {
             period_ns: params.control_period_ns(),
             n_joints,
@@ -157,7 +173,7 @@ impl MavlinkBackend {
                 .unwrap_or(params.timing.stale_periods)
                 .max(1) as u64,
             model,
-            uam: [leader, follower],
+            uam,
             stop,
             threads: Vec::new(),
             stats: [PortStats::default(); 2],
@@ -172,8 +188,19 @@ impl MavlinkBackend {
         Ok(b)
     }
 
+    /// The UAM of role index `i`; only for a role this bridge serves.
+    pub(crate) fn u(&self, i: usize) -> &Uam {
+        self.uam[i].as_ref().expect("a served role")
+    }
+
+    /// The role indices this bridge serves (both, or the one of `vehicle`).
+    pub fn served(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..2).filter(|&i| self.uam[i].is_some())
+    }
+
+    /// Panics for a role this bridge does not serve (tests and the bring-up only).
     pub fn local_addrs(&self, role: Role) -> LocalAddrs {
-        let u = &self.uam[role.index()];
+        let u = self.u(role.index());
         let any: SocketAddr = "0.0.0.0:0".parse().expect("literal");
         LocalAddrs {
             mavlink: u.link.local_addr().unwrap_or(any),
@@ -182,8 +209,9 @@ impl MavlinkBackend {
         }
     }
 
+    /// Panics for a role this bridge does not serve.
     pub fn shared(&self, role: Role) -> &Shared {
-        &self.uam[role.index()].sh
+        &self.u(role.index()).sh
     }
 
     /// Bring-up log lines (also printed to stderr).
@@ -194,7 +222,9 @@ impl MavlinkBackend {
     fn spawn(&mut self) -> Result<(), BridgeError> {
         for i in 0..2 {
             let r = Role::ALL[i].name();
-            let u = &self.uam[i];
+            let Some(u) = &self.uam[i] else {
+                continue;
+            };
             let spawn = |name: String, f: Box<dyn FnOnce() + Send>| {
                 std::thread::Builder::new()
                     .name(name.clone())
@@ -211,12 +241,15 @@ impl MavlinkBackend {
             self.threads.push(spawn(
                 format!("{r}-mav-rx"),
                 Box::new(move || {
+                    let c = &sh.counters;
                     while !stop.load(Ordering::Relaxed) {
-                        match reader.recv() {
-                            Received::Message(h, m) => handle_mavlink(&sh, ids, h, &m),
-                            Received::Timeout => {}
-                            Received::Malformed => inc(&sh.counters.mavlink_malformed),
-                        }
+                        reader.recv(|p| match p {
+                            Parsed::Message(h, m) => handle_mavlink(&sh, ids, h, &m),
+                            Parsed::BadCrc => inc(&c.mavlink_bad_crc),
+                            Parsed::Malformed => inc(&c.mavlink_malformed),
+                            Parsed::Unsigned => inc(&c.mavlink_unsigned),
+                            Parsed::BadSignature => inc(&c.mavlink_bad_signature),
+                        });
                     }
                 }),
             )?);
@@ -263,7 +296,9 @@ impl MavlinkBackend {
     fn refresh(&mut self, i: usize, now: u64) {
         let to = &self.cfg.timeouts;
         let ms = 1_000_000u64;
-        let u = &mut self.uam[i];
+        let Some(u) = self.uam[i].as_mut() else {
+            return;
+        };
         let c = &u.sh.counters;
         match u.sh.telem.try_lock() {
             Ok(g) => u.cache.telem = *g,
@@ -300,13 +335,12 @@ impl MavlinkBackend {
         if let Some(r) = reason {
             u.sh.trigger(r);
         }
+        self.check_confirmation(i, now);
     }
 
     /// The state of UAM `i` from the cache (world z up, FLU rates, world wrench).
     fn state(&mut self, i: usize, now: u64) -> StateV1 {
         let n = self.n_joints;
-        let u = &mut self.uam[i];
-        let k = u.cache;
         let mut s = StateV1 {
             seq: self.tick + 1,
             sim_time_ns: now.saturating_sub(self.t0_ns),
@@ -315,6 +349,11 @@ impl MavlinkBackend {
             flags: state_flags::HARDWARE,
             ..StateV1::ZERO
         };
+        // A role not served: a placeholder the loop never publishes.
+        let Some(u) = self.uam[i].as_mut() else {
+            return s;
+        };
+        let k = u.cache;
         if u.sh.failsafe.load(Ordering::Acquire) != 0 {
             s.flags |= state_flags::FAILSAFE;
         }
@@ -351,7 +390,7 @@ impl MavlinkBackend {
 
     /// Writes a setpoint into the slot: short bounded retry, never a blocking lock.
     fn write_setpoint(&self, i: usize, sp: &Setpoint) {
-        let sh = &self.uam[i].sh;
+        let sh = &self.u(i).sh;
         for _ in 0..64 {
             if let Ok(mut g) = sh.setpoint.try_lock() {
                 *g = *sp;
@@ -371,14 +410,18 @@ impl MavlinkBackend {
 
     pub fn do_end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) {
         for (i, cmd) in cmds.into_iter().enumerate() {
-            let in_failsafe = self.uam[i].sh.failsafe.load(Ordering::Acquire) != 0;
+            if self.uam[i].is_none() {
+                continue;
+            }
+            let in_failsafe = self.u(i).sh.failsafe.load(Ordering::Acquire) != 0;
             match cmd {
                 Some(c) => {
                     self.stats[i].accepted += 1;
-                    self.uam[i].stale = 0;
+                    if let Some(u) = self.uam[i].as_mut() {
+                        u.stale = 0;
+                    }
                     if !in_failsafe {
-                        let (controls, clipped) =
-                            normalise(&c.u, self.arm_length, &self.uam[i].cfg);
+                        let (controls, clipped) = normalise(&c.u, self.arm_length, &self.u(i).cfg);
                         if clipped {
                             self.stats[i].saturated_periods += 1;
                         }
@@ -392,15 +435,22 @@ impl MavlinkBackend {
                 }
                 None => {
                     self.stats[i].missing += 1;
-                    self.uam[i].stale += 1;
-                    if self.started && self.uam[i].stale >= self.stale_periods {
-                        self.uam[i].sh.trigger(Reason::StaleCommand);
+                    let (started, limit) = (self.started, self.stale_periods);
+                    if let Some(u) = self.uam[i].as_mut() {
+                        u.stale += 1;
+                        if started && u.stale >= limit {
+                            u.sh.trigger(Reason::StaleCommand);
+                        }
                     }
                 }
             }
-            if self.uam[i].sh.failsafe.load(Ordering::Acquire) != 0 {
-                if self.uam[i].failsafe_tick.is_none() {
-                    self.uam[i].failsafe_tick = Some(self.tick);
+            let tick = self.tick;
+            let Some(u) = self.uam[i].as_mut() else {
+                continue;
+            };
+            if u.sh.failsafe.load(Ordering::Acquire) != 0 {
+                if u.failsafe_tick.is_none() {
+                    u.failsafe_tick = Some(tick);
                     self.stats[i].failsafe_entries += 1;
                 }
                 self.stats[i].failsafe_periods += 1;
@@ -434,7 +484,7 @@ impl MavlinkBackend {
         let fs = self.cfg.failsafe.clone();
         let mut waited_for = Vec::new();
         if fs.on_finish {
-            for u in &self.uam {
+            for u in self.uam.iter().flatten() {
                 if u.sh.engaged.load(Ordering::Acquire) {
                     u.sh.trigger(Reason::Finish);
                     waited_for.push(u.sh.clone());
@@ -452,6 +502,12 @@ impl MavlinkBackend {
                     .iter()
                     .all(|s| s.action_done.load(Ordering::Acquire))
             {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            // The mode at the end is the HEARTBEAT's after the action's acknowledgement (PX4:
+            // up to a second later at 1 Hz, more if one is lost): wait for it, bounded.
+            let until = now_ns() + self.cfg.bringup.confirm_ms * 1_000_000;
+            while now_ns() < until && !waited_for.iter().all(|s| s.heartbeat_after_action()) {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
@@ -483,6 +539,9 @@ impl Backend for MavlinkBackend {
     }
     fn lockstep_ok(&self) -> bool {
         false
+    }
+    fn roles(&self) -> [bool; 2] {
+        [self.uam[0].is_some(), self.uam[1].is_some()]
     }
     fn start(&mut self, timeout_ns: u64) -> anyhow::Result<()> {
         Ok(self.bring_up(timeout_ns)?)

@@ -2,7 +2,10 @@
 //! the overall timeout, each failure a one-line error naming the UAM and what was missing:
 //! (1) both autopilots' HEARTBEAT, (2) the telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL),
 //! (3) the first telemetry, joint state and wrench frames, (4) setpoints streamed for long
-//! enough, (5) OFFBOARD (GUIDED), (6) arming. Steps 5 and 6 are confirmed by the HEARTBEAT.
+//! enough, (5) OFFBOARD (GUIDED), (6) arming, both vehicles right before the loop. Steps 5 and
+//! 6 go on their COMMAND_ACK; the HEARTBEAT confirms them afterwards, within `confirm_ms`
+//! (checked by the loop, [`MavlinkBackend::check_confirmation`]), so a 1 Hz HEARTBEAT with
+//! one lost neither slows nor fails the bring-up.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -15,7 +18,7 @@ use crate::backend::MavlinkBackend;
 use crate::config::Autopilot;
 use crate::error::BridgeError;
 use crate::modes::{command_long, offboard_mode, result_name, set_mode_msg};
-use crate::slots::{inc, lock, Telem};
+use crate::slots::{inc, lock, Confirm, Reason, Telem};
 
 const MS: u64 = 1_000_000;
 
@@ -32,12 +35,48 @@ impl MavlinkBackend {
         self.set_telemetry_rates(overall)?;
         self.wait_first_frames(t_begin, overall)?;
         self.wait_streaming(overall)?;
-        for i in 0..2 {
-            if self.cfg.bringup.set_offboard {
-                self.set_offboard(i, overall)?;
+        // OFFBOARD, then arming, on the COMMAND_ACK: the autopilot's answer to the command is
+        // the primary signal. The HEARTBEAT (1 Hz on PX4, and one may be lost) confirms later:
+        // the loop checks it within `confirm_ms` (`MavlinkBackend::check_confirmation`).
+        // Arming comes last, one vehicle right after the other, so that no vehicle idles armed
+        // at zero throttle while the other is being brought up.
+        let mut want_mode = [None; 2];
+        // When the last acknowledgement of each UAM came: the confirming HEARTBEAT is a later one.
+        let mut acked_at = [0u64; 2];
+        if self.cfg.bringup.set_offboard {
+            for i in self.served_vec() {
+                want_mode[i] = Some(self.set_offboard(i, overall)?);
+                acked_at[i] = now_ns();
             }
-            if self.cfg.bringup.arm {
+        }
+        let mut armed_at = [0u64; 2];
+        if self.cfg.bringup.arm {
+            for i in self.served_vec() {
                 self.arm(i, overall)?;
+                armed_at[i] = now_ns();
+                acked_at[i] = armed_at[i];
+            }
+        }
+        let confirm_ns = self.cfg.bringup.confirm_ms * MS;
+        for i in self.served_vec() {
+            if acked_at[i] != 0 {
+                self.uam[i].as_mut().expect("served").confirm = Confirm {
+                    mode: want_mode[i],
+                    armed: armed_at[i] != 0,
+                    since_ns: acked_at[i],
+                    until_ns: acked_at[i] + confirm_ns,
+                    confirmed_ns: None,
+                };
+            }
+        }
+        let t_loop = now_ns();
+        for (i, t) in armed_at.iter().enumerate() {
+            if *t != 0 {
+                self.note(format!(
+                    "{}: armed {} ms before the loop starts",
+                    Role::ALL[i].name(),
+                    (t_loop - t) / MS
+                ));
             }
         }
         self.note(format!(
@@ -53,9 +92,9 @@ impl MavlinkBackend {
     /// Step 1: a HEARTBEAT from each autopilot within `heartbeat_wait_ms`.
     fn wait_heartbeats(&mut self, t_begin: u64, overall: u64) -> Result<(), BridgeError> {
         let until = (t_begin + self.cfg.bringup.heartbeat_wait_ms * MS).min(overall);
-        for i in 0..2 {
+        for i in self.served_vec() {
             if !self.wait_telem(i, until, |t| t.hb_ns != 0) {
-                let u = &self.uam[i];
+                let u = self.u(i);
                 return Err(BridgeError::Bringup(format!(
                     "{}: no HEARTBEAT from system {} component {} via {} within {:.1} s",
                     Role::ALL[i].name(),
@@ -65,11 +104,11 @@ impl MavlinkBackend {
                     (until - t_begin) as f64 * 1e-9
                 )));
             }
-            let t = self.uam[i].sh.telem();
+            let t = self.u(i).sh.telem();
             self.note(format!(
                 "{}: HEARTBEAT from system {} (autopilot {}, custom mode 0x{:x}, {}) after {} ms",
                 Role::ALL[i].name(),
-                self.uam[i].cfg.system_id,
+                self.u(i).cfg.system_id,
                 t.autopilot,
                 t.custom_mode,
                 if t.armed() { "armed" } else { "disarmed" },
@@ -82,7 +121,7 @@ impl MavlinkBackend {
     /// Step 2: ask each autopilot for its attitude and position at `telemetry_hz`.
     fn set_telemetry_rates(&mut self, overall: u64) -> Result<(), BridgeError> {
         let interval_us = 1e6 / self.cfg.telemetry_hz;
-        for i in 0..2 {
+        for i in self.served_vec() {
             let target = self.target(i);
             for (id, name) in TELEMETRY {
                 let msg = command_long(
@@ -113,7 +152,7 @@ impl MavlinkBackend {
     fn wait_first_frames(&mut self, t_begin: u64, overall: u64) -> Result<(), BridgeError> {
         let t3 = now_ns();
         let until = (t3 + self.cfg.bringup.telemetry_wait_ms * MS).min(overall);
-        for i in 0..2 {
+        for i in self.served_vec() {
             loop {
                 let missing = self.missing_frames(i);
                 if missing.is_empty() {
@@ -139,7 +178,7 @@ impl MavlinkBackend {
 
     /// What UAM `i` has not received yet (empty: everything has arrived once).
     fn missing_frames(&self, i: usize) -> Vec<String> {
-        let u = &self.uam[i];
+        let u = self.u(i);
         let t = u.sh.telem();
         let j = *lock(&u.sh.joints);
         let w = *lock(&u.sh.wrench);
@@ -166,29 +205,29 @@ impl MavlinkBackend {
         while now_ns() < need.min(overall) {
             std::thread::sleep(Duration::from_millis(1));
         }
-        for i in 0..2 {
-            let n = self.uam[i].sh.counters.setpoints_tx.load(Ordering::Relaxed);
+        for i in self.served_vec() {
+            let n = self.u(i).sh.counters.setpoints_tx.load(Ordering::Relaxed);
             if n == 0 {
                 return Err(BridgeError::Bringup(format!(
                     "{}: no setpoint could be sent to {} before OFFBOARD",
                     Role::ALL[i].name(),
-                    self.uam[i].endpoint
+                    self.u(i).endpoint
                 )));
             }
         }
         Ok(())
     }
 
-    /// Step 5 for UAM `i`: OFFBOARD (PX4) or GUIDED (ArduPilot), acknowledged and then shown
-    /// by the HEARTBEAT's custom mode.
-    fn set_offboard(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
+    /// Step 5 for UAM `i`: OFFBOARD (PX4) or GUIDED (ArduPilot), acknowledged; returns the
+    /// HEARTBEAT custom mode that will confirm it.
+    fn set_offboard(&mut self, i: usize, overall: u64) -> Result<u32, BridgeError> {
         let r = Role::ALL[i].name();
         let ap = self.cfg.autopilot;
         let mode_name = match ap {
             Autopilot::Px4 => "OFFBOARD",
             Autopilot::Ardupilot => "GUIDED",
         };
-        self.uam[i].sh.engaged.store(true, Ordering::Release);
+        self.u(i).sh.engaged.store(true, Ordering::Release);
         let m = offboard_mode(ap);
         let what = format!("MAV_CMD_DO_SET_MODE({mode_name})");
         let dt = self.command_acked(
@@ -198,22 +237,14 @@ impl MavlinkBackend {
             MavCmd::MAV_CMD_DO_SET_MODE,
             overall,
         )?;
-        let until = self.confirm_until(overall);
-        if !self.wait_telem(i, until, |t| t.custom_mode == m.custom_mode) {
-            let t = self.uam[i].sh.telem();
-            return Err(BridgeError::Bringup(format!(
-                "{r}: {mode_name} accepted but the HEARTBEAT shows custom mode 0x{:x}, not 0x{:x}",
-                t.custom_mode, m.custom_mode
-            )));
-        }
-        self.note(format!("{r}: {mode_name} ({} ms)", dt / MS));
-        Ok(())
+        self.note(format!("{r}: {mode_name} accepted ({} ms)", dt / MS));
+        Ok(m.custom_mode)
     }
 
-    /// Step 6 for UAM `i`: arm, acknowledged and then shown by the HEARTBEAT's base mode.
+    /// Step 6 for UAM `i`: arm, acknowledged.
     fn arm(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
         let r = Role::ALL[i].name();
-        self.uam[i].sh.engaged.store(true, Ordering::Release);
+        self.u(i).sh.engaged.store(true, Ordering::Release);
         let msg = command_long(
             self.target(i),
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
@@ -226,26 +257,18 @@ impl MavlinkBackend {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             overall,
         )?;
-        let until = self.confirm_until(overall);
-        if !self.wait_telem(i, until, |t| t.armed()) {
-            return Err(BridgeError::Bringup(format!(
-                "{r}: arming accepted but the HEARTBEAT does not show armed"
-            )));
-        }
-        self.note(format!("{r}: armed ({} ms)", dt / MS));
+        self.note(format!("{r}: arming accepted ({} ms)", dt / MS));
         Ok(())
+    }
+
+    /// The served role indices, as a list the bring-up can hold while it borrows `self`.
+    fn served_vec(&self) -> Vec<usize> {
+        self.served().collect()
     }
 
     /// (system, component) of UAM `i`'s autopilot.
     fn target(&self, i: usize) -> (u8, u8) {
-        (self.uam[i].cfg.system_id, self.uam[i].cfg.component_id)
-    }
-
-    /// How long an accepted mode change or arming may take to show in the HEARTBEAT: the
-    /// whole retry budget from now, within the overall timeout.
-    fn confirm_until(&self, overall: u64) -> u64 {
-        let b = &self.cfg.bringup;
-        (now_ns() + b.ack_timeout_ms * MS * b.retries as u64).min(overall)
+        (self.u(i).cfg.system_id, self.u(i).cfg.component_id)
     }
 
     fn note(&mut self, line: String) {
@@ -262,7 +285,7 @@ impl MavlinkBackend {
         command: MavCmd,
         until: u64,
     ) -> Result<u64, BridgeError> {
-        let u = &self.uam[i];
+        let u = self.u(i);
         let r = Role::ALL[i].name();
         let t_start = now_ns();
         let per = self.cfg.bringup.ack_timeout_ms * MS;
@@ -300,13 +323,39 @@ impl MavlinkBackend {
     /// Waits until `ok(telem)` holds for UAM `i`, bounded.
     fn wait_telem(&self, i: usize, until: u64, ok: impl Fn(&Telem) -> bool) -> bool {
         loop {
-            if ok(&self.uam[i].sh.telem()) {
+            if ok(&self.u(i).sh.telem()) {
                 return true;
             }
             if now_ns() >= until {
                 return false;
             }
             std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+}
+
+impl MavlinkBackend {
+    /// Called by the loop each tick (no allocation): the HEARTBEAT must show what the bring-up
+    /// had acknowledged (OFFBOARD, armed) within `confirm_ms`; otherwise the UAM fails safe
+    /// (`not_confirmed`). A HEARTBEAT that does not show it yet is not an error by itself (it
+    /// may have been sent before the command was handled).
+    pub(crate) fn check_confirmation(&mut self, i: usize, now: u64) {
+        let Some(u) = self.uam[i].as_mut() else {
+            return;
+        };
+        let c = &mut u.confirm;
+        if c.until_ns == 0 || c.confirmed_ns.is_some() {
+            return;
+        }
+        let t = &u.cache.telem;
+        if t.hb_ns > c.since_ns
+            && c.mode.is_none_or(|m| t.custom_mode == m)
+            && (!c.armed || t.armed())
+        {
+            c.confirmed_ns = Some(t.hb_ns);
+        } else if now > c.until_ns {
+            u.sh.trigger(Reason::NotConfirmed);
+            c.until_ns = 0;
         }
     }
 }
