@@ -108,7 +108,7 @@ pub struct UamData {
     /// Results.
     pub mass_matrix: MatV,
     /// Workspace of the forward dynamics' solve.
-    pub cholesky: Cholesky,
+    pub factor: Factor,
     pub bias: VecV,
     pub jacobian: SMatrix<f64, 6, NV>,
     pub input: SMatrix<f64, NV, NU>,
@@ -137,7 +137,7 @@ impl UamData {
             base_reaction: Vec6::zeros(),
             composite: [SMatrix::zeros(); MAX_JOINTS],
             mass_matrix: MatV::zeros(),
-            cholesky: Cholesky::default(),
+            factor: Factor::default(),
             bias: VecV::zeros(),
             jacobian: SMatrix::zeros(),
             input: SMatrix::zeros(),
@@ -195,33 +195,39 @@ pub fn forward_dynamics_kinematics_done(
     for r in rhs.iter_mut().skip(nv) {
         *r = 0.0;
     }
-    solve_spd(&data.mass_matrix, &mut data.cholesky, nv, &mut rhs)?;
+    solve_spd(&data.mass_matrix, &mut data.factor, nv, &mut rhs)?;
     Some(rhs)
 }
 
 /// Solves `M x = b` in place for the leading `nv` x `nv` block of a symmetric positive-definite
-/// `M` (Cholesky, `M = L L^T`), `L` kept in the workspace `l` (every entry read is written
-/// first, so it is never cleared). Written out rather than nalgebra's fixed 12x12
-/// factorisation: a 2-joint arm uses an 8x8 block, and the padded factorisation was a third of
-/// the pair derivative's time; each pivot's reciprocal is taken once (one division a column
-/// instead of one an entry). Returns `None` if the block is not positive-definite.
-fn solve_spd(m: &MatV, l: &mut Cholesky, nv: usize, b: &mut VecV) -> Option<()> {
-    let Cholesky { l, inv_diag } = l;
+/// `M`, by its `L D L^T` factorisation (`L` unit lower triangular), kept in the workspace `f`
+/// (every entry read is written first, so it is never cleared). Written out rather than
+/// nalgebra's fixed 12x12 Cholesky: a 2-joint arm uses an 8x8 block, and the padded
+/// factorisation was a third of the pair derivative's time. `L D L^T` rather than `L L^T`:
+/// each column's pivot is on the factorisation's critical path, and it then costs one division
+/// instead of a square root and a division. Returns `None` if the block is not
+/// positive-definite.
+fn solve_spd(m: &MatV, f: &mut Factor, nv: usize, b: &mut VecV) -> Option<()> {
+    let Factor { l, d, inv_d } = f;
+    // Row j of L times D, reused by every entry below the pivot.
+    let mut ld = [0.0f64; NV];
     for j in 0..nv {
-        let mut d = m[(j, j)];
+        let mut p = m[(j, j)];
         for k in 0..j {
-            d -= l[j][k] * l[j][k];
+            ld[k] = l[j][k] * d[k];
+            p -= l[j][k] * ld[k];
         }
         // Also rejects NaN.
-        if d.is_nan() || d <= 0.0 {
+        if p.is_nan() || p <= 0.0 {
             return None;
         }
-        let inv = 1.0 / d.sqrt();
-        inv_diag[j] = inv;
+        d[j] = p;
+        let inv = 1.0 / p;
+        inv_d[j] = inv;
         for i in j + 1..nv {
             let mut s = m[(i, j)];
             for k in 0..j {
-                s -= l[i][k] * l[j][k];
+                s -= l[i][k] * ld[k];
             }
             l[i][j] = s * inv;
         }
@@ -231,30 +237,36 @@ fn solve_spd(m: &MatV, l: &mut Cholesky, nv: usize, b: &mut VecV) -> Option<()> 
         for k in 0..i {
             s -= l[i][k] * b[k];
         }
-        b[i] = s * inv_diag[i];
+        b[i] = s;
+    }
+    for i in 0..nv {
+        b[i] *= inv_d[i];
     }
     for i in (0..nv).rev() {
         let mut s = b[i];
         for k in i + 1..nv {
             s -= l[k][i] * b[k];
         }
-        b[i] = s * inv_diag[i];
+        b[i] = s;
     }
     Some(())
 }
 
-/// The factor of [`solve_spd`]: the strictly lower triangle of `L` and its pivots' reciprocals.
+/// The factor of [`solve_spd`]: the strictly lower triangle of `L`, the pivots `D` and their
+/// reciprocals.
 #[derive(Debug, Clone)]
-pub struct Cholesky {
+pub struct Factor {
     l: [[f64; NV]; NV],
-    inv_diag: [f64; NV],
+    d: [f64; NV],
+    inv_d: [f64; NV],
 }
 
-impl Default for Cholesky {
+impl Default for Factor {
     fn default() -> Self {
-        Cholesky {
+        Factor {
             l: [[0.0; NV]; NV],
-            inv_diag: [0.0; NV],
+            d: [0.0; NV],
+            inv_d: [0.0; NV],
         }
     }
 }
