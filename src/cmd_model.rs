@@ -134,7 +134,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
             // The step in use, how it was chosen, and the position error it implies over all
             // of Study I (closed loop, model-based leader): Richardson from a run at half the
             // step (docs/MODEL.md, "Integration and the step guard").
-            let c = uam_plant::step::resolve(&p, &r)?;
+            let c = uam_plant::step::resolve(&p)?;
             match c.window_error_m {
                 Some(w) => println!(
                     "physics_dt auto: stability alone {:.4e} s; accuracy search ({}): {:.4e} s, {} per period, window error {:.2e} m x {} {} the contract {:.0e} m",

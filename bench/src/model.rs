@@ -54,8 +54,7 @@ pub fn run(a: &Args) -> Result<()> {
         UamView::joints(&x0, 0),
         UamView::nu(&x0, 0),
     );
-    let r = uam_model::modes::modes(&pair);
-    let step = uam_plant::step::resolve(&p, &r).context("physics step")?;
+    let step = uam_plant::step::resolve(&p).context("physics step")?;
     let (dt, substeps) = (step.dt_s, step.substeps);
 
     let mh = time_it(a.seconds, || {

@@ -58,8 +58,7 @@ fn best_of(n: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
 /// the resolution took (an accuracy search once per parameter set, or a cached choice), s.
 fn step_of(p: &Params) -> Result<(f64, u32, f64, uam_plant::step::StepSource)> {
     let t0 = now_ns();
-    let r = uam_model::modes::modes(&PairModel::new(p));
-    let s = uam_plant::step::resolve(p, &r).context("physics step")?;
+    let s = uam_plant::step::resolve(p).context("physics step")?;
     Ok((s.dt_s, s.substeps, (now_ns() - t0) as f64 * 1e-9, s.source))
 }
 

@@ -5,7 +5,6 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use uam_model::integrate::{rk4_finish, rk4_step, IntegrateError};
 use uam_model::mixer::{Mixed, Mixer};
-use uam_model::modes::modes;
 use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{VecU, G};
@@ -76,8 +75,7 @@ impl Plant {
     /// Builds the pair at its start pose; refuses a physics step above the model's RK4 limit.
     pub fn new(params: &Params) -> Result<Plant, PlantError> {
         let model = PairModel::new(params);
-        let report = modes(&model);
-        let step = resolve(params, &report)?;
+        let step = resolve(params)?;
         let dt = step.dt_s;
         let mut data = PairData::new(&model);
         let x = model.initial;
@@ -121,7 +119,7 @@ impl Plant {
             step,
             substeps: step.substeps,
             stale_periods: params.timing.stale_periods as u64,
-            rk4_limit_s: report.max_rk4_dt,
+            rk4_limit_s: step.rk4_limit_s,
             prev_beam_vz: None,
             beam_acc_z: 0.0,
             states: [StateV1::ZERO; 2],

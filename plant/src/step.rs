@@ -20,7 +20,8 @@ use std::sync::{Arc, Mutex, OnceLock};
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
 use uam_model::integrate::{auto_step, check_step};
-use uam_model::modes::ModeReport;
+use uam_model::modes::{modes, ModeReport};
+use uam_model::pair::PairModel;
 use uam_model::params::{Params, PhysicsDt};
 
 use crate::accuracy::{trace, trace_gap, Trace};
@@ -62,6 +63,9 @@ pub struct StepChoice {
     pub substeps: u32,
     /// The stability rule's step (half of RK4's limit), s.
     pub stable_dt_s: f64,
+    /// RK4's stability limit of the open-loop modes, s, and the fastest mode, Hz.
+    pub rk4_limit_s: f64,
+    pub fastest_hz: f64,
     /// The window's position error at `dt_s` (Richardson from half the step), m; `None` for a
     /// configured step.
     pub window_error_m: Option<f64>,
@@ -72,17 +76,22 @@ pub struct StepChoice {
 }
 
 /// The physics step of `p`: a configured one checked against the stability limit, or
-/// `"auto"` resolved by stability and the accuracy search.
-pub fn resolve(p: &Params, report: &ModeReport) -> Result<StepChoice, PlantError> {
+/// `"auto"` resolved by stability and the accuracy search. A choice already made (this process
+/// or the disk cache) costs neither the search nor the open-loop modes.
+pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
     let period = 1.0 / p.timing.control_hz;
-    let stable = auto_step(period, report.max_rk4_dt);
+    let modes_of = || modes(&PairModel::new(p));
     match p.timing.physics_dt {
         PhysicsDt::Seconds(dt) => {
+            let report = modes_of();
+            let stable = auto_step(period, report.max_rk4_dt);
             check_step(dt, report.max_rk4_dt, report.fastest_hz)?;
             Ok(StepChoice {
                 dt_s: dt,
                 substeps: p.substeps_for(dt),
                 stable_dt_s: stable,
+                rk4_limit_s: report.max_rk4_dt,
+                fastest_hz: report.fastest_hz,
                 window_error_m: None,
                 meets_contract: false,
                 source: StepSource::Configured,
@@ -107,7 +116,7 @@ pub fn resolve(p: &Params, report: &ModeReport) -> Result<StepChoice, PlantError
                 if let Some(c) = recall(key) {
                     return Ok(c);
                 }
-                let c = search(p, period, p.substeps_for(stable))?;
+                let c = search(p, period, &modes_of())?;
                 remember(key, &c);
                 Ok(c)
             })
@@ -155,12 +164,14 @@ fn predicted(k: u32, e: f64, order: f64) -> u32 {
 /// The fewest sub-steps (from the stability rule's `k0` up) whose window error passes: a jump
 /// by RK4's order to a passing count, then down by the order the two counts measured, each
 /// guess checked, until one sub-step fewer fails.
-fn search(p: &Params, period: f64, k0: u32) -> Result<StepChoice, PlantError> {
-    let k0 = k0.max(1);
+fn search(p: &Params, period: f64, report: &ModeReport) -> Result<StepChoice, PlantError> {
+    let k0 = p.substeps_for(auto_step(period, report.max_rk4_dt)).max(1);
     let choice = |k: u32, e: f64| StepChoice {
         dt_s: period / f64::from(k),
         substeps: k,
         stable_dt_s: period / f64::from(k0),
+        rk4_limit_s: report.max_rk4_dt,
+        fastest_hz: report.fastest_hz,
         window_error_m: Some(e),
         meets_contract: passes(e),
         source: StepSource::Searched,
@@ -250,7 +261,7 @@ fn cache_file(key: u64) -> Option<PathBuf> {
 fn recall(key: u64) -> Option<StepChoice> {
     let text = std::fs::read_to_string(cache_file(key)?).ok()?;
     let c: StepChoice = serde_json::from_str(&text).ok()?;
-    let sane = c.dt_s.is_finite() && c.dt_s > 0.0 && c.substeps >= 1;
+    let sane = c.dt_s.is_finite() && c.dt_s > 0.0 && c.substeps >= 1 && c.rk4_limit_s > 0.0;
     sane.then_some(StepChoice {
         source: StepSource::Cached,
         ..c

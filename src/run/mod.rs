@@ -67,8 +67,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // accuracy search costs seconds on the stiffest pair and must not delay the first period
     // (`uam sim` resolves the same parameters to the same step, so the runs stay identical).
     if p.timing.physics_dt == uam_model::params::PhysicsDt::Auto {
-        let report = uam_model::modes::modes(&uam_model::pair::PairModel::new(&p));
-        let step = uam_plant::step::resolve(&p, &report).context("physics step")?;
+        let step = uam_plant::step::resolve(&p).context("physics step")?;
         p.timing.physics_dt = uam_model::params::PhysicsDt::Seconds(step.dt_s);
     }
     let params_path = out.join("params.toml");

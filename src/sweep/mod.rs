@@ -78,8 +78,7 @@ pub fn pin_step(base: &Params, mut p: Params) -> Result<Params, String> {
     if p.timing.physics_dt != PhysicsDt::Auto || p.timing.control_hz != base.timing.control_hz {
         return Ok(p);
     }
-    let nominal =
-        uam_plant::step::resolve(base, &modes(&PairModel::new(base))).map_err(|e| e.to_string())?;
+    let nominal = uam_plant::step::resolve(base).map_err(|e| e.to_string())?;
     let own = auto_step(
         1.0 / p.timing.control_hz,
         modes(&PairModel::new(&p)).max_rk4_dt,
