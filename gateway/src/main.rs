@@ -1,0 +1,459 @@
+//! `uam-gateway`: forwards the services of one uam instance between iceoryx2 on this host and
+//! Zenoh, so a controller on another computer (or in another network namespace) answers the
+//! plant here. docs/BRIDGE.md ("Over a network: Zenoh") documents keys and payloads.
+//!
+//! Per service, `--export ROLE/TOPIC` (iceoryx2 to Zenoh) or `--import ROLE/TOPIC` (Zenoh to
+//! iceoryx2), on key `uam/<key-instance>/<role>/<topic>`. A gateway that exports a role's state
+//! and imports its command stands beside the plant; one that does the reverse stands beside
+//! the controller. The two meet in a start-up handshake, so the plant's first state is never
+//! lost (iceoryx2 services keep no history): the controller's gateway declares the liveliness
+//! token `uam/<key-instance>/<role>/connected` once its controller is connected to it and
+//! Zenoh matches its command key; the plant's gateway opens that role's iceoryx2 ports only
+//! then, and the plant's own handshake waits for those ports.
+
+mod forward;
+mod stats;
+mod wire;
+mod zconfig;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use uam_msg::{CommandV1, Role, StateV1};
+use uam_node::{self as ipc, End, IoCounters, Topic};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use forward::{Export, Import, Route};
+use stats::{GatewayStats, ServiceStats};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "uam-gateway",
+    about = "Forwards a uam instance's services over Zenoh"
+)]
+struct Args {
+    /// The iceoryx2 instance on this host (services uam/<instance>/..., prefix uam_<instance>_).
+    #[arg(long)]
+    instance: String,
+    /// The instance name in the Zenoh keys (default: --instance): both gateways of a link use
+    /// the plant's, whatever their local instances are called.
+    #[arg(long)]
+    key_instance: Option<String>,
+    /// The run's parameters (the joint count every message is validated against).
+    #[arg(long)]
+    params: PathBuf,
+    /// iceoryx2 to Zenoh: leader/state, follower/command, ...
+    #[arg(long)]
+    export: Vec<String>,
+    /// Zenoh to iceoryx2.
+    #[arg(long)]
+    import: Vec<String>,
+    #[command(flatten)]
+    zenoh: zconfig::ZenohArgs,
+    /// Open every iceoryx2 port at once, without the start-up handshake with the other gateway
+    /// (e.g. to serve a Python client that only reads states).
+    #[arg(long)]
+    no_wait: bool,
+    /// Stats file written at exit (JSON).
+    #[arg(long)]
+    stats: Option<PathBuf>,
+    /// The iceoryx2 node name, and the name on the `ready` line.
+    #[arg(long, default_value = "uam-gateway")]
+    name: String,
+    /// After forwarding, yield-poll this long before sleeping, us.
+    #[arg(long, default_value_t = 100)]
+    spin_us: u64,
+    /// Sleep step while idle, us (a message from Zenoh wakes the gateway at once).
+    #[arg(long, default_value_t = 20)]
+    poll_us: u64,
+}
+
+/// One forwarded service.
+enum Fwd {
+    ExportState(Export<StateV1>),
+    ExportCommand(Export<CommandV1>),
+    ImportState(Import<StateV1>),
+    ImportCommand(Import<CommandV1>),
+}
+
+impl Fwd {
+    fn route(&self) -> &Route {
+        match self {
+            Fwd::ExportState(f) => &f.route,
+            Fwd::ExportCommand(f) => &f.route,
+            Fwd::ImportState(f) => &f.route,
+            Fwd::ImportCommand(f) => &f.route,
+        }
+    }
+    fn is_open(&self) -> bool {
+        match self {
+            Fwd::ExportState(f) => f.rx.is_some(),
+            Fwd::ExportCommand(f) => f.rx.is_some(),
+            Fwd::ImportState(f) => f.tx.is_some(),
+            Fwd::ImportCommand(f) => f.tx.is_some(),
+        }
+    }
+    fn open(&mut self, node: &iceoryx2::node::Node<ipc::Ipc>) -> Result<()> {
+        match self {
+            Fwd::ExportState(f) => f.open(node),
+            Fwd::ExportCommand(f) => f.open(node),
+            Fwd::ImportState(f) => f.open(node),
+            Fwd::ImportCommand(f) => f.open(node),
+        }
+    }
+    fn poll(&mut self) -> Result<bool> {
+        match self {
+            Fwd::ExportState(f) => f.poll(),
+            Fwd::ExportCommand(f) => f.poll(),
+            Fwd::ImportState(f) => f.poll(),
+            Fwd::ImportCommand(f) => f.poll(),
+        }
+    }
+    fn stats(&self) -> ServiceStats {
+        match self {
+            Fwd::ExportState(f) => f.stats(),
+            Fwd::ExportCommand(f) => f.stats(),
+            Fwd::ImportState(f) => f.stats(),
+            Fwd::ImportCommand(f) => f.stats(),
+        }
+    }
+}
+
+/// Which end of a role's link this gateway is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Exports the state, imports the command: waits for the controller's gateway.
+    Plant,
+    /// Imports the state, exports the command: announces its connected controller.
+    Controller,
+    /// Anything else (one direction only, or --no-wait): no handshake.
+    Plain,
+}
+
+struct Gate {
+    role: Role,
+    side: Side,
+    /// The controller's gateway's token is alive (plant side).
+    remote: Arc<AtomicBool>,
+    _watch: Option<zenoh::pubsub::Subscriber<()>>,
+    token: Option<LivelinessToken>,
+    opened: bool,
+    lost_reported: bool,
+}
+
+fn parse_service(s: &str) -> Result<(Role, Topic)> {
+    let (r, t) = s
+        .split_once('/')
+        .with_context(|| format!("`{s}`: expected ROLE/TOPIC, e.g. follower/state"))?;
+    let role = match r {
+        "leader" => Role::Leader,
+        "follower" => Role::Follower,
+        _ => bail!("`{s}`: unknown role `{r}` (expected leader or follower)"),
+    };
+    let topic = match t {
+        "state" => Topic::State,
+        "command" => Topic::Command,
+        _ => bail!("`{s}`: unknown topic `{t}` (expected state or command)"),
+    };
+    Ok((role, topic))
+}
+
+fn token_key(key_instance: &str, role: Role) -> String {
+    format!("uam/{key_instance}/{}/connected", role.name())
+}
+
+fn main() -> std::process::ExitCode {
+    let a = Args::parse();
+    ipc::exit(run(&a))
+}
+
+fn run(a: &Args) -> Result<End> {
+    ipc::check_instance(&a.instance).context("--instance")?;
+    let key_instance = a.key_instance.clone().unwrap_or_else(|| a.instance.clone());
+    ipc::check_instance(&key_instance).context("--key-instance")?;
+    let p = ipc::read_params(&a.params).map_err(anyhow::Error::msg)?;
+    let n_joints = p.n_joints();
+    let mut wanted: Vec<(bool, Role, Topic)> = Vec::new();
+    for (export, list) in [(true, &a.export), (false, &a.import)] {
+        for s in list {
+            let (r, t) =
+                parse_service(s).with_context(|| if export { "--export" } else { "--import" })?;
+            if wanted.iter().any(|w| w.1 == r && w.2 == t) {
+                bail!("{s} is forwarded twice (each service goes one way)");
+            }
+            wanted.push((export, r, t));
+        }
+    }
+    if wanted.is_empty() {
+        bail!("nothing to forward: give --export or --import ROLE/TOPIC");
+    }
+    ipc::install_signal_handlers();
+    let (node, cleaned) = ipc::node(&a.instance, &a.name)?;
+    if cleaned > 0 {
+        eprintln!(
+            "{}: removed {cleaned} dead iceoryx2 node(s) of instance {}",
+            a.name, a.instance
+        );
+    }
+    let config = zconfig::build(&a.zenoh)?;
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("opening the Zenoh session: {e}"))?;
+    let me = std::thread::current();
+    let mut fwd = Vec::new();
+    for &(export, role, topic) in &wanted {
+        let route = Route {
+            role,
+            topic,
+            service: ipc::service_name(&a.instance, role, topic),
+            key: ipc::service_name(&key_instance, role, topic),
+        };
+        fwd.push(match (export, topic) {
+            (true, Topic::State) => Fwd::ExportState(Export::new(&session, route)?),
+            (true, Topic::Command) => Fwd::ExportCommand(Export::new(&session, route)?),
+            (false, Topic::State) => {
+                Fwd::ImportState(Import::new(&session, route, n_joints, me.clone())?)
+            }
+            (false, Topic::Command) => {
+                Fwd::ImportCommand(Import::new(&session, route, n_joints, me.clone())?)
+            }
+        });
+    }
+    let has = |export: bool, role: Role, topic: Topic| wanted.contains(&(export, role, topic));
+    let mut gates = Vec::new();
+    for role in Role::ALL {
+        let side = if a.no_wait {
+            Side::Plain
+        } else if has(true, role, Topic::State) && has(false, role, Topic::Command) {
+            Side::Plant
+        } else if has(false, role, Topic::State) && has(true, role, Topic::Command) {
+            Side::Controller
+        } else {
+            Side::Plain
+        };
+        let remote = Arc::new(AtomicBool::new(false));
+        let watch = if side == Side::Plant {
+            let flag = Arc::clone(&remote);
+            Some(
+                session
+                    .liveliness()
+                    .declare_subscriber(token_key(&key_instance, role))
+                    .history(true)
+                    .callback(move |s| flag.store(s.kind() == SampleKind::Put, Ordering::Relaxed))
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("zenoh liveliness subscriber: {e}"))?,
+            )
+        } else {
+            None
+        };
+        gates.push(Gate {
+            role,
+            side,
+            remote,
+            _watch: watch,
+            token: None,
+            opened: false,
+            lost_reported: false,
+        });
+    }
+    // Ports that wait for nothing open now (the controller side's and plain ones).
+    for f in fwd.iter_mut() {
+        let role = f.route().role;
+        if gates[role.index()].side != Side::Plant {
+            f.open(&node)?;
+        }
+    }
+    println!("ready {} {}", a.name, std::process::id());
+    use std::io::Write;
+    let _ = std::io::stdout().flush();
+
+    let result = serve(a, &key_instance, &session, &node, &mut fwd, &mut gates);
+    let end = match &result {
+        Ok(()) => End::Stopped,
+        Err(e) => End::Failed(ipc::chain(e)),
+    };
+    if let Some(path) = &a.stats {
+        if let Err(e) = write_stats(path, a, &key_instance, &p, &fwd, end) {
+            eprintln!("{}: writing stats: {e}", a.name);
+        }
+    }
+    for g in gates.iter_mut() {
+        if let Some(t) = g.token.take() {
+            let _ = t.undeclare().wait();
+        }
+    }
+    drop(fwd);
+    let _ = session.close().wait();
+    result.map(|()| End::Stopped)
+}
+
+/// The loop: forward whatever is waiting, run the handshakes, idle briefly; until a signal.
+fn serve(
+    a: &Args,
+    key_instance: &str,
+    session: &zenoh::Session,
+    node: &iceoryx2::node::Node<ipc::Ipc>,
+    fwd: &mut [Fwd],
+    gates: &mut [Gate],
+) -> Result<()> {
+    let mut idle_since: Option<u64> = None;
+    let mut next_gate_check = 0u64;
+    loop {
+        if ipc::stop_requested() {
+            return Ok(());
+        }
+        let mut busy = false;
+        for f in fwd.iter_mut() {
+            busy |= f.poll()?;
+        }
+        let now = uam_rt::now_ns();
+        if now >= next_gate_check {
+            next_gate_check = now + 1_000_000;
+            handshake(a, key_instance, session, node, fwd, gates)?;
+        }
+        if busy {
+            idle_since = None;
+            continue;
+        }
+        let since = *idle_since.get_or_insert(now);
+        if now - since < a.spin_us * 1000 {
+            std::thread::yield_now();
+        } else {
+            std::thread::park_timeout(Duration::from_micros(a.poll_us));
+        }
+    }
+}
+
+/// One step of each role's start-up handshake (see the crate's documentation).
+fn handshake(
+    a: &Args,
+    key_instance: &str,
+    session: &zenoh::Session,
+    node: &iceoryx2::node::Node<ipc::Ipc>,
+    fwd: &mut [Fwd],
+    gates: &mut [Gate],
+) -> Result<()> {
+    for g in gates.iter_mut() {
+        let role = g.role;
+        let mine = move |f: &&Fwd| f.route().role == role;
+        match g.side {
+            Side::Plain => {}
+            Side::Plant => {
+                let alive = g.remote.load(Ordering::Relaxed);
+                if g.opened {
+                    if !alive && !g.lost_reported {
+                        eprintln!(
+                            "{}: the {}'s gateway has left (its Zenoh session closed or was lost)",
+                            a.name,
+                            g.role.name()
+                        );
+                        g.lost_reported = true;
+                    } else if alive {
+                        g.lost_reported = false;
+                    }
+                    continue;
+                }
+                if !alive {
+                    continue;
+                }
+                let matched = fwd.iter().filter(mine).all(|f| match f {
+                    Fwd::ExportState(e) => e
+                        .publisher
+                        .matching_status()
+                        .wait()
+                        .map(|m| m.matching())
+                        .unwrap_or(false),
+                    _ => true,
+                });
+                if matched {
+                    for f in fwd.iter_mut().filter(|f| f.route().role == g.role) {
+                        if !f.is_open() {
+                            f.open(node)?;
+                        }
+                    }
+                    g.opened = true;
+                    eprintln!("{}: the {}'s gateway is connected", a.name, g.role.name());
+                }
+            }
+            Side::Controller => {
+                if g.token.is_some() {
+                    continue;
+                }
+                let ready = fwd.iter().filter(mine).all(|f| match f {
+                    Fwd::ImportState(i) => i.tx.as_ref().is_some_and(|t| t.subscribers() >= 1),
+                    Fwd::ExportCommand(e) => {
+                        e.rx.as_ref().is_some_and(|r| r.publishers() >= 1)
+                            && e.publisher
+                                .matching_status()
+                                .wait()
+                                .map(|m| m.matching())
+                                .unwrap_or(false)
+                    }
+                    _ => true,
+                });
+                if ready {
+                    g.token = Some(
+                        session
+                            .liveliness()
+                            .declare_token(token_key(key_instance, g.role))
+                            .wait()
+                            .map_err(|e| anyhow::anyhow!("zenoh liveliness token: {e}"))?,
+                    );
+                    g.opened = true;
+                    eprintln!(
+                        "{}: the {} is connected; announced to the plant's gateway",
+                        a.name,
+                        g.role.name()
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn write_stats(
+    path: &std::path::Path,
+    a: &Args,
+    key_instance: &str,
+    p: &uam_model::params::Params,
+    fwd: &[Fwd],
+    end: End,
+) -> Result<(), String> {
+    let services: Vec<ServiceStats> = fwd.iter().map(Fwd::stats).collect();
+    let mut io = IoCounters::default();
+    for s in &services {
+        io.sent += s.counters.forwarded;
+        io.received += s.counters.forwarded;
+        io.rejected.rejected_non_finite += s.counters.rejected.rejected_non_finite;
+        io.rejected.rejected_magnitude += s.counters.rejected.rejected_magnitude;
+        io.rejected.rejected_sequence += s.counters.rejected.rejected_sequence;
+        io.rejected.rejected_header += s.counters.rejected.rejected_header
+            + s.counters.rejected_type
+            + s.counters.rejected_size;
+    }
+    let latency = uam_rt::LatencyStats::new(&a.name, p.control_period_ns())
+        .to_bytes()
+        .map_err(|e| e.to_string())?;
+    let latency: serde_json::Value = serde_json::from_slice(&latency).map_err(|e| e.to_string())?;
+    let file = serde_json::json!({
+        "process": a.name,
+        "end": end,
+        "counters": io,
+        "knobs": [],
+        "latency": latency,
+        "gateway": GatewayStats {
+            instance: a.instance.clone(),
+            key_instance: key_instance.to_string(),
+            mode: a.zenoh.mode.clone().unwrap_or_else(|| "peer".into()),
+            services,
+        },
+    });
+    ipc::write_json(path, &file)
+}
