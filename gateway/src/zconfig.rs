@@ -48,11 +48,14 @@ pub fn build(a: &ZenohArgs) -> Result<zenoh::Config> {
     }
     if !a.connect.is_empty() {
         set("connect/endpoints", json_list(&a.connect))?;
-        // Keep retrying an endpoint that is not up yet instead of failing the open.
-        set("connect/timeout_ms", "0".into())?;
+        // An endpoint that is not up yet (the other gateway starts at the same time) is retried
+        // in the background, every 100-500 ms, for ever: no connect timeout (-1), no exit.
+        set("connect/timeout_ms", "-1".into())?;
         set("connect/exit_on_failure", "false".into())?;
-        set("connect/retry/period_init_ms", "100".into())?;
-        set("connect/retry/period_max_ms", "500".into())?;
+        set(
+            "connect/retry",
+            r#"{"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}"#.into(),
+        )?;
     }
     set(
         "scouting/multicast/enabled",

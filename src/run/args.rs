@@ -29,7 +29,15 @@ impl PlantKind {
     }
 }
 
-#[derive(Args, Debug)]
+/// Which controllers `--remote` runs as if on another computer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RemoteKind {
+    Follower,
+    Leader,
+    Both,
+}
+
+#[derive(Args, Debug, Clone)]
 pub struct RunArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
@@ -114,6 +122,28 @@ pub struct RunArgs {
     /// (scenario or trajectory, law, duration) as well.
     #[arg(long)]
     pub leader_bin: Option<PathBuf>,
+    /// Run this controller (or both) as if on another computer: in a network namespace of
+    /// its own (as root; else on loopback), with its own iceoryx2 prefix, joined to the plant
+    /// only through two uam-gateways over Zenoh (docs/BRIDGE.md).
+    #[arg(long, value_enum)]
+    pub remote: Option<RemoteKind>,
+    /// --remote: the /30 of the veth link, e.g. 10.77.3.0 (this side .1, the namespace .2);
+    /// default: one derived from the instance name.
+    #[arg(long)]
+    pub remote_net: Option<std::net::Ipv4Addr>,
+    /// --remote: the Zenoh link between the gateways: tcp | tls (tls needs certificates in
+    /// the gateways' configs: --plant-gateway-config, --remote-gateway-config).
+    #[arg(long, default_value = "tcp", value_parser = ["tcp", "tls"])]
+    pub remote_proto: String,
+    /// --remote: Zenoh config file (JSON5) of the plant's gateway (TLS, access control).
+    #[arg(long)]
+    pub plant_gateway_config: Option<PathBuf>,
+    /// --remote: Zenoh config file (JSON5) of the remote side's gateway.
+    #[arg(long)]
+    pub remote_gateway_config: Option<PathBuf>,
+    /// --remote: first run the same command locally (into OUT/local) and print both speeds.
+    #[arg(long)]
+    pub compare_local: bool,
 }
 
 impl RunArgs {
@@ -142,6 +172,12 @@ impl RunArgs {
             follower_cmd: None,
             follower_bin: None,
             leader_bin: None,
+            remote: None,
+            remote_net: None,
+            remote_proto: "tcp".into(),
+            plant_gateway_config: None,
+            remote_gateway_config: None,
+            compare_local: false,
         }
     }
 }

@@ -36,6 +36,8 @@ pub(super) struct Proc {
     pub(super) stats: PathBuf,
     pub(super) exit: Option<(ExitStatus, f64)>,
     pub(super) ready: bool,
+    /// A gateway that has been told to stop (the run is over).
+    pub(super) ready_to_stop: bool,
 }
 
 pub(super) fn describe(status: &ExitStatus) -> String {

@@ -53,7 +53,10 @@ pub(super) fn collect(
             Err(_) => (None, None, vec![]),
         };
         if let Ok(s) = st {
-            parts.push(s.latency);
+            // A gateway's own figures are its network hop, reported below.
+            if pr.role != "gateway" {
+                parts.push(s.latency);
+            }
         }
         entries.push(ProcessEntry {
             role: pr.role,
@@ -108,6 +111,14 @@ pub(super) fn collect(
         parts.len()
     );
     print!("{report}");
+    let gateways: Vec<std::path::PathBuf> = procs
+        .iter()
+        .filter(|p| p.role == "gateway")
+        .map(|p| p.stats.clone())
+        .collect();
+    if let Some(hop) = super::remote::hop_report(&gateways) {
+        println!("{hop}");
+    }
     if a.mode == Mode::Realtime {
         match &report.first_divergence {
             Some(d) => println!("{d}"),

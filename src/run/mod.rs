@@ -15,6 +15,7 @@ mod binaries;
 mod children;
 mod collect;
 pub(crate) mod registry;
+mod remote;
 mod supervise;
 
 pub use args::{PlantKind, RunArgs};
@@ -50,6 +51,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     let instance = a.instance.clone().unwrap_or_else(fresh_instance);
     ipc::check_instance(&instance).context("--instance")?;
+    let local_speed = remote::compare_local(&a, &instance, run)?;
     let out = &a.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("output folder {}", out.display()))?;
@@ -206,7 +208,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // follower is told nothing of the leader's, whatever program fills its slot.
     let [plant_bin, leader_bin, follower_bin] = bins;
     let role = |r: &str| vec!["--role".to_string(), r.to_string()];
-    let table: [ProcessSpec; 3] = [
+    let mut table: Vec<ProcessSpec> = vec![
         ProcessSpec {
             role: "plant",
             binary: plant_bin,
@@ -242,6 +244,12 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
             ]),
         },
     ];
+    // --remote: the named controllers move to the remote side; two gateways join the sides.
+    let remote = remote::Remote::setup(&a, &instance, out)?;
+    if let Some(r) = &remote {
+        let gateway = binaries(a.bin_dir.as_deref(), &["uam-gateway"])?.remove(0);
+        r.apply(&a, &mut table, &gateway, &instance, &params_path, &stats_of);
+    }
 
     ipc::install_signal_handlers();
     let what = match &trajectory {
@@ -279,6 +287,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 stats: stats_of(name),
                 exit: None,
                 ready: false,
+                ready_to_stop: false,
             }),
             Err(e) => {
                 tear_down(&mut procs, t0, Duration::from_secs(1));
@@ -322,6 +331,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let witnessed = witnesses.stop();
     crate::cmd_live::finish(live);
     // Every child is reaped: nothing of this instance may stay in shared memory.
+    if let Some(r) = &remote {
+        if let Err(e) = ipc::release_instance(&r.instance) {
+            eprintln!("uam run: warning: releasing instance {}: {e}", r.instance);
+        }
+    }
     match ipc::release_instance(&instance) {
         Ok(r) => {
             if r.dead_cleaned > 0 {
@@ -346,6 +360,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .as_deref()
         .is_some_and(|f| f.starts_with("stopped by signal"));
     let result = collect(&a, &p, &instance, &procs, witnessed, failure.clone(), wall);
+    if result.is_ok() {
+        remote::print_comparison(out, local_speed);
+    }
+    // The namespace and its link go now, after every process in it has exited.
+    drop(remote);
     // The MCAP log is made from the trajectory's complete lines, so it is finalised whatever
     // ended the run (also with --no-plot); figures only for a run that ran (not after Ctrl-C).
     if a.plant == PlantKind::Sim && out.join("trajectory.csv").is_file() {

@@ -105,6 +105,23 @@ pub(super) fn supervise(
                 plant_done_at = Some(Instant::now());
             }
         }
+        // Gateways (`--remote`) forward until the plant and every controller have finished.
+        if plant_done_at.is_some()
+            && procs
+                .iter()
+                .all(|p| p.role == "gateway" || p.exit.is_some())
+        {
+            for p in procs
+                .iter()
+                .filter(|p| p.role == "gateway" && p.exit.is_none() && !p.ready_to_stop)
+            {
+                // SAFETY: plain kill(2) on a child we started and have not reaped.
+                unsafe { libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM) };
+            }
+            for p in procs.iter_mut().filter(|p| p.role == "gateway") {
+                p.ready_to_stop = true;
+            }
+        }
         if procs.iter().all(|p| p.exit.is_some()) {
             return None;
         }

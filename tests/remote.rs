@@ -1,0 +1,238 @@
+//! `uam run --remote`: a controller as if on another computer, joined to the plant only
+//! through two uam-gateways over Zenoh (as root: in a network namespace over a veth link that
+//! the run creates; the link-down test needs that and is skipped, saying why, without root).
+//! Each test has its own instance, namespace and /30.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use support::{check, instance, json, out_dir, pid_of, rows, uam, UAM};
+
+fn is_root() -> bool {
+    // SAFETY: geteuid(2) cannot fail.
+    let root = unsafe { libc::geteuid() } == 0;
+    root && Command::new("ip")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// A /30 of 10.77.0.0/16 for test `k` of this test process.
+fn net(k: u32) -> String {
+    format!("10.77.{}.{}", std::process::id() % 250, 4 * k)
+}
+
+fn shm_left(inst: &str) -> Vec<String> {
+    let prefix = format!("uam_{inst}");
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| e.file_name().to_str().map(str::to_string))
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn netns_left(inst: &str) -> bool {
+    Path::new("/run/netns").join(format!("uam-{inst}")).exists()
+}
+
+fn start(name: &str, k: u32, extra: &[&str]) -> (PathBuf, String, std::process::Child) {
+    let out = out_dir(name);
+    let inst = instance(name);
+    let n = net(k);
+    let mut args = vec![
+        "run",
+        "--no-plot",
+        "--instance",
+        &inst,
+        "--out",
+        out.to_str().unwrap(),
+        "--remote-net",
+        &n,
+    ];
+    args.extend_from_slice(extra);
+    let child = Command::new(UAM)
+        .args(&args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("uam runs");
+    (out, inst, child)
+}
+
+/// Column `name` of trajectory.csv, one value per row.
+fn column(out: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = head.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(i).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn remote_follower_lockstep_study1_is_byte_identical_to_sim() {
+    if !is_root() {
+        eprintln!("not root (or no `ip`): the remote side runs over loopback, not a namespace");
+    }
+    let sim = out_dir("r-sim");
+    check(
+        &uam(&[
+            "sim",
+            "--scenario",
+            "study1",
+            "--no-plot",
+            "--out",
+            sim.to_str().unwrap(),
+        ]),
+        "uam sim",
+    );
+    let (out, inst, child) = start(
+        "r1",
+        1,
+        &[
+            "--scenario",
+            "study1",
+            "--mode",
+            "lockstep",
+            "--remote",
+            "follower",
+            "--compare-local",
+        ],
+    );
+    let o = child.wait_with_output().unwrap();
+    check(&o, "uam run --remote follower");
+    let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert!(
+        a == b,
+        "trajectory.csv through the gateways differs from `uam sim`"
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("loop speed through the gateways"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("network hop follower/state"), "{stdout}");
+    // The follower ran on the remote side: its own instance, every state through a gateway.
+    let procs = json(&out.join("processes.json"));
+    let follower = procs["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "uam-follower")
+        .unwrap()
+        .clone();
+    assert_eq!(follower["counters"]["received"], 15000, "{follower}");
+    let gw = json(&out.join("logs/uam-gateway-remote.stats.json"));
+    let imp = gw["gateway"]["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["direction"] == "import")
+        .unwrap();
+    assert_eq!(imp["service"], "follower/state", "{gw}");
+    assert_eq!(imp["forwarded"], 15000, "{gw}");
+    assert!(shm_left(&inst).is_empty(), "{:?}", shm_left(&inst));
+    assert!(!netns_left(&inst), "namespace uam-{inst} left behind");
+}
+
+#[test]
+fn kill9_of_a_gateway_leaves_the_follower_in_failsafe_and_is_reported() {
+    let (out, inst, child) = start(
+        "r2",
+        2,
+        &[
+            "--mode",
+            "realtime",
+            "--duration",
+            "5",
+            "--remote",
+            "follower",
+        ],
+    );
+    let pid = pid_of(&out, "uam-gateway-remote");
+    pid_of(&out, "uam-plant");
+    std::thread::sleep(Duration::from_millis(1000));
+    // SAFETY: kill(2) on a pid our own run started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success(), "run survived the kill of the gateway");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("uam-gateway-remote failed") && err.contains("signal 9"),
+        "{err}"
+    );
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["follower"]["failsafe_entries"].as_u64().unwrap() >= 1,
+        "the plant did not hold the orphaned follower: {s}"
+    );
+    assert!(shm_left(&inst).is_empty(), "{:?}", shm_left(&inst));
+    assert!(!netns_left(&inst), "namespace uam-{inst} left behind");
+}
+
+#[test]
+fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
+    if !is_root() {
+        eprintln!("skipped: taking a veth link down needs root and `ip` (the run's namespace)");
+        return;
+    }
+    let (out, inst, child) = start(
+        "r3",
+        3,
+        &[
+            "--mode",
+            "realtime",
+            "--duration",
+            "4",
+            "--remote",
+            "follower",
+        ],
+    );
+    pid_of(&out, "uam-plant");
+    pid_of(&out, "uam-gateway-remote");
+    let remote = json(&out.join("remote.json"));
+    let veth = remote["veth_host"].as_str().unwrap().to_string();
+    std::thread::sleep(Duration::from_millis(1200));
+    let ip = |state: &str| {
+        let st = Command::new("ip")
+            .args(["link", "set", &veth, state])
+            .status()
+            .unwrap();
+        assert!(st.success(), "ip link set {veth} {state}");
+    };
+    let t = Instant::now();
+    ip("down");
+    std::thread::sleep(Duration::from_millis(500).saturating_sub(t.elapsed()));
+    ip("up");
+    let o = child.wait_with_output().unwrap();
+    check(&o, "uam run --remote follower with the link down for 0.5 s");
+    let s = json(&out.join("summary.json"));
+    assert!(
+        s["follower"]["failsafe_entries"].as_u64().unwrap() >= 1,
+        "no failsafe while the link was down: {s}"
+    );
+    // Recovery: the follower's commands came back and the run ended out of failsafe.
+    let fs = column(&out, "f_failsafe");
+    assert_eq!(*fs.last().unwrap(), 0.0, "still in failsafe at the end");
+    let first = fs.iter().position(|f| *f != 0.0).unwrap();
+    let back = fs[first..].iter().position(|f| *f == 0.0).unwrap();
+    assert!(
+        back < 2500,
+        "no recovery within 2.5 s of the failsafe ({back} periods)"
+    );
+    // Nothing lost in the logs: one row per period, less what the logger counted dropped.
+    let dropped = json(&out.join("processes.json"))["processes"][0]["counters"]["rows_dropped"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(rows(&out).len() as u64 + dropped, 4000, "rows missing");
+    assert_eq!(dropped, 0, "rows dropped");
+    assert!(!netns_left(&inst), "namespace uam-{inst} left behind");
+}
