@@ -211,8 +211,9 @@ impl<T: Message> Import<T> {
         })
     }
 
-    pub fn open(&mut self, node: &iceoryx2::node::Node<Ipc>) -> Result<()> {
-        self.tx = Some(Tx::new(node, &self.route.service, false)?);
+    /// `event`: also notify the service's event (receivers with `--strategy event`).
+    pub fn open(&mut self, node: &iceoryx2::node::Node<Ipc>, event: bool) -> Result<()> {
+        self.tx = Some(Tx::new(node, &self.route.service, event)?);
         Ok(())
     }
 

@@ -60,6 +60,10 @@ struct Args {
     /// (e.g. to serve a Python client that only reads states).
     #[arg(long)]
     no_wait: bool,
+    /// Also notify the iceoryx2 event service after each import (processes that run with
+    /// `--strategy event` block on it).
+    #[arg(long)]
+    event: bool,
     /// Stats file written at exit (JSON).
     #[arg(long)]
     stats: Option<PathBuf>,
@@ -99,12 +103,12 @@ impl Fwd {
             Fwd::ImportCommand(f) => f.tx.is_some(),
         }
     }
-    fn open(&mut self, node: &iceoryx2::node::Node<ipc::Ipc>) -> Result<()> {
+    fn open(&mut self, node: &iceoryx2::node::Node<ipc::Ipc>, event: bool) -> Result<()> {
         match self {
             Fwd::ExportState(f) => f.open(node),
             Fwd::ExportCommand(f) => f.open(node),
-            Fwd::ImportState(f) => f.open(node),
-            Fwd::ImportCommand(f) => f.open(node),
+            Fwd::ImportState(f) => f.open(node, event),
+            Fwd::ImportCommand(f) => f.open(node, event),
         }
     }
     fn poll(&mut self) -> Result<bool> {
@@ -266,7 +270,7 @@ fn run(a: &Args) -> Result<End> {
     for f in fwd.iter_mut() {
         let role = f.route().role;
         if gates[role.index()].side != Side::Plant {
-            f.open(&node)?;
+            f.open(&node, a.event)?;
         }
     }
     println!("ready {} {}", a.name, std::process::id());
@@ -374,7 +378,7 @@ fn handshake(
                 if matched {
                     for f in fwd.iter_mut().filter(|f| f.route().role == g.role) {
                         if !f.is_open() {
-                            f.open(node)?;
+                            f.open(node, a.event)?;
                         }
                     }
                     g.opened = true;

@@ -303,6 +303,9 @@ impl Remote {
             if let Some(c) = config {
                 args.extend(["--zenoh-config".into(), path(c)]);
             }
+            if a.strategy == uam_rt::WaitStrategy::Event {
+                args.push("--event".into());
+            }
             ProcessSpec {
                 role: "gateway",
                 binary: name,
