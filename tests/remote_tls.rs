@@ -392,4 +392,9 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
     let s = json(&out.join("summary.json"));
     assert_eq!(s["follower"]["commands_rejected"], 0, "{s}");
     assert_eq!(s["periods"], 3000);
+    // Leave nothing of the peers' instances in /dev/shm.
+    drop((tx, nd));
+    for i in [rogue_inst, format!("{inst}-obs")] {
+        uam_node::release_instance(&i).unwrap();
+    }
 }

@@ -164,4 +164,7 @@ fn wrong_type_size_and_invalid_payloads_are_rejected_and_counted() {
     let exp = svc.iter().find(|s| s["direction"] == "export").unwrap();
     assert_eq!(exp["forwarded"], 1, "{exp}");
     assert_eq!(v["end"], "stopped");
+    // Leave nothing of the instance in /dev/shm.
+    drop((rx, tx, nd));
+    uam_node::release_instance(&inst).unwrap();
 }
