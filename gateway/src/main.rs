@@ -273,6 +273,17 @@ fn run(a: &Args) -> Result<End> {
             f.open(&node, a.event)?;
         }
     }
+    // The idle loop's short sleeps: without this, Linux stretches each by its 50 us default
+    // timer slack (the loop thread only; Zenoh's own threads keep theirs).
+    let knobs = uam_rt::apply(&uam_rt::RtKnobs {
+        fifo_priority: None,
+        mlockall: false,
+        cpu: None,
+        timer_slack_ns: Some(1),
+    });
+    for k in knobs.iter().filter(|k| !k.applied) {
+        eprintln!("{}: warning: {k}", a.name);
+    }
     println!("ready {} {}", a.name, std::process::id());
     use std::io::Write;
     let _ = std::io::stdout().flush();
