@@ -8,6 +8,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::signing::SigningConfig;
+
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("{path}: {source}")]
@@ -71,7 +73,15 @@ pub struct BridgeConfig {
     pub bringup: Bringup,
     #[serde(default)]
     pub failsafe: Failsafe,
-    /// Exactly two: the leader's and the follower's.
+    /// MAVLink 2 message signing of the autopilot links (none: off).
+    #[serde(default)]
+    pub signing: Option<SigningConfig>,
+    /// Serve only this vehicle ("leader" or "follower"; `--vehicle` overrides): the bridge of
+    /// one vehicle's own computer. Only its `[[uam]]` table is needed and read; the other
+    /// vehicle's services, sockets and threads never exist. None: both vehicles.
+    #[serde(default)]
+    pub vehicle: Option<String>,
+    /// The leader's and the follower's (with `vehicle`, at least that one's).
     pub uam: Vec<UamConfig>,
 }
 
@@ -108,6 +118,10 @@ pub struct Bringup {
     pub set_offboard: bool,
     /// Arm. false: the operator arms.
     pub arm: bool,
+    /// How long after the acknowledgement of OFFBOARD / arming the HEARTBEAT may take to show
+    /// it (PX4 sends 1 Hz: 2500 covers one lost HEARTBEAT); also how long finish() waits for
+    /// the HEARTBEAT after the failsafe action, for the mode at the end.
+    pub confirm_ms: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -217,6 +231,7 @@ impl Default for Bringup {
             stream_before_offboard_ms: 1000,
             set_offboard: true,
             arm: true,
+            confirm_ms: 2500,
         }
     }
 }
@@ -264,7 +279,12 @@ impl Endpoint {
 
 impl BridgeConfig {
     pub fn from_toml(text: &str, origin: &str) -> Result<BridgeConfig, ConfigError> {
-        let c: BridgeConfig = toml::from_str(text).map_err(|e| {
+        BridgeConfig::parse(text, origin, None)
+    }
+
+    /// `dir`: where a relative `signing.key_file` is (the config file's folder).
+    fn parse(text: &str, origin: &str, dir: Option<&Path>) -> Result<BridgeConfig, ConfigError> {
+        let mut c: BridgeConfig = toml::from_str(text).map_err(|e| {
             // toml's messages span lines; keep one line.
             let msg = e.message().replace('\n', " ");
             match e.span() {
@@ -275,6 +295,11 @@ impl BridgeConfig {
                 None => ConfigError::Parse(format!("{origin}: {msg}")),
             }
         })?;
+        if let (Some(d), Some(f)) = (dir, c.signing.as_mut().and_then(|s| s.key_file.as_mut())) {
+            if f.is_relative() {
+                *f = d.join(&*f);
+            }
+        }
         c.validate()
             .map_err(|e| ConfigError::Invalid(format!("{origin}: {e}")))?;
         Ok(c)
@@ -285,7 +310,7 @@ impl BridgeConfig {
             path: path.display().to_string(),
             source,
         })?;
-        BridgeConfig::from_toml(&text, &path.display().to_string())
+        BridgeConfig::parse(&text, &path.display().to_string(), path.parent())
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -323,6 +348,7 @@ impl BridgeConfig {
             ("bringup.heartbeat_wait_ms", self.bringup.heartbeat_wait_ms),
             ("bringup.telemetry_wait_ms", self.bringup.telemetry_wait_ms),
             ("bringup.ack_timeout_ms", self.bringup.ack_timeout_ms),
+            ("bringup.confirm_ms", self.bringup.confirm_ms),
         ] {
             if v == 0 || v > 600_000 {
                 return Err(format!("{n} must be 1 .. 600000 ms (got {v})"));
@@ -349,7 +375,16 @@ impl BridgeConfig {
         if !(f.hover_hold_s.is_finite() && (0.0..=30.0).contains(&f.hover_hold_s)) {
             return Err("failsafe.hover_hold_s must be in 0 .. 30".into());
         }
-        if self.uam.len() != 2 {
+        if let Some(sc) = &self.signing {
+            sc.load_key()?;
+        }
+        let only = match self.vehicle.as_deref() {
+            None => None,
+            Some("leader") => Some(0),
+            Some("follower") => Some(1),
+            Some(v) => return Err(format!("vehicle must be leader or follower (got {v:?})")),
+        };
+        if only.is_none() && self.uam.len() != 2 {
             return Err(format!(
                 "exactly two [[uam]] tables are needed (leader, follower), got {}",
                 self.uam.len()
@@ -366,6 +401,11 @@ impl BridgeConfig {
                 return Err(format!("two [[uam]] tables with role {}", u.role));
             }
             seen[i] = true;
+            // The other vehicle's table of a one-vehicle bridge is not read (its addresses may
+            // not even resolve on this computer).
+            if only.is_some_and(|k| k != i) {
+                continue;
+            }
             let r = &u.role;
             Endpoint::parse(&u.mavlink).map_err(|e| format!("{r}: mavlink: {e}"))?;
             resolve(&u.arm.listen).map_err(|e| format!("{r}: arm.listen: {e}"))?;
@@ -392,7 +432,27 @@ impl BridgeConfig {
                 ));
             }
         }
+        if let Some(k) = only {
+            if !seen[k] {
+                return Err(format!(
+                    "vehicle = {:?} but there is no [[uam]] table with that role",
+                    self.vehicle.as_deref().unwrap_or("")
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The tables of the vehicles served, in role order (leader, follower): both, or with
+    /// `vehicle` only that one; call after `validate`.
+    pub fn served(&self) -> [Option<&UamConfig>; 2] {
+        let find = |r: &str| {
+            if self.vehicle.as_deref().is_some_and(|v| v != r) {
+                return None;
+            }
+            self.uam.iter().find(|u| u.role == r)
+        };
+        [find("leader"), find("follower")]
     }
 
     /// The two UAMs' tables in role order (leader, follower); call after `validate`.
@@ -484,5 +544,56 @@ wrench = { listen = "127.0.0.1:15612", sensor_rpy_deg = [0.0, 0.0, 90.0] }
             .unwrap_err()
             .to_string();
         assert!(e.contains("watchdog_ms"), "{e}");
+    }
+
+    #[test]
+    fn signing_key_from_text_or_file_never_shown() {
+        let hex = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
+        let with = |t: &str| EXAMPLE.replace("[timeouts]", &format!("{t}\n[timeouts]"));
+        let c = BridgeConfig::from_toml(&with(&format!("[signing]\nkey = \"{hex}\"")), "x.toml")
+            .unwrap();
+        let s = c.signing.as_ref().unwrap();
+        assert_eq!(s.load_key().unwrap()[1], 0x11);
+        assert_eq!(s.link_id, 1);
+        assert!(!s.accept_unsigned);
+        // Neither Debug nor serialising shows it.
+        assert!(!format!("{c:?}").contains("aabbcc"), "{c:?}");
+        assert!(!serde_json::to_string(&c).unwrap().contains("aabbcc"));
+        // From a file.
+        let f = std::env::temp_dir().join(format!("uam-key-{}", std::process::id()));
+        std::fs::write(&f, format!("{hex}\n")).unwrap();
+        let t = with(&format!(
+            "[signing]\nkey_file = \"{}\"\nlink_id = 9",
+            f.display()
+        ));
+        let c = BridgeConfig::from_toml(&t, "x.toml").unwrap();
+        assert_eq!(c.signing.as_ref().unwrap().load_key().unwrap()[31], 0xff);
+        assert_eq!(c.signing.as_ref().unwrap().link_id, 9);
+        // Relative to the config file's folder.
+        let dir = std::env::temp_dir().join(format!("uam-keydir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("mav.key"), hex).unwrap();
+        let cf = dir.join("bridge.toml");
+        std::fs::write(&cf, with("[signing]\nkey_file = \"mav.key\"")).unwrap();
+        let c = BridgeConfig::load(&cf).unwrap();
+        assert_eq!(c.signing.unwrap().key_file.unwrap(), dir.join("mav.key"));
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_file(&f);
+        // A bad key is a one-line error that does not repeat it; both or neither is an error.
+        let e = BridgeConfig::from_toml(&with("[signing]\nkey = \"hunter2hunter2\""), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("x.toml: signing.key: expected 32 bytes"),
+            "{e}"
+        );
+        assert!(!e.contains("hunter2"), "{e}");
+        let e = BridgeConfig::from_toml(
+            &with(&format!("[signing]\nkey = \"{hex}\"\nkey_file = \"/k\"")),
+            "x.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("exactly one of key and key_file"), "{e}");
     }
 }
