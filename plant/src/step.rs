@@ -22,7 +22,7 @@ use uam_control::{LeaderLaw, RunSpec};
 use uam_model::integrate::{auto_step, check_step};
 use uam_model::modes::{modes, ModeReport};
 use uam_model::pair::PairModel;
-use uam_model::params::{Params, PhysicsDt};
+use uam_model::params::{Params, PhysicsDt, SensorParams};
 
 use crate::accuracy::{trace, trace_gap, Trace};
 use crate::plant::PlantError;
@@ -98,6 +98,17 @@ pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
             })
         }
         PhysicsDt::Auto => {
+            // The contract is the model's and the control law's, so the search flies the pair
+            // with ideal sensors. With sensor noise every period's command steps excite the
+            // fast modes and the step error grows (Study I, realistic sensors, 1 ms against
+            // 62.5 us with the same noise: 7.0e-5 m), but the noise itself moves the run far
+            // more (two noise seeds at 1 ms: 0.34 m apart); searching that run would take the
+            // finest step for a difference nobody can see.
+            let ideal = Params {
+                sensors: SensorParams::ideal(),
+                ..p.clone()
+            };
+            let p = &ideal;
             let key = cache_key(p);
             // One search per key in a process: threads asking for the same parameters at once
             // (`uam study all`'s workers) wait for the first one's answer.

@@ -113,3 +113,21 @@ fn a_coarse_step_shows_and_the_estimate_tracks_it() {
         coarse.max_gap_m
     );
 }
+
+/// Sensor noise does not drive the step: a run with realistic sensors integrates at the ideal
+/// pair's step (the noise moves the run by decimetres, the step by 1e-4 m; docs/MODEL.md).
+#[test]
+fn realistic_sensors_take_the_ideal_pairs_step() {
+    use uam_model::params::SensorParams;
+    for preset in ["paper", "rod"] {
+        let ideal = Params::preset(preset).unwrap();
+        let mut noisy = ideal.clone();
+        noisy.sensors = SensorParams::realistic();
+        let (a, b) = (
+            uam_plant::step::resolve(&ideal).unwrap(),
+            uam_plant::step::resolve(&noisy).unwrap(),
+        );
+        assert_eq!(a.dt_s, b.dt_s, "{preset}");
+        assert!(b.meets_contract, "{preset}: {b:?}");
+    }
+}
