@@ -28,16 +28,21 @@ pub fn estimated_cost(v: &StudyVariant) -> f64 {
         return 0.0;
     };
     p.object.model = object;
+    p.control.beta = v.beta;
     let duration = match <ScenarioKind as clap::ValueEnum>::from_str(&v.scenario, false) {
         Ok(k) => k.duration_s(),
         // A trajectory file: every variant flies the same one.
         Err(_) => 1.0,
     };
     let r = modes(&PairModel::new(&p));
-    // The stability rule's sub-steps: a proxy that costs nothing, where the plant's accuracy
-    // search costs closed-loop runs (it takes 2-3x more sub-steps on `rod` and `paper` + `spring`).
+    // The step the plant will take if its accuracy search already ran (memory or disk cache),
+    // else the stability rule's: a proxy that costs nothing where the search costs closed-loop
+    // runs (it takes 1-3x more sub-steps on `rod` and on `paper` + `spring`).
     let period = 1.0 / p.timing.control_hz;
-    let substeps = f64::from(p.substeps_for(auto_step(period, r.max_rk4_dt)));
+    let substeps = f64::from(uam_plant::step::known(&p).map_or_else(
+        || p.substeps_for(auto_step(period, r.max_rk4_dt)),
+        |c| c.substeps,
+    ));
     duration * p.timing.control_hz * (substeps + FIXED_PER_PERIOD)
 }
 

@@ -9,6 +9,7 @@ use uam_msg::Role;
 use uam_node::{screen, Responder};
 
 use crate::plant::{Plant, PlantError};
+use crate::record::is_lost;
 
 /// Result of [`step_gap`].
 #[derive(Debug, Clone, Copy, serde::Serialize)]
@@ -44,7 +45,7 @@ impl Loop {
         })
     }
 
-    /// One period; false once the integration diverged.
+    /// One period; false once the integration diverged or a UAV is lost (as a run counts it).
     fn tick(&mut self) -> bool {
         let n = self.plant.n_joints();
         let [sl, sf] = self.plant.begin_tick();
@@ -62,8 +63,12 @@ impl Loop {
             )
             .copied()
         });
-        let (_, stepped) = self.plant.end_tick([ok[0].as_ref(), ok[1].as_ref()]);
-        stepped.is_ok()
+        let (rec, stepped) = self.plant.end_tick([ok[0].as_ref(), ok[1].as_ref()]);
+        let lost = (0..2).any(|i| {
+            let (tilt, e) = rec.tilt_and_error(i);
+            is_lost(tilt, e)
+        });
+        stepped.is_ok() && !lost
     }
 }
 

@@ -40,6 +40,25 @@ pub struct TickRecord {
     pub force_sum_expected_z: f64,
 }
 
+impl TickRecord {
+    /// UAV `i`'s tilt from level, rad, and its distance from its position reference, m.
+    pub fn tilt_and_error(&self, i: usize) -> (f64, f64) {
+        let (roll, pitch, _) = self.attitude[i];
+        let tilt = (roll.cos() * pitch.cos()).clamp(-1.0, 1.0).acos();
+        let p = Vector3::from(self.states[i].position);
+        (
+            tilt,
+            (p - Vector3::from(self.commands[i].ref_position)).norm(),
+        )
+    }
+}
+
+/// A UAV upside down or 10 m from its reference is lost even while the numbers stay finite
+/// (nothing stops a fall here): the run counts as diverged from then.
+pub fn is_lost(tilt_rad: f64, error_m: f64) -> bool {
+    tilt_rad > LOST_TILT_RAD || error_m > LOST_ERROR_M
+}
+
 /// Per-UAM figures of a run.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct UamMetrics {
@@ -176,14 +195,11 @@ impl Metrics {
                 yaw_l = yaw;
             }
             turned &= uam_control::wrap(yaw - self.yaw0[i]) >= 0.9 * STUDY3_YAW_RAD;
-            let e = (p - Vector3::from(rec.commands[i].ref_position)).norm();
+            let (tilt, e) = rec.tilt_and_error(i);
             self.err2[i] += e * e;
             self.err_max[i] = self.err_max[i].max(e);
-            let tilt = (roll.cos() * pitch.cos()).clamp(-1.0, 1.0).acos();
             self.tilt_max[i] = self.tilt_max[i].max(tilt);
-            // A UAV upside down or 10 m from its reference is lost even while the numbers
-            // stay finite (nothing stops a fall here): the run counts as diverged from then.
-            if self.lost_at.is_none() && (tilt > LOST_TILT_RAD || e > LOST_ERROR_M) {
+            if self.lost_at.is_none() && is_lost(tilt, e) {
                 self.lost_at = Some(t);
             }
             if i == 0 {

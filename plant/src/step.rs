@@ -98,16 +98,7 @@ pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
             })
         }
         PhysicsDt::Auto => {
-            // The contract is the model's and the control law's, so the search flies the pair
-            // with ideal sensors. With sensor noise every period's command steps excite the
-            // fast modes and the step error grows (Study I, realistic sensors, 1 ms against
-            // 62.5 us with the same noise: 7.0e-5 m), but the noise itself moves the run far
-            // more (two noise seeds at 1 ms: 0.34 m apart); searching that run would take the
-            // finest step for a difference nobody can see.
-            let ideal = Params {
-                sensors: SensorParams::ideal(),
-                ..p.clone()
-            };
+            let ideal = searched_as(p);
             let p = &ideal;
             let key = cache_key(p);
             // One search per key in a process: threads asking for the same parameters at once
@@ -133,6 +124,35 @@ pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
             })
             .clone()
         }
+    }
+}
+
+/// The parameters the search flies: `p` with ideal sensors. The contract is the model's and
+/// the control law's: with sensor noise every period's command steps excite the fast modes and
+/// the step error grows (Study I, realistic sensors, 1 ms against 62.5 us with the same noise:
+/// 7.0e-5 m), but the noise itself moves the run far more (two noise seeds at 1 ms: 0.34 m
+/// apart); searching that run would take the finest step for a difference nobody can see.
+fn searched_as(p: &Params) -> Params {
+    Params {
+        sensors: SensorParams::ideal(),
+        ..p.clone()
+    }
+}
+
+/// The choice for `"auto"` if one is already made (this process, or the disk cache), without
+/// searching: what a scheduler can know of a run's cost for free.
+pub fn known(p: &Params) -> Option<StepChoice> {
+    let key = cache_key(&searched_as(p));
+    let memo = MEMORY
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .iter()
+        .find(|(k, _)| *k == key)
+        .and_then(|(_, s)| s.get().cloned());
+    match memo {
+        Some(Ok(c)) => Some(c),
+        Some(Err(_)) => None,
+        None => recall(key),
     }
 }
 

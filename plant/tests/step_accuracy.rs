@@ -131,3 +131,15 @@ fn realistic_sensors_take_the_ideal_pairs_step() {
         assert!(b.meets_contract, "{preset}: {b:?}");
     }
 }
+
+/// A closed loop that loses the pair whatever the step (beta = 0: the follower ignores the
+/// wrench, the paper's unstable case) keeps the stability rule's step, flagged as not meeting
+/// the contract: no finer step would save it, and searching would take the finest one.
+#[test]
+fn an_unstable_closed_loop_keeps_the_stable_step() {
+    let mut p = Params::paper();
+    p.control.beta = 0.0;
+    let c = uam_plant::step::resolve(&p).unwrap();
+    assert_eq!(c.dt_s, c.stable_dt_s, "{c:?}");
+    assert!(!c.meets_contract, "{c:?}");
+}
