@@ -65,7 +65,7 @@ mod tests {
         let order = longest_first(&v);
         assert_eq!(order.len(), v.len());
         let names: Vec<&str> = order.iter().map(|&k| v[k].name.as_str()).collect();
-        // The 20 s rod + spring runs (12 sub-steps) lead; the 15 s rigid Study I runs trail.
+        // The 20 s rod + spring runs (12-20 sub-steps) lead; the 15 s rigid Study I runs trail.
         assert!(
             names[..2]
                 .iter()
