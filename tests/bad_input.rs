@@ -3,6 +3,8 @@
 //! line that names the problem, and never with a panic or a backtrace (RUST_BACKTRACE=1 is set
 //! for every child, so a panic would show one). Each test has its own `--instance` and `--out`.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -92,15 +94,7 @@ fn cli_error(o: &Output, names: &[&str]) {
 }
 
 fn shm_left(inst: &str) -> Vec<String> {
-    let prefix = format!("uam_{inst}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .filter_map(|e| e.file_name().to_str().map(str::to_string))
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
+    support::shm_files(&format!("uam_{inst}_"))
 }
 
 /// `uam sim` and `uam run` with the TOML `config`: both must fail with one line naming all of

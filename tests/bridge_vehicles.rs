@@ -13,25 +13,7 @@ use support::{check, instance, json, out_dir, UAM};
 
 /// `bridge/examples/loopback.toml` with its ports moved to a block of this test's own.
 fn moved_config(base: u16) -> String {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
-    )
-    .unwrap();
-    let mut out = text.clone();
-    for (old, off) in [
-        ("24540", 0),
-        ("24541", 1),
-        ("24600", 10),
-        ("24601", 11),
-        ("24602", 12),
-        ("24610", 20),
-        ("24611", 21),
-        ("24612", 22),
-    ] {
-        out = out.replace(old, &(base + off).to_string());
-    }
-    assert_ne!(out, text);
-    out
+    support::loopback_config_on(base)
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {

@@ -225,15 +225,7 @@ fn start(name: &str, extra: &[&str]) -> (PathBuf, String, std::process::Child) {
 }
 
 fn shm_left(inst: &str) -> Vec<String> {
-    let prefix = format!("uam_{inst}_");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .filter_map(|e| e.file_name().to_str().map(str::to_string))
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
+    support::shm_files(&format!("uam_{inst}_"))
 }
 
 fn kill_mid_run(
@@ -633,26 +625,9 @@ fn kill9_of_the_launcher_stops_its_processes() {
 
 /// A bridge config on ports of this test process's own (from `bridge/examples/loopback.toml`).
 fn bridge_config(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
-    )
-    .unwrap();
     // 245xx / 246xx -> a block of 200 ports picked from the pid.
     let base = 30_000 + (std::process::id() % 150) as u16 * 200;
-    let mut out = text.clone();
-    for (old, off) in [
-        ("24540", 0),
-        ("24541", 1),
-        ("24600", 10),
-        ("24601", 11),
-        ("24602", 12),
-        ("24610", 20),
-        ("24611", 21),
-        ("24612", 22),
-    ] {
-        out = out.replace(old, &(base + off).to_string());
-    }
-    assert_ne!(out, text);
+    let out = support::loopback_config_on(base);
     std::fs::create_dir_all(dir).unwrap();
     let f = dir.join("bridge.toml");
     std::fs::write(&f, out).unwrap();

@@ -26,15 +26,7 @@ fn net(k: u32) -> String {
 }
 
 fn shm_left(inst: &str) -> Vec<String> {
-    let prefix = format!("uam_{inst}");
-    std::fs::read_dir("/dev/shm")
-        .map(|d| {
-            d.flatten()
-                .filter_map(|e| e.file_name().to_str().map(str::to_string))
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
+    support::shm_files(&format!("uam_{inst}"))
 }
 
 fn netns_left(inst: &str) -> bool {

@@ -72,3 +72,38 @@ pub fn pid_of(out: &Path, name: &str) -> libc::pid_t {
     }
     panic!("{name} never became ready ({})", log.display());
 }
+
+/// Files in /dev/shm whose names start with `prefix` (what a run left behind).
+pub fn shm_files(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| e.file_name().to_str().map(str::to_string))
+                .filter(|n| n.starts_with(prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// `bridge/examples/loopback.toml` with its ports moved to a block starting at `base`.
+pub fn loopback_config_on(base: u16) -> String {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
+    )
+    .unwrap();
+    let mut out = text.clone();
+    for (old, off) in [
+        ("24540", 0),
+        ("24541", 1),
+        ("24600", 10),
+        ("24601", 11),
+        ("24602", 12),
+        ("24610", 20),
+        ("24611", 21),
+        ("24612", 22),
+    ] {
+        out = out.replace(old, &(base + off).to_string());
+    }
+    assert_ne!(out, text);
+    out
+}
