@@ -285,7 +285,7 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
         .arg(&plant_cfg)
         .arg("--remote-gateway-config")
         .arg(&remote_cfg)
-        .args(["--mode", "realtime", "--duration", "3"])
+        .args(["--mode", "realtime", "--duration", "6"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -309,28 +309,9 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
         &rogue_cfg,
         &rogue_stats,
     );
-    // The rogue's controller side: commands it tries to inject, valid in every field.
-    let (nd, _) = node(&rogue_inst, "rogue-follower").unwrap();
-    let tx = Tx::<CommandV1>::new(
-        &nd,
-        &service_name(&rogue_inst, Role::Follower, Topic::Command),
-        false,
-    )
-    .unwrap();
-    let n = uam_model::params::Params::paper().n_joints();
-    for seq in 1..=1500u64 {
-        let c = CommandV1 {
-            seq: 1_000_000 + seq,
-            state_seq: seq,
-            role: Role::Follower as u32,
-            n_joints: n as u32,
-            u: [30.0, 0.0, 0.0, 0.0],
-            ..CommandV1::ZERO
-        };
-        tx.send(&c).unwrap();
-        std::thread::sleep(Duration::from_millis(1));
-    }
     // The control: a peer with a certificate the CA signed reads the state the same way.
+    // It starts beside the rogue, so its TLS session has the rogue's whole attempt (1.5 s and
+    // more) to come up even on a loaded machine; the run lasts long enough for both.
     let observer_stats = certs.join("observer.stats.json");
     let observer_cfg = tls_config(&certs, "remote", "ca", "");
     let mut observer = Command::new(gateway())
@@ -358,6 +339,27 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
+    // The rogue's controller side: commands it tries to inject, valid in every field.
+    let (nd, _) = node(&rogue_inst, "rogue-follower").unwrap();
+    let tx = Tx::<CommandV1>::new(
+        &nd,
+        &service_name(&rogue_inst, Role::Follower, Topic::Command),
+        false,
+    )
+    .unwrap();
+    let n = uam_model::params::Params::paper().n_joints();
+    for seq in 1..=1500u64 {
+        let c = CommandV1 {
+            seq: 1_000_000 + seq,
+            state_seq: seq,
+            role: Role::Follower as u32,
+            n_joints: n as u32,
+            u: [30.0, 0.0, 0.0, 0.0],
+            ..CommandV1::ZERO
+        };
+        tx.send(&c).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
     std::thread::sleep(Duration::from_millis(700));
     for c in [&mut rogue, &mut observer] {
         // SAFETY: kill(2) on our own children.
@@ -391,7 +393,7 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
     assert_eq!(cmd["rejected_sequence"], 0, "{cmd}");
     let s = json(&out.join("summary.json"));
     assert_eq!(s["follower"]["commands_rejected"], 0, "{s}");
-    assert_eq!(s["periods"], 3000);
+    assert_eq!(s["periods"], 6000);
     // Leave nothing of the peers' instances in /dev/shm.
     drop((tx, nd));
     for i in [rogue_inst, format!("{inst}-obs")] {

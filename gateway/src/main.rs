@@ -174,7 +174,38 @@ fn token_key(key_instance: &str, role: Role) -> String {
 
 fn main() -> std::process::ExitCode {
     let a = Args::parse();
+    serialise_zenoh_for_tls(&a.zenoh);
     ipc::exit(run(&a))
+}
+
+/// Over a TLS link, all of Zenoh's runtimes on one worker thread. Zenoh 1.10's TLS link reads
+/// and writes its `TlsStream` from two tasks at once (its RX and TX runtimes), which rustls does
+/// not support (upstream zenoh issue 2557): under load a gateway here died with a
+/// "memory allocation of 1.4e14 bytes failed" inside rustls' write path. One thread runs the
+/// two tasks in turn; two messages a period need no more. Set before Zenoh starts (it reads
+/// the variable once) and only if the user has not set `ZENOH_RUNTIME` themselves.
+fn serialise_zenoh_for_tls(z: &zconfig::ZenohArgs) {
+    let in_file = z
+        .zenoh_config
+        .as_ref()
+        .and_then(|f| std::fs::read_to_string(f).ok())
+        .is_some_and(|t| t.contains("tls/"));
+    let tls = in_file
+        || z.listen
+            .iter()
+            .chain(&z.connect)
+            .any(|e| e.starts_with("tls/"));
+    if tls && std::env::var_os(zenoh_runtime_env()).is_none() {
+        // The process is still single-threaded here.
+        std::env::set_var(
+            zenoh_runtime_env(),
+            "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), rx: (handover: app), net: (handover: app))",
+        );
+    }
+}
+
+fn zenoh_runtime_env() -> &'static str {
+    "ZENOH_RUNTIME"
 }
 
 fn run(a: &Args) -> Result<End> {
