@@ -195,18 +195,17 @@ fn serialise_zenoh_for_tls(z: &zconfig::ZenohArgs) {
             .iter()
             .chain(&z.connect)
             .any(|e| e.starts_with("tls/"));
-    if tls && std::env::var_os(zenoh_runtime_env()).is_none() {
+    if tls && std::env::var_os(ZENOH_RUNTIME).is_none() {
         // The process is still single-threaded here.
         std::env::set_var(
-            zenoh_runtime_env(),
+            ZENOH_RUNTIME,
             "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), rx: (handover: app), net: (handover: app))",
         );
     }
 }
 
-fn zenoh_runtime_env() -> &'static str {
-    "ZENOH_RUNTIME"
-}
+/// Zenoh's runtime configuration variable.
+const ZENOH_RUNTIME: &str = "ZENOH_RUNTIME";
 
 fn run(a: &Args) -> Result<End> {
     ipc::check_instance(&a.instance).context("--instance")?;

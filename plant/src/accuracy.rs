@@ -1,6 +1,6 @@
 //! The accuracy of the physics step (docs/MODEL.md, "Integration and the step guard"): a
-//! closed-loop run at one step beside the same run at a finer step, both plants and both
-//! controller pairs stepped in lockstep, compared on every UAV and beam position every period.
+//! closed-loop run at one step and the same run at a finer step, each recorded as a [`Trace`],
+//! compared on every UAV and beam position every period.
 
 use uam_control::{make_pair, RunSpec};
 use uam_model::pair::{BeamView, UamView};
@@ -75,6 +75,9 @@ impl Loop {
 /// Every UAV position (and, rigid, the beam centre) of one closed-loop run, period by period.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
+    /// The step the run took, s, and the periods it was to run.
+    pub dt_s: f64,
+    pub periods: u64,
     pub positions: Vec<[f64; 9]>,
     /// Whether the run diverged (the trace then stops there).
     pub diverged: bool,
@@ -86,6 +89,8 @@ pub fn trace(p: &Params, spec: &RunSpec) -> Result<Trace, PlantError> {
     let periods = l.plant.ticks_for(spec.scenario(p).duration_s);
     let rigid = p.object.model == ObjectModel::Rigid;
     let mut t = Trace {
+        dt_s: l.plant.physics_dt(),
+        periods,
         positions: Vec::with_capacity(periods as usize),
         diverged: false,
     };
@@ -131,34 +136,18 @@ pub fn trace_gap(a: &Trace, b: &Trace) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Runs `spec` at the step `p` resolves to and at `fine` times finer, side by side, and
-/// returns the largest position gap over the run. A diverged run gives an infinite gap.
+/// Runs `spec` at the step `p` resolves to and at `fine` times finer, and returns the largest
+/// position gap over the run. A diverged run gives an infinite gap.
 pub fn step_gap(p: &Params, spec: &RunSpec, fine: u32) -> Result<StepGap, PlantError> {
-    let mut a = Loop::new(p, spec)?;
-    let dt = a.plant.physics_dt();
+    let a = trace(p, spec)?;
     let mut pf = p.clone();
-    pf.timing.physics_dt = PhysicsDt::Seconds(dt / fine.max(1) as f64);
-    let mut b = Loop::new(&pf, spec)?;
-    let periods = a.plant.ticks_for(spec.scenario(p).duration_s);
-    let mut gap: f64 = 0.0;
-    for _ in 0..periods {
-        if !(a.tick() && b.tick()) {
-            gap = f64::INFINITY;
-            break;
-        }
-        let (xa, xb) = (&a.plant.x, &b.plant.x);
-        for i in 0..2 {
-            gap = gap.max((UamView::position(xa, i) - UamView::position(xb, i)).norm());
-        }
-        if p.object.model == ObjectModel::Rigid {
-            gap = gap.max((BeamView::position(xa) - BeamView::position(xb)).norm());
-        }
-    }
+    pf.timing.physics_dt = PhysicsDt::Seconds(a.dt_s / fine.max(1) as f64);
+    let b = trace(&pf, spec)?;
     Ok(StepGap {
-        dt_s: dt,
-        reference_dt_s: b.plant.physics_dt(),
-        max_gap_m: gap,
-        periods,
+        dt_s: a.dt_s,
+        reference_dt_s: b.dt_s,
+        max_gap_m: trace_gap(&a, &b),
+        periods: a.periods,
     })
 }
 
