@@ -42,7 +42,11 @@ impl Registration {
     pub fn write(e: &Entry) -> Registration {
         let d = dir();
         let path = d.join(format!("{}.json", e.instance));
-        let ok = std::fs::create_dir_all(&d)
+        // The root first, owner-only: the entry is written while the run's processes start,
+        // and a plain `create_dir_all` here could make the root before they do, world-readable.
+        let ok = uam_node::root::ensure_user_root()
+            .map_err(std::io::Error::other)
+            .and_then(|_| std::fs::create_dir_all(&d))
             .and_then(|_| {
                 serde_json::to_vec_pretty(e)
                     .map_err(std::io::Error::other)

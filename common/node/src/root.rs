@@ -11,7 +11,7 @@
 //! instance's prefix, and default instance names carry the launcher's pid, so users' runs do
 //! not collide there either.
 
-use std::os::unix::fs::{MetadataExt, PermissionsExt};
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
 use std::path::PathBuf;
 
 /// The environment variable that names the root (the launcher sets it for its children).
@@ -57,11 +57,9 @@ pub fn ensure_user_root() -> Result<PathBuf, String> {
         std::fs::create_dir_all(&root).map_err(|e| format!("{}: {e}", root.display()))?;
         return Ok(root);
     }
-    match std::fs::create_dir(&root) {
-        Ok(()) => {
-            std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700))
-                .map_err(|e| format!("{}: {e}", root.display()))?;
-        }
+    // Created owner-only in one step: no moment at which another user could open it.
+    match std::fs::DirBuilder::new().mode(0o700).create(&root) {
+        Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
         Err(e) => return Err(format!("creating {}: {e}", root.display())),
     }
@@ -71,6 +69,13 @@ pub fn ensure_user_root() -> Result<PathBuf, String> {
             "{} is not a directory of yours (uid {uid}); remove it or set {ROOT_ENV} to one",
             root.display()
         ));
+    }
+    // A default root of ours that others can read (an older uam, or a plain `mkdir`, made it)
+    // is made owner-only again; a root the user named in `UAM_IPC_ROOT` is left as they set it.
+    let named = std::env::var_os(ROOT_ENV).is_some_and(|r| !r.is_empty());
+    if !named && m.uid() == uid && m.mode() & 0o077 != 0 {
+        std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o700))
+            .map_err(|e| format!("{}: {e}", root.display()))?;
     }
     Ok(root)
 }

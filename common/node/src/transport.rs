@@ -462,12 +462,22 @@ pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
     Ok(out)
 }
 
+/// Whether `rest`, a file name after an instance's prefix, is that instance's: iceoryx2 names
+/// every file `<prefix><40 hex>` and then `_...` or `.suffix`. Another instance whose name merely
+/// starts with ours has a `_` or a non-hex character within those 40.
+fn instance_file(rest: &str) -> bool {
+    rest.len() > 40
+        && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+        && matches!(rest.as_bytes()[40], b'_' | b'.')
+}
+
 /// What [`release_instance`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Released {
     /// Dead nodes whose resources were cleaned up.
     pub dead_cleaned: usize,
-    /// `*.global_mgmt` files removed (0 while a node is alive).
+    /// Files of the instance removed: its `*.global_mgmt` node counter and whatever services
+    /// dead nodes left (0 while a node is alive).
     pub files_removed: usize,
     /// Nodes of the instance still alive (not dead): the node counter stays for them.
     pub alive: usize,
@@ -475,7 +485,7 @@ pub struct Released {
 
 /// After a run: cleans up dead nodes of the instance (a `kill -9` leaves their shared memory)
 /// and, when no node of it is alive any more, removes the 16-byte `*.global_mgmt` file each
-/// prefix leaves in `/dev/shm`. While any node of the instance is alive (one this launcher did
+/// prefix leaves in `/dev/shm` and any service files still under the prefix. While any node of the instance is alive (one this launcher did
 /// not start: a third-party client, a test's node) the file is that node's node counter and
 /// stays; the next release of the instance after the last node has left removes it.
 pub fn release_instance(instance: &str) -> Result<Released, IpcError> {
@@ -496,21 +506,22 @@ pub fn release_instance(instance: &str) -> Result<Released, IpcError> {
             alive,
         });
     }
+    // No node of the instance is alive, so every file under its prefix is stale: the node
+    // counter, and any service that iceoryx2's dead-node cleanup left whole (seen after a
+    // `kill -9` of a whole run: a stats service's static and dynamic configs, no port in them).
     let prefix = format!("uam_{instance}_");
+    let services = crate::root::user_root().join("services");
     let mut removed = 0;
-    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-        for entry in dir.flatten() {
+    for dir in [std::path::Path::new("/dev/shm"), services.as_path()] {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for entry in rd.flatten() {
             let name = entry.file_name();
-            let Some(name) = name.to_str() else { continue };
-            // Exactly `<prefix><40 hex>_node...global_mgmt`: another instance whose name merely
-            // starts with ours has a `_` or non-hex character within those 40.
-            let Some(rest) = name.strip_prefix(&prefix) else {
-                continue;
-            };
-            let ours = rest.len() > 40
-                && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
-                && rest[40..].starts_with("_node")
-                && rest.ends_with(".global_mgmt");
+            let ours = name
+                .to_str()
+                .and_then(|n| n.strip_prefix(&prefix))
+                .is_some_and(instance_file);
             if ours && std::fs::remove_file(entry.path()).is_ok() {
                 removed += 1;
             }
@@ -537,6 +548,19 @@ mod tests {
         assert!(check_instance("a/b").is_err());
         assert!(check_instance("").is_err());
         assert!(config("x y").is_err());
+    }
+
+    #[test]
+    fn instance_files_are_told_from_a_longer_instances() {
+        let hash = "112437a14a36c452eeea7e2aefc2af954fc5a3f2";
+        assert!(instance_file(&format!("{hash}.service")));
+        assert!(instance_file(&format!("{hash}_3961410964.dynamic")));
+        assert!(instance_file(&format!("{hash}_node.0_10_0.global_mgmt")));
+        // Instance `a` must not take the files of `a_b` (prefix `uam_a_b_`) or `a_bc`.
+        assert!(!instance_file(&format!("b_{hash}.service")));
+        assert!(!instance_file(&format!("bc_{hash}.dynamic")));
+        assert!(!instance_file(&hash[..39]));
+        assert!(!instance_file(&format!("{hash}x")));
     }
 
     #[test]
