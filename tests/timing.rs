@@ -6,6 +6,7 @@
 mod support;
 
 use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
 use support::{check, instance, json, out_dir, pid_of, rows, spawn, uam};
@@ -49,9 +50,17 @@ fn run_args<'a>(
     ]
 }
 
+/// One realtime run at a time in this file: two at once put two SCHED_FIFO plants on the same
+/// pinned CPU, and each makes the other late (a miss that is neither the test's nor a stall).
+fn realtime_alone() -> MutexGuard<'static, ()> {
+    static REALTIME: Mutex<()> = Mutex::new(());
+    REALTIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn run(name: &str, cfg: &Path, mode: &str) -> PathBuf {
     let out = out_dir(name);
     let inst = instance(name);
+    let _alone = (mode == "realtime").then(realtime_alone);
     check(
         &uam(&run_args(&out, &inst, cfg, mode, "2")),
         &format!("uam run {mode}"),
@@ -131,6 +140,7 @@ fn a_stopped_controller_is_the_first_divergence_and_the_rows_before_it_are_ident
     let out = out_dir("rt-stop-rt");
     let inst = instance("rt-stop-rt");
     // 3 s, the follower stopped a second in.
+    let alone = realtime_alone();
     let child = spawn(&run_args(&out, &inst, &cfg, "realtime", "3"));
     let pid = pid_of(&out, "uam-follower");
     std::thread::sleep(Duration::from_millis(1000));
@@ -140,6 +150,7 @@ fn a_stopped_controller_is_the_first_divergence_and_the_rows_before_it_are_ident
     std::thread::sleep(Duration::from_millis(150));
     unsafe { libc::kill(pid, libc::SIGCONT) };
     let o = child.wait_with_output().unwrap();
+    drop(alone);
     check(&o, "uam run --mode realtime with a stopped follower");
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
