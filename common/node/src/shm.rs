@@ -2,7 +2,7 @@
 
 use iceoryx2::prelude::*;
 
-use crate::transport::Ipc;
+use crate::transport::{instance_file, Ipc};
 
 /// Takes group and other access off what iceoryx2 0.10 leaves wider than owner-only for a
 /// node: the instance's `*.global_mgmt` node counter in `/dev/shm` (created `0666`, since
@@ -33,9 +33,8 @@ pub(crate) fn owner_only(instance: &str, cfg: &Config, node: &Node<Ipc>) -> Resu
             let Some(rest) = name.to_str().and_then(|n| n.strip_prefix(&prefix)) else {
                 continue;
             };
-            // `<prefix><40 hex>_node...global_mgmt`, as in `release_instance`.
-            if rest.len() > 40
-                && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+            // `<prefix><40 hex>_node...global_mgmt`: the instance's node counter.
+            if instance_file(rest)
                 && rest[40..].starts_with("_node")
                 && rest.ends_with(".global_mgmt")
             {

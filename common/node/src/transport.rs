@@ -465,7 +465,7 @@ pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
 /// Whether `rest`, a file name after an instance's prefix, is that instance's: iceoryx2 names
 /// every file `<prefix><40 hex>` and then `_...` or `.suffix`. Another instance whose name merely
 /// starts with ours has a `_` or a non-hex character within those 40.
-fn instance_file(rest: &str) -> bool {
+pub(crate) fn instance_file(rest: &str) -> bool {
     rest.len() > 40
         && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
         && matches!(rest.as_bytes()[40], b'_' | b'.')
@@ -485,9 +485,10 @@ pub struct Released {
 
 /// After a run: cleans up dead nodes of the instance (a `kill -9` leaves their shared memory)
 /// and, when no node of it is alive any more, removes the 16-byte `*.global_mgmt` file each
-/// prefix leaves in `/dev/shm` and any service files still under the prefix. While any node of the instance is alive (one this launcher did
-/// not start: a third-party client, a test's node) the file is that node's node counter and
-/// stays; the next release of the instance after the last node has left removes it.
+/// prefix leaves in `/dev/shm` and any service files still under the prefix. While any node of
+/// the instance is alive (one this launcher did not start: a third-party client, a test's node)
+/// the file is that node's node counter and stays; the next release of the instance after the
+/// last node has left removes it.
 pub fn release_instance(instance: &str) -> Result<Released, IpcError> {
     let cfg = config(instance)?;
     let cleaned = cleanup_stale(&cfg)?;
