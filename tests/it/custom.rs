@@ -2,7 +2,7 @@
 //! follower on the iceoryx2 bindings), `--follower-bin` (the example Rust crate). Each test has
 //! its own iceoryx2 instance and output folder.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

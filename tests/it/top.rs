@@ -3,7 +3,7 @@
 //! figures the services published (instance, pids, the plant's tick count, a UAM's pose);
 //! `uam top --once INSTANCE` prints the same panels; the run's last message marks it ended.
 
-mod support;
+use crate::support;
 
 use std::time::{Duration, Instant};
 

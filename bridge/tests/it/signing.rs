@@ -18,7 +18,7 @@ use uam_bridge_mavlink::mavframe::{encode, MAX_FRAME};
 use uam_bridge_mavlink::signing::{parse_key, Signing};
 use uam_msg::{state_flags, Role};
 
-mod support;
+use crate::support;
 use support::*;
 
 const KEY_HEX: &str = "4f1e2d3c4b5a69788796a5b4c3d2e1f0f0e1d2c3b4a5968778695a4b3c2d1e0f";

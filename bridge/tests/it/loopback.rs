@@ -12,7 +12,7 @@ use uam_bridge_mavlink::Reason;
 use uam_msg::{state_flags, Role};
 use uam_rt::now_ns;
 
-mod support;
+use crate::support;
 use support::*;
 
 #[test]

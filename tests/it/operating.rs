@@ -1,7 +1,7 @@
 //! Operating uam: an installed uam finds its processes on PATH, several users' runs coexist,
 //! the disk budget, the instance listing.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

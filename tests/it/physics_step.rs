@@ -4,7 +4,7 @@
 
 use std::process::Command;
 
-mod support;
+use crate::support;
 use support::{check, out_dir, UAM};
 
 /// `uam model modes` with its own cache folder: the line that names the chosen step.

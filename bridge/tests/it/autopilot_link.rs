@@ -15,7 +15,7 @@ use uam_bridge_mavlink::mavframe::{encode, MAX_FRAME};
 use uam_bridge_mavlink::Reason;
 use uam_msg::{state_flags, Role};
 
-mod support;
+use crate::support;
 use support::*;
 
 const MS: u64 = 1_000_000;

@@ -3,7 +3,7 @@
 //! the run creates; the link-down test needs that and is skipped, saying why, without root).
 //! Each test has its own instance, namespace and /30.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

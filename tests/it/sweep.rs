@@ -1,7 +1,7 @@
 //! `uam sweep`: shards merged equal the unsharded rows, a row replays alone, a bad sweep
 //! is a one-line error naming the field.
 
-mod support;
+use crate::support;
 
 use std::path::Path;
 use std::process::Output;

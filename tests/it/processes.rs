@@ -2,7 +2,7 @@
 //! Each test has its own iceoryx2 instance and output folder, so they run in parallel.
 //! The sibling binaries come from `cargo test --release --workspace` (or `uam run` builds them).
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

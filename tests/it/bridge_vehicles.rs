@@ -3,7 +3,7 @@
 //! its own), as the leader's and the follower's companion computers would run them. The
 //! follower's side must never open or name a leader service.
 
-mod support;
+use crate::support;
 
 use std::io::BufRead;
 use std::path::{Path, PathBuf};

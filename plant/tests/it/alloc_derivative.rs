@@ -16,10 +16,7 @@ use uam_plant::pipeline::screened_tick;
 use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
 use uam_plant::trajectory::RowBatch;
-use uam_rt::alloc_count::{allocations, CountingAlloc};
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
+use uam_rt::alloc_count::allocations;
 
 #[test]
 fn derivative_step_and_controllers_do_not_allocate() {

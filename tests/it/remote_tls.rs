@@ -4,7 +4,7 @@
 //! state and its commands never reach the plant. A peer with a valid certificate, reading the
 //! state the same way, shows that the refusal is the certificate's.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

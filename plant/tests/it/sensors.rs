@@ -8,10 +8,7 @@ use uam_control::{LeaderLaw, RunSpec};
 use uam_model::params::{Params, SensorParams};
 use uam_plant::pipeline::run;
 use uam_plant::plant::Plant;
-use uam_rt::alloc_count::{allocations, CountingAlloc};
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
+use uam_rt::alloc_count::allocations;
 
 fn study1(duration_s: f64) -> RunSpec {
     RunSpec {

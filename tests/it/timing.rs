@@ -3,7 +3,7 @@
 //! command was not that answer (`first_divergence`); an actuation delay is part of the plant
 //! model and the same in `uam sim`, lockstep and realtime.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};

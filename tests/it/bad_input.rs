@@ -3,7 +3,7 @@
 //! line that names the problem, and never with a panic or a backtrace (RUST_BACKTRACE=1 is set
 //! for every child, so a panic would show one). Each test has its own `--instance` and `--out`.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

@@ -1,0 +1,19 @@
+//! The integration tests of this crate, one test binary (one link of the whole stack).
+
+mod support;
+mod bad_input;
+mod bridge_vehicles;
+mod custom;
+mod foxglove_mcap;
+mod live;
+mod operating;
+mod physics_step;
+mod plot_mcap;
+mod processes;
+mod remote;
+mod remote_tls;
+mod shm_permissions;
+mod sweep;
+mod timing;
+mod top;
+mod urdf;
