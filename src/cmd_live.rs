@@ -44,7 +44,7 @@ impl LiveArgs {
         let csv = out.join("trajectory.csv");
         let _ = std::fs::remove_file(&csv);
         let live = Live::start(addr, csv, p, uam::mcap_log::unix_ns(start))?;
-        println!(
+        outln!(
             "live view: ws://{} (Foxglove: Open connection > Foxglove WebSocket; layout docs/foxglove/uam-layout.json)",
             live.addr()
         );
@@ -56,11 +56,12 @@ impl LiveArgs {
 pub fn finish(live: Option<Live>) {
     if let Some(l) = live {
         match l.finish() {
-            Ok(s) => println!(
+            Ok(s) => outln!(
                 "live view: {} of {} rows streamed",
-                s.rows_streamed, s.rows_seen
+                s.rows_streamed,
+                s.rows_seen
             ),
-            Err(e) => eprintln!("warning: live view: {e:#}"),
+            Err(e) => errln!("warning: live view: {e:#}"),
         }
     }
 }

@@ -106,7 +106,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
             a.what.is_none(),
             "--urdf prints the URDF only: drop `modes`"
         );
-        print!("{}", uam::urdf::urdf(&p, &a.role));
+        out!("{}", uam::urdf::urdf(&p, &a.role));
         return Ok(ExitCode::SUCCESS);
     }
     let pair = PairModel::new(&p);
@@ -121,22 +121,25 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
     if let Some(ModelWhat::Modes { json, .. }) = a.what {
         let r = modes(&pair);
         if json {
-            println!("{}", serde_json::to_string_pretty(&r)?);
+            outln!("{}", serde_json::to_string_pretty(&r)?);
         } else {
-            println!(
+            outln!(
                 "{:?} object, {} states; open loop at hover, hover inputs held",
-                p.object.model, r.states
+                p.object.model,
+                r.states
             );
-            println!(
+            outln!(
                 "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {})",
-                r.fastest_hz, r.max_rk4_dt, p.timing.physics_dt
+                r.fastest_hz,
+                r.max_rk4_dt,
+                p.timing.physics_dt
             );
             // The step in use, how it was chosen, and the position error it implies over all
             // of Study I (closed loop, model-based leader): Richardson from a run at half the
             // step (docs/MODEL.md, "Integration and the step guard").
             let c = uam_plant::step::resolve(&p)?;
             match c.window_error_m {
-                Some(w) => println!(
+                Some(w) => outln!(
                     "physics_dt auto: stability alone {:.4e} s; accuracy search ({}): {:.4e} s, {} per period, window error {:.2e} m x {} {} the contract {:.0e} m",
                     c.stable_dt_s,
                     if c.source == uam_plant::step::StepSource::Cached { "cached" } else { "searched now" },
@@ -147,7 +150,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
                     if c.meets_contract { "within" } else { "OVER" },
                     uam_plant::step::CONTRACT_M
                 ),
-                None => println!("physics_dt configured: {:.4e} s, {} per period", c.dt_s, c.substeps),
+                None => outln!("physics_dt configured: {:.4e} s, {} per period", c.dt_s, c.substeps),
             }
             let spec = uam_control::RunSpec {
                 scenario: uam_control::scenario::ScenarioKind::Study1,
@@ -156,13 +159,13 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
                 trajectory: None,
             };
             let e = uam_plant::accuracy::step_error(&p, &spec)?;
-            println!(
+            outln!(
                 "implied position error over all of Study I at {:.4e} s: {:.2e} m (estimated from a run at half the step)",
                 e.dt_s, e.max_gap_m
             );
-            println!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
+            outln!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
             for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {
-                println!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
+                outln!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
             }
         }
         return Ok(ExitCode::SUCCESS);
@@ -237,14 +240,14 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         );
     }
     if a.json {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::Value::Object(out))?
         );
     } else {
-        println!("{}", p.to_toml());
+        outln!("{}", p.to_toml());
         for name in ["leader", "follower"] {
-            println!("[{name}] {}", serde_json::to_string(&out[name])?);
+            outln!("[{name}] {}", serde_json::to_string(&out[name])?);
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -260,9 +263,9 @@ fn closed_loop(
 ) -> Result<ExitCode> {
     let r = closed_loop_modes(p, law)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        outln!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        println!(
+        outln!(
             "closed loop at hover: preset {preset}, {:?} object, {} leader, beta {}; {} states, T = {} s, physics dt {:.3e} s",
             p.object.model,
             law.name(),
@@ -271,9 +274,12 @@ fn closed_loop(
             r.period_s,
             r.physics_dt_s
         );
-        println!(
+        outln!(
             "{:>10} {:>10} {:>9} {:>8}  states (share of the mode)",
-            "|z|", "Re s 1/s", "Hz", "damping"
+            "|z|",
+            "Re s 1/s",
+            "Hz",
+            "damping"
         );
         for m in r.modes.iter().take(top) {
             let states: Vec<String> = m
@@ -281,7 +287,7 @@ fn closed_loop(
                 .iter()
                 .map(|(n, w)| format!("{n} {:.0}%", 100.0 * w))
                 .collect();
-            println!(
+            outln!(
                 "{:>10.6} {:>10.3} {:>9.3} {:>8.4}  {}",
                 m.z_abs,
                 m.s_re,
@@ -290,7 +296,7 @@ fn closed_loop(
                 states.join(" / ")
             );
         }
-        println!(
+        outln!(
             "{}: max |z| = {:.6}, minimum damping ratio = {:.4}; below 100 Hz {:.4} (above: structural modes of the object); equilibrium residual {:.1e}",
             if r.stable { "STABLE" } else { "UNSTABLE" },
             r.max_abs_z,

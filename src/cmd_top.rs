@@ -136,7 +136,7 @@ pub fn run(a: TopArgs) -> Result<ExitCode> {
         let (w, _) = ratatui::crossterm::terminal::size().unwrap_or((160, 14));
         let text = render_text(&feed, uam_rt::now_ns(), w, 14);
         let _ = std::io::stdout().lock().write_all(text.as_bytes());
-        println!("uam top: run {instance} ended");
+        outln!("uam top: run {instance} ended");
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -75,8 +75,16 @@ pub(crate) fn alive(pid: u32) -> bool {
 }
 
 /// Instances that have iceoryx2 node files under this user's root
-/// (`nodes/uam_<instance>_<node id>.node_monitor`).
+/// (`nodes/uam_<instance>_<node id>.node_monitor`) or files in `/dev/shm`.
 fn ipc_instances() -> Vec<String> {
+    let mut all = node_file_instances();
+    all.extend(uam_node::shm_instances());
+    all.sort();
+    all.dedup();
+    all
+}
+
+fn node_file_instances() -> Vec<String> {
     let dir = uam_node::root::user_root().join("nodes");
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Vec::new();
@@ -182,7 +190,7 @@ pub fn run(a: LsArgs) -> Result<ExitCode> {
     if a.clean {
         for (row, path) in rows.iter_mut().filter(|(r, _)| r.state == "dead") {
             if let Err(e) = clean(row, path.as_deref()) {
-                eprintln!("uam ls: cleaning {}: {e:#}", row.instance);
+                errln!("uam ls: cleaning {}: {e:#}", row.instance);
             }
         }
     }

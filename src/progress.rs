@@ -67,7 +67,7 @@ impl Progress {
             bar.set_message(msg);
         } else if self.last_line.is_none_or(|t| t.elapsed() >= PLAIN_EVERY) {
             self.last_line = Some(Instant::now());
-            eprintln!("{}: {msg}", self.what);
+            errln!("{}: {msg}", self.what);
         }
     }
 

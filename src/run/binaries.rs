@@ -107,7 +107,7 @@ fn build(manifest: &Path, dir: &Path, bins: &[&str]) -> Result<()> {
     if let Some(target) = dir.parent() {
         cmd.env("CARGO_TARGET_DIR", target);
     }
-    eprintln!(
+    errln!(
         "uam run: building {} into {} ...",
         bins.join(", "),
         dir.display()

@@ -81,7 +81,7 @@ pub(super) fn collect(
     }
     for (w, knobs) in witnessed {
         for k in knobs.iter().filter(|k| !k.applied) {
-            eprintln!("uam run: witness {}: warning: {k}", w.process());
+            errln!("uam run: witness {}: warning: {k}", w.process());
         }
         parts.push(w);
     }
@@ -103,26 +103,26 @@ pub(super) fn collect(
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
     if let Ok(text) = std::fs::read_to_string(out.join("summary.txt")) {
-        println!("{}", text.trim_end());
+        outln!("{}", text.trim_end());
     }
-    println!(
+    outln!(
         "\ndeadline report ({} mode; {} process stats):",
         a.mode.name(),
         parts.len()
     );
-    print!("{report}");
+    out!("{report}");
     let gateways: Vec<std::path::PathBuf> = procs
         .iter()
         .filter(|p| p.role == "gateway")
         .map(|p| p.stats.clone())
         .collect();
     if let Some(hop) = super::remote::hop_report(&gateways) {
-        println!("{hop}");
+        outln!("{hop}");
     }
     if a.mode == Mode::Realtime {
         match &report.first_divergence {
-            Some(d) => println!("{d}"),
-            None => println!(
+            Some(d) => outln!("{d}"),
+            None => outln!(
                 "every deadline met: each tick applied the answer to its own state, as lockstep does"
             ),
         }
@@ -130,7 +130,7 @@ pub(super) fn collect(
     for e in &pf.processes {
         let knobs: Vec<String> = e.knobs.iter().map(|k| k.to_string()).collect();
         let c = e.counters.unwrap_or_default();
-        println!(
+        outln!(
             "  {:<13} {:<16} sent {:>6} received {:>6} rejected {} late {} stale periods {} holds {} rows dropped {}{}",
             e.name,
             e.exit,
@@ -152,13 +152,13 @@ pub(super) fn collect(
         } else {
             "realtime pace"
         };
-        println!(
+        outln!(
             "{label}: {sim:.2} s simulated in {loop_wall:.2} s of loop ({:.1}x real time; {:.1}x including start-up, {wall:.2} s wall)",
             if loop_wall > 0.0 { sim / loop_wall } else { 0.0 },
             if wall > 0.0 { sim / wall } else { 0.0 }
         );
     }
-    println!("results in {}", out.display());
+    outln!("results in {}", out.display());
     if let Some(f) = failure {
         bail!("run failed: {f}");
     }

@@ -52,7 +52,7 @@ impl Registration {
                     .map_err(std::io::Error::other)
                     .and_then(|b| std::fs::write(&path, b))
             })
-            .map_err(|err| eprintln!("uam run: warning: {}: {err}", path.display()));
+            .map_err(|err| errln!("uam run: warning: {}: {err}", path.display()));
         Registration(ok.ok().map(|_| path))
     }
 }

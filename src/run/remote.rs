@@ -195,7 +195,7 @@ impl Remote {
             let ns = Netns::create(instance, a.remote_net)?;
             let port = free_port(ns.host_addr)?;
             let ep = format!("{proto}/{}:{port}", ns.host_addr);
-            println!(
+            outln!(
                 "uam run: remote {}: network namespace {} over veth {} ({}/30) <-> {} ({}/30), Zenoh {ep}",
                 roles.join(" and "),
                 ns.name,
@@ -208,7 +208,7 @@ impl Remote {
         } else {
             let lo = Ipv4Addr::LOCALHOST;
             let ep = format!("{proto}/{lo}:{}", free_port(lo)?);
-            println!(
+            outln!(
                 "uam run: remote {}: not root (or no `ip`), so no network namespace: the remote side \
                  runs on this host's loopback with its own iceoryx2 prefix and gateways, Zenoh {ep}",
                 roles.join(" and ")
@@ -362,18 +362,18 @@ pub(super) fn compare_local(
     local.compare_local = false;
     local.out = a.out.join("local");
     local.instance = Some(format!("{instance}-loc"));
-    println!(
+    outln!(
         "uam run: the same run with every process local first, into {}",
         local.out.display()
     );
     run(local).context("the local run of --compare-local")?;
-    println!();
+    outln!();
     Ok(speed_of(&a.out.join("local")))
 }
 
 pub(super) fn print_comparison(out: &Path, local: Option<f64>) {
     if let (Some(l), Some(r)) = (local, speed_of(out)) {
-        println!(
+        outln!(
             "loop speed through the gateways: {r:.1}x real time; every process local: {l:.1}x \
              ({:.2}x slower; the local run is in {})",
             l / r,

@@ -196,7 +196,7 @@ pub fn write(
             .map(|(c, _)| (meta.columns.iter().position(|x| x == c).unwrap(), c.clone()))
             .collect();
         if let Err(e) = figure(&out.join("sweep.png"), &o, &top, &influence) {
-            eprintln!("warning: sweep.png not written: {e:#}");
+            errln!("warning: sweep.png not written: {e:#}");
         }
     }
     Ok(verdict)
