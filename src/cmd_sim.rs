@@ -1,4 +1,4 @@
-//! `uam sim`, `uam plot`, `uam study`.
+//! `uam sim` and `uam plot`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -118,8 +118,11 @@ impl ScenarioArgs {
 pub struct SimArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Output directory for trajectory.csv, summary.json and figures.
-    #[arg(long, default_value = "out/sim")]
+    /// Where trajectory.csv, summary.json, run.mcap and the figures go.
+    #[command(flatten)]
+    pub out_args: uam::outdir::OutArgs,
+    /// The folder resolved from `out_args` (set before the run starts).
+    #[arg(skip)]
     pub out: PathBuf,
     /// Open-loop: integrate the pair under inputs from a CSV (see docs/MODEL.md).
     #[arg(long)]
@@ -146,15 +149,21 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
             a.scenario.controller =
                 clap::ValueEnum::from_str(&meta.controller, false).map_err(anyhow::Error::msg)?;
             a.scenario.duration = meta.duration_s;
-            println!(
+            outln!(
                 "run {k} of the sweep: {} ({} controller), sensors seed {}",
-                meta.scenario, meta.controller, p.sensors.seed
+                meta.scenario,
+                meta.controller,
+                p.sensors.seed
             );
-            std::fs::create_dir_all(&a.out)?;
+            a.out = a.out_args.prepare(Path::new("out/sim"))?;
             std::fs::write(a.out.join("params.toml"), p.to_toml())?;
             p
         }
-        None => a.scenario.params()?,
+        None => {
+            let p = a.scenario.params()?;
+            a.out = a.out_args.prepare(Path::new("out/sim"))?;
+            p
+        }
     };
     if let Some(inputs) = &a.open_loop {
         let d = a
@@ -163,7 +172,7 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
             .context("--open-loop needs --duration")?;
         uam_plant::pipeline::open_loop(&p, inputs, d, &a.out)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
-        println!(
+        outln!(
             "open-loop trajectory written to {}",
             a.out.join("trajectory.csv").display()
         );
@@ -184,7 +193,7 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
     let summary = with_progress(&p, &spec, &a.out, pace);
     crate::cmd_live::finish(live);
     let summary = summary?;
-    println!("{}", summary.human());
+    outln!("{}", summary.human());
     after_run(&a.out, &p, start, !a.no_plot);
     Ok(if summary.diverged {
         ExitCode::from(2)
@@ -233,17 +242,13 @@ fn with_progress(
 pub fn after_run(dir: &Path, p: &Params, start: std::time::SystemTime, figures: bool) {
     if figures {
         match uam::figures::plot_runs(&[dir.to_path_buf()], dir) {
-            Ok(figs) => println!("{} figures in {}", figs.len(), dir.display()),
-            Err(e) => eprintln!("warning: figures not written: {e:#}"),
+            Ok(figs) => outln!("{} figures in {}", figs.len(), dir.display()),
+            Err(e) => errln!("warning: figures not written: {e:#}"),
         }
     }
     match uam::mcap_log::write_mcap(dir, p, uam::mcap_log::unix_ns(start)) {
-        Ok(p) => println!("MCAP log {}", p.display()),
-        Err(e) => {
-            // A half-written log (a full disk) is no log: never leave one behind.
-            let _ = std::fs::remove_file(dir.join("run.mcap"));
-            eprintln!("warning: MCAP log not written: {e:#}");
-        }
+        Ok(p) => outln!("MCAP log {}", p.display()),
+        Err(e) => errln!("warning: MCAP log not written: {e:#}"),
     }
 }
 
@@ -253,7 +258,7 @@ pub fn plot(dirs: &[PathBuf], out: Option<&Path>) -> Result<ExitCode> {
         .unwrap_or_else(|| dirs[0].clone());
     let figs = uam::figures::plot_runs(dirs, &out)?;
     for f in &figs {
-        println!("{}", f.display());
+        outln!("{}", f.display());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -269,64 +274,7 @@ pub fn plot_scene(dirs: &[PathBuf], out: Option<&Path>, t: f64, preset: &str) ->
             Params::load(preset, None)?
         };
         let dest = out.unwrap_or(d).join(format!("scene_{t}.png"));
-        println!("{}", uam::figures::scene_png(d, &p, t, &dest)?.display());
+        outln!("{}", uam::figures::scene_png(d, &p, t, &dest)?.display());
     }
-    Ok(ExitCode::SUCCESS)
-}
-
-/// `uam study all`: every variant in process, figures, index.md and docs-ready tables; with
-/// a trajectory file, the comparisons on its path ([`uam::study::trajectory_variants`]).
-pub fn study_all(
-    out: &Path,
-    trajectory: Option<&Path>,
-    jobs: usize,
-    sensors: Option<&str>,
-    seed: Option<u64>,
-) -> Result<ExitCode> {
-    if let Some(f) = trajectory {
-        // One line before anything runs if the file is bad.
-        let p = ScenarioArgs::study1().params()?;
-        uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
-    }
-    let runner = |v: &uam::study::StudyVariant, dir: &Path| -> Result<()> {
-        let mut a = ScenarioArgs::study1();
-        match trajectory {
-            Some(f) => a.trajectory = Some(f.to_path_buf()),
-            None => {
-                a.scenario =
-                    choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?
-            }
-        }
-        a.controller =
-            clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
-        a.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
-        a.beta = Some(v.beta);
-        a.preset = v.preset.clone();
-        a.sensors = sensors.map(str::to_string);
-        a.seed = seed;
-        let p = a.params()?;
-        let start = std::time::SystemTime::now();
-        sim::run(&p, &a.spec(&p)?, Some(dir))?;
-        uam::mcap_log::write_mcap(dir, &p, uam::mcap_log::unix_ns(start))?;
-        Ok(())
-    };
-    if trajectory.is_some() {
-        let report = uam::study::run_variants_on(
-            out,
-            &uam::study::trajectory_variants(),
-            &uam::study::trajectory_groups(),
-            jobs,
-            &runner,
-        )?;
-        println!("index: {}", report.index.display());
-        return Ok(ExitCode::SUCCESS);
-    }
-    let report = uam::study::study_all(out, jobs, &runner)?;
-    println!("index: {}", report.index.display());
-    // Links relative to the study directory itself.
-    let md = uam::study::results_markdown(out, "")?;
-    let path = out.join("RESULTS_tables.md");
-    std::fs::write(&path, md).with_context(|| path.display().to_string())?;
-    println!("tables for docs/RESULTS.md: {}", path.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -29,9 +29,9 @@ pub struct SweepArgs {
     /// array's task; `uam sweep merge` joins the slices.
     #[arg(long, value_parser = sweep::parse_shard)]
     pub shard: Option<(u64, u64)>,
-    /// Output directory: sweep.csv, sweep.json, sweep.png, base_params.toml, worst/.
-    #[arg(long, default_value = "out/sweep")]
-    pub out: PathBuf,
+    /// Where sweep.csv, sweep.json, sweep.png, base_params.toml and worst/ go.
+    #[command(flatten)]
+    pub out: uam::outdir::OutArgs,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -51,8 +51,8 @@ pub enum SweepSub {
 pub fn run(a: SweepArgs) -> Result<ExitCode> {
     if let Some(SweepSub::Merge { dirs, out }) = &a.sub {
         let verdict = sweep::merge(dirs, out)?;
-        println!("{verdict}");
-        println!("merged into {}", out.join("sweep.csv").display());
+        outln!("{verdict}");
+        outln!("merged into {}", out.join("sweep.csv").display());
         return Ok(ExitCode::SUCCESS);
     }
     ensure!(
@@ -70,6 +70,7 @@ pub fn run(a: SweepArgs) -> Result<ExitCode> {
     let base = a.scenario.params()?;
     let spec = a.scenario.spec(&base)?;
     let u = Uncertainty::load(file, &base).map_err(anyhow::Error::msg)?;
+    let out = a.out.prepare(std::path::Path::new("out/sweep"))?;
     let verdict = sweep::run_sweep(
         &base,
         &spec,
@@ -77,14 +78,14 @@ pub fn run(a: SweepArgs) -> Result<ExitCode> {
         runs,
         a.shard.unwrap_or((1, 1)),
         a.jobs,
-        &a.out,
+        &out,
         a.quiet,
     )?;
-    println!("{verdict}");
-    println!(
+    outln!("{verdict}");
+    outln!(
         "rows {}, report {}",
-        a.out.join("sweep.csv").display(),
-        a.out.join("sweep.json").display()
+        out.join("sweep.csv").display(),
+        out.join("sweep.json").display()
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -1,11 +1,17 @@
 //! Library side of the `uam` launcher: figures, MCAP logs and the study runner, used by
 //! `src/main.rs` and by the integration tests.
 
+#[macro_use]
+pub mod say;
+
 pub mod figures;
 pub mod mcap_log;
+pub mod outdir;
 pub mod pool;
 pub mod study;
+pub mod study_claims;
 pub mod study_schedule;
+pub mod study_tables;
 pub mod sweep;
 pub mod top;
 pub mod urdf;

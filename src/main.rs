@@ -4,11 +4,16 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+
+// outln!/errln!: printing that a closed pipe does not turn into a panic (src/say.rs).
+#[macro_use]
+extern crate uam;
 
 mod cmd_live;
 mod cmd_model;
 mod cmd_sim;
+mod cmd_study;
 mod cmd_sweep;
 mod cmd_top;
 mod disk;
@@ -61,38 +66,33 @@ enum Command {
     /// Run every study variant the results need.
     Study {
         #[command(subcommand)]
-        which: StudyWhich,
+        which: cmd_study::StudyWhich,
     },
 }
 
-#[derive(Subcommand)]
-enum StudyWhich {
-    /// Studies I-III, both controllers for II, the beta sweep for III, both object models.
-    All {
-        #[arg(long, default_value = "out/study")]
-        out: PathBuf,
-        /// Variants run at once, one pipeline per thread (0: one per core); the outputs do not
-        /// depend on it.
-        #[arg(long, default_value_t = 0)]
-        jobs: usize,
-        /// Run the comparisons (object, leader law, beta) on a trajectory file's path instead
-        /// of the paper's three studies.
-        #[arg(long)]
-        trajectory: Option<PathBuf>,
-        /// Sensors of every variant: ideal | realistic (see `uam sim --help`).
-        #[arg(long, value_parser = ["ideal", "realistic"])]
-        sensors: Option<String>,
-        /// Seed of the plant's sensor noise, the same for every variant.
-        #[arg(long)]
-        seed: Option<u64>,
-    },
+/// Every option that takes a value takes a negative one too: `--duration -1` is a value (and
+/// gets the option's own range error), not an unknown flag.
+fn negative_values(cmd: clap::Command) -> clap::Command {
+    cmd.mut_args(|a| {
+        if a.get_action().takes_values() && !a.is_positional() {
+            a.allow_negative_numbers(true)
+        } else {
+            a
+        }
+    })
+    .mut_subcommands(negative_values)
+}
+
+fn parse_cli() -> Cli {
+    let matches = negative_values(Cli::command()).get_matches();
+    Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = parse_cli();
     let result = match cli.command {
-        None => run::run(run::RunArgs::default_study1()),
-        Some(Command::Run(a)) => run::run(*a),
+        None => run::launch(run::RunArgs::default_study1()),
+        Some(Command::Run(a)) => run::launch(*a),
         Some(Command::Sim(a)) => cmd_sim::run(a),
         Some(Command::Ls(a)) => ls::run(a),
         Some(Command::Top(a)) => cmd_top::run(a),
@@ -105,23 +105,14 @@ fn main() -> ExitCode {
             preset,
         }) => cmd_sim::plot_scene(&dirs, out.as_deref(), t, &preset),
         Some(Command::Plot { dirs, out, .. }) => cmd_sim::plot(&dirs, out.as_deref()),
-        Some(Command::Study {
-            which:
-                StudyWhich::All {
-                    out,
-                    trajectory,
-                    jobs,
-                    sensors,
-                    seed,
-                },
-        }) => cmd_sim::study_all(&out, trajectory.as_deref(), jobs, sensors.as_deref(), seed),
+        Some(Command::Study { which }) => cmd_study::run(which),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
             // One line, the whole chain; no backtrace (RUST_BACKTRACE may be set).
             let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-            eprintln!("error: {}", chain.join(": "));
+            errln!("error: {}", chain.join(": "));
             ExitCode::FAILURE
         }
     }

@@ -73,7 +73,20 @@ pub fn stride(dt: f64, hz: f64) -> usize {
 /// Converts DIR/trajectory.csv into DIR/run.mcap and returns its path; `p` gives the drawn
 /// geometry, `start_unix_ns` the run's wall-clock start. summary.json, if present, goes in as
 /// a metadata record named `summary`.
+/// The log is written under a temporary name and renamed when whole, so DIR/run.mcap is
+/// either a complete, valid MCAP or absent (a full disk or a kill mid-write leaves none).
 pub fn write_mcap(dir: &Path, p: &Params, start_unix_ns: u64) -> Result<PathBuf> {
+    let path = dir.join("run.mcap");
+    let partial = dir.join(".run.mcap.partial");
+    let written = write_mcap_to(&partial, dir, p, start_unix_ns)
+        .and_then(|()| std::fs::rename(&partial, &path).at(&path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    written.map(|()| path)
+}
+
+fn write_mcap_to(path: &Path, dir: &Path, p: &Params, start_unix_ns: u64) -> Result<()> {
     let csv = dir.join("trajectory.csv");
     let tr = Trajectory::read(&csv)?;
     let names = header(&csv)?;
@@ -91,10 +104,9 @@ pub fn write_mcap(dir: &Path, p: &Params, start_unix_ns: u64) -> Result<PathBuf>
         .collect::<Result<Vec<_>>>()?;
     let summary = read_summary(dir)?;
 
-    let path = dir.join("run.mcap");
-    let file = std::fs::File::create(&path).at(&path)?;
+    let file = std::fs::File::create(path).at(path)?;
     let ctx = foxglove::Context::new();
-    let mcap = ctx.mcap_writer().create(BufWriter::new(file)).at(&path)?;
+    let mcap = ctx.mcap_writer().create(BufWriter::new(file)).at(path)?;
     let mut ch = RunChannels::new(&ctx, p);
 
     let t = tr.col("t")?;
@@ -129,10 +141,11 @@ pub fn write_mcap(dir: &Path, p: &Params, start_unix_ns: u64) -> Result<PathBuf>
                 )
             })
             .collect();
-        mcap.write_metadata("summary", metadata).at(&path)?;
+        mcap.write_metadata("summary", metadata).at(path)?;
     }
-    mcap.close().at(&path)?;
-    Ok(path)
+    // close() flushes through the BufWriter: a full disk is seen here, not lost in a drop.
+    mcap.close().at(path)?;
+    Ok(())
 }
 
 /// Messages per topic in an MCAP file, read back with the mcap crate (used by tests and checks).

@@ -267,15 +267,18 @@ impl Metrics {
         };
         let steps = self.scenario.kind.step_times();
         let t_end = plant.time_s();
+        // Only the steps the run flew: a step at or after its end never happened.
         let leader_settling = steps
             .iter()
             .enumerate()
             .take(8)
+            .take_while(|(_, t0)| **t0 < t_end - 1e-9)
             .map(|(k, t0)| {
-                let next = steps.get(k + 1).copied().unwrap_or(t_end);
+                // A step's window ends at the next step, or at the end of the run.
+                let end = steps.get(k + 1).map_or(t_end, |next| next.min(t_end));
                 let last = self.last_outside[k];
                 // Still outside within the final 0.1 s of the window: not settled.
-                let settled = last < next - 0.1 && t_end >= next - 1e-9;
+                let settled = last < end - 0.1;
                 Settling {
                     step_time_s: *t0,
                     settling_time_s: settled.then(|| (last - t0).max(0.0)),

@@ -53,9 +53,12 @@ pub struct RunArgs {
     /// (iceoryx2 wake-up events: controllers wake on the plant's state).
     #[arg(long, default_value = "sleep")]
     pub strategy: WaitStrategy,
-    /// Output directory: trajectory.csv, summary.json, latency.json, processes.json,
-    /// services.json, params.toml, logs/.
-    #[arg(long, default_value = "out/run")]
+    /// Where trajectory.csv, summary.json, latency.json, processes.json, services.json,
+    /// params.toml and logs/ go.
+    #[command(flatten)]
+    pub out_args: uam::outdir::OutArgs,
+    /// The folder resolved from `out_args` (by `launch`, before the run).
+    #[arg(skip)]
     pub out: PathBuf,
     /// iceoryx2 instance name (letters, digits, _ and -); default: fresh from pid and time.
     #[arg(long)]
@@ -158,7 +161,8 @@ impl RunArgs {
             mode: Mode::Lockstep,
             rate: None,
             strategy: WaitStrategy::Sleep,
-            out: PathBuf::from("out/run"),
+            out_args: Default::default(),
+            out: PathBuf::new(),
             instance: None,
             no_rt: false,
             offset_us: None,

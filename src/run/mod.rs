@@ -39,6 +39,14 @@ struct ProcessSpec {
     args: Vec<String>,
 }
 
+/// `uam run`: the output folder is resolved once, after the parameters are known to be good
+/// (a `--compare-local` run nests its local run inside it), then the run.
+pub fn launch(mut a: RunArgs) -> Result<ExitCode> {
+    a.scenario.params()?;
+    a.out = a.out_args.prepare(std::path::Path::new("out/run"))?;
+    run(a)
+}
+
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let mut p = a.scenario.params()?;
     if let Some(r) = a.rate {
@@ -283,7 +291,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         Some(f) => format!("trajectory {}", f.display()),
         None => a.scenario.scenario.name().to_string(),
     };
-    println!(
+    outln!(
         "uam run: {what} {} at {} Hz, instance {instance}, output {}",
         a.mode.name(),
         p.timing.control_hz,
@@ -360,19 +368,19 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     // Every child is reaped: nothing of this instance may stay in shared memory.
     if let Some(r) = &remote {
         if let Err(e) = ipc::release_instance(&r.instance) {
-            eprintln!("uam run: warning: releasing instance {}: {e}", r.instance);
+            errln!("uam run: warning: releasing instance {}: {e}", r.instance);
         }
     }
     match ipc::release_instance(&instance) {
         Ok(r) => {
             if r.dead_cleaned > 0 {
-                eprintln!(
+                errln!(
                     "uam run: cleaned up {} dead iceoryx2 node(s)",
                     r.dead_cleaned
                 );
             }
             if r.alive > 0 {
-                eprintln!(
+                errln!(
                     "uam run: warning: {} node(s) of instance {instance} that this run did not \
                      start are still alive; its node counter stays in /dev/shm until they have \
                      left and the instance is released again",
@@ -380,7 +388,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
                 );
             }
         }
-        Err(e) => eprintln!("uam run: warning: releasing instance {instance}: {e}"),
+        Err(e) => errln!("uam run: warning: releasing instance {instance}: {e}"),
     }
     let wall = t0.elapsed().as_secs_f64();
     let stopped = failure

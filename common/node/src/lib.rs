@@ -35,7 +35,7 @@ pub use stats_file::{
 pub use stop::{install_signal_handlers, stop_requested, stop_signal};
 pub use transport::{
     check_instance, cleanup_stale, config, list_services, node, pubsub, release_instance,
-    service_name, Ipc, IpcError, Released, Rx, ServiceEntry, Topic, Tx, MAX_INSTANCE_LEN,
-    MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS,
+    service_name, shm_instances, Ipc, IpcError, Released, Rx, ServiceEntry, Topic, Tx,
+    MAX_INSTANCE_LEN, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS,
 };
 pub use wait::{Mode, Poller, LOCKSTEP_SLEEP_NS, LOCKSTEP_SPIN_NS};

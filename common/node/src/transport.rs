@@ -471,6 +471,37 @@ pub(crate) fn instance_file(rest: &str) -> bool {
         && matches!(rest.as_bytes()[40], b'_' | b'.')
 }
 
+/// The instances that have files of this user's in `/dev/shm` (`uam_<instance>_<40 hex>...`), whether or not a
+/// node of theirs is alive: how `uam ls --clean` finds what a killed process left with no node
+/// file beside it (a test killed before it released its instance).
+pub fn shm_instances() -> Vec<String> {
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid(2) cannot fail.
+    let me = unsafe { libc::geteuid() };
+    let mut out: Vec<String> = rd
+        .flatten()
+        .filter(|e| e.metadata().is_ok_and(|m| m.uid() == me))
+        .filter_map(|e| instance_of(e.file_name().to_str()?).map(str::to_string))
+        .collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// The instance a `/dev/shm` file name belongs to: what stands between `uam_` and the first
+/// `_` that [`instance_file`] accepts the rest after.
+fn instance_of(name: &str) -> Option<&str> {
+    let rest = name.strip_prefix("uam_")?;
+    rest.match_indices('_')
+        .map(|(i, _)| i)
+        .find(|&i| i > 0 && instance_file(&rest[i + 1..]))
+        .map(|i| &rest[..i])
+        .filter(|inst| check_instance(inst).is_ok())
+}
+
 /// What [`release_instance`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Released {
@@ -564,10 +595,36 @@ mod tests {
         assert!(!instance_file(&format!("{hash}x")));
     }
 
+    /// A test's own instance, released when the test ends, passed or failed: declared before
+    /// the node, so it drops after it, when no node of the instance is alive.
+    struct Scratch(String);
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = release_instance(&self.0);
+        }
+    }
+
+    #[test]
+    fn a_shm_file_names_its_instance() {
+        let hash = "112437a14a36c452eeea7e2aefc2af954fc5a3f2";
+        assert_eq!(
+            instance_of(&format!("uam_ut12_{hash}.service")),
+            Some("ut12")
+        );
+        assert_eq!(
+            instance_of(&format!("uam_a_b_{hash}_node.0_10_0.global_mgmt")),
+            Some("a_b")
+        );
+        assert_eq!(instance_of(&format!("iox2_{hash}.service")), None);
+        assert_eq!(instance_of("uam_plain"), None);
+    }
+
     #[test]
     fn latest_value_round_trip_and_listing() {
         use uam_msg::StateV1;
         let inst = format!("ut{}", std::process::id());
+        let _released = Scratch(inst.clone());
         let (node, _) = node(&inst, "uam-test").unwrap();
         let name = service_name(&inst, Role::Leader, Topic::State);
         let tx = Tx::<StateV1>::new(&node, &name, false).unwrap();
@@ -596,6 +653,7 @@ mod tests {
     fn wrong_type_is_refused() {
         use uam_msg::{CommandV1, StateV1};
         let inst = format!("ut{}b", std::process::id());
+        let _released = Scratch(inst.clone());
         let (node, _) = node(&inst, "uam-test").unwrap();
         let name = service_name(&inst, Role::Leader, Topic::State);
         let _tx = Tx::<StateV1>::new(&node, &name, false).unwrap();
