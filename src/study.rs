@@ -28,6 +28,8 @@ pub struct StudyVariant {
     pub beta: f64,
     /// `paper` or `rod`.
     pub preset: String,
+    /// `[timing] actuation_delay_periods` of the run (0: none).
+    pub delay_periods: u32,
 }
 
 impl StudyVariant {
@@ -39,12 +41,22 @@ impl StudyVariant {
             object: object.into(),
             beta,
             preset: "paper".into(),
+            delay_periods: 0,
         }
     }
 
     fn rod(mut self) -> Self {
         self.preset = "rod".into();
         self
+    }
+
+    /// The same run with one period of actuation delay, named `<name>_delay1`.
+    fn delayed(&self) -> Self {
+        Self {
+            name: format!("{}_delay1", self.name),
+            delay_periods: 1,
+            ..self.clone()
+        }
     }
 }
 
@@ -60,7 +72,8 @@ pub struct StudyGroup {
 
 /// Every variant the results need, on both presets (`paper`, `rod`): Study I (rigid and
 /// spring object), Study II (model on both objects vs baseline), Study III (both objects, and
-/// on `paper` the beta sweep 0, 0.5, 1, 2). Defaults: model controller, rigid object, beta 1.
+/// on `paper` the beta sweep 0, 0.5, 1, 2), and each study's rigid-beam run again with one
+/// period of actuation delay. Defaults: model controller, rigid object, beta 1.
 pub fn variants() -> Vec<StudyVariant> {
     let mut v = vec![
         StudyVariant::new("study1_rigid", "study1", "model", "rigid", 1.0),
@@ -92,6 +105,18 @@ pub fn variants() -> Vec<StudyVariant> {
     ));
     v.push(StudyVariant::new("study3_rod_rigid", "study3", "model", "rigid", 1.0).rod());
     v.push(StudyVariant::new("study3_rod_spring", "study3", "model", "spring", 1.0).rod());
+    let delayed: Vec<StudyVariant> = [
+        "study1_rigid",
+        "study2_model",
+        "study3_beta1",
+        "study1_rod_rigid",
+        "study2_rod_model",
+        "study3_rod_rigid",
+    ]
+    .iter()
+    .filter_map(|n| v.iter().find(|x| x.name == *n).map(StudyVariant::delayed))
+    .collect();
+    v.extend(delayed);
     v
 }
 
@@ -208,8 +233,26 @@ pub type Runner<'a> = dyn Fn(&StudyVariant, &Path) -> Result<()> + Sync + 'a;
 /// writes `out/index.md`. A failing variant does not stop the others; the call fails at the
 /// end, after index.md is written, naming the variants that failed. `jobs` variants run at
 /// once (0: one per core); the outputs do not depend on it.
-pub fn study_all(out: &Path, jobs: usize, runner: &Runner) -> Result<StudyReport> {
-    run_variants_on(out, &variants(), &groups(), jobs, runner)
+pub fn study_all(out: &Path, opts: &StudyOptions, runner: &Runner) -> Result<StudyReport> {
+    run_variants_on(out, &variants(), &groups(), opts, runner)
+}
+
+/// How a study set runs; the outputs other than the figures do not depend on it.
+#[derive(Debug, Clone, Copy)]
+pub struct StudyOptions {
+    /// Variants at once, one pipeline per thread (0: one per core).
+    pub jobs: usize,
+    /// Each run's figures and the comparison overlays (off: tables and data only).
+    pub figures: bool,
+}
+
+impl Default for StudyOptions {
+    fn default() -> Self {
+        Self {
+            jobs: 0,
+            figures: true,
+        }
+    }
 }
 
 /// [`study_all`] for an explicit list (tests, partial reruns), on every core.
@@ -219,19 +262,28 @@ pub fn run_variants(
     groups: &[StudyGroup],
     runner: &Runner,
 ) -> Result<StudyReport> {
-    run_variants_on(out, variants, groups, 0, runner)
+    run_variants_on(out, variants, groups, &StudyOptions::default(), runner)
 }
 
 pub use crate::pool::worker_count;
 
 /// One variant: run, plot, read its summary.
-fn run_one(v: &StudyVariant, out: &Path, pb: &ProgressBar, runner: &Runner) -> StudyOutcome {
+fn run_one(
+    v: &StudyVariant,
+    out: &Path,
+    figures: bool,
+    pb: &ProgressBar,
+    runner: &Runner,
+) -> StudyOutcome {
     let dir = out.join(&v.name);
     let start = Instant::now();
     let result = std::fs::create_dir_all(&dir)
         .with_context(|| format!("cannot create {}", dir.display()))
         .and_then(|_| runner(v, &dir))
-        .and_then(|_| plot_runs(std::slice::from_ref(&dir), &dir));
+        .and_then(|_| match figures {
+            true => plot_runs(std::slice::from_ref(&dir), &dir),
+            false => Ok(Vec::new()),
+        });
     let wall_s = start.elapsed().as_secs_f64();
     let (figures, error) = match result {
         Ok(f) => (f, None),
@@ -298,9 +350,11 @@ pub fn run_variants_on(
     out: &Path,
     variants: &[StudyVariant],
     groups: &[StudyGroup],
-    jobs: usize,
+    opts: &StudyOptions,
     runner: &Runner,
 ) -> Result<StudyReport> {
+    let jobs = opts.jobs;
+    let groups = if opts.figures { groups } else { &[] };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let pb = ProgressBar::new(variants.len() as u64);
     pb.set_style(
@@ -333,7 +387,7 @@ pub fn run_variants_on(
         variants.iter().map(|_| OnceLock::new()).collect();
     let done = crate::pool::parallel_map_after(&tasks, &order, &after, jobs, |k, t| match t {
         Task::Run(v) => {
-            let o = run_one(v, out, &pb, runner);
+            let o = run_one(v, out, opts.figures, &pb, runner);
             let _ = succeeded[k].set(o.error.is_none().then(|| o.dir.clone()));
             Done::Run(Box::new(o))
         }
@@ -412,7 +466,7 @@ fn cell(s: Option<&Value>, path: &[&str], digits: usize) -> String {
 }
 
 /// Leader settling time per step, "2.6 / 4.5 / –" (– = did not settle), from `leader_settling`.
-fn settling(s: Option<&Value>) -> String {
+pub(crate) fn settling(s: Option<&Value>) -> String {
     let Some(steps) = s
         .and_then(|s| s.get("leader_settling"))
         .and_then(Value::as_array)
@@ -441,11 +495,27 @@ fn diverged(s: Option<&Value>) -> &'static str {
     }
 }
 
-const TABLE_HEAD: &str = "| run | preset | scenario | controller | object | β | diverged | leader RMS / max error (m) | leader settling (s) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) | realtime factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+const COLUMNS: &str = "| run | preset | scenario | controller | object | β | diverged | leader RMS / max error (m) | leader settling (s) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) |";
 
-fn table_row(o: &StudyOutcome, link: &str) -> String {
-    let s = o.summary.as_ref();
-    let v = &o.variant;
+/// The study table's head with the machine-dependent realtime factor (index.md).
+fn table_head() -> String {
+    format!("{COLUMNS} realtime factor |\n|{}\n", "---|".repeat(15))
+}
+
+/// The same without it: the docs' tables, which must not change from machine to machine.
+pub(crate) const TABLE_HEAD_DOCS: &str = concat!(
+    "| run | preset | scenario | controller | object | β | diverged | leader RMS / max error (m) | leader settling (s) | follower RMS / max error (m) | formation RMS (m) | internal force RMS (N) | force-sum error max (N) | mixer limited (%) |",
+    "\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+);
+
+/// One run's row; `machine` adds the realtime factor.
+pub(crate) fn table_row(
+    v: &StudyVariant,
+    s: Option<&Value>,
+    error: Option<&str>,
+    link: &str,
+    machine: bool,
+) -> String {
     let head = format!(
         "| {link} | {} | {} | {} | {} | {} |",
         v.preset,
@@ -454,26 +524,32 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
         v.object,
         v.beta
     );
-    if let Some(e) = &o.error {
+    let rtf = if machine {
+        format!(" {} |", cell(s, &["realtime_factor"], 1))
+    } else {
+        String::new()
+    };
+    if let Some(e) = error {
+        let blanks = if machine { 8 } else { 7 };
         return format!(
-            "{head} failed: {} | | | | | | | | |\n",
-            e.replace('|', "\\|")
+            "{head} failed: {} |{}\n",
+            e.replace('|', "\\|"),
+            " |".repeat(blanks)
         );
     }
     let sat = s
         .and_then(|s| num(s, &["saturation_fraction"]))
         .map_or("–".into(), |f| format!("{:.1}", 100.0 * f));
-    let rtf = cell(s, &["realtime_factor"], 1);
     // A diverged run's errors are numbers from a state that has left the physics: say when
     // it diverged instead.
     if let Some(t) = s
         .filter(|s| s.get("diverged").and_then(Value::as_bool) == Some(true))
         .and_then(|s| num(s, &["diverged_at_s"]))
     {
-        return format!("{head} **yes**, at {t:.2} s | – | – | – | – | – | – | {sat} | {rtf} |\n");
+        return format!("{head} **yes**, at {t:.2} s | – | – | – | – | – | – | {sat} |{rtf}\n");
     }
     format!(
-        "{head} {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} | {rtf} |\n",
+        "{head} {} | {} / {} | {} | {} / {} | {} | {} | {} | {sat} |{rtf}\n",
         diverged(s),
         cell(s, &["leader", "rms_position_error_m"], 3),
         cell(s, &["leader", "max_position_error_m"], 3),
@@ -483,6 +559,16 @@ fn table_row(o: &StudyOutcome, link: &str) -> String {
         cell(s, &["formation_rms_m"], 4),
         cell(s, &["internal_force_rms_n"], 3),
         cell(s, &["force_sum_error_max_n"], 3),
+    )
+}
+
+fn outcome_row(o: &StudyOutcome, link: &str) -> String {
+    table_row(
+        &o.variant,
+        o.summary.as_ref(),
+        o.error.as_deref(),
+        link,
+        true,
     )
 }
 
@@ -499,9 +585,9 @@ fn index_markdown(r: &StudyReport) -> String {
     let _ = writeln!(md, "# uam study results\n");
     let _ = writeln!(md, "Generated by `uam study all --out {}`. One directory per run (trajectory.csv, summary.json, run.mcap, figures).\n", r.out.display());
     let _ = writeln!(md, "## Summary\n");
-    md.push_str(TABLE_HEAD);
+    md.push_str(&table_head());
     for o in &r.outcomes {
-        md.push_str(&table_row(
+        md.push_str(&outcome_row(
             o,
             &format!("[{}]({}/)", o.variant.name, o.variant.name),
         ));
@@ -520,8 +606,8 @@ fn index_markdown(r: &StudyReport) -> String {
             let _ = writeln!(md, "Failed: {e}\n");
             continue;
         }
-        md.push_str(TABLE_HEAD);
-        md.push_str(&table_row(o, &o.variant.name));
+        md.push_str(&table_head());
+        md.push_str(&outcome_row(o, &o.variant.name));
         md.push('\n');
         for f in &o.figures {
             let f = rel(f, &r.out);
@@ -538,92 +624,6 @@ fn index_markdown(r: &StudyReport) -> String {
     md
 }
 
-/// Markdown for docs/RESULTS.md from a finished study directory (reads each run's summary.json,
-/// so it can be regenerated without rerunning). Figure links are `figure_prefix` + path under
-/// `out`, e.g. `"../results/"` when RESULTS.md lives in docs/ and the study in results/.
-pub fn results_markdown(out: &Path, figure_prefix: &str) -> Result<String> {
-    let mut outcomes = Vec::new();
-    for v in variants() {
-        let dir = out.join(&v.name);
-        let summary = read_summary(&dir)?;
-        let error = if summary.is_none() {
-            Some(format!("no summary.json in {}", dir.display()))
-        } else {
-            None
-        };
-        outcomes.push(StudyOutcome {
-            variant: v,
-            dir,
-            figures: Vec::new(),
-            summary,
-            wall_s: 0.0,
-            error,
-        });
-    }
-    if outcomes.iter().all(|o| o.summary.is_none()) {
-        bail!(
-            "{}: no study runs found (run `uam study all --out {}` first)",
-            out.display(),
-            out.display()
-        );
-    }
-    let mut md = String::new();
-    let _ = writeln!(md, "# Results\n");
-    let _ = writeln!(
-        md,
-        "Generated from real runs of the current code by `uam study all --out {}`; do not edit by hand.\n",
-        out.display()
-    );
-    let studies = [
-        (
-            "study1",
-            "Study I: steps in y, x, −y (model-based controller, β = 1), both presets and object models",
-            "compare_study1_object",
-            "study1_rigid",
-        ),
-        (
-            "study2",
-            "Study II: sinusoidal path, model-based vs baseline (Lee SE(3) + joint PD), both presets",
-            "compare_study2_controller",
-            "study2_model",
-        ),
-        (
-            "study3",
-            "Study III: steps in z, x, y and a 45° yaw, follower admittance gain β swept (paper), both presets and object models",
-            "compare_study3_beta",
-            "study3_beta1",
-        ),
-    ];
-    for (scn, title, group, main_run) in studies {
-        let _ = writeln!(md, "## {title}\n");
-        md.push_str(TABLE_HEAD);
-        for o in outcomes.iter().filter(|o| o.variant.scenario == scn) {
-            md.push_str(&table_row(o, &o.variant.name));
-        }
-        md.push('\n');
-        let mut figs = Vec::new();
-        for f in [
-            "compare_tracking.png",
-            "compare_errors.png",
-            "compare_forces.png",
-        ] {
-            figs.push(format!("{group}/{f}"));
-        }
-        for f in [
-            "tracking_leader.png",
-            "path3d.png",
-            "wrench.png",
-            "object.png",
-        ] {
-            figs.push(format!("{main_run}/{f}"));
-        }
-        for f in figs.iter().filter(|f| out.join(f).exists()) {
-            let _ = writeln!(md, "![{f}]({figure_prefix}{f})\n");
-        }
-    }
-    Ok(md)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -631,8 +631,9 @@ mod tests {
     #[test]
     fn variants_cover_the_studies_and_groups_resolve() {
         let v = variants();
-        assert_eq!(v.len(), 17);
-        assert_eq!(v.iter().filter(|x| x.preset == "rod").count(), 7);
+        assert_eq!(v.len(), 23);
+        assert_eq!(v.iter().filter(|x| x.preset == "rod").count(), 10);
+        assert_eq!(v.iter().filter(|x| x.delay_periods == 1).count(), 6);
         let names: Vec<&str> = v.iter().map(|x| x.name.as_str()).collect();
         for g in groups() {
             for m in &g.members {
