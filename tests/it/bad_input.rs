@@ -22,10 +22,8 @@ fn impostor() -> std::path::PathBuf {
     p
 }
 
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("uam-bad-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn out_dir(name: &str) -> support::Scratch {
+    support::out_dir(&format!("bad-{name}"))
 }
 
 fn instance(name: &str) -> String {
@@ -393,6 +391,7 @@ fn a_newer_state_type_on_the_service_stops_the_real_leader_at_connect() {
 
 #[test]
 fn a_newer_binary_cannot_join_a_running_plant() {
+    let _rt = support::realtime_alone();
     let inst = instance("vm_plant");
     let out = out_dir("vm_plant");
     let run = Command::new(UAM)

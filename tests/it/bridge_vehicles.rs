@@ -54,6 +54,7 @@ fn setpoints(report: &[String], role: &str) -> usize {
 
 #[test]
 fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
+    let _rt = support::realtime_alone();
     let work = out_dir("vehicles-cfg");
     let base = 20_000 + (std::process::id() % 200) as u16 * 50;
     // The leader's computer: the full config and `--vehicle leader`.

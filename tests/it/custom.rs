@@ -13,7 +13,7 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// The iceoryx2 version of the workspace (Cargo.toml); the Python bindings must match it.
 const ICEORYX2: &str = "0.10.0";
 
-fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
+fn run(name: &str, extra: &[&str]) -> (support::Scratch, Output) {
     let out = out_dir(name);
     let inst = instance(name);
     let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
@@ -211,6 +211,7 @@ fn follower_compute_count(out: &Path) -> u64 {
 
 #[test]
 fn python_follower_flies_study1_in_lockstep_and_ten_seconds_in_realtime() {
+    let _rt = support::realtime_alone();
     let Some(py) = python_with_bindings() else {
         return;
     };

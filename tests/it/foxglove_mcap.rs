@@ -17,8 +17,7 @@ fn now_ns() -> u64 {
 
 #[test]
 fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
-    let d = std::env::temp_dir().join(format!("uam-test-fox-mcap-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+    let d = crate::support::out_dir("fox-mcap");
     let before = now_ns();
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
         .args(["sim", "--no-plot", "--out"])

@@ -141,10 +141,8 @@ fn watch(args: &[&str], out: &std::path::Path) -> Seen {
     seen
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("uam-test-live-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> crate::support::Scratch {
+    crate::support::out_dir(&format!("live-{name}"))
 }
 
 #[test]

@@ -119,7 +119,7 @@ fn root_and_a_user_run_side_by_side() {
     for b in ["uam", "uam-plant", "uam-leader", "uam-follower"] {
         std::fs::copy(built_dir().join(b), bin.join(b)).unwrap();
     }
-    for d in [&root, &bin] {
+    for d in [&*root, bin.as_path()] {
         std::fs::set_permissions(d, std::fs::Permissions::from_mode(0o755)).unwrap();
     }
     let start = |who: &str, as_user: bool| {
@@ -214,6 +214,14 @@ fn a_full_disk_stops_the_run_cleanly() {
         );
         return;
     }
+    // Unmounted when the test ends, passed or failed (before `mnt` is removed).
+    struct Umount<'a>(&'a Path);
+    impl Drop for Umount<'_> {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(self.0).status();
+        }
+    }
+    let _mounted = Umount(&mnt);
     let out = mnt.join("run");
     let o = uam(&[
         "run",
@@ -232,10 +240,14 @@ fn a_full_disk_stops_the_run_cleanly() {
         files("summary.json"),
         files("processes.json"),
     );
-    let mcap = out.join("run.mcap").exists();
+    // The MCAP is written after the run: whether it fits depends on when the disk filled.
+    // Either way it is whole and valid, or absent; never half-written.
+    let mcap = out.join("run.mcap");
+    let mcap = mcap
+        .exists()
+        .then(|| uam::mcap_log::count_messages(&mcap).map_err(|e| format!("{e:#}")));
+    let partial = out.join(".run.mcap.partial").exists();
     let reserve = out.join(".uam-reserve").exists();
-    let _ = Command::new("umount").arg(&mnt).status();
-    let _ = std::fs::remove_dir_all(&mnt);
     assert!(!o.status.success(), "a run on a full disk succeeded");
     let err = String::from_utf8_lossy(&o.stderr);
     let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
@@ -263,7 +275,11 @@ fn a_full_disk_stops_the_run_cleanly() {
         serde_json::from_str::<serde_json::Value>(&text)
             .unwrap_or_else(|e| panic!("{name} is not whole: {e}"));
     }
-    assert!(!mcap, "a half-written run.mcap stayed");
+    if let Some(counts) = mcap {
+        let counts = counts.unwrap_or_else(|e| panic!("a run.mcap that is not whole stayed: {e}"));
+        assert!(!counts.is_empty(), "an empty run.mcap stayed");
+    }
+    assert!(!partial, "a half-written MCAP stayed");
     assert!(!reserve, "the reserve file stayed");
 }
 
@@ -285,6 +301,7 @@ fn ls(args: &[&str]) -> Vec<serde_json::Value> {
 /// entry, dead nodes, the node counter in /dev/shm) while the other run goes on.
 #[test]
 fn ls_lists_parallel_runs_and_cleans_a_killed_one() {
+    let _rt = support::realtime_alone();
     let (ia, ib) = (instance("ls_a"), instance("ls_b"));
     let (oa, ob) = (out_dir("ls-a"), out_dir("ls-b"));
     let start = |inst: &str, out: &Path| {

@@ -9,31 +9,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use uam::figures::plot_runs;
 use uam::mcap_log::{write_mcap, CHANNELS};
-use uam::study::{run_variants, StudyGroup, StudyVariant};
+use uam::study::{run_variants, StudyGroup, StudyOptions, StudyVariant};
 
 /// A scratch directory, removed when the test passes and kept for inspection when it fails.
-struct Tmp(PathBuf);
-
-impl std::ops::Deref for Tmp {
-    type Target = PathBuf;
-    fn deref(&self) -> &PathBuf {
-        &self.0
-    }
-}
-
-impl Drop for Tmp {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-fn tmp(name: &str) -> Tmp {
-    let d = std::env::temp_dir().join(format!("uam-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    Tmp(d)
+fn tmp(name: &str) -> crate::support::Scratch {
+    crate::support::out_dir(name)
 }
 
 /// A plausible Study I-like run: leader steps in y then x, follower 1 m behind along -y,
@@ -208,9 +188,7 @@ fn plot_reports_a_missing_column_in_one_line() {
         text.replacen("internal_force", "other", 1),
     )
     .unwrap();
-    let e = plot_runs(std::slice::from_ref(&*d), &d)
-        .unwrap_err()
-        .to_string();
+    let e = plot_runs(&[d.to_path_buf()], &d).unwrap_err().to_string();
     assert!(e.contains("no column `internal_force`"), "{e}");
     assert!(!e.contains('\n'), "{e}");
     let e = plot_runs(&[d.join("nonexistent")], &d)
@@ -315,6 +293,7 @@ fn study_runs_variants_plots_and_writes_index() {
             object: "rigid".into(),
             beta: 1.0,
             preset: "paper".into(),
+            delay_periods: 0,
         },
         StudyVariant {
             name: "a_base".into(),
@@ -323,6 +302,7 @@ fn study_runs_variants_plots_and_writes_index() {
             object: "rigid".into(),
             beta: 1.0,
             preset: "paper".into(),
+            delay_periods: 0,
         },
     ];
     let groups = vec![StudyGroup {
@@ -376,6 +356,7 @@ fn study_on_several_threads_writes_what_the_serial_run_writes() {
             object: "rigid".into(),
             beta: k as f64 * 0.5,
             preset: "paper".into(),
+            delay_periods: 0,
         })
         .collect();
     let groups = vec![StudyGroup {
@@ -396,8 +377,28 @@ fn study_on_several_threads_writes_what_the_serial_run_writes() {
     };
     let serial = tmp("study-serial");
     let parallel = tmp("study-parallel");
-    uam::study::run_variants_on(&serial, &variants, &groups, 1, &runner).unwrap();
-    let report = uam::study::run_variants_on(&parallel, &variants, &groups, 3, &runner).unwrap();
+    uam::study::run_variants_on(
+        &serial,
+        &variants,
+        &groups,
+        &StudyOptions {
+            jobs: 1,
+            figures: true,
+        },
+        &runner,
+    )
+    .unwrap();
+    let report = uam::study::run_variants_on(
+        &parallel,
+        &variants,
+        &groups,
+        &StudyOptions {
+            jobs: 3,
+            figures: true,
+        },
+        &runner,
+    )
+    .unwrap();
     assert_eq!(
         report
             .outcomes
@@ -434,7 +435,7 @@ fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
     text.push_str(&row.join(","));
     text.push('\n');
     std::fs::write(&path, text).unwrap();
-    let figs = plot_runs(std::slice::from_ref(&*d), &d).unwrap();
+    let figs = plot_runs(&[d.to_path_buf()], &d).unwrap();
     assert_pngs(&figs, 7);
     let other = tmp("nan-other");
     synthetic_run(&other, 500, "study3", "model", 1.0);

@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 
 use support::{check, instance, json, out_dir, pid_of, uam, UAM};
 
-fn run(name: &str, extra: &[&str]) -> (PathBuf, Output) {
+fn run(name: &str, extra: &[&str]) -> (support::Scratch, Output) {
     let out = out_dir(name);
     let inst = instance(name);
     let mut args = vec![
@@ -83,6 +83,7 @@ fn lockstep_study1_is_bit_identical_to_sim() {
 
 #[test]
 fn realtime_two_seconds_reports_deadline_misses() {
+    let _rt = support::realtime_alone();
     let (out, o) = run("b", &["--mode", "realtime", "--duration", "2"]);
     check(&o, "uam run --mode realtime");
     let lat = json(&out.join("latency.json"));
@@ -210,7 +211,7 @@ fn two_runs_in_parallel_keep_their_own_results() {
 // ---------------------------------------------------------------------------------------------
 // Faults (issue 7): a process killed or stalled mid-run.
 
-fn start(name: &str, extra: &[&str]) -> (PathBuf, String, std::process::Child) {
+fn start(name: &str, extra: &[&str]) -> (support::Scratch, String, std::process::Child) {
     let out = out_dir(name);
     let inst = instance(name);
     let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
@@ -233,7 +234,7 @@ fn kill_mid_run(
     victim: &str,
     extra: &[&str],
     after_ms: u64,
-) -> (PathBuf, String, String) {
+) -> (support::Scratch, String, String) {
     let (out, inst, child) = start(name, extra);
     let pid = pid_of(&out, victim);
     std::thread::sleep(std::time::Duration::from_millis(after_ms));
@@ -256,6 +257,7 @@ fn kill_mid_run(
 
 #[test]
 fn kill9_of_the_leader_in_realtime_is_reported_and_cleaned_up() {
+    let _rt = support::realtime_alone();
     let (out, inst, _) = kill_mid_run(
         "k1",
         "uam-leader",
@@ -327,6 +329,7 @@ fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
 
 #[test]
 fn rogue_publishers_are_rejected_and_counted() {
+    let _rt = support::realtime_alone();
     use uam_msg::{CommandV1, Role, StateV1};
     use uam_node::{self as ipc, Topic, Tx};
     let (out, inst, child) = start("rogue", &["--mode", "realtime", "--duration", "3"]);
@@ -579,6 +582,7 @@ fn replay_of_a_missing_or_malformed_recording_is_a_one_line_error() {
 
 #[test]
 fn kill9_of_the_launcher_stops_its_processes() {
+    let _rt = support::realtime_alone();
     let (out, inst, mut child) =
         start("launcher-kill", &["--mode", "realtime", "--duration", "30"]);
     let pids: Vec<libc::pid_t> = ["uam-plant", "uam-leader", "uam-follower"]
@@ -636,6 +640,7 @@ fn bridge_config(dir: &Path) -> PathBuf {
 
 #[test]
 fn unchanged_controllers_fly_the_mavlink_bridge_against_a_fake_autopilot() {
+    let _rt = support::realtime_alone();
     let work = out_dir("mavlink-cfg");
     let cfg = bridge_config(&work);
     let bin = Path::new(UAM).parent().unwrap();
@@ -693,6 +698,7 @@ fn unchanged_controllers_fly_the_mavlink_bridge_against_a_fake_autopilot() {
 
 #[test]
 fn kill9_of_the_other_process_and_mode_pairs_are_reported_and_cleaned_up() {
+    let _rt = support::realtime_alone();
     let rt = ["--mode", "realtime", "--duration", "5"];
     kill_mid_run("k4", "uam-plant", &rt, 500);
     let (out, _, _) = kill_mid_run("k5", "uam-follower", &rt, 500);

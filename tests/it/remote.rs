@@ -5,7 +5,7 @@
 
 use crate::support;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -33,7 +33,7 @@ fn netns_left(inst: &str) -> bool {
     Path::new("/run/netns").join(format!("uam-{inst}")).exists()
 }
 
-fn start(name: &str, k: u32, extra: &[&str]) -> (PathBuf, String, std::process::Child) {
+fn start(name: &str, k: u32, extra: &[&str]) -> (support::Scratch, String, std::process::Child) {
     let out = out_dir(name);
     let inst = instance(name);
     let n = net(k);
@@ -137,6 +137,7 @@ fn remote_follower_lockstep_study1_is_byte_identical_to_sim() {
 
 #[test]
 fn kill9_of_a_gateway_leaves_the_follower_in_failsafe_and_is_reported() {
+    let _rt = support::realtime_alone();
     let (out, inst, child) = start(
         "r2",
         2,
@@ -172,6 +173,7 @@ fn kill9_of_a_gateway_leaves_the_follower_in_failsafe_and_is_reported() {
 
 #[test]
 fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
+    let _rt = support::realtime_alone();
     if !is_root() {
         eprintln!("skipped: taking a veth link down needs root and `ip` (the run's namespace)");
         return;

@@ -227,6 +227,7 @@ fn import_forwarded(stats: &Path) -> u64 {
 
 #[test]
 fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
+    let _rt = support::realtime_alone();
     if Command::new("openssl").arg("version").output().is_err() {
         eprintln!("skipped: no openssl to make the test's CA and certificates");
         return;

@@ -8,12 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const UAM: &str = env!("CARGO_BIN_EXE_uam");
+use crate::support::{self, UAM};
 
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("uam-perm-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn out_dir(name: &str) -> support::Scratch {
+    support::out_dir(&format!("perm-{name}"))
 }
 
 fn mode(p: &Path) -> Option<u32> {
@@ -65,6 +63,7 @@ fn node_dirs(files: &[(PathBuf, u32)]) -> Vec<(PathBuf, u32)> {
 }
 
 fn check_run(name: &str, extra: &[&str]) {
+    let _rt = support::realtime_alone();
     let inst = format!("m{}_{name}", std::process::id());
     let out = out_dir(name);
     let child = Command::new(UAM)

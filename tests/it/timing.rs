@@ -6,7 +6,6 @@
 use crate::support;
 
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
 use support::{check, instance, json, out_dir, pid_of, rows, spawn, uam};
@@ -50,17 +49,10 @@ fn run_args<'a>(
     ]
 }
 
-/// One realtime run at a time in this file: two at once put two SCHED_FIFO plants on the same
-/// pinned CPU, and each makes the other late (a miss that is neither the test's nor a stall).
-fn realtime_alone() -> MutexGuard<'static, ()> {
-    static REALTIME: Mutex<()> = Mutex::new(());
-    REALTIME.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn run(name: &str, cfg: &Path, mode: &str) -> PathBuf {
+fn run(name: &str, cfg: &Path, mode: &str) -> support::Scratch {
     let out = out_dir(name);
     let inst = instance(name);
-    let _alone = (mode == "realtime").then(realtime_alone);
+    let _alone = (mode == "realtime").then(support::realtime_alone);
     check(
         &uam(&run_args(&out, &inst, cfg, mode, "2")),
         &format!("uam run {mode}"),
@@ -68,7 +60,7 @@ fn run(name: &str, cfg: &Path, mode: &str) -> PathBuf {
     out
 }
 
-fn sim(name: &str, cfg: &Path) -> PathBuf {
+fn sim(name: &str, cfg: &Path) -> support::Scratch {
     let out = out_dir(name);
     check(
         &uam(&[
@@ -140,7 +132,7 @@ fn a_stopped_controller_is_the_first_divergence_and_the_rows_before_it_are_ident
     let out = out_dir("rt-stop-rt");
     let inst = instance("rt-stop-rt");
     // 3 s, the follower stopped a second in.
-    let alone = realtime_alone();
+    let alone = support::realtime_alone();
     let child = spawn(&run_args(&out, &inst, &cfg, "realtime", "3"));
     let pid = pid_of(&out, "uam-follower");
     std::thread::sleep(Duration::from_millis(1000));

@@ -13,6 +13,7 @@ use uam_msg::Process;
 
 #[test]
 fn top_shows_what_the_stats_services_publish() {
+    let _rt = support::realtime_alone();
     let inst = instance("top");
     let out = out_dir("top");
     let run = spawn(&[

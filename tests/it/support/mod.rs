@@ -8,11 +8,41 @@ use std::process::{Child, Command, Output, Stdio};
 
 pub const UAM: &str = env!("CARGO_BIN_EXE_uam");
 
+/// A test's output folder: a fresh, empty folder under the temporary directory, removed when
+/// the test ends, passed or failed (the guard's drop runs while a failing test unwinds).
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// A fresh output folder for test `name` of this test process.
-pub fn out_dir(name: &str) -> PathBuf {
+pub fn out_dir(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("uam-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
-    d
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+    Scratch(d)
 }
 
 /// The iceoryx2 instance of test `name` of this test process.
@@ -106,4 +136,12 @@ pub fn loopback_config_on(base: u16) -> String {
     }
     assert_ne!(out, text);
     out
+}
+
+/// One realtime run at a time in the whole test binary: two at once put two SCHED_FIFO plants on
+/// the same pinned CPU, and each makes the other late (a miss that is neither test's doing).
+/// Every test that starts a realtime run holds this while its run lives.
+pub fn realtime_alone() -> std::sync::MutexGuard<'static, ()> {
+    static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    REALTIME.lock().unwrap_or_else(|e| e.into_inner())
 }
