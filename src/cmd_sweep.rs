@@ -39,18 +39,27 @@ pub struct SweepArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum SweepSub {
-    /// Join shards' rows into one sweep (the same sweep.csv as unsharded).
+    /// Join shards' rows into one sweep (the same sweep.csv as unsharded); refused when runs
+    /// of the sweep are missing, naming them.
     Merge {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
         #[arg(long)]
         out: PathBuf,
+        /// Merge even when runs of the sweep are missing (sweep.json then says `partial`).
+        #[arg(long)]
+        allow_partial: bool,
     },
 }
 
 pub fn run(a: SweepArgs) -> Result<ExitCode> {
-    if let Some(SweepSub::Merge { dirs, out }) = &a.sub {
-        let verdict = sweep::merge(dirs, out)?;
+    if let Some(SweepSub::Merge {
+        dirs,
+        out,
+        allow_partial,
+    }) = &a.sub
+    {
+        let verdict = sweep::merge(dirs, out, *allow_partial)?;
         println!("{verdict}");
         println!("merged into {}", out.join("sweep.csv").display());
         return Ok(ExitCode::SUCCESS);

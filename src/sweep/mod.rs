@@ -2,12 +2,14 @@
 //! parameters drawn for its index ([`uncertainty`]), run on every core through the study's
 //! pool (each run's pipeline single-threaded), one row per run in `sweep.csv`, the verdict in
 //! `sweep.json` and `sweep.png` ([`report`]). `--shard K/N` runs the runs with
-//! `index % N == K - 1`; `uam sweep merge` joins shards' rows into the unsharded table.
+//! `index % N == K - 1`; `uam sweep merge` joins shards' rows into the unsharded table and
+//! refuses when the shards lack runs of the sweep ([`coverage`]).
 //!
 //! A directory holds `sweep.csv`, `sweep.json`, `base_params.toml` (the resolved nominal
 //! parameters every row is laid over) and `worst/run_K.toml` (the worst runs' parameters).
 //! Any row replays alone: `uam sim --sweep-row DIR/sweep.csv:K`.
 
+pub mod coverage;
 pub mod report;
 pub mod uncertainty;
 
@@ -18,6 +20,7 @@ use anyhow::{anyhow, bail, ensure, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
+use coverage::Coverage;
 use uam_control::RunSpec;
 use uam_model::integrate::auto_step;
 use uam_model::modes::modes;
@@ -199,7 +202,12 @@ pub fn run_sweep(
     write_csv(&out.join("sweep.csv"), &header(&meta.columns), &rows)?;
     let bp = out.join("base_params.toml");
     std::fs::write(&bp, base.to_toml()).with_context(|| bp.display().to_string())?;
-    report::write(out, &meta, base, &rows, Some(wall))
+    // A shard records which one it is, so that a merge can name the shards it lacks.
+    let cov = Coverage {
+        shard: (n > 1).then_some((k, n)),
+        missing: None,
+    };
+    report::write(out, &meta, base, &rows, Some(wall), &cov)
 }
 
 pub fn write_csv(path: &Path, header: &[String], rows: &[Vec<String>]) -> Result<()> {
@@ -229,61 +237,117 @@ pub fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     Ok((header, rows))
 }
 
-fn read_meta(dir: &Path) -> Result<SweepMeta> {
+fn read_report(dir: &Path) -> Result<serde_json::Value> {
     let p = dir.join("sweep.json");
     let text = std::fs::read_to_string(&p).with_context(|| p.display().to_string())?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| p.display().to_string())?;
-    serde_json::from_value(v["meta"].clone()).with_context(|| format!("{}: meta", p.display()))
+    serde_json::from_str(&text).with_context(|| p.display().to_string())
+}
+
+fn read_meta(dir: &Path) -> Result<SweepMeta> {
+    serde_json::from_value(read_report(dir)?["meta"].clone())
+        .with_context(|| format!("{}: meta", dir.join("sweep.json").display()))
+}
+
+/// The shard K/N a directory ran (sweep.json `shard`; absent: all runs, or a merge).
+fn read_shard(dir: &Path) -> Result<Option<(u64, u64)>> {
+    match &read_report(dir)?["shard"] {
+        serde_json::Value::String(s) => parse_shard(s)
+            .map(Some)
+            .map_err(|e| anyhow!("{}: {e}", dir.join("sweep.json").display())),
+        _ => Ok(None),
+    }
+}
+
+/// One directory to merge: its header, its rows keyed by run index, and its shard.
+struct Part {
+    header: Vec<String>,
+    rows: Vec<(u64, Vec<String>)>,
+    shard: Option<(u64, u64)>,
+}
+
+/// A directory to merge, checked against the first directory's meta and base parameters.
+fn read_part(d: &Path, meta: &SweepMeta, first: &Path, base_text: &str) -> Result<Part> {
+    ensure!(
+        &read_meta(d)? == meta,
+        "{}: another sweep than {} (scenario, runs or columns differ)",
+        d.display(),
+        first.display()
+    );
+    let b = std::fs::read_to_string(d.join("base_params.toml"))
+        .with_context(|| d.join("base_params.toml").display().to_string())?;
+    ensure!(
+        b == base_text,
+        "{}: base parameters differ from {}",
+        d.display(),
+        first.display()
+    );
+    let shard = read_shard(d)?;
+    let (header, rows) = read_csv(&d.join("sweep.csv"))?;
+    let mut keyed = vec![];
+    for r in rows {
+        let k = r
+            .first()
+            .and_then(|s| s.parse::<u64>().ok())
+            .ok_or_else(|| anyhow!("{}: a row without a run index", d.display()))?;
+        ensure!(
+            k < meta.runs,
+            "{}: run {k} is beyond the sweep's {} runs",
+            d.display(),
+            meta.runs
+        );
+        if let Some((s, n)) = shard {
+            ensure!(
+                k % n == s - 1,
+                "{}: run {k} is not in shard {s}/{n}",
+                d.display()
+            );
+        }
+        keyed.push((k, r));
+    }
+    Ok(Part {
+        header,
+        rows: keyed,
+        shard,
+    })
 }
 
 /// `uam sweep merge`: the shards' rows joined (by run index) into `out`, which then holds
-/// what the unsharded sweep writes. The shards must come from the same sweep.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<String> {
+/// what the unsharded sweep writes. The shards must come from the same sweep and hold all
+/// its runs; with `allow_partial` whatever they hold is merged and marked partial.
+pub fn merge(dirs: &[PathBuf], out: &Path, allow_partial: bool) -> Result<String> {
     ensure!(!dirs.is_empty(), "sweep merge: no directories given");
     let meta = read_meta(&dirs[0])?;
     let base_text = std::fs::read_to_string(dirs[0].join("base_params.toml"))
         .with_context(|| dirs[0].join("base_params.toml").display().to_string())?;
-    let mut header = None;
-    let mut rows: Vec<Vec<String>> = vec![];
+    let mut header: Option<Vec<String>> = None;
+    let mut keyed: Vec<(u64, Vec<String>)> = vec![];
+    let mut shards = vec![];
     for d in dirs {
-        let m = read_meta(d)?;
-        ensure!(
-            m == meta,
-            "{}: another sweep than {} (scenario, runs or columns differ)",
-            d.display(),
-            dirs[0].display()
-        );
-        let b = std::fs::read_to_string(d.join("base_params.toml"))
-            .with_context(|| d.join("base_params.toml").display().to_string())?;
-        ensure!(
-            b == base_text,
-            "{}: base parameters differ from {}",
-            d.display(),
-            dirs[0].display()
-        );
-        let (h, r) = read_csv(&d.join("sweep.csv"))?;
+        let part = read_part(d, &meta, &dirs[0], &base_text)?;
         if let Some(h0) = &header {
-            ensure!(&h == h0, "{}: sweep.csv columns differ", d.display());
+            ensure!(
+                &part.header == h0,
+                "{}: sweep.csv columns differ",
+                d.display()
+            );
         }
-        header = Some(h);
-        rows.extend(r);
+        header = Some(part.header);
+        keyed.extend(part.rows);
+        shards.push(part.shard);
     }
-    let mut keyed: Vec<(u64, Vec<String>)> = rows
-        .into_iter()
-        .map(|r| {
-            let k = r
-                .first()
-                .and_then(|s| s.parse::<u64>().ok())
-                .ok_or_else(|| anyhow!("a row without a run index"))?;
-            Ok((k, r))
-        })
-        .collect::<Result<_>>()?;
     keyed.sort_by_key(|(k, _)| *k);
     for w in keyed.windows(2) {
         if w[0].0 == w[1].0 {
             bail!("run {} appears in two shards", w[0].0);
         }
+    }
+    let present: Vec<u64> = keyed.iter().map(|(k, _)| *k).collect();
+    let missing = coverage::missing(meta.runs, &present, &shards);
+    if let (Some(m), false) = (&missing, allow_partial) {
+        bail!(
+            "sweep merge: {}; give every shard, or --allow-partial to merge only these",
+            m.describe()
+        );
     }
     let rows: Vec<Vec<String>> = keyed.into_iter().map(|(_, r)| r).collect();
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -295,7 +359,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<String> {
     std::fs::write(out.join("base_params.toml"), &base_text)
         .with_context(|| out.join("base_params.toml").display().to_string())?;
     let base = Params::overlay(Params::paper(), &base_text, "base_params.toml")?;
-    report::write(out, &meta, &base, &rows, None)
+    let cov = Coverage {
+        shard: None,
+        missing,
+    };
+    report::write(out, &meta, &base, &rows, None, &cov)
 }
 
 /// `--sweep-row DIR/sweep.csv:K`: the parameters and scenario of run K of a sweep.

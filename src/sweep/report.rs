@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use plotters::prelude::*;
 use serde_json::json;
 
+use super::coverage::Coverage;
 use super::{params_of_row, SweepMeta, MAX_FORMATION_RMS_M, MAX_SATURATION, OUTCOME_COLUMNS};
 use uam_model::params::Params;
 
@@ -107,13 +108,15 @@ fn outcomes(meta: &SweepMeta, rows: &[Vec<String>]) -> Vec<Outcome> {
         .collect()
 }
 
-/// Writes sweep.json, worst/run_K.toml and sweep.png; returns the one-line verdict.
+/// Writes sweep.json, worst/run_K.toml and sweep.png; returns the one-line verdict (which
+/// begins with what a partial merge lacks).
 pub fn write(
     out: &Path,
     meta: &SweepMeta,
     base: &Params,
     rows: &[Vec<String>],
     wall_s: Option<f64>,
+    cov: &Coverage,
 ) -> Result<String> {
     let o = outcomes(meta, rows);
     let n = o.len() as u64;
@@ -161,14 +164,17 @@ pub fn write(
             "params": file.display().to_string(),
         }));
     }
+    let partial = cov.missing.as_ref().map_or(String::new(), |m| {
+        format!("partial merge, {}; ", m.describe())
+    });
     let verdict = format!(
-        "{k} of {n} runs succeeded: success rate {:.1} % (Wilson 95 % interval {:.1}-{:.1} %); {} diverged",
+        "{partial}{k} of {n} runs succeeded: success rate {:.1} % (Wilson 95 % interval {:.1}-{:.1} %); {} diverged",
         100.0 * rate,
         100.0 * lo,
         100.0 * hi,
         o.iter().filter(|x| x.diverged).count()
     );
-    let doc = json!({
+    let mut doc = json!({
         "meta": meta,
         "runs": n,
         "successes": k,
@@ -186,6 +192,9 @@ pub fn write(
         "wall_s": wall_s,
         "verdict": verdict,
     });
+    for (key, v) in cov.json() {
+        doc[key] = v;
+    }
     let jp = out.join("sweep.json");
     std::fs::write(&jp, serde_json::to_string_pretty(&doc)? + "\n")
         .with_context(|| jp.display().to_string())?;

@@ -1,12 +1,12 @@
-//! `uam sweep`: shards merged equal the unsharded rows, a row replays alone, a bad sweep
-//! is a one-line error naming the field.
+//! `uam sweep`: shards merged equal the unsharded rows, a merge missing a shard is refused
+//! naming it, a row replays alone, a bad sweep is a one-line error naming the field.
 
 use crate::support;
 
 use std::path::Path;
 use std::process::Output;
 
-use support::{check, json, out_dir, uam};
+use support::{check, json, uam, Scratch};
 
 const UNCERTAINTY: &str = "seed = 4\n[vary]\nuav.mass = { uniform = [0.9, 1.1] }\nobject.grasp_stiffness_linear = { scale = [0.2, 5.0] }\narm.links.mass = { scale = [0.8, 1.2] }\nsensors.seed = \"per_run\"\n";
 
@@ -29,8 +29,7 @@ fn sweep(file: &Path, out: &Path, extra: &[&str]) -> Output {
 
 #[test]
 fn shards_merged_equal_the_unsharded_rows_and_a_row_replays() {
-    let dir = out_dir("sweep");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("sweep");
     let file = dir.join("u.toml");
     std::fs::write(&file, UNCERTAINTY).unwrap();
     let all = dir.join("all");
@@ -76,6 +75,9 @@ fn shards_merged_equal_the_unsharded_rows_and_a_row_replays() {
     );
     let report = json(&all.join("sweep.json"));
     assert_eq!(report["runs"], 7);
+    assert_eq!(report["shard"], serde_json::Value::Null);
+    assert_eq!(json(&s1.join("sweep.json"))["shard"], "1/2");
+    assert_eq!(json(&merged.join("sweep.json"))["partial"], false);
     let (lo, hi) = (
         report["wilson_95"][0].as_f64().unwrap(),
         report["wilson_95"][1].as_f64().unwrap(),
@@ -122,6 +124,61 @@ fn shards_merged_equal_the_unsharded_rows_and_a_row_replays() {
     assert_eq!(s["periods"], 1000);
 }
 
+#[test]
+fn a_sweep_merge_missing_a_shard_is_refused_naming_it_unless_allow_partial() {
+    let dir = Scratch::new("sweep-partial");
+    let file = dir.join("u.toml");
+    std::fs::write(&file, UNCERTAINTY).unwrap();
+    let shards: Vec<_> = (1..=2).map(|k| dir.join(format!("s{k}"))).collect();
+    for (k, s) in shards.iter().enumerate() {
+        let shard = format!("{}/3", k + 1);
+        check(
+            &sweep(&file, s, &["--runs", "6", "--shard", &shard]),
+            &shard,
+        );
+    }
+    let merged = dir.join("merged");
+    let merge = |extra: &[&str]| {
+        let mut args = vec!["sweep", "merge"];
+        args.extend(shards.iter().map(|s| s.to_str().unwrap()));
+        args.extend(["--out", merged.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        uam(&args)
+    };
+    one_line_error(
+        &merge(&[]),
+        &[
+            "2 of 6 runs missing",
+            "shard 3/3",
+            "runs 2, 5",
+            "--allow-partial",
+        ],
+    );
+    assert!(
+        !merged.exists(),
+        "a refused merge wrote {}",
+        merged.display()
+    );
+    let o = merge(&["--allow-partial"]);
+    check(&o, "partial merge");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.starts_with("partial merge, 2 of 6 runs missing: shard 3/3 (runs 2, 5); "),
+        "{out}"
+    );
+    assert!(out.contains(" of 4 runs succeeded"), "{out}");
+    let report = json(&merged.join("sweep.json"));
+    assert_eq!(report["partial"], true);
+    assert_eq!(report["runs"], 4);
+    assert_eq!(report["meta"]["runs"], 6);
+    assert_eq!(report["missing"]["shards"], serde_json::json!(["3/3"]));
+    assert_eq!(report["missing"]["runs"], serde_json::json!([2, 5]));
+    assert!(report["verdict"]
+        .as_str()
+        .unwrap()
+        .starts_with("partial merge"));
+}
+
 fn one_line_error(o: &Output, names: &[&str]) {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "accepted a bad sweep:\n{err}");
@@ -135,8 +192,7 @@ fn one_line_error(o: &Output, names: &[&str]) {
 
 #[test]
 fn a_bad_sweep_is_a_one_line_error_naming_the_field() {
-    let dir = out_dir("sweep-bad");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("sweep-bad");
     let out = dir.join("out");
     for (name, text, names) in [
         (

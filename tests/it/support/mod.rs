@@ -15,6 +15,31 @@ pub fn out_dir(name: &str) -> PathBuf {
     d
 }
 
+/// A test's fresh output folder (see [`out_dir`]), removed when the test ends, also when it
+/// fails.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    pub fn new(name: &str) -> Scratch {
+        let d = out_dir(name);
+        std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+        Scratch(d)
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// The iceoryx2 instance of test `name` of this test process.
 pub fn instance(name: &str) -> String {
     format!("t{}_{name}", std::process::id())
