@@ -1,6 +1,5 @@
 //! The integration tests of this crate, one test binary (one link of the whole stack).
 
-mod support;
 mod bad_input;
 mod bridge_vehicles;
 mod custom;
@@ -13,6 +12,8 @@ mod processes;
 mod remote;
 mod remote_tls;
 mod shm_permissions;
+mod slurm_script;
+mod support;
 mod sweep;
 mod timing;
 mod top;
