@@ -12,6 +12,7 @@ mod processes;
 mod remote;
 mod remote_tls;
 mod shm_permissions;
+mod slurm;
 mod slurm_script;
 mod support;
 mod sweep;
