@@ -17,6 +17,8 @@
 #   UNCERTAINTY  --uncertainty file                   examples/uncertainty/realistic.toml
 #   OUT          the shards' folder                   sweep
 #   SHARDS       N; the task id is then K itself      unset: K and N come from the array
+#   COPY_TO      where a task copies its finished     unset: no copy (a shared file system)
+#                shard: HOST:DIR by scp, or DIR
 # Relative paths are from the folder sbatch was run in. Arguments after the script's name
 # go to `uam sweep` (e.g. `--duration 5`); every task must see the same settings.
 #
@@ -82,6 +84,13 @@ UNCERTAINTY=${UNCERTAINTY:-examples/uncertainty/realistic.toml}
 [ -f "$UNCERTAINTY" ] || fail "UNCERTAINTY=$UNCERTAINTY: no such file (from $PWD)"
 OUT=${OUT:-sweep}
 echo "task ${SLURM_ARRAY_TASK_ID:-none} of job ${SLURM_ARRAY_JOB_ID:-${SLURM_JOB_ID:-none}}: shard $K/$N of $RUNS runs on ${SLURMD_NODENAME:-$(hostname)}, into $OUT/shard_$K"
-exec "$UAM" sweep --scenario "${SCENARIO:-study1}" --sensors "${SENSORS:-realistic}" \
+"$UAM" sweep --scenario "${SCENARIO:-study1}" --sensors "${SENSORS:-realistic}" \
     --uncertainty "$UNCERTAINTY" --runs "$RUNS" --shard "$K/$N" --jobs "$JOBS" --quiet \
     --out "$OUT/shard_$K" "$@"
+# Nodes without a shared file system: the shard goes where the merge will run.
+case ${COPY_TO:-} in
+    "") ;;
+    *:*) scp -rqB "$OUT/shard_$K" "$COPY_TO/" ;;
+    *) mkdir -p "$COPY_TO" && cp -r "$OUT/shard_$K" "$COPY_TO/" ;;
+esac
+[ -z "${COPY_TO:-}" ] || echo "copied $OUT/shard_$K to $COPY_TO/"

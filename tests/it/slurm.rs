@@ -1,7 +1,8 @@
 //! `docs/slurm_sweep.sh` under a real single-node Slurm (tests/slurm/local-slurm.sh starts a
 //! private slurmctld, slurmd and munged as root): the documented small try, `--array=0-3` and
-//! `--array=1-7:2` each complete with every task COMPLETED and merge into the unsharded
-//! sweep's rows byte for byte; a merge missing a shard is refused naming it. Where the daemons
+//! `--array=1-7:2` (its shards copied elsewhere by COPY_TO, as without a shared file system)
+//! each complete with every task COMPLETED and merge into the unsharded sweep's rows byte for
+//! byte; a merge missing a shard is refused naming it. Where the daemons
 //! cannot run (not root, packages missing) the test prints SKIPPED and returns.
 
 use crate::support::{check, json, uam, Scratch, UAM};
@@ -181,9 +182,9 @@ fn unsharded(dir: &Path, uncertainty: &str) -> String {
     std::fs::read_to_string(all.join("sweep.csv")).unwrap()
 }
 
-/// Every task of array job `id` (submitted as `spec`, into `out`) COMPLETED with its log,
-/// and its four shards merge into `want`.
-fn check_array(slurm: &Slurm, dir: &Path, spec: &str, id: &str, out: &str, want: &str) {
+/// Every task of array job `id` (submitted as `spec`) COMPLETED with its log, and the four
+/// shards in `shards_in` merge into `want`.
+fn check_array(slurm: &Slurm, dir: &Path, spec: &str, id: &str, shards_in: &str, want: &str) {
     let states = task_states(slurm, id);
     assert_eq!(states.len(), 4, "{spec}: {states:?}");
     assert!(
@@ -196,9 +197,9 @@ fn check_array(slurm: &Slurm, dir: &Path, spec: &str, id: &str, out: &str, want:
         assert!(log.exists(), "{spec}: no log {}", log.display());
     }
     let shards: Vec<PathBuf> = (1..=4)
-        .map(|k| dir.join(out).join(format!("shard_{k}")))
+        .map(|k| dir.join(shards_in).join(format!("shard_{k}")))
         .collect();
-    let merged = dir.join(out).join("all");
+    let merged = dir.join(shards_in).join("all");
     check(&merge(&shards, &merged), spec);
     let got = std::fs::read_to_string(merged.join("sweep.csv")).unwrap();
     assert_eq!(got.lines().count(), 41, "{spec}");
@@ -224,14 +225,22 @@ fn slurm_sweep_arrays_complete_and_merge_into_the_unsharded_sweep() {
     let bin = Path::new(UAM).parent().unwrap().to_str().unwrap();
     let on_path = format!("{bin}:/usr/bin:/bin");
     let t0 = Instant::now();
-    // The documented try with uam on PATH; --array=0-3 with UAM naming it on a PATH without it.
+    let copy_to = dir.join("c-copied");
+    // The documented try with uam on PATH; --array=0-3 with UAM naming it on a PATH without
+    // it; --array=1-7:2 with its shards copied to another folder.
     let jobs: Vec<(&str, String, &str)> = [
-        ("--array=1-4", on_path.as_str(), "", "a"),
-        ("--array=0-3", "/usr/bin:/bin", UAM, "b"),
-        ("--array=1-7:2", on_path.as_str(), "", "c"),
+        ("--array=1-4", on_path.as_str(), "", "a", ""),
+        ("--array=0-3", "/usr/bin:/bin", UAM, "b", ""),
+        (
+            "--array=1-7:2",
+            on_path.as_str(),
+            "",
+            "c",
+            copy_to.to_str().unwrap(),
+        ),
     ]
     .into_iter()
-    .map(|(spec, path, bin, out)| {
+    .map(|(spec, path, bin, out, copy)| {
         let mut env = vec![
             ("PATH", path),
             ("RUNS", RUNS),
@@ -241,7 +250,11 @@ fn slurm_sweep_arrays_complete_and_merge_into_the_unsharded_sweep() {
         if !bin.is_empty() {
             env.push(("UAM", bin));
         }
-        (spec, sbatch(&slurm, &dir, &env, spec), out)
+        if !copy.is_empty() {
+            env.push(("COPY_TO", copy));
+        }
+        let shards_in = if copy.is_empty() { out } else { "c-copied" };
+        (spec, sbatch(&slurm, &dir, &env, spec), shards_in)
     })
     .collect();
     let want = unsharded(&dir, u);
@@ -250,8 +263,8 @@ fn slurm_sweep_arrays_complete_and_merge_into_the_unsharded_sweep() {
         "three arrays of 4 tasks x 10 runs, beside the unsharded sweep: {:.1} s from sbatch to an empty queue",
         t0.elapsed().as_secs_f64()
     );
-    for (spec, id, out) in &jobs {
-        check_array(&slurm, &dir, spec, id, out, &want);
+    for (spec, id, shards_in) in &jobs {
+        check_array(&slurm, &dir, spec, id, shards_in, &want);
     }
     // Shard 4 of the try left out: refused, naming it and its runs.
     let three: Vec<PathBuf> = (1..=3).map(|k| dir.join(format!("a/shard_{k}"))).collect();

@@ -118,6 +118,33 @@ fn slurm_sweep_script_numbers_shards_from_any_range_and_refuses_a_list() {
 }
 
 #[test]
+fn slurm_sweep_script_copies_a_shard_to_a_host_by_scp() {
+    let dir = Scratch::new("slurm-script-scp");
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    for name in ["uam", "scp"] {
+        let f = bin.join(name);
+        std::fs::write(&f, format!("#!/bin/sh\necho {name} \"$@\"\n")).unwrap();
+        std::fs::set_permissions(&f, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    }
+    let o = Command::new("bash")
+        .arg(Path::new(ROOT).join("docs/slurm_sweep.sh"))
+        .current_dir(ROOT)
+        .env_clear()
+        .env("PATH", format!("{}:/usr/bin:/bin", bin.display()))
+        .env("COPY_TO", "login1:/data/sweep")
+        .envs(array(2, 1, 4, 1, 4).iter().map(|(k, v)| (*k, v.as_str())))
+        .output()
+        .expect("bash runs");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains("\nscp -rqB sweep/shard_2 login1:/data/sweep/\n"),
+        "{out}"
+    );
+}
+
+#[test]
 fn slurm_sweep_script_without_uam_says_how_to_name_it() {
     let o = Command::new("bash")
         .arg(Path::new(ROOT).join("docs/slurm_sweep.sh"))
