@@ -108,9 +108,14 @@ start() {
   echo "SLURM_CONF=$SLURM_CONF"
 }
 
-# Ends the daemons of DIR by their pid files (TERM, then KILL after 10 s).
+# Cancels what is still queued or running (a failed test's jobs), then ends the daemons of
+# DIR by their pid files (TERM, then KILL after 10 s).
 stop() {
   local dir=$1 name pid i
+  export SLURM_CONF=$dir/slurm.conf
+  if timeout 10 scancel --quiet --full --user=root 2>/dev/null; then
+    wait_for '[ -z "$(timeout 5 squeue -h)" ]' 100 || true
+  fi
   for name in slurmd slurmctld munged; do
     pid=$(cat "$dir/run/$name.pid" 2>/dev/null) || continue
     kill -TERM "$pid" 2>/dev/null || continue
