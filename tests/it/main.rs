@@ -12,6 +12,8 @@ mod processes;
 mod remote;
 mod remote_tls;
 mod shm_permissions;
+mod slurm;
+mod slurm_script;
 mod study_docs;
 mod support;
 mod sweep;
