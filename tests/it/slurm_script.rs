@@ -87,7 +87,7 @@ fn slurm_sweep_script_numbers_shards_from_any_range_and_refuses_a_list() {
         argv(&run(&env, &["--duration", "2"])),
         "sweep --scenario study1 --sensors realistic --uncertainty \
          examples/uncertainty/realistic.toml --runs 10000 --shard 2/4 --jobs 8 --quiet \
-         --out sweep/shard_2 --duration 2"
+         --out sweep/shard_2 --force --duration 2"
     );
     env.extend([
         ("RUNS", "40".into()),
@@ -100,7 +100,7 @@ fn slurm_sweep_script_numbers_shards_from_any_range_and_refuses_a_list() {
         argv(&run(&env, &[])),
         "sweep --scenario hover --sensors ideal --uncertainty \
          examples/uncertainty/realistic.toml --runs 40 --shard 2/4 --jobs 1 --quiet \
-         --out /tmp/x/shard_2"
+         --out /tmp/x/shard_2 --force"
     );
     // A list (--array=1,3,4) has no numbering of its own; with SHARDS=N the id is the shard.
     refused(
