@@ -28,6 +28,7 @@ use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use uam_node::{Backend, PortStats, TickOutcome};
 use uam_rt::now_ns;
 
+use crate::command::CommandLog;
 use crate::config::{resolve, BridgeConfig, Endpoint, FailsafeAction, UamConfig};
 use crate::error::{io_err, BridgeError};
 use crate::frames;
@@ -90,6 +91,11 @@ pub struct MavlinkBackend {
     /// CLOCK_MONOTONIC of the last end_tick.
     pub(crate) last_tick_ns: u64,
     pub(crate) log: Vec<String>,
+    /// When the bring-up began, and how long it took (none: not complete).
+    pub(crate) t_bringup_ns: u64,
+    pub(crate) bringup_ms: Option<u64>,
+    /// Per role, every command of the bring-up with each attempt and its answer.
+    pub(crate) commands: [Vec<CommandLog>; 2],
 }
 
 pub(crate) const READ_TIMEOUT: Duration = Duration::from_millis(20);
@@ -182,6 +188,9 @@ impl MavlinkBackend {
             started: false,
             last_tick_ns: 0,
             log: Vec::new(),
+            t_bringup_ns: 0,
+            bringup_ms: None,
+            commands: [Vec::new(), Vec::new()],
             cfg,
         };
         b.spawn()?;

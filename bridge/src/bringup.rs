@@ -2,23 +2,25 @@
 //! the overall timeout, each failure a one-line error naming the UAM and what was missing:
 //! (1) both autopilots' HEARTBEAT, (2) the telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL),
 //! (3) the first telemetry, joint state and wrench frames, (4) setpoints streamed for long
-//! enough, (5) OFFBOARD (GUIDED), (6) arming, both vehicles right before the loop. Steps 5 and
-//! 6 go on their COMMAND_ACK; the HEARTBEAT confirms them afterwards, within `confirm_ms`
-//! (checked by the loop, [`MavlinkBackend::check_confirmation`]), so a 1 Hz HEARTBEAT with
-//! one lost neither slows nor fails the bring-up.
+//! enough, (5) OFFBOARD (GUIDED), (6) arming, both vehicles right before the loop. Each command is retried on TEMPORARILY_REJECTED or a missing answer
+//! ([`crate::command`]). Steps 5 and 6 go on their COMMAND_ACK; the HEARTBEAT confirms them
+//! afterwards, within `confirm_ms` (checked by the loop,
+//! [`MavlinkBackend::check_confirmation`]), so a 1 Hz HEARTBEAT with one lost neither slows
+//! nor fails the bring-up.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use mavlink::dialects::common::{MavCmd, MavMessage, MavResult};
+use mavlink::dialects::common::{MavCmd, MavMessage};
 use uam_msg::Role;
 use uam_rt::now_ns;
 
 use crate::backend::MavlinkBackend;
+use crate::command::{self, Answer, Policy};
 use crate::config::Autopilot;
 use crate::error::BridgeError;
-use crate::modes::{command_long, offboard_mode, result_name, set_mode_msg};
-use crate::slots::{inc, lock, Confirm, Reason, Telem};
+use crate::modes::{command_long, offboard_mode, set_mode_msg};
+use crate::slots::{lock, Confirm, Reason, Telem};
 
 const MS: u64 = 1_000_000;
 
@@ -30,6 +32,7 @@ impl MavlinkBackend {
     /// frames, setpoint streaming, OFFBOARD, arming; every step bounded, errors one line.
     pub fn bring_up(&mut self, timeout_ns: u64) -> Result<(), BridgeError> {
         let t_begin = now_ns();
+        self.t_bringup_ns = t_begin;
         let overall = t_begin.saturating_add(timeout_ns);
         self.wait_heartbeats(t_begin, overall)?;
         self.set_telemetry_rates(overall)?;
@@ -79,10 +82,9 @@ impl MavlinkBackend {
                 ));
             }
         }
-        self.note(format!(
-            "bring-up complete in {} ms",
-            (now_ns() - t_begin) / MS
-        ));
+        let took_ms = (now_ns() - t_begin) / MS;
+        self.bringup_ms = Some(took_ms);
+        self.note(format!("bring-up complete in {took_ms} ms"));
         self.started = true;
         self.t0_ns = now_ns();
         self.tick = 0;
@@ -130,18 +132,13 @@ impl MavlinkBackend {
                     [id as f32, interval_us as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
                 );
                 let what = format!("MAV_CMD_SET_MESSAGE_INTERVAL({name}, {interval_us:.0} us)");
-                let dt = self.command_acked(
+                self.command_acked(
                     i,
                     &what,
                     &msg,
                     MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
                     overall,
                 )?;
-                self.note(format!(
-                    "{}: {what} accepted ({} ms)",
-                    Role::ALL[i].name(),
-                    dt / MS
-                ));
             }
         }
         Ok(())
@@ -221,7 +218,6 @@ impl MavlinkBackend {
     /// Step 5 for UAM `i`: OFFBOARD (PX4) or GUIDED (ArduPilot), acknowledged; returns the
     /// HEARTBEAT custom mode that will confirm it.
     fn set_offboard(&mut self, i: usize, overall: u64) -> Result<u32, BridgeError> {
-        let r = Role::ALL[i].name();
         let ap = self.cfg.autopilot;
         let mode_name = match ap {
             Autopilot::Px4 => "OFFBOARD",
@@ -230,34 +226,31 @@ impl MavlinkBackend {
         self.u(i).sh.engaged.store(true, Ordering::Release);
         let m = offboard_mode(ap);
         let what = format!("MAV_CMD_DO_SET_MODE({mode_name})");
-        let dt = self.command_acked(
+        self.command_acked(
             i,
             &what,
             &set_mode_msg(self.target(i), m),
             MavCmd::MAV_CMD_DO_SET_MODE,
             overall,
         )?;
-        self.note(format!("{r}: {mode_name} accepted ({} ms)", dt / MS));
         Ok(m.custom_mode)
     }
 
     /// Step 6 for UAM `i`: arm, acknowledged.
     fn arm(&mut self, i: usize, overall: u64) -> Result<(), BridgeError> {
-        let r = Role::ALL[i].name();
         self.u(i).sh.engaged.store(true, Ordering::Release);
         let msg = command_long(
             self.target(i),
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         );
-        let dt = self.command_acked(
+        self.command_acked(
             i,
             "MAV_CMD_COMPONENT_ARM_DISARM(arm)",
             &msg,
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             overall,
         )?;
-        self.note(format!("{r}: arming accepted ({} ms)", dt / MS));
         Ok(())
     }
 
@@ -276,48 +269,61 @@ impl MavlinkBackend {
         self.log.push(line);
     }
 
-    /// Sends a COMMAND_LONG and waits for its COMMAND_ACK (bounded retries).
+    /// Sends a COMMAND_LONG until its COMMAND_ACK accepts it ([`command::run`]: a missing
+    /// answer or TEMPORARILY_REJECTED is tried again after a growing pause, within `retries`
+    /// and the deadline); every attempt goes into the log and the summary. Returns how long it
+    /// took.
     fn command_acked(
-        &self,
+        &mut self,
         i: usize,
         what: &str,
         msg: &MavMessage,
-        command: MavCmd,
+        cmd: MavCmd,
         until: u64,
     ) -> Result<u64, BridgeError> {
-        let u = self.u(i);
+        let b = &self.cfg.bringup;
+        let p = Policy {
+            attempts: b.retries,
+            ack_timeout_ns: b.ack_timeout_ms * MS,
+            backoff_ns: b.retry_backoff_ms * MS,
+            backoff_max_ns: b.retry_backoff_max_ms * MS,
+            until_ns: until,
+            t_begin_ns: self.t_bringup_ns,
+        };
         let r = Role::ALL[i].name();
+        let (link, sh) = (self.u(i).link.clone(), self.u(i).sh.clone());
         let t_start = now_ns();
-        let per = self.cfg.bringup.ack_timeout_ms * MS;
-        for _ in 0..self.cfg.bringup.retries {
-            let sent = now_ns();
-            match u.link.send(msg) {
-                Ok(_) => inc(&u.sh.counters.commands_tx),
-                Err(e) => {
-                    return Err(BridgeError::Bringup(format!("{r}: {what}: send: {e}")));
+        let mut lines = Vec::new();
+        let (log, last) = command::run(&link, &sh, what, msg, cmd, &p, |l| {
+            let line = format!("{r}: {l}");
+            eprintln!("uam-bridge-mavlink: {line}");
+            lines.push(line);
+        });
+        self.log.extend(lines);
+        let n = log.attempts.len();
+        self.commands[i].push(log);
+        match last {
+            Answer::Accepted => Ok(now_ns() - t_start),
+            Answer::Refused(_) => Err(BridgeError::Bringup(format!(
+                "{r}: {what}: refused by the autopilot ({})",
+                last.name()
+            ))),
+            _ => Err(BridgeError::Bringup(format!(
+                "{r}: {what}: not accepted in {n} attempt{} over {:.1} s (last: {}{})",
+                if n == 1 { "" } else { "s" },
+                (now_ns() - t_start) as f64 * 1e-9,
+                last.name(),
+                if last == Answer::NoAck {
+                    format!(
+                        " from system {} within {} ms",
+                        self.u(i).cfg.system_id,
+                        self.cfg.bringup.ack_timeout_ms
+                    )
+                } else {
+                    String::new()
                 }
-            }
-            let wait_until = (sent + per).min(until);
-            while now_ns() < wait_until {
-                if let Some(a) = u.sh.ack_since(command, sent) {
-                    if a.result == MavResult::MAV_RESULT_ACCEPTED as u8 {
-                        return Ok(now_ns() - t_start);
-                    }
-                    return Err(BridgeError::Bringup(format!(
-                        "{r}: {what}: refused by the autopilot ({})",
-                        result_name(a.result)
-                    )));
-                }
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            if now_ns() >= until {
-                break;
-            }
+            ))),
         }
-        Err(BridgeError::Bringup(format!(
-            "{r}: {what}: no COMMAND_ACK from system {} within {} x {} ms",
-            u.cfg.system_id, self.cfg.bringup.retries, self.cfg.bringup.ack_timeout_ms
-        )))
     }
 
     /// Waits until `ok(telem)` holds for UAM `i`, bounded.

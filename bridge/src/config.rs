@@ -109,9 +109,15 @@ pub struct Bringup {
     /// Wait this long for the first ATTITUDE_QUATERNION, LOCAL_POSITION_NED, joint and wrench
     /// frames.
     pub telemetry_wait_ms: u64,
-    /// Wait this long for each COMMAND_ACK, and retry this often.
+    /// Wait this long for each COMMAND_ACK.
     pub ack_timeout_ms: u64,
+    /// Attempts per command (a missing COMMAND_ACK or MAV_RESULT_TEMPORARILY_REJECTED is tried
+    /// again; DENIED, UNSUPPORTED, FAILED are final), within the bring-up's deadline.
     pub retries: u32,
+    /// The pause before the second attempt of a command; it doubles with each further attempt,
+    /// up to `retry_backoff_max_ms`.
+    pub retry_backoff_ms: u64,
+    pub retry_backoff_max_ms: u64,
     /// Stream setpoints this long before asking for OFFBOARD (PX4 refuses it otherwise).
     pub stream_before_offboard_ms: u64,
     /// Switch to OFFBOARD (PX4) / GUIDED (ArduPilot). false: the operator does it.
@@ -227,7 +233,9 @@ impl Default for Bringup {
             heartbeat_wait_ms: 5000,
             telemetry_wait_ms: 3000,
             ack_timeout_ms: 500,
-            retries: 3,
+            retries: 5,
+            retry_backoff_ms: 100,
+            retry_backoff_max_ms: 1000,
             stream_before_offboard_ms: 1000,
             set_offboard: true,
             arm: true,
@@ -349,13 +357,25 @@ impl BridgeConfig {
             ("bringup.telemetry_wait_ms", self.bringup.telemetry_wait_ms),
             ("bringup.ack_timeout_ms", self.bringup.ack_timeout_ms),
             ("bringup.confirm_ms", self.bringup.confirm_ms),
+            ("bringup.retry_backoff_ms", self.bringup.retry_backoff_ms),
+            (
+                "bringup.retry_backoff_max_ms",
+                self.bringup.retry_backoff_max_ms,
+            ),
         ] {
             if v == 0 || v > 600_000 {
                 return Err(format!("{n} must be 1 .. 600000 ms (got {v})"));
             }
         }
-        if self.bringup.retries == 0 || self.bringup.retries > 20 {
+        let b = &self.bringup;
+        if b.retries == 0 || b.retries > 20 {
             return Err("bringup.retries must be 1 .. 20".into());
+        }
+        if b.retry_backoff_max_ms < b.retry_backoff_ms {
+            return Err(format!(
+                "bringup.retry_backoff_max_ms ({}) must be at least retry_backoff_ms ({})",
+                b.retry_backoff_max_ms, b.retry_backoff_ms
+            ));
         }
         let setpoint_period_ms = 1000.0 / self.setpoint_hz;
         if (t.watchdog_ms as f64) < 2.0 * setpoint_period_ms {
@@ -544,6 +564,29 @@ wrench = { listen = "127.0.0.1:15612", sensor_rpy_deg = [0.0, 0.0, 90.0] }
             .unwrap_err()
             .to_string();
         assert!(e.contains("watchdog_ms"), "{e}");
+        let with_bringup =
+            |t: &str| EXAMPLE.replace("[timeouts]", &format!("[bringup]\n{t}\n[timeouts]"));
+        let e = BridgeConfig::from_toml(
+            &with_bringup("retry_backoff_ms = 500\nretry_backoff_max_ms = 100"),
+            "x.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "x.toml: bringup.retry_backoff_max_ms (100) must be at least retry_backoff_ms (500)"
+        );
+        let e = BridgeConfig::from_toml(&with_bringup("retry_backoff_ms = 0"), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bringup.retry_backoff_ms must be 1 .. 600000 ms"),
+            "{e}"
+        );
+        let c = BridgeConfig::from_toml(&with_bringup("stream_before_offboard_ms = 600"), "x.toml")
+            .unwrap();
+        assert_eq!(c.bringup.stream_before_offboard_ms, 600);
+        assert_eq!(c.bringup.retries, 5);
     }
 
     #[test]

@@ -6,15 +6,17 @@
 //! wrist sensor's wrench frames. docs/BRIDGE.md is the contract.
 //!
 //! Modules: [`frames`] (ENU/NED, FLU/FRD), [`wire`] (the UDP frames), [`config`] (the TOML
-//! file), [`link`] (MAVLink over UDP), [`mavframe`] (MAVLink frames, every drop counted), [`signing`]
-//! (MAVLink 2 message signing), [`error`], [`slots`] (what the threads and the loop
+//! file), [`link`] (MAVLink over UDP), [`mavframe`] (MAVLink frames, every drop counted),
+//! [`signing`] (MAVLink 2 message signing), [`error`], [`slots`] (what the threads and the loop
 //! share, the failsafe latch), [`modes`] (flight modes and commands), [`rx`] and [`tx`] (the
 //! I/O threads), [`backend`] (the plant backend: sockets, threads, the per-tick work),
-//! [`bringup`] (the bring-up steps), [`summary`] (summary.json and summary.txt), [`fake`] (a
-//! fake autopilot and adapter for tests and demos).
+//! [`bringup`] (the bring-up steps), [`command`] (one bring-up command: its attempts, answers
+//! and retries), [`summary`] (summary.json and summary.txt), [`fake`] (a fake autopilot and
+//! adapter for tests and demos).
 
 pub mod backend;
 pub mod bringup;
+pub mod command;
 pub mod config;
 pub mod error;
 pub mod fake;

@@ -10,6 +10,7 @@ use uam_msg::{RejectCounts, Role};
 use uam_node::SummaryCore;
 
 use crate::backend::MavlinkBackend;
+use crate::command::CommandLog;
 use crate::error::{io_err, BridgeError};
 use crate::slots::Reason;
 
@@ -68,6 +69,7 @@ impl MavlinkBackend {
                 wrench_rejected: l(&c.wrench_rejected),
                 slot_busy: l(&c.slot_busy),
                 tx_skipped: l(&c.tx_skipped),
+                bringup_commands: self.commands[i].clone(),
             })
         };
         BridgeSummary {
@@ -81,6 +83,7 @@ impl MavlinkBackend {
                 diverged: false,
             },
             bringup_complete: self.started,
+            bringup_ms: self.bringup_ms,
             signing: self.cfg.signing.is_some(),
             bringup: self.log.clone(),
             vehicle: self.cfg.vehicle.clone(),
@@ -138,6 +141,8 @@ pub struct BridgeUamSummary {
     pub wrench_rejected: u64,
     pub slot_busy: u64,
     pub tx_skipped: u64,
+    /// Every command of the bring-up: each attempt, when it was sent and its answer.
+    pub bringup_commands: Vec<CommandLog>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -151,6 +156,8 @@ pub struct BridgeSummary {
     #[serde(flatten)]
     pub core: SummaryCore,
     pub bringup_complete: bool,
+    /// How long the bring-up took, ms (none: it did not complete).
+    pub bringup_ms: Option<u64>,
     /// MAVLink 2 signing was on (each UAM's `mavlink_unsigned`, `mavlink_bad_signature` count
     /// what it dropped).
     pub signing: bool,
@@ -180,7 +187,11 @@ impl BridgeSummary {
 
     pub fn human(&self) -> String {
         let mut s = format!(
-            "mavlink bridge: {} periods ({:.1} s in {:.1} s of loop){}\n",
+            "mavlink bridge: {}{} periods ({:.1} s in {:.1} s of loop){}\n",
+            match self.bringup_ms {
+                Some(ms) => format!("bring-up {ms} ms, "),
+                None => "bring-up not complete, ".to_string(),
+            },
             self.periods,
             self.core.duration_s,
             self.core.wall_s,
@@ -216,6 +227,13 @@ impl BridgeSummary {
                 u.wrench_rejected,
                 u.saturated_periods
             );
+            if !u.bringup_commands.is_empty() {
+                s += &format!(
+                    "  {:8} bring-up: {}\n",
+                    u.role,
+                    commands_line(&u.bringup_commands)
+                );
+            }
             if let Some(r) = u.failsafe {
                 s += &format!(
                     "  {:8} FAILSAFE: {}{}; action {}\n",
@@ -234,4 +252,21 @@ impl BridgeSummary {
         }
         s
     }
+}
+
+/// `MAV_CMD_DO_SET_MODE(OFFBOARD) TEMPORARILY_REJECTED, ACCEPTED; ...`: each command with the
+/// answer to each attempt.
+fn commands_line(cmds: &[CommandLog]) -> String {
+    let each: Vec<String> = cmds
+        .iter()
+        .map(|c| {
+            let answers: Vec<&str> = c
+                .attempts
+                .iter()
+                .map(|a| a.answer.trim_start_matches("MAV_RESULT_"))
+                .collect();
+            format!("{} {}", c.command, answers.join(", "))
+        })
+        .collect();
+    each.join("; ")
 }
