@@ -1,8 +1,9 @@
 //! The bring-up of both vehicles, one step per function, each bounded by its own wait and by
 //! the overall timeout, each failure a one-line error naming the UAM and what was missing:
 //! (1) both autopilots' HEARTBEAT, (2) the telemetry rates (MAV_CMD_SET_MESSAGE_INTERVAL),
-//! (3) the first telemetry, joint state and wrench frames, (4) setpoints streamed for long
-//! enough, (5) OFFBOARD (GUIDED), (6) arming, both vehicles right before the loop. Each command is retried on TEMPORARILY_REJECTED or a missing answer
+//! (3) the first telemetry, joint state and wrench frames, (4) setpoints reaching each vehicle
+//! for the autopilot's freshness window, (5) OFFBOARD (GUIDED), (6) arming, both vehicles right
+//! before the loop. Each command is retried on TEMPORARILY_REJECTED or a missing answer
 //! ([`crate::command`]). Steps 5 and 6 go on their COMMAND_ACK; the HEARTBEAT confirms them
 //! afterwards, within `confirm_ms` (checked by the loop,
 //! [`MavlinkBackend::check_confirmation`]), so a 1 Hz HEARTBEAT with one lost neither slows
@@ -195,22 +196,52 @@ impl MavlinkBackend {
         missing
     }
 
-    /// Step 4: setpoints have streamed since `new` (zero torque, zero throttle); make sure
-    /// for `stream_before_offboard_ms` and that at least one went out to each autopilot.
-    fn wait_streaming(&self, overall: u64) -> Result<(), BridgeError> {
-        let need = self.t0_ns + self.cfg.bringup.stream_before_offboard_ms * MS;
-        while now_ns() < need.min(overall) {
-            std::thread::sleep(Duration::from_millis(1));
-        }
+    /// Step 4: the setpoint stream (zero torque, zero throttle, sent from `new` on) must have
+    /// reached each autopilot for `stream_before_offboard_ms`, counted from the first setpoint
+    /// that went out to it: a `udpin` link sends nothing before the autopilot's first frame
+    /// told it where to, so that is when its stream starts, not when the bridge did.
+    fn wait_streaming(&mut self, overall: u64) -> Result<(), BridgeError> {
+        // The autopilot's address is known by now (its frames came): the first setpoint
+        // follows within a setpoint period.
+        let first_until = (now_ns() + self.cfg.bringup.ack_timeout_ms * MS).min(overall);
+        let window = self.cfg.bringup.stream_before_offboard_ms * MS;
         for i in self.served_vec() {
-            let n = self.u(i).sh.counters.setpoints_tx.load(Ordering::Relaxed);
-            if n == 0 {
+            let u = self.u(i);
+            let first = loop {
+                let t = u.sh.first_setpoint_ns.load(Ordering::Acquire);
+                if t != 0 {
+                    break t;
+                }
+                if now_ns() >= first_until {
+                    return Err(BridgeError::Bringup(format!(
+                        "{}: no setpoint could be sent to {} before OFFBOARD",
+                        Role::ALL[i].name(),
+                        u.endpoint
+                    )));
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            };
+            let need = first.saturating_add(window);
+            while now_ns() < need.min(overall) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            let streamed = now_ns().saturating_sub(first);
+            if streamed < window {
                 return Err(BridgeError::Bringup(format!(
-                    "{}: no setpoint could be sent to {} before OFFBOARD",
+                    "{}: setpoints reached {} for only {} of the {} ms before OFFBOARD \
+                     when the bring-up's time ran out",
                     Role::ALL[i].name(),
-                    self.u(i).endpoint
+                    u.endpoint,
+                    streamed / MS,
+                    window / MS
                 )));
             }
+            let n = u.sh.counters.setpoints_tx.load(Ordering::Relaxed);
+            self.note(format!(
+                "{}: setpoints streamed to the autopilot for {} ms ({n} sent) before OFFBOARD",
+                Role::ALL[i].name(),
+                streamed / MS
+            ));
         }
         Ok(())
     }

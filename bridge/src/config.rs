@@ -118,7 +118,10 @@ pub struct Bringup {
     /// up to `retry_backoff_max_ms`.
     pub retry_backoff_ms: u64,
     pub retry_backoff_max_ms: u64,
-    /// Stream setpoints this long before asking for OFFBOARD (PX4 refuses it otherwise).
+    /// The autopilot's freshness window: setpoints must have been reaching the vehicle for this
+    /// long before OFFBOARD is asked for (PX4 refuses it otherwise). Counted from the first
+    /// setpoint sent to the vehicle: on a `udpin` link that is when the autopilot's address was
+    /// learnt, not when the bridge started.
     pub stream_before_offboard_ms: u64,
     /// Switch to OFFBOARD (PX4) / GUIDED (ArduPilot). false: the operator does it.
     pub set_offboard: bool,
@@ -375,6 +378,12 @@ impl BridgeConfig {
             return Err(format!(
                 "bringup.retry_backoff_max_ms ({}) must be at least retry_backoff_ms ({})",
                 b.retry_backoff_max_ms, b.retry_backoff_ms
+            ));
+        }
+        if b.stream_before_offboard_ms > 600_000 {
+            return Err(format!(
+                "bringup.stream_before_offboard_ms must be 0 .. 600000 ms (got {})",
+                b.stream_before_offboard_ms
             ));
         }
         let setpoint_period_ms = 1000.0 / self.setpoint_hz;

@@ -205,6 +205,9 @@ pub struct Shared {
     pub(crate) action_ack_ns: AtomicU64,
     /// The bring-up asked for OFFBOARD or arming: the action at finish matters.
     pub(crate) engaged: AtomicBool,
+    /// When the first setpoint went out to the autopilot (0: none yet; a `udpin` link sends
+    /// nothing before it has learnt the autopilot's address): the freshness window's start.
+    pub(crate) first_setpoint_ns: AtomicU64,
     pub counters: LinkCounters,
 }
 

@@ -69,6 +69,13 @@ impl MavlinkBackend {
                 wrench_rejected: l(&c.wrench_rejected),
                 slot_busy: l(&c.slot_busy),
                 tx_skipped: l(&c.tx_skipped),
+                first_setpoint_ms: match (
+                    u.sh.first_setpoint_ns.load(Ordering::Acquire),
+                    self.t_bringup_ns,
+                ) {
+                    (0, _) | (_, 0) => None,
+                    (t, b) => Some((t as i64 - b as i64) / 1_000_000),
+                },
                 bringup_commands: self.commands[i].clone(),
             })
         };
@@ -141,6 +148,9 @@ pub struct BridgeUamSummary {
     pub wrench_rejected: u64,
     pub slot_busy: u64,
     pub tx_skipped: u64,
+    /// When the first setpoint went out to the autopilot, ms after the bring-up began (negative:
+    /// before it; none: never, e.g. a `udpin` link whose autopilot never sent a frame).
+    pub first_setpoint_ms: Option<i64>,
     /// Every command of the bring-up: each attempt, when it was sent and its answer.
     pub bringup_commands: Vec<CommandLog>,
 }

@@ -62,11 +62,18 @@ pub(crate) struct Sender {
 }
 
 impl Sender {
-    fn send(&self, m: &MavMessage, counter: &AtomicU64) {
+    /// Sends `m`; true if it went out (a `udpin` link without a peer yet sends nothing).
+    fn send(&self, m: &MavMessage, counter: &AtomicU64) -> bool {
         match self.link.send(m) {
-            Ok(true) => inc(counter),
-            Ok(false) => {}
-            Err(_) => inc(&self.sh.counters.send_errors),
+            Ok(true) => {
+                inc(counter);
+                true
+            }
+            Ok(false) => false,
+            Err(_) => {
+                inc(&self.sh.counters.send_errors);
+                false
+            }
         }
     }
 
@@ -126,7 +133,15 @@ impl Sender {
                 self.sh.trigger(Reason::LoopStalled);
             }
             if self.sh.failsafe.load(Ordering::Acquire) == 0 {
-                self.send(&self.actuator(sp.controls), &c.setpoints_tx);
+                if self.send(&self.actuator(sp.controls), &c.setpoints_tx) {
+                    // The stream reaches the vehicle from now on (only the first store wins).
+                    let _ = self.sh.first_setpoint_ns.compare_exchange(
+                        0,
+                        now,
+                        Ordering::AcqRel,
+                        Ordering::Acquire,
+                    );
+                }
                 self.torque(&mut torque_seq, sp.tau, false);
             } else {
                 self.torque(&mut torque_seq, sp.tau, true);
