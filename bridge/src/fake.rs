@@ -3,12 +3,18 @@
 //! the same UDP frames as the bridge.
 //!
 //! The autopilot (PX4-like): HEARTBEAT at `heartbeat_hz` (custom mode and armed flag as PX4
-//! encodes them; [`FakeConfig::px4`]: 1 Hz as PX4; `drop_heartbeat` loses one of them); answers MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_DO_SET_MODE,
-//! MAV_CMD_COMPONENT_ARM_DISARM and MAV_CMD_NAV_LAND with COMMAND_ACK; accepts OFFBOARD only
-//! after at least `min_setpoints` SET_ACTUATOR_CONTROL_TARGET arrived within the last second
-//! (PX4 refuses it otherwise), arming only in OFFBOARD; streams ATTITUDE_QUATERNION and
-//! LOCAL_POSITION_NED of a settable NED pose at the requested intervals; records every setpoint
-//! (receive time, controls) and every event in order; can be told to go silent.
+//! encodes them; [`FakeConfig::px4`]: 1 Hz as PX4; `drop_heartbeat` loses one of them); answers
+//! MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_DO_SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM and
+//! MAV_CMD_NAV_LAND with COMMAND_ACK. PX4's offboard rule: OFFBOARD only while its offboard
+//! signal is fresh, at least `min_setpoints` SET_ACTUATOR_CONTROL_TARGET within the last
+//! `offboard_window_ms`, else MAV_RESULT_TEMPORARILY_REJECTED (as PX4's commander answers);
+//! `unanswered_offboard` leaves the first requests unanswered, `reject_offboard` answers the
+//! next ones TEMPORARILY_REJECTED anyway, `deny_offboard` answers DENIED.
+//! Arming only in OFFBOARD. Streams ATTITUDE_QUATERNION and LOCAL_POSITION_NED of a settable
+//! NED pose at the requested intervals; records every setpoint (receive time, controls) and
+//! every event in order; can be told to go silent, or to send its first frame late
+//! (`first_frame_ms`: an autopilot that meets a listening `udpin` bridge some time after it
+//! started).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -18,7 +24,8 @@ use std::time::Duration;
 
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA,
 };
 
 use uam_msg::MAX_JOINTS;
@@ -67,11 +74,13 @@ pub enum Event {
         message_id: u32,
         interval_us: f32,
     },
-    /// DO_SET_MODE: PX4 main and sub mode asked for, and whether it was accepted.
+    /// DO_SET_MODE: PX4 main and sub mode asked for, whether it was accepted and the
+    /// MAV_RESULT answered (`u8::MAX`: left unanswered).
     SetMode {
         main: u8,
         sub: u8,
         accepted: bool,
+        result: u8,
     },
     Arm {
         arm: bool,
@@ -107,7 +116,18 @@ pub struct FakeConfig {
     pub heartbeat_hz: f64,
     /// Telemetry rate before any SET_MESSAGE_INTERVAL.
     pub default_stream_hz: f64,
+    /// PX4's offboard rule: OFFBOARD needs at least `min_setpoints` setpoints received within
+    /// the last `offboard_window_ms` (else TEMPORARILY_REJECTED).
     pub min_setpoints: usize,
+    pub offboard_window_ms: u64,
+    /// Leave the first this many OFFBOARD requests unanswered (a lost COMMAND_ACK), then answer
+    /// the next `reject_offboard` TEMPORARILY_REJECTED whatever the stream.
+    pub unanswered_offboard: u32,
+    pub reject_offboard: u32,
+    /// Answer OFFBOARD DENIED (an autopilot that will not do it).
+    pub deny_offboard: bool,
+    /// Send nothing (no HEARTBEAT, telemetry or answer) for this long after starting.
+    pub first_frame_ms: u64,
     /// Bind here (port 0: ephemeral).
     pub bind: SocketAddr,
     /// Send here until someone else writes (a bridge configured `udpin`).
@@ -137,7 +157,12 @@ impl Default for FakeConfig {
             component_id: 1,
             heartbeat_hz: 5.0,
             default_stream_hz: 50.0,
-            min_setpoints: 10,
+            min_setpoints: 2,
+            offboard_window_ms: 500,
+            unanswered_offboard: 0,
+            reject_offboard: 0,
+            deny_offboard: false,
+            first_frame_ms: 0,
             bind: "127.0.0.1:0".parse().expect("literal"),
             connect: None,
             silent: false,
@@ -153,11 +178,15 @@ struct FakeState {
     armed: bool,
     att_interval_ns: u64,
     pos_interval_ns: u64,
+    /// OFFBOARD requests so far.
+    offboard_asked: u32,
 }
 
 pub struct FakeShared {
     stop: AtomicBool,
     silent: AtomicBool,
+    /// CLOCK_MONOTONIC before which nothing is sent (`first_frame_ms`).
+    speaks_from_ns: u64,
     pose: Mutex<PoseNed>,
     state: Mutex<FakeState>,
     pub record: Mutex<Record>,
@@ -194,6 +223,7 @@ impl FakeAutopilot {
         let sh = Arc::new(FakeShared {
             stop: AtomicBool::new(false),
             silent: AtomicBool::new(cfg.silent),
+            speaks_from_ns: now_ns() + cfg.first_frame_ms * 1_000_000,
             pose: Mutex::new(PoseNed::default()),
             state: Mutex::new(FakeState {
                 main: 0,
@@ -201,6 +231,7 @@ impl FakeAutopilot {
                 armed: false,
                 att_interval_ns: iv,
                 pos_interval_ns: iv,
+                offboard_asked: 0,
             }),
             record: Mutex::new(Record::default()),
         });
@@ -245,21 +276,26 @@ impl Drop for FakeAutopilot {
     }
 }
 
-fn ack(link: &Link, command: MavCmd, ok: bool) {
+fn ack(link: &Link, command: MavCmd, result: MavResult) {
     let _ = link.send(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
         command,
-        result: if ok {
-            MavResult::MAV_RESULT_ACCEPTED
-        } else {
-            MavResult::MAV_RESULT_DENIED
-        },
+        result,
     }));
+}
+
+impl FakeShared {
+    /// Told to be silent, or not yet speaking (`first_frame_ms`).
+    fn quiet(&self, now: u64) -> bool {
+        self.silent.load(Ordering::Acquire) || now < self.speaks_from_ns
+    }
 }
 
 fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &FakeShared) {
     let t0 = now_ns();
     let hb_ns = (1e9 / cfg.heartbeat_hz) as u64;
-    let (mut next_hb, mut next_att, mut next_pos) = (t0, t0, t0);
+    // The first HEARTBEAT and telemetry when it starts speaking.
+    let t1 = sh.speaks_from_ns.max(t0);
+    let (mut next_hb, mut next_att, mut next_pos) = (t1, t1, t1);
     let mut hb_count = 0u64;
     while !sh.stop.load(Ordering::Relaxed) {
         reader.recv(|p| {
@@ -268,7 +304,7 @@ fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &Fa
             }
         });
         let now = now_ns();
-        if sh.silent.load(Ordering::Acquire) {
+        if sh.quiet(now) {
             continue;
         }
         let (att_iv, pos_iv, custom, base) = {
@@ -335,7 +371,7 @@ fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &Fa
 
 fn handle(link: &Link, cfg: &FakeConfig, sh: &FakeShared, h: mavlink::MavHeader, m: &MavMessage) {
     let now = now_ns();
-    let silent = sh.silent.load(Ordering::Acquire);
+    let silent = sh.quiet(now);
     match m {
         MavMessage::HEARTBEAT(d) => lock(&sh.record).events.push((
             now,
@@ -354,86 +390,130 @@ fn handle(link: &Link, cfg: &FakeConfig, sh: &FakeShared, h: mavlink::MavHeader,
                 target_component: d.target_component,
             });
         }
-        MavMessage::COMMAND_LONG(d) => {
-            if d.target_system != cfg.system_id {
-                return;
-            }
-            let ev;
-            let ok;
-            match d.command {
-                MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                    let id = d.param1 as u32;
-                    let iv = if d.param2 > 0.0 {
-                        (d.param2 as f64 * 1e3) as u64
-                    } else {
-                        u64::MAX / 4
-                    };
-                    let mut s = lock(&sh.state);
-                    ok = match id {
-                        31 => {
-                            s.att_interval_ns = iv;
-                            true
-                        }
-                        32 => {
-                            s.pos_interval_ns = iv;
-                            true
-                        }
-                        _ => false,
-                    };
-                    ev = Event::Interval {
-                        message_id: id,
-                        interval_us: d.param2,
-                    };
-                }
-                MavCmd::MAV_CMD_DO_SET_MODE => {
-                    let (main, sub) = (d.param2 as u8, d.param3 as u8);
-                    let streaming = {
-                        let r = lock(&sh.record);
-                        let recent = r
-                            .setpoints
-                            .iter()
-                            .rev()
-                            .take_while(|s| now - s.recv_ns < 1_000_000_000)
-                            .count();
-                        recent >= cfg.min_setpoints
-                    };
-                    ok = main != 6 || streaming;
-                    if ok {
-                        let mut s = lock(&sh.state);
-                        s.main = main;
-                        s.sub = sub;
-                    }
-                    ev = Event::SetMode {
-                        main,
-                        sub,
-                        accepted: ok,
-                    };
-                }
-                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-                    let arm = d.param1 > 0.5;
-                    let mut s = lock(&sh.state);
-                    ok = !arm || s.main == 6;
-                    if ok && !cfg.ack_arm_only {
-                        s.armed = arm;
-                    }
-                    ev = Event::Arm { arm, accepted: ok };
-                }
-                MavCmd::MAV_CMD_NAV_LAND => {
-                    let mut s = lock(&sh.state);
-                    s.main = 4;
-                    s.sub = 6;
-                    ok = true;
-                    ev = Event::Land;
-                }
-                _ => return,
-            }
-            lock(&sh.record).events.push((now, ev));
-            if !silent {
-                ack(link, d.command, ok);
-            }
+        MavMessage::COMMAND_LONG(d) if d.target_system == cfg.system_id => {
+            handle_command(link, cfg, sh, d, now, silent)
         }
         _ => {}
     }
+}
+
+/// A COMMAND_LONG addressed to this autopilot: recorded, acted on, answered (unless quiet).
+fn handle_command(
+    link: &Link,
+    cfg: &FakeConfig,
+    sh: &FakeShared,
+    d: &COMMAND_LONG_DATA,
+    now: u64,
+    silent: bool,
+) {
+    let ev;
+    let ok;
+    // Some(None): leave it unanswered.
+    let mut result: Option<Option<MavResult>> = None;
+    match d.command {
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+            let id = d.param1 as u32;
+            let iv = if d.param2 > 0.0 {
+                (d.param2 as f64 * 1e3) as u64
+            } else {
+                u64::MAX / 4
+            };
+            let mut s = lock(&sh.state);
+            ok = match id {
+                31 => {
+                    s.att_interval_ns = iv;
+                    true
+                }
+                32 => {
+                    s.pos_interval_ns = iv;
+                    true
+                }
+                _ => false,
+            };
+            ev = Event::Interval {
+                message_id: id,
+                interval_us: d.param2,
+            };
+        }
+        MavCmd::MAV_CMD_DO_SET_MODE => {
+            let (main, sub) = (d.param2 as u8, d.param3 as u8);
+            let r = set_mode_result(cfg, sh, main, now);
+            ok = r == Some(MavResult::MAV_RESULT_ACCEPTED);
+            if ok {
+                let mut s = lock(&sh.state);
+                s.main = main;
+                s.sub = sub;
+            }
+            ev = Event::SetMode {
+                main,
+                sub,
+                accepted: ok,
+                result: r.map_or(u8::MAX, |r| r as u8),
+            };
+            result = Some(r);
+        }
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+            let arm = d.param1 > 0.5;
+            let mut s = lock(&sh.state);
+            ok = !arm || s.main == 6;
+            if ok && !cfg.ack_arm_only {
+                s.armed = arm;
+            }
+            ev = Event::Arm { arm, accepted: ok };
+        }
+        MavCmd::MAV_CMD_NAV_LAND => {
+            let mut s = lock(&sh.state);
+            s.main = 4;
+            s.sub = 6;
+            ok = true;
+            ev = Event::Land;
+        }
+        _ => return,
+    }
+    lock(&sh.record).events.push((now, ev));
+    let answer = result.unwrap_or(Some(if ok {
+        MavResult::MAV_RESULT_ACCEPTED
+    } else {
+        MavResult::MAV_RESULT_DENIED
+    }));
+    if let (false, Some(r)) = (silent, answer) {
+        ack(link, d.command, r);
+    }
+}
+
+/// The answer to MAV_CMD_DO_SET_MODE to PX4 main mode `main` (none: leave it unanswered):
+/// OFFBOARD (6) as PX4's commander gives it (TEMPORARILY_REJECTED unless the offboard signal is
+/// fresh), any other mode accepted.
+fn set_mode_result(cfg: &FakeConfig, sh: &FakeShared, main: u8, now: u64) -> Option<MavResult> {
+    if main != 6 {
+        return Some(MavResult::MAV_RESULT_ACCEPTED);
+    }
+    let asked = {
+        let mut s = lock(&sh.state);
+        s.offboard_asked += 1;
+        s.offboard_asked
+    };
+    if asked <= cfg.unanswered_offboard {
+        return None;
+    }
+    if cfg.deny_offboard {
+        return Some(MavResult::MAV_RESULT_DENIED);
+    }
+    let window = cfg.offboard_window_ms * 1_000_000;
+    let fresh = lock(&sh.record)
+        .setpoints
+        .iter()
+        .rev()
+        .take_while(|s| now.saturating_sub(s.recv_ns) < window)
+        .count()
+        >= cfg.min_setpoints;
+    Some(
+        if asked <= cfg.unanswered_offboard + cfg.reject_offboard || !fresh {
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        } else {
+            MavResult::MAV_RESULT_ACCEPTED
+        },
+    )
 }
 
 /// The arm adapter and the wrist sensor: sends joint state and wrench frames at a rate and

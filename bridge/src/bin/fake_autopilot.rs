@@ -6,7 +6,8 @@
 //! move: each reports the scenario's start pose (with `--params`) or NED (0, 0, -1).
 //!
 //!     uam-fake-autopilot --bridge-config bridge.toml [--params params.toml] [--duration S]
-//!         [--heartbeat-hz 1] [--drop-heartbeat N]
+//!         [--heartbeat-hz 1] [--drop-heartbeat N] [--first-frame-ms MS] [--reject-offboard N]
+//!         [--deny-offboard]
 
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::process::ExitCode;
@@ -49,6 +50,16 @@ struct Args {
     /// Lose the Nth HEARTBEAT of each autopilot (1-based), as a lossy radio would.
     #[arg(long)]
     drop_heartbeat: Option<u64>,
+    /// Send nothing for this long after starting (an autopilot meeting a `udpin` bridge late).
+    #[arg(long, default_value_t = 0)]
+    first_frame_ms: u64,
+    /// Answer the first N OFFBOARD requests MAV_RESULT_TEMPORARILY_REJECTED (PX4 answers so
+    /// until its offboard signal is fresh; that rule holds anyway).
+    #[arg(long, default_value_t = 0)]
+    reject_offboard: u32,
+    /// Answer OFFBOARD MAV_RESULT_DENIED.
+    #[arg(long)]
+    deny_offboard: bool,
 }
 
 /// An unspecified address (0.0.0.0) is reached on loopback.
@@ -90,6 +101,9 @@ fn run(a: &Args) -> Result<()> {
             default_stream_hz: a.stream_hz,
             heartbeat_hz: a.heartbeat_hz,
             drop_heartbeat: a.drop_heartbeat.unwrap_or(0),
+            first_frame_ms: a.first_frame_ms,
+            reject_offboard: a.reject_offboard,
+            deny_offboard: a.deny_offboard,
             ..FakeConfig::default()
         };
         match Endpoint::parse(&u.mavlink).map_err(anyhow::Error::msg)? {

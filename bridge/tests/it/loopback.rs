@@ -61,7 +61,8 @@ fn heartbeats_both_ways_then_offboard_then_arm_in_order() {
                 Event::SetMode {
                     main: 6,
                     sub: 0,
-                    accepted: true
+                    accepted: true,
+                    ..
                 }
             )
         })
@@ -113,17 +114,51 @@ fn heartbeats_both_ways_then_offboard_then_arm_in_order() {
 }
 
 #[test]
-fn offboard_refused_without_setpoint_stream_is_a_one_line_error() {
+fn offboard_never_fresh_enough_is_retried_then_a_bounded_one_line_error() {
+    // An autopilot that never finds the stream fresh answers TEMPORARILY_REJECTED each time:
+    // the bring-up tries `retries` times, pausing 100 then 200 ms, and gives up.
     let mut r = rig(Opts {
         min_setpoints: 1_000_000,
         ..Opts::default()
     });
+    let t0 = Instant::now();
     let e = r.bridge.bring_up(10_000_000_000).unwrap_err().to_string();
-    assert_eq!(
-        e,
-        "leader: MAV_CMD_DO_SET_MODE(OFFBOARD): refused by the autopilot (MAV_RESULT_DENIED)"
+    let dt = t0.elapsed();
+    assert!(
+        e.starts_with("leader: MAV_CMD_DO_SET_MODE(OFFBOARD): not accepted in 3 attempts over "),
+        "{e}"
     );
+    assert!(
+        e.ends_with("(last: MAV_RESULT_TEMPORARILY_REJECTED)"),
+        "{e}"
+    );
+    assert!(!e.contains('\n'), "{e}");
+    assert!(dt < Duration::from_secs(5), "{dt:?}");
+    let rec = r.ap[0].record();
+    let asked: Vec<u64> = rec
+        .events
+        .iter()
+        .filter_map(|(t, e)| match e {
+            Event::SetMode {
+                main: 6, result: 1, ..
+            } => Some(*t),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(asked.len(), 3, "{:?}", rec.events);
+    // The pauses between the attempts: 100, then 200 ms (at least; the answer came first).
+    assert!(asked[1] - asked[0] >= 100_000_000 && asked[2] - asked[1] >= 200_000_000);
+    drop(rec);
     assert_eq!(r.ap[0].mode(), (0, 0, false));
+    for n in 1..=3 {
+        let line = format!(
+            "leader: MAV_CMD_DO_SET_MODE(OFFBOARD): attempt {n}: MAV_RESULT_TEMPORARILY_REJECTED"
+        );
+        assert!(
+            r.bridge.log().iter().any(|l| l.starts_with(&line)),
+            "{line}"
+        );
+    }
 }
 
 #[test]

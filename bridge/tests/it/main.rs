@@ -2,5 +2,6 @@
 
 mod autopilot_link;
 mod loopback;
+mod px4_offboard;
 mod signing;
 mod support;

@@ -1,9 +1,13 @@
 //! The rig the bridge's loopback tests share: two fake autopilots and two fake arm/wrench
 //! adapters on ephemeral loopback ports, a bridge config pointing at them, the backend driven
-//! directly (bring_up / begin_tick / end_tick / finish), without iceoryx2.
+//! directly (bring_up / begin_tick / end_tick / finish), without iceoryx2. A vehicle's link is
+//! `udpout` (its fake listens and exists first) or `udpin` (the bridge listens on an ephemeral
+//! port and the fake, started after the bridge, sends to it first, as PX4 meets a companion
+//! computer).
 
 #![allow(dead_code)]
 
+use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
 use uam_bridge_mavlink::fake::{FakeAdapter, FakeAutopilot, FakeConfig};
@@ -22,7 +26,20 @@ pub struct Rig {
 pub struct Opts {
     pub setpoint_hz: f64,
     pub telemetry_ms: u64,
+    /// The fakes' offboard rule: at least this many setpoints within the last
+    /// `offboard_window_ms` before OFFBOARD (PX4: 2 within 500 ms).
     pub min_setpoints: usize,
+    pub offboard_window_ms: u64,
+    /// Per role (leader, follower): a `udpin` link instead of `udpout`.
+    pub udpin: [bool; 2],
+    /// The fakes send their first frame this long after starting.
+    pub first_frame_ms: u64,
+    /// The fakes leave the first N OFFBOARD requests unanswered, answer the next M
+    /// TEMPORARILY_REJECTED.
+    pub unanswered_offboard: u32,
+    pub reject_offboard: u32,
+    /// Per role: the fake answers OFFBOARD DENIED.
+    pub deny_offboard: [bool; 2],
     pub leader_silent: bool,
     pub extra: &'static str,
     pub failsafe: &'static str,
@@ -45,6 +62,12 @@ impl Default for Opts {
             setpoint_hz: 200.0,
             telemetry_ms: 300,
             min_setpoints: 10,
+            offboard_window_ms: 500,
+            udpin: [false; 2],
+            first_frame_ms: 0,
+            unanswered_offboard: 0,
+            reject_offboard: 0,
+            deny_offboard: [false; 2],
             leader_silent: false,
             extra: "",
             failsafe: "action = \"hover_then_land\"\nhover_thrust = 0.45\nhover_hold_s = 0.2\n",
@@ -58,7 +81,9 @@ impl Default for Opts {
     }
 }
 
-pub fn config_text(o: &Opts, ap: &[FakeAutopilot; 2], ad: &[FakeAdapter; 2]) -> String {
+/// The bridge's config: each vehicle `udpout` to its fake's address, or (none) `udpin` on an
+/// ephemeral loopback port.
+pub fn config_text(o: &Opts, ap: [Option<SocketAddr>; 2], ad: &[FakeAdapter; 2]) -> String {
     let mut s = format!(
         "setpoint_hz = {}\ntelemetry_hz = 100.0\n{}\n\
          [timeouts]\nheartbeat_ms = {}\ntelemetry_ms = {}\njoints_ms = 300\nwrench_ms = 300\nwatchdog_ms = 100\n\
@@ -78,12 +103,15 @@ pub fn config_text(o: &Opts, ap: &[FakeAutopilot; 2], ad: &[FakeAdapter; 2]) -> 
     );
     for (i, role) in ["leader", "follower"].iter().enumerate() {
         s += &format!(
-            "[[uam]]\nrole = \"{role}\"\nmavlink = \"udpout:{}\"\nsystem_id = {}\n\
+            "[[uam]]\nrole = \"{role}\"\nmavlink = \"{}\"\nsystem_id = {}\n\
              max_thrust_n = 40.0\nmax_roll_torque_nm = 2.0\nmax_pitch_torque_nm = 1.5\nmax_yaw_torque_nm = 0.5\n\
              origin_enu_m = [{}, 0.0, 0.0]\n\
              arm = {{ listen = \"127.0.0.1:0\", send_to = \"{}\" }}\n\
              wrench = {{ listen = \"127.0.0.1:0\", sensor_rpy_deg = [0.0, 0.0, {}] }}\n",
-            ap[i].addr,
+            match ap[i] {
+                Some(a) => format!("udpout:{a}"),
+                None => "udpin:127.0.0.1:0".to_string(),
+            },
             i + 1,
             10.0 * i as f64,
             ad[i].torque_addr,
@@ -94,26 +122,42 @@ pub fn config_text(o: &Opts, ap: &[FakeAutopilot; 2], ad: &[FakeAdapter; 2]) -> 
 }
 
 pub fn rig(o: Opts) -> Rig {
-    let ap = [1u8, 2].map(|id| {
+    let fake = |i: usize, connect: Option<SocketAddr>| {
         FakeAutopilot::spawn_signed(
             FakeConfig {
-                system_id: id,
+                system_id: i as u8 + 1,
                 min_setpoints: o.min_setpoints,
-                silent: o.leader_silent && id == 1,
+                offboard_window_ms: o.offboard_window_ms,
+                silent: o.leader_silent && i == 0,
                 heartbeat_hz: o.heartbeat_hz,
                 drop_heartbeat: o.drop_heartbeat,
                 ack_arm_only: o.ack_arm_only,
+                connect,
+                first_frame_ms: o.first_frame_ms,
+                unanswered_offboard: o.unanswered_offboard,
+                reject_offboard: o.reject_offboard,
+                deny_offboard: o.deny_offboard[i],
                 ..FakeConfig::default()
             },
             o.fake_signing,
         )
         .expect("fake autopilot")
-    });
+    };
+    // A udpout vehicle's fake listens: it exists before the bridge.
+    let mut ap: [Option<FakeAutopilot>; 2] = [0, 1].map(|i| (!o.udpin[i]).then(|| fake(i, None)));
     let mut adapter = [0, 1].map(|_| FakeAdapter::bind("127.0.0.1:0".parse().unwrap(), 2).unwrap());
-    let text = config_text(&o, &ap, &adapter);
+    let addrs = [0, 1].map(|i| ap[i].as_ref().map(|a| a.addr));
+    let text = config_text(&o, addrs, &adapter);
     let cfg = BridgeConfig::from_toml(&text, "test.toml").expect("config");
     let params = Params::paper();
     let bridge = MavlinkBackend::new(cfg.clone(), &params).expect("bridge");
+    // A udpin vehicle's fake sends to the port the bridge bound.
+    for (i, a) in ap.iter_mut().enumerate() {
+        if a.is_none() {
+            *a = Some(fake(i, Some(bridge.local_addrs(Role::ALL[i]).mavlink)));
+        }
+    }
+    let ap = ap.map(|a| a.expect("spawned"));
     for (i, a) in adapter.iter_mut().enumerate() {
         let addrs = bridge.local_addrs(Role::ALL[i]);
         a.start(addrs.arm, addrs.wrench, 200.0).unwrap();
