@@ -412,26 +412,9 @@ fn handle_command(
     let mut result: Option<Option<MavResult>> = None;
     match d.command {
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-            let id = d.param1 as u32;
-            let iv = if d.param2 > 0.0 {
-                (d.param2 as f64 * 1e3) as u64
-            } else {
-                u64::MAX / 4
-            };
-            let mut s = lock(&sh.state);
-            ok = match id {
-                31 => {
-                    s.att_interval_ns = iv;
-                    true
-                }
-                32 => {
-                    s.pos_interval_ns = iv;
-                    true
-                }
-                _ => false,
-            };
+            ok = set_interval(sh, d.param1 as u32, d.param2);
             ev = Event::Interval {
-                message_id: id,
+                message_id: d.param1 as u32,
                 interval_us: d.param2,
             };
         }
@@ -479,6 +462,23 @@ fn handle_command(
     if let (false, Some(r)) = (silent, answer) {
         ack(link, d.command, r);
     }
+}
+
+/// MAV_CMD_SET_MESSAGE_INTERVAL of message `id` to `interval_us` (<= 0: off); false for a
+/// message the fake does not stream.
+fn set_interval(sh: &FakeShared, id: u32, interval_us: f32) -> bool {
+    let iv = if interval_us > 0.0 {
+        (interval_us as f64 * 1e3) as u64
+    } else {
+        u64::MAX / 4
+    };
+    let mut s = lock(&sh.state);
+    match id {
+        31 => s.att_interval_ns = iv,
+        32 => s.pos_interval_ns = iv,
+        _ => return false,
+    }
+    true
 }
 
 /// The answer to MAV_CMD_DO_SET_MODE to PX4 main mode `main` (none: leave it unanswered):
