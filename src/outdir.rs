@@ -1,6 +1,6 @@
 //! Where a run's results go. A run never silently replaces earlier results: without `--out`
 //! each run gets a folder of its own named by its UTC start (`out/run/2026-12-20T150102Z`) and
-//! `out/run/latest` points at the newest; an `--out` folder that already holds something is
+//! `out/run/latest` points at the newest; an `--out` folder that already holds results is
 //! refused unless `--force` says to write over it.
 
 use std::path::{Path, PathBuf};
@@ -20,19 +20,20 @@ pub struct OutArgs {
 }
 
 impl OutArgs {
-    /// The folder to write into, created: `--out` if given (refused if it holds anything,
+    /// The folder to write into, created: `--out` if given (refused if it holds results,
     /// unless `--force`), else a fresh folder under `base`, with `base/latest` moved to it.
     pub fn prepare(&self, base: &Path) -> Result<PathBuf> {
         match &self.dir {
             Some(d) => {
-                if !self.force && holds_anything(d) {
+                if !self.force && holds_results(d) {
                     bail!(
                         "--out {}: holds earlier results; name another folder, or add --force \
                          to write over them",
                         d.display()
                     );
                 }
-                std::fs::create_dir_all(d).with_context(|| format!("--out {}", d.display()))?;
+                std::fs::create_dir_all(d)
+                    .with_context(|| format!("output folder {}", d.display()))?;
                 Ok(d.clone())
             }
             None => fresh_under(base),
@@ -40,8 +41,18 @@ impl OutArgs {
     }
 }
 
-fn holds_anything(d: &Path) -> bool {
-    std::fs::read_dir(d).is_ok_and(|mut entries| entries.next().is_some())
+/// What a finished run, study or sweep leaves: a folder holding none of these (a launch that
+/// failed before its first period, a folder made by hand) holds no results to lose.
+const RESULTS: [&str; 5] = [
+    "summary.json",
+    "trajectory.csv",
+    "run.mcap",
+    "sweep.csv",
+    "index.md",
+];
+
+fn holds_results(d: &Path) -> bool {
+    RESULTS.iter().any(|f| d.join(f).is_file())
 }
 
 /// `base/<UTC start>` (with `-2`, `-3`, ... if a run of the same second has it), created, and

@@ -278,7 +278,14 @@ fn unwritable_output_folder_is_named() {
         &["uam-plant failed", "trajectory.csv", "Is a directory"],
     );
     assert!(shm_left(&inst).is_empty(), "{:?}", shm_left(&inst));
-    let o = uam(&["sim", "--no-plot", "--out", out.to_str().unwrap()]);
+    // The failed run's summary is there: --force to write over it.
+    let o = uam(&[
+        "sim",
+        "--no-plot",
+        "--force",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     one_line_error(&o, &["trajectory.csv", "Is a directory"]);
 }
 

@@ -185,7 +185,7 @@ fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
             "--mode",
             "realtime",
             "--duration",
-            "4",
+            "8",
             "--remote",
             "follower",
         ],
@@ -218,15 +218,17 @@ fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
     assert_eq!(*fs.last().unwrap(), 0.0, "still in failsafe at the end");
     let first = fs.iter().position(|f| *f != 0.0).unwrap();
     let back = fs[first..].iter().position(|f| *f == 0.0).unwrap();
+    // TCP's retransmission backoff decides when the first frame gets through again (up to
+    // ~1.6 s after an outage this short): the bound is what the loop promises, with margin.
     assert!(
-        back < 2500,
-        "no recovery within 2.5 s of the failsafe ({back} periods)"
+        back < 4000,
+        "no recovery within 4 s of the failsafe ({back} periods)"
     );
     // Nothing lost in the logs: one row per period, less what the logger counted dropped.
     let dropped = json(&out.join("processes.json"))["processes"][0]["counters"]["rows_dropped"]
         .as_u64()
         .unwrap();
-    assert_eq!(rows(&out).len() as u64 + dropped, 4000, "rows missing");
+    assert_eq!(rows(&out).len() as u64 + dropped, 8000, "rows missing");
     assert_eq!(dropped, 0, "rows dropped");
     assert!(!netns_left(&inst), "namespace uam-{inst} left behind");
 }

@@ -165,6 +165,7 @@ fn node_counter_is_removed_once_no_node_of_the_instance_is_alive() {
     let run = |inst: &str| {
         Command::new(UAM)
             .args(["run", "--no-plot", "--duration", "0.2", "--instance", inst])
+            .arg("--force")
             .arg("--out")
             .arg(&out)
             .output()

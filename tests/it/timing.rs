@@ -12,16 +12,28 @@ use support::{check, instance, json, out_dir, pid_of, rows, spawn, uam};
 
 /// A 100 Hz configuration (slow enough to meet every deadline on a quiet machine), with
 /// `delay` periods of actuation delay.
-fn config(name: &str, delay: u32) -> PathBuf {
+fn config(name: &str, delay: u32) -> Config {
     let dir = out_dir(&format!("{name}-cfg"));
-    std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("timing.toml");
     std::fs::write(
         &path,
         format!("[timing]\ncontrol_hz = 100.0\nactuation_delay_periods = {delay}\n"),
     )
     .unwrap();
-    path
+    Config { _dir: dir, path }
+}
+
+/// A configuration file, removed with its folder when the test ends.
+struct Config {
+    _dir: support::Scratch,
+    path: PathBuf,
+}
+
+impl std::ops::Deref for Config {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
 }
 
 fn run_args<'a>(

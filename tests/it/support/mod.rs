@@ -100,7 +100,16 @@ pub fn pid_of(out: &Path, name: &str) -> libc::pid_t {
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    panic!("{name} never became ready ({})", log.display());
+    // What the run said instead, to tell a slow start from a failed one.
+    let said = |p: &Path| std::fs::read_to_string(p).unwrap_or_else(|e| format!("({e})"));
+    panic!(
+        "{name} never became ready within 30 s; its log {}:\n{}\nthe run's logs/: {:?}",
+        log.display(),
+        said(&log),
+        std::fs::read_dir(out.join("logs"))
+            .map(|d| d.flatten().map(|e| e.file_name()).collect::<Vec<_>>())
+            .unwrap_or_default()
+    );
 }
 
 /// Files in /dev/shm whose names start with `prefix` (what a run left behind).
