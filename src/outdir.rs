@@ -98,8 +98,11 @@ mod tests {
 
     #[test]
     fn runs_get_folders_of_their_own_and_a_given_folder_is_not_written_over() {
-        let base = std::env::temp_dir().join(format!("uam-outdir-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&base);
+        let tmp = tempfile::Builder::new()
+            .prefix("uam-outdir-")
+            .tempdir()
+            .unwrap();
+        let base = tmp.path().join("out");
         let fresh = OutArgs::default();
         let (a, b) = (fresh.prepare(&base).unwrap(), fresh.prepare(&base).unwrap());
         assert_ne!(a, b);
@@ -117,6 +120,5 @@ mod tests {
             ..given
         };
         assert_eq!(forced.prepare(&base).unwrap(), a);
-        std::fs::remove_dir_all(&base).unwrap();
     }
 }

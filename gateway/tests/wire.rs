@@ -51,16 +51,18 @@ fn params(dir: &Path) -> PathBuf {
 
 #[test]
 fn wrong_type_size_and_invalid_payloads_are_rejected_and_counted() {
-    let dir = std::env::temp_dir().join(format!("uam-gw-wire-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = tempfile::Builder::new()
+        .prefix("uam-gw-wire-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
     let inst = format!("gw{}", std::process::id());
     let n = uam_model::params::Params::paper().n_joints();
     let port = free_port();
     let stats = dir.join("gateway.json");
     let mut gw = Command::new(GATEWAY)
         .args(["--instance", &inst, "--params"])
-        .arg(params(&dir))
+        .arg(params(dir))
         .args([
             "--import",
             "follower/state",

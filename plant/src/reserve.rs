@@ -74,16 +74,18 @@ mod tests {
 
     #[test]
     fn a_half_row_is_cut_and_the_reserve_is_given_back() {
-        let dir = std::env::temp_dir().join(format!("uam-reserve-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::Builder::new()
+            .prefix("uam-reserve-")
+            .tempdir()
+            .unwrap();
+        let dir = tmp.path();
         let f = dir.join("t.csv");
         std::fs::write(&f, "a,b\n1,2\n3,").unwrap();
         assert_eq!(truncate_to_last_line(&f).unwrap(), 8);
         assert_eq!(std::fs::read_to_string(&f).unwrap(), "a,b\n1,2\n");
-        let mut r = Reserve::claim(&dir);
+        let mut r = Reserve::claim(dir);
         assert!(dir.join(".uam-reserve").is_file());
         r.release();
         assert!(!dir.join(".uam-reserve").exists());
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -222,17 +222,17 @@ mod tests {
     use super::*;
     use uam_plant::trajectory::Trajectory;
 
-    fn tmp(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("uam-plot-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    fn tmp(name: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("uam-plot-{name}-"))
+            .tempdir()
+            .unwrap()
     }
 
     #[test]
     fn reads_by_header_and_reports_missing_column() {
         let d = tmp("hdr");
-        let p = d.join("trajectory.csv");
+        let p = d.path().join("trajectory.csv");
         std::fs::write(&p, "t,extra,l_q1,l_q2\n0,1,0.5,0.25\n0.001,2,0.5,0.25\n").unwrap();
         let tr = Trajectory::read(&p).unwrap();
         assert_eq!(tr.len(), 2);
@@ -241,24 +241,22 @@ mod tests {
         let e = tr.col("l_x").unwrap_err().to_string();
         assert!(e.ends_with("no column `l_x`"), "{e}");
         assert!(!e.contains('\n'));
-        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
     fn bad_number_is_one_line_error() {
         let d = tmp("bad");
-        let p = d.join("trajectory.csv");
+        let p = d.path().join("trajectory.csv");
         std::fs::write(&p, "t,a\n0,1\n0.001,abc\n").unwrap();
         let e = Trajectory::read(&p).unwrap_err().to_string();
         assert!(
             e.contains("line 3, column `a`: `abc` is not a number"),
             "{e}"
         );
-        let e = Trajectory::read(&d.join("nope.csv"))
+        let e = Trajectory::read(&d.path().join("nope.csv"))
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("cannot read"), "{e}");
-        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]

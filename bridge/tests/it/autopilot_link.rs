@@ -105,8 +105,12 @@ fn bring_up_against_a_1hz_autopilot_completes_with_one_heartbeat_lost() {
         gap_ms < 200.0,
         "leader and follower armed {gap_ms} ms apart"
     );
-    let dir = std::env::temp_dir().join(format!("uam-bridge-1hz-{}", std::process::id()));
-    r.bridge.do_finish(&dir, None).expect("finish");
+    let tmp = tempfile::Builder::new()
+        .prefix("uam-bridge-1hz-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
+    r.bridge.do_finish(dir, None).expect("finish");
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     for role in ["leader", "follower"] {
@@ -120,7 +124,6 @@ fn bring_up_against_a_1hz_autopilot_completes_with_one_heartbeat_lost() {
         assert_eq!(u["custom_mode_at_end"], (4 << 16) | (6 << 24), "{role}");
         assert_eq!(u["mode_at_end_after_action"], true);
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

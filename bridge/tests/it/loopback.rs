@@ -529,9 +529,13 @@ fn finish_lands_and_writes_the_summary() {
         |_| true,
         |_| {},
     );
-    let dir = std::env::temp_dir().join(format!("uam-bridge-test-{}", std::process::id()));
+    let tmp = tempfile::Builder::new()
+        .prefix("uam-bridge-test-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
     let t0 = Instant::now();
-    r.bridge.do_finish(&dir, None).expect("finish");
+    r.bridge.do_finish(dir, None).expect("finish");
     assert!(t0.elapsed() < Duration::from_millis(1500));
     for ap in &r.ap {
         assert!(ap.record().events.iter().any(|(_, e)| *e == Event::Land));
@@ -544,5 +548,4 @@ fn finish_lands_and_writes_the_summary() {
     assert!(j["leader"]["setpoints_tx"].as_u64().unwrap() > 50);
     let txt = std::fs::read_to_string(dir.join("summary.txt")).unwrap();
     assert!(txt.starts_with("mavlink bridge: "), "{txt}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -143,8 +143,12 @@ fn a_signed_link_flies_and_unsigned_or_wrongly_signed_frames_are_counted_and_ign
     std::thread::sleep(Duration::from_millis(50));
     assert_eq!(l(&c.mavlink_bad_signature), 7, "the replay");
     assert_eq!(sh.telem().pos_ned[0], 2000.0, "the replay changed nothing");
-    let dir = std::env::temp_dir().join(format!("uam-bridge-signing-{}", std::process::id()));
-    r.bridge.do_finish(&dir, None).expect("finish");
+    let tmp = tempfile::Builder::new()
+        .prefix("uam-bridge-signing-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
+    r.bridge.do_finish(dir, None).expect("finish");
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(j["signing"], true);
@@ -156,7 +160,6 @@ fn a_signed_link_flies_and_unsigned_or_wrongly_signed_frames_are_counted_and_ign
         !text.contains(KEY_HEX) && !text.contains("4f1e2d"),
         "the key is not written"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

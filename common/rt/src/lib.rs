@@ -438,8 +438,11 @@ mod tests {
 
     #[test]
     fn report_merges_the_processes_stats() {
-        let dir = std::env::temp_dir().join(format!("uam-rt-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::Builder::new()
+            .prefix("uam-rt-test-")
+            .tempdir()
+            .unwrap();
+        let dir = tmp.path();
         let mut parts = Vec::new();
         for (i, name) in ["plant", "leader", "follower"].iter().enumerate() {
             let mut s = LatencyStats::new(name, P);
@@ -456,7 +459,6 @@ mod tests {
         let back: Report =
             serde_json::from_slice(&std::fs::read(dir.join("latency.json")).unwrap()).unwrap();
         assert_eq!(back, r);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
