@@ -1,4 +1,4 @@
-//! `uam-bench soak`: a long realtime run beside CPU hogs (issue 7). Starts `--hogs` busy
+//! `uam-bench soak`: a long realtime run beside CPU hogs. Starts `--hogs` busy
 //! loops at normal priority, then one `uam run --mode realtime --scenario hover --rate R
 //! --duration S --log-every N`, samples VmRSS and VmHWM of the plant and both controllers every
 //! `--sample` seconds into `rss.csv`, and at the end writes `soak.json` and prints: deadline

@@ -1,4 +1,4 @@
-//! Bad configuration, bad command lines and mismatched binaries (issue 7), against the real
+//! Bad configuration, bad command lines and mismatched binaries, against the real
 //! `uam` binary and the real process binaries: every case exits non-zero with one `error:`
 //! line that names the problem, and never with a panic or a backtrace (RUST_BACKTRACE=1 is set
 //! for every child, so a panic would show one). Each test has its own `--instance` and `--out`.

@@ -6,6 +6,7 @@ mod custom;
 mod foxglove_mcap;
 mod live;
 mod operating;
+mod output;
 mod physics_step;
 mod plot_mcap;
 mod processes;

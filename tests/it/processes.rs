@@ -209,7 +209,7 @@ fn two_runs_in_parallel_keep_their_own_results() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Faults (issue 7): a process killed or stalled mid-run.
+// Faults: a process killed or stalled mid-run.
 
 fn start(name: &str, extra: &[&str]) -> (support::Scratch, String, std::process::Child) {
     let out = out_dir(name);

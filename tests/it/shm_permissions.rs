@@ -1,4 +1,4 @@
-//! The shared memory and files of a run are owner-only (issue 7, docs/ARCHITECTURE.md "Shared
+//! The shared memory and files of a run are owner-only (docs/ARCHITECTURE.md "Shared
 //! memory and trust"): during a realtime run every file of the instance in `/dev/shm` and
 //! under the user's iceoryx2 root (`/tmp/iceoryx2` for root; each directory holding them too)
 //! has no group or other bits.

@@ -403,7 +403,7 @@ fn step_guard_fires_above_the_limit_only() {
     assert!(run(0.9 * r.max_rk4_dt) < 1.0);
     assert!(run(1.3 * r.max_rk4_dt) > 1.0);
     // The step check refuses it with a clear error (the plant calls it in `Plant::new`:
-    // plant/tests/control.rs).
+    // plant/tests/it/control.rs).
     let dt = 1e-3 / 0.5; // 2 ms: above the limit of the default rigid model? only if so
     if dt > r.max_rk4_dt {
         let e = check_step(dt, r.max_rk4_dt, r.fastest_hz)

@@ -1,8 +1,8 @@
 //! `uam-impostor`: stands in for a binary built from a newer revision of the message contract
-//! (issue 7, version mismatch). It opens the same services as the real processes, with the same
+//! (version mismatch). It opens the same services as the real processes, with the same
 //! iceoryx2 config and prefix (`uam_node`), but with `uam_state_v2` / `uam_command_v2`
 //! payloads: the v1 layout plus one more field. Whichever side comes second must refuse to
-//! connect with `message type mismatch`. Test tool only (`tests/version_mismatch.rs`).
+//! connect with `message type mismatch`. Test tool only (`tests/it/bad_input.rs`).
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
