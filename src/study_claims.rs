@@ -5,16 +5,7 @@ use std::fmt::Write as _;
 
 use serde_json::Value;
 
-fn num(s: &Value, path: &[&str]) -> f64 {
-    path.iter()
-        .try_fold(s, |v, k| v.get(k))
-        .and_then(Value::as_f64)
-        .unwrap_or(f64::NAN)
-}
-
-fn diverged(s: &Value) -> bool {
-    s.get("diverged").and_then(Value::as_bool) == Some(true)
-}
+use crate::study_tables::{diverged, num};
 
 fn leader_rms(s: &Value) -> f64 {
     num(s, &["leader", "rms_position_error_m"])

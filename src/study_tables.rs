@@ -61,14 +61,15 @@ impl Runs {
     }
 }
 
-fn num(s: &Value, path: &[&str]) -> f64 {
+/// A summary's number at `path`, NaN when absent.
+pub(crate) fn num(s: &Value, path: &[&str]) -> f64 {
     path.iter()
         .try_fold(s, |v, k| v.get(k))
         .and_then(Value::as_f64)
         .unwrap_or(f64::NAN)
 }
 
-fn diverged(s: &Value) -> bool {
+pub(crate) fn diverged(s: &Value) -> bool {
     s.get("diverged").and_then(Value::as_bool) == Some(true)
 }
 
