@@ -1,8 +1,9 @@
 //! Library side of the `uam` launcher: figures, MCAP logs and the study runner, used by
 //! `src/main.rs` and by the integration tests.
 
+// outln!/errln! (uam_node::say): whole lines, and a closed pipe is no panic.
 #[macro_use]
-pub mod say;
+extern crate uam_node;
 
 pub mod figures;
 pub mod mcap_log;

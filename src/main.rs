@@ -6,9 +6,9 @@ use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
-// outln!/errln!: printing that a closed pipe does not turn into a panic (src/say.rs).
+// outln!/errln!: whole lines, and a closed pipe is no panic (uam_node::say).
 #[macro_use]
-extern crate uam;
+extern crate uam_node;
 
 mod cmd_live;
 mod cmd_model;

@@ -296,7 +296,7 @@ impl MavlinkBackend {
     }
 
     fn note(&mut self, line: String) {
-        eprintln!("uam-bridge-mavlink: {line}");
+        uam_node::errln!("uam-bridge-mavlink: {line}");
         self.log.push(line);
     }
 
@@ -327,7 +327,7 @@ impl MavlinkBackend {
         let mut lines = Vec::new();
         let (log, last) = command::run(&link, &sh, what, msg, cmd, &p, |l| {
             let line = format!("{r}: {l}");
-            eprintln!("uam-bridge-mavlink: {line}");
+            uam_node::errln!("uam-bridge-mavlink: {line}");
             lines.push(line);
         });
         self.log.extend(lines);

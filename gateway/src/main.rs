@@ -230,9 +230,10 @@ fn run(a: &Args) -> Result<End> {
     ipc::install_signal_handlers();
     let (node, cleaned) = ipc::node(&a.instance, &a.name)?;
     if cleaned > 0 {
-        eprintln!(
+        uam_node::errln!(
             "{}: removed {cleaned} dead iceoryx2 node(s) of instance {}",
-            a.name, a.instance
+            a.name,
+            a.instance
         );
     }
     let config = zconfig::build(&a.zenoh)?;
@@ -312,9 +313,9 @@ fn run(a: &Args) -> Result<End> {
         timer_slack_ns: Some(1),
     });
     for k in knobs.iter().filter(|k| !k.applied) {
-        eprintln!("{}: warning: {k}", a.name);
+        uam_node::errln!("{}: warning: {k}", a.name);
     }
-    println!("ready {} {}", a.name, std::process::id());
+    uam_node::outln!("ready {} {}", a.name, std::process::id());
     use std::io::Write;
     let _ = std::io::stdout().flush();
 
@@ -325,7 +326,7 @@ fn run(a: &Args) -> Result<End> {
     };
     if let Some(path) = &a.stats {
         if let Err(e) = write_stats(path, a, &key_instance, &p, &fwd, end) {
-            eprintln!("{}: writing stats: {e}", a.name);
+            uam_node::errln!("{}: writing stats: {e}", a.name);
         }
     }
     for g in gates.iter_mut() {
@@ -393,7 +394,7 @@ fn handshake(
                 let alive = g.remote.load(Ordering::Relaxed);
                 if g.opened {
                     if !alive && !g.lost_reported {
-                        eprintln!(
+                        uam_node::errln!(
                             "{}: the {}'s gateway has left (its Zenoh session closed or was lost)",
                             a.name,
                             g.role.name()
@@ -423,7 +424,7 @@ fn handshake(
                         }
                     }
                     g.opened = true;
-                    eprintln!("{}: the {}'s gateway is connected", a.name, g.role.name());
+                    uam_node::errln!("{}: the {}'s gateway is connected", a.name, g.role.name());
                 }
             }
             Side::Controller => {
@@ -451,7 +452,7 @@ fn handshake(
                             .map_err(|e| anyhow::anyhow!("zenoh liveliness token: {e}"))?,
                     );
                     g.opened = true;
-                    eprintln!(
+                    uam_node::errln!(
                         "{}: the {} is connected; announced to the plant's gateway",
                         a.name,
                         g.role.name()

@@ -273,7 +273,7 @@ impl Backend for SimBackend {
         std::fs::write(&human, summary.human() + "\n")
             .with_context(|| format!("{}", human.display()))?;
         if let Some(t) = self.diverged {
-            eprintln!("uam-plant: the integration diverged at t = {t:.3} s");
+            uam_node::errln!("uam-plant: the integration diverged at t = {t:.3} s");
         }
         Ok(())
     }

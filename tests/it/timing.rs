@@ -141,11 +141,39 @@ fn realtime_reproduces_lockstep_until_its_first_divergence() {
 #[test]
 fn a_stopped_controller_is_the_first_divergence_and_the_rows_before_it_are_identical() {
     let cfg = config("rt-stop", 0);
-    let out = out_dir("rt-stop-rt");
-    let inst = instance("rt-stop-rt");
-    // 3 s, the follower stopped a second in.
+    let ls = out_dir("rt-stop-ls");
+    let ls_inst = instance("rt-stop-ls");
+    check(
+        &uam(&run_args(&ls, &ls_inst, &cfg, "lockstep", "3")),
+        "uam run --mode lockstep",
+    );
+    // A realtime run is at the machine's mercy before the stop too: a run whose first
+    // divergence came before the stop, from another process, says nothing of the stop and is
+    // flown again (at most three times); every run's rows before its first divergence must
+    // equal lockstep's all the same.
+    let mut seen = Vec::new();
+    for attempt in 1..=3 {
+        let (tick, d) = stopped_follower_run(&cfg, attempt, &ls);
+        let t_s = d["t_s"].as_f64().unwrap();
+        assert!((t_s - tick as f64 * 0.01).abs() < 1e-9, "{d}");
+        if d["class"] == "machine_stall" || (d["role"] == "follower" && tick >= 50) {
+            if d["class"] != "machine_stall" {
+                assert_eq!(d["reason"], "missed", "{d}");
+            }
+            return;
+        }
+        seen.push(format!("tick {tick}: {d}"));
+    }
+    panic!("every run diverged before the follower was stopped: {seen:?}");
+}
+
+/// A 3 s realtime run with the follower stopped for 150 ms a second in: the tick where its
+/// rows part from lockstep's `ls`, and its summary's first divergence.
+fn stopped_follower_run(cfg: &Path, attempt: u32, ls: &Path) -> (u64, serde_json::Value) {
+    let out = out_dir(&format!("rt-stop-rt{attempt}"));
+    let inst = instance(&format!("rt-stop-rt{attempt}"));
     let alone = support::realtime_alone();
-    let child = spawn(&run_args(&out, &inst, &cfg, "realtime", "3"));
+    let child = spawn(&run_args(&out, &inst, cfg, "realtime", "3"));
     let pid = pid_of(&out, "uam-follower");
     std::thread::sleep(Duration::from_millis(1000));
     // SAFETY: kill(2) on a pid our own run started; 150 ms is 15 periods at 100 Hz, well
@@ -161,25 +189,12 @@ fn a_stopped_controller_is_the_first_divergence_and_the_rows_before_it_are_ident
         stdout.contains("first divergence from lockstep at tick"),
         "{stdout}"
     );
-
-    let ls = out_dir("rt-stop-ls");
-    let ls_inst = instance("rt-stop-ls");
-    check(
-        &uam(&run_args(&ls, &ls_inst, &cfg, "lockstep", "3")),
-        "uam run --mode lockstep",
-    );
-
-    let tick = first_divergence_is_where_the_rows_part(&out, &ls)
+    let tick = first_divergence_is_where_the_rows_part(&out, ls)
         .expect("a follower stopped for 15 periods must miss a deadline");
-    let d = &json(&out.join("summary.json"))["first_divergence"];
-    // Unless the machine stalled first, the divergence is the stopped follower's first miss.
-    if d["class"] != "machine_stall" {
-        assert_eq!(d["role"], "follower", "{d}");
-        assert_eq!(d["reason"], "missed", "{d}");
-        assert!(tick >= 50, "diverged at tick {tick}, before the stop: {d}");
-    }
-    let t_s = d["t_s"].as_f64().unwrap();
-    assert!((t_s - tick as f64 * 0.01).abs() < 1e-9, "{d}");
+    (
+        tick,
+        json(&out.join("summary.json"))["first_divergence"].clone(),
+    )
 }
 
 #[test]

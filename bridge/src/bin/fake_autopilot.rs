@@ -143,14 +143,17 @@ fn run(a: &Args) -> Result<()> {
             reachable(resolve(&u.wrench.listen).map_err(anyhow::Error::msg)?),
             a.adapter_hz,
         )?;
-        eprintln!(
+        uam_node::errln!(
             "uam-fake-autopilot: {}: system {} on {}, adapter on {}",
-            u.role, u.system_id, ap.addr, ad.torque_addr
+            u.role,
+            u.system_id,
+            ap.addr,
+            ad.torque_addr
         );
         aps.push(ap);
         adapters.push(ad);
     }
-    println!("ready uam-fake-autopilot {}", std::process::id());
+    uam_node::outln!("ready uam-fake-autopilot {}", std::process::id());
     let t0 = Instant::now();
     while !ipc::stop_requested() && a.duration.is_none_or(|d| t0.elapsed().as_secs_f64() < d) {
         std::thread::sleep(Duration::from_millis(10));
@@ -164,7 +167,7 @@ fn run(a: &Args) -> Result<()> {
             .filter(|(_, e)| !matches!(e, uam_bridge_mavlink::fake::Event::HeartbeatRx { .. }))
             .map(|(_, e)| format!("{e:?}"))
             .collect();
-        println!(
+        uam_node::outln!(
             "{}: {} setpoints received, {} torque frames; mode {main}.{sub}, {}; events: {}",
             ["leader", "follower"][roles[i]],
             r.setpoints.len(),
@@ -182,7 +185,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-            eprintln!("error: {}", chain.join(": "));
+            uam_node::errln!("error: {}", chain.join(": "));
             ExitCode::FAILURE
         }
     }

@@ -297,7 +297,7 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
     let name = role.name();
     let (node, cleaned) = node(instance, &format!("uam-{name}"))?;
     if cleaned > 0 {
-        eprintln!("uam-{name}: removed {cleaned} dead iceoryx2 node(s) of instance {instance}");
+        errln!("uam-{name}: removed {cleaned} dead iceoryx2 node(s) of instance {instance}");
     }
     let event = o.strategy == uam_rt::WaitStrategy::Event;
     let rx = Rx::<StateV1>::new(&node, &service_name(instance, role, Topic::State), event)?;
@@ -315,13 +315,13 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
     );
     let applied = uam_rt::apply(&knobs);
     for k in applied.iter().filter(|k| !k.applied) {
-        eprintln!("uam-{name}: warning: {k}");
+        errln!("uam-{name}: warning: {k}");
     }
     let mut stats =
         uam_rt::LatencyStats::new(name, o.period_ns).on_cpu(uam_rt::pinned_cpu(&knobs, &applied));
     let mut io = IoCounters::default();
     let mut resp = Responder::new(role, p);
-    println!("ready uam-{name} {}", std::process::id());
+    outln!("ready uam-{name} {}", std::process::id());
     let _ = std::io::stdout().flush();
     let result = run_controller(
         ctrl, &mut resp, &o, &rx, &tx, &mut stats, &mut io, &mut live,
@@ -340,7 +340,7 @@ pub fn serve_controller<C: uam_control::Controller + ?Sized>(
             latency: serde_json::Value::Null,
         };
         if let Err(e) = write_stats(path, &ps, &stats) {
-            eprintln!("uam-{name}: writing stats: {e}");
+            errln!("uam-{name}: writing stats: {e}");
         }
     }
     result

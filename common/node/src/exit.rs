@@ -19,11 +19,11 @@ pub fn exit(r: anyhow::Result<End>) -> ExitCode {
     match r {
         Ok(End::Completed) | Ok(End::Stopped) => ExitCode::SUCCESS,
         Ok(End::Failed(e)) => {
-            eprintln!("error: {e}");
+            errln!("error: {e}");
             ExitCode::FAILURE
         }
         Err(e) => {
-            eprintln!("error: {}", chain(&e));
+            errln!("error: {}", chain(&e));
             ExitCode::FAILURE
         }
     }

@@ -8,6 +8,10 @@
 // chains there hide which index is which.
 #![allow(clippy::needless_range_loop)]
 
+// outln!/errln!: whole lines, and a closed pipe is no panic (say.rs).
+#[macro_use]
+pub mod say;
+
 pub mod args;
 pub mod backend;
 pub mod controller_loop;

@@ -58,7 +58,7 @@ impl Live {
         let tx = match Tx::new(node, &stats_service_name(instance, p), false) {
             Ok(tx) => Some(tx),
             Err(e) => {
-                eprintln!("{who}: warning: no live stats ({e})");
+                errln!("{who}: warning: no live stats ({e})");
                 None
             }
         };

@@ -387,7 +387,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}", a.out.display()))?;
     let (node, cleaned) = ipc::node(&a.p.instance, process)?;
     if cleaned > 0 {
-        eprintln!(
+        errln!(
             "{process}: removed {cleaned} dead iceoryx2 node(s) of instance {}",
             a.p.instance
         );
@@ -451,9 +451,9 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
     let knobs = a.p.knobs(80);
     let applied = rt::apply(&knobs);
     for k in applied.iter().filter(|k| !k.applied) {
-        eprintln!("{process}: warning: {k}");
+        errln!("{process}: warning: {k}");
     }
-    println!("ready {process} {}", std::process::id());
+    outln!("ready {process} {}", std::process::id());
     let _ = std::io::stdout().flush();
 
     let mut lp = Loop {
@@ -516,7 +516,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
             latency: Default::default(),
         };
         if let Err(e) = ipc::write_stats(path, &ps, &lp.stats) {
-            eprintln!("{process}: writing stats: {e}");
+            errln!("{process}: writing stats: {e}");
         }
     }
     if let End::Failed(e) = &end {
