@@ -116,6 +116,10 @@ fn first_divergence_is_where_the_rows_part(realtime: &Path, lockstep: &Path) -> 
     // when the command missed is the very first (tick 0: the HOLD a controller would have
     // sent at the exact hover it starts from is bitwise the same), the next row shows it (the
     // controller's filters were primed a period late).
+    // A miss at the run's last tick acts after the last row: nothing can show it.
+    if first_diff.is_none() && tick + 1 == a.len() {
+        return Some(tick as u64);
+    }
     let f = first_diff.unwrap_or_else(|| panic!("reported first divergence {d}, rows identical"));
     assert!(
         f == tick || (tick == 0 && f == 1),

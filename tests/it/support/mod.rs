@@ -89,14 +89,16 @@ pub fn rows(dir: &Path) -> Vec<String> {
 /// The pid a process printed on its `ready` line (in its log), waiting up to 30 s.
 pub fn pid_of(out: &Path, name: &str) -> libc::pid_t {
     let log = out.join("logs").join(format!("{name}.log"));
+    let ready = format!("ready {name} ");
     for _ in 0..3000 {
-        if let Ok(text) = std::fs::read_to_string(&log) {
-            if let Some(l) = text
-                .lines()
-                .find(|l| l.starts_with(&format!("ready {name} ")))
-            {
-                return l.rsplit(' ').next().unwrap().parse().unwrap();
-            }
+        // Only whole lines: the log is read while its process writes it.
+        let pid = std::fs::read_to_string(&log).ok().and_then(|text| {
+            text.split_inclusive('\n')
+                .filter(|l| l.ends_with('\n'))
+                .find_map(|l| l.trim_end().strip_prefix(&ready)?.parse().ok())
+        });
+        if let Some(pid) = pid {
+            return pid;
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
