@@ -118,7 +118,9 @@ pub(super) fn spawn(
     std::thread::spawn(move || {
         for line in BufReader::new(out).lines() {
             let Ok(line) = line else { break };
-            let _ = writeln!(logf, "{line}");
+            // One write per line: the child's stderr appends to the same log, and a line
+            // written in two pieces (text, then its newline) let a stderr line in between.
+            let _ = logf.write_all(format!("{line}\n").as_bytes());
             let ev = if line.starts_with("ready ") {
                 Some(Event::Ready(i))
             } else {
