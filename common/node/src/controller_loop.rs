@@ -109,8 +109,8 @@ fn fresh_state(
 /// realtime, a state older than `stale_periods` gets the harness's HOLD instead. Returns
 /// when the plant's last state has been answered, on a stop request, or with an error.
 #[allow(clippy::too_many_arguments)]
-pub fn run_controller<C: uam_control::Controller + ?Sized>(
-    ctrl: &mut C,
+pub fn run_controller(
+    ctrl: &mut dyn uam_control::Controller,
     resp: &mut Responder,
     o: &ControllerOpts,
     rx: &Rx<uam_msg::StateV1>,
@@ -138,7 +138,7 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
                 _ => Ok(()),
             }
         };
-    let answer = |ctrl: &mut C,
+    let answer = |ctrl: &mut dyn uam_control::Controller,
                   resp: &mut Responder,
                   s: &uam_msg::StateV1,
                   recv: u64,
@@ -265,12 +265,14 @@ pub fn run_controller<C: uam_control::Controller + ?Sized>(
 
 /// Everything a controller process does around its law: signals, node (after stale-node
 /// cleanup), its two ports (only `<role>/*`), RT knobs, the `ready` line on stdout, the loop,
-/// and the stats file at exit (also after an error).
-pub fn serve_controller<C: uam_control::Controller + ?Sized>(
+/// and the stats file at exit (also after an error). The law is a trait object so that this
+/// loop, and the iceoryx2 code under it, is compiled once here rather than in every controller
+/// binary (one virtual call a period).
+pub fn serve_controller(
     a: &ControllerArgs,
     role: Role,
     p: &Params,
-    ctrl: &mut C,
+    ctrl: &mut dyn uam_control::Controller,
 ) -> Result<End, LoopError> {
     use std::io::Write;
     use uam_msg::{CommandV1, StateV1};
