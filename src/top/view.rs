@@ -12,12 +12,22 @@ use uam_msg::{live_flags, stats_flags, Process, Role, StatsV1, UamLiveV1, Window
 
 use super::feed::{Feed, Seen, STALE_NS};
 
+/// A duration in µs in at most six characters, so that three of them fit their column: one
+/// decimal below 1 ms, whole µs below 1 s, seconds above (a loaded machine's lateness reaches
+/// tens of milliseconds, and a cut-off figure reads as another number).
 fn us(ns: u64) -> String {
-    format!("{:.1}", ns as f64 * 1e-3)
+    let us = ns as f64 * 1e-3;
+    if us < 999.95 {
+        format!("{us:.1}")
+    } else if us < 999_999.5 {
+        format!("{us:.0}")
+    } else {
+        format!("{:.2}s", us * 1e-6)
+    }
 }
 
 /// `p50/p99/max` in µs, or `-` when the window is empty (lockstep has no lateness).
-fn window(w: &WindowV1) -> String {
+pub fn window(w: &WindowV1) -> String {
     if w.n == 0 {
         "-".into()
     } else {
@@ -160,8 +170,8 @@ pub fn draw(f: &mut Frame, feed: &Feed, now_ns: u64) {
         Constraint::Length(7),
         Constraint::Length(7),
         Constraint::Length(8),
-        Constraint::Length(18),
-        Constraint::Length(18),
+        Constraint::Length(20),
+        Constraint::Length(20),
         Constraint::Length(9),
         Constraint::Length(10),
         Constraint::Length(11),
@@ -245,4 +255,25 @@ pub fn render_text(feed: &Feed, now_ns: u64, width: u16, height: u16) -> String 
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::us;
+
+    #[test]
+    fn durations_fit_six_characters_at_every_magnitude() {
+        let cases = [
+            (24_600, "24.6"),
+            (999_940, "999.9"),
+            (999_960, "1000"),
+            (19_878_000, "19878"),
+            (999_999_000, "999999"),
+            (2_500_000_000, "2.50s"),
+        ];
+        for (ns, text) in cases {
+            assert_eq!(us(ns), text);
+            assert!(us(ns).chars().count() <= 6);
+        }
+    }
 }

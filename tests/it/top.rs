@@ -69,9 +69,12 @@ fn top_shows_what_the_stats_services_publish() {
         w.p50_ns <= w.p99_ns && w.p99_ns <= w.max_ns && w.max_ns > 0,
         "{w:?}"
     );
-    let us = |ns: u64| format!("{:.1}", ns as f64 * 1e-3);
-    let late = format!("{}/{}/{}", us(w.p50_ns), us(w.p99_ns), us(w.max_ns));
-    assert!(text.contains(&late), "lateness {late} not shown:\n{text}");
+    // Whole, however loaded the machine (its figures then have five or six digits).
+    let late = uam::top::view::window(&w);
+    assert!(
+        text.contains(&format!(" {late} ")),
+        "lateness {late} not shown:\n{text}"
+    );
     let leader = plant.uam[0];
     // Study I starts at hover, 2 m up; the leader holds it within centimetres at first.
     assert!(
