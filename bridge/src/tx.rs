@@ -150,8 +150,9 @@ impl Sender {
             next += self.setpoint_ns;
             let now = now_ns();
             if next <= now {
-                // Behind by a period or more: skip, do not burst.
-                inc(&c.tx_skipped);
+                // Behind by a period or more: skip, do not burst; every period missed counts.
+                let missed = (now - next) / self.setpoint_ns + 1;
+                c.tx_skipped.fetch_add(missed, Ordering::Relaxed);
                 next = now + self.setpoint_ns;
             }
             std::thread::sleep(Duration::from_nanos(next - now));

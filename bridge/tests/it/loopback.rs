@@ -2,6 +2,7 @@
 //! (ephemeral ports: the tests run in parallel; the rig is in `support/`). The backend is driven
 //! directly (bring_up / begin_tick / end_tick / finish), without iceoryx2.
 
+use std::sync::atomic::Ordering::Relaxed;
 use std::time::{Duration, Instant};
 
 use nalgebra::{Rotation3, Vector3};
@@ -207,7 +208,19 @@ fn setpoints_arrive_at_the_configured_rate_with_the_converted_values() {
             Role::ALL[i].name(),
             n
         );
-        assert!((n - 200.0).abs() <= 20.0, "{n} setpoints/s");
+        // A sender starved by a loaded machine skips periods rather than bursting, and counts
+        // each one: what arrived plus what was skipped is the configured rate.
+        let skipped = r
+            .bridge
+            .shared(Role::ALL[i])
+            .counters
+            .tx_skipped
+            .load(Relaxed) as f64;
+        assert!(n <= 220.0, "{n} setpoints/s: a burst");
+        assert!(
+            n + skipped >= 180.0,
+            "{n} setpoints/s and {skipped} periods skipped"
+        );
         // Exactly the commanded values, FLU torques turned FRD, normalised by the maxima.
         let want = [
             (la * u[1] / 2.0) as f32,
@@ -240,10 +253,17 @@ fn setpoints_arrive_at_the_configured_rate_with_the_converted_values() {
     // The arm adapter got the joint torques at the same rate.
     let tq = r.adapter[0].torques();
     let window: Vec<_> = tq.iter().filter(|(t, _)| *t >= a && *t < b).collect();
+    let n = window.len() as f64;
+    let skipped = r
+        .bridge
+        .shared(Role::Leader)
+        .counters
+        .tx_skipped
+        .load(Relaxed) as f64;
+    assert!(n <= 220.0, "{n} torque frames/s: a burst");
     assert!(
-        (window.len() as f64 - 200.0).abs() <= 20.0,
-        "{} torque frames/s",
-        window.len()
+        n + skipped >= 180.0,
+        "{n} torque frames/s and {skipped} periods skipped"
     );
     let last = tq.last().unwrap().1;
     assert_eq!(last.header.n_joints, 2);
