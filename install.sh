@@ -17,8 +17,8 @@ while [ $# -gt 0 ]; do
   esac
 done
 bins="uam uam-plant uam-leader uam-follower uam-bridge-mavlink"
-packages=""
-for b in $bins; do packages="$packages -p $b"; done
+# The plant's binary is built by its own package (the plant library stays free of the transport).
+packages="-p uam -p uam-plant-process -p uam-leader -p uam-follower -p uam-bridge-mavlink"
 # shellcheck disable=SC2086
 cargo build --release --locked $packages
 target="${CARGO_TARGET_DIR:-target}"

@@ -6,20 +6,23 @@
 //! bit-identical to `uam sim`. realtime: an absolute-deadline loop at the control rate that
 //! takes whatever command arrived (latest value) and lets the backend's failsafe handle silence.
 
+mod replay;
+mod sim;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 
+use crate::replay::ReplayBackend;
+use crate::sim::SimBackend;
 use uam_control::scenario::ScenarioKind;
 use uam_control::LeaderLaw;
 use uam_control::RunSpec;
 use uam_node::args::choice;
 use uam_node::End;
 use uam_node::{Backend, LoopArgs};
-use uam_plant::replay::ReplayBackend;
-use uam_plant::sim::SimBackend;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Kind {

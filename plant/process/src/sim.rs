@@ -1,4 +1,4 @@
-//! The simulated pair as a backend: `crate::plant::Plant` (the same one `uam sim` drives)
+//! The simulated pair as a backend: `uam_plant::plant::Plant` (the same one `uam sim` drives)
 //! plus its trajectory logger thread and run metrics.
 
 use std::path::Path;
@@ -8,14 +8,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 
-use crate::plant::Plant;
-use crate::record::Metrics;
-use crate::trajectory::{spawn_logger, Row, RowBatch, BATCH_ROWS};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV1};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
+use uam_plant::plant::Plant;
+use uam_plant::record::Metrics;
+use uam_plant::trajectory::{spawn_logger, Row, RowBatch, BATCH_ROWS};
 use uam_rt::now_ns;
 
 use uam_node::{Backend, TickOutcome};
@@ -201,7 +201,7 @@ impl Backend for SimBackend {
     fn begin_tick(&mut self) -> Result<[StateV1; 2]> {
         let started = *self.started.get_or_insert_with(Instant::now);
         if let Some(f) = self.pace {
-            crate::pace::hold_until(started, self.plant.time_s() / f);
+            uam_plant::pace::hold_until(started, self.plant.time_s() / f);
         }
         Ok(self.plant.begin_tick())
     }

@@ -15,11 +15,11 @@ use anyhow::{anyhow, bail, Context, Result};
 use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
-use crate::trajectory::{columns, Trajectory};
 use uam_model::params::Params;
 use uam_msg::{state_flags, CommandV1, Role, StateV1};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
+use uam_plant::trajectory::{columns, Trajectory};
 
 use uam_node::{Backend, SummaryCore, TickOutcome};
 
@@ -30,7 +30,7 @@ struct Answered {
     cmds: [Option<CommandV1>; 2],
 }
 
-/// Reads the recording (through the trajectory schema, `crate::trajectory`): one
+/// Reads the recording (through the trajectory schema, `uam_plant::trajectory`): one
 /// `[leader, follower]` state pair per row.
 pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
     let tr = Trajectory::read(path)?;
