@@ -6,7 +6,7 @@ use uam_control::{make_pair, RunSpec};
 use uam_model::pair::{BeamView, UamView};
 use uam_model::params::{ObjectModel, Params, PhysicsDt};
 use uam_msg::Role;
-use uam_node::{screen, Responder};
+use uam_tick::{screen, Responder};
 
 use crate::plant::{Plant, PlantError};
 use crate::record::is_lost;

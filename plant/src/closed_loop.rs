@@ -20,7 +20,7 @@ use uam_model::modes::Tangent;
 use uam_model::pair::PairState;
 use uam_model::params::Params;
 use uam_msg::Role;
-use uam_node::Responder;
+use uam_tick::Responder;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClosedLoopError {

@@ -19,7 +19,7 @@ use uam_control::{make_pair, RunSpec};
 use uam_model::integrate::IntegrateError;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, Role};
-use uam_node::{screen, Responder};
+use uam_tick::{screen, Responder};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {

@@ -9,7 +9,7 @@ use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{VecU, G};
 use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
-use uam_node::PortStats;
+use uam_tick::PortStats;
 
 use crate::actuation::DelayLine;
 use crate::record::{euler, TickRecord};

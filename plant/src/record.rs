@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::plant::Plant;
 use uam_control::scenario::{Scenario, ScenarioKind, STUDY3_YAW_RAD, STUDY3_YAW_START_S};
 use uam_msg::{CommandV1, StateV1};
-use uam_node::PortStats;
+use uam_tick::PortStats;
 
 /// One tick of the plant, taken after the commands were applied and before the integration:
 /// the states published this tick, what is applied, the object's numbers.

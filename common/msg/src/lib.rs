@@ -5,6 +5,7 @@
 //! connect instead of misreading each other. Receivers validate every message: iceoryx2 has no
 //! access control, so anything running as the same user can write a payload.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
 mod stats;
@@ -53,9 +54,9 @@ pub mod command_flags {
 }
 
 /// Plant to controller, once per control period: service `uam/<instance>/<role>/state`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("uam_state_v1"))]
 #[repr(C)]
-#[type_name("uam_state_v1")]
 pub struct StateV1 {
     /// Tick number, strictly increasing within a run.
     pub seq: u64,
@@ -84,9 +85,13 @@ pub struct StateV1 {
 }
 
 /// Controller to plant, answering one state: service `uam/<instance>/<role>/command`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("uam_command_v1")
+)]
 #[repr(C)]
-#[type_name("uam_command_v1")]
 pub struct CommandV1 {
     /// The controller's own counter, strictly increasing.
     pub seq: u64,

@@ -2,6 +2,7 @@
 //! `uam/<instance>/<process>/stats` (`plant`, `leader`, `follower`), a few times a second.
 //! Published from the counters the loop keeps anyway; nothing reads it back into the run.
 
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::{limits, Reject, Role, MAX_JOINTS};
@@ -43,7 +44,8 @@ pub mod live_flags {
 }
 
 /// One UAM as the publishing process sees it.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct UamLiveV1 {
     pub flags: u32,
@@ -65,7 +67,8 @@ pub struct UamLiveV1 {
 }
 
 /// p50, p99 and max of a metric over the last window, ns (all 0 when `n` is 0).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend))]
 #[repr(C)]
 pub struct WindowV1 {
     pub n: u64,
@@ -83,9 +86,9 @@ pub mod stats_flags {
 }
 
 /// Live figures of one process: service `uam/<instance>/<process>/stats`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("uam_stats_v1"))]
 #[repr(C)]
-#[type_name("uam_stats_v1")]
 pub struct StatsV1 {
     /// Message counter of this publisher, strictly increasing.
     pub seq: u64,

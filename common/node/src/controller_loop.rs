@@ -1,5 +1,5 @@
 //! The controller loop of `uam-leader` and `uam-follower`, beside the plant-side loop
-//! (`plant_loop`): answer each fresh state through the [`Responder`](crate::respond::Responder);
+//! (`plant_loop`): answer each fresh state through the [`Responder`](uam_tick::Responder);
 //! in realtime, a stale input gets the harness's HOLD command.
 
 use uam_model::params::Params;
@@ -7,11 +7,11 @@ use uam_msg::Role;
 
 use crate::args::ControllerArgs;
 use crate::live::{note_state, Live};
-use crate::respond::Responder;
 use crate::stats_file::{write_stats, End, IoCounters, ProcessStats};
 use crate::stop::{install_signal_handlers, stop_requested};
 use crate::transport::{node, service_name, IpcError, Rx, Topic, Tx};
 use crate::wait::{Mode, Poller, LOCKSTEP_SLEEP_NS};
+use uam_tick::Responder;
 
 /// Options of a controller process's loop.
 #[derive(Debug, Clone, Copy)]

@@ -2,7 +2,8 @@
 //! [`shm`]), stopping ([`stop`]), waiting ([`wait`]), the command line every process takes
 //! ([`args`]), the stats file ([`stats_file`]), the two loops ([`plant_loop`] over a
 //! [`Backend`], [`controller_loop`] over a `uam_control::Controller` through its
-//! [`respond::Responder`]) and the one-line exit ([`exit`]).
+//! [`Responder`]; both from `uam-tick`, which knows no transport) and the one-line exit
+//! ([`exit`]).
 
 // Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
 // chains there hide which index is which.
@@ -13,12 +14,10 @@
 pub mod say;
 
 pub mod args;
-pub mod backend;
 pub mod controller_loop;
 pub mod exit;
 pub mod live;
 pub mod plant_loop;
-pub mod respond;
 pub mod root;
 pub mod shm;
 pub mod stats_file;
@@ -27,12 +26,11 @@ pub mod transport;
 pub mod wait;
 
 pub use args::{knobs_for, read_params, ControllerArgs, ProcessArgs};
-pub use backend::{screen, Backend, PortStats, SummaryCore, TickOutcome};
 pub use controller_loop::{serve_controller, LoopError};
 pub use exit::{chain, exit};
 pub use live::{stats_service_name, Live};
 pub use plant_loop::{serve, LoopArgs};
-pub use respond::Responder;
+// The transport-free parts of a period, for the processes' mains.
 pub use stats_file::{
     read_stats, write_json, write_stats, End, IoCounters, ProcessStats, ReadStats,
 };
@@ -42,4 +40,5 @@ pub use transport::{
     service_name, shm_instances, Ipc, IpcError, Released, Rx, ServiceEntry, Topic, Tx,
     MAX_INSTANCE_LEN, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS,
 };
+pub use uam_tick::{screen, Backend, PortStats, Responder, SummaryCore, TickOutcome};
 pub use wait::{Mode, Poller, LOCKSTEP_SLEEP_NS, LOCKSTEP_SPIN_NS};

@@ -15,7 +15,6 @@ use anyhow::{bail, Context, Result};
 use crate::exit::chain;
 
 use crate::args::ProcessArgs;
-use crate::backend::{Backend, TickOutcome};
 use crate::live::{note_state, Live};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
 use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV1};
@@ -23,6 +22,7 @@ use uam_rt::{
     self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, MonotonicClock, Pacer,
     RoleName, WaitStrategy,
 };
+use uam_tick::{Backend, TickOutcome};
 
 /// The flags every plant-side process takes (the launcher passes them).
 #[derive(clap::Args, Debug, Clone)]

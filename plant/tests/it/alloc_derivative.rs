@@ -11,12 +11,12 @@ use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
 use uam_msg::Role;
-use uam_node::Responder;
 use uam_plant::pipeline::screened_tick;
 use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
 use uam_plant::trajectory::RowBatch;
 use uam_rt::alloc_count::allocations;
+use uam_tick::Responder;
 
 #[test]
 fn derivative_step_and_controllers_do_not_allocate() {

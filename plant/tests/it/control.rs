@@ -85,7 +85,7 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
     );
     let mut metrics = Metrics::new(&plant, scen);
     let mut follower = Follower::new(&p);
-    let mut resp = uam_node::Responder::new(uam_msg::Role::Follower, &p);
+    let mut resp = uam_tick::Responder::new(uam_msg::Role::Follower, &p);
     let y0 = plant.pose(1).0.y;
     for k in 0..3000 {
         let [sl, sf] = plant.begin_tick();

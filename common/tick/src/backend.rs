@@ -1,10 +1,12 @@
 //! What the plant loop drives: a source of both UAMs' states and a sink for their commands.
 //! The simulated pair, a recorded run and a hardware bridge are each one [`Backend`]; the loop
-//! (IPC, stamping, validation, pacing, deadline checks) is written once, in `crate::serve`.
+//! (IPC, stamping, validation, pacing, deadline checks) is written once, in `uam_node::serve`.
 
 use std::path::Path;
 
-use uam_msg::{CommandV1, RejectCounts, Role, StateV1};
+use uam_msg::{CommandV1, StateV1};
+
+use crate::PortStats;
 
 /// The core every backend's `summary.json` carries (`Backend::finish` writes it), the part the
 /// launcher reads: how much was run, in how long, and whether it diverged. Each backend adds
@@ -68,42 +70,4 @@ pub trait Backend {
     /// Once at the end, whatever happened: make hardware safe, flush logs, write at least
     /// `summary.json` and `summary.txt` into `out` (the launcher prints the latter).
     fn finish(&mut self, out: &Path, failed: Option<&str>) -> anyhow::Result<()>;
-}
-
-/// Per-UAM bookkeeping of the command port.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct PortStats {
-    /// Commands applied.
-    pub accepted: u64,
-    /// Commands rejected by validation, by reason.
-    pub rejected: RejectCounts,
-    /// Periods with no fresh command.
-    pub missing: u64,
-    /// Times the UAM entered failsafe, and periods spent in it.
-    pub failsafe_entries: u64,
-    pub failsafe_periods: u64,
-    /// Periods in which the mixer limited the command.
-    pub saturated_periods: u64,
-}
-
-/// The one validation of a received command where nothing else screens it (the in-process
-/// pipeline; the plant loop screens as it drains its ports): checks it against the newest
-/// accepted `seq` of its role, counts a rejection in `st`, and passes a valid command on.
-pub fn screen<'c>(
-    c: &'c CommandV1,
-    role: Role,
-    n_joints: usize,
-    accepted: &mut Option<u64>,
-    st: &mut PortStats,
-) -> Option<&'c CommandV1> {
-    match c.validate(role, n_joints, *accepted) {
-        Ok(()) => {
-            *accepted = Some(c.seq);
-            Some(c)
-        }
-        Err(r) => {
-            st.rejected.count(r);
-            None
-        }
-    }
 }
