@@ -158,7 +158,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
                 duration_s: None,
                 trajectory: None,
             };
-            let e = uam_plant::accuracy::step_error(&p, &spec)?;
+            let e = uam_plant::accuracy::step_error(&p, c, &spec);
             outln!(
                 "implied position error over all of Study I at {:.4e} s: {:.2e} m (estimated from a run at half the step)",
                 e.dt_s, e.max_gap_m

@@ -170,7 +170,8 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
             .scenario
             .duration
             .context("--open-loop needs --duration")?;
-        uam_plant::pipeline::open_loop(&p, inputs, d, &a.out)
+        let step = uam_plant::step::resolve(&p).context("physics step")?;
+        uam_plant::open_loop::run(&p, step, inputs, d, &a.out)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         outln!(
             "open-loop trajectory written to {}",
@@ -213,13 +214,14 @@ fn with_progress(
     let period_ns = p.control_period_ns();
     let total = (spec.scenario(p).duration_s * 1e9 / period_ns as f64).round() as u64;
     let (done, finished) = (AtomicU64::new(0), AtomicBool::new(false));
+    let step = uam_plant::step::resolve(p).context("physics step")?;
     let summary = std::thread::scope(|s| {
         let worker = s.spawn(|| {
             let opts = sim::RunOptions {
                 pace,
                 done: Some(&done),
             };
-            let r = sim::run_with(p, spec, Some(out), &opts);
+            let r = sim::run_with(p, step, spec, Some(out), &opts);
             finished.store(true, Ordering::Relaxed);
             r
         });

@@ -88,7 +88,8 @@ fn run_variant(v: &StudyVariant, dir: &Path, a: &AllArgs) -> Result<()> {
     p.timing.actuation_delay_periods = v.delay_periods;
     p.validate()?;
     let start = std::time::SystemTime::now();
-    sim::run(&p, &s.spec(&p)?, Some(dir))?;
+    let step = uam_plant::step::resolve(&p).context("physics step")?;
+    sim::run(&p, step, &s.spec(&p)?, Some(dir))?;
     uam::mcap_log::write_mcap(dir, &p, uam::mcap_log::unix_ns(start))?;
     Ok(())
 }

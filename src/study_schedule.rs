@@ -8,9 +8,6 @@
 
 use crate::study::StudyVariant;
 use uam_control::scenario::ScenarioKind;
-use uam_model::integrate::auto_step;
-use uam_model::modes::modes;
-use uam_model::pair::PairModel;
 use uam_model::params::{ObjectModel, Params};
 
 /// Per-period cost that does not scale with the sub-steps (controllers, record, the row, the
@@ -34,15 +31,8 @@ pub fn estimated_cost(v: &StudyVariant) -> f64 {
         // A trajectory file: every variant flies the same one.
         Err(_) => 1.0,
     };
-    let r = modes(&PairModel::new(&p));
-    // The step the plant will take if its accuracy search already ran (memory or disk cache),
-    // else the stability rule's: a proxy that costs nothing where the search costs closed-loop
-    // runs (it takes 1-3x more sub-steps on `rod` and on `paper` + `spring`).
-    let period = 1.0 / p.timing.control_hz;
-    let substeps = f64::from(uam_plant::step::known(&p).map_or_else(
-        || p.substeps_for(auto_step(period, r.max_rk4_dt)),
-        |c| c.substeps,
-    ));
+    // What the calibration stage knows for free (no accuracy search).
+    let substeps = f64::from(uam_plant::step::substeps_hint(&p));
     duration * p.timing.control_hz * (substeps + FIXED_PER_PERIOD)
 }
 

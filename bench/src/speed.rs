@@ -56,10 +56,10 @@ fn best_of(n: usize, mut f: impl FnMut() -> Result<f64>) -> Result<f64> {
 
 /// The plant's step and sub-steps per period (`physics_dt = "auto"` resolved), and the time
 /// the resolution took (an accuracy search once per parameter set, or a cached choice), s.
-fn step_of(p: &Params) -> Result<(f64, u32, f64, uam_plant::step::StepSource)> {
+fn step_of(p: &Params) -> Result<(uam_plant::step::StepChoice, f64)> {
     let t0 = now_ns();
     let s = uam_plant::step::resolve(p).context("physics step")?;
-    Ok((s.dt_s, s.substeps, (now_ns() - t0) as f64 * 1e-9, s.source))
+    Ok((s, (now_ns() - t0) as f64 * 1e-9))
 }
 
 /// CPU time of the calling thread, ns: unlike the wall clock it does not count the time other
@@ -164,7 +164,8 @@ pub fn run(a: &Args) -> Result<()> {
     };
     let scenario = spec.scenario(&p);
     let periods = (scenario.duration_s * p.timing.control_hz).round();
-    let (dt, substeps, resolve_s, source) = step_of(&p)?;
+    let (step, resolve_s) = step_of(&p)?;
+    let (dt, substeps, source) = (step.dt_s, step.substeps, step.source);
     let period_us = 1e6 / p.timing.control_hz;
     println!(
         "uam-bench speed: Study I, rigid, paper preset, {} periods of {period_us} us, {} RK4 sub-steps of {} us; cores {}; load average before: {}",
@@ -185,7 +186,7 @@ pub fn run(a: &Args) -> Result<()> {
     let mut inproc_cpu = f64::INFINITY;
     let inproc = best_of(a.repeat, || {
         let c0 = thread_cpu_ns();
-        let s = uam_plant::pipeline::run(&p, &spec, Some(&dir))?;
+        let s = uam_plant::pipeline::run(&p, step, &spec, Some(&dir))?;
         inproc_cpu = inproc_cpu.min((thread_cpu_ns() - c0) as f64 * 1e-9);
         ensure!(!s.diverged, "in-process Study I diverged");
         Ok(s.wall_s)

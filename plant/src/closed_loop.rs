@@ -14,13 +14,14 @@ use nalgebra::{Complex, DMatrix, DVector};
 use serde::Serialize;
 
 use crate::plant::{Plant, PlantError};
+use crate::step::resolve;
+use crate::step_choice::StepChoice;
+use crate::stepper::{Commands, Controllers, Stepper};
 use uam_control::scenario::{Scenario, ScenarioKind};
-use uam_control::{make_pair, Follower, Internal, Leader, LeaderLaw};
+use uam_control::{Internal, LeaderLaw};
 use uam_model::modes::Tangent;
 use uam_model::pair::PairState;
 use uam_model::params::Params;
-use uam_msg::Role;
-use uam_tick::Responder;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClosedLoopError {
@@ -79,12 +80,9 @@ pub struct ClosedLoopReport {
 }
 
 /// The loop at its hover equilibrium, with the controllers primed (tare taken) on it.
-struct Loop {
-    plant: Plant,
-    leader: Leader,
-    follower: Follower,
-    /// The harness that turns each controller's actuation into a command (headers, seq).
-    resp: [Responder; 2],
+struct Equilibrium {
+    /// The plant and both controllers, as a run steps them.
+    at: Stepper<Controllers>,
     tangent: Tangent,
     x0: PairState,
     c0: Vec<f64>,
@@ -95,51 +93,47 @@ struct Loop {
     named: Vec<bool>,
 }
 
-impl Loop {
-    fn new(p: &Params, law: LeaderLaw) -> Result<Loop, PlantError> {
-        let plant = Plant::new(p)?;
+impl Equilibrium {
+    fn new(p: &Params, step: StepChoice, law: LeaderLaw) -> Equilibrium {
+        let plant = Plant::new(p, step);
         let scenario = Scenario::new(
             ScenarioKind::Hover,
             nalgebra::Vector3::from(p.init.leader_position),
             p.init.yaw_deg.to_radians(),
         );
-        let (mut leader, mut follower) = make_pair(p, scenario, law);
+        let mut ctrl = Controllers::new(p, scenario, law);
         // Prime on the equilibrium: the follower tares and starts its references there.
-        let mut resp = Role::ALL.map(|r| Responder::new(r, p));
         let mut primer = plant.clone();
-        let [sl, sf] = primer.begin_tick();
-        resp[0].answer(&mut leader, &sl, 0);
-        resp[1].answer(&mut follower, &sf, 0);
+        let states = primer.begin_tick();
+        ctrl.commands(&primer, &states);
         let tangent = Tangent::of(&plant.model);
         let mut labels = tangent.labels();
         let mut scales = vec![1.0; tangent.dim()];
         let mut named: Vec<bool> = (0..tangent.dim()).map(|k| !tangent.is_rate(k)).collect();
         let mut c0 = Vec::new();
-        leader.internal(&mut c0);
+        ctrl.leader.internal(&mut c0);
         let nl = c0.len();
-        follower.internal(&mut c0);
-        for s in leader
+        ctrl.follower.internal(&mut c0);
+        for s in ctrl
+            .leader
             .internal_states()
             .into_iter()
-            .chain(follower.internal_states())
+            .chain(ctrl.follower.internal_states())
         {
             labels.push(s.name);
             scales.push(s.scale);
             named.push(s.named);
         }
-        Ok(Loop {
+        Equilibrium {
             x0: plant.x,
-            plant,
-            leader,
-            follower,
-            resp,
+            at: Stepper::new(plant, ctrl),
             tangent,
             c0,
             nl,
             scales,
             labels,
             named,
-        })
+        }
     }
 
     fn dim(&self) -> usize {
@@ -150,26 +144,21 @@ impl Loop {
     /// coordinates relative to the equilibrium.
     fn map(&self, k: usize, e: f64, out: &mut [f64]) -> Result<(), PlantError> {
         let np = self.tangent.dim();
-        let mut plant = self.plant.clone();
-        let mut leader = self.leader.clone();
-        let mut follower = self.follower.clone();
+        let mut run = self.at.clone();
         let mut c = self.c0.clone();
         if k < np {
-            plant.x = self.tangent.apply(&self.x0, k, e);
+            run.plant.x = self.tangent.apply(&self.x0, k, e);
         } else {
             c[k - np] += e;
         }
-        leader.set_internal(&c[..self.nl]);
-        follower.set_internal(&c[self.nl..]);
-        let mut resp = self.resp.clone();
-        let [sl, sf] = plant.begin_tick();
-        let cl = resp[0].answer(&mut leader, &sl, 0);
-        let cf = resp[1].answer(&mut follower, &sf, 0);
-        plant.end_tick([Some(&cl), Some(&cf)]).1?;
-        self.tangent.difference(&self.x0, &plant.x, &mut out[..np]);
+        run.commands.leader.set_internal(&c[..self.nl]);
+        run.commands.follower.set_internal(&c[self.nl..]);
+        run.tick().1?;
+        self.tangent
+            .difference(&self.x0, &run.plant.x, &mut out[..np]);
         let mut after = Vec::with_capacity(self.c0.len());
-        leader.internal(&mut after);
-        follower.internal(&mut after);
+        run.commands.leader.internal(&mut after);
+        run.commands.follower.internal(&mut after);
         for (j, v) in after.iter().enumerate() {
             out[np + j] = v - self.c0[j];
         }
@@ -216,12 +205,13 @@ fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f6
     v
 }
 
-/// Linearises the closed loop at hover and reports its modes.
+/// Linearises the closed loop at hover, integrated at the step the calibration stage
+/// resolves for `p`, and reports its modes.
 pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, ClosedLoopError> {
     if p.timing.actuation_delay_periods > 0 {
         return Err(ClosedLoopError::Delay(p.timing.actuation_delay_periods));
     }
-    let lp = Loop::new(p, law)?;
+    let lp = Equilibrium::new(p, resolve(p)?, law);
     let mut f0 = vec![0.0; lp.dim()];
     lp.map(0, 0.0, &mut f0)?;
     let equilibrium_residual = f0
@@ -277,7 +267,7 @@ pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport,
     Ok(ClosedLoopReport {
         states: lp.dim(),
         period_s: period,
-        physics_dt_s: lp.plant.physics_dt(),
+        physics_dt_s: lp.at.plant.physics_dt(),
         modes,
         min_damping,
         max_abs_z,

@@ -1,6 +1,8 @@
-//! The plant: the simulated pair as a system with typed ports ([`plant`]), what a tick
-//! records ([`record`]), the trajectory schema ([`trajectory`]) and the in-process pipeline of
-//! `uam sim` ([`pipeline`]). The `uam-plant` process (package `uam-plant-process`, beside this
+//! The plant: the simulated pair as a system with typed ports ([`plant`]), built at a physics
+//! step the calibration stage chose ([`step`], [`step_choice`]); one period of the loop
+//! ([`stepper`]); what a tick records ([`record`]) and the metrics read ([`facts`]); the
+//! trajectory schema ([`trajectory`]); the in-process pipeline of `uam sim` ([`pipeline`],
+//! [`open_loop`]). The `uam-plant` process (package `uam-plant-process`, beside this
 //! one) serves the same plant over the transport.
 
 // Numeric kernels index several fixed-size arrays with one joint or axis index.
@@ -9,7 +11,9 @@
 pub mod accuracy;
 pub mod actuation;
 pub mod closed_loop;
+pub mod facts;
 pub mod float_text;
+pub mod open_loop;
 pub mod pace;
 pub mod pipeline;
 pub mod plant;
@@ -18,4 +22,6 @@ pub mod reserve;
 pub mod residual;
 pub mod sensors;
 pub mod step;
+pub mod step_choice;
+pub mod stepper;
 pub mod trajectory;

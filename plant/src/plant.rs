@@ -12,10 +12,13 @@ use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
 use uam_tick::PortStats;
 
 use crate::actuation::DelayLine;
+use crate::facts::PlantFacts;
 use crate::record::{euler, TickRecord};
 use crate::sensors::Sensors;
-use crate::step::{resolve, StepChoice};
+use crate::step_choice::StepChoice;
 
+/// What running a plant can fail on: a physics step the model cannot take (the calibration
+/// stage refuses it) or an integration that diverged.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum PlantError {
     #[error(transparent)]
@@ -72,10 +75,10 @@ fn same(a: &PairState, b: &PairState) -> bool {
 }
 
 impl Plant {
-    /// Builds the pair at its start pose; refuses a physics step above the model's RK4 limit.
-    pub fn new(params: &Params) -> Result<Plant, PlantError> {
+    /// Builds the pair at its start pose, to integrate at `step` (resolved and checked by the
+    /// calibration stage, `crate::step::resolve`).
+    pub fn new(params: &Params, step: StepChoice) -> Plant {
         let model = PairModel::new(params);
-        let step = resolve(params)?;
         let dt = step.dt_s;
         let mut data = PairData::new(&model);
         let x = model.initial;
@@ -99,7 +102,7 @@ impl Plant {
             c.ref_yaw = params.init.yaw_deg.to_radians();
         }
         let trim = [(applied[0], mixed[0]), (applied[1], mixed[1])];
-        Ok(Plant {
+        Plant {
             params: params.clone(),
             mixer,
             applied,
@@ -128,7 +131,7 @@ impl Plant {
             model,
             data,
             x,
-        })
+        }
     }
 
     pub fn n_joints(&self) -> usize {
@@ -317,25 +320,15 @@ impl Plant {
         (UamView::position(&self.x, i), UamView::attitude(&self.x, i))
     }
 
-    /// Beam centre (rigid) or the grippers' midpoint (spring).
-    pub fn beam_position(&mut self) -> Vector3<f64> {
-        match self.model.object {
-            ObjectModel::Rigid => BeamView::position(&self.x),
-            ObjectModel::Spring | ObjectModel::None => {
-                let g = self.model.grippers(&mut self.data, &self.x);
-                (g[0].0 + g[1].0) / 2.0
-            }
+    /// What the run's metrics read of the plant now, besides its tick records.
+    pub fn facts(&self) -> PlantFacts {
+        PlantFacts {
+            time_s: self.time_s(),
+            physics_dt_s: self.dt,
+            object: self.model.object,
+            poses: [self.pose(0), self.pose(1)],
+            stats: self.stats,
         }
-    }
-
-    /// Axial force in the beam, tension positive: half the difference of the grippers' forces
-    /// along the beam axis (follower to leader).
-    pub fn internal_force(&mut self) -> f64 {
-        let g = self.model.grippers(&mut self.data, &self.x);
-        let axis = (g[0].0 - g[1].0).normalize();
-        let fl = self.data.wrench[0].fixed_rows::<3>(0).into_owned();
-        let ff = self.data.wrench[1].fixed_rows::<3>(0).into_owned();
-        0.5 * (ff - fl).dot(&axis)
     }
 
     /// Expected `F_z^l + F_z^f`: `-m_l (a_o,z + g)` (exerted on the grippers, z up), with the

@@ -6,7 +6,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::plant::Plant;
+use crate::facts::PlantFacts;
 use uam_control::scenario::{Scenario, ScenarioKind, STUDY3_YAW_RAD, STUDY3_YAW_START_S};
 use uam_msg::{CommandV1, StateV1};
 use uam_tick::PortStats;
@@ -97,7 +97,7 @@ pub struct RunSummary {
     pub mode: String,
     pub duration_s: f64,
     pub periods: u64,
-    /// The physics sub-step used (chosen by the plant when `physics_dt = "auto"`), s.
+    /// The physics sub-step used (chosen by the calibration stage when `physics_dt = "auto"`), s.
     pub physics_dt_s: f64,
     pub diverged: bool,
     pub diverged_at_s: Option<f64>,
@@ -148,11 +148,11 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    pub fn new(plant: &Plant, scenario: Scenario) -> Metrics {
-        let (pl, ql) = plant.pose(0);
-        let (pf, _) = plant.pose(1);
+    /// The metrics of a run of `scenario` from the plant's state `start`.
+    pub fn new(start: &PlantFacts, scenario: Scenario) -> Metrics {
+        let [(pl, ql), (pf, qf)] = start.poses;
         let yaw0 = ql.euler_angles().2;
-        let yaw0_f = plant.pose(1).1.euler_angles().2;
+        let yaw0_f = qf.euler_angles().2;
         let offset0 = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw0) * (pf - pl);
         Metrics {
             scenario,
@@ -243,10 +243,11 @@ impl Metrics {
         self.periods += 1;
     }
 
+    /// The run's summary, from the metrics and the plant's facts at its `end`.
     #[allow(clippy::too_many_arguments)]
     pub fn summary(
         &self,
-        plant: &Plant,
+        end: &PlantFacts,
         controller: &str,
         beta: f64,
         mode: &str,
@@ -266,7 +267,7 @@ impl Metrics {
             max_tilt_rad: self.tilt_max[i],
         };
         let steps = self.scenario.kind.step_times();
-        let t_end = plant.time_s();
+        let t_end = end.time_s;
         // Only the steps the run flew: a step at or after its end never happened.
         let leader_settling = steps
             .iter()
@@ -285,24 +286,24 @@ impl Metrics {
                 }
             })
             .collect();
-        let sim_s = plant.time_s();
+        let sim_s = end.time_s;
         RunSummary {
             scenario: self.scenario.kind.name().to_string(),
             controller: controller.to_string(),
-            object: format!("{:?}", plant.model.object).to_lowercase(),
+            object: format!("{:?}", end.object).to_lowercase(),
             beta,
             mode: mode.to_string(),
             duration_s: sim_s,
             periods: self.periods,
-            physics_dt_s: plant.physics_dt(),
+            physics_dt_s: end.physics_dt_s,
             diverged: diverged_at.is_some() || self.lost_at.is_some(),
             diverged_at_s: match (diverged_at, self.lost_at) {
                 (Some(a), Some(b)) => Some(a.min(b)),
                 (a, b) => a.or(b),
             },
             saturation_fraction: self.sat_any as f64 / n,
-            leader: uam(0, &plant.stats[0]),
-            follower: uam(1, &plant.stats[1]),
+            leader: uam(0, &end.stats[0]),
+            follower: uam(1, &end.stats[1]),
             formation_rms_m: (self.form2 / n).sqrt(),
             formation_max_m: self.form_max,
             internal_force_rms_n: (self.fi2 / n).sqrt(),

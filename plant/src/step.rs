@@ -1,5 +1,7 @@
-//! `physics_dt = "auto"`: the physics step of a run, chosen for stability and for accuracy
-//! (docs/MODEL.md, "Integration and the step guard").
+//! The calibration stage: the physics step of a run, resolved once before the run and passed
+//! to the plant as a [`StepChoice`] (`uam sim`, `uam run`, `uam sweep` and `uam study` each
+//! call [`resolve`] once). A configured step is checked against the stability limit; `"auto"`
+//! is chosen for stability and for accuracy (docs/MODEL.md, "Integration and the step guard").
 //!
 //! Stability alone (the largest `T/k` inside half of RK4's limit, [`auto_step`]) is not enough:
 //! on the `rod` links every period's torque step excites joint modes at -1240 1/s, and at the
@@ -19,13 +21,14 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
-use uam_model::integrate::{auto_step, check_step};
+use uam_model::integrate::auto_step;
 use uam_model::modes::{modes, ModeReport};
 use uam_model::pair::PairModel;
 use uam_model::params::{Params, PhysicsDt, SensorParams};
 
 use crate::accuracy::{trace, trace_gap, Trace};
 use crate::plant::PlantError;
+pub use crate::step_choice::{StepChoice, StepSource};
 
 /// The stated accuracy: every UAV position and the beam centre within this of the converged
 /// run (in practice: a run at a 16x finer step), every period of Study I, m.
@@ -42,39 +45,6 @@ pub const MARGIN: f64 = 1.5;
 /// The finest step the search goes to, in sub-steps per period.
 pub const MAX_SUBSTEPS: u32 = 64;
 
-/// Where a step came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StepSource {
-    /// `physics_dt` in seconds, as configured.
-    Configured,
-    /// Chosen by the accuracy search in this process.
-    Searched,
-    /// Chosen by an earlier search with the same parameters and executable.
-    Cached,
-}
-
-/// The resolved physics step.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct StepChoice {
-    /// The step, s.
-    pub dt_s: f64,
-    /// Sub-steps per control period.
-    pub substeps: u32,
-    /// The stability rule's step (half of RK4's limit), s.
-    pub stable_dt_s: f64,
-    /// RK4's stability limit of the open-loop modes, s, and the fastest mode, Hz.
-    pub rk4_limit_s: f64,
-    pub fastest_hz: f64,
-    /// The window's position error at `dt_s` (Richardson from half the step), m; `None` for a
-    /// configured step.
-    pub window_error_m: Option<f64>,
-    /// Whether `window_error_m * MARGIN <= CONTRACT_M` (false: the finest step tried, or a
-    /// closed loop that diverges at any step).
-    pub meets_contract: bool,
-    pub source: StepSource,
-}
-
 /// The physics step of `p`: a configured one checked against the stability limit, or
 /// `"auto"` resolved by stability and the accuracy search. A choice already made (this process
 /// or the disk cache) costs neither the search nor the open-loop modes.
@@ -82,21 +52,7 @@ pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
     let period = 1.0 / p.timing.control_hz;
     let modes_of = || modes(&PairModel::new(p));
     match p.timing.physics_dt {
-        PhysicsDt::Seconds(dt) => {
-            let report = modes_of();
-            let stable = auto_step(period, report.max_rk4_dt);
-            check_step(dt, report.max_rk4_dt, report.fastest_hz)?;
-            Ok(StepChoice {
-                dt_s: dt,
-                substeps: p.substeps_for(dt),
-                stable_dt_s: stable,
-                rk4_limit_s: report.max_rk4_dt,
-                fastest_hz: report.fastest_hz,
-                window_error_m: None,
-                meets_contract: false,
-                source: StepSource::Configured,
-            })
-        }
+        PhysicsDt::Seconds(dt) => Ok(StepChoice::configured(p, dt, &modes_of())?),
         PhysicsDt::Auto => {
             let ideal = searched_as(p);
             let p = &ideal;
@@ -156,24 +112,52 @@ pub fn known(p: &Params) -> Option<StepChoice> {
     }
 }
 
+/// The step of a variation of calibrated parameters (a sweep's run): the `nominal` step, or
+/// `p`'s own stability step where that is finer (a stiffer grasp). One accuracy search serves
+/// the whole sweep, not one per run.
+pub fn pinned(nominal: &StepChoice, p: &Params) -> Result<StepChoice, PlantError> {
+    let report = modes(&PairModel::new(p));
+    let own = auto_step(1.0 / p.timing.control_hz, report.max_rk4_dt);
+    Ok(StepChoice::configured(p, nominal.dt_s.min(own), &report)?)
+}
+
+/// Sub-steps per period a run of `p` will take as far as is known without searching: a
+/// configured step's, a choice already made (this process or the disk cache), else the
+/// stability rule's (the search takes 1-3x more on `rod` and on `paper` + `spring`). What a
+/// scheduler can know of a run's cost for free.
+pub fn substeps_hint(p: &Params) -> u32 {
+    if let PhysicsDt::Seconds(dt) = p.timing.physics_dt {
+        return p.substeps_for(dt);
+    }
+    known(p).map_or_else(
+        || {
+            let limit = modes(&PairModel::new(p)).max_rk4_dt;
+            p.substeps_for(auto_step(1.0 / p.timing.control_hz, limit))
+        },
+        |c| c.substeps,
+    )
+}
+
 /// The calibration window's run at `k` sub-steps per period.
-fn window_trace(p: &Params, period: f64, k: u32) -> Result<Trace, PlantError> {
+fn window_trace(p: &Params, report: &ModeReport, k: u32) -> Result<Trace, PlantError> {
+    let period = 1.0 / p.timing.control_hz;
     let mut q = p.clone();
     q.timing.physics_dt = PhysicsDt::Seconds(period / f64::from(k));
+    let step = StepChoice::configured(&q, period / f64::from(k), report)?;
     let spec = RunSpec {
         scenario: ScenarioKind::Study1,
         law: LeaderLaw::Model,
         duration_s: Some(WINDOW_S),
         trajectory: None,
     };
-    trace(&q, &spec)
+    Ok(trace(&q, step, &spec))
 }
 
 /// The window's error at `k` sub-steps: Richardson from the run at `2k` (RK4's error goes as
 /// dt^4, so the error at dt is 16/15 of the gap to dt/2; infinite when a run diverges), and
 /// that finer run, a reference for coarser candidates.
-fn richardson(p: &Params, period: f64, k: u32) -> Result<(f64, Trace), PlantError> {
-    let (a, b) = (window_trace(p, period, k)?, window_trace(p, period, 2 * k)?);
+fn richardson(p: &Params, report: &ModeReport, k: u32) -> Result<(f64, Trace), PlantError> {
+    let (a, b) = (window_trace(p, report, k)?, window_trace(p, report, 2 * k)?);
     Ok((trace_gap(&a, &b) * 16.0 / 15.0, b))
 }
 
@@ -207,7 +191,7 @@ fn search(p: &Params, period: f64, report: &ModeReport) -> Result<StepChoice, Pl
         meets_contract: passes(e),
         source: StepSource::Searched,
     };
-    let (e0, _) = richardson(p, period, k0)?;
+    let (e0, _) = richardson(p, report, k0)?;
     if passes(e0) {
         return Ok(choice(k0, e0));
     }
@@ -215,7 +199,7 @@ fn search(p: &Params, period: f64, report: &ModeReport) -> Result<StepChoice, Pl
     let (mut lo, mut e_lo) = (k0, e0);
     let mut hi = predicted(k0, e0, 4.0).min(MAX_SUBSTEPS);
     let (mut e_hi, reference) = loop {
-        let (e, fine) = richardson(p, period, hi)?;
+        let (e, fine) = richardson(p, report, hi)?;
         if passes(e) {
             break (e, fine);
         }
@@ -243,7 +227,7 @@ fn search(p: &Params, period: f64, report: &ModeReport) -> Result<StepChoice, Pl
         };
         // A guess at `hi` itself still needs `hi - 1` checked.
         let mid = guess.clamp(lo + 1, hi - 1);
-        let e = trace_gap(&window_trace(p, period, mid)?, &reference);
+        let e = trace_gap(&window_trace(p, report, mid)?, &reference);
         if passes(e) {
             (hi, e_hi) = (mid, e);
         } else {

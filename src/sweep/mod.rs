@@ -22,10 +22,8 @@ use serde::{Deserialize, Serialize};
 
 use coverage::Coverage;
 use uam_control::RunSpec;
-use uam_model::integrate::auto_step;
-use uam_model::modes::modes;
-use uam_model::pair::PairModel;
 use uam_model::params::{Params, PhysicsDt};
+use uam_plant::step::StepChoice;
 use uncertainty::{apply, Uncertainty};
 
 /// What was run, shared by every row (written in sweep.json, read back by `--sweep-row`).
@@ -73,45 +71,50 @@ pub fn parse_shard(s: &str) -> Result<(u64, u64), String> {
     Ok((k, n))
 }
 
-/// The physics step of a sweep's run: with `physics_dt = "auto"`, every run integrates at the
-/// nominal's step (resolved once, for stability and accuracy), or at its own stability step
-/// where a perturbation (a stiffer grasp) makes that finer. One accuracy search for the sweep,
-/// not one per run; `--sweep-row` replays a run with the same step.
-pub fn pin_step(base: &Params, mut p: Params) -> Result<Params, String> {
+/// The physics step of a sweep's run and its parameters with that step pinned: with
+/// `physics_dt = "auto"`, every run integrates at the `nominal` step (the base's, resolved
+/// once by the calibration stage), or at its own stability step where a perturbation (a
+/// stiffer grasp) makes that finer. One accuracy search for the sweep, not one per run;
+/// `--sweep-row` replays a run with the same step.
+pub fn pin_step(
+    base: &Params,
+    nominal: &StepChoice,
+    mut p: Params,
+) -> Result<(Params, StepChoice), String> {
     if p.timing.physics_dt != PhysicsDt::Auto || p.timing.control_hz != base.timing.control_hz {
-        return Ok(p);
+        let step = uam_plant::step::resolve(&p).map_err(|e| e.to_string())?;
+        return Ok((p, step));
     }
-    let nominal = uam_plant::step::resolve(base).map_err(|e| e.to_string())?;
-    let own = auto_step(
-        1.0 / p.timing.control_hz,
-        modes(&PairModel::new(&p)).max_rk4_dt,
-    );
-    p.timing.physics_dt = PhysicsDt::Seconds(nominal.dt_s.min(own));
-    Ok(p)
+    let step = uam_plant::step::pinned(nominal, &p).map_err(|e| e.to_string())?;
+    p.timing.physics_dt = PhysicsDt::Seconds(step.dt_s);
+    Ok((p, step))
 }
 
 /// Physics sub-steps per period of run `run` (its plant's step): its relative cost.
-fn estimated_cost(base: &Params, u: &Uncertainty, run: u64) -> f64 {
+fn estimated_cost(base: &Params, nominal: &StepChoice, u: &Uncertainty, run: u64) -> f64 {
     let s = u.sample(run, base.sensors.seed);
     apply(base, &u.factors, &s.values, Some(s.sensors_seed))
-        .and_then(|p| pin_step(base, p))
-        .ok()
-        .and_then(|p| {
-            let dt = uam_plant::plant::Plant::new(&p).ok()?.physics_dt();
-            Some(1.0 / (p.timing.control_hz * dt))
-        })
-        .unwrap_or(1.0)
+        .and_then(|p| pin_step(base, nominal, p))
+        .map_or(1.0, |(_, step)| f64::from(step.substeps))
 }
 
 /// One run's row: index, sensor seed, values, outcome (as CSV fields).
-fn run_row(base: &Params, spec: &RunSpec, u: &Uncertainty, run: u64) -> Vec<String> {
+fn run_row(
+    base: &Params,
+    nominal: &StepChoice,
+    spec: &RunSpec,
+    u: &Uncertainty,
+    run: u64,
+) -> Vec<String> {
     let s = u.sample(run, base.sensors.seed);
     let mut row = vec![run.to_string(), s.sensors_seed.to_string()];
     row.extend(s.values.iter().map(|v| v.to_string()));
     let outcome = apply(base, &u.factors, &s.values, Some(s.sensors_seed))
-        .and_then(|p| pin_step(base, p))
+        .and_then(|p| pin_step(base, nominal, p))
         .map_err(|e| format!("parameters: {e}"))
-        .and_then(|p| uam_plant::pipeline::run(&p, spec, None).map_err(|e| e.to_string()));
+        .and_then(|(p, step)| {
+            uam_plant::pipeline::run(&p, step, spec, None).map_err(|e| e.to_string())
+        });
     match outcome {
         Ok(sum) => {
             let ok = !sum.diverged
@@ -182,11 +185,15 @@ pub fn run_sweep(
     let start = Instant::now();
     // Longest first: a stiffer grasp makes `physics_dt = "auto"` take several sub-steps per
     // period, so runs differ a few times in cost; the last one to start should be short.
-    let cost: Vec<f64> = mine.iter().map(|&r| estimated_cost(base, u, r)).collect();
+    let nominal = uam_plant::step::resolve(base).context("physics step")?;
+    let cost: Vec<f64> = mine
+        .iter()
+        .map(|&r| estimated_cost(base, &nominal, u, r))
+        .collect();
     let mut order: Vec<usize> = (0..mine.len()).collect();
     order.sort_by(|&a, &b| cost[b].total_cmp(&cost[a]));
     let rows = crate::pool::parallel_map_ordered(&mine, &order, jobs, |_, &r| {
-        let row = run_row(base, spec, u, r);
+        let row = run_row(base, &nominal, spec, u, r);
         pb.inc(1);
         row
     });
@@ -414,7 +421,9 @@ pub fn params_of_row(base: &Params, header: &[String], row: &[String]) -> Result
         .get(1)
         .and_then(|s| s.parse().ok())
         .ok_or_else(|| anyhow!("sweep.csv: sensors_seed missing"))?;
+    let nominal = uam_plant::step::resolve(base).context("physics step")?;
     apply(base, &factors, &values, Some(seed))
-        .and_then(|p| pin_step(base, p))
+        .and_then(|p| pin_step(base, &nominal, p))
+        .map(|(p, _)| p)
         .map_err(anyhow::Error::msg)
 }

@@ -57,8 +57,10 @@ impl SimBackend {
         log_queue: usize,
     ) -> Result<SimBackend> {
         let scenario = spec.scenario(p);
-        let plant = Plant::new(p)?;
-        let metrics = Metrics::new(&plant, scenario);
+        // The launcher resolved the step (`physics_dt` in seconds): here it is only checked.
+        let step = uam_plant::step::resolve(p).context("physics step")?;
+        let plant = Plant::new(p, step);
+        let metrics = Metrics::new(&plant.facts(), scenario);
         let ticks = plant.ticks_for(scenario.duration_s);
         std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
         // The logger thread first, so it keeps normal scheduling when the loop goes FIFO.
@@ -258,7 +260,7 @@ impl Backend for SimBackend {
         // Rows the logger wrote vs. rows handed to it: a gap means rows were lost.
         self.rows_dropped += self.rows_sent.saturating_sub(logged);
         let mut summary = self.metrics.summary(
-            &self.plant,
+            &self.plant.facts(),
             self.spec.law.name(),
             self.beta,
             self.mode.name(),

@@ -10,13 +10,10 @@ use uam_control::{make_pair, Controller, LeaderLaw, Measured};
 use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
-use uam_msg::Role;
-use uam_plant::pipeline::screened_tick;
-use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
+use uam_plant::stepper::{Controllers, Stepper};
 use uam_plant::trajectory::RowBatch;
 use uam_rt::alloc_count::allocations;
-use uam_tick::Responder;
 
 #[test]
 fn derivative_step_and_controllers_do_not_allocate() {
@@ -25,7 +22,7 @@ fn derivative_step_and_controllers_do_not_allocate() {
     let mut data = PairData::new(&model);
     let mut x = model.initial;
     let u = model.hover_inputs(&mut data, &x);
-    let mut plant = Plant::new(&p).unwrap();
+    let mut plant = crate::plant_of(&p);
     let scen = Scenario::new(
         ScenarioKind::Study1,
         nalgebra::Vector3::from(p.init.leader_position),
@@ -55,27 +52,20 @@ fn derivative_step_and_controllers_do_not_allocate() {
 #[test]
 fn pipeline_ticks_do_not_allocate() {
     let p = Params::paper();
-    let mut plant = Plant::new(&p).unwrap();
+    let plant = crate::plant_of(&p);
     let scen = Scenario::new(
         ScenarioKind::Study1,
         nalgebra::Vector3::from(p.init.leader_position),
         0.0,
     );
-    let (mut leader, mut follower) = make_pair(&p, scen, LeaderLaw::Model);
-    let mut metrics = Metrics::new(&plant, scen);
-    let mut resp = Role::ALL.map(|r| Responder::new(r, &p));
-    let mut accepted = [None; 2];
+    let mut metrics = Metrics::new(&plant.facts(), scen);
+    let mut stepper = Stepper::new(plant, Controllers::new(&p, scen, LeaderLaw::Model));
     // The logger's queue, preallocated; nobody drains it while counting. Rows go in batches,
     // as the pipeline sends them.
     let (tx, rx) = sync_channel::<RowBatch>(16);
     let mut batch = RowBatch::EMPTY;
-    let mut tick = |plant: &mut Plant, metrics: &mut Metrics| {
-        let [sl, sf] = plant.begin_tick();
-        let cmds = [
-            resp[0].answer(&mut leader, &sl, 0),
-            resp[1].answer(&mut follower, &sf, 0),
-        ];
-        let (rec, stepped) = screened_tick(plant, &cmds, &mut accepted);
+    let mut tick = |stepper: &mut Stepper<Controllers>, metrics: &mut Metrics| {
+        let (rec, stepped) = stepper.tick();
         metrics.update(&rec);
         stepped.unwrap();
         if batch.push_record(&rec) {
@@ -84,16 +74,16 @@ fn pipeline_ticks_do_not_allocate() {
         }
     };
     for _ in 0..10 {
-        tick(&mut plant, &mut metrics);
+        tick(&mut stepper, &mut metrics);
     }
     let ((), n) = allocations(|| {
         for _ in 0..250 {
-            tick(&mut plant, &mut metrics);
+            tick(&mut stepper, &mut metrics);
         }
     });
     assert_eq!(n, 0, "allocations in the pipeline's tick");
     let sent: usize = rx.try_iter().map(|b| b.len).sum();
     assert_eq!(sent, 256, "whole batches of 32 rows reached the queue");
     // The ticks did run: the plant's clock moved.
-    assert_eq!(plant.tick, 260);
+    assert_eq!(stepper.plant.tick, 260);
 }

@@ -2,12 +2,11 @@
 
 #![allow(clippy::needless_range_loop)]
 
+use crate::run;
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::RunSpec;
 use uam_control::{Follower, LeaderLaw};
 use uam_model::params::{ObjectModel, Params, PhysicsDt};
-use uam_plant::pipeline::run;
-use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
 
 fn spec(s: ScenarioKind, law: LeaderLaw) -> RunSpec {
@@ -77,13 +76,13 @@ fn both_leader_laws_hold_the_pair_through_study1() {
 #[test]
 fn follower_moves_with_a_pull_using_only_its_own_inputs() {
     let p = Params::paper();
-    let mut plant = Plant::new(&p).unwrap();
+    let mut plant = crate::plant_of(&p);
     let scen = Scenario::new(
         ScenarioKind::Step,
         nalgebra::Vector3::from(p.init.leader_position),
         0.0,
     );
-    let mut metrics = Metrics::new(&plant, scen);
+    let mut metrics = Metrics::new(&plant.facts(), scen);
     let mut follower = Follower::new(&p);
     let mut resp = uam_tick::Responder::new(uam_msg::Role::Follower, &p);
     let y0 = plant.pose(1).0.y;
@@ -276,10 +275,10 @@ fn plant_refuses_a_physics_step_above_the_rk4_limit() {
         r.max_rk4_dt
     );
     p.timing.physics_dt = PhysicsDt::Seconds(1e-3);
-    let e = Plant::new(&p).unwrap_err().to_string();
+    let e = uam_plant::step::resolve(&p).unwrap_err().to_string();
     assert!(e.contains("stability limit"), "{e}");
     p.timing.physics_dt = PhysicsDt::Seconds(0.5e-3);
-    assert!(Plant::new(&p).is_ok());
+    assert!(uam_plant::step::resolve(&p).is_ok());
 }
 
 /// The spring object at a step far finer than RK4 needs (83 us, no numerical damping left):

@@ -3,11 +3,10 @@
 
 use std::path::PathBuf;
 
+use crate::run;
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
 use uam_model::params::{Params, SensorParams};
-use uam_plant::pipeline::run;
-use uam_plant::plant::Plant;
 use uam_rt::alloc_count::allocations;
 
 fn study1(duration_s: f64) -> RunSpec {
@@ -54,7 +53,7 @@ fn realistic_sensors_allocate_nothing_per_tick() {
     let mut p = Params::rod();
     p.sensors = SensorParams::realistic();
     p.sensors.wrench.lpf_hz = 100.0;
-    let mut plant = Plant::new(&p).unwrap();
+    let mut plant = crate::plant_of(&p);
     let mut last = plant.begin_tick();
     let (_, r) = plant.end_tick([None, None]);
     r.unwrap();

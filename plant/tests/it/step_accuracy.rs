@@ -6,7 +6,7 @@ use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
 use uam_model::params::{ObjectModel, Params, PhysicsDt};
 use uam_plant::accuracy::{step_error, step_gap};
-use uam_plant::plant::Plant;
+use uam_plant::step::resolve;
 use uam_plant::step::{CONTRACT_M, MARGIN, WINDOW_S};
 
 fn study1() -> RunSpec {
@@ -25,7 +25,7 @@ fn check(preset: &str, object: ObjectModel) {
         matches!(p.timing.physics_dt, PhysicsDt::Auto),
         "the default is auto"
     );
-    let g = step_gap(&p, &study1(), 16).unwrap();
+    let g = step_gap(&p, resolve(&p).unwrap(), &study1(), 16);
     assert_eq!(g.periods, 15_000);
     assert!(
         (g.reference_dt_s * 16.0 - g.dt_s).abs() < 1e-15,
@@ -41,8 +41,7 @@ fn check(preset: &str, object: ObjectModel) {
     );
     // The largest such step: one sub-step fewer fails the search's own test (unless that is
     // beyond the stability rule).
-    let plant = Plant::new(&p).unwrap();
-    let c = plant.step;
+    let c = resolve(&p).unwrap();
     assert_eq!(c.dt_s, g.dt_s);
     assert!(c.meets_contract, "{c:?}");
     let stable_k = p.substeps_for(c.stable_dt_s);
@@ -54,7 +53,7 @@ fn check(preset: &str, object: ObjectModel) {
             duration_s: Some(WINDOW_S),
             ..study1()
         };
-        let coarser = step_error(&q, &spec).unwrap().max_gap_m;
+        let coarser = step_error(&q, resolve(&q).unwrap(), &spec).max_gap_m;
         assert!(
             coarser * MARGIN > CONTRACT_M,
             "{} sub-steps would pass too: {coarser:.3e} m",
@@ -98,14 +97,14 @@ fn a_coarse_step_shows_and_the_estimate_tracks_it() {
     let mut p = Params::paper();
     p.timing.physics_dt = PhysicsDt::Seconds(2e-3);
     p.timing.control_hz = 500.0;
-    let coarse = step_gap(&p, &study1(), 16).unwrap();
+    let coarse = step_gap(&p, resolve(&p).unwrap(), &study1(), 16);
     assert!(
         coarse.max_gap_m > 1e-8,
         "2 ms: gap {:.3e} m",
         coarse.max_gap_m
     );
     // The Richardson estimate (from dt/2) is of the same order as the gap to dt/16.
-    let est = step_error(&p, &study1()).unwrap();
+    let est = step_error(&p, resolve(&p).unwrap(), &study1());
     assert!(
         est.max_gap_m > 0.3 * coarse.max_gap_m && est.max_gap_m < 3.0 * coarse.max_gap_m,
         "estimate {:.3e} vs gap {:.3e}",
