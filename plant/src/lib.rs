@@ -22,6 +22,7 @@ pub mod reserve;
 pub mod residual;
 pub mod sensors;
 pub mod step;
+mod step_cache;
 pub mod step_choice;
 pub mod stepper;
 pub mod trajectory;

@@ -9,8 +9,9 @@ use crate::plant::Plant;
 use crate::step_choice::StepChoice;
 use crate::stepper::{Commands, Stepper};
 use crate::trajectory::{write_header, Row};
+use uam_model::mixer::Mixer;
 use uam_model::params::Params;
-use uam_msg::{CommandV1, StateV1};
+use uam_msg::{CommandV1, StateV1, MAX_JOINTS};
 
 /// Open-loop inputs for both UAMs, held from one row's time to the next.
 #[derive(Debug, Clone)]
@@ -18,7 +19,7 @@ pub struct InputTable {
     pub times: Vec<f64>,
     /// Per row, per UAM: `[U1..U4]` and joint torques.
     pub u: Vec<[[f64; 4]; 2]>,
-    pub tau: Vec<[[f64; uam_msg::MAX_JOINTS]; 2]>,
+    pub tau: Vec<[[f64; MAX_JOINTS]; 2]>,
 }
 
 /// Reads an open-loop input CSV. Header names the columns: `t`, then for P in `l_`, `f_`
@@ -33,7 +34,7 @@ pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, S
         .collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
     let t_col = col("t").ok_or(format!("{origin}: no `t` column"))?;
-    let mixer = uam_model::mixer::Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
+    let mixer = Mixer::new(p.uav.thrust_coeff, p.uav.drag_coeff, f64::INFINITY);
     let n = p.n_joints();
     let mut table = InputTable {
         times: vec![],
@@ -58,34 +59,9 @@ pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, S
             }
         };
         let mut u = [[0.0; 4]; 2];
-        let mut tau = [[0.0; uam_msg::MAX_JOINTS]; 2];
+        let mut tau = [[0.0; MAX_JOINTS]; 2];
         for (i, pre) in ["l_", "f_"].iter().enumerate() {
-            if let Some(c0) = col(&format!("{pre}U1")) {
-                for k in 0..4 {
-                    let c = col(&format!("{pre}U{}", k + 1))
-                        .ok_or(format!("{origin}: {pre}U1 present but not {pre}U{}", k + 1))?;
-                    u[i][k] = num(c)?;
-                }
-                let _ = c0;
-            } else if col(&format!("{pre}rotor1")).is_some() {
-                let mut w2 = [0.0; 4];
-                for (k, w) in w2.iter_mut().enumerate() {
-                    let c = col(&format!("{pre}rotor{}", k + 1))
-                        .ok_or(format!("{origin}: missing {pre}rotor{}", k + 1))?;
-                    let s = num(c)?;
-                    *w = s * s;
-                }
-                u[i] = mixer.inputs(w2);
-            } else {
-                return Err(format!(
-                    "{origin}: neither {pre}U1..U4 nor {pre}rotor1..4 columns"
-                ));
-            }
-            for k in 0..n {
-                let c = col(&format!("{pre}tau{}", k + 1))
-                    .ok_or(format!("{origin}: missing {pre}tau{}", k + 1))?;
-                tau[i][k] = num(c)?;
-            }
+            (u[i], tau[i]) = uam_inputs(pre, n, &mixer, origin, &col, &num)?;
         }
         let t = num(t_col)?;
         if let Some(last) = table.times.last() {
@@ -104,6 +80,46 @@ pub fn read_inputs(p: &Params, text: &str, origin: &str) -> Result<InputTable, S
         return Err(format!("{origin}: no input rows"));
     }
     Ok(table)
+}
+
+/// One UAM's inputs in one row: `U1..U4` (or the rotor speeds, through the mixer) and the
+/// joint torques; `col` finds a column, `num` reads this row's cell of it.
+fn uam_inputs(
+    pre: &str,
+    n: usize,
+    mixer: &Mixer,
+    origin: &str,
+    col: &dyn Fn(&str) -> Option<usize>,
+    num: &dyn Fn(usize) -> Result<f64, String>,
+) -> Result<([f64; 4], [f64; MAX_JOINTS]), String> {
+    let mut u = [0.0; 4];
+    if col(&format!("{pre}U1")).is_some() {
+        for (k, v) in u.iter_mut().enumerate() {
+            let c = col(&format!("{pre}U{}", k + 1))
+                .ok_or(format!("{origin}: {pre}U1 present but not {pre}U{}", k + 1))?;
+            *v = num(c)?;
+        }
+    } else if col(&format!("{pre}rotor1")).is_some() {
+        let mut w2 = [0.0; 4];
+        for (k, w) in w2.iter_mut().enumerate() {
+            let c = col(&format!("{pre}rotor{}", k + 1))
+                .ok_or(format!("{origin}: missing {pre}rotor{}", k + 1))?;
+            let s = num(c)?;
+            *w = s * s;
+        }
+        u = mixer.inputs(w2);
+    } else {
+        return Err(format!(
+            "{origin}: neither {pre}U1..U4 nor {pre}rotor1..4 columns"
+        ));
+    }
+    let mut tau = [0.0; MAX_JOINTS];
+    for (k, t) in tau.iter_mut().enumerate().take(n) {
+        let c = col(&format!("{pre}tau{}", k + 1))
+            .ok_or(format!("{origin}: missing {pre}tau{}", k + 1))?;
+        *t = num(c)?;
+    }
+    Ok((u, tau))
 }
 
 /// The table's inputs as commands: each period the row in force at the plant's time, under a

@@ -4,11 +4,12 @@
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::sync_channel;
+use std::sync::mpsc::{sync_channel, SyncSender};
+use std::thread::JoinHandle;
 use std::time::Instant;
 
 use crate::plant::{Plant, PlantError};
-use crate::record::{Metrics, RunSummary};
+use crate::record::{Metrics, RunSummary, TickRecord};
 use crate::step_choice::StepChoice;
 use crate::stepper::{Controllers, Stepper};
 use crate::trajectory::{spawn_logger, RowBatch, BATCH_ROWS};
@@ -76,20 +77,10 @@ pub fn run_with(
     let plant = Plant::new(p, step);
     let mut metrics = Metrics::new(&plant.facts(), scenario);
     let mut stepper = Stepper::new(plant, Controllers::new(p, scenario, spec.law));
-    // The rows go to a logger thread through a preallocated bounded queue: the loop copies a
-    // row of numbers, the logger formats it (the bytes are those of an inline writer).
-    let csv = match out {
-        Some(dir) => {
-            std::fs::create_dir_all(dir).map_err(io(dir))?;
-            let path = dir.join("trajectory.csv");
-            let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
-            let logger = spawn_logger(path.clone(), p.n_joints(), rx);
-            Some((tx, logger, path))
-        }
-        None => None,
-    };
+    let mut log = out
+        .map(|dir| RunLog::start(dir, p.n_joints()))
+        .transpose()?;
     let mut diverged = None;
-    let mut batch = RowBatch::EMPTY;
     for k in 0..stepper.plant.ticks_for(scenario.duration_s) {
         if let Some(f) = opts.pace {
             crate::pace::hold_until(start, stepper.plant.time_s() / f);
@@ -103,16 +94,9 @@ pub fn run_with(
             diverged = Some(stepper.plant.time_s());
             break;
         }
-        if let Some((tx, _, _)) = csv.as_ref() {
-            if batch.push_record(&rec) {
-                // Sent by copy (a batch is plain data); the slots are then reused.
-                let full = tx.send(batch);
-                batch.len = 0;
-                if full.is_err() {
-                    // The logger stopped on an I/O error: its result says which.
-                    break;
-                }
-            }
+        if log.as_mut().is_some_and(|l| !l.push(&rec)) {
+            // The logger stopped on an I/O error: its result says which.
+            break;
         }
     }
     let wall = start.elapsed().as_secs_f64();
@@ -124,27 +108,65 @@ pub fn run_with(
         diverged,
         wall,
     );
-    if let Some((tx, logger, _)) = csv {
-        if batch.len > 0 {
-            // An error here shows in the logger's result below.
-            let _ = tx.send(batch);
+    if let Some(log) = log {
+        log.finish(&summary)?;
+    }
+    Ok(summary)
+}
+
+/// Where a run with an output directory writes: its rows go to a logger thread through a
+/// preallocated bounded queue (the loop copies a row of numbers, the logger formats it; the
+/// bytes are those of an inline writer), its summary beside them.
+struct RunLog<'a> {
+    dir: &'a Path,
+    tx: SyncSender<RowBatch>,
+    logger: JoinHandle<Result<u64, String>>,
+    batch: RowBatch,
+}
+
+impl<'a> RunLog<'a> {
+    fn start(dir: &'a Path, n_joints: usize) -> Result<RunLog<'a>, SimError> {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
+        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, rx);
+        Ok(RunLog {
+            dir,
+            tx,
+            logger,
+            batch: RowBatch::EMPTY,
+        })
+    }
+
+    /// Takes a tick's row; false once the logger has stopped.
+    fn push(&mut self, rec: &TickRecord) -> bool {
+        if !self.batch.push_record(rec) {
+            return true;
         }
-        drop(tx);
-        let logged = match logger.join() {
+        // Sent by copy (a batch is plain data); the slots are then reused.
+        let sent = self.tx.send(self.batch);
+        self.batch.len = 0;
+        sent.is_ok()
+    }
+
+    /// Sends the last rows, waits for the logger and writes `summary.json`: also when the
+    /// logger failed (a full disk: it gave back the space it held for this), whose message
+    /// then names the file.
+    fn finish(self, summary: &RunSummary) -> Result<(), SimError> {
+        if self.batch.len > 0 {
+            // An error here shows in the logger's result below.
+            let _ = self.tx.send(self.batch);
+        }
+        drop(self.tx);
+        let logged = match self.logger.join() {
             Ok(r) => r,
             Err(_) => panic!("trajectory logger panicked"),
         };
-        // The summary of the rows that were run is written also when the logger failed (a
-        // full disk: it gave back the space it held for this).
-        let dir = out.expect("csv implies out");
-        let sp = dir.join("summary.json");
+        let sp = self.dir.join("summary.json");
         std::fs::write(
             &sp,
-            serde_json::to_string_pretty(&summary).expect("summary serialises"),
+            serde_json::to_string_pretty(summary).expect("summary serialises"),
         )
         .map_err(io(&sp))?;
-        // The logger's message names the file.
-        logged.map_err(SimError::Logger)?;
+        logged.map(|_| ()).map_err(SimError::Logger)
     }
-    Ok(summary)
 }

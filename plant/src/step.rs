@@ -10,14 +10,9 @@
 //! the first segment of Study I, stays under [`CONTRACT_M`] with a margin.
 //!
 //! The estimate needs closed-loop runs (milliseconds on the default pair, seconds on
-//! `rod` + `spring`), so a choice is kept per parameter set: in memory for the process, and on
-//! disk per executable (`$UAM_CACHE_DIR`, else `$XDG_CACHE_HOME/uam`, else `~/.cache/uam`;
-//! `UAM_CACHE_DIR=` empty turns the disk cache off). The search is deterministic, so a cached
-//! and a recomputed choice are the same number.
-
-use std::hash::{Hash, Hasher};
-use std::path::PathBuf;
-use std::sync::{Arc, Mutex, OnceLock};
+//! `rod` + `spring`), so a choice is kept per parameter set, in memory and on disk
+//! (`step_cache.rs`). The search is deterministic, so a cached and a recomputed choice are the
+//! same number.
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
@@ -28,6 +23,7 @@ use uam_model::params::{Params, PhysicsDt, SensorParams};
 
 use crate::accuracy::{trace, trace_gap, Trace};
 use crate::plant::PlantError;
+use crate::step_cache as cache;
 pub use crate::step_choice::{StepChoice, StepSource};
 
 /// The stated accuracy: every UAV position and the beam centre within this of the converged
@@ -56,29 +52,19 @@ pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
         PhysicsDt::Auto => {
             let ideal = searched_as(p);
             let p = &ideal;
-            let key = cache_key(p);
+            let key = cache::key(p);
             // One search per key in a process: threads asking for the same parameters at once
             // (`uam study all`'s workers) wait for the first one's answer.
-            let slot = {
-                let mut m = MEMORY.lock().unwrap_or_else(|e| e.into_inner());
-                match m.iter().find(|(k, _)| *k == key) {
-                    Some((_, s)) => s.clone(),
-                    None => {
-                        let s = Arc::new(OnceLock::new());
-                        m.push((key, s.clone()));
-                        s
+            cache::slot(key)
+                .get_or_init(|| {
+                    if let Some(c) = cache::recall(key) {
+                        return Ok(c);
                     }
-                }
-            };
-            slot.get_or_init(|| {
-                if let Some(c) = recall(key) {
-                    return Ok(c);
-                }
-                let c = search(p, period, &modes_of())?;
-                remember(key, &c);
-                Ok(c)
-            })
-            .clone()
+                    let c = search(p, period, &modes_of())?;
+                    cache::remember(key, &c);
+                    Ok(c)
+                })
+                .clone()
         }
     }
 }
@@ -98,17 +84,11 @@ fn searched_as(p: &Params) -> Params {
 /// The choice for `"auto"` if one is already made (this process, or the disk cache), without
 /// searching: what a scheduler can know of a run's cost for free.
 pub fn known(p: &Params) -> Option<StepChoice> {
-    let key = cache_key(&searched_as(p));
-    let memo = MEMORY
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .iter()
-        .find(|(k, _)| *k == key)
-        .and_then(|(_, s)| s.get().cloned());
-    match memo {
+    let key = cache::key(&searched_as(p));
+    match cache::made(key) {
         Some(Ok(c)) => Some(c),
         Some(Err(_)) => None,
-        None => recall(key),
+        None => cache::recall(key),
     }
 }
 
@@ -235,71 +215,6 @@ fn search(p: &Params, period: f64, report: &ModeReport) -> Result<StepChoice, Pl
         }
     }
     Ok(choice(hi, e_hi))
-}
-
-/// Parameters and executable: a rebuilt binary (another model) never reads an old choice.
-fn cache_key(p: &Params) -> u64 {
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    p.to_toml().hash(&mut h);
-    if let Ok(exe) = std::env::current_exe() {
-        exe.hash(&mut h);
-        if let Ok(m) = std::fs::metadata(&exe) {
-            m.len().hash(&mut h);
-            if let Ok(t) = m.modified() {
-                t.hash(&mut h);
-            }
-        }
-    }
-    h.finish()
-}
-
-/// The choices of this process, by key (a search in progress holds its slot).
-type Slot = Arc<OnceLock<Result<StepChoice, PlantError>>>;
-static MEMORY: Mutex<Vec<(u64, Slot)>> = Mutex::new(Vec::new());
-
-fn cache_dir() -> Option<PathBuf> {
-    match std::env::var_os("UAM_CACHE_DIR") {
-        Some(d) if d.is_empty() => None,
-        Some(d) => Some(PathBuf::from(d)),
-        None => std::env::var_os("XDG_CACHE_HOME")
-            .filter(|d| !d.is_empty())
-            .map(|d| PathBuf::from(d).join("uam"))
-            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/uam"))),
-    }
-}
-
-fn cache_file(key: u64) -> Option<PathBuf> {
-    cache_dir().map(|d| d.join(format!("physics-step-{key:016x}.json")))
-}
-
-/// A choice an earlier process kept on disk.
-fn recall(key: u64) -> Option<StepChoice> {
-    let text = std::fs::read_to_string(cache_file(key)?).ok()?;
-    let c: StepChoice = serde_json::from_str(&text).ok()?;
-    let sane = c.dt_s.is_finite() && c.dt_s > 0.0 && c.substeps >= 1 && c.rk4_limit_s > 0.0;
-    sane.then_some(StepChoice {
-        source: StepSource::Cached,
-        ..c
-    })
-}
-
-/// Best effort: a cache that cannot be written costs the next process a search, nothing more.
-fn remember(key: u64, c: &StepChoice) {
-    let Some(path) = cache_file(key) else {
-        return;
-    };
-    let Some(dir) = path.parent() else {
-        return;
-    };
-    let tmp = dir.join(format!(".{}.{}", std::process::id(), key));
-    let ok = std::fs::create_dir_all(dir).is_ok()
-        && serde_json::to_vec(c)
-            .ok()
-            .is_some_and(|b| std::fs::write(&tmp, b).is_ok());
-    // Rename is atomic: a reader sees the whole file or none (parallel tests share the dir).
-    if !(ok && std::fs::rename(&tmp, &path).is_ok()) {
-        let _ = std::fs::remove_file(&tmp);
-    }
 }
 
 #[cfg(test)]
