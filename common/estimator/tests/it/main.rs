@@ -1,0 +1,7 @@
+//! The estimator's behaviour, in one test binary: accuracy against a simulated rigid body,
+//! the fusion horizon's exactness, drift without poses, refused samples, the wrench filter,
+//! the config, and no allocation on the per-period path.
+
+mod accuracy;
+mod run;
+mod sim;
