@@ -3,5 +3,6 @@
 //! the config, and no allocation on the per-period path.
 
 mod accuracy;
+mod horizon;
 mod run;
 mod sim;

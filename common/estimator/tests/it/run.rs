@@ -57,3 +57,21 @@ pub fn errors(est: &mut Estimator, s: &Stream, dt: f64, settle_s: f64) -> Errors
         accel_bias_max: bamax,
     }
 }
+/// Every number of an estimate, as bits: equal only if bit-identical.
+pub fn bits(e: &Estimate) -> Vec<u64> {
+    let q = e.attitude.quaternion().coords;
+    let mut v: Vec<u64> = [
+        e.position,
+        e.velocity,
+        e.body_rate,
+        e.gyro_bias,
+        e.accel_bias,
+    ]
+    .iter()
+    .flat_map(|x| x.iter().map(|f| f.to_bits()).collect::<Vec<_>>())
+    .collect();
+    v.extend(q.iter().map(|f| f.to_bits()));
+    v.extend(e.variance.iter().map(|f| f.to_bits()));
+    v.push(e.t_ns);
+    v
+}
