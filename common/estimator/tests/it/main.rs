@@ -3,6 +3,8 @@
 //! the config, and no allocation on the per-period path.
 
 mod accuracy;
+mod drift;
 mod horizon;
+mod reject;
 mod run;
 mod sim;

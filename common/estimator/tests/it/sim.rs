@@ -23,6 +23,8 @@ pub struct Truth {
 pub enum Case {
     /// At rest, slightly tilted, yawed.
     Hover,
+    /// At rest, level (body z is world z), yawed.
+    Level,
     /// 1 m along x and 0.5 m up, minimum-jerk over 1.5 s from t = 1.5 s (peak 2.6 m/s²),
     /// pitching up to 10° with the x acceleration.
     Step,
@@ -71,6 +73,10 @@ pub fn truth(case: Case, t: f64) -> Truth {
             a: Vector3::zeros(),
             q: UnitQuaternion::from_euler_angles(0.02, -0.01, 0.5),
             w: Vector3::zeros(),
+        },
+        Case::Level => Truth {
+            q: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.5),
+            ..truth(Case::Hover, t)
         },
         Case::Step => {
             let s = min_jerk((t - STEP_T0) / STEP_T);
