@@ -15,6 +15,7 @@ pub mod model;
 pub mod predict;
 pub mod sample;
 pub mod state;
+pub mod wrench;
 
 pub use config::{ConfigError, EstimatorConfig, WrenchConfig};
 pub use estimator::Estimator;
@@ -22,3 +23,4 @@ pub use horizon::HORIZON_CAPACITY;
 pub use predict::GRAVITY;
 pub use sample::{ImuSample, MocapSample, Rejected};
 pub use state::{Counters, Estimate, Health, Nominal, N_ERR};
+pub use wrench::{Wrench, WrenchFilter};

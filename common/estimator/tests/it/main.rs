@@ -8,3 +8,4 @@ mod horizon;
 mod reject;
 mod run;
 mod sim;
+mod wrench;
