@@ -3,9 +3,14 @@
 //! the config, and no allocation on the per-period path.
 
 mod accuracy;
+mod alloc;
+mod config;
 mod drift;
 mod horizon;
 mod reject;
 mod run;
 mod sim;
 mod wrench;
+
+#[global_allocator]
+static GLOBAL: alloc::CountingAlloc = alloc::CountingAlloc;

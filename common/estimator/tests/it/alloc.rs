@@ -1,0 +1,98 @@
+//! The per-period path allocates nothing: a counting global allocator (installed in
+//! `main.rs`) counts this thread's allocations while a run is driven; the harness's own
+//! threads are never counted.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use nalgebra::Vector3;
+use uam_estimator::{Estimator, EstimatorConfig, ImuSample, MocapSample, WrenchFilter};
+
+use crate::sim::{generate, Case, Sensors};
+
+pub struct CountingAlloc;
+
+thread_local! {
+    // Const-initialised, no destructor: safe to touch inside the allocator.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    if COUNTING.try_with(Cell::get).unwrap_or(false) {
+        let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+    }
+}
+
+// SAFETY: every call is forwarded to the system allocator unchanged; the counting touches
+// only const-initialised thread-locals, which never allocate.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        count();
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        count();
+        System.realloc(p, l, n)
+    }
+}
+
+/// `f`'s result and the allocations this thread made inside it.
+fn allocations<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    let before = COUNT.with(Cell::get);
+    COUNTING.with(|c| c.set(true));
+    let r = f();
+    COUNTING.with(|c| c.set(false));
+    (r, COUNT.with(Cell::get) - before)
+}
+
+#[test]
+fn predict_fuse_and_the_wrench_filter_never_allocate() {
+    let cfg = EstimatorConfig::default();
+    let s = generate(Case::Step, &Sensors::mocap(240.0, 0.012), &cfg, 3.0, 1);
+    let mut est = Estimator::new(&cfg).unwrap();
+    let mut wrench = WrenchFilter::new(&cfg.wrench, cfg.period_s).unwrap();
+    let (fused, n) = allocations(|| {
+        let mut next = 0;
+        for tick in &s.ticks {
+            est.predict(&tick.imu).unwrap();
+            // Refusals take the same path up to their check.
+            let bad = ImuSample {
+                gyro: Vector3::repeat(f64::NAN),
+                ..tick.imu
+            };
+            assert!(est.predict(&bad).is_err());
+            while next < s.mocap.len() && s.mocap[next].0 <= tick.imu.t_ns {
+                let z = s.mocap[next].1;
+                est.fuse_mocap(&z).unwrap();
+                let old = MocapSample {
+                    t_ns: z.t_ns.saturating_sub(50_000_000),
+                    ..z
+                };
+                assert!(est.fuse_mocap(&old).is_err());
+                next += 1;
+            }
+            let w = [
+                tick.truth.a.x,
+                tick.truth.a.y,
+                tick.truth.a.z,
+                0.0,
+                0.0,
+                f64::NAN,
+            ];
+            assert!(wrench.update(&w).is_err());
+            wrench.update(&[w[0], w[1], w[2], 0.0, 0.0, 1.0]).unwrap();
+            std::hint::black_box(est.estimate());
+        }
+        est.counters().mocap_fused
+    });
+    assert_eq!(n, 0, "the per-period path allocated {n} times");
+    // The work above really happened (12 ms late poses, replayed through 12+ periods).
+    assert!(fused > 700, "{fused} poses fused");
+    // And the counter does see allocations: the check above can fail.
+    let (v, n) = allocations(|| std::hint::black_box(vec![1u8; 64]));
+    assert!(n > 0, "{}", v.len());
+}
