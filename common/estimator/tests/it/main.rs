@@ -5,6 +5,7 @@
 mod accuracy;
 mod alloc;
 mod config;
+mod consistency;
 mod drift;
 mod horizon;
 mod reject;
