@@ -66,10 +66,31 @@ fn inject(x: &mut Nominal, dx: &SVector<f64, N_ERR>) {
 }
 
 /// The error is now measured from the corrected attitude: P = G P Gᵀ, G = I - [δθ/2]× on
-/// the attitude block.
+/// the attitude block (G is the identity elsewhere: only the attitude rows and columns change).
 fn reset(p: &mut Cov, dtheta: &Vector3<f64>) {
-    let mut g = Cov::identity();
-    g.fixed_view_mut::<3, 3>(TH, TH)
-        .copy_from(&(Matrix3::identity() - skew(&(dtheta * 0.5))));
-    *p = g * *p * g.transpose();
+    let g = Matrix3::identity() - skew(&(dtheta * 0.5));
+    let rows = g * p.fixed_rows::<3>(TH);
+    p.fixed_rows_mut::<3>(TH).copy_from(&rows);
+    let cols = p.fixed_columns::<3>(TH) * g.transpose();
+    p.fixed_columns_mut::<3>(TH).copy_from(&cols);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_blockwise_reset_is_g_p_gt() {
+        let a = Cov::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.1 - 0.4);
+        let p0 = a * a.transpose() + Cov::identity();
+        let dtheta = Vector3::new(0.03, -0.02, 0.05);
+        let mut g = Cov::identity();
+        g.fixed_view_mut::<3, 3>(TH, TH)
+            .copy_from(&(Matrix3::identity() - skew(&(dtheta * 0.5))));
+        let want = g * p0 * g.transpose();
+        let mut p = p0;
+        reset(&mut p, &dtheta);
+        assert!((p - want).amax() < 1e-14, "{}", (p - want).amax());
+        assert!((p - p0).amax() > 1e-3, "the reset changed nothing");
+    }
 }
