@@ -198,3 +198,23 @@ fn a_pose_before_any_imu_sample_is_refused() {
     assert_eq!(est.counters().mocap_no_imu, 1);
     assert_eq!(est.estimate().health, Health::Initialising);
 }
+
+/// After a restart the next pose starts the filter again, wherever it is (a jump the
+/// filter would otherwise fuse as a huge innovation).
+#[test]
+fn a_restart_takes_the_next_pose_as_the_start() {
+    let (mut est, fused, imu) = tracking();
+    est.restart();
+    assert_eq!(est.estimate().health, Health::Initialising);
+    let moved = MocapSample {
+        t_ns: imu.t_ns,
+        position: fused.position + Vector3::new(0.5, 0.0, 0.0),
+        ..fused
+    };
+    est.fuse_mocap(&moved).unwrap();
+    let e = est.estimate();
+    assert_eq!(e.health, Health::Tracking);
+    assert_eq!(e.position, moved.position);
+    assert_eq!(e.velocity, Vector3::zeros());
+    assert_eq!(e.gyro_bias, Vector3::zeros());
+}
