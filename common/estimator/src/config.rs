@@ -40,6 +40,10 @@ pub struct EstimatorConfig {
     pub max_latency_s: f64,
     /// With no sample fused for this long the estimate is reported stale, s.
     pub mocap_timeout_s: f64,
+    /// A pose whose normalised innovation squared (6 rows: chi-square, 6 degrees of freedom,
+    /// for a good pose) exceeds this is refused, as a marker swap is (0: no gate). The
+    /// default refuses a good pose about 5 times in 10^9.
+    pub innovation_gate: f64,
     /// Standard deviations the first fused sample starts the filter with (position and
     /// attitude start at the sample's own noise).
     pub init_velocity_sigma: f64,
@@ -72,6 +76,7 @@ impl Default for EstimatorConfig {
             mocap_attitude_sigma_deg: 0.1,
             max_latency_s: 0.02,
             mocap_timeout_s: 0.1,
+            innovation_gate: 50.0,
             init_velocity_sigma: 0.5,
             init_gyro_bias_sigma: 0.05,
             init_accel_bias_sigma: 0.5,
@@ -134,6 +139,7 @@ impl EstimatorConfig {
             ));
         }
         positive("mocap_timeout_s", self.mocap_timeout_s)?;
+        non_negative("innovation_gate", self.innovation_gate)?;
         positive("init_velocity_sigma", self.init_velocity_sigma)?;
         positive("init_gyro_bias_sigma", self.init_gyro_bias_sigma)?;
         positive("init_accel_bias_sigma", self.init_accel_bias_sigma)?;

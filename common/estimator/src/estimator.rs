@@ -125,6 +125,7 @@ impl Estimator {
             Rejected::Future => c.mocap_future += 1,
             Rejected::NoImu => c.mocap_no_imu += 1,
             Rejected::Singular => c.mocap_singular += 1,
+            Rejected::Gated => c.mocap_gated += 1,
         }
     }
 

@@ -43,6 +43,10 @@ pub fn fuse(
     let pht = *p * h.transpose();
     let s = h * pht + SMatrix::<f64, 6, 6>::from_diagonal(&m.r);
     let chol = s.cholesky().ok_or(Rejected::Singular)?;
+    // Normalised innovation squared: chi-square with 6 degrees of freedom for a good pose.
+    if m.gate > 0.0 && residual.dot(&chol.solve(&residual)) > m.gate {
+        return Err(Rejected::Gated);
+    }
     // K = P Hᵀ S⁻¹, solved as S Kᵀ = H P (S and P symmetric).
     let k = chol.solve(&pht.transpose()).transpose();
     let dx = k * residual;

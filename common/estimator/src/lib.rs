@@ -17,8 +17,9 @@
 //!   each update the covariance is reset to the corrected attitude.
 //! - The first pose accepted starts the filter (at rest, zero biases); before it the state
 //!   is IMU integration from the origin and the health says so.
-//! - No innovation gate: every valid pose is fused (a pose source that jumps calls for
-//!   [`Estimator::restart`]).
+//! - A pose whose innovation is far outside its covariance is refused (a chi-square gate,
+//!   as EKF2's innovation gates); a pose source that really jumps calls for
+//!   [`Estimator::restart`] once the estimate has gone stale.
 //!
 //! Nothing allocates after construction (an [`Estimator`] is about 130 kB, inline), bad
 //! samples are refused and counted, and the same inputs give the same bytes.

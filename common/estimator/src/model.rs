@@ -18,6 +18,8 @@ pub struct Model {
     pub p0: ErrVec,
     pub max_latency_ns: u64,
     pub timeout_ns: u64,
+    /// Largest normalised innovation squared fused (0: every pose).
+    pub gate: f64,
     /// How far a pose may be stamped after the latest IMU sample (one period: the clocks'
     /// sampling grids differ).
     pub lead_ns: u64,
@@ -58,6 +60,7 @@ impl Model {
             p0,
             max_latency_ns: ns(cfg.max_latency_s),
             timeout_ns: ns(cfg.mocap_timeout_s),
+            gate: cfg.innovation_gate,
             lead_ns: ns(dt),
         }
     }

@@ -41,6 +41,8 @@ pub enum Rejected {
     NoImu,
     #[error("innovation covariance not positive definite")]
     Singular,
+    #[error("innovation beyond the gate")]
+    Gated,
 }
 
 impl ImuSample {

@@ -77,4 +77,5 @@ pub struct Counters {
     pub mocap_future: u64,
     pub mocap_no_imu: u64,
     pub mocap_singular: u64,
+    pub mocap_gated: u64,
 }

@@ -83,6 +83,13 @@ fn a_refusal_names_its_key() {
             },
             "mocap_timeout_s",
         ),
+        (
+            EstimatorConfig {
+                innovation_gate: -1.0,
+                ..d()
+            },
+            "innovation_gate",
+        ),
     ];
     for (cfg, key) in cases {
         let e = cfg.validate().unwrap_err();

@@ -79,7 +79,11 @@ fn same_inputs_same_bytes() {
 /// horizon is what the accuracy tests measure, not a slack bound.
 #[test]
 fn ignoring_the_latency_costs_accuracy() {
-    let cfg = EstimatorConfig::default();
+    // No gate: it would refuse the mis-stamped poses outright.
+    let cfg = EstimatorConfig {
+        innovation_gate: 0.0,
+        ..EstimatorConfig::default()
+    };
     let s = generate(Case::Step, &Sensors::mocap(100.0, 0.010), &cfg, 4.0, 3);
     let restamped = Stream {
         ticks: s.ticks.clone(),

@@ -11,9 +11,14 @@ use crate::run::{bits, drive};
 use crate::sim::{generate, Case, Sensors};
 
 fn tracking() -> (Estimator, MocapSample, ImuSample) {
-    let cfg = EstimatorConfig::default();
-    let s = generate(Case::Hover, &Sensors::mocap(240.0, 0.004), &cfg, 1.0, 5);
-    let mut est = Estimator::new(&cfg).unwrap();
+    tracking_with(&EstimatorConfig::default())
+}
+
+/// An estimator tracking a hover for 1 s then 30 ms without poses, the last pose it fused,
+/// its latest IMU sample.
+fn tracking_with(cfg: &EstimatorConfig) -> (Estimator, MocapSample, ImuSample) {
+    let s = generate(Case::Hover, &Sensors::mocap(240.0, 0.004), cfg, 1.0, 5);
+    let mut est = Estimator::new(cfg).unwrap();
     drive(&mut est, &s, |_, _| {});
     assert_eq!(est.estimate().health, Health::Tracking);
     let last_fused = s
@@ -217,4 +222,40 @@ fn a_restart_takes_the_next_pose_as_the_start() {
     assert_eq!(e.position, moved.position);
     assert_eq!(e.velocity, Vector3::zeros());
     assert_eq!(e.gyro_bias, Vector3::zeros());
+}
+
+/// A pose far outside its covariance (a marker swap) is refused by the innovation gate and
+/// changes nothing; without the gate it would be fused.
+#[test]
+fn an_outlier_pose_is_gated() {
+    let (mut est, fused, imu) = tracking();
+    let before = bits(&est.estimate());
+    let good = MocapSample {
+        t_ns: imu.t_ns - 2_000_000,
+        ..fused
+    };
+    let shifted = MocapSample {
+        position: good.position + Vector3::new(0.0, 0.02, 0.0),
+        ..good
+    };
+    let turned = MocapSample {
+        attitude: good.attitude * UnitQuaternion::from_euler_angles(0.0, 0.0, 0.05),
+        ..good
+    };
+    for z in [shifted, turned] {
+        assert_eq!(est.fuse_mocap(&z), Err(Rejected::Gated));
+        assert_eq!(bits(&est.estimate()), before);
+    }
+    assert_eq!(est.counters().mocap_gated, 2);
+    let no_gate = EstimatorConfig {
+        innovation_gate: 0.0,
+        ..EstimatorConfig::default()
+    };
+    let (mut open, _, _) = tracking_with(&no_gate);
+    let y = open.estimate().position.y;
+    assert_eq!(open.fuse_mocap(&shifted), Ok(()));
+    assert!(
+        open.estimate().position.y - y > 1e-3,
+        "the outlier moved the estimate"
+    );
 }
