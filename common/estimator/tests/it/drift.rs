@@ -71,3 +71,31 @@ fn without_poses_a_bias_drifts_the_estimate_as_integration_predicts() {
     assert!((e.position.z - 1.0 - 0.5 * ba * 1.996 * 1.996).abs() < 1e-9);
     assert!(e.velocity.z > 0.09);
 }
+
+/// A second without poses in the middle of the step: the estimate goes stale, drifts
+/// within its covariance (the first pose back is not gated) and tracks again within a second.
+#[test]
+fn after_an_outage_the_first_pose_is_fused_and_tracking_resumes() {
+    let cfg = EstimatorConfig::default();
+    let mut s = generate(Case::Step, &Sensors::mocap(240.0, 0.004), &cfg, 6.0, 2);
+    let (from, to) = (2_000_000_000, 3_000_000_000);
+    s.mocap.retain(|(_, z)| z.t_ns < from || z.t_ns >= to);
+    let mut est = Estimator::new(&cfg).unwrap();
+    let (mut stale, mut worst_during, mut worst_after) = (0, 0.0f64, 0.0f64);
+    // `drive` expects every pose to be fused: none is gated.
+    drive(&mut est, &s, |k, e| {
+        let t = s.ticks[k].imu.t_ns;
+        let err = (e.position - s.ticks[k].truth.p).norm();
+        stale += usize::from(e.health == Health::Stale);
+        if (from..to).contains(&t) {
+            worst_during = worst_during.max(err);
+        } else if t >= to + 1_000_000_000 {
+            worst_after = worst_after.max(err);
+        }
+    });
+    println!("outage: drift up to {worst_during:.4} m, from 1 s after it {worst_after:.5} m");
+    // Stale from 100 ms into the outage until the first pose back arrives (4 ms late).
+    assert!((895..=915).contains(&stale), "{stale} stale periods");
+    assert!(worst_during > 4e-3, "the outage did drift: {worst_during}");
+    assert!(worst_after < 2e-3, "{worst_after}");
+}
