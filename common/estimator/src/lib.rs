@@ -26,10 +26,10 @@
 
 pub mod config;
 pub mod estimator;
-pub mod fuse;
+mod fuse;
 pub mod horizon;
 pub mod model;
-pub mod predict;
+mod predict;
 pub mod sample;
 pub mod state;
 pub mod wrench;
