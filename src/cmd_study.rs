@@ -10,10 +10,8 @@ use clap::{Args, Subcommand};
 use crate::cmd_sim::ScenarioArgs;
 use uam::study::{StudyOptions, StudyVariant};
 use uam::study_tables::{self, ClosedLoopCase};
-use uam_control::scenario::ScenarioKind;
 use uam_control::LeaderLaw;
 use uam_model::params::Params;
-use uam_node::args::choice;
 use uam_plant::pipeline as sim;
 
 #[derive(Subcommand)]
@@ -73,15 +71,12 @@ fn run_variant(v: &StudyVariant, dir: &Path, a: &AllArgs) -> Result<()> {
     let mut s = ScenarioArgs::study1();
     match &a.trajectory {
         Some(f) => s.trajectory = Some(f.clone()),
-        None => {
-            s.scenario =
-                choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?
-        }
+        None => s.scenario = v.scenario,
     }
-    s.controller = clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
-    s.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
+    s.controller = v.controller;
+    s.object = Some(v.object);
     s.beta = Some(v.beta);
-    s.preset = v.preset.clone();
+    s.preset = v.preset.name().into();
     s.sensors = a.sensors.clone();
     s.seed = a.seed;
     let mut p = s.params()?;

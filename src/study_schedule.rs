@@ -11,28 +11,21 @@ use uam_control::scenario::ScenarioKind;
 use uam_model::integrate::auto_step;
 use uam_model::modes::modes;
 use uam_model::pair::PairModel;
-use uam_model::params::{ObjectModel, Params};
 
 /// Per-period cost that does not scale with the sub-steps (controllers, record, the row, the
 /// figures and the MCAP log written after the run), in units of one RK4 step: measured on
 /// Study I, rigid, ~4 of them.
 const FIXED_PER_PERIOD: f64 = 4.0;
 
-/// Relative cost of one variant: periods x (RK4 sub-steps + the fixed share). Unknown
-/// presets or scenarios (the runner reports those) count as the cheapest.
+/// Relative cost of one variant: periods x (RK4 sub-steps + the fixed share).
 pub fn estimated_cost(v: &StudyVariant) -> f64 {
-    let Ok(mut p) = Params::preset(&v.preset) else {
-        return 0.0;
-    };
-    let Ok(object) = v.object.parse::<ObjectModel>() else {
-        return 0.0;
-    };
-    p.object.model = object;
+    let mut p = v.preset.params();
+    p.object.model = v.object;
     p.control.beta = v.beta;
-    let duration = match <ScenarioKind as clap::ValueEnum>::from_str(&v.scenario, false) {
-        Ok(k) => k.duration_s(),
+    let duration = match v.scenario {
         // A trajectory file: every variant flies the same one.
-        Err(_) => 1.0,
+        ScenarioKind::Trajectory => 1.0,
+        k => k.duration_s(),
     };
     let r = modes(&PairModel::new(&p));
     // The step the plant will take if its accuracy search already ran (memory or disk cache),

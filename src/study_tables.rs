@@ -13,6 +13,7 @@ use serde_json::Value;
 
 use crate::figures::read_summary;
 use crate::study::{table_row, variants, StudyVariant, TABLE_HEAD_DOCS};
+use uam_control::scenario::ScenarioKind;
 
 /// One generated table: its block name and its markdown (ending in a newline).
 #[derive(Debug, Clone, PartialEq)]
@@ -93,9 +94,13 @@ pub fn tables(out: &Path) -> Result<Vec<Table>> {
         name: "readme",
         markdown: readme(&runs),
     }];
-    for scn in ["study1", "study2", "study3"] {
+    for scn in [
+        ScenarioKind::Study1,
+        ScenarioKind::Study2,
+        ScenarioKind::Study3,
+    ] {
         t.push(Table {
-            name: scn,
+            name: scn.name(),
             markdown: study(&runs, scn),
         });
     }
@@ -185,7 +190,7 @@ fn readme(r: &Runs) -> String {
 }
 
 /// One study's runs, every column but the machine's.
-fn study(r: &Runs, scenario: &str) -> String {
+fn study(r: &Runs, scenario: ScenarioKind) -> String {
     let mut md = String::from(TABLE_HEAD_DOCS);
     for (v, s) in r.0.iter().filter(|(v, _)| v.scenario == scenario) {
         if v.delay_periods == 0 {
@@ -206,8 +211,8 @@ fn delay(r: &Runs) -> String {
         let _ = writeln!(
             md,
             "| {} | {} | 0 / {} | {} | {} | {} | {} |",
-            v.preset,
-            crate::figures::study_name(&v.scenario),
+            v.preset.name(),
+            crate::figures::study_name(v.scenario.name()),
             v.delay_periods,
             pair(&|s| if diverged(s) { "yes" } else { "no" }.into()),
             pair(&pct),

@@ -11,6 +11,7 @@ mod presets;
 mod sensors;
 mod validate;
 
+pub use presets::Preset;
 pub use sensors::{
     delay_periods, EncoderSensor, ImuSensor, PoseSensor, SensorParams, WrenchSensor,
     MAX_SENSOR_DELAY,
@@ -92,6 +93,16 @@ pub enum ObjectModel {
     Rigid,
     /// No object: the two UAMs fly free (the follower, feeling no wrench, holds its start).
     None,
+}
+
+impl ObjectModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            ObjectModel::Spring => "spring",
+            ObjectModel::Rigid => "rigid",
+            ObjectModel::None => "none",
+        }
+    }
 }
 
 impl std::str::FromStr for ObjectModel {
@@ -308,8 +319,8 @@ pub struct Params {
 impl Params {
     pub fn preset(name: &str) -> Result<Params, ConfigError> {
         match name {
-            "paper" => Ok(Params::paper()),
-            "rod" => Ok(Params::rod()),
+            "paper" => Ok(Preset::Paper.params()),
+            "rod" => Ok(Preset::Rod.params()),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }

@@ -6,6 +6,31 @@ use super::{
     Params, PhysicsDt, SensorParams, TimingParams, UavParams,
 };
 
+/// The embedded parameter sets, by name (`--preset`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// The paper's Table 1 plus our choices for what it leaves open.
+    Paper,
+    /// Table 1 with physically consistent link inertias.
+    Rod,
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+            Preset::Rod => "rod",
+        }
+    }
+
+    pub fn params(self) -> Params {
+        match self {
+            Preset::Paper => Params::paper(),
+            Preset::Rod => Params::rod(),
+        }
+    }
+}
+
 fn link(mass: f64, length: f64, inertia: [f64; 3], first: bool) -> LinkParams {
     // Links hang along their local -y; joint axes along body x, so the arm swings in the body
     // y-z plane. With q1 = 90 deg, R_x(q1) turns -y into -z: straight down.
