@@ -1,5 +1,5 @@
 //! `uam-bridge-mavlink`: the plant process with real vehicles behind it. The plant loop of
-//! `uam_plant` (iceoryx2 ports, stamps, validation, realtime pacing) driving the MAVLink
+//! `uam_node::plant_loop` (iceoryx2 ports, stamps, validation, realtime pacing) driving the MAVLink
 //! backend: two autopilots (PX4 / ArduPilot) over MAVLink/UDP, two arm adapters and two wrist
 //! force/torque sensors over the UDP frames of docs/BRIDGE.md. Realtime only.
 //!

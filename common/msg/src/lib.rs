@@ -48,8 +48,6 @@ pub mod state_flags {
 pub mod command_flags {
     /// The controller's input was stale; the command is its safe hold.
     pub const HOLD: u32 = 1;
-    /// The rotor mixer limited this command (reported by the controller's own mixer check).
-    pub const SATURATED: u32 = 2;
 }
 
 /// Plant to controller, once per control period: service `uam/<instance>/<role>/state`.
