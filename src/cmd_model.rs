@@ -1,6 +1,6 @@
 //! `uam model`: the resolved parameters and the model at a state, or its open-loop modes.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
@@ -11,7 +11,7 @@ use serde_json::json;
 
 use uam_control::LeaderLaw;
 use uam_model::modes::modes;
-use uam_model::pair::{PairData, PairModel, UamView};
+use uam_model::pair::{PairData, PairModel, PairState, UamView};
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{bias, crba, gripper_jacobian, input_matrix, kinematics, rnea::gravity, VecV};
 use uam_plant::closed_loop::closed_loop_modes;
@@ -110,103 +110,119 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let pair = PairModel::new(&p);
-    if let Some(ModelWhat::Modes {
-        json,
-        closed_loop: true,
-        top,
-    }) = a.what
-    {
-        return closed_loop(&p, &a.preset, a.controller, json, top);
-    }
-    if let Some(ModelWhat::Modes { json, .. }) = a.what {
-        let r = modes(&pair);
-        if json {
-            outln!("{}", serde_json::to_string_pretty(&r)?);
-        } else {
-            outln!(
-                "{:?} object, {} states; open loop at hover, hover inputs held",
-                p.object.model,
-                r.states
-            );
-            outln!(
-                "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {})",
-                r.fastest_hz,
-                r.max_rk4_dt,
-                p.timing.physics_dt
-            );
-            // The step in use, how it was chosen, and the position error it implies over all
-            // of Study I (closed loop, model-based leader): Richardson from a run at half the
-            // step (docs/MODEL.md, "Integration and the step guard").
-            let c = uam_plant::step::resolve(&p)?;
-            match c.window_error_m {
-                Some(w) => outln!(
-                    "physics_dt auto: stability alone {:.4e} s; accuracy search ({}): {:.4e} s, {} per period, window error {:.2e} m x {} {} the contract {:.0e} m",
-                    c.stable_dt_s,
-                    if c.source == uam_plant::step::StepSource::Cached { "cached" } else { "searched now" },
-                    c.dt_s,
-                    c.substeps,
-                    w,
-                    uam_plant::step::MARGIN,
-                    if c.meets_contract { "within" } else { "OVER" },
-                    uam_plant::step::CONTRACT_M
-                ),
-                None => outln!("physics_dt configured: {:.4e} s, {} per period", c.dt_s, c.substeps),
+    match a.what {
+        Some(ModelWhat::Modes {
+            json,
+            closed_loop: true,
+            top,
+        }) => closed_loop(&p, &a.preset, a.controller, json, top),
+        Some(ModelWhat::Modes { json, .. }) => open_loop(&p, &pair, json),
+        None => {
+            let mut x = pair.initial;
+            if let Some(path) = &a.state {
+                read_state(path, p.n_joints(), &mut x)?;
             }
-            let spec = uam_control::RunSpec {
-                scenario: uam_control::scenario::ScenarioKind::Study1,
-                law: uam_control::LeaderLaw::Model,
-                duration_s: None,
-                trajectory: None,
-            };
-            let e = uam_plant::accuracy::step_error(&p, &spec)?;
-            outln!(
-                "implied position error over all of Study I at {:.4e} s: {:.2e} m (estimated from a run at half the step)",
-                e.dt_s, e.max_gap_m
-            );
-            outln!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
-            for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {
-                outln!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
-            }
+            at_state(&p, &pair, &x, a.json)
         }
-        return Ok(ExitCode::SUCCESS);
     }
-    let mut x = pair.initial;
+}
+
+/// `uam model modes`: the open-loop modes at hover, the step in use and its implied error.
+fn open_loop(p: &Params, pair: &PairModel, json: bool) -> Result<ExitCode> {
+    let r = modes(pair);
+    if json {
+        outln!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        outln!(
+            "{:?} object, {} states; open loop at hover, hover inputs held",
+            p.object.model,
+            r.states
+        );
+        outln!(
+            "fastest mode {:.1} Hz; largest stable RK4 step {:.3e} s (configured {})",
+            r.fastest_hz,
+            r.max_rk4_dt,
+            p.timing.physics_dt
+        );
+        // The step in use, how it was chosen, and the position error it implies over all
+        // of Study I (closed loop, model-based leader): Richardson from a run at half the
+        // step (docs/MODEL.md, "Integration and the step guard").
+        let c = uam_plant::step::resolve(p)?;
+        match c.window_error_m {
+            Some(w) => outln!(
+                "physics_dt auto: stability alone {:.4e} s; accuracy search ({}): {:.4e} s, {} per period, window error {:.2e} m x {} {} the contract {:.0e} m",
+                c.stable_dt_s,
+                if c.source == uam_plant::step::StepSource::Cached { "cached" } else { "searched now" },
+                c.dt_s,
+                c.substeps,
+                w,
+                uam_plant::step::MARGIN,
+                if c.meets_contract { "within" } else { "OVER" },
+                uam_plant::step::CONTRACT_M
+            ),
+            None => outln!("physics_dt configured: {:.4e} s, {} per period", c.dt_s, c.substeps),
+        }
+        let spec = uam_control::RunSpec {
+            scenario: uam_control::scenario::ScenarioKind::Study1,
+            law: uam_control::LeaderLaw::Model,
+            duration_s: None,
+            trajectory: None,
+        };
+        let e = uam_plant::accuracy::step_error(p, &spec)?;
+        outln!(
+            "implied position error over all of Study I at {:.4e} s: {:.2e} m (estimated from a run at half the step)",
+            e.dt_s, e.max_gap_m
+        );
+        outln!("{:>14} {:>14} {:>10}", "re (1/s)", "im (rad/s)", "Hz");
+        for m in r.modes.iter().filter(|m| m.im >= 0.0).take(12) {
+            outln!("{:>14.3} {:>14.3} {:>10.2}", m.re, m.im, m.hz);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Lays a `--state` file (docs/MODEL.md) over the hover state `x`.
+fn read_state(path: &Path, n: usize, x: &mut PairState) -> Result<()> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let s: StateIn = serde_json::from_str(&text).with_context(|| path.display().to_string())?;
+    for (i, u) in [s.leader, s.follower].iter().enumerate() {
+        anyhow::ensure!(
+            u.q.len() == n,
+            "{}: q has {} values for {n} joints",
+            path.display(),
+            u.q.len()
+        );
+        anyhow::ensure!(
+            u.nu.is_empty() || u.nu.len() == 6 + n,
+            "{}: nu has {} values, expected {}",
+            path.display(),
+            u.nu.len(),
+            6 + n
+        );
+        let all = u.position.iter().chain(&u.rpy).chain(&u.q).chain(&u.nu);
+        anyhow::ensure!(
+            all.clone().all(|v| v.is_finite()),
+            "{}: non-finite value",
+            path.display()
+        );
+        let r = UnitQuaternion::from_euler_angles(u.rpy[0], u.rpy[1], u.rpy[2]);
+        UamView::set_pose(x, i, &Vector3::from(u.position), &r, &u.q);
+        let mut nu = VecV::zeros();
+        for (k, v) in u.nu.iter().enumerate() {
+            nu[k] = *v;
+        }
+        UamView::set_nu(x, i, &nu);
+    }
+    Ok(())
+}
+
+/// The model at state `x`: mass matrix, bias, gravity, input matrix and gripper Jacobian of
+/// each UAM, with the resolved parameters.
+fn at_state(p: &Params, pair: &PairModel, x: &PairState, json: bool) -> Result<ExitCode> {
     let n = p.n_joints();
-    if let Some(path) = &a.state {
-        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-        let s: StateIn = serde_json::from_str(&text).with_context(|| path.display().to_string())?;
-        for (i, u) in [s.leader, s.follower].iter().enumerate() {
-            anyhow::ensure!(
-                u.q.len() == n,
-                "{}: q has {} values for {n} joints",
-                path.display(),
-                u.q.len()
-            );
-            anyhow::ensure!(
-                u.nu.is_empty() || u.nu.len() == 6 + n,
-                "{}: nu has {} values, expected {}",
-                path.display(),
-                u.nu.len(),
-                6 + n
-            );
-            let all = u.position.iter().chain(&u.rpy).chain(&u.q).chain(&u.nu);
-            anyhow::ensure!(
-                all.clone().all(|v| v.is_finite()),
-                "{}: non-finite value",
-                path.display()
-            );
-            let r = UnitQuaternion::from_euler_angles(u.rpy[0], u.rpy[1], u.rpy[2]);
-            UamView::set_pose(&mut x, i, &Vector3::from(u.position), &r, &u.q);
-            let mut nu = VecV::zeros();
-            for (k, v) in u.nu.iter().enumerate() {
-                nu[k] = *v;
-            }
-            UamView::set_nu(&mut x, i, &nu);
-        }
-    }
-    let mut data = PairData::new(&pair);
+    let mut data = PairData::new(pair);
     let mut out = serde_json::Map::new();
-    out.insert("params".into(), serde_json::to_value(&p)?);
+    out.insert("params".into(), serde_json::to_value(p)?);
     let nv = 6 + n;
     for (i, name) in ["leader", "follower"].iter().enumerate() {
         let m = &pair.uam[i];
@@ -214,12 +230,12 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
         kinematics(
             m,
             d,
-            &UamView::position(&x, i),
-            &UamView::attitude(&x, i),
-            &UamView::joints(&x, i),
+            &UamView::position(x, i),
+            &UamView::attitude(x, i),
+            &UamView::joints(x, i),
         );
         crba(m, d);
-        let h = bias(m, d, &UamView::nu(&x, i));
+        let h = bias(m, d, &UamView::nu(x, i));
         let g = gravity(m, d);
         gripper_jacobian(m, d);
         input_matrix(m, d);
@@ -239,7 +255,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
             }),
         );
     }
-    if a.json {
+    if json {
         outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::Value::Object(out))?

@@ -68,152 +68,186 @@ pub(super) fn compare_title(runs: &[Run]) -> String {
     }
 }
 
+/// The x-axis label of every time plot.
+const XL: &str = "time (s)";
+
+/// Every overlay of several runs: tracking, errors, object forces, rotors, the 3D paths.
 pub(super) fn plot_compare(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
-    let title = compare_title(runs);
-    let diverged: Vec<bool> = runs
-        .iter()
-        .map(|r| {
-            r.summary
-                .as_ref()
-                .and_then(|s| s.get("diverged"))
-                .and_then(|d| d.as_bool())
-                == Some(true)
-        })
-        .collect();
-    let labels: Vec<String> = run_labels(runs)
-        .into_iter()
-        .zip(&diverged)
-        .map(|(l, &d)| {
-            if d {
-                format!("{l} (diverged, clipped)")
-            } else {
-                l
-            }
-        })
-        .collect();
-    let xl = "time (s)";
-    let color = |k: usize| PALETTE[k % PALETTE.len()];
-    // The reference is drawn once, from the longest run that did not diverge (a diverged
-    // run stops early).
-    let reference_run = runs
-        .iter()
-        .zip(&diverged)
-        .filter(|(_, &d)| !d)
-        .map(|(r, _)| r)
-        .max_by_key(|r| r.traj.len())
-        .unwrap_or(&runs[0]);
-    // One run's line in an overlay.
-    let rs = |k: usize, x, y| Series::solid(labels[k].clone(), x, y, color(k)).clipped(diverged[k]);
-    let mut written = Vec::new();
-
-    // Tracking: leader (with the reference) and follower responses.
-    let mut panels = Vec::new();
-    for (axis, unit) in [("x", "m"), ("y", "m"), ("z", "m"), ("yaw", "deg")] {
-        for (p, who) in SIDES {
-            let mut panel = Panel::new(format!("{who} {axis}"), format!("{axis} ({unit})"));
-            let conv = |v: &[f64]| if axis == "yaw" { deg(v) } else { v.to_vec() };
-            if p == "l_" {
-                let r0 = &reference_run.traj;
-                panel = panel.with(Series::dashed(
-                    "reference",
-                    r0.col("t")?,
-                    conv(r0.col(&format!("l_{axis}r"))?),
-                    BLACK,
-                ));
-            }
-            for (k, r) in runs.iter().enumerate() {
-                panel = panel.with(rs(
-                    k,
-                    r.traj.col("t")?,
-                    conv(r.traj.col(&format!("{p}{axis}"))?),
-                ));
-            }
-            panels.push(panel);
-        }
-    }
-    let path = out.join("compare_tracking.png");
-    written.push(figure(
-        &path,
-        (1600, 1400),
-        &format!("{title}: tracking"),
-        (4, 2),
-        &panels,
-        xl,
-    )?);
-
-    // Errors: leader tracking error and formation stretch.
-    let mut e_l = Panel::new("leader position error ‖p_l − p_l,ref‖", "error (m)");
-    let mut e_f = Panel::new(
-        "formation: UAV separation change ‖p_f − p_l‖ − d₀",
-        "change (m)",
-    );
-    let mut fi = Panel::new("internal force in the beam (tension positive)", "force (N)");
-    let mut fs = Panel::new("force sum error (F_z^l + F_z^f) − expected", "force (N)");
-    for (k, r) in runs.iter().enumerate() {
-        let tr = &r.traj;
-        let t = tr.col("t")?;
-        e_l = e_l.with(rs(k, t, position_error(tr, "l_")?));
-        e_f = e_f.with(rs(k, t, separation_change(tr)?));
-        fi = fi.with(rs(k, t, tr.col("internal_force")?.to_vec()));
-        let s = tr.col("force_sum_z")?;
-        let e = tr.col("force_sum_expected_z")?;
-        fs = fs.with(rs(k, t, s.iter().zip(e).map(|(a, b)| a - b).collect()));
-    }
-    let path = out.join("compare_errors.png");
-    written.push(figure(
-        &path,
-        (1200, 900),
-        &format!("{title}: errors"),
-        (2, 1),
-        &[e_l, e_f],
-        xl,
-    )?);
-    let path = out.join("compare_forces.png");
-    written.push(figure(
-        &path,
-        (1200, 900),
-        &format!("{title}: object forces"),
-        (2, 1),
-        &[fi, fs],
-        xl,
-    )?);
-
-    // Rotors: the fastest rotor per period, with each run's saturation share in the legend.
-    let mut panels = Vec::new();
-    for (p, who) in SIDES {
-        let mut panel = Panel::new(format!("{who}: fastest rotor"), "rotor speed (rad/s)");
-        for (k, r) in runs.iter().enumerate() {
-            let tr = &r.traj;
-            let sat = fraction_set(tr.col(&format!("{p}sat"))?);
-            panel = panel.with(
-                Series::solid(
-                    format!("{} (limited {:.1}%)", labels[k], 100.0 * sat),
-                    tr.col("t")?,
-                    max_rotor(tr, p)?,
-                    color(k),
-                )
-                .clipped(diverged[k]),
-            );
-        }
-        panels.push(panel);
-    }
-    let path = out.join("compare_rotors.png");
-    written.push(figure(
-        &path,
-        (1200, 900),
-        &format!("{title}: rotor speeds"),
-        (2, 1),
-        &panels,
-        xl,
-    )?);
-
+    let o = Overlay::new(runs);
+    let mut written = vec![o.tracking(out)?];
+    written.extend(o.errors_and_forces(out)?);
+    written.push(o.rotors(out)?);
     let refs: Vec<&Run> = runs.iter().collect();
     written.push(path3d(
         &refs,
         &out.join("compare_path3d.png"),
-        &format!("{title}: 3D paths"),
+        &format!("{}: 3D paths", o.title),
     )?);
     Ok(written)
+}
+
+/// The runs of an overlay with their legend labels and which diverged.
+struct Overlay<'a> {
+    runs: &'a [Run],
+    title: String,
+    labels: Vec<String>,
+    diverged: Vec<bool>,
+    /// The reference is drawn once, from the longest run that did not diverge (a diverged
+    /// run stops early).
+    reference_run: &'a Run,
+}
+
+impl<'a> Overlay<'a> {
+    fn new(runs: &'a [Run]) -> Self {
+        let diverged: Vec<bool> = runs
+            .iter()
+            .map(|r| {
+                r.summary
+                    .as_ref()
+                    .and_then(|s| s.get("diverged"))
+                    .and_then(|d| d.as_bool())
+                    == Some(true)
+            })
+            .collect();
+        let labels = run_labels(runs)
+            .into_iter()
+            .zip(&diverged)
+            .map(|(l, &d)| {
+                if d {
+                    format!("{l} (diverged, clipped)")
+                } else {
+                    l
+                }
+            })
+            .collect();
+        let reference_run = runs
+            .iter()
+            .zip(&diverged)
+            .filter(|(_, &d)| !d)
+            .map(|(r, _)| r)
+            .max_by_key(|r| r.traj.len())
+            .unwrap_or(&runs[0]);
+        Overlay {
+            runs,
+            title: compare_title(runs),
+            labels,
+            diverged,
+            reference_run,
+        }
+    }
+
+    fn color(k: usize) -> RGBColor {
+        PALETTE[k % PALETTE.len()]
+    }
+
+    /// Run `k`'s line in an overlay.
+    fn series<'b>(&self, k: usize, x: &'b [f64], y: Vec<f64>) -> Series<'b> {
+        Series::solid(self.labels[k].clone(), x, y, Self::color(k)).clipped(self.diverged[k])
+    }
+
+    /// Tracking: leader (with the reference) and follower responses.
+    fn tracking(&self, out: &Path) -> Result<PathBuf> {
+        let mut panels = Vec::new();
+        for (axis, unit) in [("x", "m"), ("y", "m"), ("z", "m"), ("yaw", "deg")] {
+            for (p, who) in SIDES {
+                let mut panel = Panel::new(format!("{who} {axis}"), format!("{axis} ({unit})"));
+                let conv = |v: &[f64]| if axis == "yaw" { deg(v) } else { v.to_vec() };
+                if p == "l_" {
+                    let r0 = &self.reference_run.traj;
+                    panel = panel.with(Series::dashed(
+                        "reference",
+                        r0.col("t")?,
+                        conv(r0.col(&format!("l_{axis}r"))?),
+                        BLACK,
+                    ));
+                }
+                for (k, r) in self.runs.iter().enumerate() {
+                    panel = panel.with(self.series(
+                        k,
+                        r.traj.col("t")?,
+                        conv(r.traj.col(&format!("{p}{axis}"))?),
+                    ));
+                }
+                panels.push(panel);
+            }
+        }
+        figure(
+            &out.join("compare_tracking.png"),
+            (1600, 1400),
+            &format!("{}: tracking", self.title),
+            (4, 2),
+            &panels,
+            XL,
+        )
+    }
+
+    /// Errors (leader tracking error, formation stretch) and the object's forces.
+    fn errors_and_forces(&self, out: &Path) -> Result<[PathBuf; 2]> {
+        let mut e_l = Panel::new("leader position error ‖p_l − p_l,ref‖", "error (m)");
+        let mut e_f = Panel::new(
+            "formation: UAV separation change ‖p_f − p_l‖ − d₀",
+            "change (m)",
+        );
+        let mut fi = Panel::new("internal force in the beam (tension positive)", "force (N)");
+        let mut fs = Panel::new("force sum error (F_z^l + F_z^f) − expected", "force (N)");
+        for (k, r) in self.runs.iter().enumerate() {
+            let tr = &r.traj;
+            let t = tr.col("t")?;
+            e_l = e_l.with(self.series(k, t, position_error(tr, "l_")?));
+            e_f = e_f.with(self.series(k, t, separation_change(tr)?));
+            fi = fi.with(self.series(k, t, tr.col("internal_force")?.to_vec()));
+            let s = tr.col("force_sum_z")?;
+            let e = tr.col("force_sum_expected_z")?;
+            fs = fs.with(self.series(k, t, s.iter().zip(e).map(|(a, b)| a - b).collect()));
+        }
+        let errors = figure(
+            &out.join("compare_errors.png"),
+            (1200, 900),
+            &format!("{}: errors", self.title),
+            (2, 1),
+            &[e_l, e_f],
+            XL,
+        )?;
+        let forces = figure(
+            &out.join("compare_forces.png"),
+            (1200, 900),
+            &format!("{}: object forces", self.title),
+            (2, 1),
+            &[fi, fs],
+            XL,
+        )?;
+        Ok([errors, forces])
+    }
+
+    /// Rotors: the fastest rotor per period, with each run's saturation share in the legend.
+    fn rotors(&self, out: &Path) -> Result<PathBuf> {
+        let mut panels = Vec::new();
+        for (p, who) in SIDES {
+            let mut panel = Panel::new(format!("{who}: fastest rotor"), "rotor speed (rad/s)");
+            for (k, r) in self.runs.iter().enumerate() {
+                let tr = &r.traj;
+                let sat = fraction_set(tr.col(&format!("{p}sat"))?);
+                panel = panel.with(
+                    Series::solid(
+                        format!("{} (limited {:.1}%)", self.labels[k], 100.0 * sat),
+                        tr.col("t")?,
+                        max_rotor(tr, p)?,
+                        Self::color(k),
+                    )
+                    .clipped(self.diverged[k]),
+                );
+            }
+            panels.push(panel);
+        }
+        figure(
+            &out.join("compare_rotors.png"),
+            (1200, 900),
+            &format!("{}: rotor speeds", self.title),
+            (2, 1),
+            &panels,
+            XL,
+        )
+    }
 }
 
 #[cfg(test)]

@@ -69,66 +69,80 @@ pub(super) fn max_rotor(tr: &Trajectory, p: &str) -> Result<Vec<f64>> {
 // ---------------------------------------------------------------------------------------------
 // One run
 
+/// The x-axis label of every time plot.
+const XL: &str = "time (s)";
+
+/// Every figure of one run: tracking per UAM, the 3D path, the gripper wrench, the object,
+/// the rotors and the joints.
 pub(super) fn plot_single(run: &Run, out: &Path) -> Result<Vec<PathBuf>> {
     let tr = &run.traj;
-    let t = tr.col("t")?;
     let title = run.title();
-    let xl = "time (s)";
     let mut written = Vec::new();
-
-    // Figs. 7/8: reference vs response per axis.
     for (p, who) in SIDES {
-        let mut panels = Vec::new();
-        for (axis, unit) in [("x", "m"), ("y", "m"), ("z", "m")] {
-            panels.push(
-                Panel::new(format!("{who} {axis}"), format!("{axis} ({unit})"))
-                    .with(Series::dashed(
-                        "reference",
-                        t,
-                        tr.col(&format!("{p}{axis}r"))?.to_vec(),
-                        BLACK,
-                    ))
-                    .with(Series::solid(
-                        "response",
-                        t,
-                        tr.col(&format!("{p}{axis}"))?.to_vec(),
-                        BLUE_T,
-                    )),
-            );
-        }
-        panels.push(
-            Panel::new(format!("{who} yaw"), "yaw (deg)")
-                .with(Series::dashed(
-                    "reference",
-                    t,
-                    deg(tr.col(&format!("{p}yawr"))?),
-                    BLACK,
-                ))
-                .with(Series::solid(
-                    "response",
-                    t,
-                    deg(tr.col(&format!("{p}yaw"))?),
-                    BLUE_T,
-                )),
-        );
-        let path = out.join(format!("tracking_{who}.png"));
-        written.push(figure(
-            &path,
-            (1200, 1300),
-            &format!("{title}: {who} reference vs response"),
-            (4, 1),
-            &panels,
-            xl,
-        )?);
+        written.push(tracking(tr, &title, out, p, who)?);
     }
-
     written.push(path3d(
         &[run],
         &out.join("path3d.png"),
         &format!("{title}: 3D path of both UAMs"),
     )?);
+    written.push(wrench(tr, &title, out)?);
+    written.push(object(tr, &title, out)?);
+    written.push(rotors(tr, &title, out)?);
+    written.push(joints(tr, &title, out)?);
+    Ok(written)
+}
 
-    // Figs. 10/11: gripper wrench (force on the gripper by the object, world frame).
+/// Figs. 7/8: reference vs response per axis.
+fn tracking(tr: &Trajectory, title: &str, out: &Path, p: &str, who: &str) -> Result<PathBuf> {
+    let t = tr.col("t")?;
+    let mut panels = Vec::new();
+    for (axis, unit) in [("x", "m"), ("y", "m"), ("z", "m")] {
+        panels.push(
+            Panel::new(format!("{who} {axis}"), format!("{axis} ({unit})"))
+                .with(Series::dashed(
+                    "reference",
+                    t,
+                    tr.col(&format!("{p}{axis}r"))?.to_vec(),
+                    BLACK,
+                ))
+                .with(Series::solid(
+                    "response",
+                    t,
+                    tr.col(&format!("{p}{axis}"))?.to_vec(),
+                    BLUE_T,
+                )),
+        );
+    }
+    panels.push(
+        Panel::new(format!("{who} yaw"), "yaw (deg)")
+            .with(Series::dashed(
+                "reference",
+                t,
+                deg(tr.col(&format!("{p}yawr"))?),
+                BLACK,
+            ))
+            .with(Series::solid(
+                "response",
+                t,
+                deg(tr.col(&format!("{p}yaw"))?),
+                BLUE_T,
+            )),
+    );
+    let path = out.join(format!("tracking_{who}.png"));
+    figure(
+        &path,
+        (1200, 1300),
+        &format!("{title}: {who} reference vs response"),
+        (4, 1),
+        &panels,
+        XL,
+    )
+}
+
+/// Figs. 10/11: gripper wrench (force on the gripper by the object, world frame).
+fn wrench(tr: &Trajectory, title: &str, out: &Path) -> Result<PathBuf> {
+    let t = tr.col("t")?;
     let mut panels = Vec::new();
     for (kind, comps, unit, name) in [
         ("f", ["fx", "fy", "fz"], "N", "force"),
@@ -148,16 +162,19 @@ pub(super) fn plot_single(run: &Run, out: &Path) -> Result<Vec<PathBuf>> {
         }
     }
     let path = out.join("wrench.png");
-    written.push(figure(
+    figure(
         &path,
         (1500, 1000),
         &format!("{title}: wrench on the grippers by the object (world)"),
         (2, 2),
         &panels,
-        xl,
-    )?);
+        XL,
+    )
+}
 
-    // Object: Fig. 11's force-sum check, internal force, formation stretch.
+/// Object: Fig. 11's force-sum check, internal force, formation stretch.
+fn object(tr: &Trajectory, title: &str, out: &Path) -> Result<PathBuf> {
+    let t = tr.col("t")?;
     let panels = vec![
         Panel::new("force sum check: F_z^l + F_z^f", "force (N)")
             .with(Series::solid(
@@ -192,16 +209,19 @@ pub(super) fn plot_single(run: &Run, out: &Path) -> Result<Vec<PathBuf>> {
         )),
     ];
     let path = out.join("object.png");
-    written.push(figure(
+    figure(
         &path,
         (1200, 1100),
         &format!("{title}: object forces and formation"),
         (3, 1),
         &panels,
-        xl,
-    )?);
+        XL,
+    )
+}
 
-    // Rotor speeds with mixer saturation and failsafe shaded.
+/// Rotor speeds with mixer saturation and failsafe shaded.
+fn rotors(tr: &Trajectory, title: &str, out: &Path) -> Result<PathBuf> {
+    let t = tr.col("t")?;
     let mut panels = Vec::new();
     for (p, who) in SIDES {
         let sat = tr.col(&format!("{p}sat"))?;
@@ -235,16 +255,19 @@ pub(super) fn plot_single(run: &Run, out: &Path) -> Result<Vec<PathBuf>> {
         panels.push(panel);
     }
     let path = out.join("rotors.png");
-    written.push(figure(
+    figure(
         &path,
         (1200, 900),
         &format!("{title}: rotor speeds"),
         (2, 1),
         &panels,
-        xl,
-    )?);
+        XL,
+    )
+}
 
-    // Joint angles.
+/// Joint angles.
+fn joints(tr: &Trajectory, title: &str, out: &Path) -> Result<PathBuf> {
+    let t = tr.col("t")?;
     let mut panels = Vec::new();
     for (p, who) in SIDES {
         let mut panel = Panel::new(format!("{who} arm joints"), "joint angle (deg)");
@@ -259,14 +282,12 @@ pub(super) fn plot_single(run: &Run, out: &Path) -> Result<Vec<PathBuf>> {
         panels.push(panel);
     }
     let path = out.join("joints.png");
-    written.push(figure(
+    figure(
         &path,
         (1200, 900),
         &format!("{title}: arm joint angles"),
         (2, 1),
         &panels,
-        xl,
-    )?);
-
-    Ok(written)
+        XL,
+    )
 }

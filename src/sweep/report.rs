@@ -211,6 +211,13 @@ pub fn write(
     Ok(verdict)
 }
 
+/// A plotted outcome: (label, value of a run, limit), both in display units.
+type Metric = (&'static str, fn(&Outcome) -> f64, f64);
+
+fn pe(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("plotting failed: {e}")
+}
+
 /// The outcome against the most influential parameters, one column each: formation RMS (mm,
 /// top) and mixer-limited periods (%, bottom), each with its limit dashed; successes green,
 /// failures red, diverged runs at the top edge.
@@ -221,14 +228,9 @@ fn figure(
     influence: &[(String, f64)],
 ) -> Result<()> {
     crate::figures::ensure_font()?;
-    let pe = |e: String| anyhow::anyhow!("plotting failed: {e}");
     let root = BitMapBackend::new(path, (600 * top.len() as u32, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| pe(e.to_string()))?;
+    root.fill(&WHITE).map_err(pe)?;
     let panels = root.split_evenly((2, top.len()));
-    let green = RGBColor(44, 160, 44);
-    let red = RGBColor(214, 39, 40);
-    // (label, value of a run, limit), both in display units.
-    type Metric = (&'static str, fn(&Outcome) -> f64, f64);
     let metrics: [Metric; 2] = [
         (
             "formation RMS, mm",
@@ -241,7 +243,8 @@ fn figure(
             MAX_SATURATION * 100.0,
         ),
     ];
-    for (row, (label, value, limit)) in metrics.iter().enumerate() {
+    for (row, metric) in metrics.iter().enumerate() {
+        let (_, value, limit) = *metric;
         let ymax = o
             .iter()
             .filter(|r| !r.diverged)
@@ -250,93 +253,109 @@ fn figure(
             .fold(limit * 1.5, f64::max)
             * 1.1;
         for (col, (i, name)) in top.iter().enumerate() {
-            let panel = &panels[row * top.len() + col];
-            let xs: Vec<f64> = o
-                .iter()
-                .map(|r| r.values[*i])
-                .filter(|v| v.is_finite())
-                .collect();
-            let (x0, x1) = xs
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-                    (a.min(v), b.max(v))
-                });
-            let pad = ((x1 - x0) * 0.05).max(1e-9);
             let rho = influence
                 .iter()
                 .find(|(c, _)| c == name)
                 .map_or(0.0, |x| x.1);
-            let mut chart = ChartBuilder::on(panel)
-                .caption(
-                    format!("{name} (Spearman ρ = {rho:.2})"),
-                    ("sans-serif", 18),
-                )
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(x0 - pad..x1 + pad, 0.0..ymax)
-                .map_err(|e| pe(e.to_string()))?;
-            chart
-                .configure_mesh()
-                .light_line_style(TRANSPARENT)
-                .x_desc(name.as_str())
-                .y_desc(*label)
-                .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(|e| pe(e.to_string()))?;
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(x0 - pad, *limit), (x1 + pad, *limit)],
-                    6,
-                    4,
-                    BLACK.stroke_width(1),
-                ))
-                .map_err(|e| pe(e.to_string()))?
-                .label("limit")
-                .legend(|(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], BLACK));
-            let pts = |ok: bool| {
-                o.iter()
-                    .filter(move |r| r.success == ok)
-                    .map(|r| {
-                        let v = value(r);
-                        let y = if r.diverged || !v.is_finite() {
-                            ymax * 0.98
-                        } else {
-                            v.min(ymax * 0.98)
-                        };
-                        (r.values[*i], y)
-                    })
-                    .collect::<Vec<_>>()
-            };
-            chart
-                .draw_series(
-                    pts(true)
-                        .into_iter()
-                        .map(|p| Circle::new(p, 3, green.filled())),
-                )
-                .map_err(|e| pe(e.to_string()))?
-                .label("success")
-                .legend(move |(x, y)| Circle::new((x, y), 3, green.filled()));
-            chart
-                .draw_series(
-                    pts(false)
-                        .into_iter()
-                        .map(|p| Cross::new(p, 4, red.stroke_width(2))),
-                )
-                .map_err(|e| pe(e.to_string()))?
-                .label("failure (diverged: top edge)")
-                .legend(move |(x, y)| Cross::new((x, y), 4, red.stroke_width(2)));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 13))
-                .draw()
-                .map_err(|e| pe(e.to_string()))?;
+            let area = &panels[row * top.len() + col];
+            panel(area, o, (*i, name), rho, metric, ymax)?;
         }
     }
-    root.present().map_err(|e| pe(e.to_string()))?;
+    root.present().map_err(pe)?;
+    Ok(())
+}
+
+/// One panel: `metric` of every run against parameter column `i` (`name`, its rank
+/// correlation `rho`), up to `ymax`.
+fn panel(
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    o: &[Outcome],
+    (i, name): (usize, &str),
+    rho: f64,
+    &(label, value, limit): &Metric,
+    ymax: f64,
+) -> Result<()> {
+    let green = RGBColor(44, 160, 44);
+    let red = RGBColor(214, 39, 40);
+    let xs: Vec<f64> = o
+        .iter()
+        .map(|r| r.values[i])
+        .filter(|v| v.is_finite())
+        .collect();
+    let (x0, x1) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let pad = ((x1 - x0) * 0.05).max(1e-9);
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!("{name} (Spearman ρ = {rho:.2})"),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0 - pad..x1 + pad, 0.0..ymax)
+        .map_err(pe)?;
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .x_desc(name)
+        .y_desc(label)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(pe)?;
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(x0 - pad, limit), (x1 + pad, limit)],
+            6,
+            4,
+            BLACK.stroke_width(1),
+        ))
+        .map_err(pe)?
+        .label("limit")
+        .legend(|(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], BLACK));
+    let pts = |ok: bool| {
+        o.iter()
+            .filter(move |r| r.success == ok)
+            .map(|r| {
+                let v = value(r);
+                let y = if r.diverged || !v.is_finite() {
+                    ymax * 0.98
+                } else {
+                    v.min(ymax * 0.98)
+                };
+                (r.values[i], y)
+            })
+            .collect::<Vec<_>>()
+    };
+    chart
+        .draw_series(
+            pts(true)
+                .into_iter()
+                .map(|p| Circle::new(p, 3, green.filled())),
+        )
+        .map_err(pe)?
+        .label("success")
+        .legend(move |(x, y)| Circle::new((x, y), 3, green.filled()));
+    chart
+        .draw_series(
+            pts(false)
+                .into_iter()
+                .map(|p| Cross::new(p, 4, red.stroke_width(2))),
+        )
+        .map_err(pe)?
+        .label("failure (diverged: top edge)")
+        .legend(move |(x, y)| Cross::new((x, y), 4, red.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(pe)?;
     Ok(())
 }
 

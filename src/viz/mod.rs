@@ -3,6 +3,7 @@
 //! ([`crate::mcap_log`]) and the live WebSocket view ([`live`]).
 
 mod channels;
+mod entities;
 pub mod live;
 pub mod messages;
 mod row;

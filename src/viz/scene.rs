@@ -4,13 +4,10 @@
 //! as a box, the gripper wrenches as arrows). The entities sit in their own frames, so the
 //! transforms move them; only the rotor colours and the wrench arrows change with the data.
 
-use foxglove::messages::{
-    ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, Duration, FrameTransform,
-    FrameTransforms, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive,
-    Timestamp, Vector3 as FgVec3,
-};
+use foxglove::messages::{FrameTransform, FrameTransforms, SceneUpdate, Timestamp};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
+use super::entities::{align, beam, body, gripper, link, quat, rotors, v3, wrench};
 use super::row::Sample;
 use uam_model::params::Params;
 use uam_model::{kinematics, UamData, UamModel, MAX_JOINTS};
@@ -49,65 +46,6 @@ pub struct SceneBuilder {
     has_beam: bool,
     /// Cylinder of each link in its own frame: from the joint to the next joint (or the tool).
     link_ends: [Vector3<f64>; MAX_JOINTS],
-}
-
-fn v3(v: &Vector3<f64>) -> FgVec3 {
-    FgVec3 {
-        x: v.x,
-        y: v.y,
-        z: v.z,
-    }
-}
-
-fn quat(q: &UnitQuaternion<f64>) -> Quaternion {
-    Quaternion {
-        x: q.i,
-        y: q.j,
-        z: q.k,
-        w: q.w,
-    }
-}
-
-fn pose(p: Vector3<f64>, q: UnitQuaternion<f64>) -> Option<Pose> {
-    Some(Pose {
-        position: Some(v3(&p)),
-        orientation: Some(quat(&q)),
-    })
-}
-
-fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
-    Some(Color { r, g, b, a })
-}
-
-/// The rotation taking `from` onto `to` (unit or not); identity for a zero vector.
-fn align(from: Vector3<f64>, to: Vector3<f64>) -> UnitQuaternion<f64> {
-    if to.norm() < 1e-12 {
-        return UnitQuaternion::identity();
-    }
-    UnitQuaternion::rotation_between(&from, &to).unwrap_or_else(|| {
-        // Antiparallel: half a turn about any axis normal to `from`.
-        let n = from
-            .cross(&Vector3::x())
-            .try_normalize(1e-9)
-            .unwrap_or(Vector3::y());
-        UnitQuaternion::from_axis_angle(&Unit::new_normalize(n), std::f64::consts::PI)
-    })
-}
-
-/// A cylinder from `a` to `b` in the entity's frame.
-fn rod(a: Vector3<f64>, b: Vector3<f64>, diameter: f64, color: Option<Color>) -> CylinderPrimitive {
-    let d = b - a;
-    CylinderPrimitive {
-        pose: pose((a + b) / 2.0, align(Vector3::z(), d)),
-        size: Some(FgVec3 {
-            x: diameter,
-            y: diameter,
-            z: d.norm(),
-        }),
-        bottom_scale: 1.0,
-        top_scale: 1.0,
-        color,
-    }
 }
 
 /// Rotor k's position in the body frame (plus configuration): with eq. (24),
@@ -226,144 +164,22 @@ impl SceneBuilder {
 
     /// The drawing at `ns`: each entity replaces the one of the same id.
     pub fn scene(&mut self, s: &Sample, ns: u64) -> SceneUpdate {
-        let n = self.model.n;
         let arm = self.model.arm_length;
         let mut entities = Vec::new();
-        let entity = |frame: &str, id: &str| SceneEntity {
-            timestamp: stamp(ns),
-            frame_id: frame.to_string(),
-            id: id.to_string(),
-            lifetime: Some(Duration::new(0, 0)),
-            frame_locked: true,
-            ..SceneEntity::default()
-        };
         for (i, name) in UAMS.iter().enumerate() {
-            let [r, g, b] = UAM_COLOR[i];
             let u = &s.sides[i];
-            // Body: a flat box, two crossed arms, a rotor disc at each tip whose colour goes
-            // from grey (stopped) to the UAM's colour (at the speed limit).
-            let mut body = entity(name, &format!("{name}/body"));
-            body.cubes.push(CubePrimitive {
-                pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
-                size: Some(FgVec3 {
-                    x: 0.3 * arm,
-                    y: 0.3 * arm,
-                    z: 0.06,
-                }),
-                color: rgba(r, g, b, 1.0),
-            });
-            for k in [0, 1] {
-                body.cylinders.push(rod(
-                    rotor_position(k, arm),
-                    rotor_position(k + 2, arm),
-                    0.015,
-                    rgba(0.2, 0.2, 0.2, 1.0),
-                ));
+            let max = self.model.max_rotor_speed;
+            entities.push(body(ns, name, UAM_COLOR[i], arm));
+            entities.push(rotors(ns, name, UAM_COLOR[i], arm, &u.rotors, max));
+            for (k, end) in self.link_ends[..self.model.n].iter().enumerate() {
+                entities.push(link(ns, name, k, *end));
             }
-            entities.push(body);
-            let mut rotors = entity(name, &format!("{name}/rotors"));
-            for k in 0..4 {
-                let c = rotor_position(k, arm);
-                let f = (u.rotors[k] / self.model.max_rotor_speed).clamp(0.0, 1.0);
-                let mix = |x: f64| 0.6 * (1.0 - f) + x * f;
-                rotors.cylinders.push(CylinderPrimitive {
-                    pose: pose(c + Vector3::new(0.0, 0.0, 0.03), UnitQuaternion::identity()),
-                    size: Some(FgVec3 {
-                        x: 0.8 * arm,
-                        y: 0.8 * arm,
-                        z: 0.01,
-                    }),
-                    bottom_scale: 1.0,
-                    top_scale: 1.0,
-                    color: rgba(mix(r), mix(g), mix(b), 0.6),
-                });
-            }
-            entities.push(rotors);
-            for k in 0..n {
-                let frame = format!("{name}/link{}", k + 1);
-                let mut link = entity(&frame, &frame);
-                link.cylinders.push(rod(
-                    Vector3::zeros(),
-                    self.link_ends[k],
-                    0.02,
-                    rgba(0.35, 0.35, 0.35, 1.0),
-                ));
-                link.spheres.push(SpherePrimitive {
-                    pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
-                    size: Some(FgVec3 {
-                        x: 0.035,
-                        y: 0.035,
-                        z: 0.035,
-                    }),
-                    color: rgba(0.1, 0.1, 0.1, 1.0),
-                });
-                entities.push(link);
-            }
-            let frame = format!("{name}/gripper");
-            let mut gripper = entity(&frame, &frame);
-            gripper.spheres.push(SpherePrimitive {
-                pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
-                size: Some(FgVec3 {
-                    x: 0.05,
-                    y: 0.05,
-                    z: 0.05,
-                }),
-                color: rgba(r, g, b, 1.0),
-            });
-            entities.push(gripper);
-            // The wrench on the gripper (world axes, at the gripper), arrows scaled in N and N m.
+            entities.push(gripper(ns, name, UAM_COLOR[i]));
             let at = self.gripper(s, i);
-            let mut wrench = entity("world", &format!("{name}/wrench"));
-            wrench.frame_locked = false;
-            for (v, scale, color, label) in [
-                (u.force, FORCE_SCALE_M_PER_N, rgba(0.85, 0.1, 0.1, 1.0), "N"),
-                (
-                    u.torque,
-                    TORQUE_SCALE_M_PER_NM,
-                    rgba(0.5, 0.1, 0.7, 1.0),
-                    "N m",
-                ),
-            ] {
-                let v = Vector3::from(v);
-                let len = v.norm() * scale;
-                if !len.is_finite() || len < 1e-4 {
-                    continue;
-                }
-                let head = (0.25 * len).min(0.06);
-                wrench.arrows.push(ArrowPrimitive {
-                    pose: pose(at, align(Vector3::x(), v)),
-                    shaft_length: (len - head).max(0.0),
-                    shaft_diameter: 0.012,
-                    head_length: head,
-                    head_diameter: 0.03,
-                    color,
-                });
-                if label == "N" {
-                    wrench.texts.push(TextPrimitive {
-                        pose: pose(at + v * scale, UnitQuaternion::identity()),
-                        billboard: true,
-                        font_size: 14.0,
-                        scale_invariant: true,
-                        color,
-                        text: format!("{:.1} {label}", v.norm()),
-                    });
-                }
-            }
-            entities.push(wrench);
+            entities.push(wrench(ns, name, at, u.force, u.torque));
         }
         if self.has_beam {
-            let mut beam = entity("beam", "beam");
-            let side = self.beam_section.max(0.02);
-            beam.cubes.push(CubePrimitive {
-                pose: pose(Vector3::zeros(), UnitQuaternion::identity()),
-                size: Some(FgVec3 {
-                    x: self.beam_length,
-                    y: side,
-                    z: side,
-                }),
-                color: rgba(0.55, 0.4, 0.25, 1.0),
-            });
-            entities.push(beam);
+            entities.push(beam(ns, self.beam_length, self.beam_section));
         }
         SceneUpdate {
             deletions: vec![],
