@@ -15,14 +15,20 @@
 //! makes the exit status non-zero (after soak.json is written); misses and failsafe entries
 //! are reported, not judged.
 
-use std::io::Write;
+use std::fs::File;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, ensure, Context, Result};
-use serde::Serialize;
 use uam_rt::Report;
+
+mod proc;
+mod report;
+
+use proc::{load_average, memory_kb, steal_seconds, Hogs};
+use report::{memory_of, Soak};
 
 const PROCESSES: [&str; 3] = ["uam-plant", "uam-leader", "uam-follower"];
 
@@ -58,148 +64,6 @@ pub struct Args {
     extra: Vec<String>,
 }
 
-/// One process's memory over the soak, kB.
-#[derive(Serialize, Debug)]
-struct Memory {
-    process: String,
-    pid: i32,
-    samples: usize,
-    /// Time of the baseline sample (the first at or after the warm-up), s since start.
-    baseline_at_s: f64,
-    baseline_rss_kb: u64,
-    last_rss_kb: u64,
-    max_rss_kb: u64,
-    /// last - baseline.
-    growth_kb: i64,
-    /// max after the warm-up - baseline.
-    peak_above_baseline_kb: i64,
-    hwm_at_baseline_kb: u64,
-    hwm_last_kb: u64,
-}
-
-#[derive(Serialize, Debug)]
-struct Soak {
-    duration_s: f64,
-    rate_hz: f64,
-    hogs: usize,
-    /// CPU seconds each hog used (it really competed for the cores).
-    hog_cpu_s: Vec<f64>,
-    log_every: Option<u64>,
-    /// Time the hypervisor took from each CPU during the run (/proc/stat steal), s: a VM's
-    /// host preemption, which no priority inside the guest can prevent.
-    steal_s: Vec<f64>,
-    /// 1-minute load average at the start and at the end (other work on the machine).
-    load_start: f64,
-    load_end: f64,
-    run_dir: PathBuf,
-    run_exit: String,
-    wall_s: f64,
-    deadline_checks: u64,
-    deadline_misses: u64,
-    misses_per_million: f64,
-    machine_stall: u64,
-    ours_late: u64,
-    ours_other: u64,
-    unclassified: u64,
-    ours: u64,
-    failsafe_entries_leader: u64,
-    failsafe_entries_follower: u64,
-    rows_dropped: u64,
-    warmup_s: f64,
-    sample_s: f64,
-    memory: Vec<Memory>,
-    memory_growth: bool,
-}
-
-/// Busy loops at normal priority, killed (by pid) when dropped.
-struct Hogs(Vec<Child>);
-
-impl Hogs {
-    fn start(n: usize) -> Result<Hogs> {
-        let mut hogs = Hogs(Vec::new());
-        for _ in 0..n {
-            let c = Command::new("sh")
-                .args(["-c", "while :; do :; done"])
-                .stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .context("starting a CPU hog (sh)")?;
-            hogs.0.push(c);
-        }
-        Ok(hogs)
-    }
-
-    fn cpu_s(&self) -> Vec<f64> {
-        self.0.iter().map(|c| cpu_seconds(c.id() as i32)).collect()
-    }
-}
-
-impl Drop for Hogs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-/// utime + stime of a process, s (0 if it is gone).
-fn cpu_seconds(pid: i32) -> f64 {
-    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-        return 0.0;
-    };
-    // Fields after the `(comm)`, which may contain spaces: state is field 3, utime 14, stime 15.
-    let Some(rest) = stat.rsplit_once(") ").map(|(_, r)| r) else {
-        return 0.0;
-    };
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-    (ticks(11) + ticks(12)) / hz
-}
-
-/// Steal time of each CPU so far (/proc/stat `cpuN` field 8), s.
-fn steal_seconds() -> Vec<f64> {
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-    std::fs::read_to_string("/proc/stat")
-        .unwrap_or_default()
-        .lines()
-        .filter(|l| l.starts_with("cpu") && !l.starts_with("cpu "))
-        .map(|l| {
-            l.split_whitespace()
-                .nth(8)
-                .and_then(|v| v.parse::<f64>().ok())
-                .unwrap_or(0.0)
-                / hz
-        })
-        .collect()
-}
-
-fn load_average() -> f64 {
-    std::fs::read_to_string("/proc/loadavg")
-        .ok()
-        .and_then(|t| t.split_whitespace().next()?.parse().ok())
-        .unwrap_or(f64::NAN)
-}
-
-/// (VmRSS, VmHWM) of a live process, kB.
-fn memory_kb(pid: i32) -> Option<(u64, u64)> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let field = |name: &str| -> Option<u64> {
-        status
-            .lines()
-            .find_map(|l| l.strip_prefix(name))?
-            .split_whitespace()
-            .next()?
-            .parse()
-            .ok()
-    };
-    Some((field("VmRSS:")?, field("VmHWM:")?))
-}
-
 /// The pid a process printed on its `ready` line in the run's log, once it has.
 fn ready_pid(run_dir: &Path, name: &str) -> Option<i32> {
     let text = std::fs::read_to_string(run_dir.join("logs").join(format!("{name}.log"))).ok()?;
@@ -225,28 +89,61 @@ fn json(path: &Path) -> Result<serde_json::Value> {
     serde_json::from_slice(&bytes).with_context(|| format!("parsing {}", path.display()))
 }
 
-/// Memory figures of one process from its samples `(t_s, rss, hwm)`.
-fn memory_of(name: &str, pid: i32, samples: &[(f64, u64, u64)], warmup: f64) -> Option<Memory> {
-    let base = samples.iter().position(|s| s.0 >= warmup)?;
-    let (t0, rss0, hwm0) = samples[base];
-    let &(_, last, hwm_last) = samples.last()?;
-    let max = samples[base..].iter().map(|s| s.1).max()?;
-    Some(Memory {
-        process: name.into(),
-        pid,
-        samples: samples.len(),
-        baseline_at_s: t0,
-        baseline_rss_kb: rss0,
-        last_rss_kb: last,
-        max_rss_kb: samples.iter().map(|s| s.1).max()?,
-        growth_kb: last as i64 - rss0 as i64,
-        peak_above_baseline_kb: max as i64 - rss0 as i64,
-        hwm_at_baseline_kb: hwm0,
-        hwm_last_kb: hwm_last,
-    })
-}
+/// Memory samples `(t_s, VmRSS kB, VmHWM kB)` of each process of [`PROCESSES`].
+type Samples = [Vec<(f64, u64, u64)>; 3];
 
 pub fn run(a: &Args) -> Result<()> {
+    check(a)?;
+    let (uam, log_every) = launcher(a)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let run_dir = a.out.join("run");
+    // Outputs of an earlier soak must never pass for this one's.
+    for f in ["latency.json", "summary.json", "processes.json"] {
+        let _ = std::fs::remove_file(run_dir.join(f));
+    }
+    let _ = std::fs::remove_dir_all(run_dir.join("logs"));
+    let rss_path = a.out.join("rss.csv");
+    let mut rss = rss_file(&rss_path)?;
+
+    let load_start = load_average();
+    let steal0 = steal_seconds();
+    let hogs = Hogs::start(a.hogs)?;
+    let mut child = start_run(a, &uam, &run_dir, log_every)?;
+    let t0 = Instant::now();
+    let (status, pids, samples) = watch(a, &mut child, &run_dir, &mut rss)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let hog_cpu_s = hogs.cpu_s();
+    drop(hogs);
+    let steal_s: Vec<f64> = steal_seconds()
+        .iter()
+        .zip(&steal0)
+        .map(|(b, a)| ((b - a) * 100.0).round() / 100.0)
+        .collect();
+    let load_end = load_average();
+    rss.flush()?;
+    ensure!(
+        status.success(),
+        "uam run failed ({status}): {}",
+        last_line(&a.out.join("run.stderr"))
+    );
+    let mut soak = results(a, &run_dir, &pids, &samples)?;
+    soak.hog_cpu_s = hog_cpu_s;
+    soak.log_every = log_every;
+    soak.steal_s = steal_s;
+    soak.load_start = load_start;
+    soak.load_end = load_end;
+    soak.run_exit = status.to_string();
+    soak.wall_s = wall_s;
+    let path = a.out.join("soak.json");
+    std::fs::write(&path, serde_json::to_vec_pretty(&soak)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    soak.print();
+    println!("wrote {} and {}", rss_path.display(), path.display());
+    soak.check_memory()
+}
+
+/// Bad flags are one line each, before anything starts.
+fn check(a: &Args) -> Result<()> {
     ensure!(
         a.duration.is_finite() && a.duration > 0.0,
         "--duration {}: must be positive",
@@ -270,6 +167,11 @@ pub fn run(a: &Args) -> Result<()> {
         a.duration
     );
     ensure!(a.log_every >= 1, "--log-every: 0 must be at least 1");
+    Ok(())
+}
+
+/// The launcher, and the `--log-every` to give it (`None` when it has no such flag).
+fn launcher(a: &Args) -> Result<(PathBuf, Option<u64>)> {
     let uam = match &a.uam {
         Some(p) => p.clone(),
         None => crate::exe_dir()?.join("uam"),
@@ -294,32 +196,28 @@ pub fn run(a: &Args) -> Result<()> {
             uam.display()
         );
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let run_dir = a.out.join("run");
-    // Outputs of an earlier soak must never pass for this one's.
-    for f in ["latency.json", "summary.json", "processes.json"] {
-        let _ = std::fs::remove_file(run_dir.join(f));
-    }
-    let _ = std::fs::remove_dir_all(run_dir.join("logs"));
-    let rss_path = a.out.join("rss.csv");
-    let mut rss = std::io::BufWriter::new(
-        std::fs::File::create(&rss_path)
-            .with_context(|| format!("creating {}", rss_path.display()))?,
-    );
+    Ok((uam, log_every))
+}
+
+/// `rss.csv` with its header.
+fn rss_file(path: &Path) -> Result<BufWriter<File>> {
+    let mut rss =
+        BufWriter::new(File::create(path).with_context(|| format!("creating {}", path.display()))?);
     write!(rss, "t_s")?;
     for p in PROCESSES {
         write!(rss, ",{p}_pid,{p}_vmrss_kb,{p}_vmhwm_kb")?;
     }
     writeln!(rss)?;
+    Ok(rss)
+}
 
-    let load_start = load_average();
-    let steal0 = steal_seconds();
-    let hogs = Hogs::start(a.hogs)?;
-    let log = std::fs::File::create(a.out.join("run.log"))
+/// `uam run --mode realtime --scenario hover` into `run_dir`, its output in the soak's folder.
+fn start_run(a: &Args, uam: &Path, run_dir: &Path, log_every: Option<u64>) -> Result<Child> {
+    let log = File::create(a.out.join("run.log"))
         .with_context(|| format!("creating {}/run.log", a.out.display()))?;
-    let err = std::fs::File::create(a.out.join("run.stderr"))
+    let err = File::create(a.out.join("run.stderr"))
         .with_context(|| format!("creating {}/run.stderr", a.out.display()))?;
-    let mut cmd = Command::new(&uam);
+    let mut cmd = Command::new(uam);
     cmd.args([
         "run",
         "--no-plot",
@@ -330,11 +228,11 @@ pub fn run(a: &Args) -> Result<()> {
     ])
     .args(["--rate", &a.rate.to_string()])
     .args(["--duration", &a.duration.to_string(), "--out"])
-    .arg(&run_dir);
+    .arg(run_dir);
     if let Some(n) = log_every {
         cmd.args(["--log-every", &n.to_string()]);
     }
-    let mut child = cmd
+    let child = cmd
         .args(&a.extra)
         .stdin(Stdio::null())
         .stdout(log)
@@ -348,18 +246,28 @@ pub fn run(a: &Args) -> Result<()> {
         a.hogs,
         run_dir.display()
     );
+    Ok(child)
+}
 
+/// Waits for the run, sampling the memory of its processes every `--sample` seconds once all
+/// three are up. Returns the run's exit, the processes' pids and their samples.
+fn watch(
+    a: &Args,
+    child: &mut Child,
+    run_dir: &Path,
+    rss: &mut impl Write,
+) -> Result<(ExitStatus, [Option<i32>; 3], Samples)> {
     let t0 = Instant::now();
     // A realtime run is duration x rate periods; cycles skipped under load stretch its wall
     // time (a first 30-minute soak beside builds skipped 13 %), so the bound is generous. On
     // the bound the launcher gets SIGTERM (it stops its processes and writes its report).
     let limit = Duration::from_secs_f64(a.duration * 2.0 + 120.0);
     let mut pids: [Option<i32>; 3] = [None; 3];
-    let mut samples: [Vec<(f64, u64, u64)>; 3] = Default::default();
+    let mut samples: Samples = Default::default();
     let mut next_sample = 0.0;
-    let status = loop {
+    loop {
         if let Some(s) = child.try_wait()? {
-            break s;
+            return Ok((s, pids, samples));
         }
         if t0.elapsed() > limit {
             // SAFETY: kill(2) on our own child, not yet reaped.
@@ -376,7 +284,7 @@ pub fn run(a: &Args) -> Result<()> {
         let t = t0.elapsed().as_secs_f64();
         for (i, p) in PROCESSES.iter().enumerate() {
             if pids[i].is_none() {
-                pids[i] = ready_pid(&run_dir, p);
+                pids[i] = ready_pid(run_dir, p);
             }
         }
         if t >= next_sample && pids.iter().all(Option::is_some) {
@@ -385,38 +293,38 @@ pub fn run(a: &Args) -> Result<()> {
             while next_sample <= t {
                 next_sample += a.sample;
             }
-            write!(rss, "{t:.1}")?;
-            for (i, pid) in pids.iter().enumerate() {
-                let pid = pid.unwrap_or(0);
-                match memory_kb(pid) {
-                    Some((r, h)) => {
-                        samples[i].push((t, r, h));
-                        write!(rss, ",{pid},{r},{h}")?;
-                    }
-                    None => write!(rss, ",{pid},,")?,
-                }
-            }
-            writeln!(rss)?;
-            rss.flush()?;
+            sample(t, &pids, &mut samples, rss)?;
         }
         std::thread::sleep(Duration::from_millis(100));
-    };
-    let wall_s = t0.elapsed().as_secs_f64();
-    let hog_cpu_s = hogs.cpu_s();
-    drop(hogs);
-    let steal_s: Vec<f64> = steal_seconds()
-        .iter()
-        .zip(&steal0)
-        .map(|(b, a)| ((b - a) * 100.0).round() / 100.0)
-        .collect();
-    let load_end = load_average();
-    rss.flush()?;
-    ensure!(
-        status.success(),
-        "uam run failed ({status}): {}",
-        last_line(&a.out.join("run.stderr"))
-    );
+    }
+}
 
+/// One row of `rss.csv`: each process's VmRSS and VmHWM now.
+fn sample(
+    t: f64,
+    pids: &[Option<i32>; 3],
+    samples: &mut Samples,
+    rss: &mut impl Write,
+) -> Result<()> {
+    write!(rss, "{t:.1}")?;
+    for (i, pid) in pids.iter().enumerate() {
+        let pid = pid.unwrap_or(0);
+        match memory_kb(pid) {
+            Some((r, h)) => {
+                samples[i].push((t, r, h));
+                write!(rss, ",{pid},{r},{h}")?;
+            }
+            None => write!(rss, ",{pid},,")?,
+        }
+    }
+    writeln!(rss)?;
+    rss.flush()?;
+    Ok(())
+}
+
+/// The run's figures (its latency.json, summary.json, processes.json) and the memory per
+/// process; the machine's figures and the run's exit are the caller's to fill in.
+fn results(a: &Args, run_dir: &Path, pids: &[Option<i32>; 3], samples: &Samples) -> Result<Soak> {
     let report: Report = serde_json::from_value(json(&run_dir.join("latency.json"))?)
         .with_context(|| format!("parsing {}/latency.json", run_dir.display()))?;
     let summary = json(&run_dir.join("summary.json"))?;
@@ -449,18 +357,18 @@ pub fn run(a: &Args) -> Result<()> {
         m.growth_kb > 0 || m.peak_above_baseline_kb > 0 || m.hwm_last_kb > m.hwm_at_baseline_kb
     });
     let m = &report.misses;
-    let soak = Soak {
+    Ok(Soak {
         duration_s: a.duration,
         rate_hz: a.rate,
         hogs: a.hogs,
-        hog_cpu_s,
-        log_every,
-        steal_s,
-        load_start,
-        load_end,
-        run_dir: run_dir.clone(),
-        run_exit: status.to_string(),
-        wall_s,
+        hog_cpu_s: Vec::new(),
+        log_every: None,
+        steal_s: Vec::new(),
+        load_start: f64::NAN,
+        load_end: f64::NAN,
+        run_dir: run_dir.to_path_buf(),
+        run_exit: String::new(),
+        wall_s: 0.0,
         deadline_checks: m.checks,
         deadline_misses: m.misses,
         misses_per_million: m.per_million,
@@ -476,96 +384,5 @@ pub fn run(a: &Args) -> Result<()> {
         sample_s: a.sample,
         memory,
         memory_growth,
-    };
-    let path = a.out.join("soak.json");
-    std::fs::write(&path, serde_json::to_vec_pretty(&soak)?)
-        .with_context(|| format!("writing {}", path.display()))?;
-
-    println!(
-        "soak {} s at {} Hz, {} hog(s) (CPU s: {}), wall {:.1} s",
-        soak.duration_s,
-        soak.rate_hz,
-        soak.hogs,
-        soak.hog_cpu_s
-            .iter()
-            .map(|c| format!("{c:.1}"))
-            .collect::<Vec<_>>()
-            .join(", "),
-        soak.wall_s
-    );
-    println!(
-        "machine: CPU steal {} s; load average {:.2} at start, {:.2} at end",
-        soak.steal_s
-            .iter()
-            .map(|c| format!("{c:.1}"))
-            .collect::<Vec<_>>()
-            .join(" / "),
-        soak.load_start,
-        soak.load_end
-    );
-    println!(
-        "deadline misses {} of {} checks ({:.1} per million): machine_stall {}, ours_late {}, ours_other {}, unclassified {}",
-        soak.deadline_misses,
-        soak.deadline_checks,
-        soak.misses_per_million,
-        soak.machine_stall,
-        soak.ours_late,
-        soak.ours_other,
-        soak.unclassified
-    );
-    println!(
-        "failsafe entries: leader {}, follower {}; trajectory rows dropped {}",
-        soak.failsafe_entries_leader, soak.failsafe_entries_follower, soak.rows_dropped
-    );
-    println!(
-        "{:<13} {:>8} | {:>12} {:>10} {:>10} {:>10} | {:>10} {:>9} | {:>11}",
-        "process",
-        "samples",
-        "VmRSS kB@t s",
-        "last",
-        "max",
-        "growth",
-        "peak-base",
-        "VmHWM",
-        "HWM last"
-    );
-    for m in &soak.memory {
-        println!(
-            "{:<13} {:>8} | {:>7}@{:<4.0} {:>10} {:>10} {:>10} | {:>10} {:>9} | {:>11}",
-            m.process,
-            m.samples,
-            m.baseline_rss_kb,
-            m.baseline_at_s,
-            m.last_rss_kb,
-            m.max_rss_kb,
-            m.growth_kb,
-            m.peak_above_baseline_kb,
-            m.hwm_at_baseline_kb,
-            m.hwm_last_kb
-        );
-    }
-    println!(
-        "memory growth after the {} s warm-up: {}",
-        soak.warmup_s,
-        if soak.memory_growth { "YES" } else { "none" }
-    );
-    println!("wrote {} and {}", rss_path.display(), path.display());
-    // None allowed: the exit status says so too.
-    ensure!(
-        !soak.memory_growth,
-        "memory grew after the warm-up: {}",
-        soak.memory
-            .iter()
-            .map(|m| format!(
-                "{} {:+} kB (peak {:+} kB, VmHWM {} -> {} kB)",
-                m.process,
-                m.growth_kb,
-                m.peak_above_baseline_kb,
-                m.hwm_at_baseline_kb,
-                m.hwm_last_kb
-            ))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    Ok(())
+    })
 }
