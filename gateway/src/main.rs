@@ -12,24 +12,22 @@
 //! then, and the plant's own handshake waits for those ports.
 
 mod forward;
+mod gate;
 mod stats;
 mod wire;
 mod zconfig;
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::Role;
 use uam_node::{self as ipc, End, IoCounters, Topic};
-use zenoh::liveliness::LivelinessToken;
-use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
 use forward::{Export, Import, Route};
+use gate::{Fwd, Gate, Side};
 use stats::{GatewayStats, ServiceStats};
 
 #[derive(Parser, Debug)]
@@ -78,79 +76,6 @@ struct Args {
     poll_us: u64,
 }
 
-/// One forwarded service.
-enum Fwd {
-    ExportState(Export<StateV1>),
-    ExportCommand(Export<CommandV1>),
-    ImportState(Import<StateV1>),
-    ImportCommand(Import<CommandV1>),
-}
-
-impl Fwd {
-    fn route(&self) -> &Route {
-        match self {
-            Fwd::ExportState(f) => &f.route,
-            Fwd::ExportCommand(f) => &f.route,
-            Fwd::ImportState(f) => &f.route,
-            Fwd::ImportCommand(f) => &f.route,
-        }
-    }
-    fn is_open(&self) -> bool {
-        match self {
-            Fwd::ExportState(f) => f.rx.is_some(),
-            Fwd::ExportCommand(f) => f.rx.is_some(),
-            Fwd::ImportState(f) => f.tx.is_some(),
-            Fwd::ImportCommand(f) => f.tx.is_some(),
-        }
-    }
-    fn open(&mut self, node: &iceoryx2::node::Node<ipc::Ipc>, event: bool) -> Result<()> {
-        match self {
-            Fwd::ExportState(f) => f.open(node),
-            Fwd::ExportCommand(f) => f.open(node),
-            Fwd::ImportState(f) => f.open(node, event),
-            Fwd::ImportCommand(f) => f.open(node, event),
-        }
-    }
-    fn poll(&mut self) -> Result<bool> {
-        match self {
-            Fwd::ExportState(f) => f.poll(),
-            Fwd::ExportCommand(f) => f.poll(),
-            Fwd::ImportState(f) => f.poll(),
-            Fwd::ImportCommand(f) => f.poll(),
-        }
-    }
-    fn stats(&self) -> ServiceStats {
-        match self {
-            Fwd::ExportState(f) => f.stats(),
-            Fwd::ExportCommand(f) => f.stats(),
-            Fwd::ImportState(f) => f.stats(),
-            Fwd::ImportCommand(f) => f.stats(),
-        }
-    }
-}
-
-/// Which end of a role's link this gateway is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Side {
-    /// Exports the state, imports the command: waits for the controller's gateway.
-    Plant,
-    /// Imports the state, exports the command: announces its connected controller.
-    Controller,
-    /// Anything else (one direction only, or --no-wait): no handshake.
-    Plain,
-}
-
-struct Gate {
-    role: Role,
-    side: Side,
-    /// The controller's gateway's token is alive (plant side).
-    remote: Arc<AtomicBool>,
-    _watch: Option<zenoh::pubsub::Subscriber<()>>,
-    token: Option<LivelinessToken>,
-    opened: bool,
-    lost_reported: bool,
-}
-
 fn parse_service(s: &str) -> Result<(Role, Topic)> {
     let (r, t) = s
         .split_once('/')
@@ -166,10 +91,6 @@ fn parse_service(s: &str) -> Result<(Role, Topic)> {
         _ => bail!("`{s}`: unknown topic `{t}` (expected state or command)"),
     };
     Ok((role, topic))
-}
-
-fn token_key(key_instance: &str, role: Role) -> String {
-    format!("uam/{key_instance}/{}/connected", role.name())
 }
 
 fn main() -> std::process::ExitCode {
@@ -212,21 +133,7 @@ fn run(a: &Args) -> Result<End> {
     let key_instance = a.key_instance.clone().unwrap_or_else(|| a.instance.clone());
     ipc::check_instance(&key_instance).context("--key-instance")?;
     let p = ipc::read_params(&a.params).map_err(anyhow::Error::msg)?;
-    let n_joints = p.n_joints();
-    let mut wanted: Vec<(bool, Role, Topic)> = Vec::new();
-    for (export, list) in [(true, &a.export), (false, &a.import)] {
-        for s in list {
-            let (r, t) =
-                parse_service(s).with_context(|| if export { "--export" } else { "--import" })?;
-            if wanted.iter().any(|w| w.1 == r && w.2 == t) {
-                bail!("{s} is forwarded twice (each service goes one way)");
-            }
-            wanted.push((export, r, t));
-        }
-    }
-    if wanted.is_empty() {
-        bail!("nothing to forward: give --export or --import ROLE/TOPIC");
-    }
+    let wanted = wanted(a)?;
     ipc::install_signal_handlers();
     let (node, cleaned) = ipc::node(&a.instance, &a.name)?;
     if cleaned > 0 {
@@ -240,63 +147,8 @@ fn run(a: &Args) -> Result<End> {
     let session = zenoh::open(config)
         .wait()
         .map_err(|e| anyhow::anyhow!("opening the Zenoh session: {e}"))?;
-    let me = std::thread::current();
-    let mut fwd = Vec::new();
-    for &(export, role, topic) in &wanted {
-        let route = Route {
-            role,
-            topic,
-            service: ipc::service_name(&a.instance, role, topic),
-            key: ipc::service_name(&key_instance, role, topic),
-        };
-        fwd.push(match (export, topic) {
-            (true, Topic::State) => Fwd::ExportState(Export::new(&session, route)?),
-            (true, Topic::Command) => Fwd::ExportCommand(Export::new(&session, route)?),
-            (false, Topic::State) => {
-                Fwd::ImportState(Import::new(&session, route, n_joints, me.clone())?)
-            }
-            (false, Topic::Command) => {
-                Fwd::ImportCommand(Import::new(&session, route, n_joints, me.clone())?)
-            }
-        });
-    }
-    let has = |export: bool, role: Role, topic: Topic| wanted.contains(&(export, role, topic));
-    let mut gates = Vec::new();
-    for role in Role::ALL {
-        let side = if a.no_wait {
-            Side::Plain
-        } else if has(true, role, Topic::State) && has(false, role, Topic::Command) {
-            Side::Plant
-        } else if has(false, role, Topic::State) && has(true, role, Topic::Command) {
-            Side::Controller
-        } else {
-            Side::Plain
-        };
-        let remote = Arc::new(AtomicBool::new(false));
-        let watch = if side == Side::Plant {
-            let flag = Arc::clone(&remote);
-            Some(
-                session
-                    .liveliness()
-                    .declare_subscriber(token_key(&key_instance, role))
-                    .history(true)
-                    .callback(move |s| flag.store(s.kind() == SampleKind::Put, Ordering::Relaxed))
-                    .wait()
-                    .map_err(|e| anyhow::anyhow!("zenoh liveliness subscriber: {e}"))?,
-            )
-        } else {
-            None
-        };
-        gates.push(Gate {
-            role,
-            side,
-            remote,
-            _watch: watch,
-            token: None,
-            opened: false,
-            lost_reported: false,
-        });
-    }
+    let mut fwd = forwards(a, &key_instance, &session, &wanted, p.n_joints())?;
+    let mut gates = gate::gates(&session, &key_instance, &wanted, a.no_wait)?;
     // Ports that wait for nothing open now (the controller side's and plain ones).
     for f in fwd.iter_mut() {
         let role = f.route().role;
@@ -339,6 +191,56 @@ fn run(a: &Args) -> Result<End> {
     result.map(|()| End::Stopped)
 }
 
+/// What `--export` and `--import` ask for: (export?, role, topic), each service once.
+fn wanted(a: &Args) -> Result<Vec<(bool, Role, Topic)>> {
+    let mut wanted: Vec<(bool, Role, Topic)> = Vec::new();
+    for (export, list) in [(true, &a.export), (false, &a.import)] {
+        for s in list {
+            let (r, t) =
+                parse_service(s).with_context(|| if export { "--export" } else { "--import" })?;
+            if wanted.iter().any(|w| w.1 == r && w.2 == t) {
+                bail!("{s} is forwarded twice (each service goes one way)");
+            }
+            wanted.push((export, r, t));
+        }
+    }
+    if wanted.is_empty() {
+        bail!("nothing to forward: give --export or --import ROLE/TOPIC");
+    }
+    Ok(wanted)
+}
+
+/// One forwarder per wanted service, on the instance's service and the key instance's key.
+fn forwards(
+    a: &Args,
+    key_instance: &str,
+    session: &zenoh::Session,
+    wanted: &[(bool, Role, Topic)],
+    n_joints: usize,
+) -> Result<Vec<Fwd>> {
+    let me = std::thread::current();
+    let mut fwd = Vec::new();
+    for &(export, role, topic) in wanted {
+        let route = Route {
+            role,
+            topic,
+            service: ipc::service_name(&a.instance, role, topic),
+            key: ipc::service_name(key_instance, role, topic),
+        };
+        fwd.push(match (export, topic) {
+            (true, Topic::State) => Fwd::ExportState(Export::new(session, route)?),
+            (true, Topic::Command) => Fwd::ExportCommand(Export::new(session, route)?),
+            (false, Topic::State) => {
+                Fwd::ImportState(Import::new(session, route, n_joints, me.clone())?)
+            }
+            (false, Topic::Command) => {
+                Fwd::ImportCommand(Import::new(session, route, n_joints, me.clone())?)
+            }
+        });
+    }
+    Ok(fwd)
+}
+
 /// The loop: forward whatever is waiting, run the handshakes, idle briefly; until a signal.
 fn serve(
     a: &Args,
@@ -361,7 +263,7 @@ fn serve(
         let now = uam_rt::now_ns();
         if now >= next_gate_check {
             next_gate_check = now + 1_000_000;
-            handshake(a, key_instance, session, node, fwd, gates)?;
+            gate::handshake(&a.name, a.event, key_instance, session, node, fwd, gates)?;
         }
         if busy {
             idle_since = None;
@@ -374,94 +276,6 @@ fn serve(
             std::thread::park_timeout(Duration::from_micros(a.poll_us));
         }
     }
-}
-
-/// One step of each role's start-up handshake (see the crate's documentation).
-fn handshake(
-    a: &Args,
-    key_instance: &str,
-    session: &zenoh::Session,
-    node: &iceoryx2::node::Node<ipc::Ipc>,
-    fwd: &mut [Fwd],
-    gates: &mut [Gate],
-) -> Result<()> {
-    for g in gates.iter_mut() {
-        let role = g.role;
-        let mine = move |f: &&Fwd| f.route().role == role;
-        match g.side {
-            Side::Plain => {}
-            Side::Plant => {
-                let alive = g.remote.load(Ordering::Relaxed);
-                if g.opened {
-                    if !alive && !g.lost_reported {
-                        uam_node::errln!(
-                            "{}: the {}'s gateway has left (its Zenoh session closed or was lost)",
-                            a.name,
-                            g.role.name()
-                        );
-                        g.lost_reported = true;
-                    } else if alive {
-                        g.lost_reported = false;
-                    }
-                    continue;
-                }
-                if !alive {
-                    continue;
-                }
-                let matched = fwd.iter().filter(mine).all(|f| match f {
-                    Fwd::ExportState(e) => e
-                        .publisher
-                        .matching_status()
-                        .wait()
-                        .map(|m| m.matching())
-                        .unwrap_or(false),
-                    _ => true,
-                });
-                if matched {
-                    for f in fwd.iter_mut().filter(|f| f.route().role == g.role) {
-                        if !f.is_open() {
-                            f.open(node, a.event)?;
-                        }
-                    }
-                    g.opened = true;
-                    uam_node::errln!("{}: the {}'s gateway is connected", a.name, g.role.name());
-                }
-            }
-            Side::Controller => {
-                if g.token.is_some() {
-                    continue;
-                }
-                let ready = fwd.iter().filter(mine).all(|f| match f {
-                    Fwd::ImportState(i) => i.tx.as_ref().is_some_and(|t| t.subscribers() >= 1),
-                    Fwd::ExportCommand(e) => {
-                        e.rx.as_ref().is_some_and(|r| r.publishers() >= 1)
-                            && e.publisher
-                                .matching_status()
-                                .wait()
-                                .map(|m| m.matching())
-                                .unwrap_or(false)
-                    }
-                    _ => true,
-                });
-                if ready {
-                    g.token = Some(
-                        session
-                            .liveliness()
-                            .declare_token(token_key(key_instance, g.role))
-                            .wait()
-                            .map_err(|e| anyhow::anyhow!("zenoh liveliness token: {e}"))?,
-                    );
-                    g.opened = true;
-                    uam_node::errln!(
-                        "{}: the {} is connected; announced to the plant's gateway",
-                        a.name,
-                        g.role.name()
-                    );
-                }
-            }
-        }
-    }
-    Ok(())
 }
 
 fn write_stats(
