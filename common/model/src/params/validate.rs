@@ -4,13 +4,29 @@ use super::{invalid, ConfigError, Params, PhysicsDt, MAX_ACTUATION_DELAY};
 use crate::MAX_JOINTS;
 
 impl Params {
+    /// Checks every section in turn; the first broken rule is the error.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        self.validate_uav()?;
+        self.validate_arm()?;
+        self.validate_object()?;
+        self.validate_timing()?;
+        self.validate_control()?;
+        self.sensors.validate(self.timing.control_hz)?;
+        Ok(())
+    }
+
+    fn validate_uav(&self) -> Result<(), ConfigError> {
         positive("uav.mass", self.uav.mass)?;
         inertia("uav.inertia", self.uav.inertia)?;
         positive("uav.arm_length", self.uav.arm_length)?;
         positive("uav.thrust_coeff", self.uav.thrust_coeff)?;
         positive("uav.drag_coeff", self.uav.drag_coeff)?;
         positive("uav.max_rotor_speed", self.uav.max_rotor_speed)?;
+        Ok(())
+    }
+
+    /// The links, and every per-joint list (references and gains) against their number.
+    fn validate_arm(&self) -> Result<(), ConfigError> {
         let n = self.arm.links.len();
         if n == 0 || n > MAX_JOINTS {
             return Err(invalid(
@@ -50,6 +66,11 @@ impl Params {
             }
             finite(field, v)?;
         }
+        Ok(())
+    }
+
+    /// The object and the start pose.
+    fn validate_object(&self) -> Result<(), ConfigError> {
         let o = &self.object;
         positive("object.mass", o.mass)?;
         positive("object.length", o.length)?;
@@ -74,6 +95,10 @@ impl Params {
         }
         finite("init.leader_position", &self.init.leader_position)?;
         finite("init.yaw_deg", &[self.init.yaw_deg])?;
+        Ok(())
+    }
+
+    fn validate_timing(&self) -> Result<(), ConfigError> {
         let t = &self.timing;
         positive("timing.control_hz", t.control_hz)?;
         if t.control_hz > 20_000.0 {
@@ -105,6 +130,10 @@ impl Params {
         if t.stale_periods == 0 {
             return Err(invalid("timing.stale_periods", "must be at least 1"));
         }
+        Ok(())
+    }
+
+    fn validate_control(&self) -> Result<(), ConfigError> {
         let c = &self.control;
         for (f, v) in [
             ("control.pos_kp", &c.pos_kp[..]),
@@ -164,7 +193,6 @@ impl Params {
             "control.follower_acc_feedforward",
             c.follower_acc_feedforward,
         )?;
-        self.sensors.validate(self.timing.control_hz)?;
         Ok(())
     }
 }
