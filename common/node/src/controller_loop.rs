@@ -12,6 +12,8 @@ use crate::stats_file::{write_stats, End, IoCounters, ProcessStats};
 use crate::stop::{install_signal_handlers, stop_requested};
 use crate::transport::{node, service_name, IpcError, Rx, Topic, Tx};
 use crate::wait::{Mode, Poller, LOCKSTEP_SLEEP_NS};
+use uam_msg::state_flags;
+use uam_rt::{now_ns, Metric, MonotonicClock, Pacer, WaitStrategy};
 
 /// Options of a controller process's loop.
 #[derive(Debug, Clone, Copy)]
@@ -119,147 +121,180 @@ pub fn run_controller(
     io: &mut IoCounters,
     live: &mut Live,
 ) -> Result<End, LoopError> {
-    use uam_msg::state_flags;
-    use uam_rt::{now_ns, Metric, MonotonicClock, Pacer, WaitStrategy};
     let start = now_ns();
-    let mut last_seq = None;
-    let mut last: Option<uam_msg::StateV1> = None;
-    let mut last_fresh_ns = start;
-    let silent =
-        |last: &Option<uam_msg::StateV1>, last_fresh_ns: u64, now: u64| -> Result<(), LoopError> {
-            match last {
-                None if now - start > o.startup_timeout_ns => {
-                    Err(LoopError::NoFirstState((now - start) as f64 * 1e-9))
-                }
-                Some(s) if now - last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent(
-                    (now - last_fresh_ns) as f64 * 1e-9,
-                    s.seq,
-                )),
-                _ => Ok(()),
-            }
-        };
-    let answer = |ctrl: &mut dyn uam_control::Controller,
-                  resp: &mut Responder,
-                  s: &uam_msg::StateV1,
-                  recv: u64,
-                  stats: &mut uam_rt::LatencyStats,
-                  io: &mut IoCounters|
-     -> Result<(), IpcError> {
-        stats.record_span(Metric::IpcState, s.stamp_pub_ns, recv);
-        let mut c = resp.answer(ctrl, s, recv);
-        c.stamp_pub_ns = now_ns();
-        tx.send(&c)?;
-        io.sent += 1;
-        Ok(())
+    let mut l = Loop {
+        ctrl,
+        resp,
+        o,
+        rx,
+        tx,
+        stats,
+        io,
+        live,
+        start,
+        last_seq: None,
+        last: None,
+        last_fresh_ns: start,
+        stale: false,
     };
-    // The stats service, a few times a second (one comparison per cycle otherwise).
-    let i = o.role.index();
-    let show = |live: &mut Live,
-                last: &Option<uam_msg::StateV1>,
-                stale: bool,
-                stats: &mut uam_rt::LatencyStats,
-                io: &IoCounters,
-                ended: bool| {
+    match o.mode {
+        Mode::Lockstep => l.lockstep(),
+        Mode::Realtime => l.realtime(),
+    }
+}
+
+/// The loop's ports, law and counters, and what it knows of the plant's states.
+struct Loop<'a> {
+    ctrl: &'a mut dyn uam_control::Controller,
+    resp: &'a mut Responder,
+    o: &'a ControllerOpts,
+    rx: &'a Rx<uam_msg::StateV1>,
+    tx: &'a Tx<uam_msg::CommandV1>,
+    stats: &'a mut uam_rt::LatencyStats,
+    io: &'a mut IoCounters,
+    live: &'a mut Live,
+    start: u64,
+    last_seq: Option<u64>,
+    /// The newest valid state, and when it came.
+    last: Option<uam_msg::StateV1>,
+    last_fresh_ns: u64,
+    /// Realtime: the input is stale and the HOLD is being sent.
+    stale: bool,
+}
+
+impl Loop<'_> {
+    /// Lockstep: wait (yield, then sleep; bounded) for each state and answer it.
+    fn lockstep(&mut self) -> Result<End, LoopError> {
+        let mut poll = Poller::new(self.o.spin_ns, LOCKSTEP_SLEEP_NS);
+        loop {
+            if stop_requested() {
+                return Ok(End::Stopped);
+            }
+            let t0 = now_ns();
+            if let Some(s) = fresh_state(self.rx, self.o, &mut self.last_seq, self.io)? {
+                poll.reset();
+                if let Some(end) = self.answer(&s, t0)? {
+                    return Ok(end);
+                }
+                continue;
+            }
+            self.show(false);
+            self.silent(t0)?;
+            // Bounded: at most until the next stop/timeout check.
+            poll.idle(Some(self.rx), t0 + 10_000_000);
+        }
+    }
+
+    /// Realtime: wake on the shared grid (or the plant's event), answer a fresh state, or
+    /// hold a stale one.
+    fn realtime(&mut self) -> Result<End, LoopError> {
+        let o = self.o;
+        let mut pacer = Pacer::new(MonotonicClock, o.period_ns, o.offset_ns, 0, o.strategy)?;
+        loop {
+            if stop_requested() {
+                return Ok(End::Stopped);
+            }
+            let rx = self.rx;
+            let tick = if o.strategy == WaitStrategy::Event && rx.has_listener() {
+                pacer.wait_event(|_deadline, bound| {
+                    let now = now_ns();
+                    if bound > now {
+                        rx.wait_event(std::time::Duration::from_nanos(bound - now))
+                    } else {
+                        false
+                    }
+                })
+            } else {
+                pacer.wait()
+            };
+            self.stats.record_tick(&tick);
+            let t0 = now_ns();
+            if let Some(s) = fresh_state(rx, o, &mut self.last_seq, self.io)? {
+                self.stale = false;
+                if let Some(end) = self.answer(&s, t0)? {
+                    return Ok(end);
+                }
+                continue;
+            }
+            self.hold_if_stale(t0)?;
+            self.show(false);
+            self.silent(t0)?;
+        }
+    }
+
+    /// Answers a fresh state received at `recv`; `Some` once the plant's last state is answered.
+    fn answer(&mut self, s: &uam_msg::StateV1, recv: u64) -> Result<Option<End>, LoopError> {
+        self.stats
+            .record_span(Metric::IpcState, s.stamp_pub_ns, recv);
+        let mut c = self.resp.answer(self.ctrl, s, recv);
+        c.stamp_pub_ns = now_ns();
+        self.tx.send(&c)?;
+        self.io.sent += 1;
+        self.stats.record_compute(recv, now_ns());
+        self.last = Some(*s);
+        self.last_fresh_ns = recv;
+        let ended = s.flags & state_flags::LAST != 0;
+        self.show(ended);
+        Ok(ended.then_some(End::Completed))
+    }
+
+    /// Stale input: the safe hold, every period, until states return.
+    fn hold_if_stale(&mut self, t0: u64) -> Result<(), IpcError> {
+        let Some(s) = self.last else { return Ok(()) };
+        let o = self.o;
+        if t0.saturating_sub(self.last_fresh_ns) <= o.stale_periods * o.period_ns {
+            return Ok(());
+        }
+        if !self.stale {
+            self.io.stale_entries += 1;
+            self.stale = true;
+        }
+        self.io.stale_periods += 1;
+        let mut c = self.resp.hold(&s, self.last_fresh_ns);
+        c.stamp_pub_ns = now_ns();
+        self.tx.send(&c)?;
+        self.io.sent += 1;
+        self.io.holds += 1;
+        self.stats.record_compute(t0, now_ns());
+        Ok(())
+    }
+
+    /// No first state within the start-up timeout, or none for the peer timeout: an error.
+    fn silent(&self, now: u64) -> Result<(), LoopError> {
+        let o = self.o;
+        match &self.last {
+            None if now - self.start > o.startup_timeout_ns => {
+                Err(LoopError::NoFirstState((now - self.start) as f64 * 1e-9))
+            }
+            Some(s) if now - self.last_fresh_ns > o.peer_timeout_ns => Err(LoopError::PlantSilent(
+                (now - self.last_fresh_ns) as f64 * 1e-9,
+                s.seq,
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// The stats service, a few times a second (one comparison per cycle otherwise).
+    fn show(&mut self, ended: bool) {
         let now = now_ns();
-        if !(ended || live.due(now)) {
+        if !(ended || self.live.due(now)) {
             return;
         }
-        let u = live.uam(i);
-        if let Some(s) = last {
+        let u = self.live.uam(self.o.role.index());
+        if let Some(s) = &self.last {
             note_state(u, s);
         }
         u.flags = (u.flags & !uam_msg::live_flags::FAILSAFE)
-            | if stale {
+            | if self.stale {
                 uam_msg::live_flags::FAILSAFE
             } else {
                 0
             };
-        u.failsafe_entries = io.stale_entries;
-        u.failsafe_periods = io.stale_periods;
-        let sim = last.map_or(0, |s| s.sim_time_ns);
-        live.publish(now, io.sent, sim, stats, io, ended);
-    };
-    match o.mode {
-        Mode::Lockstep => {
-            let mut poll = Poller::new(o.spin_ns, LOCKSTEP_SLEEP_NS);
-            loop {
-                if stop_requested() {
-                    return Ok(End::Stopped);
-                }
-                let t0 = now_ns();
-                if let Some(s) = fresh_state(rx, o, &mut last_seq, io)? {
-                    poll.reset();
-                    answer(ctrl, resp, &s, t0, stats, io)?;
-                    stats.record_compute(t0, now_ns());
-                    last = Some(s);
-                    last_fresh_ns = t0;
-                    let ended = s.flags & state_flags::LAST != 0;
-                    show(live, &last, false, stats, io, ended);
-                    if ended {
-                        return Ok(End::Completed);
-                    }
-                    continue;
-                }
-                show(live, &last, false, stats, io, false);
-                silent(&last, last_fresh_ns, t0)?;
-                // Bounded: at most until the next stop/timeout check.
-                poll.idle(Some(rx), t0 + 10_000_000);
-            }
-        }
-        Mode::Realtime => {
-            let mut pacer = Pacer::new(MonotonicClock, o.period_ns, o.offset_ns, 0, o.strategy)?;
-            let mut stale = false;
-            loop {
-                if stop_requested() {
-                    return Ok(End::Stopped);
-                }
-                let tick = if o.strategy == WaitStrategy::Event && rx.has_listener() {
-                    pacer.wait_event(|_deadline, bound| {
-                        let now = now_ns();
-                        if bound > now {
-                            rx.wait_event(std::time::Duration::from_nanos(bound - now))
-                        } else {
-                            false
-                        }
-                    })
-                } else {
-                    pacer.wait()
-                };
-                stats.record_tick(&tick);
-                let t0 = now_ns();
-                if let Some(s) = fresh_state(rx, o, &mut last_seq, io)? {
-                    answer(ctrl, resp, &s, t0, stats, io)?;
-                    stats.record_compute(t0, now_ns());
-                    last = Some(s);
-                    last_fresh_ns = t0;
-                    stale = false;
-                    let ended = s.flags & state_flags::LAST != 0;
-                    show(live, &last, stale, stats, io, ended);
-                    if ended {
-                        return Ok(End::Completed);
-                    }
-                    continue;
-                }
-                if let Some(s) = last {
-                    if t0.saturating_sub(last_fresh_ns) > o.stale_periods * o.period_ns {
-                        // Stale input: the safe hold, every period, until states return.
-                        if !stale {
-                            io.stale_entries += 1;
-                            stale = true;
-                        }
-                        io.stale_periods += 1;
-                        let mut c = resp.hold(&s, last_fresh_ns);
-                        c.stamp_pub_ns = now_ns();
-                        tx.send(&c)?;
-                        io.sent += 1;
-                        io.holds += 1;
-                        stats.record_compute(t0, now_ns());
-                    }
-                }
-                show(live, &last, stale, stats, io, false);
-                silent(&last, last_fresh_ns, t0)?;
-            }
-        }
+        u.failsafe_entries = self.io.stale_entries;
+        u.failsafe_periods = self.io.stale_periods;
+        let sim = self.last.map_or(0, |s| s.sim_time_ns);
+        self.live
+            .publish(now, self.io.sent, sim, self.stats, self.io, ended);
     }
 }
 

@@ -6,22 +6,23 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
 use crate::exit::chain;
+use crate::heartbeat::{self, Heartbeat};
+use crate::plant_ports::{handshake, open_ports, Ports};
 
 use crate::args::ProcessArgs;
 use crate::backend::{Backend, TickOutcome};
 use crate::live::{note_state, Live};
-use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats, Rx, Topic, Tx};
+use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats};
 use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV1};
 use uam_rt::{
     self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, MonotonicClock, Pacer,
-    RoleName, WaitStrategy,
+    RoleName,
 };
 
 /// The flags every plant-side process takes (the launcher passes them).
@@ -39,23 +40,6 @@ pub struct LoopArgs {
     /// Lockstep: longest wait for one answer before the tick goes on without it, ms.
     #[arg(long, default_value_t = 200)]
     pub answer_timeout_ms: u64,
-}
-
-/// Per role (leader, follower) the state publisher and command subscriber; `None` for a role
-/// this process does not serve (`Backend::roles`): its services are never opened.
-struct Ports {
-    state: [Option<Tx<StateV1>>; 2],
-    command: [Option<Rx<CommandV1>>; 2],
-}
-
-impl Ports {
-    fn serves(&self, i: usize) -> bool {
-        self.state[i].is_some()
-    }
-    /// The first role served: its state's `seq` and time stand for the tick.
-    fn first(&self) -> usize {
-        usize::from(!self.serves(0))
-    }
 }
 
 /// Why the loop ended.
@@ -81,12 +65,6 @@ struct Loop<'a> {
     /// The stats service, and the newest states published (their poses go into it).
     live: Live,
     newest: [StateV1; 2],
-}
-
-#[derive(Default)]
-struct Heartbeat {
-    ticks: AtomicU64,
-    done: AtomicBool,
 }
 
 impl Loop<'_> {
@@ -342,37 +320,6 @@ impl Loop<'_> {
     }
 }
 
-/// Waits, bounded, until the served controllers' ports are connected, so state 1 is not lost
-/// (history 0: a subscriber that connects later never sees earlier samples).
-fn handshake(ports: &Ports, timeout_ms: u64) -> Result<bool> {
-    let until = now_ns() + timeout_ms * 1_000_000;
-    loop {
-        if ipc::stop_requested() {
-            return Ok(false);
-        }
-        let missing: Vec<&str> = Role::ALL
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| match (&ports.state[*i], &ports.command[*i]) {
-                (Some(s), Some(c)) => s.subscribers() < 1 || c.publishers() < 1,
-                _ => false,
-            })
-            .map(|(_, r)| r.name())
-            .collect();
-        if missing.is_empty() {
-            return Ok(true);
-        }
-        if now_ns() > until {
-            bail!(
-                "{} did not connect within {:.1} s",
-                missing.join(" and "),
-                timeout_ms as f64 / 1e3
-            );
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-}
-
 /// Serves `backend` on the instance's four services until the backend's run ends, a signal
 /// arrives or a peer is lost; then finishes the backend's outputs and writes the stats file.
 /// `process` is this binary's name (the iceoryx2 node name, and the prefix of its messages).
@@ -392,52 +339,11 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
             a.p.instance
         );
     }
-    let event = a.p.strategy == WaitStrategy::Event;
-    let name = |r: Role, t: Topic| ipc::service_name(&a.p.instance, r, t);
-    let serves = backend.roles();
-    anyhow::ensure!(
-        serves.iter().any(|s| *s),
-        "the {} backend serves no UAM",
-        backend.name()
-    );
-    let mut ports = Ports {
-        state: [None, None],
-        command: [None, None],
-    };
-    for (i, role) in Role::ALL.into_iter().enumerate() {
-        if serves[i] {
-            ports.state[i] = Some(Tx::new(&node, &name(role, Topic::State), event)?);
-            ports.command[i] = Some(Rx::new(&node, &name(role, Topic::Command), event)?);
-        }
-    }
+    let ports = open_ports(&node, a, backend)?;
     // The launcher's heartbeat: a thread (normal scheduling, started before the loop goes
     // FIFO) prints the loop's tick count twice a second; the loop only bumps an atomic.
     let beat = Arc::new(Heartbeat::default());
-    let beater = {
-        let beat = Arc::clone(&beat);
-        std::thread::spawn(move || {
-            let mut shown = 0;
-            let mut k = 0u64;
-            while !beat.done.load(Ordering::Relaxed) {
-                std::thread::sleep(Duration::from_millis(100));
-                k += 1;
-                let ticks = beat.ticks.load(Ordering::Relaxed);
-                // Only a loop that moves is alive: a stuck one goes quiet, and the launcher
-                // notices.
-                if k.is_multiple_of(5) && ticks != shown {
-                    shown = ticks;
-                    // A launcher that died closes the pipe: stop beating, never panic.
-                    let mut out = std::io::stdout().lock();
-                    if writeln!(out, "progress {ticks}")
-                        .and_then(|_| out.flush())
-                        .is_err()
-                    {
-                        break;
-                    }
-                }
-            }
-        })
-    };
+    let beater = heartbeat::spawn(Arc::clone(&beat));
     // Before the RT knobs, like the data ports (see the controller loop).
     let live = Live::new(
         &node,
@@ -470,42 +376,12 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         live,
         newest: [StateV1::ZERO; 2],
     };
-    let stop = match handshake(&lp.ports, a.p.startup_timeout_ms) {
-        Err(e) => Outcome::Error(e),
-        Ok(false) => Outcome::Signal,
-        Ok(true) => match lp.backend.start(a.p.startup_timeout_ms * 1_000_000) {
-            Err(e) => Outcome::Error(e.context(format!("{} bring-up", lp.backend.name()))),
-            Ok(()) => {
-                let listed = match &a.services {
-                    Some(path) => ipc::list_services(&a.p.instance)
-                        .map_err(anyhow::Error::from)
-                        .and_then(|l| ipc::write_json(path, &l).map_err(anyhow::Error::msg)),
-                    None => Ok(()),
-                };
-                match listed {
-                    Ok(()) => lp.run(),
-                    Err(e) => Outcome::Error(e),
-                }
-            }
-        },
-    };
-
+    let stop = start_and_run(&mut lp, a);
     lp.show(true);
     // Finish the outputs whatever happened: the CSV is complete lines, the summary is written.
     beat.done.store(true, Ordering::Relaxed);
     let _ = beater.join();
-    let failed = match &stop {
-        Outcome::Error(e) => Some(chain(e)),
-        _ => None,
-    };
-    let finished = lp.backend.finish(&a.out, failed.as_deref());
-    let end = match (&stop, &finished) {
-        (Outcome::Error(e), _) => End::Failed(chain(e)),
-        (_, Err(e)) => End::Failed(chain(e)),
-        (Outcome::Signal, _) => End::Stopped,
-        (Outcome::Completed, _) => End::Completed,
-    };
-    lp.io.rows_dropped = lp.backend.rows_dropped();
+    let end = finish(&mut lp, &stop);
     if let Some(path) = &a.p.stats {
         let ps = ProcessStats {
             process: "plant",
@@ -523,4 +399,44 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         bail!("{e}");
     }
     Ok(end)
+}
+
+/// The controllers' handshake, the backend's bring-up, the services listing, then the loop.
+fn start_and_run(lp: &mut Loop, a: &LoopArgs) -> Outcome {
+    match handshake(&lp.ports, a.p.startup_timeout_ms) {
+        Err(e) => Outcome::Error(e),
+        Ok(false) => Outcome::Signal,
+        Ok(true) => match lp.backend.start(a.p.startup_timeout_ms * 1_000_000) {
+            Err(e) => Outcome::Error(e.context(format!("{} bring-up", lp.backend.name()))),
+            Ok(()) => {
+                let listed = match &a.services {
+                    Some(path) => ipc::list_services(&a.p.instance)
+                        .map_err(anyhow::Error::from)
+                        .and_then(|l| ipc::write_json(path, &l).map_err(anyhow::Error::msg)),
+                    None => Ok(()),
+                };
+                match listed {
+                    Ok(()) => lp.run(),
+                    Err(e) => Outcome::Error(e),
+                }
+            }
+        },
+    }
+}
+
+/// The backend's outputs, whatever stopped the loop, and how the run ended.
+fn finish(lp: &mut Loop, stop: &Outcome) -> End {
+    let failed = match stop {
+        Outcome::Error(e) => Some(chain(e)),
+        _ => None,
+    };
+    let finished = lp.backend.finish(&lp.a.out, failed.as_deref());
+    let end = match (stop, &finished) {
+        (Outcome::Error(e), _) => End::Failed(chain(e)),
+        (_, Err(e)) => End::Failed(chain(e)),
+        (Outcome::Signal, _) => End::Stopped,
+        (Outcome::Completed, _) => End::Completed,
+    };
+    lp.io.rows_dropped = lp.backend.rows_dropped();
+    end
 }
