@@ -25,6 +25,7 @@ pub mod link;
 pub mod mavframe;
 pub mod modes;
 pub mod rx;
+mod setup;
 pub mod signing;
 pub mod slots;
 pub mod summary;

@@ -16,26 +16,29 @@
 //! (`first_frame_ms`: an autopilot that meets a listening `udpin` bridge some time after it
 //! started).
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
 use mavlink::dialects::common::{
-    MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType,
-    ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA,
-    LOCAL_POSITION_NED_DATA,
+    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, ATTITUDE_QUATERNION_DATA,
+    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
 };
 
-use uam_msg::MAX_JOINTS;
 use uam_rt::now_ns;
 
 use crate::link::Link;
 use crate::mavframe::Parsed;
 use crate::modes::px4_custom_mode;
 use crate::signing::Signing;
-use crate::wire::{Header, JointFrame, TorqueFrame, WrenchFrame, JOINTS_LEN, WRENCH_LEN};
+
+mod adapter;
+mod commands;
+
+pub use adapter::{AdapterShared, AdapterState, FakeAdapter};
+use commands::handle;
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|p| p.into_inner())
@@ -276,13 +279,6 @@ impl Drop for FakeAutopilot {
     }
 }
 
-fn ack(link: &Link, command: MavCmd, result: MavResult) {
-    let _ = link.send(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-        command,
-        result,
-    }));
-}
-
 impl FakeShared {
     /// Told to be silent, or not yet speaking (`first_frame_ms`).
     fn quiet(&self, now: u64) -> bool {
@@ -365,290 +361,6 @@ fn run(link: Link, mut reader: crate::link::LinkReader, cfg: FakeConfig, sh: &Fa
                 vz: pose.velocity[2] as f32,
             }));
             lock(&sh.record).position_tx += 1;
-        }
-    }
-}
-
-fn handle(link: &Link, cfg: &FakeConfig, sh: &FakeShared, h: mavlink::MavHeader, m: &MavMessage) {
-    let now = now_ns();
-    let silent = sh.quiet(now);
-    match m {
-        MavMessage::HEARTBEAT(d) => lock(&sh.record).events.push((
-            now,
-            Event::HeartbeatRx {
-                mavtype: d.mavtype as u8,
-                system: h.system_id,
-                component: h.component_id,
-            },
-        )),
-        MavMessage::SET_ACTUATOR_CONTROL_TARGET(d) => {
-            lock(&sh.record).setpoints.push(SetpointRx {
-                recv_ns: now,
-                controls: d.controls,
-                group: d.group_mlx,
-                target_system: d.target_system,
-                target_component: d.target_component,
-            });
-        }
-        MavMessage::COMMAND_LONG(d) if d.target_system == cfg.system_id => {
-            handle_command(link, cfg, sh, d, now, silent)
-        }
-        _ => {}
-    }
-}
-
-/// A COMMAND_LONG addressed to this autopilot: recorded, acted on, answered (unless quiet).
-fn handle_command(
-    link: &Link,
-    cfg: &FakeConfig,
-    sh: &FakeShared,
-    d: &COMMAND_LONG_DATA,
-    now: u64,
-    silent: bool,
-) {
-    let ev;
-    let ok;
-    // Some(None): leave it unanswered.
-    let mut result: Option<Option<MavResult>> = None;
-    match d.command {
-        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-            ok = set_interval(sh, d.param1 as u32, d.param2);
-            ev = Event::Interval {
-                message_id: d.param1 as u32,
-                interval_us: d.param2,
-            };
-        }
-        MavCmd::MAV_CMD_DO_SET_MODE => {
-            let (main, sub) = (d.param2 as u8, d.param3 as u8);
-            let r = set_mode_result(cfg, sh, main, now);
-            ok = r == Some(MavResult::MAV_RESULT_ACCEPTED);
-            if ok {
-                let mut s = lock(&sh.state);
-                s.main = main;
-                s.sub = sub;
-            }
-            ev = Event::SetMode {
-                main,
-                sub,
-                accepted: ok,
-                result: r.map_or(u8::MAX, |r| r as u8),
-            };
-            result = Some(r);
-        }
-        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-            let arm = d.param1 > 0.5;
-            let mut s = lock(&sh.state);
-            ok = !arm || s.main == 6;
-            if ok && !cfg.ack_arm_only {
-                s.armed = arm;
-            }
-            ev = Event::Arm { arm, accepted: ok };
-        }
-        MavCmd::MAV_CMD_NAV_LAND => {
-            let mut s = lock(&sh.state);
-            s.main = 4;
-            s.sub = 6;
-            ok = true;
-            ev = Event::Land;
-        }
-        _ => return,
-    }
-    lock(&sh.record).events.push((now, ev));
-    let answer = result.unwrap_or(Some(if ok {
-        MavResult::MAV_RESULT_ACCEPTED
-    } else {
-        MavResult::MAV_RESULT_DENIED
-    }));
-    if let (false, Some(r)) = (silent, answer) {
-        ack(link, d.command, r);
-    }
-}
-
-/// MAV_CMD_SET_MESSAGE_INTERVAL of message `id` to `interval_us` (<= 0: off); false for a
-/// message the fake does not stream.
-fn set_interval(sh: &FakeShared, id: u32, interval_us: f32) -> bool {
-    let iv = if interval_us > 0.0 {
-        (interval_us as f64 * 1e3) as u64
-    } else {
-        u64::MAX / 4
-    };
-    let mut s = lock(&sh.state);
-    match id {
-        31 => s.att_interval_ns = iv,
-        32 => s.pos_interval_ns = iv,
-        _ => return false,
-    }
-    true
-}
-
-/// The answer to MAV_CMD_DO_SET_MODE to PX4 main mode `main` (none: leave it unanswered):
-/// OFFBOARD (6) as PX4's commander gives it (TEMPORARILY_REJECTED unless the offboard signal is
-/// fresh), any other mode accepted.
-fn set_mode_result(cfg: &FakeConfig, sh: &FakeShared, main: u8, now: u64) -> Option<MavResult> {
-    if main != 6 {
-        return Some(MavResult::MAV_RESULT_ACCEPTED);
-    }
-    let asked = {
-        let mut s = lock(&sh.state);
-        s.offboard_asked += 1;
-        s.offboard_asked
-    };
-    if asked <= cfg.unanswered_offboard {
-        return None;
-    }
-    if cfg.deny_offboard {
-        return Some(MavResult::MAV_RESULT_DENIED);
-    }
-    let window = cfg.offboard_window_ms * 1_000_000;
-    let fresh = lock(&sh.record)
-        .setpoints
-        .iter()
-        .rev()
-        .take_while(|s| now.saturating_sub(s.recv_ns) < window)
-        .count()
-        >= cfg.min_setpoints;
-    Some(
-        if asked <= cfg.unanswered_offboard + cfg.reject_offboard || !fresh {
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
-        } else {
-            MavResult::MAV_RESULT_ACCEPTED
-        },
-    )
-}
-
-/// The arm adapter and the wrist sensor: sends joint state and wrench frames at a rate and
-/// records the torque frames it receives.
-pub struct FakeAdapter {
-    /// Where the adapter receives torque frames (the bridge's `arm.send_to`).
-    pub torque_addr: SocketAddr,
-    socket: Arc<UdpSocket>,
-    pub sh: Arc<AdapterShared>,
-    handle: Option<JoinHandle<()>>,
-}
-
-#[derive(Debug, Clone, Copy, Default)]
-pub struct AdapterState {
-    pub n_joints: u16,
-    pub q: [f64; MAX_JOINTS],
-    pub qd: [f64; MAX_JOINTS],
-    /// In the sensor frame, as the sensor reports it.
-    pub wrench: [f64; 6],
-    pub wrench_fault: bool,
-}
-
-pub struct AdapterShared {
-    stop: AtomicBool,
-    silent: AtomicBool,
-    pub state: Mutex<AdapterState>,
-    /// (receive time, frame) of every torque frame.
-    pub torques: Mutex<Vec<(u64, TorqueFrame)>>,
-}
-
-impl FakeAdapter {
-    /// Binds the torque socket (send the bridge's torque frames here).
-    pub fn bind(at: SocketAddr, n_joints: u16) -> std::io::Result<FakeAdapter> {
-        let socket = UdpSocket::bind(at)?;
-        socket.set_read_timeout(Some(Duration::from_micros(500)))?;
-        Ok(FakeAdapter {
-            torque_addr: socket.local_addr()?,
-            socket: Arc::new(socket),
-            sh: Arc::new(AdapterShared {
-                stop: AtomicBool::new(false),
-                silent: AtomicBool::new(false),
-                state: Mutex::new(AdapterState {
-                    n_joints,
-                    ..AdapterState::default()
-                }),
-                torques: Mutex::new(Vec::new()),
-            }),
-            handle: None,
-        })
-    }
-
-    /// Starts sending joint frames to `joints_to` and wrench frames to `wrench_to` at `hz`.
-    pub fn start(
-        &mut self,
-        joints_to: SocketAddr,
-        wrench_to: SocketAddr,
-        hz: f64,
-    ) -> std::io::Result<()> {
-        let (socket, sh) = (self.socket.clone(), self.sh.clone());
-        let period = (1e9 / hz) as u64;
-        self.handle = Some(
-            std::thread::Builder::new()
-                .name("fake-adapter".into())
-                .spawn(move || {
-                    let mut next = now_ns();
-                    let mut seq = 0u32;
-                    let mut buf = [0u8; 512];
-                    while !sh.stop.load(Ordering::Relaxed) {
-                        let now = now_ns();
-                        if now >= next {
-                            next += period;
-                            if !sh.silent.load(Ordering::Acquire) {
-                                let st = *lock(&sh.state);
-                                let header = Header {
-                                    n_joints: st.n_joints,
-                                    seq,
-                                    flags: 0,
-                                    stamp_ns: now,
-                                };
-                                let mut jb = [0u8; JOINTS_LEN];
-                                JointFrame {
-                                    header,
-                                    q: st.q,
-                                    qd: st.qd,
-                                }
-                                .encode(&mut jb);
-                                let _ = socket.send_to(&jb, joints_to);
-                                let mut wb = [0u8; WRENCH_LEN];
-                                WrenchFrame {
-                                    header: Header {
-                                        n_joints: 0,
-                                        flags: u32::from(st.wrench_fault),
-                                        ..header
-                                    },
-                                    wrench: st.wrench,
-                                }
-                                .encode(&mut wb);
-                                let _ = socket.send_to(&wb, wrench_to);
-                                seq = seq.wrapping_add(1);
-                            }
-                        }
-                        if let Ok((n, _)) = socket.recv_from(&mut buf) {
-                            if let Ok(f) = TorqueFrame::decode(&buf[..n]) {
-                                lock(&sh.torques).push((now_ns(), f));
-                            }
-                        }
-                    }
-                })?,
-        );
-        Ok(())
-    }
-
-    pub fn set(&self, f: impl FnOnce(&mut AdapterState)) {
-        f(&mut lock(&self.sh.state));
-    }
-
-    pub fn set_silent(&self, silent: bool) {
-        self.sh.silent.store(silent, Ordering::Release);
-    }
-
-    /// Sends raw bytes from the adapter's socket (malformed-frame tests).
-    pub fn send_raw(&self, bytes: &[u8], to: SocketAddr) -> std::io::Result<usize> {
-        self.socket.send_to(bytes, to)
-    }
-
-    pub fn torques(&self) -> MutexGuard<'_, Vec<(u64, TorqueFrame)>> {
-        lock(&self.sh.torques)
-    }
-}
-
-impl Drop for FakeAdapter {
-    fn drop(&mut self) {
-        self.sh.stop.store(true, Ordering::Release);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
         }
     }
 }
