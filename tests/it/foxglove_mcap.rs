@@ -2,7 +2,7 @@
 //! decode, the beam's frame rotates over the run, log times are wall-clock epoch ns, and the
 //! typed channels' schemas name the fields the Plot panel reads.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use foxglove::messages::{FrameTransforms, SceneUpdate};
@@ -28,14 +28,48 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
     assert!(status.success(), "uam sim failed: {status}");
     let after = now_ns();
     let buf = std::fs::read(d.join("run.mcap")).unwrap();
+    let fields_of = channel_fields(&buf);
+    let seen = read_messages(&buf, before, after);
+    // 15 s of Study I: /tf and /scene at the file's scene rate.
+    let want = (15.0 * uam::mcap_log::SCENE_HZ) as usize;
+    assert!(
+        seen.tfs >= want && seen.scenes >= want,
+        "{} /tf, {} /scene",
+        seen.tfs,
+        seen.scenes
+    );
+    assert!(
+        (seen.last_log - seen.first_log) as f64 > 14.9e9,
+        "log times span the run"
+    );
+    // The beam lies along the line from the follower's gripper to the leader's: +y at the
+    // start (the follower starts one beam length along -y), not the world's orientation.
+    let x0 = seen.first_beam.unwrap() * nalgebra::Vector3::x();
+    assert!(
+        x0.angle(&nalgebra::Vector3::y()).to_degrees() < 2.0,
+        "beam axis at start {x0}"
+    );
+    // The pair's steps tilt and turn that line (a few tenths of a degree in Study I, as the
+    // grasps drag the follower along): the beam's frame rotates over the run.
+    assert!(
+        seen.max_turn.to_degrees() > 0.05,
+        "beam turned only {:.3} deg",
+        seen.max_turn.to_degrees()
+    );
+    eprintln!("beam turned up to {:.2} deg", seen.max_turn.to_degrees());
+    layout_plots_existing_fields(&fields_of);
+    let _ = std::fs::remove_dir_all(&d);
+}
 
-    let summary = mcap::Summary::read(&buf).unwrap().expect("summary section");
-    // Each channel's schema is a protobuf FileDescriptorSet: the field names it declares.
+/// Each channel's schema is a protobuf FileDescriptorSet: the field names it declares, by
+/// topic; the command channel has the fields the Plot panel reads.
+fn channel_fields(buf: &[u8]) -> BTreeMap<String, BTreeSet<String>> {
+    let summary = mcap::Summary::read(buf).unwrap().expect("summary section");
     fn names(m: &prost_types::DescriptorProto, out: &mut BTreeSet<String>) {
         out.extend(m.field.iter().filter_map(|f| f.name.clone()));
         m.nested_type.iter().for_each(|n| names(n, out));
     }
-    let mut fields_of = std::collections::BTreeMap::new();
+    let mut fields_of = BTreeMap::new();
     for c in summary.channels.values() {
         let schema = c.schema.as_ref().unwrap();
         let fds = prost_types::FileDescriptorSet::decode(&schema.data[..]).unwrap();
@@ -59,13 +93,32 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
             }
         }
     }
+    fields_of
+}
 
-    let mut first_beam: Option<nalgebra::UnitQuaternion<f64>> = None;
-    let mut max_turn: f64 = 0.0;
-    let (mut tfs, mut scenes) = (0, 0);
-    let mut first_log = u64::MAX;
-    let mut last_log = 0;
-    for m in mcap::MessageStream::new(&buf).unwrap() {
+/// What the messages of the file showed.
+struct Seen {
+    first_beam: Option<nalgebra::UnitQuaternion<f64>>,
+    /// Largest rotation of the beam's frame from its first, rad.
+    max_turn: f64,
+    tfs: usize,
+    scenes: usize,
+    first_log: u64,
+    last_log: u64,
+}
+
+/// Reads every message: log times inside the run's wall-clock window, nine transforms per
+/// `/tf`, every entity in each `/scene`.
+fn read_messages(buf: &[u8], before: u64, after: u64) -> Seen {
+    let mut seen = Seen {
+        first_beam: None,
+        max_turn: 0.0,
+        tfs: 0,
+        scenes: 0,
+        first_log: u64::MAX,
+        last_log: 0,
+    };
+    for m in mcap::MessageStream::new(buf).unwrap() {
         let m = m.unwrap();
         // The run's wall-clock start + sim time: inside [before, after + 15 s of sim time].
         assert!(
@@ -73,11 +126,11 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
             "log time {} outside [{before}, {after} + 15 s]",
             m.log_time
         );
-        first_log = first_log.min(m.log_time);
-        last_log = last_log.max(m.log_time);
+        seen.first_log = seen.first_log.min(m.log_time);
+        seen.last_log = seen.last_log.max(m.log_time);
         match m.channel.topic.as_str() {
             "/tf" => {
-                tfs += 1;
+                seen.tfs += 1;
                 let tf = FrameTransforms::decode(&m.data[..]).unwrap();
                 assert_eq!(
                     tf.transforms.len(),
@@ -94,11 +147,11 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
                 let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
                     q.w, q.x, q.y, q.z,
                 ));
-                let q0 = *first_beam.get_or_insert(q);
-                max_turn = max_turn.max(q0.angle_to(&q));
+                let q0 = *seen.first_beam.get_or_insert(q);
+                seen.max_turn = seen.max_turn.max(q0.angle_to(&q));
             }
             "/scene" => {
-                scenes += 1;
+                seen.scenes += 1;
                 let s = SceneUpdate::decode(&m.data[..]).unwrap();
                 let ids: BTreeSet<&str> = s.entities.iter().map(|e| e.id.as_str()).collect();
                 for id in [
@@ -118,30 +171,11 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
             _ => {}
         }
     }
-    // 15 s of Study I: /tf and /scene at the file's scene rate.
-    let want = (15.0 * uam::mcap_log::SCENE_HZ) as usize;
-    assert!(tfs >= want && scenes >= want, "{tfs} /tf, {scenes} /scene");
-    assert!(
-        (last_log - first_log) as f64 > 14.9e9,
-        "log times span the run"
-    );
-    // The beam lies along the line from the follower's gripper to the leader's: +y at the
-    // start (the follower starts one beam length along -y), not the world's orientation.
-    let x0 = first_beam.unwrap() * nalgebra::Vector3::x();
-    assert!(
-        x0.angle(&nalgebra::Vector3::y()).to_degrees() < 2.0,
-        "beam axis at start {x0}"
-    );
-    // The pair's steps tilt and turn that line (a few tenths of a degree in Study I, as the
-    // grasps drag the follower along): the beam's frame rotates over the run.
-    assert!(
-        max_turn.to_degrees() > 0.05,
-        "beam turned only {:.3} deg",
-        max_turn.to_degrees()
-    );
-    eprintln!("beam turned up to {:.2} deg", max_turn.to_degrees());
+    seen
+}
 
-    // Every plot of the shipped layout names a channel of the file and fields its schema has.
+/// Every plot of the shipped layout names a channel of the file and fields its schema has.
+fn layout_plots_existing_fields(fields_of: &BTreeMap<String, BTreeSet<String>>) {
     let layout: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -170,5 +204,4 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
         .as_object()
         .unwrap();
     assert!(topics.contains_key("/scene") && topics.contains_key("/tf"));
-    let _ = std::fs::remove_dir_all(&d);
 }

@@ -242,55 +242,13 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
     let remote =
         std::net::Ipv4Addr::from(u32::from(host.parse::<std::net::Ipv4Addr>().unwrap()) + 1)
             .to_string();
-    ca(&certs, "ca");
-    ca(&certs, "rogue-ca");
-    leaf(
-        &certs,
-        "plant",
-        "uam-plant-gateway",
-        "ca",
-        &[&host, "127.0.0.1"],
-    );
-    leaf(
-        &certs,
-        "remote",
-        "uam-remote-gateway",
-        "ca",
-        &[&remote, "127.0.0.1"],
-    );
-    // The rogue claims the remote gateway's name, but its own CA signed it.
-    leaf(
-        &certs,
-        "rogue",
-        "uam-remote-gateway",
-        "rogue-ca",
-        &["127.0.0.1"],
-    );
+    make_certificates(&certs, &host, &remote);
     let plant_cfg = tls_config(&certs, "plant", "ca", &plant_acl(&inst));
     let remote_cfg = tls_config(&certs, "remote", "ca", "");
     // The rogue trusts the real CA (it can check the plant's gateway); nobody trusts its CA.
     let rogue_cfg = tls_config(&certs, "rogue", "ca", "");
 
-    let child = Command::new(UAM)
-        .args(["run", "--no-plot", "--instance", &inst, "--out"])
-        .arg(&out)
-        .args([
-            "--remote",
-            "follower",
-            "--remote-net",
-            &net,
-            "--remote-proto",
-            "tls",
-        ])
-        .arg("--plant-gateway-config")
-        .arg(&plant_cfg)
-        .arg("--remote-gateway-config")
-        .arg(&remote_cfg)
-        .args(["--mode", "realtime", "--duration", "6"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = start_tls_run(&out, &inst, &net, &plant_cfg, &remote_cfg);
     wait_for(&out.join("remote.json"));
     let endpoint = json(&out.join("remote.json"))["endpoint"]
         .as_str()
@@ -315,36 +273,130 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
     // more) to come up even on a loaded machine; the run lasts long enough for both.
     let observer_stats = certs.join("observer.stats.json");
     let observer_cfg = tls_config(&certs, "remote", "ca", "");
-    let mut observer = Command::new(gateway())
+    let mut observer = start_observer(&inst, &params, &endpoint, &observer_cfg, &observer_stats);
+    let rogue_port = inject_commands(&rogue_inst);
+    std::thread::sleep(Duration::from_millis(700));
+    for c in [&mut rogue, &mut observer] {
+        // SAFETY: kill(2) on our own children.
+        unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
+        assert!(c.wait().unwrap().success());
+    }
+    let o = child.wait_with_output().unwrap();
+    check(&o, "uam run --remote follower over mutual TLS");
+
+    assert_eq!(import_forwarded(&rogue_stats), 0, "the rogue read states");
+    assert!(
+        import_forwarded(&observer_stats) > 0,
+        "a peer with a valid certificate read no state: the test proves nothing"
+    );
+    no_rogue_command_reached_the_plant(&out);
+    // Leave nothing of the peers' instances in /dev/shm.
+    drop(rogue_port);
+    for i in [rogue_inst, format!("{inst}-obs")] {
+        uam_node::release_instance(&i).unwrap();
+    }
+}
+
+/// The test's CA and a rogue CA; the plant's and the remote gateway's certificates from the
+/// CA, and a rogue one that claims the remote gateway's name, signed by its own CA.
+fn make_certificates(certs: &Path, host: &str, remote: &str) {
+    ca(certs, "ca");
+    ca(certs, "rogue-ca");
+    leaf(
+        certs,
+        "plant",
+        "uam-plant-gateway",
+        "ca",
+        &[host, "127.0.0.1"],
+    );
+    leaf(
+        certs,
+        "remote",
+        "uam-remote-gateway",
+        "ca",
+        &[remote, "127.0.0.1"],
+    );
+    leaf(
+        certs,
+        "rogue",
+        "uam-remote-gateway",
+        "rogue-ca",
+        &["127.0.0.1"],
+    );
+}
+
+/// `uam run --remote follower` over TLS, realtime, 6 s.
+fn start_tls_run(
+    out: &Path,
+    inst: &str,
+    net: &str,
+    plant_cfg: &Path,
+    remote_cfg: &Path,
+) -> std::process::Child {
+    Command::new(UAM)
+        .args(["run", "--no-plot", "--instance", inst, "--out"])
+        .arg(out)
+        .args([
+            "--remote",
+            "follower",
+            "--remote-net",
+            net,
+            "--remote-proto",
+            "tls",
+        ])
+        .arg("--plant-gateway-config")
+        .arg(plant_cfg)
+        .arg("--remote-gateway-config")
+        .arg(remote_cfg)
+        .args(["--mode", "realtime", "--duration", "6"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// A gateway with a valid certificate that imports the follower's state.
+fn start_observer(
+    inst: &str,
+    params: &Path,
+    endpoint: &str,
+    cfg: &Path,
+    stats: &Path,
+) -> std::process::Child {
+    Command::new(gateway())
         .args([
             "--name",
             "observer",
             "--instance",
             &format!("{inst}-obs"),
             "--key-instance",
-            &inst,
+            inst,
         ])
         .arg("--params")
-        .arg(&params)
+        .arg(params)
         .args([
             "--import",
             "follower/state",
             "--no-wait",
             "--connect",
-            &endpoint,
+            endpoint,
         ])
         .arg("--zenoh-config")
-        .arg(&observer_cfg)
+        .arg(cfg)
         .arg("--stats")
-        .arg(&observer_stats)
+        .arg(stats)
         .stdout(Stdio::null())
         .spawn()
-        .unwrap();
-    // The rogue's controller side: commands it tries to inject, valid in every field.
-    let (nd, _) = node(&rogue_inst, "rogue-follower").unwrap();
+        .unwrap()
+}
+
+/// The rogue's controller side: 1500 commands it tries to inject, valid in every field. The
+/// port and its node are returned, to live until the run is checked.
+fn inject_commands(rogue_inst: &str) -> impl Sized {
+    let (nd, _) = node(rogue_inst, "rogue-follower").unwrap();
     let tx = Tx::<CommandV1>::new(
         &nd,
-        &service_name(&rogue_inst, Role::Follower, Topic::Command),
+        &service_name(rogue_inst, Role::Follower, Topic::Command),
         false,
     )
     .unwrap();
@@ -361,22 +413,12 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
         tx.send(&c).unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
-    std::thread::sleep(Duration::from_millis(700));
-    for c in [&mut rogue, &mut observer] {
-        // SAFETY: kill(2) on our own children.
-        unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
-        assert!(c.wait().unwrap().success());
-    }
-    let o = child.wait_with_output().unwrap();
-    check(&o, "uam run --remote follower over mutual TLS");
+    (tx, nd)
+}
 
-    assert_eq!(import_forwarded(&rogue_stats), 0, "the rogue read states");
-    assert!(
-        import_forwarded(&observer_stats) > 0,
-        "a peer with a valid certificate read no state: the test proves nothing"
-    );
-    // No command of the rogue's reached the plant: every command the plant's gateway passed
-    // on is the follower's own, and the plant rejected none.
+/// Every command the plant's gateway passed on is the follower's own, and the plant rejected
+/// none.
+fn no_rogue_command_reached_the_plant(out: &Path) {
     let gw = json(&out.join("logs/uam-gateway-plant.stats.json"));
     let cmd = gw["gateway"]["services"]
         .as_array()
@@ -395,9 +437,4 @@ fn remote_loop_over_mutual_tls_refuses_a_peer_without_a_valid_certificate() {
     let s = json(&out.join("summary.json"));
     assert_eq!(s["follower"]["commands_rejected"], 0, "{s}");
     assert_eq!(s["periods"], 6000);
-    // Leave nothing of the peers' instances in /dev/shm.
-    drop((tx, nd));
-    for i in [rogue_inst, format!("{inst}-obs")] {
-        uam_node::release_instance(&i).unwrap();
-    }
 }
