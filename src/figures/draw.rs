@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anyhow::{anyhow, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::register_font;
@@ -162,21 +163,13 @@ pub(super) fn padded((lo, hi): (f64, f64)) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A time plot's drawing area.
+type Chart2<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// One panel: its axes from the data, the shaded spans, each series, the legend.
 pub(super) fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
-    let x_range =
-        finite_range(p.series.iter().flat_map(|s| s.x.iter().copied())).unwrap_or((0.0, 1.0));
-    let x_range = if x_range.1 > x_range.0 {
-        x_range
-    } else {
-        (x_range.0, x_range.0 + 1.0)
-    };
-    let all_clipped = p.series.iter().all(|s| s.clip);
-    let y_data = finite_range(
-        p.series
-            .iter()
-            .filter(|s| all_clipped || !s.clip)
-            .flat_map(|s| s.points().into_iter().map(|q| q.1)),
-    );
+    let (x_range, y_data) = data_ranges(p);
     let (y0, y1) = padded(y_data.unwrap_or((-1.0, 1.0)));
     let caption = if y_data.is_none() {
         format!("{} (no finite data)", p.caption)
@@ -212,7 +205,43 @@ pub(super) fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
         (x_range.0, x_range.1, y0, y1),
         chart.plotting_area().dim_in_pixel(),
     );
+    draw_spans(&mut chart, p, (y0, y1))?;
+    let columns = chart.plotting_area().dim_in_pixel().0 as usize;
+    for s in &p.series {
+        draw_series(&mut chart, s, x_range, (y0, y1), columns)?;
+    }
+    pe(chart
+        .configure_series_labels()
+        .position(legend_pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font((FONT, 14))
+        .draw())?;
+    Ok(())
+}
 
+/// The x range of every series (at least 1 wide) and the y range of those that set it (a
+/// clipped series does not, unless all are).
+fn data_ranges(p: &Panel) -> ((f64, f64), Option<(f64, f64)>) {
+    let x_range =
+        finite_range(p.series.iter().flat_map(|s| s.x.iter().copied())).unwrap_or((0.0, 1.0));
+    let x_range = if x_range.1 > x_range.0 {
+        x_range
+    } else {
+        (x_range.0, x_range.0 + 1.0)
+    };
+    let all_clipped = p.series.iter().all(|s| s.clip);
+    let y_data = finite_range(
+        p.series
+            .iter()
+            .filter(|s| all_clipped || !s.clip)
+            .flat_map(|s| s.points().into_iter().map(|q| q.1)),
+    );
+    (x_range, y_data)
+}
+
+/// The shaded time spans (mixer limited, failsafe) over the whole height.
+fn draw_spans(chart: &mut Chart2, p: &Panel, (y0, y1): (f64, f64)) -> Result<()> {
     for sp in &p.spans {
         if sp.intervals.is_empty() {
             continue;
@@ -227,52 +256,52 @@ pub(super) fn draw_panel(area: &Area, p: &Panel, x_label: &str) -> Result<()> {
         .label(sp.label.as_str())
         .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 20, y + 6)], legend));
     }
-    let columns = chart.plotting_area().dim_in_pixel().0 as usize;
-    for s in &p.series {
-        let mut pts = decimate(&s.points(), x_range, columns);
-        if s.clip {
-            pts.iter_mut().for_each(|q| q.1 = q.1.clamp(y0, y1));
-        }
-        if pts.is_empty() {
-            continue;
-        }
-        let color = s.color;
-        let style = ShapeStyle {
-            color: color.to_rgba(),
-            filled: false,
-            stroke_width: 2,
-        };
-        // Dashes on a chattering signal turn to noise: draw such a reference thin and solid.
-        let dashed = s.stroke == Stroke::Dashed && !zigzags(&pts);
-        let style = if s.stroke == Stroke::Dashed && !dashed {
-            ShapeStyle {
-                stroke_width: 1,
-                ..style
-            }
-        } else {
-            style
-        };
-        let anno = if dashed {
-            pe(chart.draw_series(DashedLineSeries::new(pts, 7, 5, style)))?
-        } else {
-            pe(chart.draw_series(segments(&pts, style)))?
-        };
-        anno.label(s.label.as_str()).legend(move |(x, y)| {
-            if dashed {
-                PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], style)
-                    .into_dyn()
-            } else {
-                PathElement::new(vec![(x, y), (x + 20, y)], style).into_dyn()
-            }
-        });
+    Ok(())
+}
+
+/// One series, decimated to the panel's pixel columns, with its legend entry.
+fn draw_series<'a>(
+    chart: &mut Chart2<'a, 'a>,
+    s: &Series,
+    x_range: (f64, f64),
+    (y0, y1): (f64, f64),
+    columns: usize,
+) -> Result<()> {
+    let mut pts = decimate(&s.points(), x_range, columns);
+    if s.clip {
+        pts.iter_mut().for_each(|q| q.1 = q.1.clamp(y0, y1));
     }
-    pe(chart
-        .configure_series_labels()
-        .position(legend_pos)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font((FONT, 14))
-        .draw())?;
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let color = s.color;
+    let style = ShapeStyle {
+        color: color.to_rgba(),
+        filled: false,
+        stroke_width: 2,
+    };
+    // Dashes on a chattering signal turn to noise: draw such a reference thin and solid.
+    let dashed = s.stroke == Stroke::Dashed && !zigzags(&pts);
+    let style = if s.stroke == Stroke::Dashed && !dashed {
+        ShapeStyle {
+            stroke_width: 1,
+            ..style
+        }
+    } else {
+        style
+    };
+    let anno = if dashed {
+        pe(chart.draw_series(DashedLineSeries::new(pts, 7, 5, style)))?
+    } else {
+        pe(chart.draw_series(segments(&pts, style)))?
+    };
+    anno.label(s.label.as_str()).legend(move |(x, y)| {
+        if dashed {
+            PathElement::new(vec![(x, y), (x + 8, y), (x + 12, y), (x + 20, y)], style).into_dyn()
+        } else {
+            PathElement::new(vec![(x, y), (x + 20, y)], style).into_dyn()
+        }
+    });
     Ok(())
 }
 

@@ -16,7 +16,7 @@ use plotters::style::Color as _;
 use super::draw::{pe, FONT};
 use crate::mcap_log::header;
 use crate::viz::scene::{SceneBuilder, FORCE_SCALE_M_PER_N};
-use crate::viz::RowLayout;
+use crate::viz::{RowLayout, Sample};
 use uam_model::params::Params;
 use uam_plant::trajectory::Trajectory;
 
@@ -238,6 +238,21 @@ fn faces(
 /// Draws the scene of the row nearest `t` s of the run in `dir` into `out`.
 pub fn scene_png(dir: &Path, p: &Params, t: f64, out: &Path) -> Result<PathBuf> {
     super::ensure_font()?;
+    let s = sample_at(dir, t)?;
+    let mut b = SceneBuilder::new(p);
+    let tf = b.transforms(&s, 0);
+    let scene = b.scene(&s, 0);
+    let poses = world_poses(&tf);
+    let (mut faces, texts) = faces(&scene, &poses);
+    let cam = Camera::new(Vector3::from(s.beam_position));
+    faces.sort_by(|a, b| cam.depth(a).total_cmp(&cam.depth(b)));
+    let path = out.to_path_buf();
+    paint(&path, &cam, &faces, &texts, s.t)?;
+    Ok(path)
+}
+
+/// The trajectory row of the run in `dir` nearest `t` s, decoded.
+fn sample_at(dir: &Path, t: f64) -> Result<Sample> {
     let csv = dir.join("trajectory.csv");
     let tr = Trajectory::read(&csv)?;
     anyhow::ensure!(!tr.is_empty(), "{}: no data rows", csv.display());
@@ -251,94 +266,119 @@ pub fn scene_png(dir: &Path, p: &Params, t: f64, out: &Path) -> Result<PathBuf> 
         .iter()
         .map(|n| tr.col(n).map(|c| c[i]))
         .collect::<Result<Vec<_>>>()?;
-    let s = layout.sample(&row);
-    let mut b = SceneBuilder::new(p);
-    let tf = b.transforms(&s, 0);
-    let scene = b.scene(&s, 0);
-    let poses = world_poses(&tf);
-    let (mut faces, texts) = faces(&scene, &poses);
+    Ok(layout.sample(&row))
+}
 
-    // Orthographic camera: azimuth and elevation of the eye, looking at the beam's centre.
-    let (az, el) = (35f64.to_radians(), 25f64.to_radians());
-    let eye = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-    let right = Vector3::new(-az.sin(), az.cos(), 0.0);
-    let up = eye.cross(&right) * -1.0;
-    let up = if up.z < 0.0 { -up } else { up };
-    let centre = Vector3::from(s.beam_position);
-    let (w, h) = (1200i32, 900i32);
-    let scale = 560.0;
-    let px = |q: &Point3<f64>| {
-        let d = q.coords - centre;
+/// Orthographic camera: azimuth and elevation of the eye, looking at the beam's centre.
+struct Camera {
+    eye: Vector3<f64>,
+    right: Vector3<f64>,
+    up: Vector3<f64>,
+    centre: Vector3<f64>,
+    w: i32,
+    h: i32,
+    scale: f64,
+}
+
+impl Camera {
+    fn new(centre: Vector3<f64>) -> Camera {
+        let (az, el) = (35f64.to_radians(), 25f64.to_radians());
+        let eye = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        let right = Vector3::new(-az.sin(), az.cos(), 0.0);
+        let up = eye.cross(&right) * -1.0;
+        let up = if up.z < 0.0 { -up } else { up };
+        Camera {
+            eye,
+            right,
+            up,
+            centre,
+            w: 1200,
+            h: 900,
+            scale: 560.0,
+        }
+    }
+
+    /// A world point's pixel.
+    fn px(&self, q: &Point3<f64>) -> (i32, i32) {
+        let d = q.coords - self.centre;
         (
-            (w as f64 / 2.0 + d.dot(&right) * scale) as i32,
-            (h as f64 * 0.55 - d.dot(&up) * scale) as i32,
+            (self.w as f64 / 2.0 + d.dot(&self.right) * self.scale) as i32,
+            (self.h as f64 * 0.55 - d.dot(&self.up) * self.scale) as i32,
         )
-    };
-    let depth = |f: &Face| {
+    }
+
+    /// A face's mean distance towards the eye (faces are painted far to near).
+    fn depth(&self, f: &Face) -> f64 {
         f.pts
             .iter()
-            .map(|q| (q.coords - centre).dot(&eye))
+            .map(|q| (q.coords - self.centre).dot(&self.eye))
             .sum::<f64>()
             / f.pts.len() as f64
-    };
-    faces.sort_by(|a, b| depth(a).total_cmp(&depth(b)));
-    let light = Vector3::new(0.3, -0.4, 0.87).normalize();
-
-    let path = out.to_path_buf();
-    {
-        let root = BitMapBackend::new(&path, (w as u32, h as u32)).into_drawing_area();
-        pe(root.fill(&WHITE))?;
-        // A 2 m square grid of 0.25 m on the horizontal plane 0.35 m below the beam, for scale.
-        let gz = centre.z - 0.35;
-        for k in -4..=4 {
-            let o = k as f64 * 0.25;
-            for (a, bq) in [
-                (
-                    Point3::new(centre.x + o, centre.y - 1.0, gz),
-                    Point3::new(centre.x + o, centre.y + 1.0, gz),
-                ),
-                (
-                    Point3::new(centre.x - 1.0, centre.y + o, gz),
-                    Point3::new(centre.x + 1.0, centre.y + o, gz),
-                ),
-            ] {
-                pe(root.draw(&PathElement::new(
-                    vec![px(&a), px(&bq)],
-                    RGBColor(220, 220, 230),
-                )))?;
-            }
-        }
-        for f in &faces {
-            let n = (f.pts[1] - f.pts[0]).cross(&(f.pts[2] - f.pts[0]));
-            let lit = n
-                .try_normalize(1e-12)
-                .map_or(0.8, |n| 0.6 + 0.4 * n.dot(&light).abs());
-            let c = f.rgb.map(|v| (v * lit * 255.0).clamp(0.0, 255.0) as u8);
-            let pts: Vec<(i32, i32)> = f.pts.iter().map(&px).collect();
-            pe(root.draw(&Polygon::new(
-                pts,
-                RGBColor(c[0], c[1], c[2]).mix(f.alpha.max(0.35)).filled(),
-            )))?;
-        }
-        for (q, text) in &texts {
-            let (x, y) = px(q);
-            pe(root.draw(&Text::new(
-                text.clone(),
-                (x + 6, y - 6),
-                (FONT, 20).into_font(),
-            )))?;
-        }
-        let title = format!(
-            "3D scene at t = {:.2} s (the /scene and /tf messages of run.mcap, drawn by uam plot --scene-at)",
-            s.t
-        );
-        pe(root.draw(&Text::new(title, (20, 20), (FONT, 22).into_font())))?;
-        let note = format!(
-            "blue: leader, orange: follower; red arrows: gripper force, {:.0} cm per N; purple: torque; rotor discs shade with speed",
-            FORCE_SCALE_M_PER_N * 100.0
-        );
-        pe(root.draw(&Text::new(note, (20, h - 36), (FONT, 18).into_font())))?;
-        pe(root.present()).with_context(|| path.display().to_string())?;
     }
-    Ok(path)
+}
+
+/// The picture: a grid for scale, the faces far to near with a fixed light, the labels, the
+/// title and the legend line.
+fn paint(
+    path: &Path,
+    cam: &Camera,
+    faces: &[Face],
+    texts: &[(Point3<f64>, String)],
+    t: f64,
+) -> Result<()> {
+    let light = Vector3::new(0.3, -0.4, 0.87).normalize();
+    let root = BitMapBackend::new(path, (cam.w as u32, cam.h as u32)).into_drawing_area();
+    pe(root.fill(&WHITE))?;
+    // A 2 m square grid of 0.25 m on the horizontal plane 0.35 m below the beam, for scale.
+    let centre = cam.centre;
+    let gz = centre.z - 0.35;
+    for k in -4..=4 {
+        let o = k as f64 * 0.25;
+        for (a, bq) in [
+            (
+                Point3::new(centre.x + o, centre.y - 1.0, gz),
+                Point3::new(centre.x + o, centre.y + 1.0, gz),
+            ),
+            (
+                Point3::new(centre.x - 1.0, centre.y + o, gz),
+                Point3::new(centre.x + 1.0, centre.y + o, gz),
+            ),
+        ] {
+            pe(root.draw(&PathElement::new(
+                vec![cam.px(&a), cam.px(&bq)],
+                RGBColor(220, 220, 230),
+            )))?;
+        }
+    }
+    for f in faces {
+        let n = (f.pts[1] - f.pts[0]).cross(&(f.pts[2] - f.pts[0]));
+        let lit = n
+            .try_normalize(1e-12)
+            .map_or(0.8, |n| 0.6 + 0.4 * n.dot(&light).abs());
+        let c = f.rgb.map(|v| (v * lit * 255.0).clamp(0.0, 255.0) as u8);
+        let pts: Vec<(i32, i32)> = f.pts.iter().map(|q| cam.px(q)).collect();
+        pe(root.draw(&Polygon::new(
+            pts,
+            RGBColor(c[0], c[1], c[2]).mix(f.alpha.max(0.35)).filled(),
+        )))?;
+    }
+    for (q, text) in texts {
+        let (x, y) = cam.px(q);
+        pe(root.draw(&Text::new(
+            text.clone(),
+            (x + 6, y - 6),
+            (FONT, 20).into_font(),
+        )))?;
+    }
+    let title = format!(
+        "3D scene at t = {t:.2} s (the /scene and /tf messages of run.mcap, drawn by uam plot --scene-at)"
+    );
+    pe(root.draw(&Text::new(title, (20, 20), (FONT, 22).into_font())))?;
+    let note = format!(
+        "blue: leader, orange: follower; red arrows: gripper force, {:.0} cm per N; purple: torque; rotor discs shade with speed",
+        FORCE_SCALE_M_PER_N * 100.0
+    );
+    pe(root.draw(&Text::new(note, (20, cam.h - 36), (FONT, 18).into_font())))?;
+    pe(root.present()).with_context(|| path.display().to_string())?;
+    Ok(())
 }
