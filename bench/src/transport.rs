@@ -398,56 +398,9 @@ pub fn run(a: &Args) -> Result<()> {
         "{:<10} {:<6} {:>10} {:>8} {:>8} {:>8} {:>8} {:>9}",
         "transport", "wait", "count", "p50 us", "p90 us", "p99 us", "p99.9 us", "max us"
     );
-    let mut variants = Vec::new();
-    const ORDER: [(Transport, WaitMode); 4] = [
-        (Transport::Iceoryx2, WaitMode::Busy),
-        (Transport::Socket, WaitMode::Busy),
-        (Transport::Iceoryx2, WaitMode::Block),
-        (Transport::Socket, WaitMode::Block),
-    ];
-    let result = (|| -> Result<()> {
-        let mut hists = Vec::new();
-        for _ in 0..a.rounds {
-            for (i, &(t, w)) in ORDER.iter().enumerate() {
-                let h = run_variant(&ctx, t, w)?;
-                match hists.get_mut(i) {
-                    None => hists.push(h),
-                    Some(acc) => acc
-                        .add(&h)
-                        .map_err(|e| anyhow::anyhow!("merging rounds: {e:?}"))?,
-                }
-            }
-        }
-        {
-            for ((t, w), h) in ORDER.into_iter().zip(hists) {
-                let v = VariantResult {
-                    transport: t,
-                    wait: w,
-                    round_trips: h.len(),
-                    p50_ns: h.value_at_quantile(0.5),
-                    p90_ns: h.value_at_quantile(0.9),
-                    p99_ns: h.value_at_quantile(0.99),
-                    p99_9_ns: h.value_at_quantile(0.999),
-                    max_ns: h.max(),
-                };
-                println!(
-                    "{:<10} {:<6} {:>10} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.1}",
-                    format!("{t:?}").to_lowercase(),
-                    format!("{w:?}").to_lowercase(),
-                    v.round_trips,
-                    us(v.p50_ns),
-                    us(v.p90_ns),
-                    us(v.p99_ns),
-                    us(v.p99_9_ns),
-                    us(v.max_ns)
-                );
-                variants.push(v);
-            }
-        }
-        Ok(())
-    })();
+    let result = measure(&ctx, a.rounds);
     remove_prefix_files(&ctx.prefix);
-    result?;
+    let variants = result?;
     let ratio = |w: WaitMode, f: fn(&VariantResult) -> u64| {
         let get = |t| {
             variants
@@ -479,4 +432,53 @@ pub fn run(a: &Args) -> Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// The variants in turn, `rounds` times, each round's histogram merged into its variant's;
+/// one line printed per variant.
+fn measure(ctx: &Ctx, rounds: u32) -> Result<Vec<VariantResult>> {
+    const ORDER: [(Transport, WaitMode); 4] = [
+        (Transport::Iceoryx2, WaitMode::Busy),
+        (Transport::Socket, WaitMode::Busy),
+        (Transport::Iceoryx2, WaitMode::Block),
+        (Transport::Socket, WaitMode::Block),
+    ];
+    let mut hists = Vec::new();
+    for _ in 0..rounds {
+        for (i, &(t, w)) in ORDER.iter().enumerate() {
+            let h = run_variant(ctx, t, w)?;
+            match hists.get_mut(i) {
+                None => hists.push(h),
+                Some(acc) => acc
+                    .add(&h)
+                    .map_err(|e| anyhow::anyhow!("merging rounds: {e:?}"))?,
+            }
+        }
+    }
+    let mut variants = Vec::new();
+    for ((t, w), h) in ORDER.into_iter().zip(hists) {
+        let v = VariantResult {
+            transport: t,
+            wait: w,
+            round_trips: h.len(),
+            p50_ns: h.value_at_quantile(0.5),
+            p90_ns: h.value_at_quantile(0.9),
+            p99_ns: h.value_at_quantile(0.99),
+            p99_9_ns: h.value_at_quantile(0.999),
+            max_ns: h.max(),
+        };
+        println!(
+            "{:<10} {:<6} {:>10} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>9.1}",
+            format!("{t:?}").to_lowercase(),
+            format!("{w:?}").to_lowercase(),
+            v.round_trips,
+            us(v.p50_ns),
+            us(v.p90_ns),
+            us(v.p99_ns),
+            us(v.p99_9_ns),
+            us(v.max_ns)
+        );
+        variants.push(v);
+    }
+    Ok(variants)
 }
