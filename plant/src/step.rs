@@ -27,7 +27,7 @@ use crate::step_cache as cache;
 pub use crate::step_choice::{StepChoice, StepSource};
 
 /// The stated accuracy: every UAV position and the beam centre within this of the converged
-/// run (in practice: a run at a 16x finer step), every period of Study I, m.
+/// run (in practice: a run at a 4x finer step, whose RK4 error is 1/256 of the step's), every period of Study I, m.
 pub const CONTRACT_M: f64 = 1e-6;
 
 /// The calibration window: Study I's first segment (the first waypoint step and its settling),

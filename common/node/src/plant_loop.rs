@@ -37,8 +37,10 @@ pub struct LoopArgs {
     /// every port is connected.
     #[arg(long)]
     pub services: Option<PathBuf>,
-    /// Lockstep: longest wait for one answer before the tick goes on without it, ms.
-    #[arg(long, default_value_t = 200)]
+    /// Lockstep: longest wait for one answer before the tick goes on without it (and the run
+    /// is marked divergent), ms. A whole second: a controller starved by a loaded machine
+    /// answers late, not never, and a lockstep run must stay bit-identical through it.
+    #[arg(long, default_value_t = 1_000)]
     pub answer_timeout_ms: u64,
 }
 

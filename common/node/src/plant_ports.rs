@@ -5,11 +5,11 @@ use std::time::Duration;
 
 use anyhow::{bail, Result};
 
-use crate::backend::Backend;
 use crate::plant_loop::LoopArgs;
 use crate::{self as ipc, Rx, Topic, Tx};
 use uam_msg::{CommandV1, Role, StateV1};
 use uam_rt::{now_ns, WaitStrategy};
+use uam_tick::Backend;
 
 /// Per role (leader, follower) the state publisher and command subscriber; `None` for a role
 /// this process does not serve (`Backend::roles`): its services are never opened.

@@ -1,6 +1,8 @@
 //! The accuracy contract of `physics_dt = "auto"` (docs/MODEL.md, "Integration and the step
 //! guard"): over all of Study I, closed loop, the UAV and beam positions at the auto step stay
-//! within 1e-6 m of a run at a 16x finer step, on both presets and both object models.
+//! within 1e-6 m of a run at a 4x finer step, on both presets and both object models. RK4's
+//! error goes as the fourth power of the step, so the finer run's own error is 1/256 of the
+//! step's and the gap is the step's error to 0.4 % (a 16x finer run took four times as long).
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
@@ -25,17 +27,17 @@ fn check(preset: &str, object: ObjectModel) {
         matches!(p.timing.physics_dt, PhysicsDt::Auto),
         "the default is auto"
     );
-    let g = step_gap(&p, resolve(&p).unwrap(), &study1(), 16);
+    let g = step_gap(&p, resolve(&p).unwrap(), &study1(), 4);
     assert_eq!(g.periods, 15_000);
     assert!(
-        (g.reference_dt_s * 16.0 - g.dt_s).abs() < 1e-15,
+        (g.reference_dt_s * 4.0 - g.dt_s).abs() < 1e-15,
         "reference step {} vs {}",
         g.reference_dt_s,
         g.dt_s
     );
     assert!(
         g.max_gap_m < CONTRACT_M,
-        "{preset} {object:?}: auto step {:.3e} s is {:.3e} m from the 16x finer run",
+        "{preset} {object:?}: auto step {:.3e} s is {:.3e} m from the 4x finer run",
         g.dt_s,
         g.max_gap_m
     );
