@@ -7,13 +7,13 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
-use crate::cmd_sim::ScenarioArgs;
 use uam::study::{StudyOptions, StudyVariant};
 use uam::study_tables::{self, ClosedLoopCase};
 use uam_control::scenario::ScenarioKind;
 use uam_control::LeaderLaw;
 use uam_model::params::Params;
 use uam_node::args::choice;
+use uam_node::ScenarioArgs;
 use uam_plant::pipeline as sim;
 
 #[derive(Subcommand)]
@@ -72,13 +72,14 @@ pub fn run(which: StudyWhich) -> Result<ExitCode> {
 fn run_variant(v: &StudyVariant, dir: &Path, a: &AllArgs) -> Result<()> {
     let mut s = ScenarioArgs::study1();
     match &a.trajectory {
-        Some(f) => s.trajectory = Some(f.clone()),
+        Some(f) => s.flight.trajectory = Some(f.clone()),
         None => {
-            s.scenario =
+            s.flight.scenario =
                 choice::<ScenarioKind>("scenario")(&v.scenario).map_err(anyhow::Error::msg)?
         }
     }
-    s.controller = clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
+    s.flight.controller =
+        clap::ValueEnum::from_str(&v.controller, false).map_err(anyhow::Error::msg)?;
     s.object = Some(v.object.parse().map_err(anyhow::Error::msg)?);
     s.beta = Some(v.beta);
     s.preset = v.preset.clone();

@@ -6,8 +6,8 @@ use std::process::ExitCode;
 use anyhow::{ensure, Result};
 use clap::{Args, Subcommand};
 
-use crate::cmd_sim::ScenarioArgs;
 use uam::sweep::{self, uncertainty::Uncertainty};
+use uam_node::ScenarioArgs;
 
 #[derive(Args, Debug)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -65,7 +65,7 @@ pub fn run(a: SweepArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     ensure!(
-        a.scenario.trajectory.is_none(),
+        a.scenario.flight.trajectory.is_none(),
         "--trajectory: a sweep runs a named scenario (--scenario)"
     );
     let file = a

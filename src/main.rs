@@ -1,7 +1,6 @@
 //! `uam`: the user's command line. `run` launches the three processes; `sim` runs the same
 //! pipeline in one process; `model` prints the model; `plot` and `study` make the results.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -10,14 +9,16 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 #[macro_use]
 extern crate uam_node;
 
-mod cmd_live;
 mod cmd_model;
+mod cmd_plot;
 mod cmd_sim;
 mod cmd_study;
 mod cmd_sweep;
 mod cmd_top;
 mod disk;
+mod live_view;
 mod ls;
+mod outputs;
 mod progress;
 mod run;
 
@@ -41,25 +42,11 @@ enum Command {
     /// A live view of one run: loop lateness and compute, misses, failsafe, the UAMs (q quits).
     Top(cmd_top::TopArgs),
     /// Run a scenario in one process (the same pipeline, lockstep).
-    Sim(cmd_sim::SimArgs),
+    Sim(Box<cmd_sim::SimArgs>),
     /// Print the resolved parameters and the model at a state, or its open-loop modes.
     Model(cmd_model::ModelArgs),
     /// PNG figures of one run, or comparison overlays of several.
-    Plot {
-        /// Run directories (each with trajectory.csv and summary.json).
-        #[arg(required = true)]
-        dirs: Vec<PathBuf>,
-        /// Where comparison figures go (default: the first directory).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Instead: draw the 3D scene the MCAP holds (what Foxglove's 3D panel is given) at
-        /// this time, s, into DIR/scene_<t>.png (geometry from DIR/params.toml, else --preset).
-        #[arg(long, value_name = "T")]
-        scene_at: Option<f64>,
-        /// With --scene-at and no params.toml: the parameter preset.
-        #[arg(long, default_value = "paper")]
-        preset: String,
-    },
+    Plot(cmd_plot::PlotArgs),
     /// Monte Carlo over an uncertainty file: N runs of a scenario on every core
     /// (`uam sweep merge` joins shards).
     Sweep(Box<cmd_sweep::SweepArgs>),
@@ -93,18 +80,12 @@ fn main() -> ExitCode {
     let result = match cli.command {
         None => run::launch(run::RunArgs::default_study1()),
         Some(Command::Run(a)) => run::launch(*a),
-        Some(Command::Sim(a)) => cmd_sim::run(a),
+        Some(Command::Sim(a)) => cmd_sim::run(*a),
         Some(Command::Ls(a)) => ls::run(a),
         Some(Command::Top(a)) => cmd_top::run(a),
         Some(Command::Model(a)) => cmd_model::run(a),
         Some(Command::Sweep(a)) => cmd_sweep::run(*a),
-        Some(Command::Plot {
-            dirs,
-            out,
-            scene_at: Some(t),
-            preset,
-        }) => cmd_sim::plot_scene(&dirs, out.as_deref(), t, &preset),
-        Some(Command::Plot { dirs, out, .. }) => cmd_sim::plot(&dirs, out.as_deref()),
+        Some(Command::Plot(a)) => cmd_plot::run(a),
         Some(Command::Study { which }) => cmd_study::run(which),
     };
     match result {

@@ -3,6 +3,7 @@
 //! backend: two autopilots (PX4 / ArduPilot) over MAVLink/UDP, two arm adapters and two wrist
 //! force/torque sensors over the UDP frames of docs/BRIDGE.md. Realtime only.
 //!
+//!     uam-bridge-mavlink --plan RUN/run.plan.toml    (as `uam run` starts it)
 //!     uam-bridge-mavlink --instance X --params P --mode realtime --out DIR \
 //!         --bridge-config bridge.toml [--vehicle leader|follower] [--duration S] [loop flags]
 
@@ -26,7 +27,8 @@ struct Args {
     lp: LoopArgs,
     /// The bridge's TOML: endpoints, ids, normalisation maxima, arm/wrench UDP addresses,
     /// timeouts, failsafe action (docs/BRIDGE.md).
-    #[arg(long)]
+    #[arg(long, required_unless_present = "plan", default_value = "", hide_default_value = true,
+        value_parser = uam_node::args::any_path)]
     bridge_config: PathBuf,
     /// Stop after this many seconds (overrides the file's duration_s); default: until stopped.
     #[arg(long)]
@@ -36,6 +38,19 @@ struct Args {
     /// vehicle (its services, sockets, threads) is opened.
     #[arg(long)]
     vehicle: Option<String>,
+}
+
+/// `--plan`: the plant side's part of the run's plan replaces the flags.
+fn apply_plan(a: &mut Args) -> Result<()> {
+    if let Some(plan) = a.lp.apply_plan().map_err(anyhow::Error::msg)? {
+        a.bridge_config = plan
+            .plant
+            .bridge_config
+            .context("the plan names no bridge config")?;
+        a.vehicle = plan.plant.vehicle;
+        a.duration = plan.flight.duration;
+    }
+    Ok(())
 }
 
 fn run(a: &Args) -> Result<End> {
@@ -59,6 +74,6 @@ fn run(a: &Args) -> Result<End> {
 }
 
 fn main() -> ExitCode {
-    let a = Args::parse();
-    uam_node::exit(run(&a))
+    let mut a = Args::parse();
+    uam_node::exit(apply_plan(&mut a).and_then(|()| run(&a)))
 }

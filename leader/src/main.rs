@@ -1,16 +1,18 @@
 //! `uam-leader`: the leader's controller (eqs. 18-19, or the baseline) as its own process.
 //! Opens only `leader/*`. `main` builds the law and hands it to the harness
 //! (`uam_node::serve_controller`), whose loop holds the pacer.
+//!
+//!     uam-leader --plan RUN/run.plan.toml            (as `uam run` starts it)
+//!     uam-leader --instance X --params P [--scenario S | --trajectory F] [loop flags]
 
 use std::process::ExitCode;
 
+use anyhow::Result;
 use clap::Parser;
 
-use uam_control::scenario::ScenarioKind;
-use uam_control::{Leader, LeaderLaw, RunSpec};
+use uam_control::Leader;
 use uam_msg::Role;
-use uam_node::args::choice;
-use uam_node::ControllerArgs;
+use uam_node::{ControllerArgs, End, FlightArgs};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -20,40 +22,25 @@ use uam_node::ControllerArgs;
 struct Args {
     #[command(flatten)]
     c: ControllerArgs,
-    /// study1 | study2 | study3 | hover | step
-    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
-    scenario: ScenarioKind,
-    /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
-    #[arg(long)]
-    trajectory: Option<std::path::PathBuf>,
-    /// model | baseline
-    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
-    controller: LeaderLaw,
-    /// Override the scenario's duration, s.
-    #[arg(long)]
-    duration: Option<f64>,
+    #[command(flatten)]
+    flight: FlightArgs,
+}
+
+fn run(mut a: Args) -> Result<End> {
+    if let Some(plan) = a.c.apply_plan(Role::Leader).map_err(anyhow::Error::msg)? {
+        a.flight = plan.flight;
+    }
+    let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
+    let spec = a.flight.spec(&p)?;
+    let mut ctrl = Leader::new(&p, spec.scenario(&p), a.flight.controller);
+    Ok(uam_node::serve_controller(
+        &a.c,
+        Role::Leader,
+        &p,
+        &mut ctrl,
+    )?)
 }
 
 fn main() -> ExitCode {
-    let a = Args::parse();
-    uam_node::exit((|| {
-        let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
-        let trajectory = match &a.trajectory {
-            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, &p)?),
-            None => None,
-        };
-        let spec = RunSpec {
-            scenario: a.scenario,
-            law: a.controller,
-            duration_s: a.duration,
-            trajectory,
-        };
-        let mut ctrl = Leader::new(&p, spec.scenario(&p), a.controller);
-        Ok(uam_node::serve_controller(
-            &a.c,
-            Role::Leader,
-            &p,
-            &mut ctrl,
-        )?)
-    })())
+    uam_node::exit(run(Args::parse()))
 }

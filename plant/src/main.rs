@@ -5,29 +5,19 @@
 //! lockstep: the plant is the clock; every tick waits (bounded) for both answers, so the run is
 //! bit-identical to `uam sim`. realtime: an absolute-deadline loop at the control rate that
 //! takes whatever command arrived (latest value) and lets the backend's failsafe handle silence.
+//!
+//!     uam-plant --plan RUN/run.plan.toml             (as `uam run` starts it)
+//!     uam-plant --instance X --params P --out DIR [--scenario S] [loop flags]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 
-use uam_control::scenario::ScenarioKind;
-use uam_control::LeaderLaw;
-use uam_control::RunSpec;
-use uam_node::args::choice;
-use uam_node::End;
-use uam_node::{Backend, LoopArgs};
+use uam_node::{Backend, End, FlightArgs, LoopArgs, PlantKind};
 use uam_plant::replay::ReplayBackend;
 use uam_plant::sim::SimBackend;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Kind {
-    /// The simulated pair.
-    Sim,
-    /// A recorded trajectory.csv played to the controllers (needs --replay).
-    Replay,
-}
 
 #[derive(Parser, Debug)]
 #[command(name = "uam-plant", about = "Plant process (started by `uam run`)")]
@@ -36,22 +26,13 @@ struct Args {
     lp: LoopArgs,
     /// What produces the states: sim | replay.
     #[arg(long, value_enum, default_value = "sim")]
-    backend: Kind,
+    backend: PlantKind,
     /// replay: the trajectory.csv to play.
     #[arg(long, required_if_eq("backend", "replay"))]
     replay: Option<PathBuf>,
-    /// study1 | study2 | study3 | hover | step (for the summary's metrics and duration).
-    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
-    scenario: ScenarioKind,
-    /// Fly a trajectory file's path instead of the scenario (CSV `t,x,y,z,yaw` or TOML).
-    #[arg(long)]
-    trajectory: Option<PathBuf>,
-    /// model | baseline (named in the summary).
-    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
-    controller: LeaderLaw,
-    /// Override the scenario's (or the recording's) duration, s.
-    #[arg(long)]
-    duration: Option<f64>,
+    /// What to fly (for the summary's metrics and duration).
+    #[command(flatten)]
+    flight: FlightArgs,
     /// Write one trajectory row in this many periods (long soaks).
     #[arg(long, default_value_t = 1)]
     log_every: u64,
@@ -63,36 +44,44 @@ struct Args {
     pace: Option<f64>,
 }
 
-fn run(a: &Args) -> Result<End> {
+impl Args {
+    /// `--plan`: the plant side's part of the run's plan replaces the flags.
+    fn apply_plan(&mut self) -> Result<()> {
+        let Some(plan) = self.lp.apply_plan().map_err(anyhow::Error::msg)? else {
+            return Ok(());
+        };
+        self.backend = plan.plant.kind;
+        self.replay = plan.plant.replay;
+        self.flight = plan.flight;
+        self.log_every = plan.plant.log_every;
+        self.pace = plan.plant.pace;
+        Ok(())
+    }
+}
+
+fn run(mut a: Args) -> Result<End> {
+    a.apply_plan()?;
     let p = a.lp.p.read_params().map_err(anyhow::Error::msg)?;
     let mut backend: Box<dyn Backend> = match a.backend {
-        Kind::Sim => {
-            let trajectory = match &a.trajectory {
-                Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, &p)?),
-                None => None,
-            };
-            let spec = RunSpec {
-                scenario: a.scenario,
-                law: a.controller,
-                duration_s: a.duration,
-                trajectory,
-            };
+        PlantKind::Sim => {
+            let spec = a.flight.spec(&p)?;
             Box::new(
                 SimBackend::new(&p, spec, a.lp.p.mode, &a.lp.out, a.log_every, a.log_queue)?
                     .with_pace(a.pace),
             )
         }
-        Kind::Replay => {
+        PlantKind::Replay => {
             let src = a.replay.as_deref().context("--replay FILE is required")?;
             Box::new(
-                ReplayBackend::new(&p, src, a.duration, a.lp.p.mode, &a.lp.out)
+                ReplayBackend::new(&p, src, a.flight.duration, a.lp.p.mode, &a.lp.out)
                     .context("replay")?,
             )
         }
+        PlantKind::Mavlink => anyhow::bail!("--backend mavlink is uam-bridge-mavlink's"),
     };
     uam_node::serve("uam-plant", &a.lp, backend.as_mut())
 }
 
 fn main() -> ExitCode {
-    uam_node::exit(run(&Args::parse()))
+    uam_node::exit(run(Args::parse()))
 }

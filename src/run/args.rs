@@ -3,31 +3,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use uam_node::Mode;
+use uam_node::{Mode, PlantKind, ScenarioArgs};
 use uam_rt::WaitStrategy;
-
-use crate::cmd_sim::ScenarioArgs;
-
-/// What stands behind the plant side of the contract.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlantKind {
-    /// The simulated pair (uam-plant).
-    Sim,
-    /// A recorded trajectory.csv played to the controllers (uam-plant --backend replay).
-    Replay,
-    /// The MAVLink hardware bridge (uam-bridge-mavlink), realtime only.
-    Mavlink,
-}
-
-impl PlantKind {
-    /// The three binaries of a run: plant side, leader, follower.
-    pub(super) fn binaries(self) -> [&'static str; 3] {
-        match self {
-            PlantKind::Sim | PlantKind::Replay => ["uam-plant", "uam-leader", "uam-follower"],
-            PlantKind::Mavlink => ["uam-bridge-mavlink", "uam-leader", "uam-follower"],
-        }
-    }
-}
 
 /// Which controllers `--remote` runs as if on another computer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -45,10 +22,6 @@ pub struct RunArgs {
     /// on its own absolute-deadline CLOCK_MONOTONIC loop).
     #[arg(long, default_value = "lockstep", value_parser = uam_node::args::choice::<Mode>("mode"))]
     pub mode: Mode,
-    /// Control rate of plant and controllers, Hz (overrides timing.control_hz; the physics
-    /// step must still divide the period).
-    #[arg(long)]
-    pub rate: Option<f64>,
     /// How loops wait: sleep | spin (sleep, then busy-wait the last 100 us) | spin:NS | event
     /// (iceoryx2 wake-up events: controllers wake on the plant's state).
     #[arg(long, default_value = "sleep")]
@@ -114,7 +87,7 @@ pub struct RunArgs {
     /// `--live [ADDR]` (the trajectory streamed to Foxglove as the plant's logger writes it)
     /// and `--pace F` (lockstep, sim plant only).
     #[command(flatten)]
-    pub live: crate::cmd_live::LiveArgs,
+    pub live: crate::live_view::LiveArgs,
     #[command(flatten)]
     pub disk: crate::disk::DiskArgs,
     /// Run this command as the follower instead of uam-follower, split at whitespace, e.g.
@@ -159,7 +132,6 @@ impl RunArgs {
         RunArgs {
             scenario: ScenarioArgs::study1(),
             mode: Mode::Lockstep,
-            rate: None,
             strategy: WaitStrategy::Sleep,
             out_args: Default::default(),
             out: PathBuf::new(),

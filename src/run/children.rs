@@ -25,10 +25,10 @@ pub(super) enum Event {
 }
 
 pub(super) struct Proc {
-    /// plant | leader | follower.
-    pub(super) role: &'static str,
+    /// plant | leader | follower | gateway.
+    pub(super) role: String,
     /// The binary (its log is `logs/<name>.log`).
-    pub(super) name: &'static str,
+    pub(super) name: String,
     /// What ran in this slot: the built-in binary or a replacement, with its own arguments.
     pub(super) command: String,
     pub(super) child: Child,

@@ -11,8 +11,8 @@ use super::children::{describe, Proc};
 
 #[derive(serde::Serialize)]
 pub(super) struct ProcessEntry {
-    pub(super) role: &'static str,
-    pub(super) name: &'static str,
+    pub(super) role: String,
+    pub(super) name: String,
     pub(super) command: String,
     pub(super) pid: u32,
     pub(super) exit: String,
@@ -34,6 +34,8 @@ pub(super) struct ProcessesFile {
     pub(super) processes: Vec<ProcessEntry>,
 }
 
+/// The run's record and report from what its processes left: processes.json, latency.json,
+/// the summary's first divergence, and the printed report; the run's exit code.
 pub(super) fn collect(
     a: &RunArgs,
     p: &uam_model::params::Params,
@@ -44,36 +46,7 @@ pub(super) fn collect(
     wall: f64,
 ) -> Result<ExitCode> {
     let out = &a.out;
-    let mut parts = Vec::new();
-    let mut entries = Vec::new();
-    for pr in procs {
-        let st = ipc::read_stats(&pr.stats);
-        let (end, counters, knobs) = match &st {
-            Ok(s) => (Some(s.end.clone()), Some(s.counters), s.knobs.clone()),
-            Err(_) => (None, None, vec![]),
-        };
-        if let Ok(s) = st {
-            // A gateway's own figures are its network hop, reported below.
-            if pr.role != "gateway" {
-                parts.push(s.latency);
-            }
-        }
-        entries.push(ProcessEntry {
-            role: pr.role,
-            name: pr.name,
-            command: pr.command.clone(),
-            pid: pr.child.id(),
-            exit: pr
-                .exit
-                .map(|(s, _)| describe(&s))
-                .unwrap_or_else(|| "running".into()),
-            exit_at_s: pr.exit.map(|(_, t)| t),
-            end,
-            counters,
-            knobs,
-            log: pr.log.display().to_string(),
-        });
-    }
+    let (entries, mut parts) = entries(procs);
     if failure.is_none() {
         if let Some(e) = entries.iter().find(|e| e.end.is_none()) {
             failure = Some(format!("{} wrote no stats file", e.name));
@@ -97,18 +70,69 @@ pub(super) fn collect(
         processes: entries,
     };
     ipc::write_json(&out.join("processes.json"), &pf).map_err(anyhow::Error::msg)?;
-
     add_first_divergence(&out.join("summary.json"), &report)?;
     let summary: Option<uam_node::SummaryCore> = std::fs::read_to_string(out.join("summary.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    if let Ok(text) = std::fs::read_to_string(out.join("summary.txt")) {
+    print_report(a, procs, &pf, &report, parts.len());
+    if let Some(s) = &summary {
+        print_speed(a.mode, s, wall);
+    }
+    outln!("results in {}", out.display());
+    if let Some(f) = failure {
+        bail!("run failed: {f}");
+    }
+    let diverged = summary.is_some_and(|s| s.diverged);
+    Ok(if diverged {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// Each process's entry of processes.json, and the latency figures of those that are not
+/// gateways (a gateway's own figures are its network hop, reported apart).
+fn entries(procs: &[Proc]) -> (Vec<ProcessEntry>, Vec<LatencyStats>) {
+    let mut parts = Vec::new();
+    let mut entries = Vec::new();
+    for pr in procs {
+        let st = ipc::read_stats(&pr.stats);
+        let (end, counters, knobs) = match &st {
+            Ok(s) => (Some(s.end.clone()), Some(s.counters), s.knobs.clone()),
+            Err(_) => (None, None, vec![]),
+        };
+        if let Ok(s) = st {
+            if pr.role != "gateway" {
+                parts.push(s.latency);
+            }
+        }
+        entries.push(ProcessEntry {
+            role: pr.role.clone(),
+            name: pr.name.clone(),
+            command: pr.command.clone(),
+            pid: pr.child.id(),
+            exit: pr
+                .exit
+                .map(|(s, _)| describe(&s))
+                .unwrap_or_else(|| "running".into()),
+            exit_at_s: pr.exit.map(|(_, t)| t),
+            end,
+            counters,
+            knobs,
+            log: pr.log.display().to_string(),
+        });
+    }
+    (entries, parts)
+}
+
+/// The plant's summary, the deadline report, the network hop and one line per process.
+fn print_report(a: &RunArgs, procs: &[Proc], pf: &ProcessesFile, report: &Report, n: usize) {
+    if let Ok(text) = std::fs::read_to_string(a.out.join("summary.txt")) {
         outln!("{}", text.trim_end());
     }
     outln!(
-        "\ndeadline report ({} mode; {} process stats):",
-        a.mode.name(),
-        parts.len()
+        "\ndeadline report ({} mode; {n} process stats):",
+        a.mode.name()
     );
     out!("{report}");
     let gateways: Vec<std::path::PathBuf> = procs
@@ -144,30 +168,22 @@ pub(super) fn collect(
             if knobs.is_empty() { String::new() } else { format!(" [{}]", knobs.join("; ")) }
         );
     }
-    if let Some(s) = &summary {
-        let sim = s.duration_s;
-        let loop_wall = s.wall_s;
-        let label = if a.mode == Mode::Lockstep {
-            "lockstep speed"
-        } else {
-            "realtime pace"
-        };
-        outln!(
-            "{label}: {sim:.2} s simulated in {loop_wall:.2} s of loop ({:.1}x real time; {:.1}x including start-up, {wall:.2} s wall)",
-            if loop_wall > 0.0 { sim / loop_wall } else { 0.0 },
-            if wall > 0.0 { sim / wall } else { 0.0 }
-        );
-    }
-    outln!("results in {}", out.display());
-    if let Some(f) = failure {
-        bail!("run failed: {f}");
-    }
-    let diverged = summary.is_some_and(|s| s.diverged);
-    Ok(if diverged {
-        ExitCode::from(2)
+}
+
+/// Simulated seconds per second of the plant's loop, and of the whole run.
+fn print_speed(mode: Mode, s: &uam_node::SummaryCore, wall: f64) {
+    let sim = s.duration_s;
+    let loop_wall = s.wall_s;
+    let label = if mode == Mode::Lockstep {
+        "lockstep speed"
     } else {
-        ExitCode::SUCCESS
-    })
+        "realtime pace"
+    };
+    outln!(
+        "{label}: {sim:.2} s simulated in {loop_wall:.2} s of loop ({:.1}x real time; {:.1}x including start-up, {wall:.2} s wall)",
+        if loop_wall > 0.0 { sim / loop_wall } else { 0.0 },
+        if wall > 0.0 { sim / wall } else { 0.0 }
+    );
 }
 
 /// Adds the deadline report's `first_divergence` (classified only now, from every process's

@@ -14,8 +14,10 @@ use std::process::Command;
 
 use anyhow::{bail, Context, Result};
 
+use uam_node::plan::{controller_flags, PlannedProcess};
+use uam_node::RunPlan;
+
 use super::args::{RemoteKind, RunArgs};
-use super::ProcessSpec;
 
 /// The network the remote side is reached over.
 pub(super) enum Link {
@@ -242,98 +244,116 @@ impl Remote {
 
     /// Moves the remote controllers to the remote side (their instance, their namespace) and
     /// adds the two gateways.
-    pub(super) fn apply(
-        &self,
-        a: &RunArgs,
-        table: &mut Vec<ProcessSpec>,
-        gateway: &Path,
-        instance: &str,
-        params: &Path,
-        stats_of: &dyn Fn(&str) -> PathBuf,
-    ) {
-        let wrap = |spec: &mut ProcessSpec| {
-            if let Link::Netns(ns) = &self.link {
-                let mut lead = vec![
-                    "netns".to_string(),
-                    "exec".to_string(),
-                    ns.name.clone(),
-                    spec.program.display().to_string(),
-                ];
-                lead.append(&mut spec.lead);
-                spec.lead = lead;
-                spec.program = PathBuf::from("ip");
+    pub(super) fn apply(&self, a: &RunArgs, plan: &mut RunPlan, gateway: &Path) {
+        let moved: Vec<PlannedProcess> = plan
+            .processes
+            .iter()
+            .filter(|s| self.roles.contains(&s.role.as_str()))
+            .map(|s| {
+                let mut s = s.clone();
+                s.instance = self.instance.clone();
+                if !s.reads_plan {
+                    s.args = controller_flags(plan, &s);
+                }
+                self.wrap(&mut s);
+                s
+            })
+            .collect();
+        for m in moved {
+            if let Some(s) = plan.processes.iter_mut().find(|s| s.role == m.role) {
+                *s = m;
             }
-        };
-        for spec in table.iter_mut().filter(|s| self.roles.contains(&s.role)) {
-            if let Some(i) = spec.args.iter().position(|x| x == "--instance") {
-                spec.args[i + 1] = self.instance.clone();
-            }
-            wrap(spec);
         }
-        let path = |p: &Path| p.display().to_string();
-        let services = |topic: &str| -> Vec<String> {
-            self.roles.iter().map(|r| format!("{r}/{topic}")).collect()
-        };
-        let gw = |name: &'static str,
-                  inst: &str,
-                  export: &str,
-                  import: &str,
-                  ep_flag: &str,
-                  config: &Option<PathBuf>| {
-            let mut args = vec![
-                "--name".to_string(),
-                name.to_string(),
-                "--instance".into(),
-                inst.to_string(),
-                "--key-instance".into(),
-                instance.to_string(),
-                "--params".into(),
-                path(params),
-                "--stats".into(),
-                path(&stats_of(name)),
-                ep_flag.into(),
-                self.endpoint.clone(),
-            ];
-            for s in services(export) {
-                args.extend(["--export".into(), s]);
-            }
-            for s in services(import) {
-                args.extend(["--import".into(), s]);
-            }
-            if let Some(c) = config {
-                args.extend(["--zenoh-config".into(), path(c)]);
-            }
-            if a.strategy == uam_rt::WaitStrategy::Event {
-                args.push("--event".into());
-            }
-            ProcessSpec {
-                role: "gateway",
-                binary: name,
-                program: gateway.to_path_buf(),
-                lead: Vec::new(),
-                args,
-            }
-        };
-        let plant_side = gw(
-            "uam-gateway-plant",
-            instance,
-            "state",
-            "command",
-            "--listen",
-            &a.plant_gateway_config,
-        );
-        let mut remote_side = gw(
-            "uam-gateway-remote",
-            &self.instance,
-            "command",
-            "state",
-            "--connect",
-            &a.remote_gateway_config,
-        );
-        wrap(&mut remote_side);
-        table.push(plant_side);
-        table.push(remote_side);
+        let plant_side = self.gateway(a, plan, gateway, Side::Plant);
+        let mut remote_side = self.gateway(a, plan, gateway, Side::Remote);
+        self.wrap(&mut remote_side);
+        plan.processes.push(plant_side);
+        plan.processes.push(remote_side);
     }
+
+    /// In the namespace, a process runs under `ip netns exec`.
+    fn wrap(&self, spec: &mut PlannedProcess) {
+        if let Link::Netns(ns) = &self.link {
+            let mut lead = vec![
+                "netns".to_string(),
+                "exec".to_string(),
+                ns.name.clone(),
+                spec.program.display().to_string(),
+            ];
+            lead.append(&mut spec.lead);
+            spec.lead = lead;
+            spec.program = PathBuf::from("ip");
+        }
+    }
+
+    /// One side's gateway: the plant's exports the states and imports the commands, listening;
+    /// the remote side's the reverse, connecting.
+    fn gateway(&self, a: &RunArgs, plan: &RunPlan, program: &Path, side: Side) -> PlannedProcess {
+        let (name, instance, export, import, ep_flag, config) = match side {
+            Side::Plant => (
+                "uam-gateway-plant",
+                &plan.instance,
+                "state",
+                "command",
+                "--listen",
+                &a.plant_gateway_config,
+            ),
+            Side::Remote => (
+                "uam-gateway-remote",
+                &self.instance,
+                "command",
+                "state",
+                "--connect",
+                &a.remote_gateway_config,
+            ),
+        };
+        let path = |p: &Path| p.display().to_string();
+        let stats = super::plan::stats_of(&plan.out, name);
+        let mut args = vec![
+            "--name".to_string(),
+            name.to_string(),
+            "--instance".into(),
+            instance.clone(),
+            "--key-instance".into(),
+            plan.instance.clone(),
+            "--params".into(),
+            path(&plan.params_file),
+            "--stats".into(),
+            path(&stats),
+            ep_flag.into(),
+            self.endpoint.clone(),
+        ];
+        for r in &self.roles {
+            args.extend(["--export".into(), format!("{r}/{export}")]);
+        }
+        for r in &self.roles {
+            args.extend(["--import".into(), format!("{r}/{import}")]);
+        }
+        if let Some(c) = config {
+            args.extend(["--zenoh-config".into(), path(c)]);
+        }
+        if plan.strategy == uam_rt::WaitStrategy::Event {
+            args.push("--event".into());
+        }
+        PlannedProcess {
+            role: "gateway".into(),
+            binary: name.into(),
+            program: program.to_path_buf(),
+            lead: Vec::new(),
+            instance: instance.clone(),
+            cpu: None,
+            stats,
+            reads_plan: false,
+            args,
+        }
+    }
+}
+
+/// Which side of the Zenoh link a gateway serves.
+#[derive(Clone, Copy)]
+enum Side {
+    Plant,
+    Remote,
 }
 
 /// Simulated seconds per wall second of a run's loop, from its summary.json.

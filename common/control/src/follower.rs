@@ -40,7 +40,7 @@ impl Follower {
     pub fn new(p: &Params) -> Follower {
         let model = UamModel::new(p);
         let c = &p.control;
-        let dt = 1.0 / p.timing.control_hz;
+        let dt = p.control_period_s();
         Follower {
             gains: LeeGains {
                 kx: Vector3::from(c.lee_kx),

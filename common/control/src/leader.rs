@@ -33,7 +33,7 @@ pub struct Leader {
 impl Leader {
     pub fn new(p: &Params, scenario: Scenario, law: LeaderLaw) -> Leader {
         let model = UamModel::new(p);
-        let dt = 1.0 / p.timing.control_hz;
+        let dt = p.control_period_s();
         Leader {
             p: p.clone(),
             law,

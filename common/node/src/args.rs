@@ -1,8 +1,12 @@
-//! The command line every process of a run takes (the launcher passes it), the knob policy,
-//! and the reading of the launcher's parameter file.
+//! The command line every process of a run takes (the launcher passes it), what to fly and
+//! with which parameters (declared once: `uam sim`, `uam run`, the plant and the leader take
+//! these same flags), the knob policy, and the reading of the launcher's parameter file.
 
 use std::path::PathBuf;
 
+use uam_control::scenario::ScenarioKind;
+use uam_control::{LeaderLaw, RunSpec};
+use uam_model::params::{ObjectModel, Params, SensorParams};
 use uam_rt::WaitStrategy;
 
 use crate::wait::{Mode, LOCKSTEP_SPIN_NS};
@@ -11,11 +15,21 @@ use crate::wait::{Mode, LOCKSTEP_SPIN_NS};
 /// passes them).
 #[derive(clap::Args, Debug, Clone)]
 pub struct ProcessArgs {
-    /// Run instance: services under uam/<instance>/, iceoryx2 prefix uam_<instance>_.
+    /// The run's plan (run.plan.toml, written by `uam run`): the instance, parameters, mode
+    /// and loop knobs of this process's role come from it, whatever the other flags say.
     #[arg(long)]
+    pub plan: Option<PathBuf>,
+    /// Run instance: services under uam/<instance>/, iceoryx2 prefix uam_<instance>_.
+    #[arg(
+        long,
+        required_unless_present = "plan",
+        default_value = "",
+        hide_default_value = true
+    )]
     pub instance: String,
     /// Resolved parameters (TOML written by the launcher).
-    #[arg(long)]
+    #[arg(long, required_unless_present = "plan", default_value = "", hide_default_value = true,
+        value_parser = any_path)]
     pub params: PathBuf,
     /// lockstep | realtime
     #[arg(long, default_value = "lockstep", value_parser = choice::<Mode>("mode"))]
@@ -45,12 +59,19 @@ pub struct ProcessArgs {
     /// slower on a loaded one).
     #[arg(long, default_value_t = LOCKSTEP_SPIN_NS / 1000)]
     pub spin_us: u64,
+    /// The parameters a plan carries (set when `--plan` is applied).
+    #[arg(skip)]
+    pub planned_params: Option<Box<Params>>,
 }
 
 impl ProcessArgs {
-    /// Reads and validates the launcher's parameter file.
-    pub fn read_params(&self) -> Result<uam_model::params::Params, String> {
-        read_params(&self.params).map_err(|e| format!("parameters: {e}"))
+    /// The plan's parameters when there is one, else the launcher's parameter file, read and
+    /// validated.
+    pub fn read_params(&self) -> Result<Params, String> {
+        match &self.planned_params {
+            Some(p) => Ok((**p).clone()),
+            None => read_params(&self.params).map_err(|e| format!("parameters: {e}")),
+        }
     }
 
     /// The RT knobs to ask for, with `fifo_default` unless a priority was given.
@@ -77,6 +98,152 @@ pub struct ControllerArgs {
     /// binary and a replacement (`uam run --follower-bin`) share one command line.
     #[arg(long)]
     pub role: Option<String>,
+}
+
+/// What to fly: the plant, the leader, `uam sim` and `uam run` take these.
+#[derive(clap::Args, Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FlightArgs {
+    /// study1 | study2 | study3 | hover | step
+    #[arg(long, default_value = "study1", value_parser = choice::<ScenarioKind>("scenario"))]
+    #[serde(with = "crate::plan::by_name")]
+    pub scenario: ScenarioKind,
+    /// Leader law: model (eqs. 18-19) | baseline (RotorS Lee SE(3) + joint PD).
+    #[arg(long, default_value = "model", value_parser = choice::<LeaderLaw>("controller"))]
+    #[serde(with = "crate::plan::by_name")]
+    pub controller: LeaderLaw,
+    /// Override the scenario's (or a recording's) duration, s.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Fly the leader along a file's waypoints instead of a scenario: CSV `t,x,y,z,yaw` (yaw in
+    /// degrees) or TOML `[[waypoint]]`, offsets from the start pose (examples/trajectories/).
+    #[arg(long, conflicts_with = "scenario")]
+    pub trajectory: Option<PathBuf>,
+}
+
+impl FlightArgs {
+    pub fn study1() -> FlightArgs {
+        FlightArgs {
+            scenario: ScenarioKind::Study1,
+            controller: LeaderLaw::Model,
+            duration: None,
+            trajectory: None,
+        }
+    }
+
+    /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
+    pub fn spec(&self, p: &Params) -> anyhow::Result<RunSpec> {
+        let trajectory = match &self.trajectory {
+            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, p)?),
+            None => None,
+        };
+        Ok(RunSpec {
+            scenario: self.scenario,
+            law: self.controller,
+            duration_s: self.duration,
+            trajectory,
+        })
+    }
+
+    /// The run's name: the scenario's, or the trajectory file's.
+    pub fn what(&self) -> String {
+        match &self.trajectory {
+            Some(f) => format!("trajectory {}", f.display()),
+            None => self.scenario.name().to_string(),
+        }
+    }
+}
+
+/// What to fly and with which parameters: `uam sim`, `uam run` and `uam sweep` take these
+/// (the processes of a run get the resolved parameters instead).
+#[derive(clap::Args, Debug, Clone)]
+pub struct ScenarioArgs {
+    #[command(flatten)]
+    pub flight: FlightArgs,
+    /// Object model: rigid (44 states) | spring (the paper's 32) | none (the UAMs fly free).
+    #[arg(long, value_parser = parse::<ObjectModel>)]
+    pub object: Option<ObjectModel>,
+    /// Follower admittance gain beta of eq. (21), m/s per N.
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Parameter preset: paper (Table 1) | rod.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// TOML file overriding any subset of the preset.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// What the state and wrench messages carry: ideal (the true values) | realistic (wrist
+    /// F/T noise and bias, motion capture at 240 Hz with latency, IMU noise and bias, joint
+    /// encoders; docs/MODEL.md). Replaces the `[sensors]` section of --config.
+    #[arg(long, value_parser = parse_sensors)]
+    pub sensors: Option<String>,
+    /// Seed of the plant's sensor noise (sensors.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Control rate of plant and controllers, Hz (overrides timing.control_hz; the physics
+    /// step must still divide the period).
+    #[arg(long)]
+    pub rate: Option<f64>,
+}
+
+fn parse_sensors(s: &str) -> Result<String, String> {
+    SensorParams::preset(s).map(|_| s.to_string())
+}
+
+fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
+    s.parse()
+}
+
+impl ScenarioArgs {
+    pub fn study1() -> ScenarioArgs {
+        ScenarioArgs {
+            flight: FlightArgs::study1(),
+            object: None,
+            beta: None,
+            preset: "paper".into(),
+            config: None,
+            sensors: None,
+            seed: None,
+            rate: None,
+        }
+    }
+
+    /// The resolved, validated parameters.
+    pub fn params(&self) -> anyhow::Result<Params> {
+        let mut p = Params::load(&self.preset, self.config.as_deref())?;
+        if let Some(o) = self.object {
+            p.object.model = o;
+        }
+        if let Some(b) = self.beta {
+            p.control.beta = b;
+        }
+        if let Some(s) = &self.sensors {
+            p.sensors = SensorParams::preset(s).map_err(anyhow::Error::msg)?;
+        }
+        if let Some(seed) = self.seed {
+            p.sensors.seed = seed;
+        }
+        if let Some(d) = self.flight.duration {
+            anyhow::ensure!(
+                d.is_finite() && d > 0.0,
+                "--duration: {d} must be a positive number of seconds"
+            );
+        }
+        p.validate()?;
+        if let Some(r) = self.rate {
+            anyhow::ensure!(
+                r.is_finite() && r > 0.0,
+                "--rate: {r} must be a positive number of Hz"
+            );
+            p.timing.control_hz = r;
+            p.validate().map_err(|e| anyhow::anyhow!("--rate: {e}"))?;
+        }
+        Ok(p)
+    }
+
+    /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
+    pub fn spec(&self, p: &Params) -> anyhow::Result<RunSpec> {
+        self.flight.spec(p)
+    }
 }
 
 /// The RT knobs a process asks for: SCHED_FIFO, mlockall and pinning in realtime, only a
@@ -106,6 +273,12 @@ pub fn read_params(path: &std::path::Path) -> Result<uam_model::params::Params, 
     p.validate()
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(p)
+}
+
+/// A path, the empty one too (a flag that `--plan` makes optional defaults to it; clap's own
+/// path parser refuses an empty value).
+pub fn any_path(s: &str) -> Result<PathBuf, String> {
+    Ok(PathBuf::from(s))
 }
 
 /// A clap value parser for an enum that derives `clap::ValueEnum`, with the project's

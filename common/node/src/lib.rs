@@ -1,8 +1,9 @@
 //! One process of a run, plant side or controller: the iceoryx2 transport ([`transport`],
 //! [`shm`]), stopping ([`stop`]), waiting ([`wait`]), the command line every process takes
-//! ([`args`]), the stats file ([`stats_file`]), the two loops ([`plant_loop`] over a
-//! [`Backend`], [`controller_loop`] over a `uam_control::Controller` through its
-//! [`respond::Responder`]) and the one-line exit ([`exit`]).
+//! ([`args`]) and the run's plan it reads instead ([`plan`]), the stats file
+//! ([`stats_file`]), the two loops ([`plant_loop`] over a [`Backend`], [`controller_loop`]
+//! over a `uam_control::Controller` through its [`respond::Responder`]) and the one-line
+//! exit ([`exit`]).
 
 // Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
 // chains there hide which index is which.
@@ -17,6 +18,7 @@ pub mod backend;
 pub mod controller_loop;
 pub mod exit;
 pub mod live;
+pub mod plan;
 pub mod plant_loop;
 pub mod respond;
 pub mod root;
@@ -26,11 +28,12 @@ pub mod stop;
 pub mod transport;
 pub mod wait;
 
-pub use args::{knobs_for, read_params, ControllerArgs, ProcessArgs};
+pub use args::{knobs_for, read_params, ControllerArgs, FlightArgs, ProcessArgs, ScenarioArgs};
 pub use backend::{screen, Backend, PortStats, SummaryCore, TickOutcome};
 pub use controller_loop::{serve_controller, LoopError};
 pub use exit::{chain, exit};
 pub use live::{stats_service_name, Live};
+pub use plan::{PlantKind, RunPlan, PLAN_FILE};
 pub use plant_loop::{serve, LoopArgs};
 pub use respond::Responder;
 pub use stats_file::{

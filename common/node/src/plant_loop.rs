@@ -30,7 +30,8 @@ pub struct LoopArgs {
     #[command(flatten)]
     pub p: ProcessArgs,
     /// Where the backend's outputs (trajectory.csv, summary.json, ...) go.
-    #[arg(long)]
+    #[arg(long, required_unless_present = "plan", default_value = "", hide_default_value = true,
+        value_parser = crate::args::any_path)]
     pub out: PathBuf,
     /// Also write the iceoryx2 listing of this instance's services and their nodes here, once
     /// every port is connected.

@@ -62,7 +62,7 @@ impl MyFollower {
     fn new(p: &Params) -> MyFollower {
         let model = UamModel::new(p);
         let c = &p.control;
-        let dt = 1.0 / p.timing.control_hz;
+        let dt = p.control_period_s();
         MyFollower {
             gains: LeeGains {
                 kx: Vector3::from(c.lee_kx),
@@ -164,8 +164,10 @@ impl Controller for MyFollower {
 }
 
 fn main() -> ExitCode {
-    let a = Args::parse();
+    let mut a = Args::parse();
     uam_node::exit((|| {
+        // Started by hand with a run's plan (`--plan RUN/run.plan.toml`): its follower's part.
+        a.c.apply_plan(Role::Follower).map_err(anyhow::Error::msg)?;
         let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
         let mut ctrl = MyFollower::new(&p);
         Ok(uam_node::serve_controller(

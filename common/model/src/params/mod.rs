@@ -366,9 +366,20 @@ impl Params {
         self.arm.links.len()
     }
 
-    /// Control period in integer nanoseconds.
+    /// Control period in integer nanoseconds: the one period every loop and pacer keeps.
     pub fn control_period_ns(&self) -> u64 {
         (1e9 / self.timing.control_hz).round() as u64
+    }
+
+    /// Control period in seconds (a controller's dt): the reciprocal of the rate itself, not
+    /// the rounded nanoseconds.
+    pub fn control_period_s(&self) -> f64 {
+        1.0 / self.timing.control_hz
+    }
+
+    /// Whole control periods in `duration_s` seconds.
+    pub fn periods_in(&self, duration_s: f64) -> u64 {
+        (duration_s * 1e9 / self.control_period_ns() as f64).round() as u64
     }
 
     /// Physics sub-steps per control period for a step of `dt` seconds.
