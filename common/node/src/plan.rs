@@ -256,3 +256,81 @@ pub(crate) mod by_name {
         T::from_str(&name, false).map_err(serde::de::Error::custom)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(dir: &Path) -> RunPlan {
+        let params = Params::load("paper", None).unwrap();
+        let proc = |role: &str, reads_plan| PlannedProcess {
+            role: role.into(),
+            binary: format!("uam-{role}"),
+            program: PathBuf::from(format!("/bin/uam-{role}")),
+            lead: Vec::new(),
+            instance: "t1".into(),
+            cpu: None,
+            stats: dir.join(format!("uam-{role}.stats.json")),
+            reads_plan,
+            args: Vec::new(),
+        };
+        RunPlan {
+            instance: "t1".into(),
+            mode: Mode::Lockstep,
+            strategy: WaitStrategy::Sleep,
+            no_rt: false,
+            spin_us: Some(50),
+            offset_us: None,
+            out: dir.to_path_buf(),
+            services: dir.join("services.json"),
+            params_file: dir.join("params.toml"),
+            plant: PlantPlan {
+                kind: PlantKind::Sim,
+                log_every: 1,
+                pace: None,
+                replay: None,
+                bridge_config: None,
+                vehicle: None,
+            },
+            flight: FlightArgs::study1(),
+            processes: vec![
+                proc("plant", true),
+                proc("leader", true),
+                proc("follower", false),
+            ],
+            params,
+        }
+    }
+
+    #[test]
+    fn a_plan_reads_back_exactly_and_names_each_process_its_part() {
+        let dir = std::env::temp_dir().join(format!("uam-plan-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut pl = plan(&dir);
+        let f = dir.join(PLAN_FILE);
+        pl.write(&f).unwrap();
+        assert_eq!(RunPlan::read(&f).unwrap(), pl);
+        let leader = pl.process("leader").unwrap();
+        let cmd = pl.command_line(leader, &f);
+        assert_eq!(cmd, ["--plan", f.to_str().unwrap(), "--role", "leader"]);
+        let follower = pl.processes[2].clone();
+        pl.processes[2].args = controller_flags(&pl, &follower);
+        let flags = pl.command_line(&pl.processes[2], &f);
+        assert!(
+            flags.windows(2).any(|w| w == ["--role", "follower"]),
+            "{flags:?}"
+        );
+        assert!(!flags.iter().any(|a| a == "--scenario"), "{flags:?}");
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            p: ProcessArgs,
+        }
+        let mut a = Cli::parse_from(["x", "--plan", f.to_str().unwrap()]).p;
+        a.apply_plan("leader").unwrap();
+        assert_eq!((a.instance.as_str(), a.spin_us), ("t1", 50));
+        assert_eq!(a.read_params().unwrap(), pl.params);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
