@@ -7,11 +7,11 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
-use crate::cmd_sim::ScenarioArgs;
 use uam::study::{StudyOptions, StudyVariant};
 use uam::study_tables::{self, ClosedLoopCase};
 use uam_control::LeaderLaw;
 use uam_model::params::Params;
+use uam_node::ScenarioArgs;
 use uam_plant::pipeline as sim;
 
 #[derive(Subcommand)]
@@ -70,10 +70,10 @@ pub fn run(which: StudyWhich) -> Result<ExitCode> {
 fn run_variant(v: &StudyVariant, dir: &Path, a: &AllArgs) -> Result<()> {
     let mut s = ScenarioArgs::study1();
     match &a.trajectory {
-        Some(f) => s.trajectory = Some(f.clone()),
-        None => s.scenario = v.scenario,
+        Some(f) => s.flight.trajectory = Some(f.clone()),
+        None => s.flight.scenario = v.scenario,
     }
-    s.controller = v.controller;
+    s.flight.controller = v.controller;
     s.object = Some(v.object);
     s.beta = Some(v.beta);
     s.preset = v.preset.name().into();

@@ -1,9 +1,9 @@
 //! One process of a run, plant side or controller: the iceoryx2 transport ([`transport`],
 //! [`shm`]), stopping ([`stop`]), waiting ([`wait`]), the command line every process takes
-//! ([`args`]), the stats file ([`stats_file`]), the two loops ([`plant_loop`] over a
-//! [`Backend`], [`controller_loop`] over a `uam_control::Controller` through its
-//! [`Responder`]; both from `uam-tick`, which knows no transport) and the one-line exit
-//! ([`exit`]).
+//! ([`args`]) and the run's plan it reads instead ([`plan`]), the stats file
+//! ([`stats_file`]), the two loops ([`plant_loop`] over a [`Backend`], [`controller_loop`]
+//! over a `uam_control::Controller` through its [`Responder`]; both from `uam-tick`, which
+//! knows no transport) and the one-line exit ([`exit`]).
 
 // Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
 // chains there hide which index is which.
@@ -18,6 +18,7 @@ pub mod controller_loop;
 pub mod exit;
 mod heartbeat;
 pub mod live;
+pub mod plan;
 pub mod plant_loop;
 mod plant_ports;
 pub mod ports;
@@ -28,10 +29,11 @@ pub mod stop;
 pub mod transport;
 pub mod wait;
 
-pub use args::{knobs_for, read_params, ControllerArgs, ProcessArgs};
+pub use args::{knobs_for, read_params, ControllerArgs, FlightArgs, ProcessArgs, ScenarioArgs};
 pub use controller_loop::{serve_controller, LoopError};
 pub use exit::{chain, exit};
 pub use live::{stats_service_name, Live};
+pub use plan::{PlantKind, RunPlan, PLAN_FILE};
 pub use plant_loop::{serve, LoopArgs};
 // The transport-free parts of a period, for the processes' mains.
 pub use stats_file::{
