@@ -108,11 +108,14 @@ fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
         err.contains("uam-plant failed") && err.contains("leader has not answered"),
         "{err}"
     );
+    // Each tick waits up to --answer-timeout-ms (1 s) for the stopped leader, goes on without
+    // its command, and the run ends once it has been silent for --peer-timeout-ms (2 s).
     let s = json(&out.join("summary.json"));
     assert!(
-        s["leader"]["commands_missing"].as_u64().unwrap() >= 3,
+        s["leader"]["commands_missing"].as_u64().unwrap() >= 1,
         "{s}"
     );
+    assert_eq!(s["first_divergence"]["reason"], "missed", "{s}");
     assert!(
         shm_left(&inst).is_empty(),
         "iceoryx2 resources left: {:?}",
