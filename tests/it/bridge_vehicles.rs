@@ -34,11 +34,15 @@ fn fake(
     let mut f = Command::new(bin.join("uam-fake-autopilot"))
         .args(["--bridge-config", cfg.to_str().unwrap(), "--duration", "60"])
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("uam-fake-autopilot (cargo build --release --workspace)");
     let mut lines = std::io::BufReader::new(f.stdout.take().unwrap()).lines();
-    let ready = lines.next().unwrap().unwrap();
+    let Some(Ok(ready)) = lines.next() else {
+        let mut err = String::new();
+        let _ = std::io::Read::read_to_string(&mut f.stderr.take().unwrap(), &mut err);
+        panic!("uam-fake-autopilot ended before its ready line: {err}");
+    };
     assert!(ready.starts_with("ready uam-fake-autopilot"), "{ready}");
     (f, lines)
 }
@@ -56,7 +60,7 @@ fn setpoints(report: &[String], role: &str) -> usize {
 fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
     let _rt = support::realtime_alone();
     let work = out_dir("vehicles-cfg");
-    let base = 20_000 + (std::process::id() % 200) as u16 * 50;
+    let base = support::free_udp_block(50);
     // The leader's computer: the full config and `--vehicle leader`.
     let cfg_l = write(&work, "leader.toml", &moved_config(base));
     // The follower's computer: a config of its own vehicle only (no leader table at all), on

@@ -93,8 +93,8 @@ fn replay_of_a_missing_or_malformed_recording_is_a_one_line_error() {
 
 /// A bridge config on ports of this test process's own (from `bridge/examples/loopback.toml`).
 fn bridge_config(dir: &Path) -> PathBuf {
-    // 245xx / 246xx -> a block of 200 ports picked from the pid.
-    let base = 30_000 + (std::process::id() % 150) as u16 * 200;
+    // 245xx / 246xx -> a block of ports free now.
+    let base = support::free_udp_block(30);
     let out = support::loopback_config_on(base);
     std::fs::create_dir_all(dir).unwrap();
     let f = dir.join("bridge.toml");
