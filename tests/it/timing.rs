@@ -93,8 +93,14 @@ fn sim(name: &str, cfg: &Path) -> support::Scratch {
 }
 
 /// The realtime run's first divergence (tick), checked to be where its trajectory first
-/// differs from lockstep's; `None` (all rows identical) when every deadline was met.
-fn first_divergence_is_where_the_rows_part(realtime: &Path, lockstep: &Path) -> Option<u64> {
+/// differs from lockstep's, up to `delay` rows later with `actuation_delay_periods = delay`
+/// (the other command reaches the rotors that many periods on); `None` (all rows identical)
+/// when every deadline was met.
+fn first_divergence_is_where_the_rows_part(
+    realtime: &Path,
+    lockstep: &Path,
+    delay: usize,
+) -> Option<u64> {
     let s = json(&realtime.join("summary.json"));
     let d = &s["first_divergence"];
     assert!(
@@ -116,14 +122,15 @@ fn first_divergence_is_where_the_rows_part(realtime: &Path, lockstep: &Path) -> 
     // when the command missed is the very first (tick 0: the HOLD a controller would have
     // sent at the exact hover it starts from is bitwise the same), the next row shows it (the
     // controller's filters were primed a period late).
-    // A miss at the run's last tick acts after the last row: nothing can show it.
-    if first_diff.is_none() && tick + 1 == a.len() {
+    // A miss that acts after the last row (at the run's last ticks) cannot show.
+    if first_diff.is_none() && tick + 1 + delay >= a.len() {
         return Some(tick as u64);
     }
     let f = first_diff.unwrap_or_else(|| panic!("reported first divergence {d}, rows identical"));
+    let last = tick + delay + usize::from(tick == 0);
     assert!(
-        f == tick || (tick == 0 && f == 1),
-        "first differing row {f} vs reported first divergence {d}"
+        (tick..=last).contains(&f),
+        "first differing row {f} vs reported first divergence {d} (actuation delay {delay})"
     );
     Some(tick as u64)
 }
@@ -134,7 +141,7 @@ fn realtime_reproduces_lockstep_until_its_first_divergence() {
     let rt = run("rt-repro-rt", &cfg, "realtime");
     let ls = run("rt-repro-ls", &cfg, "lockstep");
     let lat = json(&rt.join("latency.json"));
-    match first_divergence_is_where_the_rows_part(&rt, &ls) {
+    match first_divergence_is_where_the_rows_part(&rt, &ls, 0) {
         None => assert_eq!(lat["misses"]["misses"], 0, "{lat}"),
         Some(_) => assert!(lat["misses"]["misses"].as_u64().unwrap() > 0, "{lat}"),
     }
@@ -193,7 +200,7 @@ fn stopped_follower_run(cfg: &Path, attempt: u32, ls: &Path) -> (u64, serde_json
         stdout.contains("first divergence from lockstep at tick"),
         "{stdout}"
     );
-    let tick = first_divergence_is_where_the_rows_part(&out, ls)
+    let tick = first_divergence_is_where_the_rows_part(&out, ls, 0)
         .expect("a follower stopped for 15 periods must miss a deadline");
     (
         tick,
@@ -213,7 +220,7 @@ fn actuation_delay_is_the_same_in_sim_lockstep_and_realtime() {
         rows(&s1) == rows(&ls1),
         "with actuation_delay_periods = 1, lockstep differs from uam sim"
     );
-    first_divergence_is_where_the_rows_part(&rt1, &ls1);
+    first_divergence_is_where_the_rows_part(&rt1, &ls1, 1);
 
     // The delay acts: the step's first command reaches the rotors one period later. Rotor
     // speeds are the columns named `l_rotor1..4`.
