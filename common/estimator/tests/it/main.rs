@@ -14,4 +14,4 @@ mod sim;
 mod wrench;
 
 #[global_allocator]
-static GLOBAL: alloc::CountingAlloc = alloc::CountingAlloc;
+static GLOBAL: uam_rt::alloc_count::CountingAlloc = uam_rt::alloc_count::CountingAlloc;
