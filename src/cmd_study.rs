@@ -93,7 +93,7 @@ fn all(out: &Path, a: &AllArgs) -> Result<ExitCode> {
     if let Some(f) = &a.trajectory {
         // One line before anything runs if the file is bad.
         let p = ScenarioArgs::study1().params()?;
-        uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
+        uam_control::waypoints::WaypointPath::load_for_run(f, &p)?;
     }
     let runner = |v: &StudyVariant, dir: &Path| run_variant(v, dir, a);
     let opts = StudyOptions {

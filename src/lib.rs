@@ -13,6 +13,7 @@ pub mod study;
 pub mod study_claims;
 pub mod study_schedule;
 pub mod study_tables;
+pub mod summary_value;
 pub mod sweep;
 pub mod top;
 pub mod urdf;

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use serde_json::Value;
 
-use crate::study_tables::{diverged, num};
+use crate::summary_value::{diverged, num};
 
 fn leader_rms(s: &Value) -> f64 {
     num(s, &["leader", "rms_position_error_m"])

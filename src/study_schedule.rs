@@ -26,7 +26,7 @@ pub fn estimated_cost(v: &StudyVariant) -> f64 {
     };
     // What the calibration stage knows for free (no accuracy search).
     let substeps = f64::from(uam_plant::step::substeps_hint(&p));
-    duration * p.timing.control_hz * (substeps + FIXED_PER_PERIOD)
+    p.periods_in(duration) as f64 * (substeps + FIXED_PER_PERIOD)
 }
 
 /// Indices of `variants`, most expensive first (ties keep the list's order).

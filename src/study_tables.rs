@@ -13,6 +13,7 @@ use serde_json::Value;
 
 use crate::figures::read_summary;
 use crate::study::{table_row, variants, StudyVariant, TABLE_HEAD_DOCS};
+use crate::summary_value::{diverged, num};
 use uam_control::scenario::ScenarioKind;
 
 /// One generated table: its block name and its markdown (ending in a newline).
@@ -60,18 +61,6 @@ impl Runs {
             .unwrap_or_else(|| panic!("study variant {name} is not in the list"))
             .1
     }
-}
-
-/// A summary's number at `path`, NaN when absent.
-pub(crate) fn num(s: &Value, path: &[&str]) -> f64 {
-    path.iter()
-        .try_fold(s, |v, k| v.get(k))
-        .and_then(Value::as_f64)
-        .unwrap_or(f64::NAN)
-}
-
-pub(crate) fn diverged(s: &Value) -> bool {
-    s.get("diverged").and_then(Value::as_bool) == Some(true)
 }
 
 fn f3(x: f64) -> String {

@@ -163,10 +163,10 @@ pub fn run(a: &Args) -> Result<()> {
         trajectory: None,
     };
     let scenario = spec.scenario(&p);
-    let periods = (scenario.duration_s * p.timing.control_hz).round();
+    let periods = p.periods_in(scenario.duration_s) as f64;
     let (step, resolve_s) = step_of(&p)?;
     let (dt, substeps, source) = (step.dt_s, step.substeps, step.source);
-    let period_us = 1e6 / p.timing.control_hz;
+    let period_us = p.control_period_ns() as f64 / 1e3;
     println!(
         "uam-bench speed: Study I, rigid, paper preset, {} periods of {period_us} us, {} RK4 sub-steps of {} us; cores {}; load average before: {}",
         periods,

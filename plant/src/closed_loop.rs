@@ -220,7 +220,7 @@ pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport,
         .map(|(x, s)| (x / s).abs())
         .fold(0.0, f64::max);
     let a = lp.jacobian()?;
-    let period = 1.0 / p.timing.control_hz;
+    let period = p.control_period_s();
     let eig = eigenvalues(&a)?;
     let ac = a.map(|x| Complex::new(x, 0.0));
     let mut modes = Vec::new();

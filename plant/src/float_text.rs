@@ -2,7 +2,7 @@
 //! digits that read back to the same value, in plain decimal notation, never an exponent),
 //! made about three times faster. `core::fmt`'s shortest digits (Grisu with a Dragon
 //! fallback) and its formatting machinery were the logger thread's whole cost, as large as the
-//! simulation thread's physics (docs/ARCHITECTURE.md, "Where a period's time goes"). `ryu`
+//! simulation thread's physics (docs/RESULTS.md, "Where a period's time goes"). `ryu`
 //! finds the same shortest, closest digits (exact ties aside, which only values with short
 //! binary expansions can have: those go through `{}`); this module only lays the digits out
 //! the way `{}` does.

@@ -8,7 +8,7 @@ use std::sync::mpsc::{sync_channel, SyncSender};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-use crate::plant::{Plant, PlantError};
+use crate::plant::Plant;
 use crate::record::{Metrics, RunSummary, TickRecord};
 use crate::step_choice::StepChoice;
 use crate::stepper::{Controllers, Stepper};
@@ -18,8 +18,6 @@ use uam_model::params::Params;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    #[error(transparent)]
-    Plant(#[from] PlantError),
     // The error chain prints the source after the path.
     #[error("{path}")]
     Io {

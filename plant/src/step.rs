@@ -45,7 +45,7 @@ pub const MAX_SUBSTEPS: u32 = 64;
 /// `"auto"` resolved by stability and the accuracy search. A choice already made (this process
 /// or the disk cache) costs neither the search nor the open-loop modes.
 pub fn resolve(p: &Params) -> Result<StepChoice, PlantError> {
-    let period = 1.0 / p.timing.control_hz;
+    let period = p.control_period_s();
     let modes_of = || modes(&PairModel::new(p));
     match p.timing.physics_dt {
         PhysicsDt::Seconds(dt) => Ok(StepChoice::configured(p, dt, &modes_of())?),
@@ -97,7 +97,7 @@ pub fn known(p: &Params) -> Option<StepChoice> {
 /// the whole sweep, not one per run.
 pub fn pinned(nominal: &StepChoice, p: &Params) -> Result<StepChoice, PlantError> {
     let report = modes(&PairModel::new(p));
-    let own = auto_step(1.0 / p.timing.control_hz, report.max_rk4_dt);
+    let own = auto_step(p.control_period_s(), report.max_rk4_dt);
     Ok(StepChoice::configured(p, nominal.dt_s.min(own), &report)?)
 }
 
@@ -112,7 +112,7 @@ pub fn substeps_hint(p: &Params) -> u32 {
     known(p).map_or_else(
         || {
             let limit = modes(&PairModel::new(p)).max_rk4_dt;
-            p.substeps_for(auto_step(1.0 / p.timing.control_hz, limit))
+            p.substeps_for(auto_step(p.control_period_s(), limit))
         },
         |c| c.substeps,
     )
@@ -120,7 +120,7 @@ pub fn substeps_hint(p: &Params) -> u32 {
 
 /// The calibration window's run at `k` sub-steps per period.
 fn window_trace(p: &Params, report: &ModeReport, k: u32) -> Result<Trace, PlantError> {
-    let period = 1.0 / p.timing.control_hz;
+    let period = p.control_period_s();
     let mut q = p.clone();
     q.timing.physics_dt = PhysicsDt::Seconds(period / f64::from(k));
     let step = StepChoice::configured(&q, period / f64::from(k), report)?;

@@ -46,7 +46,7 @@ impl StepChoice {
         dt: f64,
         report: &ModeReport,
     ) -> Result<StepChoice, IntegrateError> {
-        let period = 1.0 / p.timing.control_hz;
+        let period = p.control_period_s();
         let stable = auto_step(period, report.max_rk4_dt);
         check_step(dt, report.max_rk4_dt, report.fastest_hz)?;
         Ok(StepChoice {

@@ -20,35 +20,73 @@ use crate::reserve::{is_disk_full, truncate_to_last_line, Reserve};
 /// Most columns a row can have (n = MAX_JOINTS).
 pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
 
-/// Column names for an arm of `n` joints.
-pub fn columns(n: usize) -> Vec<String> {
-    let mut c = vec!["t".to_string()];
-    for p in ["l_", "f_"] {
-        for s in [
-            "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
-        ] {
-            c.push(format!("{p}{s}"));
-        }
-        for k in 1..=n {
-            c.push(format!("{p}q{k}"));
-        }
-        for k in 1..=n {
-            c.push(format!("{p}qd{k}"));
-        }
-        for s in [
-            "xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz", "rotor1", "rotor2",
-            "rotor3", "rotor4", "sat", "failsafe",
-        ] {
-            c.push(format!("{p}{s}"));
-        }
+/// The trajectory's column groups: a reader finds its columns by these names, never by
+/// position or by a copy of the strings.
+pub mod col {
+    /// Time, s.
+    pub const T: &str = "t";
+    /// The leader's and the follower's column prefixes, in that order.
+    pub const SIDES: [&str; 2] = ["l_", "f_"];
+    /// Per side: base position (m), attitude (roll, pitch, yaw; rad), velocity (m/s), body
+    /// angular velocity (rad/s).
+    pub const POSITION: [&str; 3] = ["x", "y", "z"];
+    pub const RPY: [&str; 3] = ["roll", "pitch", "yaw"];
+    pub const VELOCITY: [&str; 3] = ["vx", "vy", "vz"];
+    pub const OMEGA: [&str; 3] = ["wx", "wy", "wz"];
+    /// Per side: joint `k` (1-based) angle and rate are `q{k}` and `qd{k}`.
+    pub const JOINT: &str = "q";
+    pub const JOINT_RATE: &str = "qd";
+    /// Per side: position reference and yaw reference.
+    pub const POSITION_REF: [&str; 3] = ["xr", "yr", "zr"];
+    pub const YAW_REF: &str = "yawr";
+    /// Per side: the gripper's measured force (N) and torque (N m).
+    pub const FORCE: [&str; 3] = ["fx", "fy", "fz"];
+    pub const TORQUE: [&str; 3] = ["tx", "ty", "tz"];
+    /// Per side: rotor thrusts (N), saturated flag, failsafe flag.
+    pub const ROTORS: [&str; 4] = ["rotor1", "rotor2", "rotor3", "rotor4"];
+    pub const SATURATED: &str = "sat";
+    pub const FAILSAFE: &str = "failsafe";
+    /// The object: beam centre (m), internal force (N), vertical force sum and its expected value.
+    pub const BEAM: [&str; 3] = ["beam_x", "beam_y", "beam_z"];
+    pub const INTERNAL_FORCE: &str = "internal_force";
+    pub const FORCE_SUM_Z: &str = "force_sum_z";
+    pub const FORCE_SUM_EXPECTED_Z: &str = "force_sum_expected_z";
+
+    /// Column `name` of side prefix `p`.
+    pub fn side(p: &str, name: &str) -> String {
+        format!("{p}{name}")
     }
+
+    /// Joint `k`'s angle (`q{k}`) or rate (`qd{k}`) column of side prefix `p`.
+    pub fn joint(p: &str, group: &str, k: usize) -> String {
+        format!("{p}{group}{k}")
+    }
+}
+
+/// Column names for an arm of `n` joints, in row order.
+pub fn columns(n: usize) -> Vec<String> {
+    let mut c = vec![col::T.to_string()];
+    for p in col::SIDES {
+        let named = [col::POSITION, col::RPY, col::VELOCITY, col::OMEGA].concat();
+        c.extend(named.iter().map(|s| col::side(p, s)));
+        c.extend((1..=n).map(|k| col::joint(p, col::JOINT, k)));
+        c.extend((1..=n).map(|k| col::joint(p, col::JOINT_RATE, k)));
+        let named = [
+            &col::POSITION_REF[..],
+            &[col::YAW_REF],
+            &col::FORCE,
+            &col::TORQUE,
+            &col::ROTORS,
+            &[col::SATURATED, col::FAILSAFE],
+        ]
+        .concat();
+        c.extend(named.iter().map(|s| col::side(p, s)));
+    }
+    c.extend(col::BEAM.iter().map(|s| s.to_string()));
     for s in [
-        "beam_x",
-        "beam_y",
-        "beam_z",
-        "internal_force",
-        "force_sum_z",
-        "force_sum_expected_z",
+        col::INTERNAL_FORCE,
+        col::FORCE_SUM_Z,
+        col::FORCE_SUM_EXPECTED_Z,
     ] {
         c.push(s.to_string());
     }

@@ -46,7 +46,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let (pace, vehicle) = check_plant_side(&a)?;
     // A trajectory file is checked here, so a bad one is one line before anything starts.
     if let Some(f) = &a.scenario.flight.trajectory {
-        uam_control::waypoints::Trajectory::load_for_run(f, &p)?;
+        uam_control::waypoints::WaypointPath::load_for_run(f, &p)?;
     }
     let run_ticks = run_ticks(&a, &p)?;
     check_disk(&a, &p, run_ticks)?;

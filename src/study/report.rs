@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde_json::Value;
 
-use super::runner::{StudyOutcome, StudyReport};
+use super::outcome::{StudyOutcome, StudyReport};
 use super::StudyVariant;
 use crate::figures::study_name;
 

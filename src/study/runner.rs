@@ -6,36 +6,15 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Instant;
 
+use super::outcome::{StudyOutcome, StudyReport};
 use super::report::{headline, index_markdown};
 use super::{groups, variants, StudyGroup, StudyVariant};
 use crate::figures::{plot_runs, read_summary};
 use crate::study_schedule::longest_first;
-
-/// What a study set produced: per variant its directory, figures and outcome.
-#[derive(Debug)]
-pub struct StudyOutcome {
-    pub variant: StudyVariant,
-    pub dir: PathBuf,
-    pub figures: Vec<PathBuf>,
-    pub summary: Option<Value>,
-    pub wall_s: f64,
-    /// The runner's or plotter's error, one line.
-    pub error: Option<String>,
-}
-
-#[derive(Debug)]
-pub struct StudyReport {
-    pub out: PathBuf,
-    pub outcomes: Vec<StudyOutcome>,
-    /// Comparison figures per group (group name, figures).
-    pub comparisons: Vec<(StudyGroup, Vec<PathBuf>)>,
-    pub index: PathBuf,
-}
 
 /// The runner of one variant: runs it into the directory given. Called from several threads
 /// at once (each call owns its pipeline).

@@ -4,11 +4,34 @@
 
 use foxglove::messages::{
     ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, Duration, Pose, Quaternion,
-    SceneEntity, SpherePrimitive, TextPrimitive, Vector3 as FgVec3,
+    SceneEntity, SpherePrimitive, TextPrimitive, Timestamp, Vector3 as FgVec3,
 };
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
-use super::scene::{rotor_position, stamp, FORCE_SCALE_M_PER_N, TORQUE_SCALE_M_PER_NM};
+/// Arrow length per newton of gripper force, m/N.
+pub const FORCE_SCALE_M_PER_N: f64 = 0.05;
+/// Arrow length per newton metre of gripper torque, m/(N m).
+pub const TORQUE_SCALE_M_PER_NM: f64 = 0.5;
+
+/// Rotor k's position in the body frame (plus configuration): with eq. (24),
+/// `U2 = b(w4^2 - w2^2)` is the roll torque (rotor 4 at +y, 2 at -y) and
+/// `U3 = b(w1^2 - w3^2)` the pitch torque (rotor 1 at -x, 3 at +x, since tau_y = -x F).
+pub fn rotor_position(k: usize, arm: f64) -> Vector3<f64> {
+    match k {
+        0 => Vector3::new(-arm, 0.0, 0.0),
+        1 => Vector3::new(0.0, -arm, 0.0),
+        2 => Vector3::new(arm, 0.0, 0.0),
+        _ => Vector3::new(0.0, arm, 0.0),
+    }
+}
+
+/// Seconds and nanoseconds of an epoch time in ns.
+pub(super) fn stamp(ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (ns / 1_000_000_000) as u32,
+        (ns % 1_000_000_000) as u32,
+    ))
+}
 
 pub(super) fn v3(v: &Vector3<f64>) -> FgVec3 {
     FgVec3 {

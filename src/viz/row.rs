@@ -6,6 +6,7 @@ use anyhow::{anyhow, Result};
 use std::collections::HashMap;
 
 use uam_msg::MAX_JOINTS;
+use uam_plant::trajectory::col;
 
 /// Column indices of one UAM.
 #[derive(Debug, Clone)]
@@ -77,21 +78,25 @@ impl RowLayout {
             .enumerate()
             .map(|(i, n)| (n.as_str(), i))
             .collect();
-        let col = |n: &str| {
+        let at = |n: &str| {
             index
                 .get(n)
                 .copied()
                 .ok_or_else(|| anyhow!("{origin}: no column `{n}`"))
         };
-        let arr = |p: &str, ns: &[&str]| -> Result<Vec<usize>> {
-            ns.iter().map(|n| col(&format!("{p}{n}"))).collect()
-        };
         let a3 = |p: &str, ns: [&str; 3]| -> Result<[usize; 3]> {
-            let v = arr(p, &ns)?;
-            Ok([v[0], v[1], v[2]])
+            Ok([
+                at(&col::side(p, ns[0]))?,
+                at(&col::side(p, ns[1]))?,
+                at(&col::side(p, ns[2]))?,
+            ])
+        };
+        let a4 = |p: &str, ns: [&str; 4]| -> Result<[usize; 4]> {
+            let [a, b, c, d] = ns.map(|n| at(&col::side(p, n)));
+            Ok([a?, b?, c?, d?])
         };
         let n_joints = (1..)
-            .take_while(|i| index.contains_key(format!("l_q{i}").as_str()))
+            .take_while(|&k| index.contains_key(col::joint(col::SIDES[0], col::JOINT, k).as_str()))
             .count();
         if n_joints > MAX_JOINTS {
             return Err(anyhow!(
@@ -99,36 +104,37 @@ impl RowLayout {
             ));
         }
         let side = |p: &str| -> Result<SideCols> {
-            let r = arr(p, &["rotor1", "rotor2", "rotor3", "rotor4"])?;
+            let joints = |group: &str| -> Result<Vec<usize>> {
+                (1..=n_joints)
+                    .map(|k| at(&col::joint(p, group, k)))
+                    .collect()
+            };
             Ok(SideCols {
-                pos: a3(p, ["x", "y", "z"])?,
-                rpy: a3(p, ["roll", "pitch", "yaw"])?,
-                vel: a3(p, ["vx", "vy", "vz"])?,
-                omega: a3(p, ["wx", "wy", "wz"])?,
-                q: (1..=n_joints)
-                    .map(|i| col(&format!("{p}q{i}")))
-                    .collect::<Result<_>>()?,
-                qd: (1..=n_joints)
-                    .map(|i| col(&format!("{p}qd{i}")))
-                    .collect::<Result<_>>()?,
-                force: a3(p, ["fx", "fy", "fz"])?,
-                torque: a3(p, ["tx", "ty", "tz"])?,
-                failsafe: col(&format!("{p}failsafe"))?,
-                pos_ref: a3(p, ["xr", "yr", "zr"])?,
-                yaw_ref: col(&format!("{p}yawr"))?,
-                rotors: [r[0], r[1], r[2], r[3]],
-                sat: col(&format!("{p}sat"))?,
+                pos: a3(p, col::POSITION)?,
+                rpy: a3(p, col::RPY)?,
+                vel: a3(p, col::VELOCITY)?,
+                omega: a3(p, col::OMEGA)?,
+                q: joints(col::JOINT)?,
+                qd: joints(col::JOINT_RATE)?,
+                force: a3(p, col::FORCE)?,
+                torque: a3(p, col::TORQUE)?,
+                failsafe: at(&col::side(p, col::FAILSAFE))?,
+                pos_ref: a3(p, col::POSITION_REF)?,
+                yaw_ref: at(&col::side(p, col::YAW_REF))?,
+                rotors: a4(p, col::ROTORS)?,
+                sat: at(&col::side(p, col::SATURATED))?,
             })
         };
+        let [l, f] = col::SIDES;
         Ok(RowLayout {
             n_joints,
             width: names.len(),
-            t: col("t")?,
-            sides: [side("l_")?, side("f_")?],
-            beam: a3("", ["beam_x", "beam_y", "beam_z"])?,
-            internal: col("internal_force")?,
-            fsum: col("force_sum_z")?,
-            fexp: col("force_sum_expected_z")?,
+            t: at(col::T)?,
+            sides: [side(l)?, side(f)?],
+            beam: a3("", col::BEAM)?,
+            internal: at(col::INTERNAL_FORCE)?,
+            fsum: at(col::FORCE_SUM_Z)?,
+            fexp: at(col::FORCE_SUM_EXPECTED_Z)?,
         })
     }
 

@@ -4,18 +4,14 @@
 //! as a box, the gripper wrenches as arrows). The entities sit in their own frames, so the
 //! transforms move them; only the rotor colours and the wrench arrows change with the data.
 
-use foxglove::messages::{FrameTransform, FrameTransforms, SceneUpdate, Timestamp};
+use foxglove::messages::{FrameTransform, FrameTransforms, SceneUpdate};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
-use super::entities::{align, beam, body, gripper, link, quat, rotors, v3, wrench};
+use super::entities::{align, beam, body, gripper, link, quat, rotors, stamp, v3, wrench};
+pub use super::entities::{rotor_position, FORCE_SCALE_M_PER_N, TORQUE_SCALE_M_PER_NM};
 use super::row::Sample;
 use uam_model::params::Params;
 use uam_model::{kinematics, UamData, UamModel, MAX_JOINTS};
-
-/// Arrow length per newton of gripper force, m/N.
-pub const FORCE_SCALE_M_PER_N: f64 = 0.05;
-/// Arrow length per newton metre of gripper torque, m/(N m).
-pub const TORQUE_SCALE_M_PER_NM: f64 = 0.5;
 
 /// The two UAMs' frame prefixes (and their `/tf` parents' children).
 pub const UAMS: [&str; 2] = ["leader", "follower"];
@@ -46,26 +42,6 @@ pub struct SceneBuilder {
     has_beam: bool,
     /// Cylinder of each link in its own frame: from the joint to the next joint (or the tool).
     link_ends: [Vector3<f64>; MAX_JOINTS],
-}
-
-/// Rotor k's position in the body frame (plus configuration): with eq. (24),
-/// `U2 = b(w4^2 - w2^2)` is the roll torque (rotor 4 at +y, 2 at -y) and
-/// `U3 = b(w1^2 - w3^2)` the pitch torque (rotor 1 at -x, 3 at +x, since tau_y = -x F).
-pub fn rotor_position(k: usize, arm: f64) -> Vector3<f64> {
-    match k {
-        0 => Vector3::new(-arm, 0.0, 0.0),
-        1 => Vector3::new(0.0, -arm, 0.0),
-        2 => Vector3::new(arm, 0.0, 0.0),
-        _ => Vector3::new(0.0, arm, 0.0),
-    }
-}
-
-/// Seconds and nanoseconds of an epoch time in ns.
-pub fn stamp(ns: u64) -> Option<Timestamp> {
-    Some(Timestamp::new(
-        (ns / 1_000_000_000) as u32,
-        (ns % 1_000_000_000) as u32,
-    ))
 }
 
 const UAM_COLOR: [[f64; 3]; 2] = [[0.12, 0.47, 0.71], [1.0, 0.5, 0.05]];

@@ -8,7 +8,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::lee::{lee, LeeGains};
 use super::{Actuation, Measured};
-use crate::scenario::Reference;
+use crate::reference::Reference;
 use uam_model::params::Params;
 use uam_model::UamModel;
 

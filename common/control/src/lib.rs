@@ -13,6 +13,7 @@ pub mod follower;
 pub mod internal;
 pub mod leader;
 pub mod lee;
+pub mod reference;
 pub mod scenario;
 pub mod waypoints;
 

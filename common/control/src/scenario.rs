@@ -5,7 +5,8 @@ use std::f64::consts::PI;
 
 use uam_model::params::Params;
 
-use crate::waypoints::Trajectory;
+pub use crate::reference::Reference;
+use crate::waypoints::WaypointPath;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScenarioKind {
@@ -85,16 +86,6 @@ impl ScenarioKind {
     }
 }
 
-/// A reference for the leader UAV: position, velocity, acceleration (world) and yaw.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Reference {
-    pub position: Vector3<f64>,
-    pub velocity: Vector3<f64>,
-    pub acceleration: Vector3<f64>,
-    pub yaw: f64,
-    pub yaw_rate: f64,
-}
-
 /// A scenario anchored at the leader's start pose.
 #[derive(Debug, Clone, Copy)]
 pub struct Scenario {
@@ -105,7 +96,7 @@ pub struct Scenario {
     /// The file's path when `kind` is [`ScenarioKind::Trajectory`]. Loaded once per process
     /// and kept for its lifetime, so a scenario stays a plain `Copy` value the loops pass
     /// around.
-    pub trajectory: Option<&'static Trajectory>,
+    pub trajectory: Option<&'static WaypointPath>,
 }
 
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
@@ -126,7 +117,7 @@ impl Scenario {
     }
 
     /// The path of a trajectory file, held for [`TRAJECTORY_SETTLE_S`] after its end.
-    pub fn with_trajectory(tr: &'static Trajectory, origin: Vector3<f64>, yaw0: f64) -> Scenario {
+    pub fn with_trajectory(tr: &'static WaypointPath, origin: Vector3<f64>, yaw0: f64) -> Scenario {
         Scenario {
             kind: ScenarioKind::Trajectory,
             origin,
@@ -196,7 +187,7 @@ pub struct RunSpec {
     /// Overrides the scenario's duration.
     pub duration_s: Option<f64>,
     /// Fly this file's path instead of `scenario` (`--trajectory FILE`).
-    pub trajectory: Option<&'static Trajectory>,
+    pub trajectory: Option<&'static WaypointPath>,
 }
 
 impl RunSpec {

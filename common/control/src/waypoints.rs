@@ -20,13 +20,13 @@
 //! result passes through every waypoint and is C2: the leader's eq. (18) feed-forward
 //! (velocity, acceleration, yaw rate) is continuous.
 //!
-//! [`Trajectory::reference`] allocates nothing (a binary search over the knots).
+//! [`WaypointPath::reference`] allocates nothing (a binary search over the knots).
 
 use std::path::Path;
 
 use nalgebra::Vector3;
 
-use crate::scenario::Reference;
+use crate::reference::Reference;
 use uam_model::params::Params;
 use uam_model::G;
 
@@ -101,7 +101,7 @@ type Quintic = [f64; 6];
 
 /// The interpolated path: knots and per-segment quintics for x, y, z, yaw.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Trajectory {
+pub struct WaypointPath {
     /// Where it came from (for messages and the run's summary).
     pub source: String,
     pub waypoints: Vec<Waypoint>,
@@ -173,9 +173,9 @@ fn clamped_spline(t: &[f64], y: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (v, m)
 }
 
-impl Trajectory {
+impl WaypointPath {
     /// Reads a `.csv` or `.toml` file and validates it against `limits`.
-    pub fn load(path: &Path, limits: &FlightLimits) -> Result<Trajectory, TrajectoryError> {
+    pub fn load(path: &Path, limits: &FlightLimits) -> Result<WaypointPath, TrajectoryError> {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| TrajectoryError::Io {
             path: shown.clone(),
@@ -187,13 +187,13 @@ impl Trajectory {
         } else {
             parse_csv(&text, &shown)?
         };
-        Trajectory::new(&shown, rows, limits)
+        WaypointPath::new(&shown, rows, limits)
     }
 
-    /// [`Trajectory::load`] with the limits of `p`, kept for the rest of the process (one
+    /// [`WaypointPath::load`] with the limits of `p`, kept for the rest of the process (one
     /// path per run: the scenario that flies it stays a `Copy` value).
-    pub fn load_for_run(path: &Path, p: &Params) -> Result<&'static Trajectory, TrajectoryError> {
-        let tr = Trajectory::load(path, &FlightLimits::from_params(p))?;
+    pub fn load_for_run(path: &Path, p: &Params) -> Result<&'static WaypointPath, TrajectoryError> {
+        let tr = WaypointPath::load(path, &FlightLimits::from_params(p))?;
         Ok(Box::leak(Box::new(tr)))
     }
 
@@ -202,7 +202,7 @@ impl Trajectory {
         source: &str,
         rows: Vec<(String, Waypoint)>,
         limits: &FlightLimits,
-    ) -> Result<Trajectory, TrajectoryError> {
+    ) -> Result<WaypointPath, TrajectoryError> {
         let err = |row: &str, message: String| TrajectoryError::Row {
             path: source.into(),
             row: row.into(),
@@ -261,7 +261,7 @@ impl Trajectory {
                 );
             }
         }
-        let traj = Trajectory {
+        let traj = WaypointPath {
             source: source.into(),
             waypoints,
             rows: names,
@@ -316,7 +316,7 @@ impl Trajectory {
         }
     }
 
-    /// The leader's reference: [`Trajectory::sample`] anchored at its start pose.
+    /// The leader's reference: [`WaypointPath::sample`] anchored at its start pose.
     pub fn reference(&self, origin: &Vector3<f64>, yaw0: f64, t: f64) -> Reference {
         let mut r = self.sample(t);
         r.position += origin;

@@ -1,4 +1,4 @@
-//! Interpolation and validation of [`super::Trajectory`] (waypoint files).
+//! Interpolation and validation of [`super::WaypointPath`] (waypoint files).
 
 use super::*;
 
@@ -6,9 +6,9 @@ fn limits() -> FlightLimits {
     FlightLimits::from_params(&Params::paper())
 }
 
-fn csv(text: &str) -> Result<Trajectory, TrajectoryError> {
+fn csv(text: &str) -> Result<WaypointPath, TrajectoryError> {
     let rows = parse_csv(text, "test.csv")?;
-    Trajectory::new("test.csv", rows, &limits())
+    WaypointPath::new("test.csv", rows, &limits())
 }
 
 const SQUARE: &str =
@@ -102,7 +102,7 @@ fn reference_is_anchored_at_the_start_pose() {
     assert!((r.yaw - 0.3 - 10f64.to_radians()).abs() < 1e-12);
 }
 
-fn message(r: Result<Trajectory, TrajectoryError>) -> String {
+fn message(r: Result<WaypointPath, TrajectoryError>) -> String {
     let m = r.expect_err("should be rejected").to_string();
     assert!(!m.contains('\n'), "one line: {m}");
     m
@@ -163,10 +163,10 @@ fn malformed_rows_are_one_line_errors() {
 fn toml_waypoints() {
     let text = "[[waypoint]]\nt = 0\nx = 0\ny = 0\nz = 0\n\n[[waypoint]]\nt = 5.0\nx = 1.0\ny = 0.0\nz = 0.5\nyaw = 30\n";
     let rows = parse_toml(text, "a.toml").unwrap();
-    let tr = Trajectory::new("a.toml", rows, &limits()).unwrap();
+    let tr = WaypointPath::new("a.toml", rows, &limits()).unwrap();
     assert!((tr.sample(5.0).yaw - 30f64.to_radians()).abs() < 1e-12);
     let bad = text.replace("x = 1.0", "x = nan");
-    let m = message(Trajectory::new(
+    let m = message(WaypointPath::new(
         "a.toml",
         parse_toml(&bad, "a.toml").unwrap(),
         &limits(),
@@ -191,7 +191,7 @@ fn shipped_examples_are_flyable() {
             path.extension().and_then(|e| e.to_str()),
             Some("csv" | "toml")
         ) {
-            let tr = Trajectory::load(&path, &limits()).unwrap_or_else(|e| panic!("{e}"));
+            let tr = WaypointPath::load(&path, &limits()).unwrap_or_else(|e| panic!("{e}"));
             assert!(tr.end_time() > 5.0);
             n += 1;
         }

@@ -133,7 +133,7 @@ impl FlightArgs {
     /// What to fly; a trajectory file is read and checked against the vehicles of `p`.
     pub fn spec(&self, p: &Params) -> anyhow::Result<RunSpec> {
         let trajectory = match &self.trajectory {
-            Some(f) => Some(uam_control::waypoints::Trajectory::load_for_run(f, p)?),
+            Some(f) => Some(uam_control::waypoints::WaypointPath::load_for_run(f, p)?),
             None => None,
         };
         Ok(RunSpec {
@@ -302,4 +302,24 @@ pub fn choice<T: clap::ValueEnum + Clone + Send + Sync + 'static>(
             format!("unknown {what} `{s}` (expected {expected})")
         })
     }
+}
+
+/// The flags every plant-side process takes (the launcher passes them).
+#[derive(clap::Args, Debug, Clone)]
+pub struct LoopArgs {
+    #[command(flatten)]
+    pub p: ProcessArgs,
+    /// Where the backend's outputs (trajectory.csv, summary.json, ...) go.
+    #[arg(long, required_unless_present = "plan", default_value = "", hide_default_value = true,
+        value_parser = crate::args::any_path)]
+    pub out: PathBuf,
+    /// Also write the iceoryx2 listing of this instance's services and their nodes here, once
+    /// every port is connected.
+    #[arg(long)]
+    pub services: Option<PathBuf>,
+    /// Lockstep: longest wait for one answer before the tick goes on without it (and the run
+    /// is marked divergent), ms. A whole second: a controller starved by a loaded machine
+    /// answers late, not never, and a lockstep run must stay bit-identical through it.
+    #[arg(long, default_value_t = 1_000)]
+    pub answer_timeout_ms: u64,
 }

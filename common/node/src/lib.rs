@@ -29,12 +29,14 @@ pub mod stop;
 pub mod transport;
 pub mod wait;
 
-pub use args::{knobs_for, read_params, ControllerArgs, FlightArgs, ProcessArgs, ScenarioArgs};
+pub use args::{
+    knobs_for, read_params, ControllerArgs, FlightArgs, LoopArgs, ProcessArgs, ScenarioArgs,
+};
 pub use controller_loop::{serve_controller, LoopError};
 pub use exit::{chain, exit};
 pub use live::{stats_service_name, Live};
 pub use plan::{PlantKind, RunPlan, PLAN_FILE};
-pub use plant_loop::{serve, LoopArgs};
+pub use plant_loop::serve;
 // The transport-free parts of a period, for the processes' mains.
 pub use stats_file::{
     read_stats, write_json, write_stats, End, IoCounters, ProcessStats, ReadStats,

@@ -11,8 +11,8 @@ use uam_model::params::Params;
 use uam_msg::Role;
 use uam_rt::WaitStrategy;
 
+use crate::args::LoopArgs;
 use crate::args::{ControllerArgs, FlightArgs, ProcessArgs};
-use crate::plant_loop::LoopArgs;
 use crate::wait::Mode;
 
 /// The plan's file name in a run's folder.

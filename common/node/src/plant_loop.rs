@@ -5,7 +5,6 @@
 //! crate). docs/BRIDGE.md is the contract a backend honours.
 
 use std::io::Write;
-use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
@@ -15,7 +14,7 @@ use crate::exit::chain;
 use crate::heartbeat::{self, Heartbeat};
 use crate::plant_ports::{handshake, open_ports, Ports};
 
-use crate::args::ProcessArgs;
+use crate::args::LoopArgs;
 use crate::live::{note_state, Live};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats};
 use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV1};
@@ -24,26 +23,6 @@ use uam_rt::{
     RoleName,
 };
 use uam_tick::{Backend, TickOutcome};
-
-/// The flags every plant-side process takes (the launcher passes them).
-#[derive(clap::Args, Debug, Clone)]
-pub struct LoopArgs {
-    #[command(flatten)]
-    pub p: ProcessArgs,
-    /// Where the backend's outputs (trajectory.csv, summary.json, ...) go.
-    #[arg(long, required_unless_present = "plan", default_value = "", hide_default_value = true,
-        value_parser = crate::args::any_path)]
-    pub out: PathBuf,
-    /// Also write the iceoryx2 listing of this instance's services and their nodes here, once
-    /// every port is connected.
-    #[arg(long)]
-    pub services: Option<PathBuf>,
-    /// Lockstep: longest wait for one answer before the tick goes on without it (and the run
-    /// is marked divergent), ms. A whole second: a controller starved by a loaded machine
-    /// answers late, not never, and a lockstep run must stay bit-identical through it.
-    #[arg(long, default_value_t = 1_000)]
-    pub answer_timeout_ms: u64,
-}
 
 /// Why the loop ended.
 enum Outcome {

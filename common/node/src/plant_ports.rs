@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Result};
 
-use crate::plant_loop::LoopArgs;
+use crate::args::LoopArgs;
 use crate::{self as ipc, Rx, Topic, Tx};
 use uam_msg::{CommandV1, Role, StateV1};
 use uam_rt::{now_ns, WaitStrategy};

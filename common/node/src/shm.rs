@@ -1,8 +1,7 @@
-//! Owner-only permissions on what iceoryx2 creates wider than that.
+//! iceoryx2's files of an instance in `/dev/shm`: which are the instance's, and owner-only
+//! permissions on what iceoryx2 creates wider than that.
 
 use iceoryx2::prelude::*;
-
-use crate::transport::{instance_file, Ipc};
 
 /// Takes group and other access off what iceoryx2 0.10 leaves wider than owner-only for a
 /// node: the instance's `*.global_mgmt` node counter in `/dev/shm` (created `0666`, since
@@ -11,7 +10,11 @@ use crate::transport::{instance_file, Ipc};
 /// the umask cannot narrow them; everything else it creates is `0600` or `0400` already.
 /// A file that has vanished meanwhile (a launcher's cleanup) is fine; one we may not change
 /// (another user's) is an error.
-pub(crate) fn owner_only(instance: &str, cfg: &Config, node: &Node<Ipc>) -> Result<(), String> {
+pub(crate) fn owner_only(
+    instance: &str,
+    cfg: &Config,
+    node: &Node<ipc::Service>,
+) -> Result<(), String> {
     use std::os::unix::fs::PermissionsExt;
     let narrow = |path: &std::path::Path, mode: u32| -> Result<(), String> {
         match std::fs::metadata(path) {
@@ -45,4 +48,31 @@ pub(crate) fn owner_only(instance: &str, cfg: &Config, node: &Node<Ipc>) -> Resu
     let dir = std::path::Path::new(&cfg.global.node_dir().to_string())
         .join(node.id().value().to_string());
     narrow(&dir, 0o700)
+}
+
+/// Whether `rest`, a file name after an instance's prefix, is that instance's: iceoryx2 names
+/// every file `<prefix><40 hex>` and then `_...` or `.suffix`. Another instance whose name merely
+/// starts with ours has a `_` or a non-hex character within those 40.
+pub(crate) fn instance_file(rest: &str) -> bool {
+    rest.len() > 40
+        && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+        && matches!(rest.as_bytes()[40], b'_' | b'.')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn instance_files_are_told_from_a_longer_instances() {
+        let hash = "112437a14a36c452eeea7e2aefc2af954fc5a3f2";
+        assert!(instance_file(&format!("{hash}.service")));
+        assert!(instance_file(&format!("{hash}_3961410964.dynamic")));
+        assert!(instance_file(&format!("{hash}_node.0_10_0.global_mgmt")));
+        // Instance `a` must not take the files of `a_b` (prefix `uam_a_b_`) or `a_bc`.
+        assert!(!instance_file(&format!("b_{hash}.service")));
+        assert!(!instance_file(&format!("bc_{hash}.dynamic")));
+        assert!(!instance_file(&hash[..39]));
+        assert!(!instance_file(&format!("{hash}x")));
+    }
 }

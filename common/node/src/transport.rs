@@ -13,7 +13,7 @@ use iceoryx2::prelude::*;
 use uam_msg::Role;
 
 pub use crate::ports::{pubsub, Rx, Tx};
-use crate::shm::owner_only;
+use crate::shm::{instance_file, owner_only};
 
 /// The iceoryx2 service flavour of every process: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
@@ -213,15 +213,6 @@ pub fn list_services(instance: &str) -> Result<Vec<ServiceEntry>, IpcError> {
     Ok(out)
 }
 
-/// Whether `rest`, a file name after an instance's prefix, is that instance's: iceoryx2 names
-/// every file `<prefix><40 hex>` and then `_...` or `.suffix`. Another instance whose name merely
-/// starts with ours has a `_` or a non-hex character within those 40.
-pub(crate) fn instance_file(rest: &str) -> bool {
-    rest.len() > 40
-        && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
-        && matches!(rest.as_bytes()[40], b'_' | b'.')
-}
-
 /// The instances that have files of this user's in `/dev/shm` (`uam_<instance>_<40 hex>...`), whether or not a
 /// node of theirs is alive: how `uam ls --clean` finds what a killed process left with no node
 /// file beside it (a test killed before it released its instance).
@@ -331,19 +322,6 @@ mod tests {
         assert!(check_instance("a/b").is_err());
         assert!(check_instance("").is_err());
         assert!(config("x y").is_err());
-    }
-
-    #[test]
-    fn instance_files_are_told_from_a_longer_instances() {
-        let hash = "112437a14a36c452eeea7e2aefc2af954fc5a3f2";
-        assert!(instance_file(&format!("{hash}.service")));
-        assert!(instance_file(&format!("{hash}_3961410964.dynamic")));
-        assert!(instance_file(&format!("{hash}_node.0_10_0.global_mgmt")));
-        // Instance `a` must not take the files of `a_b` (prefix `uam_a_b_`) or `a_bc`.
-        assert!(!instance_file(&format!("b_{hash}.service")));
-        assert!(!instance_file(&format!("bc_{hash}.dynamic")));
-        assert!(!instance_file(&hash[..39]));
-        assert!(!instance_file(&format!("{hash}x")));
     }
 
     /// A test's own instance, released when the test ends, passed or failed: declared before

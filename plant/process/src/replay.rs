@@ -19,7 +19,7 @@ use uam_model::params::Params;
 use uam_msg::{state_flags, CommandV1, Role, StateV1};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
-use uam_plant::trajectory::{columns, Trajectory};
+use uam_plant::trajectory::{col, columns, Trajectory};
 
 use uam_node::{Backend, SummaryCore, TickOutcome};
 
@@ -40,29 +40,32 @@ pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
             path.display()
         );
     }
-    let t = tr.col("t")?;
+    let t = tr.col(col::T)?;
     let mut out = Vec::with_capacity(tr.len());
     for (row, &t) in t.iter().enumerate() {
         let mut pair = [StateV1::ZERO; 2];
         for (i, role) in Role::ALL.into_iter().enumerate() {
-            let p = if i == 0 { "l_" } else { "f_" };
-            let g = |s: &str| -> Result<f64> { Ok(tr.col(&format!("{p}{s}"))?[row]) };
+            let p = col::SIDES[i];
+            let g = |s: &str| -> Result<f64> { Ok(tr.col(&col::side(p, s))?[row]) };
+            let g3 = |s: [&str; 3]| -> Result<[f64; 3]> { Ok([g(s[0])?, g(s[1])?, g(s[2])?]) };
             let s = &mut pair[i];
             s.seq = out.len() as u64 + 1;
             s.sim_time_ns = (t * 1e9).round() as u64;
             s.role = role as u32;
             s.n_joints = n as u32;
-            s.position = [g("x")?, g("y")?, g("z")?];
-            let q = UnitQuaternion::from_euler_angles(g("roll")?, g("pitch")?, g("yaw")?);
+            s.position = g3(col::POSITION)?;
+            let [roll, pitch, yaw] = g3(col::RPY)?;
+            let q = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
             s.quaternion = [q.w, q.i, q.j, q.k];
-            s.velocity = [g("vx")?, g("vy")?, g("vz")?];
-            s.omega = [g("wx")?, g("wy")?, g("wz")?];
+            s.velocity = g3(col::VELOCITY)?;
+            s.omega = g3(col::OMEGA)?;
             for k in 0..n {
-                s.q[k] = g(&format!("q{}", k + 1))?;
-                s.qd[k] = g(&format!("qd{}", k + 1))?;
+                s.q[k] = tr.col(&col::joint(p, col::JOINT, k + 1))?[row];
+                s.qd[k] = tr.col(&col::joint(p, col::JOINT_RATE, k + 1))?[row];
             }
-            s.wrench = [g("fx")?, g("fy")?, g("fz")?, g("tx")?, g("ty")?, g("tz")?];
-            if g("failsafe")? != 0.0 {
+            let (f, tq) = (g3(col::FORCE)?, g3(col::TORQUE)?);
+            s.wrench = [f[0], f[1], f[2], tq[0], tq[1], tq[2]];
+            if g(col::FAILSAFE)? != 0.0 {
                 s.flags |= state_flags::FAILSAFE;
             }
             if let Err(r) = s.validate(role, n, None) {
@@ -84,8 +87,8 @@ pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
 
 /// Column names of `commands.csv`.
 fn command_columns(n: usize) -> String {
-    let mut c = vec!["t".to_string()];
-    for p in ["l_", "f_"] {
+    let mut c = vec![col::T.to_string()];
+    for p in col::SIDES {
         for s in [
             "present",
             "seq",
@@ -101,8 +104,8 @@ fn command_columns(n: usize) -> String {
         for k in 1..=n {
             c.push(format!("{p}tau{k}"));
         }
-        for s in ["xr", "yr", "zr", "yawr"] {
-            c.push(format!("{p}{s}"));
+        for s in col::POSITION_REF.iter().chain(&[col::YAW_REF]) {
+            c.push(col::side(p, s));
         }
     }
     c.join(",")
