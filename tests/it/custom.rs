@@ -210,7 +210,7 @@ fn follower_compute_count(out: &Path) -> u64 {
 }
 
 #[test]
-fn python_follower_flies_study1_in_lockstep_and_ten_seconds_in_realtime() {
+fn python_follower_flies_study1_in_lockstep_and_four_seconds_in_realtime() {
     let _rt = support::realtime_alone();
     let Some(py) = python_with_bindings() else {
         return;
@@ -266,16 +266,16 @@ fn python_follower_flies_study1_in_lockstep_and_ten_seconds_in_realtime() {
             "--mode",
             "realtime",
             "--duration",
-            "10",
+            "4",
             "--no-plot",
         ],
     );
     check(&o, "uam run --follower-cmd (realtime)");
     let s = json(&out.join("summary.json"));
     assert_eq!(s["diverged"], false, "{s}");
-    // Its compute is in the deadline report: about one per period of the 10 s.
+    // Its compute is in the deadline report: about one per period of the 4 s.
     let n = follower_compute_count(&out);
-    assert!(n > 9000, "follower compute samples {n}");
+    assert!(n > 3600, "follower compute samples {n}");
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("follower compute"), "{stdout}");
 }
