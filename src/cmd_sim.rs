@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -111,24 +112,27 @@ fn with_progress(
     out: &Path,
     pace: Option<f64>,
 ) -> Result<uam_plant::record::RunSummary> {
-    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::mpsc::{sync_channel, RecvTimeoutError};
     let period_ns = p.control_period_ns();
     let total = p.periods_in(spec.scenario(p).duration_s);
-    let (done, finished) = (AtomicU64::new(0), AtomicBool::new(false));
+    let done = &AtomicU64::new(0);
+    // The worker says when it ends (or drops the sender when it panics), so the display
+    // wakes then, not at its next look.
+    let (ended, end) = sync_channel::<()>(1);
     let step = uam_plant::step::resolve(p).context("physics step")?;
     let summary = std::thread::scope(|s| {
-        let worker = s.spawn(|| {
+        let worker = s.spawn(move || {
             let opts = sim::RunOptions {
                 pace,
-                done: Some(&done),
+                done: Some(done),
             };
             let r = sim::run_with(p, step, spec, Some(out), &opts);
-            finished.store(true, Ordering::Relaxed);
+            let _ = ended.send(());
             r
         });
         let mut progress = crate::progress::Progress::new("uam sim", total, period_ns);
-        while !finished.load(Ordering::Relaxed) {
-            std::thread::sleep(std::time::Duration::from_millis(200));
+        while let Err(RecvTimeoutError::Timeout) = end.recv_timeout(Duration::from_millis(200)) {
             progress.update(done.load(Ordering::Relaxed));
         }
         progress.finish();
