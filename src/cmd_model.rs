@@ -30,6 +30,10 @@ pub struct ModelArgs {
     /// Follower admittance gain beta of eq. (21), m/s per N.
     #[arg(long, global = true)]
     pub beta: Option<f64>,
+    /// Rotors: ideal (at once) | realistic (first-order lag; docs/MODEL.md). Replaces the
+    /// `[actuators]` section of --config.
+    #[arg(long, global = true, value_parser = ["ideal", "realistic"])]
+    pub actuators: Option<String>,
     /// Leader law for --closed-loop: model | baseline.
     #[arg(long, global = true, default_value = "model", value_parser = uam_node::args::choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
@@ -99,6 +103,10 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
     }
     if let Some(b) = a.beta {
         p.control.beta = b;
+    }
+    if let Some(name) = &a.actuators {
+        p.actuators =
+            uam_model::params::ActuatorParams::preset(name).map_err(anyhow::Error::msg)?;
     }
     p.validate()?;
     if a.urdf {

@@ -51,6 +51,9 @@ pub struct AllArgs {
     /// Seed of the plant's sensor noise, the same for every variant.
     #[arg(long)]
     seed: Option<u64>,
+    /// Rotors of every variant: ideal | realistic (see `uam sim --help`).
+    #[arg(long, value_parser = ["ideal", "realistic"])]
+    actuators: Option<String>,
     /// No figures (each run's data, index.md and the tables only).
     #[arg(long)]
     no_plot: bool,
@@ -79,6 +82,7 @@ fn run_variant(v: &StudyVariant, dir: &Path, a: &AllArgs) -> Result<()> {
     s.preset = v.preset.name().into();
     s.sensors = a.sensors.clone();
     s.seed = a.seed;
+    s.actuators = a.actuators.clone();
     let mut p = s.params()?;
     p.timing.actuation_delay_periods = v.delay_periods;
     p.validate()?;

@@ -1,6 +1,8 @@
 //! The accuracy of the physics step (docs/MODEL.md, "Integration and the step guard"): a
 //! closed-loop run at one step and the same run at a finer step, each recorded as a [`Trace`],
-//! compared on every UAV and beam position every period.
+//! compared on every UAV and beam position every period, and on the rotor speeds where they
+//! are states (`[actuators]`): a rotor's gap counts as its share of `uav.max_rotor_speed`
+//! in metres, so the 1e-6 m contract asks 1 ppm of the speed range (8.4e-4 rad/s) of them.
 
 use uam_control::RunSpec;
 use uam_model::pair::{BeamView, UamView};
@@ -30,6 +32,8 @@ pub struct Trace {
     pub dt_s: f64,
     pub periods: u64,
     pub positions: Vec<[f64; 9]>,
+    /// Both UAMs' rotor speeds as a share of the speed limit, when the rotors are states.
+    pub rotors: Vec<[f64; 8]>,
     /// Whether the run diverged (the trace then stops there).
     pub diverged: bool,
 }
@@ -45,8 +49,10 @@ pub fn trace(p: &Params, step: StepChoice, spec: &RunSpec) -> Trace {
         dt_s: step.dt_s,
         periods,
         positions: Vec::with_capacity(periods as usize),
+        rotors: Vec::new(),
         diverged: false,
     };
+    let max_speed = p.uav.max_rotor_speed;
     for _ in 0..periods {
         let (rec, stepped) = stepper.tick();
         let lost = (0..2).any(|i| {
@@ -66,16 +72,33 @@ pub fn trace(p: &Params, step: StepChoice, spec: &RunSpec) -> Trace {
         };
         t.positions
             .push([a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z]);
+        if let Some(r) = &stepper.plant.rotors {
+            let mut w = [0.0; 8];
+            for (k, v) in r.speed.concat().iter().enumerate() {
+                w[k] = v / max_speed;
+            }
+            t.rotors.push(w);
+        }
     }
     t
 }
 
-/// The largest distance between two traces' UAV (and beam) positions; infinite if either
-/// diverged.
+/// The largest distance between two traces' UAV (and beam) positions, or of a rotor's
+/// speed as a share of the limit if larger; infinite if either diverged.
 pub fn trace_gap(a: &Trace, b: &Trace) -> f64 {
-    if a.diverged || b.diverged || a.positions.len() != b.positions.len() {
+    if a.diverged
+        || b.diverged
+        || a.positions.len() != b.positions.len()
+        || a.rotors.len() != b.rotors.len()
+    {
         return f64::INFINITY;
     }
+    let rotors = a
+        .rotors
+        .iter()
+        .zip(&b.rotors)
+        .flat_map(|(u, v)| u.iter().zip(v).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f64::max);
     let d = |u: &[f64], v: &[f64]| {
         u.iter()
             .zip(v)
@@ -91,7 +114,7 @@ pub fn trace_gap(a: &Trace, b: &Trace) -> f64 {
                 .map(|i| d(&u[3 * i..3 * i + 3], &v[3 * i..3 * i + 3]))
                 .fold(0.0, f64::max)
         })
-        .fold(0.0, f64::max)
+        .fold(rotors, f64::max)
 }
 
 /// Runs `spec` at `step` and at `fine` times finer, and returns the largest position gap

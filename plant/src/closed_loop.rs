@@ -6,7 +6,8 @@
 //! references, tare held from the equilibrium), the plant mixes and applies the commands and
 //! holds them over the period through its sub-stepped RK4. The state is the plant's tangent
 //! coordinates (attitudes perturbed on the right, in body axes) plus every controller's
-//! internal state ([`Internal`]). The Jacobian is taken by central differences around the
+//! internal state ([`Internal`]), and with lagging rotors (`[actuators]`) the eight rotor
+//! speeds. The Jacobian is taken by central differences around the
 //! hover equilibrium, each state scaled by its unit. A discrete eigenvalue `z` maps to
 //! `s = ln(z) / T`; `|z| < 1` for every mode is asymptotic stability of the sampled loop.
 
@@ -31,6 +32,8 @@ pub enum ClosedLoopError {
     Eigen,
     #[error("timing.actuation_delay_periods = {0}: the closed-loop analysis does not model the actuators' delay line yet (simulate it instead)")]
     Delay(u32),
+    #[error("{0}: the closed-loop analysis takes an ESC that follows every sub-step continuously (0); its hold and steps are not smooth states (simulate them instead)")]
+    Esc(&'static str),
 }
 
 /// Eigenvalues through a Schur decomposition with a bounded iteration count (nalgebra's
@@ -85,6 +88,8 @@ struct Equilibrium {
     at: Stepper<Controllers>,
     tangent: Tangent,
     x0: PairState,
+    /// The rotor speeds at the equilibrium (empty with ideal actuators: no rotor states).
+    w0: Vec<f64>,
     c0: Vec<f64>,
     /// Internal-state count of the leader (the follower's follow).
     nl: usize,
@@ -110,6 +115,14 @@ impl Equilibrium {
         let mut labels = tangent.labels();
         let mut scales = vec![1.0; tangent.dim()];
         let mut named: Vec<bool> = (0..tangent.dim()).map(|k| !tangent.is_rate(k)).collect();
+        let w0: Vec<f64> = plant.rotors.iter().flat_map(|r| r.speed.concat()).collect();
+        for (k, _) in w0.iter().enumerate() {
+            let who = ["leader", "follower"][k / 4];
+            labels.push(format!("{who} rotor {}", k % 4 + 1));
+            // 1 rad/s of rotor speed is ~0.3 % of hover thrust: comparable to the other units.
+            scales.push(1.0);
+            named.push(true);
+        }
         let mut c0 = Vec::new();
         ctrl.leader.internal(&mut c0);
         let nl = c0.len();
@@ -128,6 +141,7 @@ impl Equilibrium {
             x0: plant.x,
             at: Stepper::new(plant, ctrl),
             tangent,
+            w0,
             c0,
             nl,
             scales,
@@ -137,30 +151,40 @@ impl Equilibrium {
     }
 
     fn dim(&self) -> usize {
-        self.tangent.dim() + self.c0.len()
+        self.tangent.dim() + self.w0.len() + self.c0.len()
     }
 
     /// One period from the equilibrium moved by `e` along coordinate `k`; the result as
     /// coordinates relative to the equilibrium.
     fn map(&self, k: usize, e: f64, out: &mut [f64]) -> Result<(), PlantError> {
         let np = self.tangent.dim();
+        let nw = np + self.w0.len();
         let mut run = self.at.clone();
         let mut c = self.c0.clone();
         if k < np {
             run.plant.x = self.tangent.apply(&self.x0, k, e);
+        } else if k < nw {
+            if let Some(r) = run.plant.rotors.as_mut() {
+                r.speed[(k - np) / 4][(k - np) % 4] += e;
+            }
         } else {
-            c[k - np] += e;
+            c[k - nw] += e;
         }
         run.commands.leader.set_internal(&c[..self.nl]);
         run.commands.follower.set_internal(&c[self.nl..]);
         run.tick().1?;
         self.tangent
             .difference(&self.x0, &run.plant.x, &mut out[..np]);
+        if let Some(r) = &run.plant.rotors {
+            for (j, w) in r.speed.concat().iter().enumerate() {
+                out[np + j] = w - self.w0[j];
+            }
+        }
         let mut after = Vec::with_capacity(self.c0.len());
         run.commands.leader.internal(&mut after);
         run.commands.follower.internal(&mut after);
         for (j, v) in after.iter().enumerate() {
-            out[np + j] = v - self.c0[j];
+            out[nw + j] = v - self.c0[j];
         }
         Ok(())
     }
@@ -210,6 +234,12 @@ fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f6
 pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, ClosedLoopError> {
     if p.timing.actuation_delay_periods > 0 {
         return Err(ClosedLoopError::Delay(p.timing.actuation_delay_periods));
+    }
+    if p.actuators.esc_rate_hz > 0.0 {
+        return Err(ClosedLoopError::Esc("actuators.esc_rate_hz"));
+    }
+    if p.actuators.quantisation_steps > 0 {
+        return Err(ClosedLoopError::Esc("actuators.quantisation_steps"));
     }
     let lp = Equilibrium::new(p, resolve(p)?, law);
     let mut f0 = vec![0.0; lp.dim()];

@@ -20,6 +20,7 @@ pub mod plant;
 pub mod record;
 pub mod reserve;
 pub mod residual;
+pub mod rotors;
 pub mod sensors;
 pub mod step;
 mod step_cache;

@@ -170,7 +170,7 @@ pub fn run(
     std::fs::create_dir_all(out)?;
     let path = out.join("trajectory.csv");
     let mut w = BufWriter::new(File::create(&path)?);
-    write_header(&mut w, p.n_joints())?;
+    write_header(&mut w, p.n_joints(), !p.actuators.is_ideal())?;
     for _ in 0..stepper.plant.ticks_for(duration_s) {
         let (rec, stepped) = stepper.tick();
         stepped.map_err(|e| e.to_string())?;

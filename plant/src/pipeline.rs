@@ -78,7 +78,7 @@ pub fn run_with(
     let mut metrics = Metrics::new(&plant.facts(), scenario);
     let mut stepper = Stepper::new(plant, Controllers::new(p, scenario, spec.law));
     let mut log = out
-        .map(|dir| RunLog::start(dir, p.n_joints()))
+        .map(|dir| RunLog::start(dir, p.n_joints(), !p.actuators.is_ideal()))
         .transpose()?;
     let mut diverged = None;
     for k in 0..stepper.plant.ticks_for(scenario.duration_s) {
@@ -125,10 +125,10 @@ struct RunLog<'a> {
 }
 
 impl<'a> RunLog<'a> {
-    fn start(dir: &'a Path, n_joints: usize) -> Result<RunLog<'a>, SimError> {
+    fn start(dir: &'a Path, n_joints: usize, lag: bool) -> Result<RunLog<'a>, SimError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
-        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, rx);
+        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, lag, rx);
         Ok(RunLog {
             dir,
             tx,

@@ -3,7 +3,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use uam_model::integrate::{rk4_finish, rk4_step, IntegrateError};
+use uam_model::integrate::{rk4_finish, rk4_finish_varying, rk4_step, IntegrateError};
 use uam_model::mixer::{Mixed, Mixer};
 use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
 use uam_model::params::{ObjectModel, Params};
@@ -14,6 +14,7 @@ use uam_tick::PortStats;
 use crate::actuation::DelayLine;
 use crate::facts::PlantFacts;
 use crate::record::{euler, TickRecord};
+use crate::rotors::Rotors;
 use crate::sensors::Sensors;
 use crate::step_choice::StepChoice;
 
@@ -66,6 +67,8 @@ pub struct Plant {
     sensed: Option<(PairState, PairState)>,
     /// What the published states carry instead of the truth (`[sensors]`).
     pub sensors: Sensors,
+    /// The rotors' speed states (`[actuators]`); `None`: ideal, the mixer's speeds at once.
+    pub rotors: Option<Rotors>,
 }
 
 /// Whether two states are equal, element by element (as `==`, on the flat slices: nalgebra's
@@ -128,6 +131,7 @@ impl Plant {
             states: [StateV1::ZERO; 2],
             sensed: None,
             sensors: Sensors::new(&params.sensors, params.timing.control_hz, n),
+            rotors: Rotors::new(params, [mixed[0].rotor_speed, mixed[1].rotor_speed]),
             model,
             data,
             x,
@@ -279,6 +283,9 @@ impl Plant {
             }
         }
         let sensed = self.sensed.take();
+        if self.rotors.is_some() {
+            return self.advance_lagged(sensed);
+        }
         for s in 0..self.substeps {
             let stepped = match sensed {
                 Some((x0, dx)) if s == 0 && same(&x0, &self.x) => self
@@ -304,6 +311,38 @@ impl Plant {
             };
             if stepped.is_none() {
                 return Err(IntegrateError::Diverged { t: self.time_s() });
+            }
+        }
+        self.tick += 1;
+        self.time_ns += self.period_ns;
+        Ok(())
+    }
+
+    /// `advance` with rotor states: each sub-step the ESCs take the mixer's speeds, the
+    /// rotors move in closed form and RK4 sees their thrust at its stage times
+    /// (`crate::rotors`).
+    fn advance_lagged(&mut self, sensed: Option<(PairState, PairState)>) -> Result<(), IntegrateError> {
+        let commanded = [self.mixed[0].rotor_speed, self.mixed[1].rotor_speed];
+        let h = self.dt;
+        for s in 0..self.substeps {
+            let rotors = self.rotors.as_mut().expect("lagged rotors");
+            rotors.offer(commanded, self.tick * self.substeps as u64 + s as u64, h);
+            let u = [0.0, h / 2.0, h].map(|t| rotors.inputs_after(&self.applied, t));
+            let k1 = match sensed {
+                Some((x0, dx)) if s == 0 && same(&x0, &self.x) => {
+                    self.model.derivative_sensed(&mut self.data, &self.x, &u[0], dx)
+                }
+                _ => self.model.derivative(&mut self.data, &self.x, &u[0]),
+            };
+            let stepped = k1.and_then(|k1| {
+                let stages = [&u[0], &u[1], &u[2]];
+                rk4_finish_varying(&self.model, &mut self.data, &mut self.x, stages, h, k1)
+            });
+            if stepped.is_none() {
+                return Err(IntegrateError::Diverged { t: self.time_s() });
+            }
+            if let Some(r) = self.rotors.as_mut() {
+                r.advance(h);
             }
         }
         self.tick += 1;
@@ -412,6 +451,7 @@ impl Plant {
             states,
             commands: self.last_command,
             rotor_speed: [self.mixed[0].rotor_speed, self.mixed[1].rotor_speed],
+            rotor_state: self.rotors.as_ref().map(|r| r.speed),
             saturated: [self.mixed[0].saturated(), self.mixed[1].saturated()],
             failsafe: self.failsafe,
             beam_position: [beam.x, beam.y, beam.z],

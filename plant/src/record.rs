@@ -27,6 +27,9 @@ pub struct TickRecord {
     pub commands: [CommandV1; 2],
     /// Rotor speeds the mixer gives for the applied inputs, rad/s.
     pub rotor_speed: [[f64; 4]; 2],
+    /// The rotors' actual speeds at the tick's start, rad/s, when they lag their commands
+    /// (`None` with ideal actuators: they are `rotor_speed`).
+    pub rotor_state: Option<[[f64; 4]; 2]>,
     /// Whether the mixer limited the applied command.
     pub saturated: [bool; 2],
     /// Whether the plant holds the UAM in failsafe.

@@ -18,10 +18,17 @@ use crate::record::TickRecord;
 use crate::reserve::{is_disk_full, truncate_to_last_line, Reserve};
 
 /// Most columns a row can have (n = MAX_JOINTS).
-pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
+pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 4 + 2 * MAX_JOINTS) + 6;
 
-/// Column names for an arm of `n` joints.
+/// Column names for an arm of `n` joints with ideal actuators (no rotor states).
 pub fn columns(n: usize) -> Vec<String> {
+    columns_for(n, false)
+}
+
+/// Column names for an arm of `n` joints; `rotor_states`: the rotors lag their commands and
+/// their speeds `Pw1..Pw4` follow `Protor1..Protor4` (with ideal actuators they are the
+/// command, so the columns are left out and the file keeps its layout).
+pub fn columns_for(n: usize, rotor_states: bool) -> Vec<String> {
     let mut c = vec!["t".to_string()];
     for p in ["l_", "f_"] {
         for s in [
@@ -37,8 +44,16 @@ pub fn columns(n: usize) -> Vec<String> {
         }
         for s in [
             "xr", "yr", "zr", "yawr", "fx", "fy", "fz", "tx", "ty", "tz", "rotor1", "rotor2",
-            "rotor3", "rotor4", "sat", "failsafe",
+            "rotor3", "rotor4",
         ] {
+            c.push(format!("{p}{s}"));
+        }
+        if rotor_states {
+            for k in 1..=4 {
+                c.push(format!("{p}w{k}"));
+            }
+        }
+        for s in ["sat", "failsafe"] {
             c.push(format!("{p}{s}"));
         }
     }
@@ -112,6 +127,11 @@ impl Row {
             }
             for v in rec.rotor_speed[i] {
                 push(v);
+            }
+            if let Some(w) = rec.rotor_state {
+                for v in w[i] {
+                    push(v);
+                }
             }
             push(if rec.saturated[i] { 1.0 } else { 0.0 });
             push(if rec.failsafe[i] { 1.0 } else { 0.0 });
@@ -205,6 +225,7 @@ impl LoggedRows for RowBatch {
 pub fn spawn_logger<T: LoggedRows>(
     path: PathBuf,
     n_joints: usize,
+    rotor_states: bool,
     rx: Receiver<T>,
 ) -> JoinHandle<Result<u64, String>> {
     std::thread::spawn(move || {
@@ -213,7 +234,7 @@ pub fn spawn_logger<T: LoggedRows>(
         let written = (|| -> std::io::Result<()> {
             let mut w = BufWriter::new(File::create(&path)?);
             let end = (|| {
-                write_header(&mut w, n_joints)?;
+                write_header(&mut w, n_joints, rotor_states)?;
                 for msg in &rx {
                     for row in msg.rows() {
                         row.write_csv(&mut w)?;
@@ -245,8 +266,8 @@ pub fn spawn_logger<T: LoggedRows>(
     })
 }
 
-pub fn write_header(w: &mut impl Write, n: usize) -> std::io::Result<()> {
-    writeln!(w, "{}", columns(n).join(","))
+pub fn write_header(w: &mut impl Write, n: usize, rotor_states: bool) -> std::io::Result<()> {
+    writeln!(w, "{}", columns_for(n, rotor_states).join(","))
 }
 
 /// One run's `trajectory.csv`, held column by column.

@@ -51,6 +51,30 @@ pub fn rk4_finish(
     }
 }
 
+/// One RK4 step whose inputs vary over it, given at the step's start, middle and end (the
+/// times RK4 evaluates): `u[0]` for the first stage, `u[1]` for the two middle ones, `u[2]`
+/// for the last. With the inputs exact at those times the step keeps RK4's fourth order (the
+/// rotors' lag, whose speeds are known in closed form over a step). `k1` is `f(x, u[0])`.
+pub fn rk4_finish_varying(
+    model: &PairModel,
+    data: &mut PairData,
+    x: &mut PairState,
+    u: [&[VecU; 2]; 3],
+    dt: f64,
+    k1: PairState,
+) -> Option<()> {
+    let k2 = model.derivative(data, &(*x + k1 * (dt / 2.0)), u[1])?;
+    let k3 = model.derivative(data, &(*x + k2 * (dt / 2.0)), u[1])?;
+    let k4 = model.derivative(data, &(*x + k3 * dt), u[2])?;
+    *x += (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0);
+    normalize(x);
+    if x.iter().all(|v| v.is_finite()) {
+        Some(())
+    } else {
+        None
+    }
+}
+
 /// Refuses a physics step above the stability limit found by [`modes`](super::modes).
 pub fn check_step(dt: f64, limit: f64, fastest_hz: f64) -> Result<(), IntegrateError> {
     if dt > limit {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use uam_control::scenario::ScenarioKind;
 use uam_control::{LeaderLaw, RunSpec};
-use uam_model::params::{ObjectModel, Params, SensorParams};
+use uam_model::params::{ActuatorParams, ObjectModel, Params, SensorParams};
 use uam_rt::WaitStrategy;
 
 use crate::wait::{Mode, LOCKSTEP_SPIN_NS};
@@ -179,6 +179,10 @@ pub struct ScenarioArgs {
     /// Seed of the plant's sensor noise (sensors.seed).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// How the rotors follow their commands: ideal (at once) | realistic (first-order lag,
+    /// 12.5 ms up / 25 ms down; docs/MODEL.md). Replaces the `[actuators]` section of --config.
+    #[arg(long, value_parser = parse_actuators)]
+    pub actuators: Option<String>,
     /// Control rate of plant and controllers, Hz (overrides timing.control_hz; the physics
     /// step must still divide the period).
     #[arg(long)]
@@ -187,6 +191,10 @@ pub struct ScenarioArgs {
 
 fn parse_sensors(s: &str) -> Result<String, String> {
     SensorParams::preset(s).map(|_| s.to_string())
+}
+
+fn parse_actuators(s: &str) -> Result<String, String> {
+    ActuatorParams::preset(s).map(|_| s.to_string())
 }
 
 fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
@@ -203,6 +211,7 @@ impl ScenarioArgs {
             config: None,
             sensors: None,
             seed: None,
+            actuators: None,
             rate: None,
         }
     }
@@ -221,6 +230,9 @@ impl ScenarioArgs {
         }
         if let Some(seed) = self.seed {
             p.sensors.seed = seed;
+        }
+        if let Some(a) = &self.actuators {
+            p.actuators = ActuatorParams::preset(a).map_err(anyhow::Error::msg)?;
         }
         if let Some(d) = self.flight.duration {
             anyhow::ensure!(

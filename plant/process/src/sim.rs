@@ -65,12 +65,13 @@ impl SimBackend {
         std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
         // The logger thread first, so it keeps normal scheduling when the loop goes FIFO.
         let path = out.join("trajectory.csv");
+        let lag = !p.actuators.is_ideal();
         let (rows, batches, logger) = if mode == Mode::Lockstep {
             let (tx, rx) = sync_channel::<RowBatch>((log_queue / BATCH_ROWS).max(1));
-            (None, Some(tx), spawn_logger(path, p.n_joints(), rx))
+            (None, Some(tx), spawn_logger(path, p.n_joints(), lag, rx))
         } else {
             let (tx, rx) = sync_channel::<Row>(log_queue.max(1));
-            (Some(tx), None, spawn_logger(path, p.n_joints(), rx))
+            (Some(tx), None, spawn_logger(path, p.n_joints(), lag, rx))
         };
         Ok(SimBackend {
             plant,

@@ -7,10 +7,12 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+mod actuators;
 mod presets;
 mod sensors;
 mod validate;
 
+pub use actuators::ActuatorParams;
 pub use presets::Preset;
 pub use sensors::{
     delay_periods, EncoderSensor, ImuSensor, PoseSensor, SensorParams, WrenchSensor,
@@ -314,6 +316,9 @@ pub struct Params {
     /// What the state and wrench messages carry (default: the true values).
     #[serde(default)]
     pub sensors: SensorParams,
+    /// How the rotors follow their commanded speeds (default: at once).
+    #[serde(default)]
+    pub actuators: ActuatorParams,
 }
 
 impl Params {

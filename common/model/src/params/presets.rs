@@ -2,7 +2,7 @@
 //! open) and `rod` (Table 1 with physically consistent link inertias).
 
 use super::{
-    ArmParams, BaselineParams, ControlParams, InitParams, LinkParams, ObjectModel, ObjectParams,
+    ActuatorParams, ArmParams, BaselineParams, ControlParams, InitParams, LinkParams, ObjectModel, ObjectParams,
     Params, PhysicsDt, SensorParams, TimingParams, UavParams,
 };
 
@@ -133,6 +133,7 @@ impl Params {
                 joint_kd: vec![0.2, 0.2],
             },
             sensors: SensorParams::ideal(),
+            actuators: ActuatorParams::ideal(),
         }
     }
 

@@ -12,6 +12,7 @@ impl Params {
         self.validate_timing()?;
         self.validate_control()?;
         self.sensors.validate(self.timing.control_hz)?;
+        self.actuators.validate(self.uav.max_rotor_speed)?;
         Ok(())
     }
 
