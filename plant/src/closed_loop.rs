@@ -119,9 +119,10 @@ impl Equilibrium {
         for (k, _) in w0.iter().enumerate() {
             let who = ["leader", "follower"][k / 4];
             labels.push(format!("{who} rotor {}", k % 4 + 1));
-            // 1 rad/s of rotor speed is ~0.3 % of hover thrust: comparable to the other units.
             scales.push(1.0);
-            named.push(true);
+            // Rotor speeds echo the commands, as filter states echo the wrench: a mode is
+            // named by the coordinates that move.
+            named.push(false);
         }
         let mut c0 = Vec::new();
         ctrl.leader.internal(&mut c0);

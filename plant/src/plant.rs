@@ -321,7 +321,10 @@ impl Plant {
     /// `advance` with rotor states: each sub-step the ESCs take the mixer's speeds, the
     /// rotors move in closed form and RK4 sees their thrust at its stage times
     /// (`crate::rotors`).
-    fn advance_lagged(&mut self, sensed: Option<(PairState, PairState)>) -> Result<(), IntegrateError> {
+    fn advance_lagged(
+        &mut self,
+        sensed: Option<(PairState, PairState)>,
+    ) -> Result<(), IntegrateError> {
         let commanded = [self.mixed[0].rotor_speed, self.mixed[1].rotor_speed];
         let h = self.dt;
         for s in 0..self.substeps {
@@ -330,7 +333,8 @@ impl Plant {
             let u = [0.0, h / 2.0, h].map(|t| rotors.inputs_after(&self.applied, t));
             let k1 = match sensed {
                 Some((x0, dx)) if s == 0 && same(&x0, &self.x) => {
-                    self.model.derivative_sensed(&mut self.data, &self.x, &u[0], dx)
+                    self.model
+                        .derivative_sensed(&mut self.data, &self.x, &u[0], dx)
                 }
                 _ => self.model.derivative(&mut self.data, &self.x, &u[0]),
             };

@@ -22,6 +22,8 @@ struct SideCols {
     pos_ref: [usize; 3],
     yaw_ref: usize,
     rotors: [usize; 4],
+    /// The rotors' own speeds (`Pw1..Pw4`), or the command's when they are not states.
+    spin: [usize; 4],
     sat: usize,
 }
 
@@ -53,6 +55,8 @@ pub struct SideSample {
     pub position_ref: [f64; 3],
     pub yaw_ref: f64,
     pub rotors: [f64; 4],
+    /// Speeds the rotors turn at, rad/s: they lag `rotors` with `[actuators]`.
+    pub spin: [f64; 4],
     pub saturated: bool,
 }
 
@@ -100,6 +104,11 @@ impl RowLayout {
         }
         let side = |p: &str| -> Result<SideCols> {
             let r = arr(p, &["rotor1", "rotor2", "rotor3", "rotor4"])?;
+            let w = if index.contains_key(format!("{p}w1").as_str()) {
+                arr(p, &["w1", "w2", "w3", "w4"])?
+            } else {
+                r.clone()
+            };
             Ok(SideCols {
                 pos: a3(p, ["x", "y", "z"])?,
                 rpy: a3(p, ["roll", "pitch", "yaw"])?,
@@ -117,6 +126,7 @@ impl RowLayout {
                 pos_ref: a3(p, ["xr", "yr", "zr"])?,
                 yaw_ref: col(&format!("{p}yawr"))?,
                 rotors: [r[0], r[1], r[2], r[3]],
+                spin: [w[0], w[1], w[2], w[3]],
                 sat: col(&format!("{p}sat"))?,
             })
         };
@@ -152,6 +162,7 @@ impl RowLayout {
                 position_ref: g3(s.pos_ref),
                 yaw_ref: row[s.yaw_ref],
                 rotors: s.rotors.map(|c| row[c]),
+                spin: s.spin.map(|c| row[c]),
                 saturated: row[s.sat] > 0.5,
                 ..SideSample::default()
             };

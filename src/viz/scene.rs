@@ -170,7 +170,7 @@ impl SceneBuilder {
             let u = &s.sides[i];
             let max = self.model.max_rotor_speed;
             entities.push(body(ns, name, UAM_COLOR[i], arm));
-            entities.push(rotors(ns, name, UAM_COLOR[i], arm, &u.rotors, max));
+            entities.push(rotors(ns, name, UAM_COLOR[i], arm, &u.spin, max));
             for (k, end) in self.link_ends[..self.model.n].iter().enumerate() {
                 entities.push(link(ns, name, k, *end));
             }

@@ -155,6 +155,25 @@ fn bad_sensor_section_is_named() {
 }
 
 #[test]
+fn bad_actuator_section_is_named() {
+    bad_config(
+        "tau",
+        "[actuators]\ntime_constant_up_s = -0.0125\n",
+        &["actuators.time_constant_up_s: -0.0125 must be finite and >= 0"],
+    );
+    bad_config(
+        "taunan",
+        "[actuators]\ntime_constant_down_s = nan\n",
+        &["actuators.time_constant_down_s: NaN must be finite and >= 0"],
+    );
+    bad_config(
+        "minspeed",
+        "[actuators]\nmin_rotor_speed = 900.0\n",
+        &["actuators.min_rotor_speed: 900 rad/s must be below uav.max_rotor_speed"],
+    );
+}
+
+#[test]
 fn wrong_type_in_config_is_named() {
     bad_config(
         "type",

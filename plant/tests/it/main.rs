@@ -7,6 +7,7 @@ static A: uam_rt::alloc_count::CountingAlloc = uam_rt::alloc_count::CountingAllo
 
 mod alloc_derivative;
 mod control;
+mod rotors;
 mod sensors;
 mod step_accuracy;
 

@@ -231,6 +231,38 @@ fn eight_runs_in_parallel_each_complete() {
 }
 
 #[test]
+fn lockstep_with_lagging_rotors_is_bit_identical_to_sim() {
+    let sim = out_dir("rotors-sim");
+    let lag = [
+        "--actuators",
+        "realistic",
+        "--sensors",
+        "realistic",
+        "--seed",
+        "3",
+        "--duration",
+        "2",
+    ];
+    let mut args = vec!["sim", "--no-plot", "--out", sim.to_str().unwrap()];
+    args.extend_from_slice(&lag);
+    check(&uam(&args), "uam sim");
+    let (out, o) = run("rotors", &lag);
+    check(&o, "uam run");
+    let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert!(
+        a == b,
+        "trajectory.csv with rotor lag of `uam run` differs from `uam sim`"
+    );
+    let header =
+        String::from_utf8_lossy(&a[..a.iter().position(|&c| c == b'\n').unwrap()]).to_string();
+    assert!(
+        header.contains(",l_w1,") && header.contains(",f_w4,"),
+        "{header}"
+    );
+}
+
+#[test]
 fn lockstep_with_realistic_sensors_is_bit_identical_to_sim() {
     let sim = out_dir("sensors-sim");
     let noisy = ["--sensors", "realistic", "--seed", "5", "--duration", "2"];

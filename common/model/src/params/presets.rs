@@ -2,8 +2,8 @@
 //! open) and `rod` (Table 1 with physically consistent link inertias).
 
 use super::{
-    ActuatorParams, ArmParams, BaselineParams, ControlParams, InitParams, LinkParams, ObjectModel, ObjectParams,
-    Params, PhysicsDt, SensorParams, TimingParams, UavParams,
+    ActuatorParams, ArmParams, BaselineParams, ControlParams, InitParams, LinkParams, ObjectModel,
+    ObjectParams, Params, PhysicsDt, SensorParams, TimingParams, UavParams,
 };
 
 /// The embedded parameter sets, by name (`--preset`).
