@@ -118,3 +118,22 @@ fn the_closed_loop_report_has_eight_rotor_states() {
     );
     assert!(lag.stable, "max |z| {}", lag.max_abs_z);
 }
+
+#[test]
+fn lagging_rotors_allocate_nothing_per_tick() {
+    let mut p = realistic();
+    p.actuators.esc_rate_hz = 400.0;
+    p.actuators.quantisation_steps = 1000;
+    let mut plant = plant_of(&p);
+    plant.begin_tick();
+    plant.end_tick([None, None]).1.unwrap();
+    let ((), n) = uam_rt::alloc_count::allocations(|| {
+        for _ in 0..300 {
+            plant.begin_tick();
+            let (rec, r) = plant.end_tick([None, None]);
+            r.unwrap();
+            assert!(rec.rotor_state.is_some());
+        }
+    });
+    assert_eq!(n, 0, "the rotor model allocated");
+}
