@@ -18,7 +18,7 @@ use crate::record::TickRecord;
 use crate::reserve::{is_disk_full, truncate_to_last_line, Reserve};
 
 /// Most columns a row can have (n = MAX_JOINTS).
-pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 2 * MAX_JOINTS) + 6;
+pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 4 + 2 * MAX_JOINTS) + 6;
 
 /// The trajectory's column groups: a reader finds its columns by these names, never by
 /// position or by a copy of the strings.
@@ -45,6 +45,8 @@ pub mod col {
     /// Per side: rotor thrusts (N), saturated flag, failsafe flag.
     pub const ROTORS: [&str; 4] = ["rotor1", "rotor2", "rotor3", "rotor4"];
     pub const SATURATED: &str = "sat";
+    /// Per side, lagging actuators only: rotor speeds `w1..w4`, rad/s ([`rotor_speed`]).
+    pub const ROTOR_SPEED: &str = "w";
     pub const FAILSAFE: &str = "failsafe";
     /// The object: beam centre (m), internal force (N), vertical force sum and its expected value.
     pub const BEAM: [&str; 3] = ["beam_x", "beam_y", "beam_z"];
@@ -61,10 +63,22 @@ pub mod col {
     pub fn joint(p: &str, group: &str, k: usize) -> String {
         format!("{p}{group}{k}")
     }
+
+    /// Rotor `k`'s (1-based) speed column of side prefix `p`, rad/s (lagging actuators only).
+    pub fn rotor_speed(p: &str, k: usize) -> String {
+        format!("{p}{ROTOR_SPEED}{k}")
+    }
 }
 
-/// Column names for an arm of `n` joints, in row order.
+/// Column names for an arm of `n` joints with ideal actuators (no rotor states).
 pub fn columns(n: usize) -> Vec<String> {
+    columns_for(n, false)
+}
+
+/// Column names for an arm of `n` joints, in row order; `rotor_states`: the rotors lag their
+/// commands and their speeds `Pw1..Pw4` follow `Protor1..Protor4` (with ideal actuators they
+/// are the command, so the columns are left out and the file keeps its layout).
+pub fn columns_for(n: usize, rotor_states: bool) -> Vec<String> {
     let mut c = vec![col::T.to_string()];
     for p in col::SIDES {
         let named = [col::POSITION, col::RPY, col::VELOCITY, col::OMEGA].concat();
@@ -77,10 +91,17 @@ pub fn columns(n: usize) -> Vec<String> {
             &col::FORCE,
             &col::TORQUE,
             &col::ROTORS,
-            &[col::SATURATED, col::FAILSAFE],
         ]
         .concat();
         c.extend(named.iter().map(|s| col::side(p, s)));
+        if rotor_states {
+            c.extend((1..=4).map(|k| col::rotor_speed(p, k)));
+        }
+        c.extend(
+            [col::SATURATED, col::FAILSAFE]
+                .iter()
+                .map(|s| col::side(p, s)),
+        );
     }
     c.extend(col::BEAM.iter().map(|s| s.to_string()));
     for s in [
@@ -150,6 +171,11 @@ impl Row {
             }
             for v in rec.rotor_speed[i] {
                 push(v);
+            }
+            if let Some(w) = rec.rotor_state {
+                for v in w[i] {
+                    push(v);
+                }
             }
             push(if rec.saturated[i] { 1.0 } else { 0.0 });
             push(if rec.failsafe[i] { 1.0 } else { 0.0 });
@@ -243,6 +269,7 @@ impl LoggedRows for RowBatch {
 pub fn spawn_logger<T: LoggedRows>(
     path: PathBuf,
     n_joints: usize,
+    rotor_states: bool,
     rx: Receiver<T>,
 ) -> JoinHandle<Result<u64, String>> {
     std::thread::spawn(move || {
@@ -251,7 +278,7 @@ pub fn spawn_logger<T: LoggedRows>(
         let written = (|| -> std::io::Result<()> {
             let mut w = BufWriter::new(File::create(&path)?);
             let end = (|| {
-                write_header(&mut w, n_joints)?;
+                write_header(&mut w, n_joints, rotor_states)?;
                 for msg in &rx {
                     for row in msg.rows() {
                         row.write_csv(&mut w)?;
@@ -283,8 +310,8 @@ pub fn spawn_logger<T: LoggedRows>(
     })
 }
 
-pub fn write_header(w: &mut impl Write, n: usize) -> std::io::Result<()> {
-    writeln!(w, "{}", columns(n).join(","))
+pub fn write_header(w: &mut impl Write, n: usize, rotor_states: bool) -> std::io::Result<()> {
+    writeln!(w, "{}", columns_for(n, rotor_states).join(","))
 }
 
 /// One run's `trajectory.csv`, held column by column.

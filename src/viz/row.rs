@@ -23,6 +23,8 @@ struct SideCols {
     pos_ref: [usize; 3],
     yaw_ref: usize,
     rotors: [usize; 4],
+    /// The rotors' own speeds (`Pw1..Pw4`), or the command's when they are not states.
+    spin: [usize; 4],
     sat: usize,
 }
 
@@ -54,6 +56,8 @@ pub struct SideSample {
     pub position_ref: [f64; 3],
     pub yaw_ref: f64,
     pub rotors: [f64; 4],
+    /// Speeds the rotors turn at, rad/s: they lag `rotors` with `[actuators]`.
+    pub spin: [f64; 4],
     pub saturated: bool,
 }
 
@@ -109,6 +113,14 @@ impl RowLayout {
                     .map(|k| at(&col::joint(p, group, k)))
                     .collect()
             };
+            let rotors = a4(p, col::ROTORS)?;
+            let speeds = [1, 2, 3, 4].map(|k| col::rotor_speed(p, k));
+            let spin = if index.contains_key(speeds[0].as_str()) {
+                let [a, b, c, d] = speeds.map(|n| at(&n));
+                [a?, b?, c?, d?]
+            } else {
+                rotors
+            };
             Ok(SideCols {
                 pos: a3(p, col::POSITION)?,
                 rpy: a3(p, col::RPY)?,
@@ -121,7 +133,8 @@ impl RowLayout {
                 failsafe: at(&col::side(p, col::FAILSAFE))?,
                 pos_ref: a3(p, col::POSITION_REF)?,
                 yaw_ref: at(&col::side(p, col::YAW_REF))?,
-                rotors: a4(p, col::ROTORS)?,
+                rotors,
+                spin,
                 sat: at(&col::side(p, col::SATURATED))?,
             })
         };
@@ -158,6 +171,7 @@ impl RowLayout {
                 position_ref: g3(s.pos_ref),
                 yaw_ref: row[s.yaw_ref],
                 rotors: s.rotors.map(|c| row[c]),
+                spin: s.spin.map(|c| row[c]),
                 saturated: row[s.sat] > 0.5,
                 ..SideSample::default()
             };
