@@ -26,7 +26,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Round trip of a StateV1-sized ping and CommandV1-sized pong between two processes, over
+    /// Round trip of a StateV2-sized ping and CommandV1-sized pong between two processes, over
     /// iceoryx2 and a Unix datagram socket, busy-polling and blocking.
     Transport(transport::Args),
     /// ns per call of the model: M + h of one UAM, one pair derivative, one RK4 control period.

@@ -1,7 +1,7 @@
 //! `uam-bench transport`: ping-pong round trips between two processes over iceoryx2 and over a
 //! Unix datagram socket, in the same run, busy-polling and blocking.
 //!
-//! The ping has the size of `StateV1`, the pong that of `CommandV1` (or `--size` both ways);
+//! The ping has the size of `StateV2`, the pong that of `CommandV1` (or `--size` both ways);
 //! both transports move the same bytes. iceoryx2 uses the system's QoS (history 0, subscriber
 //! buffer 1, safe overflow) with `[u8]` slices, and an event service per direction for the
 //! blocking variant. The peer is this binary itself (hidden `echo-peer` subcommand). Service
@@ -19,7 +19,7 @@ use anyhow::{bail, ensure, Context, Result};
 use clap::ValueEnum;
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use uam_msg::{CommandV1, StateV1};
+use uam_msg::{CommandV1, StateV2};
 use uam_rt::{self as rt, now_ns, RtKnobs};
 
 pub use endpoint::WaitMode;
@@ -36,7 +36,7 @@ pub struct Args {
     /// variant's rounds are merged: load that drifts during the run hits all of them alike.
     #[arg(long, default_value_t = 3)]
     rounds: u32,
-    /// Message size in bytes, both directions (default: StateV1 ping, CommandV1 pong).
+    /// Message size in bytes, both directions (default: StateV2 ping, CommandV1 pong).
     #[arg(long)]
     size: Option<usize>,
     /// Pin this process to CPU 0 and the peer to CPU 1 (cross-core, like the real system).
@@ -363,7 +363,7 @@ fn us(ns: u64) -> f64 {
 pub fn run(a: &Args) -> Result<()> {
     let (ping, pong) = match a.size {
         Some(n) => (n, n),
-        None => (size_of::<StateV1>(), size_of::<CommandV1>()),
+        None => (size_of::<StateV2>(), size_of::<CommandV1>()),
     };
     ensure!(
         (8..=65_536).contains(&ping),

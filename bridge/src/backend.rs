@@ -8,7 +8,7 @@
 //! joint torque frames at `setpoint_hz`, the failsafe action, the loop watchdog), `arm-rx`
 //! (joint state frames), `wrench-rx` (wrench frames).
 //!
-//! This file: the backend's state and the per-tick work (slots to `StateV1`, `CommandV1` to
+//! This file: the backend's state and the per-tick work (slots to `StateV2`, `CommandV1` to
 //! setpoint, failsafe bookkeeping). Its sockets and threads are opened in [`crate::setup`], the
 //! bring-up is in [`crate::bringup`], the slots in [`crate::slots`], the threads in [`crate::rx`] and
 //! [`crate::tx`], the summary in [`crate::summary`].
@@ -23,7 +23,7 @@ use std::time::Duration;
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 use uam_model::{kinematics, UamData, UamModel};
-use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_msg::{state_flags, state_source, CommandV1, Role, StateV2};
 use uam_node::{Backend, PortStats, TickOutcome};
 use uam_rt::now_ns;
 
@@ -175,16 +175,21 @@ impl MavlinkBackend {
     }
 
     /// The state of UAM `i` from the cache (world z up, FLU rates, world wrench).
-    fn state(&mut self, i: usize, now: u64) -> StateV1 {
+    fn state(&mut self, i: usize, now: u64) -> StateV2 {
         let n = self.n_joints;
-        let mut s = StateV1 {
+        let mut s = StateV2 {
             seq: self.tick + 1,
             sim_time_ns: now.saturating_sub(self.t0_ns),
             role: i as u32,
             n_joints: n as u32,
             flags: state_flags::HARDWARE,
-            ..StateV1::ZERO
+            // The autopilot's own estimate (its EKF), used as it is: no estimator on the
+            // controller's side. `accel` stays zero (the telemetry streamed has no IMU).
+            source: state_source::VEHICLE_ESTIMATE,
+            ..StateV2::ZERO
         };
+        s.pose_time_ns = s.sim_time_ns;
+        s.pose_seq = s.seq;
         // A role not served: a placeholder the loop never publishes.
         let Some(u) = self.uam[i].as_mut() else {
             return s;
@@ -237,7 +242,7 @@ impl MavlinkBackend {
         inc(&sh.counters.slot_busy);
     }
 
-    pub fn do_begin_tick(&mut self) -> [StateV1; 2] {
+    pub fn do_begin_tick(&mut self) -> [StateV2; 2] {
         let now = now_ns();
         self.refresh(0, now);
         self.refresh(1, now);
@@ -382,7 +387,7 @@ impl Backend for MavlinkBackend {
     fn start(&mut self, timeout_ns: u64) -> anyhow::Result<()> {
         Ok(self.bring_up(timeout_ns)?)
     }
-    fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]> {
+    fn begin_tick(&mut self) -> anyhow::Result<[StateV2; 2]> {
         Ok(self.do_begin_tick())
     }
     fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<TickOutcome> {

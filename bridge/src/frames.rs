@@ -9,7 +9,7 @@
 //! - attitude: `q_enu_flu = Q_ENU_NED * q_ned_frd * Q_FRD_FLU`, where `Q_ENU_NED` is the
 //!   half-turn about `(1, 1, 0)/sqrt 2` and `Q_FRD_FLU` the half-turn about x. Quaternions are
 //!   `(w, x, y, z)`, body-to-world (they rotate body coordinates into world coordinates), as in
-//!   `StateV1::quaternion` and MAVLink's `ATTITUDE_QUATERNION` (`q1..q4`).
+//!   `StateV2::quaternion` and MAVLink's `ATTITUDE_QUATERNION` (`q1..q4`).
 //!
 //! Consequences (tested below): a NED yaw of +90 deg (nose east) is an ENU yaw of 0; in general
 //! `yaw_enu = 90 deg - yaw_ned`; roll keeps its value and sign; pitch changes sign (NED pitch

@@ -1,7 +1,7 @@
 //! `uam-bridge-mavlink`: the plant replaced by real vehicles. A backend of the plant loop
 //! (`uam_node::Backend`) that turns each UAM's `CommandV1` into MAVLink offboard setpoints
 //! (SET_ACTUATOR_CONTROL_TARGET, NED/FRD, normalised) and joint torque frames for the arm
-//! adapter, and builds each `StateV1` from the autopilot's ATTITUDE_QUATERNION and
+//! adapter, and builds each `StateV2` from the autopilot's ATTITUDE_QUATERNION and
 //! LOCAL_POSITION_NED (world z up, FLU rates), the arm adapter's joint state frames and the
 //! wrist sensor's wrench frames. docs/BRIDGE.md is the contract.
 //!

@@ -360,7 +360,7 @@ class Loop:
         off = a.offset_us * 1000 if a.offset_us is not None else default_offset
         self.offset_ns = min(off, self.period_ns - 1)
         self.node = um.node(a.instance, "uam-follower")
-        self.rx = um.Rx(self.node, um.service_name(a.instance, um.ROLE_FOLLOWER, "state"), um.StateV1)
+        self.rx = um.Rx(self.node, um.service_name(a.instance, um.ROLE_FOLLOWER, "state"), um.StateV2)
         self.tx = um.Tx(
             self.node, um.service_name(a.instance, um.ROLE_FOLLOWER, "command"), um.CommandV1, notify=event
         )
@@ -385,6 +385,11 @@ class Loop:
         return fresh
 
     def answer(self, s, recv_ns):
+        if s.source == um.SOURCE_SENSORS:
+            # Raw samples need an estimator (the Rust controllers have uam_tick::Estimation);
+            # this example flies true or estimated states only.
+            raise RuntimeError("the states are raw sensor samples (--sensors realistic): "
+                               "this follower flies true or estimated states only")
         self.stats.record_span("ipc_state", s.stamp_pub_ns, recv_ns)
         cmd = self.law.step(s)
         self.seq += 1

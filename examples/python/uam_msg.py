@@ -1,6 +1,6 @@
 """The uam message contract for Python controllers, on the iceoryx2 Python bindings.
 
-Mirrors the Rust crates: uam_msg (common/msg: the `#[repr(C)]` payloads `uam_state_v1` and
+Mirrors the Rust crates: uam_msg (common/msg: the `#[repr(C)]` payloads `uam_state_v2` and
 `uam_command_v1`, their flags and the receiver's validation) and uam_node (common/node:
 service names, the instance's iceoryx2 file prefix `uam_<instance>_`, and the one service
 builder every process uses: history 0, subscriber buffer 1, safe overflow, 4 publishers,
@@ -26,10 +26,14 @@ ROLE_LEADER = 0
 ROLE_FOLLOWER = 1
 ROLE_NAMES = {ROLE_LEADER: "leader", ROLE_FOLLOWER: "follower"}
 
-# StateV1.flags
+# StateV2.flags
 STATE_FAILSAFE = 1
 STATE_HARDWARE = 2
 STATE_LAST = 4
+# StateV2.source
+SOURCE_TRUTH = 0
+SOURCE_SENSORS = 1
+SOURCE_VEHICLE_ESTIMATE = 2
 # CommandV1.flags
 COMMAND_HOLD = 1
 COMMAND_SATURATED = 2
@@ -46,7 +50,7 @@ F64x6 = ctypes.c_double * 6
 F64xJ = ctypes.c_double * MAX_JOINTS
 
 
-class StateV1(ctypes.Structure):
+class StateV2(ctypes.Structure):
     """Plant to controller, once per control period: service uam/<instance>/<role>/state."""
 
     _fields_ = [
@@ -56,7 +60,7 @@ class StateV1(ctypes.Structure):
         ("role", ctypes.c_uint32),
         ("n_joints", ctypes.c_uint32),
         ("flags", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
+        ("source", ctypes.c_uint32),  # 0 true state, 1 raw sensors, 2 the vehicle's estimate
         ("position", F64x3),
         ("quaternion", F64x4),  # body to world, (w, x, y, z)
         ("velocity", F64x3),  # world
@@ -64,11 +68,14 @@ class StateV1(ctypes.Structure):
         ("q", F64xJ),
         ("qd", F64xJ),
         ("wrench", F64x6),  # on the gripper, world: force N, torque N m
+        ("accel", F64x3),  # specific force, body, m/s^2 (accelerometer)
+        ("pose_time_ns", ctypes.c_uint64),  # when position/quaternion were measured
+        ("pose_seq", ctypes.c_uint64),  # motion-capture samples so far
     ]
 
     @staticmethod
     def type_name():
-        return "uam_state_v1"
+        return "uam_state_v2"
 
 
 class CommandV1(ctypes.Structure):
@@ -96,7 +103,7 @@ class CommandV1(ctypes.Structure):
 
 
 # The Rust sizes; a platform that packed differently would fail here, not on the wire.
-assert ctypes.sizeof(StateV1) == 288 and ctypes.alignment(StateV1) == 8
+assert ctypes.sizeof(StateV2) == 328 and ctypes.alignment(StateV2) == 8
 assert ctypes.sizeof(CommandV1) == 168 and ctypes.alignment(CommandV1) == 8
 
 # uam_msg::limits: what a receiver accepts.
@@ -105,6 +112,7 @@ VELOCITY_M_S = 1.0e3
 OMEGA_RAD_S = 1.0e3
 JOINT_RAD = 1.0e3
 WRENCH = 1.0e5
+ACCEL_M_S2 = 1.0e4
 
 
 def _all_below(values, bound):
@@ -117,7 +125,7 @@ def _all_below(values, bound):
 
 
 def validate_state(s, role, n_joints, last_seq):
-    """uam_msg::StateV1::validate: None if acceptable, else the reason (a counter name)."""
+    """uam_msg::StateV2::validate: None if acceptable, else the reason (a counter name)."""
     if s.role != role or s.n_joints != n_joints:
         return "header"
     if last_seq is not None and s.seq <= last_seq:
@@ -129,11 +137,16 @@ def validate_state(s, role, n_joints, last_seq):
         (s.q, JOINT_RAD),
         (s.qd, OMEGA_RAD_S),
         (s.wrench, WRENCH),
-        (s.quaternion, 1.0 + 1e-6),
+        (s.accel, ACCEL_M_S2),
     ):
         r = _all_below(values, bound)
         if r:
             return r
+    if s.source > SOURCE_VEHICLE_ESTIMATE or s.pose_time_ns > s.sim_time_ns:
+        return "header"
+    r = _all_below(s.quaternion, 1.0 + 1e-6)
+    if r:
+        return r
     n2 = sum(c * c for c in s.quaternion)
     if abs(n2 - 1.0) > 1e-6:
         return "magnitude"

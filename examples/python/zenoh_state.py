@@ -3,10 +3,11 @@ import sys
 
 import zenoh
 
-# StateV1, little-endian, no padding: seq, sim_time_ns, stamp_pub_ns (u64); role, n_joints,
-# flags, _pad (u32); position 3, quaternion 4, velocity 3, omega 3, q 6, qd 6, wrench 6 (f64).
-STATE = struct.Struct("<3Q4I3d4d3d3d6d6d6d")
-assert STATE.size == 288
+# StateV2, little-endian, no padding: seq, sim_time_ns, stamp_pub_ns (u64); role, n_joints,
+# flags, source (u32); position 3, quaternion 4, velocity 3, omega 3, q 6, qd 6, wrench 6,
+# accel 3 (f64); pose_time_ns, pose_seq (u64).
+STATE = struct.Struct("<3Q4I3d4d3d3d6d6d6d3d2Q")
+assert STATE.size == 328
 
 endpoint, key, count = sys.argv[1], sys.argv[2], int(sys.argv[3])
 conf = zenoh.Config()
@@ -17,7 +18,7 @@ with zenoh.open(conf) as session:
     sub = session.declare_subscriber(key)
     for n, sample in enumerate(sub):
         att = sample.attachment
-        if att is None or att.to_bytes() != b"uam_state_v1":
+        if att is None or att.to_bytes() != b"uam_state_v2":
             continue  # another type or version
         payload = sample.payload.to_bytes()
         if len(payload) != STATE.size:

@@ -12,7 +12,7 @@ use std::thread::Thread;
 use anyhow::{anyhow, Result};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::ZeroCopySend;
-use uam_msg::{CommandV1, Reject, Role, StateV1};
+use uam_msg::{CommandV1, Reject, Role, StateV2};
 use uam_node::{Ipc, Rx, Tx};
 use zenoh::bytes::ZBytes;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -29,7 +29,7 @@ pub trait Message: Debug + ZeroCopySend + Copy + Send + 'static {
     fn check(&self, role: Role, n_joints: usize, last: Option<u64>) -> Result<(), Reject>;
 }
 
-impl Message for StateV1 {
+impl Message for StateV2 {
     fn seq(&self) -> u64 {
         self.seq
     }

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use anyhow::Result;
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV2};
 use uam_node::{self as ipc, Topic};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::sample::SampleKind;
@@ -17,9 +17,9 @@ use crate::stats::ServiceStats;
 
 /// One forwarded service.
 pub(crate) enum Fwd {
-    ExportState(Export<StateV1>),
+    ExportState(Export<StateV2>),
     ExportCommand(Export<CommandV1>),
-    ImportState(Import<StateV1>),
+    ImportState(Import<StateV2>),
     ImportCommand(Import<CommandV1>),
 }
 

@@ -1,6 +1,6 @@
 //! The Zenoh payload of one message: its `#[repr(C)]` bytes as they lie in memory
 //! (little-endian: uam runs on little-endian hosts only, checked at compile time), with the
-//! message's iceoryx2 type name, which carries its version (`uam_state_v1`), as the
+//! message's iceoryx2 type name, which carries its version (`uam_state_v2`), as the
 //! attachment. docs/BRIDGE.md ("Over a network: Zenoh") gives the offsets for other clients.
 
 use iceoryx2::prelude::ZeroCopySend;
@@ -54,29 +54,29 @@ pub fn decode<T: ZeroCopySend + Copy>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use uam_msg::{CommandV1, StateV1};
+    use uam_msg::{CommandV1, StateV2};
 
     #[test]
     fn round_trip_and_refusals() {
-        let s = StateV1 {
+        let s = StateV2 {
             seq: 7,
             position: [1.0, -2.0, 3.5],
-            ..StateV1::ZERO
+            ..StateV2::ZERO
         };
         let bytes = encode(&s).to_vec();
-        assert_eq!(bytes.len(), 288);
+        assert_eq!(bytes.len(), 328);
         // Offsets of docs/BRIDGE.md: seq at 0, position at 40.
         assert_eq!(&bytes[0..8], &7u64.to_le_bytes());
         assert_eq!(&bytes[40..48], &1.0f64.to_le_bytes());
-        let back: StateV1 = decode(&bytes, Some(b"uam_state_v1")).unwrap();
+        let back: StateV2 = decode(&bytes, Some(b"uam_state_v2")).unwrap();
         assert_eq!(back, s);
         assert_eq!(
-            decode::<StateV1>(&bytes, Some(b"uam_command_v1")),
+            decode::<StateV2>(&bytes, Some(b"uam_command_v1")),
             Err(WireReject::Type)
         );
-        assert_eq!(decode::<StateV1>(&bytes, None), Err(WireReject::Type));
+        assert_eq!(decode::<StateV2>(&bytes, None), Err(WireReject::Type));
         assert_eq!(
-            decode::<StateV1>(&bytes[..100], Some(b"uam_state_v1")),
+            decode::<StateV2>(&bytes[..100], Some(b"uam_state_v2")),
             Err(WireReject::Size)
         );
         assert_eq!(std::mem::size_of::<CommandV1>(), 168);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV2};
 use uam_node::{node, service_name, Rx, Topic, Tx};
 use zenoh::Wait;
 
@@ -79,14 +79,14 @@ fn wrong_type_size_and_invalid_payloads_are_rejected_and_counted() {
 
     // This test's own iceoryx2 ports on the gateway's services.
     let (nd, _) = node(&inst, "gw-test").unwrap();
-    let rx = Rx::<StateV1>::new(
+    let rx = Rx::<StateV2>::new(
         &nd,
         &service_name(&inst, Role::Follower, Topic::State),
         false,
     )
     .unwrap();
     let tx =
-        Tx::<StateV1>::new(&nd, &service_name(&inst, Role::Leader, Topic::State), false).unwrap();
+        Tx::<StateV2>::new(&nd, &service_name(&inst, Role::Leader, Topic::State), false).unwrap();
 
     // A Zenoh peer of its own, connected to the gateway over loopback.
     let mut c = zenoh::Config::default();
@@ -106,32 +106,32 @@ fn wrong_type_size_and_invalid_payloads_are_rejected_and_counted() {
         .wait()
         .unwrap();
 
-    let good = |seq| StateV1 {
+    let good = |seq| StateV2 {
         seq,
         stamp_pub_ns: uam_rt::now_ns(),
         role: Role::Follower as u32,
         n_joints: n as u32,
-        ..StateV1::ZERO
+        ..StateV2::ZERO
     };
     let put = |payload: Vec<u8>, att: &str| {
         publ.put(payload).attachment(att).wait().unwrap();
         // One at a time: the gateway keeps only the newest (latest value).
         std::thread::sleep(Duration::from_millis(100));
     };
-    put(bytes(&good(1)), "uam_state_v1");
+    put(bytes(&good(1)), "uam_state_v2");
     let cmd = CommandV1 {
         role: Role::Follower as u32,
         n_joints: n as u32,
         ..CommandV1::ZERO
     };
     put(bytes(&cmd), "uam_command_v1"); // wrong type
-    put(bytes(&good(2))[..200].to_vec(), "uam_state_v1"); // wrong size
-    put(bytes(&cmd), "uam_state_v1"); // right name, a command's size
+    put(bytes(&good(2))[..200].to_vec(), "uam_state_v2"); // wrong size
+    put(bytes(&cmd), "uam_state_v2"); // right name, a command's size
     let mut nan = good(3);
     nan.velocity[0] = f64::NAN;
-    put(bytes(&nan), "uam_state_v1"); // fails validation
-    put(bytes(&good(1)), "uam_state_v1"); // replayed seq
-    put(bytes(&good(4)), "uam_state_v1");
+    put(bytes(&nan), "uam_state_v2"); // fails validation
+    put(bytes(&good(1)), "uam_state_v2"); // replayed seq
+    put(bytes(&good(4)), "uam_state_v2");
     let mut seen = Vec::new();
     rx.drain(|m| seen.push(m.seq)).unwrap();
     // Latest value: only the newest survives in iceoryx2's one-place buffer.
@@ -146,7 +146,7 @@ fn wrong_type_size_and_invalid_payloads_are_rejected_and_counted() {
     assert_eq!(sample.payload().to_bytes().as_ref(), &bytes(&leader)[..]);
     assert_eq!(
         sample.attachment().unwrap().to_bytes().as_ref(),
-        b"uam_state_v1"
+        b"uam_state_v2"
     );
 
     // SAFETY: kill(2) on our own child.

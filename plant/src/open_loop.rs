@@ -11,7 +11,7 @@ use crate::stepper::{Commands, Stepper};
 use crate::trajectory::{write_header, Row};
 use uam_model::mixer::Mixer;
 use uam_model::params::Params;
-use uam_msg::{CommandV1, StateV1, MAX_JOINTS};
+use uam_msg::{CommandV1, StateV2, MAX_JOINTS};
 
 /// Open-loop inputs for both UAMs, held from one row's time to the next.
 #[derive(Debug, Clone)]
@@ -131,7 +131,7 @@ struct TableInputs {
 }
 
 impl Commands for TableInputs {
-    fn commands(&mut self, plant: &Plant, _: &[StateV1; 2]) -> [CommandV1; 2] {
+    fn commands(&mut self, plant: &Plant, _: &[StateV2; 2]) -> [CommandV1; 2] {
         let (times, t) = (&self.table.times, plant.time_s());
         while self.row + 1 < times.len() && times[self.row + 1] <= t + 1e-12 {
             self.row += 1;

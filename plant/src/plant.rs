@@ -1,14 +1,14 @@
 //! The simulated plant as a system with typed ports: commands in, states out, one control
 //! period at a time. `uam sim` and the `uam-plant` process both drive exactly this.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use uam_model::integrate::{rk4_finish, rk4_finish_varying, rk4_step, IntegrateError};
 use uam_model::mixer::{Mixed, Mixer};
 use uam_model::pair::{BeamView, PairData, PairModel, PairState, UamView};
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{VecU, G};
-use uam_msg::{state_flags, CommandV1, Role, StateV1, MAX_JOINTS};
+use uam_msg::{state_flags, CommandV1, Role, StateV2, MAX_JOINTS};
 use uam_tick::PortStats;
 
 use crate::actuation::DelayLine;
@@ -59,9 +59,11 @@ pub struct Plant {
     pub rk4_limit_s: f64,
     /// Beam vertical velocity one tick ago, for the measured beam acceleration.
     prev_beam_vz: Option<f64>,
+    /// Each UAV's velocity one tick ago, for its specific force.
+    prev_velocity: [Option<Vector3<f64>>; 2],
     pub beam_acc_z: f64,
     /// The states of the current tick (`begin_tick`), recorded by `end_tick`.
-    states: [StateV1; 2],
+    states: [StateV2; 2],
     /// What `sense` computed, and at which state: the first RK4 stage reuses it while the
     /// state is unchanged (`data` then still holds that state's kinematics and Jacobians).
     sensed: Option<(PairState, PairState)>,
@@ -127,8 +129,9 @@ impl Plant {
             stale_periods: params.timing.stale_periods as u64,
             rk4_limit_s: step.rk4_limit_s,
             prev_beam_vz: None,
+            prev_velocity: [None; 2],
             beam_acc_z: 0.0,
-            states: [StateV1::ZERO; 2],
+            states: [StateV2::ZERO; 2],
             sensed: None,
             sensors: Sensors::new(&params.sensors, params.timing.control_hz, n),
             rotors: Rotors::new(params, [mixed[0].rotor_speed, mixed[1].rotor_speed]),
@@ -153,15 +156,15 @@ impl Plant {
 
     /// The state message of one UAM at the current tick (stamps left zero: the transport sets
     /// them). The wrench is the one the object exerts at this state.
-    pub fn state(&mut self, role: Role) -> StateV1 {
+    pub fn state(&mut self, role: Role) -> StateV2 {
         let i = role.index();
         let n = self.n_joints();
-        let mut s = StateV1 {
+        let mut s = StateV2 {
             seq: self.tick + 1,
             sim_time_ns: self.time_ns,
             role: i as u32,
             n_joints: n as u32,
-            ..StateV1::ZERO
+            ..StateV2::ZERO
         };
         let p = UamView::position(&self.x, i);
         let r = UamView::attitude(&self.x, i);
@@ -397,10 +400,29 @@ impl Plant {
 impl Plant {
     /// First half of a tick: sense the object's wrench at the current state and publish both
     /// UAMs' states as the sensors measure them (the record keeps the true ones).
-    pub fn begin_tick(&mut self) -> [StateV1; 2] {
+    pub fn begin_tick(&mut self) -> [StateV2; 2] {
         self.sense();
         self.states = [self.state(Role::Leader), self.state(Role::Follower)];
+        self.specific_force();
         self.sensors.measure(self.tick, &self.states)
+    }
+
+    /// The true specific force of each UAV, body frame, over the period that ends now (what
+    /// an integrating accelerometer reports): the velocity change over the period, less
+    /// gravity, in the body axes of the current attitude. Zero acceleration at the first tick.
+    fn specific_force(&mut self) {
+        let period = self.period_ns as f64 * 1e-9;
+        for (i, s) in self.states.iter_mut().enumerate() {
+            let v = Vector3::from(s.velocity);
+            let a = self.prev_velocity[i].map_or(Vector3::zeros(), |p| (v - p) / period);
+            self.prev_velocity[i] = Some(v);
+            let [w, x, y, z] = s.quaternion;
+            let r = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+            let f = r.inverse_transform_vector(&(a + Vector3::new(0.0, 0.0, G)));
+            s.accel = [f.x, f.y, f.z];
+            s.pose_time_ns = s.sim_time_ns;
+            s.pose_seq = s.seq;
+        }
     }
 
     /// Second half: apply whatever commands arrived (validated by the caller; stale ones

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::facts::PlantFacts;
 use uam_control::scenario::{Scenario, ScenarioKind, STUDY3_YAW_RAD, STUDY3_YAW_START_S};
-use uam_msg::{CommandV1, StateV1};
+use uam_msg::{CommandV1, StateV2};
 use uam_tick::PortStats;
 
 /// One tick of the plant, taken after the commands were applied and before the integration:
@@ -19,7 +19,7 @@ pub struct TickRecord {
     pub t: f64,
     pub n_joints: usize,
     /// Both UAMs' states of this tick (as published, stamps aside).
-    pub states: [StateV1; 2],
+    pub states: [StateV2; 2],
     /// Roll, pitch, yaw of each state ([`euler`]), taken once per tick for the metrics and the
     /// trajectory row alike.
     pub attitude: [(f64, f64, f64); 2],
@@ -387,7 +387,7 @@ impl RunSummary {
 }
 
 /// Roll, pitch, yaw of a state's attitude (the trajectory's columns).
-pub fn euler(s: &StateV1) -> (f64, f64, f64) {
+pub fn euler(s: &StateV2) -> (f64, f64, f64) {
     UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
         s.quaternion[0],
         s.quaternion[1],

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal, Uniform};
 
 use uam_model::params::{delay_periods, SensorParams};
-use uam_msg::StateV1;
+use uam_msg::{state_source, StateV2};
 
 /// A pure delay of `d` samples over a preallocated ring (before `d` samples have passed it
 /// repeats the first one, as a sensor whose buffer starts full of its first reading).
@@ -48,8 +48,24 @@ impl<T: Copy> DelayLine<T> {
     }
 }
 
-/// One UAV's pose as the motion capture reports it: position, quaternion (w, x, y, z).
-type Pose = ([f64; 3], [f64; 4]);
+/// One UAV's pose as the motion capture reports it: position, quaternion (w, x, y, z), when
+/// it was measured (sim ns) and the sample's number (from 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pose {
+    position: [f64; 3],
+    quaternion: [f64; 4],
+    t_ns: u64,
+    seq: u64,
+}
+
+impl Pose {
+    const NONE: Pose = Pose {
+        position: [0.0; 3],
+        quaternion: [1.0, 0.0, 0.0, 0.0],
+        t_ns: 0,
+        seq: 0,
+    };
+}
 
 #[derive(Debug, Clone)]
 pub struct Sensors {
@@ -61,10 +77,11 @@ pub struct Sensors {
     pose_rng: ChaCha8Rng,
     imu_rng: ChaCha8Rng,
     encoder_rng: ChaCha8Rng,
-    /// Per UAM: the run's constant biases (wrench; velocity; body rate).
+    /// Per UAM: the wrench's constant bias; the gyro's and accelerometer's biases (turn-on
+    /// value, then a random walk).
     wrench_bias: [[f64; 6]; 2],
-    velocity_bias: [[f64; 3]; 2],
-    rate_bias: [[f64; 3]; 2],
+    gyro_bias: [[f64; 3]; 2],
+    accel_bias: [[f64; 3]; 2],
     /// Low-pass state of each wrench and its gain per period (`None` before the first sample).
     wrench_lpf: Option<[[f64; 6]; 2]>,
     lpf_gain: f64,
@@ -94,8 +111,8 @@ impl Sensors {
             }
         };
         let mut wrench_bias = [[0.0; 6]; 2];
-        let mut velocity_bias = [[0.0; 3]; 2];
-        let mut rate_bias = [[0.0; 3]; 2];
+        let mut gyro_bias = [[0.0; 3]; 2];
+        let mut accel_bias = [[0.0; 3]; 2];
         for i in 0..2 {
             for k in 0..6 {
                 let b = if k < 3 {
@@ -106,8 +123,8 @@ impl Sensors {
                 wrench_bias[i][k] = uniform(b);
             }
             for k in 0..3 {
-                velocity_bias[i][k] = uniform(cfg.imu.velocity_bias);
-                rate_bias[i][k] = uniform(cfg.imu.rate_bias);
+                gyro_bias[i][k] = uniform(cfg.imu.gyro_bias);
+                accel_bias[i][k] = uniform(cfg.imu.accel_bias);
             }
         }
         let lpf_gain = if cfg.wrench.lpf_hz > 0.0 {
@@ -115,7 +132,6 @@ impl Sensors {
         } else {
             1.0
         };
-        let zero_pose: Pose = ([0.0; 3], [1.0, 0.0, 0.0, 0.0]);
         Sensors {
             ideal: cfg.is_ideal(),
             n_joints,
@@ -125,19 +141,19 @@ impl Sensors {
             imu_rng: stream(3),
             encoder_rng: stream(4),
             wrench_bias,
-            velocity_bias,
-            rate_bias,
+            gyro_bias,
+            accel_bias,
             wrench_lpf: None,
             lpf_gain,
             wrench_delay: DelayLine::new(
                 delay_periods(cfg.wrench.delay_s, control_hz),
                 [[0.0; 6]; 2],
             ),
-            pose_held: [zero_pose; 2],
+            pose_held: [Pose::NONE; 2],
             pose_sample: None,
             pose_delay: DelayLine::new(
                 delay_periods(cfg.pose.latency_s, control_hz),
-                [zero_pose; 2],
+                [Pose::NONE; 2],
             ),
             cfg: cfg.clone(),
         }
@@ -148,20 +164,22 @@ impl Sensors {
         self.ideal
     }
 
-    /// The run's constant biases of one UAM: wrench (N, N m), velocity (m/s), body rate (rad/s).
+    /// The biases of one UAM now: wrench (N, N m), gyro (rad/s), accelerometer (m/s²).
     pub fn biases(&self, i: usize) -> ([f64; 6], [f64; 3], [f64; 3]) {
-        (
-            self.wrench_bias[i],
-            self.velocity_bias[i],
-            self.rate_bias[i],
-        )
+        (self.wrench_bias[i], self.gyro_bias[i], self.accel_bias[i])
     }
 
-    /// The measured states of tick `tick` from the true ones (header, flags, stamps kept).
-    pub fn measure(&mut self, tick: u64, truth: &[StateV1; 2]) -> [StateV1; 2] {
+    /// The measured states of tick `tick` from the true ones (header, flags, stamps kept):
+    /// the truth itself with ideal sensors, else raw samples ([`state_source::SENSORS`]: no
+    /// velocity, the latest motion-capture pose, the IMU) for the controller's estimator.
+    pub fn measure(&mut self, tick: u64, truth: &[StateV2; 2]) -> [StateV2; 2] {
         let mut out = *truth;
         if self.ideal {
             return out;
+        }
+        for s in &mut out {
+            s.source = state_source::SENSORS;
+            s.velocity = [0.0; 3];
         }
         self.wrench(truth, &mut out);
         self.pose(tick, truth, &mut out);
@@ -173,7 +191,7 @@ impl Sensors {
     /// Wrist F/T: truth + bias + white noise, then the electronics' low-pass, then the
     /// sample delay. Noise and bias are drawn in the world axes the message uses (the
     /// grippers stay near level, so the sensor frame's rotation is neglected).
-    fn wrench(&mut self, truth: &[StateV1; 2], out: &mut [StateV1; 2]) {
+    fn wrench(&mut self, truth: &[StateV2; 2], out: &mut [StateV2; 2]) {
         let w = &self.cfg.wrench;
         let mut raw = [[0.0; 6]; 2];
         for i in 0..2 {
@@ -205,8 +223,9 @@ impl Sensors {
     }
 
     /// Motion capture: a noisy sample at `rate_hz` (sample k at the first tick with
-    /// floor(tick rate / control_hz) = k), held until the next, seen `latency_s` later.
-    fn pose(&mut self, tick: u64, truth: &[StateV1; 2], out: &mut [StateV1; 2]) {
+    /// floor(tick rate / control_hz) = k), held until the next, seen `latency_s` later with
+    /// the time it was measured and its number.
+    fn pose(&mut self, tick: u64, truth: &[StateV2; 2], out: &mut [StateV2; 2]) {
         let p = &self.cfg.pose;
         let k = if p.rate_hz > 0.0 {
             (tick as f64 * p.rate_hz / self.control_hz).floor() as u64
@@ -232,31 +251,43 @@ impl Sensors {
                 let c = (q * UnitQuaternion::from_scaled_axis(d))
                     .into_inner()
                     .coords;
-                self.pose_held[i] = (pos, [c.w, c.x, c.y, c.z]);
+                self.pose_held[i] = Pose {
+                    position: pos,
+                    quaternion: [c.w, c.x, c.y, c.z],
+                    t_ns: truth[i].sim_time_ns,
+                    seq: self.pose_held[i].seq + 1,
+                };
             }
         }
         let seen = self.pose_delay.push(self.pose_held);
         for i in 0..2 {
-            out[i].position = seen[i].0;
-            out[i].quaternion = seen[i].1;
+            out[i].position = seen[i].position;
+            out[i].quaternion = seen[i].quaternion;
+            out[i].pose_time_ns = seen[i].t_ns;
+            out[i].pose_seq = seen[i].seq;
         }
     }
 
-    /// Velocity as an estimator gives it and the gyro's body rates: truth + bias + noise,
-    /// every period, no latency.
-    fn imu(&mut self, out: &mut [StateV1; 2]) {
+    /// The IMU, every period: gyro = body rate, accelerometer = specific force (the truth's
+    /// `accel`), each + bias + white noise of standard deviation density·√rate. The biases
+    /// walk by density·√period a period.
+    fn imu(&mut self, out: &mut [StateV2; 2]) {
         let m = &self.cfg.imu;
+        let (white, walk) = (self.control_hz.sqrt(), self.control_hz.sqrt().recip());
         for (i, s) in out.iter_mut().enumerate() {
             for k in 0..3 {
-                s.velocity[k] +=
-                    self.velocity_bias[i][k] + normal(&mut self.imu_rng, m.velocity_sigma);
-                s.omega[k] += self.rate_bias[i][k] + normal(&mut self.imu_rng, m.rate_sigma);
+                self.gyro_bias[i][k] += normal(&mut self.imu_rng, m.gyro_bias_walk * walk);
+                self.accel_bias[i][k] += normal(&mut self.imu_rng, m.accel_bias_walk * walk);
+                s.omega[k] +=
+                    self.gyro_bias[i][k] + normal(&mut self.imu_rng, m.gyro_noise * white);
+                s.accel[k] +=
+                    self.accel_bias[i][k] + normal(&mut self.imu_rng, m.accel_noise * white);
             }
         }
     }
 
     /// Joint encoders: angle + noise, quantised to `resolution`; rate + noise.
-    fn encoders(&mut self, out: &mut [StateV1; 2]) {
+    fn encoders(&mut self, out: &mut [StateV2; 2]) {
         let e = &self.cfg.encoder;
         for s in out.iter_mut() {
             for k in 0..self.n_joints {
@@ -285,13 +316,13 @@ fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use uam_msg::StateV1;
+    use uam_msg::StateV2;
 
-    fn level(n: usize) -> [StateV1; 2] {
-        let mut s = StateV1 {
+    fn level(n: usize) -> [StateV2; 2] {
+        let mut s = StateV2 {
             n_joints: n as u32,
             quaternion: [1.0, 0.0, 0.0, 0.0],
-            ..StateV1::ZERO
+            ..StateV2::ZERO
         };
         s.wrench = [0.0, 0.0, -2.0, 0.0, 0.0, 0.0];
         s.q[0] = 1.0;
@@ -353,6 +384,44 @@ mod tests {
             "{xs:?}"
         );
         assert_eq!(xs[6], xs[7]);
+    }
+
+    #[test]
+    fn raw_samples_carry_the_imu_with_its_noise_density_and_the_poses_stamps() {
+        let cfg = SensorParams::realistic();
+        let mut s = Sensors::new(&cfg, 1000.0, 2);
+        let mut t = level(2);
+        t[0].accel = [0.0, 0.0, uam_model::G];
+        let n = 20000;
+        let (mut sum, mut sum2, mut last) = (0.0, 0.0, t[0]);
+        for k in 0..n {
+            t[0].sim_time_ns = k * 1_000_000;
+            let m = s.measure(k, &t);
+            assert_eq!(m[0].source, state_source::SENSORS);
+            assert_eq!(m[0].velocity, [0.0; 3], "no sensor measures velocity");
+            let e = m[0].omega[1];
+            sum += e;
+            sum2 += e * e;
+            last = m[0];
+        }
+        let mean = sum / n as f64;
+        let sd = (sum2 / n as f64 - mean * mean).sqrt();
+        let want = cfg.imu.gyro_noise * 1000f64.sqrt();
+        assert!(
+            (sd / want - 1.0).abs() < 0.05,
+            "gyro sd {sd}, density gives {want}"
+        );
+        // 240 Hz with 4 ms latency: the pose seen at the last tick was measured 4 to 8 ms
+        // earlier, and about 240 poses a second were taken.
+        let age = t[0].sim_time_ns - last.pose_time_ns;
+        assert!((4_000_000..=8_000_000).contains(&age), "pose age {age} ns");
+        let per_s = last.pose_seq as f64 / (n as f64 * 1e-3);
+        assert!((per_s - 240.0).abs() < 1.0, "{per_s} poses/s");
+        assert!(
+            (last.accel[2] - uam_model::G).abs() < 0.2,
+            "{:?}",
+            last.accel
+        );
     }
 
     #[test]

@@ -8,7 +8,7 @@ use uam_control::scenario::Scenario;
 use uam_control::{make_pair, Follower, Leader, LeaderLaw};
 use uam_model::integrate::IntegrateError;
 use uam_model::params::Params;
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV2};
 use uam_tick::{screen, Responder};
 
 use crate::plant::Plant;
@@ -18,7 +18,7 @@ use crate::record::TickRecord;
 pub trait Commands {
     /// Both UAMs' commands for this period, answering `states`, the ones `plant` just
     /// published.
-    fn commands(&mut self, plant: &Plant, states: &[StateV1; 2]) -> [CommandV1; 2];
+    fn commands(&mut self, plant: &Plant, states: &[StateV2; 2]) -> [CommandV1; 2];
 }
 
 /// Both controllers, each answering through its [`Responder`] (the processes' controller
@@ -42,7 +42,7 @@ impl Controllers {
 }
 
 impl Commands for Controllers {
-    fn commands(&mut self, _: &Plant, states: &[StateV1; 2]) -> [CommandV1; 2] {
+    fn commands(&mut self, _: &Plant, states: &[StateV2; 2]) -> [CommandV1; 2] {
         // No receive stamps in one process.
         [
             self.resp[0].answer(&mut self.leader, &states[0], 0),

@@ -309,7 +309,7 @@ fn unwritable_output_folder_is_named() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Mismatched message versions: `uam-impostor` speaks `uam_state_v2` / `uam_command_v2` on the
+// Mismatched message versions: `uam-impostor` speaks `uam_state_v3` / `uam_command_v2` on the
 // same services, with the same iceoryx2 config and prefix as the real processes.
 
 /// A sibling process binary (`uam-leader`, ...) next to `uam`. `cargo build --release
@@ -399,7 +399,7 @@ fn a_newer_state_type_on_the_service_stops_the_real_leader_at_connect() {
     std::fs::create_dir_all(&out).unwrap();
     let params = out.join("params.toml");
     std::fs::write(&params, uam_model::params::Params::paper().to_toml()).unwrap();
-    // The "newer plant" created uam/<inst>/leader/state with uam_state_v2.
+    // The "newer plant" created uam/<inst>/leader/state with uam_state_v3.
     let imp = Impostor::start(&inst, &["--role", "leader", "--topic", "state"]);
     let mut cmd = Command::new(&leader);
     cmd.args(["--instance", &inst, "--params", params.to_str().unwrap()]);
@@ -408,7 +408,7 @@ fn a_newer_state_type_on_the_service_stops_the_real_leader_at_connect() {
     let service = format!("uam/{inst}/leader/state");
     let line = one_line_error(
         &o,
-        &[&service, "message type mismatch", "uam_state_v1", "rebuild"],
+        &[&service, "message type mismatch", "uam_state_v2", "rebuild"],
     );
     assert!(took < Duration::from_secs(5), "took {took:?}: {line}");
     // The impostor's own node is gone; release what the instance left (its node counter).
@@ -450,14 +450,18 @@ fn a_newer_binary_cannot_join_a_running_plant() {
         cmd.args(["--instance", &inst, "--role", role, "--topic", topic])
             .args(["--side", side, "--hold", "0"]);
         let (o, took) = output_within(cmd, Duration::from_secs(10));
-        let ty = format!("uam_{topic}_v1");
+        // Today's types and the impostor's newer ones.
+        let (ours, newer) = match topic {
+            "state" => ("uam_state_v2", "uam_state_v3"),
+            _ => ("uam_command_v1", "uam_command_v2"),
+        };
         let service = format!("uam/{inst}/{role}/{topic}");
         let line = one_line_error(&o, &[&service, "message type mismatch"]);
         assert!(
-            !line.contains(&ty),
-            "the impostor names its own v2 type, not v1: {line}"
+            !line.contains(ours),
+            "the impostor names its own newer type, not today's {ours}: {line}"
         );
-        assert!(line.contains(&format!("uam_{topic}_v2")), "{line}");
+        assert!(line.contains(newer), "{line}");
         assert!(took < Duration::from_secs(5), "took {took:?}: {line}");
     }
     // The real run is not disturbed.

@@ -1,6 +1,6 @@
 //! Control laws of the paper's Sec. III with the errata fixed (docs/MODEL.md), one law per file:
 //! [`leader`] (eqs. 18-19), [`follower`] (eqs. 21-23), [`lee`] (Lee's SE(3) controller, ref.
-//! [41]), [`baseline`] (Study II). Controllers see only their own [`StateV1`]: the follower
+//! [41]), [`baseline`] (Study II). Controllers see only their own [`StateV2`]: the follower
 //! is never given anything of the leader's.
 
 // Numeric kernels index several fixed-size arrays with one joint or axis index; iterator
@@ -22,7 +22,7 @@ use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use crate::scenario::Scenario;
 use uam_model::params::Params;
 use uam_model::{kinematics, UamData, UamModel, VecV};
-use uam_msg::{StateV1, MAX_JOINTS};
+use uam_msg::{StateV2, MAX_JOINTS};
 
 pub use scenario::RunSpec;
 
@@ -72,7 +72,7 @@ pub struct Measured {
 }
 
 impl Measured {
-    pub fn from(s: &StateV1) -> Measured {
+    pub fn from(s: &StateV2) -> Measured {
         let attitude = UnitQuaternion::from_quaternion(Quaternion::new(
             s.quaternion[0],
             s.quaternion[1],

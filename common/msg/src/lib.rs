@@ -35,7 +35,21 @@ impl Role {
     }
 }
 
-/// Bits of [`StateV1::flags`].
+/// What a state's motion fields are: [`StateV2::source`].
+pub mod state_source {
+    /// The true state (a simulation's ideal sensors): every field is exact and current.
+    pub const TRUTH: u32 = 0;
+    /// Raw measurements, for an estimator on the controller's side: `position` and
+    /// `quaternion` are the latest motion-capture pose (measured at `pose_time_ns`, new when
+    /// `pose_seq` changes), `omega` the gyro, `accel` the accelerometer; `velocity` is zero
+    /// (no sensor measures it).
+    pub const SENSORS: u32 = 1;
+    /// The vehicle's own estimate (an autopilot's, through a hardware bridge): fields as for
+    /// [`TRUTH`], to be used as they are.
+    pub const VEHICLE_ESTIMATE: u32 = 2;
+}
+
+/// Bits of [`StateV2::flags`].
 pub mod state_flags {
     /// The plant holds this UAM in failsafe (its command was stale or invalid).
     pub const FAILSAFE: u32 = 1;
@@ -53,9 +67,9 @@ pub mod command_flags {
 
 /// Plant to controller, once per control period: service `uam/<instance>/<role>/state`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("uam_state_v1"))]
+#[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name("uam_state_v2"))]
 #[repr(C)]
-pub struct StateV1 {
+pub struct StateV2 {
     /// Tick number, strictly increasing within a run.
     pub seq: u64,
     /// Simulation (or hardware) time of the sample, integer nanoseconds.
@@ -65,7 +79,8 @@ pub struct StateV1 {
     pub role: u32,
     pub n_joints: u32,
     pub flags: u32,
-    pub _pad: u32,
+    /// What the motion fields are ([`state_source`]).
+    pub source: u32,
     /// UAV centre of mass, world frame (z up), m.
     pub position: [f64; 3],
     /// Body-to-world rotation as a unit quaternion (w, x, y, z).
@@ -80,6 +95,14 @@ pub struct StateV1 {
     /// Wrench exerted on the gripper by the object, at the gripper point, world frame:
     /// [force (N); torque (N m)] — what a wrist force/torque sensor measures.
     pub wrench: [f64; 6],
+    /// Specific force at the centre of mass, body frame, m/s² (what an accelerometer
+    /// measures: acceleration minus gravity; +g up at rest), over the last period.
+    pub accel: [f64; 3],
+    /// Simulation time at which `position` and `quaternion` were measured, ns (at most
+    /// `sim_time_ns`; equal to it unless the source is [`state_source::SENSORS`]).
+    pub pose_time_ns: u64,
+    /// Motion-capture samples taken so far: a change says `position`/`quaternion` are new.
+    pub pose_seq: u64,
 }
 
 /// Controller to plant, answering one state: service `uam/<instance>/<role>/command`.
@@ -115,15 +138,15 @@ pub struct CommandV1 {
     pub ref_yaw: f64,
 }
 
-impl StateV1 {
-    pub const ZERO: StateV1 = StateV1 {
+impl StateV2 {
+    pub const ZERO: StateV2 = StateV2 {
         seq: 0,
         sim_time_ns: 0,
         stamp_pub_ns: 0,
         role: 0,
         n_joints: 0,
         flags: 0,
-        _pad: 0,
+        source: state_source::TRUTH,
         position: [0.0; 3],
         quaternion: [1.0, 0.0, 0.0, 0.0],
         velocity: [0.0; 3],
@@ -131,6 +154,9 @@ impl StateV1 {
         q: [0.0; MAX_JOINTS],
         qd: [0.0; MAX_JOINTS],
         wrench: [0.0; 6],
+        accel: [0.0, 0.0, 0.0],
+        pose_time_ns: 0,
+        pose_seq: 0,
     };
 }
 
@@ -202,6 +228,7 @@ pub mod limits {
     pub const OMEGA_RAD_S: f64 = 1.0e3;
     pub const JOINT_RAD: f64 = 1.0e3;
     pub const WRENCH: f64 = 1.0e5;
+    pub const ACCEL_M_S2: f64 = 1.0e4;
     pub const THRUST_N: f64 = 1.0e4;
     pub const TORQUE_NM: f64 = 1.0e4;
 }
@@ -218,9 +245,10 @@ pub(crate) fn all_below(values: &[f64], bound: f64) -> Result<(), Reject> {
     Ok(())
 }
 
-impl StateV1 {
-    /// Checks a received state: header, finite and sane numbers, unit quaternion, and a
-    /// sequence number above `last_seq` (pass `None` for the first message).
+impl StateV2 {
+    /// Checks a received state: header, source, finite and sane numbers, unit quaternion, a
+    /// pose no newer than the state, and a sequence number above `last_seq` (pass `None` for
+    /// the first message).
     pub fn validate(
         &self,
         role: Role,
@@ -241,6 +269,10 @@ impl StateV1 {
         all_below(&self.q, limits::JOINT_RAD)?;
         all_below(&self.qd, limits::OMEGA_RAD_S)?;
         all_below(&self.wrench, limits::WRENCH)?;
+        all_below(&self.accel, limits::ACCEL_M_S2)?;
+        if self.source > state_source::VEHICLE_ESTIMATE || self.pose_time_ns > self.sim_time_ns {
+            return Err(Reject::Header);
+        }
         all_below(&self.quaternion, 1.0 + 1e-6)?;
         let n2: f64 = self.quaternion.iter().map(|c| c * c).sum();
         if (n2 - 1.0).abs() > 1e-6 {
@@ -281,9 +313,9 @@ mod tests {
 
     #[test]
     fn state_rejects_nan_and_backwards_seq() {
-        let mut s = StateV1 {
+        let mut s = StateV2 {
             n_joints: 2,
-            ..StateV1::ZERO
+            ..StateV2::ZERO
         };
         s.seq = 5;
         assert!(s.validate(Role::Leader, 2, Some(4)).is_ok());

@@ -90,11 +90,11 @@ pub enum LoopError {
 /// Validates every waiting state; the newest valid one is returned (older ones it supersedes
 /// are dropped: latest value).
 fn fresh_state(
-    rx: &Rx<uam_msg::StateV1>,
+    rx: &Rx<uam_msg::StateV2>,
     o: &ControllerOpts,
     last_seq: &mut Option<u64>,
     io: &mut IoCounters,
-) -> Result<Option<uam_msg::StateV1>, IpcError> {
+) -> Result<Option<uam_msg::StateV2>, IpcError> {
     let mut fresh = None;
     rx.drain(|s| match s.validate(o.role, o.n_joints, *last_seq) {
         Ok(()) => {
@@ -115,7 +115,7 @@ pub fn run_controller(
     ctrl: &mut dyn uam_control::Controller,
     resp: &mut Responder,
     o: &ControllerOpts,
-    rx: &Rx<uam_msg::StateV1>,
+    rx: &Rx<uam_msg::StateV2>,
     tx: &Tx<uam_msg::CommandV1>,
     stats: &mut uam_rt::LatencyStats,
     io: &mut IoCounters,
@@ -148,7 +148,7 @@ struct Loop<'a> {
     ctrl: &'a mut dyn uam_control::Controller,
     resp: &'a mut Responder,
     o: &'a ControllerOpts,
-    rx: &'a Rx<uam_msg::StateV1>,
+    rx: &'a Rx<uam_msg::StateV2>,
     tx: &'a Tx<uam_msg::CommandV1>,
     stats: &'a mut uam_rt::LatencyStats,
     io: &'a mut IoCounters,
@@ -156,7 +156,7 @@ struct Loop<'a> {
     start: u64,
     last_seq: Option<u64>,
     /// The newest valid state, and when it came.
-    last: Option<uam_msg::StateV1>,
+    last: Option<uam_msg::StateV2>,
     last_fresh_ns: u64,
     /// Realtime: the input is stale and the HOLD is being sent.
     stale: bool,
@@ -223,7 +223,7 @@ impl Loop<'_> {
     }
 
     /// Answers a fresh state received at `recv`; `Some` once the plant's last state is answered.
-    fn answer(&mut self, s: &uam_msg::StateV1, recv: u64) -> Result<Option<End>, LoopError> {
+    fn answer(&mut self, s: &uam_msg::StateV2, recv: u64) -> Result<Option<End>, LoopError> {
         self.stats
             .record_span(Metric::IpcState, s.stamp_pub_ns, recv);
         let mut c = self.resp.answer(self.ctrl, s, recv);
@@ -310,7 +310,7 @@ pub fn serve_controller(
     ctrl: &mut dyn uam_control::Controller,
 ) -> Result<End, LoopError> {
     use std::io::Write;
-    use uam_msg::{CommandV1, StateV1};
+    use uam_msg::{CommandV1, StateV2};
     if let Some(given) = a.role.as_deref().filter(|r| *r != role.name()) {
         return Err(LoopError::WrongRole {
             given: given.to_string(),
@@ -337,7 +337,7 @@ pub fn serve_controller(
         errln!("uam-{name}: removed {cleaned} dead iceoryx2 node(s) of instance {instance}");
     }
     let event = o.strategy == uam_rt::WaitStrategy::Event;
-    let rx = Rx::<StateV1>::new(&node, &service_name(instance, role, Topic::State), event)?;
+    let rx = Rx::<StateV2>::new(&node, &service_name(instance, role, Topic::State), event)?;
     let tx = Tx::<CommandV1>::new(&node, &service_name(instance, role, Topic::Command), event)?;
     // Opened before the loop turns SCHED_FIFO, like the data ports: creating a service can
     // wait on a peer creating it, which a FIFO spinner on a shared CPU would starve.

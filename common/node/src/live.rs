@@ -155,7 +155,7 @@ impl Live {
 }
 
 /// Copies a state's pose fields into a [`UamLiveV1`] (marks it valid).
-pub fn note_state(u: &mut UamLiveV1, s: &uam_msg::StateV1) {
+pub fn note_state(u: &mut UamLiveV1, s: &uam_msg::StateV2) {
     u.flags |= live_flags::VALID;
     u.position = s.position;
     u.quaternion = s.quaternion;

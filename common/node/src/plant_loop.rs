@@ -17,7 +17,7 @@ use crate::plant_ports::{handshake, open_ports, Ports};
 use crate::args::LoopArgs;
 use crate::live::{note_state, Live};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats};
-use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV1};
+use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV2};
 use uam_rt::{
     self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, MonotonicClock, Pacer,
     RoleName,
@@ -46,7 +46,7 @@ struct Loop<'a> {
     beat: Arc<Heartbeat>,
     /// The stats service, and the newest states published (their poses go into it).
     live: Live,
-    newest: [StateV1; 2],
+    newest: [StateV2; 2],
 }
 
 impl Loop<'_> {
@@ -58,7 +58,7 @@ impl Loop<'_> {
         self.ticks.is_some_and(|t| k >= t)
     }
 
-    fn publish(&mut self, states: &mut [StateV1; 2], last: bool) -> Result<()> {
+    fn publish(&mut self, states: &mut [StateV2; 2], last: bool) -> Result<()> {
         let stamp = now_ns();
         for (i, s) in states.iter_mut().enumerate() {
             let Some(tx) = &self.ports.state[i] else {
@@ -356,7 +356,7 @@ pub fn serve(process: &str, a: &LoopArgs, backend: &mut dyn Backend) -> Result<E
         accepted: [None; 2],
         beat: Arc::clone(&beat),
         live,
-        newest: [StateV1::ZERO; 2],
+        newest: [StateV2::ZERO; 2],
     };
     let stop = start_and_run(&mut lp, a);
     lp.show(true);

@@ -7,14 +7,14 @@ use anyhow::{bail, Result};
 
 use crate::args::LoopArgs;
 use crate::{self as ipc, Rx, Topic, Tx};
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV2};
 use uam_rt::{now_ns, WaitStrategy};
 use uam_tick::Backend;
 
 /// Per role (leader, follower) the state publisher and command subscriber; `None` for a role
 /// this process does not serve (`Backend::roles`): its services are never opened.
 pub(crate) struct Ports {
-    pub(crate) state: [Option<Tx<StateV1>>; 2],
+    pub(crate) state: [Option<Tx<StateV2>>; 2],
     pub(crate) command: [Option<Rx<CommandV1>>; 2],
 }
 

@@ -351,19 +351,19 @@ mod tests {
 
     #[test]
     fn latest_value_round_trip_and_listing() {
-        use uam_msg::StateV1;
+        use uam_msg::StateV2;
         let inst = format!("ut{}", std::process::id());
         let _released = Scratch(inst.clone());
         let (node, _) = node(&inst, "uam-test").unwrap();
         let name = service_name(&inst, Role::Leader, Topic::State);
-        let tx = Tx::<StateV1>::new(&node, &name, false).unwrap();
-        let rx = Rx::<StateV1>::new(&node, &name, false).unwrap();
+        let tx = Tx::<StateV2>::new(&node, &name, false).unwrap();
+        let rx = Rx::<StateV2>::new(&node, &name, false).unwrap();
         assert_eq!(tx.subscribers(), 1);
         assert_eq!(rx.publishers(), 1);
         for seq in 1..=3 {
-            tx.send(&StateV1 {
+            tx.send(&StateV2 {
                 seq,
-                ..StateV1::ZERO
+                ..StateV2::ZERO
             })
             .unwrap();
         }
@@ -380,12 +380,12 @@ mod tests {
 
     #[test]
     fn wrong_type_is_refused() {
-        use uam_msg::{CommandV1, StateV1};
+        use uam_msg::{CommandV1, StateV2};
         let inst = format!("ut{}b", std::process::id());
         let _released = Scratch(inst.clone());
         let (node, _) = node(&inst, "uam-test").unwrap();
         let name = service_name(&inst, Role::Leader, Topic::State);
-        let _tx = Tx::<StateV1>::new(&node, &name, false).unwrap();
+        let _tx = Tx::<StateV2>::new(&node, &name, false).unwrap();
         let e = Rx::<CommandV1>::new(&node, &name, false).err().unwrap();
         assert!(matches!(e, IpcError::Incompatible { .. }), "{e}");
         assert!(e.to_string().contains("uam_command_v1"), "{e}");

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use uam_msg::{CommandV1, StateV1};
+use uam_msg::{CommandV1, StateV2};
 
 use crate::PortStats;
 
@@ -57,7 +57,7 @@ pub trait Backend {
     /// Both UAMs' states of this tick (`seq`, `sim_time_ns`, `role`, `n_joints`, `flags`, pose,
     /// joints, wrench); the loop sets `stamp_pub_ns` and the `LAST` flag. Must not block
     /// without a bound nor allocate.
-    fn begin_tick(&mut self) -> anyhow::Result<[StateV1; 2]>;
+    fn begin_tick(&mut self) -> anyhow::Result<[StateV2; 2]>;
     /// Commands the loop has already validated (`None`: no fresh valid command this tick; the
     /// backend applies its failsafe after `timing.stale_periods` of them, as the sim does).
     fn end_tick(&mut self, cmds: [Option<&CommandV1>; 2]) -> anyhow::Result<TickOutcome>;

@@ -5,11 +5,13 @@
 //! this crate, the processes reach it through `uam-node`.
 
 pub mod backend;
+pub mod estimation;
 pub mod port_stats;
 pub mod respond;
 pub mod screen;
 
 pub use backend::{Backend, SummaryCore, TickOutcome};
+pub use estimation::{estimator_config, Estimation};
 pub use port_stats::PortStats;
 pub use respond::Responder;
 pub use screen::screen;

@@ -3,9 +3,10 @@
 //! The process harness and the in-process pipeline both answer through it, so their commands
 //! are the same bytes.
 
+use crate::estimation::Estimation;
 use uam_control::{hover_thrust, Controller, Measured};
 use uam_model::params::Params;
-use uam_msg::{command_flags, CommandV1, Role, StateV1};
+use uam_msg::{command_flags, CommandV1, Role, StateV2};
 
 #[derive(Debug, Clone)]
 pub struct Responder {
@@ -16,6 +17,8 @@ pub struct Responder {
     /// The command last sent (a HOLD keeps its joint torques and references).
     last: CommandV1,
     hover_thrust: f64,
+    /// The estimator the controller flies on when the states are raw samples.
+    estimation: Option<Estimation>,
 }
 
 impl Responder {
@@ -30,6 +33,9 @@ impl Responder {
                 ..CommandV1::ZERO
             },
             hover_thrust: hover_thrust(p),
+            estimation: Estimation::for_run(p).expect(
+                "validated parameters give a valid estimator configuration (estimator_config clamps it)",
+            ),
         }
     }
 
@@ -38,10 +44,13 @@ impl Responder {
     pub fn answer<C: Controller + ?Sized>(
         &mut self,
         ctrl: &mut C,
-        s: &StateV1,
+        s: &StateV2,
         recv_ns: u64,
     ) -> CommandV1 {
-        let a = ctrl.step(&Measured::from(s));
+        let a = match self.estimation.as_mut() {
+            Some(e) => ctrl.step(&Measured::from(&e.state(s))),
+            None => ctrl.step(&Measured::from(s)),
+        };
         self.seq += 1;
         self.last = CommandV1 {
             seq: self.seq,
@@ -63,7 +72,7 @@ impl Responder {
     /// thrust, the joint torques and references of the last command; flagged
     /// [`command_flags::HOLD`]. It answers `last`, the newest state received (at
     /// `last_recv_ns`), and carries that state's stamps.
-    pub fn hold(&mut self, last: &StateV1, last_recv_ns: u64) -> CommandV1 {
+    pub fn hold(&mut self, last: &StateV2, last_recv_ns: u64) -> CommandV1 {
         self.seq += 1;
         let mut c = self.last;
         c.seq = self.seq;
@@ -99,12 +108,12 @@ mod tests {
     fn answers_and_holds_carry_the_headers_and_stamps_of_their_state() {
         let p = Params::paper();
         let mut r = Responder::new(Role::Follower, &p);
-        let s = StateV1 {
+        let s = StateV2 {
             seq: 7,
             stamp_pub_ns: 1_000,
             role: Role::Follower as u32,
             n_joints: p.n_joints() as u32,
-            ..StateV1::ZERO
+            ..StateV2::ZERO
         };
         let c = r.answer(&mut Fixed, &s, 1_500);
         assert_eq!((c.seq, c.state_seq), (1, 7));

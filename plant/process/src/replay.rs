@@ -16,7 +16,7 @@ use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
 use uam_model::params::Params;
-use uam_msg::{state_flags, CommandV1, Role, StateV1};
+use uam_msg::{state_flags, CommandV1, Role, StateV2};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
 use uam_plant::trajectory::{col, columns, Trajectory};
@@ -32,7 +32,7 @@ struct Answered {
 
 /// Reads the recording (through the trajectory schema, `uam_plant::trajectory`): one
 /// `[leader, follower]` state pair per row.
-pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
+pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV2; 2]>> {
     let tr = Trajectory::read(path)?;
     if let Some(missing) = columns(n).iter().find(|c| !tr.has(c)) {
         bail!(
@@ -43,7 +43,7 @@ pub fn read_states(path: &Path, n: usize) -> Result<Vec<[StateV1; 2]>> {
     let t = tr.col(col::T)?;
     let mut out = Vec::with_capacity(tr.len());
     for (row, &t) in t.iter().enumerate() {
-        let mut pair = [StateV1::ZERO; 2];
+        let mut pair = [StateV2::ZERO; 2];
         for (i, role) in Role::ALL.into_iter().enumerate() {
             let p = col::SIDES[i];
             let g = |s: &str| -> Result<f64> { Ok(tr.col(&col::side(p, s))?[row]) };
@@ -190,7 +190,7 @@ impl From<&PortStats> for PortStatsOut {
 
 pub struct ReplayBackend {
     source: PathBuf,
-    states: Vec<[StateV1; 2]>,
+    states: Vec<[StateV2; 2]>,
     period_ns: u64,
     n: usize,
     mode: Mode,
@@ -308,7 +308,7 @@ impl Backend for ReplayBackend {
         Some(self.ticks)
     }
 
-    fn begin_tick(&mut self) -> Result<[StateV1; 2]> {
+    fn begin_tick(&mut self) -> Result<[StateV2; 2]> {
         self.started.get_or_insert_with(Instant::now);
         let mut s = self.states[self.k.min(self.states.len() - 1)];
         for (i, st) in s.iter_mut().enumerate() {

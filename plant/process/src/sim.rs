@@ -10,7 +10,7 @@ use anyhow::{anyhow, bail, Context, Result};
 
 use uam_control::RunSpec;
 use uam_model::params::Params;
-use uam_msg::{CommandV1, StateV1};
+use uam_msg::{CommandV1, StateV2};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
 use uam_plant::plant::Plant;
@@ -201,7 +201,7 @@ impl Backend for SimBackend {
         Some(self.ticks)
     }
 
-    fn begin_tick(&mut self) -> Result<[StateV1; 2]> {
+    fn begin_tick(&mut self) -> Result<[StateV2; 2]> {
         let started = *self.started.get_or_insert_with(Instant::now);
         if let Some(f) = self.pace {
             uam_plant::pace::hold_until(started, self.plant.time_s() / f);

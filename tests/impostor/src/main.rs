@@ -1,7 +1,7 @@
 //! `uam-impostor`: stands in for a binary built from a newer revision of the message contract
 //! (version mismatch). It opens the same services as the real processes, with the same
-//! iceoryx2 config and prefix (`uam_node`), but with `uam_state_v2` / `uam_command_v2`
-//! payloads: the v1 layout plus one more field. Whichever side comes second must refuse to
+//! iceoryx2 config and prefix (`uam_node`), but with `uam_state_v3` / `uam_command_v2`
+//! payloads: today's layout plus one more field. Whichever side comes second must refuse to
 //! connect with `message type mismatch`. Test tool only (`tests/it/bad_input.rs`).
 
 use std::process::ExitCode;
@@ -11,15 +11,15 @@ use anyhow::{Context, Result};
 use clap::{Parser, ValueEnum};
 use iceoryx2::prelude::ZeroCopySend;
 
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV2};
 use uam_node::{self as ipc, Rx, Topic, Tx};
 
-/// The state of a "newer revision": v1 plus the measured beam acceleration.
+/// The state of a "newer revision": v2 plus the measured beam acceleration.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
-#[type_name("uam_state_v2")]
-struct StateV2 {
-    v1: StateV1,
+#[type_name("uam_state_v3")]
+struct StateV3 {
+    v2: StateV2,
     beam_acceleration: [f64; 3],
 }
 
@@ -55,7 +55,7 @@ enum Side {
 #[derive(Parser, Debug)]
 #[command(
     name = "uam-impostor",
-    about = "Opens a uam service with a v2 message type (version-mismatch tests)"
+    about = "Opens a uam service with a newer message type (version-mismatch tests)"
 )]
 struct Args {
     /// Run instance: services under uam/<instance>/, iceoryx2 prefix uam_<instance>_.
@@ -86,8 +86,8 @@ fn run(a: &Args) -> Result<()> {
     let (node, _) = ipc::node(&a.instance, "uam-impostor")?;
     // Each variant keeps its port alive while we hold.
     let _port: Box<dyn std::any::Any> = match (a.topic, a.side) {
-        (TopicArg::State, Side::Publisher) => Box::new(Tx::<StateV2>::new(&node, &name, false)?),
-        (TopicArg::State, Side::Subscriber) => Box::new(Rx::<StateV2>::new(&node, &name, false)?),
+        (TopicArg::State, Side::Publisher) => Box::new(Tx::<StateV3>::new(&node, &name, false)?),
+        (TopicArg::State, Side::Subscriber) => Box::new(Rx::<StateV3>::new(&node, &name, false)?),
         (TopicArg::Command, Side::Publisher) => {
             Box::new(Tx::<CommandV2>::new(&node, &name, false)?)
         }

@@ -126,7 +126,7 @@ fn a_stalled_controller_ends_a_lockstep_run_with_a_clear_error() {
 #[test]
 fn rogue_publishers_are_rejected_and_counted() {
     let _rt = support::realtime_alone();
-    use uam_msg::{CommandV1, Role, StateV1};
+    use uam_msg::{CommandV1, Role, StateV2};
     use uam_node::{self as ipc, Topic, Tx};
     let (out, inst, child) = start("rogue", &["--mode", "realtime", "--duration", "3"]);
     pid_of(&out, "uam-plant");
@@ -142,7 +142,7 @@ fn rogue_publishers_are_rejected_and_counted() {
             false,
         )
         .unwrap();
-        let state = Tx::<StateV1>::new(
+        let state = Tx::<StateV2>::new(
             &node,
             &ipc::service_name(&inst, Role::Follower, Topic::State),
             false,
@@ -165,11 +165,11 @@ fn rogue_publishers_are_rejected_and_counted() {
                 _ => c.role = 1, // wrong header
             }
             cmd.send(&c).unwrap();
-            let mut s = StateV1 {
+            let mut s = StateV2 {
                 role: 1,
                 n_joints: n,
                 seq: 1 << 40,
-                ..StateV1::ZERO
+                ..StateV2::ZERO
             };
             s.position[k as usize % 3] = if k % 2 == 0 { f64::NAN } else { 1e300 };
             state.send(&s).unwrap();

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use uam_bridge_mavlink::fake::{FakeAdapter, FakeAutopilot, FakeConfig};
 use uam_bridge_mavlink::{BridgeConfig, MavlinkBackend};
 use uam_model::params::Params;
-use uam_msg::{CommandV1, Role, StateV1};
+use uam_msg::{CommandV1, Role, StateV2};
 
 pub struct Rig {
     pub bridge: MavlinkBackend,
@@ -194,7 +194,7 @@ pub fn run_loop(
     dur: Duration,
     seq: &mut u64,
     mut leader: impl FnMut(u64) -> bool,
-    mut on_state: impl FnMut(&[StateV1; 2]),
+    mut on_state: impl FnMut(&[StateV2; 2]),
 ) {
     let t0 = Instant::now();
     while t0.elapsed() < dur {

@@ -16,7 +16,7 @@ pub use actuators::ActuatorParams;
 pub use presets::Preset;
 pub use sensors::{
     delay_periods, EncoderSensor, ImuSensor, PoseSensor, SensorParams, WrenchSensor,
-    MAX_SENSOR_DELAY,
+    MAX_POSE_LATENCY, MAX_SENSOR_DELAY,
 };
 
 #[derive(Debug, thiserror::Error)]

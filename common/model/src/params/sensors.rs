@@ -11,6 +11,10 @@ use super::{invalid, ConfigError};
 /// Longest sensor latency, control periods (the delay lines are preallocated).
 pub const MAX_SENSOR_DELAY: usize = 64;
 
+/// Longest motion-capture latency, control periods: a controller's estimator fuses a late
+/// pose against the IMU samples it keeps, and keeps this many with room to spare.
+pub const MAX_POSE_LATENCY: usize = 59;
+
 /// Wrist force/torque sensor at each gripper.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -40,16 +44,22 @@ pub struct PoseSensor {
     pub latency_s: f64,
 }
 
-/// Linear velocity (as an estimator gives it) and body rates (gyro).
+/// The vehicle's IMU, sampled every control period: gyro (body rate) and accelerometer
+/// (specific force, body frame), each with a white noise density, a bias random walk and a
+/// turn-on bias drawn per run. With any sensor not ideal the states carry these raw samples
+/// and the controllers estimate their state from them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImuSensor {
-    /// White noise, m/s and rad/s.
-    pub velocity_sigma: f64,
-    pub rate_sigma: f64,
-    /// Largest constant bias per run, m/s and rad/s (uniform in [-b, b] per axis).
-    pub velocity_bias: f64,
-    pub rate_bias: f64,
+    /// White noise densities: gyro rad/s/√Hz, accelerometer m/s²/√Hz.
+    pub gyro_noise: f64,
+    pub accel_noise: f64,
+    /// Bias random walks: gyro rad/s²/√Hz, accelerometer m/s³/√Hz.
+    pub gyro_bias_walk: f64,
+    pub accel_bias_walk: f64,
+    /// Largest turn-on bias per run, rad/s and m/s² (uniform in [-b, b] per axis).
+    pub gyro_bias: f64,
+    pub accel_bias: f64,
 }
 
 /// Joint encoders of the arm.
@@ -100,10 +110,12 @@ impl SensorParams {
                 latency_s: 0.0,
             },
             imu: ImuSensor {
-                velocity_sigma: 0.0,
-                rate_sigma: 0.0,
-                velocity_bias: 0.0,
-                rate_bias: 0.0,
+                gyro_noise: 0.0,
+                accel_noise: 0.0,
+                gyro_bias_walk: 0.0,
+                accel_bias_walk: 0.0,
+                gyro_bias: 0.0,
+                accel_bias: 0.0,
             },
             encoder: EncoderSensor {
                 resolution: 0.0,
@@ -114,7 +126,7 @@ impl SensorParams {
     }
 
     /// A small 6-axis F/T sensor sampled at the control rate, motion capture at 240 Hz with
-    /// 4 ms latency, a MEMS gyro and an estimator's velocity, 14-bit joint encoders.
+    /// 4 ms latency, a MEMS IMU with PX4 SITL's noise figures, 14-bit joint encoders.
     pub fn realistic() -> SensorParams {
         SensorParams {
             seed: 0,
@@ -132,11 +144,14 @@ impl SensorParams {
                 rate_hz: 240.0,
                 latency_s: 0.004,
             },
+            // PX4 SITL's IMU noise model.
             imu: ImuSensor {
-                velocity_sigma: 0.01,
-                rate_sigma: 0.003,
-                velocity_bias: 0.005,
-                rate_bias: 0.002,
+                gyro_noise: 1.87e-4,
+                accel_noise: 1.86e-3,
+                gyro_bias_walk: 3.9e-5,
+                accel_bias_walk: 6e-3,
+                gyro_bias: 0.002,
+                accel_bias: 0.02,
             },
             encoder: EncoderSensor {
                 resolution: std::f64::consts::TAU / 16384.0,
@@ -182,10 +197,12 @@ impl SensorParams {
             ("sensors.pose.attitude_sigma_deg", p.attitude_sigma_deg),
             ("sensors.pose.rate_hz", p.rate_hz),
             ("sensors.pose.latency_s", p.latency_s),
-            ("sensors.imu.velocity_sigma", i.velocity_sigma),
-            ("sensors.imu.rate_sigma", i.rate_sigma),
-            ("sensors.imu.velocity_bias", i.velocity_bias),
-            ("sensors.imu.rate_bias", i.rate_bias),
+            ("sensors.imu.gyro_noise", i.gyro_noise),
+            ("sensors.imu.accel_noise", i.accel_noise),
+            ("sensors.imu.gyro_bias_walk", i.gyro_bias_walk),
+            ("sensors.imu.accel_bias_walk", i.accel_bias_walk),
+            ("sensors.imu.gyro_bias", i.gyro_bias),
+            ("sensors.imu.accel_bias", i.accel_bias),
             ("sensors.encoder.resolution", e.resolution),
             ("sensors.encoder.angle_sigma", e.angle_sigma),
             ("sensors.encoder.rate_sigma", e.rate_sigma),
@@ -213,17 +230,15 @@ impl SensorParams {
                 ),
             ));
         }
-        for (field, s) in [
-            ("sensors.wrench.delay_s", w.delay_s),
-            ("sensors.pose.latency_s", p.latency_s),
+        for (field, s, most) in [
+            ("sensors.wrench.delay_s", w.delay_s, MAX_SENSOR_DELAY),
+            ("sensors.pose.latency_s", p.latency_s, MAX_POSE_LATENCY),
         ] {
             let periods = delay_periods(s, control_hz);
-            if periods > MAX_SENSOR_DELAY {
+            if periods > most {
                 return Err(invalid(
                     field,
-                    format!(
-                        "{s} s is {periods} control periods; at most {MAX_SENSOR_DELAY} supported"
-                    ),
+                    format!("{s} s is {periods} control periods; at most {most} supported"),
                 ));
             }
         }

@@ -1,0 +1,159 @@
+//! What a controller flies on: the state message itself when it is the truth or the
+//! vehicle's own estimate, else (raw samples, `state_source::SENSORS`) the estimator's output
+//! from the IMU every period and each new motion-capture pose at the time it was measured.
+//! The wrench passes as it came: the follower tares and low-passes it itself (eq. 21).
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use uam_estimator::{Estimator, EstimatorConfig, ImuSample, MocapSample};
+use uam_model::params::Params;
+use uam_msg::{state_source, StateV2};
+
+/// The estimator's noise model for a run: the plant's sensor figures (a vehicle's
+/// controller knows its IMU's and its motion capture's data sheets). A noise-free figure is
+/// given a small floor: the filter needs a positive covariance.
+pub fn estimator_config(p: &Params) -> EstimatorConfig {
+    let s = &p.sensors;
+    let d = EstimatorConfig::default();
+    let period = p.control_period_s();
+    EstimatorConfig {
+        period_s: period,
+        gyro_noise: s.imu.gyro_noise.max(1e-6),
+        accel_noise: s.imu.accel_noise.max(1e-5),
+        gyro_bias_walk: s.imu.gyro_bias_walk.max(1e-7),
+        accel_bias_walk: s.imu.accel_bias_walk.max(1e-6),
+        mocap_position_sigma: s.pose.position_sigma.max(1e-5),
+        mocap_attitude_sigma_deg: s.pose.attitude_sigma_deg.max(1e-3),
+        // A new pose is first seen `latency_s` after it was measured; two periods of margin,
+        // within the IMU history (the sensor validation keeps the latency inside it).
+        max_latency_s: (s.pose.latency_s + 2.0 * period)
+            .max(d.max_latency_s)
+            .min(61.0 * period),
+        // Unused (the follower filters its wrench itself); kept below the Nyquist rate.
+        wrench: uam_estimator::WrenchConfig {
+            cutoff_hz: d.wrench.cutoff_hz.min(0.25 / period),
+            ..d.wrench
+        },
+        ..d
+    }
+}
+
+/// One vehicle's estimation stage (absent when the states are not raw samples).
+#[derive(Debug, Clone)]
+pub struct Estimation {
+    est: Box<Estimator>,
+    last_pose_seq: u64,
+    /// Samples the estimator refused (counted; the state is left as it was).
+    pub rejected: u64,
+}
+
+impl Estimation {
+    /// The stage for a run of `p`, or `None` when its states carry no raw samples.
+    pub fn for_run(p: &Params) -> Result<Option<Estimation>, uam_estimator::ConfigError> {
+        if p.sensors.is_ideal() {
+            return Ok(None);
+        }
+        Ok(Some(Estimation {
+            est: Box::new(Estimator::new(&estimator_config(p))?),
+            last_pose_seq: 0,
+            rejected: 0,
+        }))
+    }
+
+    /// The state to control from: `raw` unless it carries raw samples, then the estimate
+    /// after this period's IMU sample and (if new) pose. Allocates nothing.
+    pub fn state(&mut self, raw: &StateV2) -> StateV2 {
+        if raw.source != state_source::SENSORS {
+            return *raw;
+        }
+        let imu = ImuSample {
+            t_ns: raw.sim_time_ns,
+            gyro: Vector3::from(raw.omega),
+            accel: Vector3::from(raw.accel),
+        };
+        if self.est.predict(&imu).is_err() {
+            self.rejected += 1;
+        }
+        if raw.pose_seq != self.last_pose_seq {
+            self.last_pose_seq = raw.pose_seq;
+            let [w, x, y, z] = raw.quaternion;
+            let pose = MocapSample {
+                t_ns: raw.pose_time_ns,
+                position: Vector3::from(raw.position),
+                attitude: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+            };
+            if self.est.fuse_mocap(&pose).is_err() {
+                self.rejected += 1;
+            }
+        }
+        let e = self.est.estimate();
+        let c = e.attitude.quaternion().coords;
+        StateV2 {
+            position: e.position.into(),
+            quaternion: [c.w, c.x, c.y, c.z],
+            velocity: e.velocity.into(),
+            omega: e.body_rate.into(),
+            source: state_source::VEHICLE_ESTIMATE,
+            pose_time_ns: raw.sim_time_ns,
+            ..*raw
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uam_model::params::{SensorParams, MAX_POSE_LATENCY};
+
+    #[test]
+    fn every_valid_run_gives_a_valid_estimator() {
+        let mut p = Params::paper();
+        p.sensors = SensorParams::realistic();
+        assert!(Estimation::for_run(&p).unwrap().is_some());
+        p.sensors.pose.latency_s = MAX_POSE_LATENCY as f64 * p.control_period_s();
+        p.sensors.imu.gyro_noise = 0.0;
+        p.sensors.pose.position_sigma = 0.0;
+        p.validate().unwrap();
+        estimator_config(&p).validate().unwrap();
+        p.timing.control_hz = 50.0;
+        p.sensors.pose.rate_hz = 0.0;
+        p.sensors.pose.latency_s = 0.0;
+        estimator_config(&p).validate().unwrap();
+        assert!(Estimation::for_run(&Params::paper()).unwrap().is_none());
+    }
+
+    #[test]
+    fn truth_passes_and_raw_samples_are_estimated() {
+        let mut p = Params::paper();
+        p.sensors = SensorParams::realistic();
+        let mut e = Estimation::for_run(&p).unwrap().unwrap();
+        let truth = StateV2 {
+            position: [1.0, 2.0, 3.0],
+            ..StateV2::ZERO
+        };
+        assert_eq!(e.state(&truth), truth);
+        // At rest, level, at (1, 2, 3): the accelerometer reads +g up; the estimate starts
+        // at the first pose and stays there.
+        let mut out = truth;
+        for k in 0..200u64 {
+            let raw = StateV2 {
+                seq: k + 1,
+                sim_time_ns: k * 1_000_000,
+                source: state_source::SENSORS,
+                accel: [0.0, 0.0, uam_model::G],
+                pose_time_ns: k * 1_000_000,
+                pose_seq: k / 4 + 1,
+                ..truth
+            };
+            out = e.state(&raw);
+        }
+        assert_eq!(e.rejected, 0);
+        assert_eq!(out.source, state_source::VEHICLE_ESTIMATE);
+        for k in 0..3 {
+            assert!(
+                (out.position[k] - truth.position[k]).abs() < 1e-6,
+                "{out:?}"
+            );
+            assert!(out.velocity[k].abs() < 1e-6, "{out:?}");
+        }
+    }
+}
