@@ -23,8 +23,27 @@ fn now_ns() -> u64 {
 /// times, and the transforms of the last one.
 struct Seen {
     during_run: usize,
+    /// Wall time from the subscription to the end of the run, s.
+    subscribed_s: f64,
     stamps: Vec<u64>,
     last: Option<FrameTransforms>,
+}
+
+impl Seen {
+    /// What the live view promises: the newest row at its display rate for as long as the
+    /// client was subscribed while the run went. How early the subscription came, and how
+    /// often a loaded machine lets the streaming thread wake, depend on the load, so the count
+    /// is held against that window at a quarter of the rate (quiet: 33 a second), not against
+    /// the run's length.
+    fn assert_streamed(&self) {
+        let want = (self.subscribed_s * uam::viz::live::DISPLAY_HZ * 0.25).floor() as usize;
+        assert!(
+            self.during_run >= 1 && self.during_run >= want,
+            "{} /tf messages in the {:.2} s subscribed while the run went (at least {want})",
+            self.during_run,
+            self.subscribed_s
+        );
+    }
 }
 
 fn watch(args: &[&str], out: &std::path::Path) -> Seen {
@@ -65,14 +84,21 @@ fn watch(args: &[&str], out: &std::path::Path) -> Seen {
     );
     let mut seen = Seen {
         during_run: 0,
+        subscribed_s: 0.0,
         stamps: vec![],
         last: None,
     };
+    let mut subscribed_at: Option<Instant> = None;
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut subscribed = false;
     loop {
         assert!(Instant::now() < deadline, "no end of run within 60 s");
         let running = child.try_wait().unwrap().is_none();
+        if running {
+            if let Some(t) = subscribed_at {
+                seen.subscribed_s = t.elapsed().as_secs_f64();
+            }
+        }
         match ws.read() {
             Ok(Message::Text(t)) => {
                 let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap();
@@ -90,6 +116,7 @@ fn watch(args: &[&str], out: &std::path::Path) -> Seen {
                     });
                     ws.send(Message::Text(sub.to_string().into())).unwrap();
                     subscribed = true;
+                    subscribed_at = Some(Instant::now());
                 }
             }
             Ok(Message::Binary(b)) => {
@@ -133,10 +160,11 @@ fn watch(args: &[&str], out: &std::path::Path) -> Seen {
         "stamps increase"
     );
     eprintln!(
-        "{}: {} /tf messages, {} while the run went",
+        "{}: {} /tf messages, {} in the {:.2} s subscribed while the run went",
         args[0],
         seen.stamps.len(),
-        seen.during_run
+        seen.during_run,
+        seen.subscribed_s
     );
     seen
 }
@@ -148,13 +176,9 @@ fn tmp(name: &str) -> crate::support::Scratch {
 #[test]
 fn a_live_client_receives_tf_while_uam_sim_runs() {
     let d = tmp("sim");
-    // 2 s paced to real time: about 40 rows a second are streamed.
+    // 2 s paced to real time: the newest row at 40 a second while subscribed.
     let seen = watch(&["sim", "--duration", "2", "--pace", "1"], &d);
-    assert!(
-        seen.during_run >= 20,
-        "{} /tf messages during the run",
-        seen.during_run
-    );
+    seen.assert_streamed();
     let tf = seen.last.unwrap();
     assert_eq!(tf.transforms.len(), 9);
     assert!(tf.transforms.iter().any(|t| t.child_frame_id == "beam"));
@@ -190,10 +214,6 @@ fn a_live_client_receives_tf_while_uam_run_runs() {
         ],
         &d,
     );
-    assert!(
-        seen.during_run >= 20,
-        "{} /tf messages during the run",
-        seen.during_run
-    );
+    seen.assert_streamed();
     let _ = std::fs::remove_dir_all(&d);
 }
