@@ -368,7 +368,8 @@ fn ls_lists_parallel_runs_and_cleans_a_killed_one() {
     assert_eq!(find(&after, &ia)["state"], "alive", "{after:?}");
     let cleaned = ls(&["--clean", &ib]);
     assert_eq!(find(&cleaned, &ib)["cleaned"], true, "{cleaned:?}");
-    assert!(ls(&[&ib]).is_empty(), "{ib} still listed after --clean");
+    let left = ls(&[&ib]);
+    assert!(left.is_empty(), "{ib} still listed after --clean: {left:?}");
     let shm_left: Vec<String> = std::fs::read_dir("/dev/shm")
         .unwrap()
         .flatten()

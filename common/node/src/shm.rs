@@ -59,6 +59,13 @@ pub(crate) fn instance_file(rest: &str) -> bool {
         && matches!(rest.as_bytes()[40], b'_' | b'.')
 }
 
+/// Whether `rest`, a file name in iceoryx2's `nodes` directory after an instance's prefix, is
+/// one of that instance's node monitors: `<node id digits>.node_monitor`.
+pub(crate) fn node_monitor_file(rest: &str) -> bool {
+    rest.strip_suffix(".node_monitor")
+        .is_some_and(|id| !id.is_empty() && id.bytes().all(|b| b.is_ascii_digit()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -74,5 +81,14 @@ mod tests {
         assert!(!instance_file(&format!("bc_{hash}.dynamic")));
         assert!(!instance_file(&hash[..39]));
         assert!(!instance_file(&format!("{hash}x")));
+    }
+
+    #[test]
+    fn node_monitors_are_told_from_a_longer_instances() {
+        assert!(node_monitor_file("3961410964.node_monitor"));
+        // Instance `a` must not take `a_b`'s monitor (`uam_a_b_<id>.node_monitor`).
+        assert!(!node_monitor_file("b_3961410964.node_monitor"));
+        assert!(!node_monitor_file(".node_monitor"));
+        assert!(!node_monitor_file("3961410964"));
     }
 }

@@ -13,7 +13,7 @@ use iceoryx2::prelude::*;
 use uam_msg::Role;
 
 pub use crate::ports::{pubsub, Rx, Tx};
-use crate::shm::{instance_file, owner_only};
+use crate::shm::{instance_file, node_monitor_file, owner_only};
 
 /// The iceoryx2 service flavour of every process: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
@@ -283,10 +283,17 @@ pub fn release_instance(instance: &str) -> Result<Released, IpcError> {
     // No node of the instance is alive, so every file under its prefix is stale: the node
     // counter, and any service that iceoryx2's dead-node cleanup left whole (seen after a
     // `kill -9` of a whole run: a stats service's static and dynamic configs, no port in them).
+    // So is a node monitor that no listing reports: a process killed while it created its
+    // node leaves `nodes/uam_<instance>_<id>.node_monitor` without the node's other files.
     let prefix = format!("uam_{instance}_");
     let services = crate::root::user_root().join("services");
+    let nodes = crate::root::user_root().join("nodes");
     let mut removed = 0;
-    for dir in [std::path::Path::new("/dev/shm"), services.as_path()] {
+    for dir in [
+        std::path::Path::new("/dev/shm"),
+        services.as_path(),
+        nodes.as_path(),
+    ] {
         let Ok(rd) = std::fs::read_dir(dir) else {
             continue;
         };
@@ -295,7 +302,7 @@ pub fn release_instance(instance: &str) -> Result<Released, IpcError> {
             let ours = name
                 .to_str()
                 .and_then(|n| n.strip_prefix(&prefix))
-                .is_some_and(instance_file);
+                .is_some_and(|rest| instance_file(rest) || node_monitor_file(rest));
             if ours && std::fs::remove_file(entry.path()).is_ok() {
                 removed += 1;
             }
