@@ -4,22 +4,16 @@
 //! for every child, so a panic would show one). Each test has its own `--instance` and `--out`.
 
 use crate::support;
+use support::uam_exe;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-const UAM: &str = env!("CARGO_BIN_EXE_uam");
 // A workspace member of its own (tests/impostor), so `cargo install --path .` never ships it;
-// `cargo test --workspace` builds it next to `uam`.
+// `uam_exe` builds it next to `uam`.
 fn impostor() -> std::path::PathBuf {
-    let p = std::path::Path::new(UAM).with_file_name("uam-impostor");
-    assert!(
-        p.exists(),
-        "{} missing: build the workspace (cargo test --release --workspace)",
-        p.display()
-    );
-    p
+    Path::new(uam_exe()).with_file_name("uam-impostor")
 }
 
 fn out_dir(name: &str) -> support::Scratch {
@@ -31,7 +25,7 @@ fn instance(name: &str) -> String {
 }
 
 fn uam(args: &[&str]) -> Output {
-    Command::new(UAM)
+    Command::new(uam_exe())
         .args(args)
         .env("RUST_BACKTRACE", "1")
         .stdin(Stdio::null())
@@ -316,7 +310,7 @@ fn unwritable_output_folder_is_named() {
 /// --workspace` (as .ci/run does) puts them there; if one is missing, a short `uam run` builds
 /// them (the launcher does that itself).
 fn sibling(name: &str) -> PathBuf {
-    let bin = Path::new(UAM).parent().unwrap().join(name);
+    let bin = Path::new(uam_exe()).parent().unwrap().join(name);
     if !bin.is_file() {
         let out = out_dir("build-siblings");
         let inst = instance("build");
@@ -420,7 +414,7 @@ fn a_newer_binary_cannot_join_a_running_plant() {
     let _rt = support::realtime_alone();
     let inst = instance("vm_plant");
     let out = out_dir("vm_plant");
-    let run = Command::new(UAM)
+    let run = Command::new(uam_exe())
         .args(["run", "--mode", "realtime", "--duration", "3", "--no-rt"])
         .args(["--instance", &inst, "--out", out.to_str().unwrap()])
         .env("RUST_BACKTRACE", "1")

@@ -9,7 +9,7 @@ use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use support::{check, instance, json, out_dir, UAM};
+use support::{check, instance, json, out_dir, uam_exe};
 
 /// `bridge/examples/loopback.toml` with its ports moved to a block of this test's own.
 fn moved_config(base: u16) -> String {
@@ -30,7 +30,7 @@ fn fake(
     std::process::Child,
     std::io::Lines<std::io::BufReader<std::process::ChildStdout>>,
 ) {
-    let bin = Path::new(UAM).parent().unwrap();
+    let bin = Path::new(uam_exe()).parent().unwrap();
     let mut f = Command::new(bin.join("uam-fake-autopilot"))
         .args(["--bridge-config", cfg.to_str().unwrap(), "--duration", "60"])
         .stdout(Stdio::piped())
@@ -96,7 +96,7 @@ fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
             "3",
         ];
         args.extend_from_slice(extra);
-        let child = Command::new(UAM)
+        let child = Command::new(uam_exe())
             .args(&args)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

@@ -7,9 +7,8 @@ use crate::support;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use support::{check, instance, json, out_dir, uam, UAM};
+use support::{check, instance, json, out_dir, uam, uam_exe};
 
-const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// The iceoryx2 version of the workspace (Cargo.toml); the Python bindings must match it.
 const ICEORYX2: &str = "0.10.0";
 
@@ -280,27 +279,9 @@ fn python_follower_flies_study1_in_lockstep_and_four_seconds_in_realtime() {
     assert!(stdout.contains("follower compute"), "{stdout}");
 }
 
-/// `my-follower` next to `uam` (the same profile), built there if missing.
+/// `my-follower` next to `uam` (the same profile; `uam_exe` builds it).
 fn my_follower() -> PathBuf {
-    let dir = Path::new(UAM).parent().unwrap().to_path_buf();
-    let bin = dir.join("my-follower");
-    if !bin.is_file() {
-        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        let mut c = Command::new(cargo);
-        c.args(["build", "-p", "my-follower", "--manifest-path"])
-            .arg(Path::new(ROOT).join("Cargo.toml"));
-        if dir.file_name().is_some_and(|n| n == "release") {
-            c.arg("--release");
-        }
-        if let Some(t) = dir.parent() {
-            c.env("CARGO_TARGET_DIR", t);
-        }
-        assert!(
-            c.status().expect("cargo runs").success(),
-            "building my-follower"
-        );
-    }
-    bin
+    Path::new(uam_exe()).with_file_name("my-follower")
 }
 
 #[test]
@@ -367,7 +348,7 @@ fn study_runs_its_comparisons_on_a_trajectory() {
 
 #[test]
 fn a_leader_binary_in_the_leader_slot_flies_and_in_the_follower_slot_refuses() {
-    let dir = Path::new(UAM).parent().unwrap();
+    let dir = Path::new(uam_exe()).parent().unwrap();
     let leader = dir.join("uam-leader");
     let (a, o) = run(
         "lbin",

@@ -19,7 +19,7 @@ fn now_ns() -> u64 {
 fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
     let d = crate::support::out_dir("fox-mcap");
     let before = now_ns();
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+    let status = std::process::Command::new(crate::support::uam_exe())
         .args(["sim", "--no-plot", "--out"])
         .arg(&d)
         .stdout(std::process::Stdio::null())

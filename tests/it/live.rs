@@ -48,7 +48,7 @@ impl Seen {
 
 fn watch(args: &[&str], out: &std::path::Path) -> Seen {
     let before = now_ns();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_uam"))
+    let mut child = Command::new(crate::support::uam_exe())
         .args(args)
         .args(["--live", "127.0.0.1:0", "--no-plot", "--out"])
         .arg(out)

@@ -10,7 +10,7 @@ use support::*;
 
 /// The directory cargo built the process binaries into (beside `uam`).
 fn built_dir() -> PathBuf {
-    Path::new(UAM).parent().unwrap().to_path_buf()
+    Path::new(uam_exe()).parent().unwrap().to_path_buf()
 }
 
 /// An installed uam: the launcher alone in one directory, its processes in another that is
@@ -23,7 +23,7 @@ fn installed_uam_finds_its_processes_on_path() {
     for d in [&bin, &lone, &cwd] {
         std::fs::create_dir_all(d).unwrap();
     }
-    std::fs::copy(UAM, lone.join("uam")).unwrap();
+    std::fs::copy(uam_exe(), lone.join("uam")).unwrap();
     let path = format!("{}:/usr/bin:/bin", bin.display());
     let run = |path: &str| {
         Command::new(lone.join("uam"))

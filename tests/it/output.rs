@@ -5,13 +5,13 @@
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 
-use crate::support::{json, out_dir, uam, UAM};
+use crate::support::{json, out_dir, uam, uam_exe};
 
 #[test]
 fn a_closed_stdout_ends_the_printing_and_the_run_writes_all_its_files() {
     let out = out_dir("pipe");
     let dir = out.join("run");
-    let mut child = Command::new(UAM)
+    let mut child = Command::new(uam_exe())
         .args(["sim", "--duration", "2", "--out", dir.to_str().unwrap()])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -81,7 +81,7 @@ fn a_short_run_reports_only_the_steps_it_flew() {
 fn runs_get_folders_of_their_own_and_a_given_folder_is_not_written_over() {
     let cwd = out_dir("folders");
     let sim = |extra: &[&str]| {
-        Command::new(UAM)
+        Command::new(uam_exe())
             .args(["sim", "--duration", "0.05", "--no-plot"])
             .args(extra)
             .current_dir(&*cwd)

@@ -5,11 +5,11 @@
 use std::process::Command;
 
 use crate::support;
-use support::{check, out_dir, UAM};
+use support::{check, out_dir, uam_exe};
 
 /// `uam model modes` with its own cache folder: the line that names the chosen step.
 fn step_line(cache: &std::path::Path, preset: &str) -> String {
-    let o = Command::new(UAM)
+    let o = Command::new(uam_exe())
         .args(["model", "modes", "--preset", preset])
         .env("UAM_CACHE_DIR", cache)
         .output()
@@ -48,7 +48,7 @@ fn the_search_is_kept_read_back_and_redone_when_damaged() {
 #[test]
 fn the_launcher_hands_the_processes_the_resolved_step() {
     let out = out_dir("step-launch");
-    let o = Command::new(UAM)
+    let o = Command::new(uam_exe())
         .args([
             "run",
             "--scenario",

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use support::{check, instance, json, out_dir, pid_of, rows, uam, UAM};
+use support::{check, instance, json, out_dir, pid_of, rows, uam, uam_exe};
 
 fn is_root() -> bool {
     // SAFETY: geteuid(2) cannot fail.
@@ -48,7 +48,7 @@ fn start(name: &str, k: u32, extra: &[&str]) -> (support::Scratch, String, std::
         &n,
     ];
     args.extend_from_slice(extra);
-    let child = Command::new(UAM)
+    let child = Command::new(uam_exe())
         .args(&args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())

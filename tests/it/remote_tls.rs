@@ -10,13 +10,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use support::{check, instance, json, out_dir, pid_of, UAM};
+use support::{check, instance, json, out_dir, pid_of, uam_exe};
 use uam_msg::{CommandV1, Role};
 use uam_node::{node, service_name, Topic, Tx};
 
 /// Beside `uam` (the launcher builds it there for the run).
 fn gateway() -> PathBuf {
-    Path::new(UAM).with_file_name("uam-gateway")
+    Path::new(uam_exe()).with_file_name("uam-gateway")
 }
 
 fn openssl(dir: &Path, args: &[&str]) {
@@ -333,7 +333,7 @@ fn start_tls_run(
     plant_cfg: &Path,
     remote_cfg: &Path,
 ) -> std::process::Child {
-    Command::new(UAM)
+    Command::new(uam_exe())
         .args(["run", "--no-plot", "--instance", inst, "--out"])
         .arg(out)
         .args([

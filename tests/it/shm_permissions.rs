@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::support::{self, UAM};
+use crate::support::{self, uam_exe};
 
 fn out_dir(name: &str) -> support::Scratch {
     support::out_dir(&format!("perm-{name}"))
@@ -66,7 +66,7 @@ fn check_run(name: &str, extra: &[&str]) {
     let _rt = support::realtime_alone();
     let inst = format!("m{}_{name}", std::process::id());
     let out = out_dir(name);
-    let child = Command::new(UAM)
+    let child = Command::new(uam_exe())
         .args(["run", "--mode", "realtime", "--duration", "3"])
         .args(["--instance", &inst, "--out", out.to_str().unwrap()])
         .args(extra)
@@ -163,7 +163,7 @@ fn node_counter_is_removed_once_no_node_of_the_instance_is_alive() {
     let inst = format!("permgm{}", std::process::id());
     let out = out_dir("gm");
     let run = |inst: &str| {
-        Command::new(UAM)
+        Command::new(uam_exe())
             .args(["run", "--no-plot", "--duration", "0.2", "--instance", inst])
             .arg("--force")
             .arg("--out")

@@ -5,7 +5,7 @@
 //! byte; a merge missing a shard is refused naming it. Where the daemons
 //! cannot run (not root, packages missing) the test prints SKIPPED and returns.
 
-use crate::support::{check, json, out_dir, uam, UAM};
+use crate::support::{check, json, out_dir, uam, uam_exe};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -222,7 +222,7 @@ fn slurm_sweep_arrays_complete_and_merge_into_the_unsharded_sweep() {
     };
     let uncertainty = Path::new(ROOT).join("examples/uncertainty/realistic.toml");
     let u = uncertainty.to_str().unwrap();
-    let bin = Path::new(UAM).parent().unwrap().to_str().unwrap();
+    let bin = Path::new(uam_exe()).parent().unwrap().to_str().unwrap();
     let on_path = format!("{bin}:/usr/bin:/bin");
     let t0 = Instant::now();
     let copy_to = dir.join("c-copied");
@@ -230,7 +230,7 @@ fn slurm_sweep_arrays_complete_and_merge_into_the_unsharded_sweep() {
     // it; --array=1-7:2 with its shards copied to another folder.
     let jobs: Vec<(&str, String, &str)> = [
         ("--array=1-4", on_path.as_str(), "", "a", ""),
-        ("--array=0-3", "/usr/bin:/bin", UAM, "b", ""),
+        ("--array=0-3", "/usr/bin:/bin", uam_exe(), "b", ""),
         (
             "--array=1-7:2",
             on_path.as_str(),

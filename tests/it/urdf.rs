@@ -102,7 +102,7 @@ fn parse(xml: &str) -> (BTreeMap<String, Link>, Vec<Joint>) {
 }
 
 fn urdf(args: &[&str]) -> String {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+    let out = std::process::Command::new(crate::support::uam_exe())
         .args(["model", "--urdf"])
         .args(args)
         .output()
@@ -199,7 +199,7 @@ fn the_urdf_has_the_models_masses_inertias_and_joints() {
 
 #[test]
 fn urdf_flags_are_checked() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+    let out = std::process::Command::new(crate::support::uam_exe())
         .args(["model", "--urdf", "--role", "pilot"])
         .output()
         .unwrap();

@@ -316,7 +316,7 @@ fn a_diverged_run_with_a_nan_tail_still_plots_and_logs() {
 #[test]
 fn a_real_uam_sim_run_leaves_figures_and_a_readable_mcap() {
     let d = tmp("real");
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_uam"))
+    let status = std::process::Command::new(crate::support::uam_exe())
         .args(["sim", "--scenario", "step", "--duration", "0.5", "--out"])
         .arg(&*d)
         .stdout(std::process::Stdio::null())

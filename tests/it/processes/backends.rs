@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use super::run;
-use crate::support::{self, check, json, out_dir, uam, UAM};
+use crate::support::{self, check, json, out_dir, uam, uam_exe};
 
 /// Reads a CSV into (header, rows of numbers; empty fields as NaN).
 fn table(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
@@ -107,7 +107,7 @@ fn unchanged_controllers_fly_the_mavlink_bridge_against_a_fake_autopilot() {
     let _rt = support::realtime_alone();
     let work = out_dir("mavlink-cfg");
     let cfg = bridge_config(&work);
-    let bin = Path::new(UAM).parent().unwrap();
+    let bin = Path::new(uam_exe()).parent().unwrap();
     let mut fake = Command::new(bin.join("uam-fake-autopilot"))
         .args(["--bridge-config", cfg.to_str().unwrap(), "--duration", "60"])
         .stdout(std::process::Stdio::piped())

@@ -2,14 +2,14 @@
 
 use std::process::Command;
 
-use crate::support::{self, check, instance, json, out_dir, pid_of, uam, UAM};
+use crate::support::{self, check, instance, json, out_dir, pid_of, uam, uam_exe};
 
 fn start(name: &str, extra: &[&str]) -> (support::Scratch, String, std::process::Child) {
     let out = out_dir(name);
     let inst = instance(name);
     let mut args = vec!["run", "--instance", &inst, "--out", out.to_str().unwrap()];
     args.extend_from_slice(extra);
-    let child = Command::new(UAM)
+    let child = Command::new(uam_exe())
         .args(&args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())

@@ -6,7 +6,61 @@
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 
-pub const UAM: &str = env!("CARGO_BIN_EXE_uam");
+/// The `uam` under test, with the process binaries it starts built beside it first.
+///
+/// `cargo test` builds a package's own binaries for its integration tests, not those of other
+/// workspace members: the plant, leader and follower processes, the test-only `uam-impostor`
+/// and the example `my-follower`. Built once per test process, in the profile and target
+/// directory of this `uam`, they are never missing on a fresh clone nor older than their
+/// source (a no-op build when they are current).
+pub fn uam_exe() -> &'static str {
+    static BUILT: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    BUILT.get_or_init(build_siblings);
+    env!("CARGO_BIN_EXE_uam")
+}
+
+/// The packages whose binaries the tests start from beside `uam`, besides those `cargo test`
+/// builds (uam, uam-gateway, uam-bridge-mavlink).
+const SIBLINGS: [&str; 5] = [
+    "uam-plant-process",
+    "uam-leader",
+    "uam-follower",
+    "uam-impostor",
+    "my-follower",
+];
+
+fn build_siblings() {
+    let dir = Path::new(env!("CARGO_BIN_EXE_uam")).parent().unwrap();
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut c = Command::new(cargo);
+    c.arg("build")
+        .arg("--manifest-path")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml"));
+    match dir.file_name().and_then(|n| n.to_str()) {
+        Some("debug") => {}
+        Some("release") => {
+            c.arg("--release");
+        }
+        Some(p) => {
+            c.args(["--profile", p]);
+        }
+        None => {}
+    }
+    // With `uam` in the build, the binaries get a workspace build's feature set.
+    c.args(["-p", "uam"]);
+    for p in SIBLINGS {
+        c.args(["-p", p]);
+    }
+    if let Some(t) = dir.parent() {
+        c.env("CARGO_TARGET_DIR", t);
+    }
+    let o = c.output().expect("cargo runs");
+    assert!(
+        o.status.success(),
+        "building the process binaries beside uam failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
 
 /// A test's output folder: a fresh, empty folder under the temporary directory, removed when
 /// the test ends, passed or failed (the guard's drop runs while a failing test unwinds).
@@ -51,12 +105,15 @@ pub fn instance(name: &str) -> String {
 }
 
 pub fn uam(args: &[&str]) -> Output {
-    Command::new(UAM).args(args).output().expect("uam runs")
+    Command::new(uam_exe())
+        .args(args)
+        .output()
+        .expect("uam runs")
 }
 
 /// Starts `uam args...` with its output captured.
 pub fn spawn(args: &[&str]) -> Child {
-    Command::new(UAM)
+    Command::new(uam_exe())
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
