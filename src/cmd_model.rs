@@ -97,16 +97,18 @@ fn parse<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
 }
 
 pub fn run(a: ModelArgs) -> Result<ExitCode> {
-    let mut p = Params::load(&a.preset, a.config.as_deref())?;
+    // The presets first, a config file's keys over them, then the flags that set one value.
+    let mut base = Params::preset(&a.preset)?;
+    if let Some(name) = &a.actuators {
+        base.actuators =
+            uam_model::params::ActuatorParams::preset(name).map_err(anyhow::Error::msg)?;
+    }
+    let mut p = Params::load_over(base, a.config.as_deref())?;
     if let Some(o) = a.object {
         p.object.model = o;
     }
     if let Some(b) = a.beta {
         p.control.beta = b;
-    }
-    if let Some(name) = &a.actuators {
-        p.actuators =
-            uam_model::params::ActuatorParams::preset(name).map_err(anyhow::Error::msg)?;
     }
     p.validate()?;
     if a.urdf {

@@ -113,6 +113,10 @@ fn root_and_a_user_run_side_by_side() {
     use std::os::unix::fs::{chown, PermissionsExt};
     use std::os::unix::process::CommandExt;
     let root = out_dir("users");
+    // The user's own iceoryx2 root, which the user's runs create: gone after the test unless
+    // it was there before.
+    let mine = Path::new("/tmp").join(format!("uam-{uid}"));
+    let _made = (!mine.exists()).then(|| support::Scratch::adopt(mine.clone()));
     // Binaries and folders the user can reach (the build tree may not be).
     let bin = root.join("bin");
     std::fs::create_dir_all(&bin).unwrap();
@@ -156,7 +160,6 @@ fn root_and_a_user_run_side_by_side() {
     let (a, b) = (start("root2", false), start("user2", true));
     finish(a, "root's run beside the user's");
     finish(b, "the user's run beside root's");
-    let mine = Path::new("/tmp").join(format!("uam-{uid}"));
     let m = std::fs::metadata(&mine).expect("the user's own iceoryx2 root");
     use std::os::unix::fs::MetadataExt;
     assert_eq!(

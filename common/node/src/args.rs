@@ -218,21 +218,23 @@ impl ScenarioArgs {
 
     /// The resolved, validated parameters.
     pub fn params(&self) -> anyhow::Result<Params> {
-        let mut p = Params::load(&self.preset, self.config.as_deref())?;
+        // The presets first, a config file's keys over them, then the flags that set one value.
+        let mut base = Params::preset(&self.preset)?;
+        if let Some(s) = &self.sensors {
+            base.sensors = SensorParams::preset(s).map_err(anyhow::Error::msg)?;
+        }
+        if let Some(a) = &self.actuators {
+            base.actuators = ActuatorParams::preset(a).map_err(anyhow::Error::msg)?;
+        }
+        let mut p = Params::load_over(base, self.config.as_deref())?;
         if let Some(o) = self.object {
             p.object.model = o;
         }
         if let Some(b) = self.beta {
             p.control.beta = b;
         }
-        if let Some(s) = &self.sensors {
-            p.sensors = SensorParams::preset(s).map_err(anyhow::Error::msg)?;
-        }
         if let Some(seed) = self.seed {
             p.sensors.seed = seed;
-        }
-        if let Some(a) = &self.actuators {
-            p.actuators = ActuatorParams::preset(a).map_err(anyhow::Error::msg)?;
         }
         if let Some(d) = self.flight.duration {
             anyhow::ensure!(
@@ -334,4 +336,37 @@ pub struct LoopArgs {
     /// answers late, not never, and a lockstep run must stay bit-identical through it.
     #[arg(long, default_value_t = 1_000)]
     pub answer_timeout_ms: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A config's keys override the presets the flags pick; the flags that set one value
+    /// override the config.
+    #[test]
+    fn a_config_refines_the_sensor_and_actuator_presets() {
+        let path = std::env::temp_dir().join(format!("uam-args-{}.toml", std::process::id()));
+        let text = "[sensors.imu]\ngyro_noise = 0.0\n[actuators]\ntime_constant_up_s = 0.02\n\
+                    [sensors]\nseed = 5\n";
+        std::fs::write(&path, text).unwrap();
+        let mut a = ScenarioArgs::study1();
+        a.config = Some(path.clone());
+        a.sensors = Some("realistic".into());
+        a.actuators = Some("realistic".into());
+        let p = a.params();
+        a.seed = Some(9);
+        let seeded = a.params();
+        let _ = std::fs::remove_file(&path);
+        let p = p.unwrap();
+        let realistic = SensorParams::realistic();
+        assert_eq!(p.sensors.imu.gyro_noise, 0.0);
+        assert_eq!(p.sensors.imu.accel_noise, realistic.imu.accel_noise);
+        assert_eq!(p.sensors.pose, realistic.pose);
+        assert_eq!(p.sensors.seed, 5);
+        assert_eq!(p.actuators.time_constant_up_s, 0.02);
+        let act = ActuatorParams::realistic();
+        assert_eq!(p.actuators.time_constant_down_s, act.time_constant_down_s);
+        assert_eq!(seeded.unwrap().sensors.seed, 9);
+    }
 }

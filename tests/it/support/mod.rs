@@ -91,6 +91,13 @@ impl Drop for Scratch {
     }
 }
 
+impl Scratch {
+    /// `dir`, removed with everything in it when the guard drops (a folder a test's runs make).
+    pub fn adopt(dir: PathBuf) -> Scratch {
+        Scratch(dir)
+    }
+}
+
 /// A fresh output folder for test `name` of this test process.
 pub fn out_dir(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("uam-test-{name}-{}", std::process::id()));

@@ -332,7 +332,12 @@ impl Params {
 
     /// A preset with a TOML file's values laid over it, validated.
     pub fn load(preset: &str, file: Option<&Path>) -> Result<Params, ConfigError> {
-        let base = Params::preset(preset)?;
+        Params::load_over(Params::preset(preset)?, file)
+    }
+
+    /// `base` with a TOML file's values laid over it, validated: a file's keys override the
+    /// presets a run starts from (`--sensors realistic` and a file's `[sensors.imu]` noise).
+    pub fn load_over(base: Params, file: Option<&Path>) -> Result<Params, ConfigError> {
         let Some(path) = file else {
             base.validate()?;
             return Ok(base);
