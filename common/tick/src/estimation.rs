@@ -1,9 +1,11 @@
 //! What a controller flies on: the state message itself when it is the truth or the
 //! vehicle's own estimate, else (raw samples, `state_source::SENSORS`) the estimator's output
-//! from the IMU every period and each new motion-capture pose at the time it was measured.
+//! from the IMU every period and each new motion-capture pose at the time it was measured,
+//! its body rates low-passed as a flight controller filters its gyro (`control.gyro_lpf_hz`).
 //! The wrench passes as it came: the follower tares and low-passes it itself (eq. 21).
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use uam_control::filter::Butterworth;
 use uam_estimator::{Estimator, EstimatorConfig, ImuSample, MocapSample};
 use uam_model::params::Params;
 use uam_msg::{state_source, StateV2};
@@ -41,6 +43,8 @@ pub fn estimator_config(p: &Params) -> EstimatorConfig {
 #[derive(Debug, Clone)]
 pub struct Estimation {
     est: Box<Estimator>,
+    /// The gyro low-pass the attitude loops read their body rates through.
+    rate: Option<Butterworth<3>>,
     last_pose_seq: u64,
     /// Samples the estimator refused (counted; the state is left as it was).
     pub rejected: u64,
@@ -54,6 +58,8 @@ impl Estimation {
         }
         Ok(Some(Estimation {
             est: Box::new(Estimator::new(&estimator_config(p))?),
+            // None when the cut-off is 0 (validated below the Nyquist rate otherwise).
+            rate: Butterworth::new(p.control.gyro_lpf_hz, p.control_period_s()),
             last_pose_seq: 0,
             rejected: 0,
         }))
@@ -87,11 +93,16 @@ impl Estimation {
         }
         let e = self.est.estimate();
         let c = e.attitude.quaternion().coords;
+        let w: [f64; 3] = e.body_rate.into();
+        let w = match &mut self.rate {
+            Some(f) => f.update(&w),
+            None => w,
+        };
         StateV2 {
             position: e.position.into(),
             quaternion: [c.w, c.x, c.y, c.z],
             velocity: e.velocity.into(),
-            omega: e.body_rate.into(),
+            omega: w,
             source: state_source::VEHICLE_ESTIMATE,
             pose_time_ns: raw.sim_time_ns,
             ..*raw
@@ -155,5 +166,36 @@ mod tests {
             );
             assert!(out.velocity[k].abs() < 1e-6, "{out:?}");
         }
+    }
+
+    /// `control.gyro_lpf_hz` low-passes the rates the loops read: a gyro alternating at the
+    /// Nyquist rate reaches them whole without it and barely with it.
+    #[test]
+    fn the_gyro_low_pass_keeps_the_rates_and_drops_the_noise() {
+        let swing = |cutoff: f64| {
+            let mut p = Params::paper();
+            p.sensors = SensorParams::realistic();
+            p.control.gyro_lpf_hz = cutoff;
+            let mut e = Estimation::for_run(&p).unwrap().unwrap();
+            let mut last = [0.0; 2];
+            for k in 0..400u64 {
+                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                let raw = StateV2 {
+                    seq: k + 1,
+                    sim_time_ns: k * 1_000_000,
+                    source: state_source::SENSORS,
+                    accel: [0.0, 0.0, uam_model::G],
+                    omega: [0.2 + 0.01 * sign, 0.0, 0.0],
+                    pose_time_ns: k * 1_000_000,
+                    pose_seq: k / 4 + 1,
+                    ..StateV2::ZERO
+                };
+                last[(k % 2) as usize] = e.state(&raw).omega[0];
+            }
+            (last[0] - last[1]).abs()
+        };
+        let (raw, filtered) = (swing(0.0), swing(40.0));
+        assert!((raw - 0.02).abs() < 1e-3, "unfiltered swing {raw}");
+        assert!(filtered < 0.002 * raw, "filtered swing {filtered} of {raw}");
     }
 }

@@ -248,6 +248,7 @@ fn previous_law(p: &mut Params) {
         leader_reaction_wrench: true,
         leader_wrench_filter: false,
         leader_force_lpf_hz: 20.0,
+        gyro_lpf_hz: 40.0,
         beta: 1.0,
         follower_pitch_torque_gain: 6.0,
         follower_lpf_hz: 10.0,

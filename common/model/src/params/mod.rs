@@ -265,6 +265,11 @@ pub struct ControlParams {
     pub leader_wrench_filter: bool,
     /// Low-pass cut-off for the leader's measured gripper z force in its thrust, Hz.
     pub leader_force_lpf_hz: f64,
+    /// Second-order low-pass on the body rates a gyro gives the attitude loops, Hz (0: none),
+    /// as a flight controller filters its gyro (PX4's IMU_GYRO_CUTOFF, 40 Hz by default).
+    /// Used only when the rates come from an IMU (sensors not ideal).
+    #[serde(default = "default_gyro_lpf_hz")]
+    pub gyro_lpf_hz: f64,
     /// Follower admittance, eq. (21): beta (m/s per N), the pitch-torque gain (N per N m),
     /// wrench low-pass (Hz) and the yaw-rate clip (rad/s).
     pub beta: f64,
@@ -319,6 +324,10 @@ pub struct Params {
     /// How the rotors follow their commanded speeds (default: at once).
     #[serde(default)]
     pub actuators: ActuatorParams,
+}
+
+fn default_gyro_lpf_hz() -> f64 {
+    0.0
 }
 
 impl Params {
@@ -459,6 +468,11 @@ mod tests {
         assert!(e.to_string().contains("uav.mass"), "{e}");
         let e = Params::overlay(Params::paper(), "[object]\nmass = -1.0\n", "t").unwrap_err();
         assert_eq!(e.to_string(), "object.mass: -1 must be positive");
+        for bad in ["-1.0", "500.0"] {
+            let text = format!("[control]\ngyro_lpf_hz = {bad}\n");
+            let e = Params::overlay(Params::paper(), &text, "t").unwrap_err();
+            assert!(e.to_string().starts_with("control.gyro_lpf_hz: "), "{e}");
+        }
     }
 
     #[test]

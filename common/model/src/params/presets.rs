@@ -109,6 +109,7 @@ impl Params {
                 leader_reaction_wrench: true,
                 leader_wrench_filter: false,
                 leader_force_lpf_hz: 20.0,
+                gyro_lpf_hz: 0.0,
                 beta: 1.0,
                 follower_pitch_torque_gain: 1.75,
                 follower_lpf_hz: 28.0,

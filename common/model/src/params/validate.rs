@@ -174,6 +174,17 @@ impl Params {
                 format!("{} must be 1 or 2", c.follower_lpf_order),
             ));
         }
+        non_negative("control.gyro_lpf_hz", c.gyro_lpf_hz)?;
+        if c.gyro_lpf_hz >= 0.5 * self.timing.control_hz {
+            return Err(invalid(
+                "control.gyro_lpf_hz",
+                format!(
+                    "{} Hz must be below the Nyquist rate {} Hz of the control loop",
+                    c.gyro_lpf_hz,
+                    0.5 * self.timing.control_hz
+                ),
+            ));
+        }
         if c.follower_lpf_hz >= 0.5 * self.timing.control_hz {
             return Err(invalid(
                 "control.follower_lpf_hz",
