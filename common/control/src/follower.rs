@@ -7,7 +7,6 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
-use super::tare::Tare;
 use super::{
     arm_reference, computed_torque, wrench_generalised, Actuation, Controller, Measured,
     WrenchFilter,
@@ -24,9 +23,8 @@ pub struct Follower {
     inertia: Matrix3<f64>,
     dt: f64,
     wrench: WrenchFilter<6>,
-    /// What the sensor reads while the pair hovers at its start (the mean of the first
-    /// samples); the admittance waits for it.
-    tare: Tare,
+    /// Tare taken at the first state: what the sensor reads while the pair hovers.
+    tare: Option<[f64; 6]>,
     p_ref: Vector3<f64>,
     /// Body torque the tared wrench puts on the UAV through the arm (its load share's moment).
     tare_torque: Vector3<f64>,
@@ -54,7 +52,7 @@ impl Follower {
             inertia: Matrix3::from_diagonal(&Vector3::from(p.uav.inertia)),
             dt,
             wrench: WrenchFilter::new(c.follower_lpf_order, c.follower_lpf_hz, dt),
-            tare: Tare::new(&p.sensors.wrench, dt),
+            tare: None,
             p_ref: Vector3::zeros(),
             tare_torque: Vector3::zeros(),
             tare_joints: [0.0; uam_msg::MAX_JOINTS],
@@ -68,37 +66,28 @@ impl Follower {
     }
 }
 
-impl Follower {
-    /// The load share of `tare` fed forward: its moment on the body and its joint torques.
-    fn tare_load(&mut self, m: &Measured, tare: &[f64; 6]) {
-        uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
-        let g = wrench_generalised(
-            &self.model,
-            &mut self.data,
-            &Vector3::new(tare[0], tare[1], tare[2]),
-            &Vector3::new(tare[3], tare[4], tare[5]),
-        );
-        self.tare_torque = Vector3::new(g[3], g[4], g[5]);
-        for k in 0..self.model.n {
-            self.tare_joints[k] = g[6 + k];
-        }
-    }
-}
-
 impl Controller for Follower {
     fn step(&mut self, m: &Measured) -> Actuation {
         let mut cmd = Actuation::ZERO;
+        let c = &self.p.control;
         let raw = m.wrench;
-        if !self.tare.started() {
+        if self.tare.is_none() {
             self.p_ref = m.position;
             self.yaw_ref = m.yaw;
+            self.tare = Some(raw);
+            uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
+            let g = wrench_generalised(
+                &self.model,
+                &mut self.data,
+                &Vector3::new(raw[0], raw[1], raw[2]),
+                &Vector3::new(raw[3], raw[4], raw[5]),
+            );
+            self.tare_torque = Vector3::new(g[3], g[4], g[5]);
+            for k in 0..self.model.n {
+                self.tare_joints[k] = g[6 + k];
+            }
         }
-        let taring = self.tare.add(&raw);
-        let tare = self.tare.mean();
-        if taring {
-            self.tare_load(m, &tare);
-        }
-        let c = &self.p.control;
+        let tare = self.tare.unwrap_or(raw);
         let w = self.wrench.update(&raw);
         // Tared wrench, turned into the follower's heading frame (x forward, y left, z up).
         let heading = UnitQuaternion::from_euler_angles(0.0, 0.0, m.yaw);
@@ -106,14 +95,10 @@ impl Controller for Follower {
         let dm = heading.inverse() * Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
         // eq. (21), the rows a quadrotor can follow; along x the beam's drag shows as pitch
         // torque at the gripper, not as force.
-        // Until the tare is complete the follower holds its start (no admittance).
-        let on = if self.tare.done() { 1.0 } else { 0.0 };
         let v_adm = heading
-            * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta)
-            * on;
+            * (Vector3::new(df.x + c.follower_pitch_torque_gain * dm.y, df.y, df.z) * c.beta);
         let yaw_adm = (c.beta * c.follower_yaw_admittance_gain * dm.z)
-            .clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate)
-            * on;
+            .clamp(-c.follower_max_yaw_rate, c.follower_max_yaw_rate);
         // The admittance as a virtual mass-damper, M v' + v / beta = F, i.e. tau v' + v =
         // beta F with tau = M beta, discretised exactly over the period (M = 0 or beta = 0:
         // the printed law, v = beta F).

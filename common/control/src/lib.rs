@@ -15,7 +15,6 @@ pub mod leader;
 pub mod lee;
 pub mod reference;
 pub mod scenario;
-pub mod tare;
 pub mod waypoints;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
