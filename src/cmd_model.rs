@@ -30,8 +30,8 @@ pub struct ModelArgs {
     /// Follower admittance gain beta of eq. (21), m/s per N.
     #[arg(long, global = true)]
     pub beta: Option<f64>,
-    /// Rotors: ideal (at once) | realistic (first-order lag; docs/MODEL.md). Replaces the
-    /// `[actuators]` section of --config.
+    /// Rotors: ideal (at once) | realistic (first-order lag; docs/MODEL.md). The preset a
+    /// `[actuators]` section of --config refines.
     #[arg(long, global = true, value_parser = ["ideal", "realistic"])]
     pub actuators: Option<String>,
     /// Leader law for --closed-loop: model | baseline.

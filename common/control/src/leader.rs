@@ -28,6 +28,9 @@ pub struct Leader {
     baseline: Baseline,
     /// Joint torques of the wrench measured at the first state (the arm's load share).
     tare_joints: Option<[f64; MAX_JOINTS]>,
+    /// The position loop's integral term, m/s^2 (`pos_ki`).
+    integral: Vector3<f64>,
+    dt: f64,
 }
 
 impl Leader {
@@ -44,6 +47,8 @@ impl Leader {
             wrench: WrenchFilter::new(2, p.control.leader_force_lpf_hz, dt),
             baseline: Baseline::new(p),
             tare_joints: None,
+            integral: Vector3::zeros(),
+            dt,
         }
     }
 
@@ -51,13 +56,15 @@ impl Leader {
     /// loop, RNE reaction compensation on the joint axis, load share in thrust, computed-torque
     /// arm with the measured gripper wrench term.
     fn model_law(&mut self, m: &Measured, cmd: &mut Actuation) {
-        let c = &self.p.control;
         let r = self.scenario.reference(m.t);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
+        self.integrate(&e);
+        let c = &self.p.control;
         let acc = r.acceleration
             - Vector3::from(c.pos_kp).component_mul(&e)
-            - Vector3::from(c.pos_kd).component_mul(&ed);
+            - Vector3::from(c.pos_kd).component_mul(&ed)
+            - self.integral;
         let (roll_d, pitch_d) = tilt_reference(&acc, r.yaw, c.max_tilt);
         let ib = self.p.uav.inertia;
         let la = self.p.uav.arm_length;
@@ -141,6 +148,21 @@ impl Leader {
     }
 }
 
+impl Leader {
+    /// The integral term after this period's error: each axis integrates while within
+    /// `pos_i_zone` of its reference (a step's transient winds nothing up), held within
+    /// `pos_i_max`.
+    fn integrate(&mut self, e: &Vector3<f64>) {
+        let c = &self.p.control;
+        for k in 0..3 {
+            if e[k].abs() < c.pos_i_zone {
+                self.integral[k] = (self.integral[k] + c.pos_ki[k] * e[k] * self.dt)
+                    .clamp(-c.pos_i_max, c.pos_i_max);
+            }
+        }
+    }
+}
+
 impl Controller for Leader {
     fn step(&mut self, m: &Measured) -> Actuation {
         let mut cmd = Actuation::ZERO;
@@ -165,14 +187,24 @@ impl super::Internal for Leader {
         } else {
             vec!["leader force-z filter".into()]
         };
-        names
+        let mut v: Vec<_> = names
             .into_iter()
             .map(|name| super::InternalState {
                 name,
                 scale: 1.0,
                 named: false,
             })
-            .collect()
+            .collect();
+        for (k, a) in ["x", "y", "z"].iter().enumerate() {
+            if self.p.control.pos_ki[k] > 0.0 {
+                v.push(super::InternalState {
+                    name: format!("leader position integral {a}"),
+                    scale: 1.0,
+                    named: true,
+                });
+            }
+        }
+        v
     }
     fn internal(&self, out: &mut Vec<f64>) {
         if self.p.control.leader_wrench_filter {
@@ -180,12 +212,26 @@ impl super::Internal for Leader {
         } else {
             out.push(self.force_z.y[0]);
         }
+        for k in 0..3 {
+            if self.p.control.pos_ki[k] > 0.0 {
+                out.push(self.integral[k]);
+            }
+        }
     }
     fn set_internal(&mut self, x: &[f64]) {
-        if self.p.control.leader_wrench_filter {
+        let n = if self.p.control.leader_wrench_filter {
             self.wrench.set_states(&x[..12]);
+            12
         } else {
             self.force_z.y[0] = x[0];
+            1
+        };
+        let mut i = n;
+        for k in 0..3 {
+            if self.p.control.pos_ki[k] > 0.0 {
+                self.integral[k] = x[i];
+                i += 1;
+            }
         }
     }
 }

@@ -173,14 +173,15 @@ pub struct ScenarioArgs {
     pub config: Option<PathBuf>,
     /// What the state and wrench messages carry: ideal (the true values) | realistic (wrist
     /// F/T noise and bias, motion capture at 240 Hz with latency, IMU noise and bias, joint
-    /// encoders; docs/MODEL.md). Replaces the `[sensors]` section of --config.
+    /// encoders; docs/MODEL.md). The preset a `[sensors]` section of --config refines.
     #[arg(long, value_parser = parse_sensors)]
     pub sensors: Option<String>,
     /// Seed of the plant's sensor noise (sensors.seed).
     #[arg(long)]
     pub seed: Option<u64>,
     /// How the rotors follow their commands: ideal (at once) | realistic (first-order lag,
-    /// 12.5 ms up / 25 ms down; docs/MODEL.md). Replaces the `[actuators]` section of --config.
+    /// 12.5 ms up / 25 ms down; docs/MODEL.md). The preset an `[actuators]` section of --config
+    /// refines.
     #[arg(long, value_parser = parse_actuators)]
     pub actuators: Option<String>,
     /// Control rate of plant and controllers, Hz (overrides timing.control_hz; the physics

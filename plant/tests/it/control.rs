@@ -232,6 +232,9 @@ fn previous_law(p: &mut Params) {
     p.control = uam_model::params::ControlParams {
         pos_kp: [4.0; 3],
         pos_kd: [4.0; 3],
+        pos_ki: [0.0; 3],
+        pos_i_zone: 0.05,
+        pos_i_max: 0.5,
         tilt_kp: 100.0,
         tilt_kd: 18.0,
         yaw_kp: 6.0,
@@ -339,4 +342,48 @@ fn a_falling_pair_is_reported_diverged() {
     assert!(s.diverged, "a falling pair reported as {s:?}");
     let t = s.diverged_at_s.unwrap();
     assert!(t > 0.0 && t < 3.0, "lost at {t} s");
+}
+
+/// The leader's position error at the end of `dir`'s trajectory, m (largest axis).
+fn final_leader_error(dir: &std::path::Path) -> f64 {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let last: Vec<f64> = text
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect();
+    let col = |n: &str| last[head.iter().position(|h| *h == n).unwrap()];
+    ["x", "y", "z"]
+        .iter()
+        .map(|a| (col(&format!("l_{a}")) - col(&format!("l_{a}r"))).abs())
+        .fold(0.0, f64::max)
+}
+
+/// A gripper F/T sensor's bias (0.2 N per axis, nothing else) enters the leader's thrust and
+/// reaction compensation as a force that is not there: the printed PD holds the hover
+/// centimetres off its reference; the position integral (`pos_ki`) brings it back.
+#[test]
+fn the_position_integral_holds_a_hover_against_a_wrench_bias() {
+    let mut p = Params::paper();
+    p.sensors.wrench.force_bias = 0.2;
+    p.sensors.seed = 4;
+    let mut s = spec(ScenarioKind::Hover, LeaderLaw::Model);
+    s.duration_s = Some(20.0);
+    let error = |p: &Params| {
+        let dir = tempfile::tempdir().unwrap();
+        let sum = run(p, &s, Some(dir.path())).unwrap();
+        assert!(!sum.diverged);
+        final_leader_error(dir.path())
+    };
+    let pd = error(&p);
+    p.control.pos_ki = [0.5; 3];
+    p.control.pos_i_zone = 0.5;
+    p.control.pos_i_max = 1.0;
+    let pid = error(&p);
+    assert!(pd > 0.02, "the bias moved the PD leader only {pd} m");
+    assert!(pid < 0.002, "with the integral the leader ends {pid} m off");
 }

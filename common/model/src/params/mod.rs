@@ -229,6 +229,16 @@ pub struct ControlParams {
     /// Outer position loop: kp, kd per axis (x, y, z).
     pub pos_kp: [f64; 3],
     pub pos_kd: [f64; 3],
+    /// Its integral gain per axis (1/s^3; 0: the printed PD), integrating only while the
+    /// axis is within `pos_i_zone` m of its reference, its acceleration held within
+    /// `pos_i_max` m/s^2: what holds a hover against a constant force the law does not
+    /// model (an F/T sensor's bias in the thrust it feeds).
+    #[serde(default)]
+    pub pos_ki: [f64; 3],
+    #[serde(default = "default_pos_i_zone")]
+    pub pos_i_zone: f64,
+    #[serde(default = "default_pos_i_max")]
+    pub pos_i_max: f64,
     /// Feedback-linearising attitude loop: roll/pitch kp, kd; yaw kp, kd.
     pub tilt_kp: f64,
     pub tilt_kd: f64,
@@ -324,6 +334,14 @@ pub struct Params {
     /// How the rotors follow their commanded speeds (default: at once).
     #[serde(default)]
     pub actuators: ActuatorParams,
+}
+
+fn default_pos_i_zone() -> f64 {
+    0.05
+}
+
+fn default_pos_i_max() -> f64 {
+    0.5
 }
 
 fn default_gyro_lpf_hz() -> f64 {

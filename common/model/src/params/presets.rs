@@ -93,6 +93,9 @@ impl Params {
                 // object models, and Study I's formation RMS <= 0.015 m.
                 pos_kp: [2.0; 3],
                 pos_kd: [4.0; 3],
+                pos_ki: [0.0; 3],
+                pos_i_zone: 0.05,
+                pos_i_max: 0.5,
                 tilt_kp: 50.0,
                 tilt_kd: 42.0,
                 yaw_kp: 3.3,

@@ -139,6 +139,7 @@ impl Params {
         for (f, v) in [
             ("control.pos_kp", &c.pos_kp[..]),
             ("control.pos_kd", &c.pos_kd[..]),
+            ("control.pos_ki", &c.pos_ki[..]),
             ("control.lee_kx", &c.lee_kx[..]),
             ("control.lee_kv", &c.lee_kv[..]),
             ("control.lee_kr", &c.lee_kr[..]),
@@ -175,6 +176,8 @@ impl Params {
             ));
         }
         non_negative("control.gyro_lpf_hz", c.gyro_lpf_hz)?;
+        non_negative("control.pos_i_zone", c.pos_i_zone)?;
+        non_negative("control.pos_i_max", c.pos_i_max)?;
         if c.gyro_lpf_hz >= 0.5 * self.timing.control_hz {
             return Err(invalid(
                 "control.gyro_lpf_hz",
