@@ -44,7 +44,7 @@ pub fn urdf(p: &Params, role: &str) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "<?xml version=\"1.0\"?>\n<!-- uam model --urdf --role {role}: the UAM of the model's \
+        "<?xml version=\"1.0\"?>\n<!-- The {role} UAM of the model's \
          parameters (body at its centre of mass; the arm's joints have no angle limit in the \
          model, so they are continuous; effort and velocity limits are the message \
          contract's screening bounds). -->\n<robot name=\"uam_{role}\">"

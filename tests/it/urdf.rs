@@ -115,7 +115,42 @@ fn urdf(args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// Well-formed as XML 1.0 says, which lenient readers do not check: no `--` inside a comment;
+/// and Python's xml.etree parses it (when there is a python3; CI installs one).
+fn well_formed(xml: &str) {
+    for c in xml.split("<!--").skip(1) {
+        let body = c.split("-->").next().unwrap();
+        assert!(
+            !body.contains("--") && !body.ends_with('-'),
+            "a comment holds `--`: {body}"
+        );
+    }
+    use std::io::Write;
+    let py = "import sys, xml.etree.ElementTree as E; E.fromstring(sys.stdin.read())";
+    let Ok(mut child) = std::process::Command::new("python3")
+        .args(["-c", py])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+    else {
+        return;
+    };
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(xml.as_bytes())
+        .unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(
+        o.status.success(),
+        "xml.etree refuses the URDF: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 fn check(xml: &str, p: &Params, role: &str) {
+    well_formed(xml);
     let m = UamModel::new(p);
     let (links, joints) = parse(xml);
     // Body, n links and the gripper; n revolute joints and the fixed gripper joint.
