@@ -178,26 +178,12 @@ impl Params {
         non_negative("control.gyro_lpf_hz", c.gyro_lpf_hz)?;
         non_negative("control.pos_i_zone", c.pos_i_zone)?;
         non_negative("control.pos_i_max", c.pos_i_max)?;
-        if c.gyro_lpf_hz >= 0.5 * self.timing.control_hz {
-            return Err(invalid(
-                "control.gyro_lpf_hz",
-                format!(
-                    "{} Hz must be below the Nyquist rate {} Hz of the control loop",
-                    c.gyro_lpf_hz,
-                    0.5 * self.timing.control_hz
-                ),
-            ));
-        }
-        if c.follower_lpf_hz >= 0.5 * self.timing.control_hz {
-            return Err(invalid(
-                "control.follower_lpf_hz",
-                format!(
-                    "{} Hz must be below the Nyquist rate {} Hz of the control loop",
-                    c.follower_lpf_hz,
-                    0.5 * self.timing.control_hz
-                ),
-            ));
-        }
+        below_nyquist("control.gyro_lpf_hz", c.gyro_lpf_hz, self.timing.control_hz)?;
+        below_nyquist(
+            "control.follower_lpf_hz",
+            c.follower_lpf_hz,
+            self.timing.control_hz,
+        )?;
         positive("control.follower_max_yaw_rate", c.follower_max_yaw_rate)?;
         non_negative("control.follower_virtual_mass", c.follower_virtual_mass)?;
         non_negative(
@@ -218,6 +204,20 @@ fn finite(field: &str, v: &[f64]) -> Result<(), ConfigError> {
     } else {
         Err(invalid(field, "must be finite"))
     }
+}
+
+/// A filter's cut-off `hz` below the Nyquist rate of a loop at `control_hz`.
+fn below_nyquist(field: &str, hz: f64, control_hz: f64) -> Result<(), ConfigError> {
+    if hz < 0.5 * control_hz {
+        return Ok(());
+    }
+    Err(invalid(
+        field,
+        format!(
+            "{hz} Hz must be below the Nyquist rate {} Hz of the control loop",
+            0.5 * control_hz
+        ),
+    ))
 }
 
 fn positive(field: &str, x: f64) -> Result<(), ConfigError> {
