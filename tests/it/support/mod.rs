@@ -190,21 +190,27 @@ pub fn shm_files(prefix: &str) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// `bridge/examples/loopback.toml` with its ports moved to a block starting at `base`.
 /// A block of `span` UDP ports on 127.0.0.1 that are free now, from a start of this test
-/// binary's own (its pid) upwards, below the ephemeral range: a port some other process holds
+/// binary's own (its pid) upwards, never the same block twice in one test process (tests run
+/// in parallel threads), below the ephemeral range: a port some other process holds
 /// would make a fake autopilot or a bridge fail to bind.
 pub fn free_udp_block(span: u16) -> u16 {
-    let first = 20_000 + (std::process::id() % 100) as u16 * 100;
+    // Tests run in parallel threads: each call takes blocks no other call of this process
+    // takes (a block free now is free for every thread until one binds it).
+    static TAKEN: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
+    assert!(span <= 100, "a block is 100 ports");
+    let first = (std::process::id() % 100) as u16;
     let free = |base: u16| {
         (base..base + span).all(|p| std::net::UdpSocket::bind(("127.0.0.1", p)).is_ok())
     };
-    (0..100u16)
-        .map(|k| 20_000 + (first - 20_000 + k * 100) % 10_000)
+    std::iter::repeat_with(|| TAKEN.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+        .take_while(|&k| k < 100)
+        .map(|k| 20_000 + (first + k) % 100 * 100)
         .find(|&b| free(b))
         .expect("no free block of UDP ports in 20000-29999")
 }
 
+/// `bridge/examples/loopback.toml` with its ports moved to a block starting at `base`.
 pub fn loopback_config_on(base: u16) -> String {
     let text = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
