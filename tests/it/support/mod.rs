@@ -216,8 +216,7 @@ pub fn loopback_config_on(base: u16) -> String {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge/examples/loopback.toml"),
     )
     .unwrap();
-    let mut out = text.clone();
-    for (old, off) in [
+    let ports = [
         ("24540", 0),
         ("24541", 1),
         ("24600", 10),
@@ -226,8 +225,15 @@ pub fn loopback_config_on(base: u16) -> String {
         ("24610", 20),
         ("24611", 21),
         ("24612", 22),
-    ] {
-        out = out.replace(old, &(base + off).to_string());
+    ];
+    // Through placeholders: a new port may be one of the old numbers (base 24600 makes
+    // 24540 into 24600), which a later replacement would move again.
+    let mut out = text.clone();
+    for (old, off) in ports {
+        out = out.replace(old, &format!("<port{off}>"));
+    }
+    for (_, off) in ports {
+        out = out.replace(&format!("<port{off}>"), &(base + off).to_string());
     }
     assert_ne!(out, text);
     out
