@@ -185,7 +185,7 @@ fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
             "--mode",
             "realtime",
             "--duration",
-            "8",
+            "12",
             "--remote",
             "follower",
         ],
@@ -206,6 +206,8 @@ fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
     ip("down");
     std::thread::sleep(Duration::from_millis(500).saturating_sub(t.elapsed()));
     ip("up");
+    // Under load `ip` itself can take long: the outage is what was measured.
+    let outage_ms = t.elapsed().as_millis() as usize;
     let o = child.wait_with_output().unwrap();
     check(&o, "uam run --remote follower with the link down for 0.5 s");
     let s = json(&out.join("summary.json"));
@@ -215,20 +217,29 @@ fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
     );
     // Recovery: the follower's commands came back and the run ended out of failsafe.
     let fs = column(&out, "f_failsafe");
-    assert_eq!(*fs.last().unwrap(), 0.0, "still in failsafe at the end");
     let first = fs.iter().position(|f| *f != 0.0).unwrap();
+    let periods = fs.iter().filter(|f| **f != 0.0).count();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        *fs.last().unwrap(),
+        0.0,
+        "still in failsafe at the end: from period {first}, {periods} periods in it; \
+         stderr:\n{err}"
+    );
     let back = fs[first..].iter().position(|f| *f == 0.0).unwrap();
-    // TCP's retransmission backoff decides when the first frame gets through again (up to
-    // ~1.6 s after an outage this short): the bound is what the loop promises, with margin.
+    // TCP's retransmission backoff decides when the first frame gets through again: its
+    // retries double from 0.2 s, so the first after an outage of D s comes within 2 D of the
+    // link going down (up to ~1.6 s after one of 0.5 s); the bound is what the loop
+    // promises, with margin.
     assert!(
-        back < 4000,
-        "no recovery within 4 s of the failsafe ({back} periods)"
+        back < 2 * outage_ms + 2000,
+        "no recovery within 2 s of twice the outage ({outage_ms} ms): {back} periods"
     );
     // Nothing lost in the logs: one row per period, less what the logger counted dropped.
     let dropped = json(&out.join("processes.json"))["processes"][0]["counters"]["rows_dropped"]
         .as_u64()
         .unwrap();
-    assert_eq!(rows(&out).len() as u64 + dropped, 8000, "rows missing");
+    assert_eq!(rows(&out).len() as u64 + dropped, 12_000, "rows missing");
     assert_eq!(dropped, 0, "rows dropped");
     assert!(!netns_left(&inst), "namespace uam-{inst} left behind");
 }
