@@ -30,7 +30,6 @@ pub struct Leader {
     tare_joints: Option<[f64; MAX_JOINTS]>,
     /// The position loop's integral term, m/s^2 (`pos_ki`).
     integral: Vector3<f64>,
-    dt: f64,
 }
 
 impl Leader {
@@ -48,7 +47,20 @@ impl Leader {
             baseline: Baseline::new(p),
             tare_joints: None,
             integral: Vector3::zeros(),
-            dt,
+        }
+    }
+
+    /// The integral term after this period's error: each axis integrates while within
+    /// `pos_i_zone` of its reference (a step's transient winds nothing up), held within
+    /// `pos_i_max`.
+    fn integrate(&mut self, e: &Vector3<f64>) {
+        let c = &self.p.control;
+        for k in 0..3 {
+            if e[k].abs() < c.pos_i_zone {
+                self.integral[k] = (self.integral[k]
+                    + c.pos_ki[k] * e[k] * self.p.control_period_s())
+                .clamp(-c.pos_i_max, c.pos_i_max);
+            }
         }
     }
 
@@ -145,21 +157,6 @@ impl Leader {
         }
         cmd.ref_position = [r.position.x, r.position.y, r.position.z];
         cmd.ref_yaw = r.yaw;
-    }
-}
-
-impl Leader {
-    /// The integral term after this period's error: each axis integrates while within
-    /// `pos_i_zone` of its reference (a step's transient winds nothing up), held within
-    /// `pos_i_max`.
-    fn integrate(&mut self, e: &Vector3<f64>) {
-        let c = &self.p.control;
-        for k in 0..3 {
-            if e[k].abs() < c.pos_i_zone {
-                self.integral[k] = (self.integral[k] + c.pos_ki[k] * e[k] * self.dt)
-                    .clamp(-c.pos_i_max, c.pos_i_max);
-            }
-        }
     }
 }
 
