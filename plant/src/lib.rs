@@ -1,7 +1,7 @@
 //! The plant: the simulated pair as a system with typed ports ([`plant`]), built at a physics
 //! step the calibration stage chose ([`step`], [`step_choice`]); one period of the loop
 //! ([`stepper`]); what a tick records ([`record`]) and the metrics read ([`facts`]); the
-//! trajectory schema ([`trajectory`]); the in-process pipeline of `uam sim` ([`pipeline`],
+//! trajectory schema ([`trajectory`]); the estimator's error ([`witness`]); the in-process pipeline of `uam sim` ([`pipeline`],
 //! [`open_loop`]). The `uam-plant` process (package `uam-plant-process`, beside this
 //! one) serves the same plant over the transport.
 
@@ -27,3 +27,4 @@ mod step_cache;
 pub mod step_choice;
 pub mod stepper;
 pub mod trajectory;
+pub mod witness;

@@ -8,7 +8,7 @@ use std::path::Path;
 use crate::plant::Plant;
 use crate::step_choice::StepChoice;
 use crate::stepper::{Commands, Stepper};
-use crate::trajectory::{write_header, Row};
+use crate::trajectory::{write_header, Layout, Row};
 use uam_model::mixer::Mixer;
 use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV2, MAX_JOINTS};
@@ -170,7 +170,7 @@ pub fn run(
     std::fs::create_dir_all(out)?;
     let path = out.join("trajectory.csv");
     let mut w = BufWriter::new(File::create(&path)?);
-    write_header(&mut w, p.n_joints(), !p.actuators.is_ideal())?;
+    write_header(&mut w, p.n_joints(), Layout::of(p))?;
     for _ in 0..stepper.plant.ticks_for(duration_s) {
         let (rec, stepped) = stepper.tick();
         stepped.map_err(|e| e.to_string())?;

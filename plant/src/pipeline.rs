@@ -12,7 +12,7 @@ use crate::plant::Plant;
 use crate::record::{Metrics, RunSummary, TickRecord};
 use crate::step_choice::StepChoice;
 use crate::stepper::{Controllers, Stepper};
-use crate::trajectory::{spawn_logger, RowBatch, BATCH_ROWS};
+use crate::trajectory::{spawn_logger, Layout, RowBatch, BATCH_ROWS};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 
@@ -76,7 +76,7 @@ pub fn run_with(
     let mut metrics = Metrics::new(&plant.facts(), scenario);
     let mut stepper = Stepper::new(plant, Controllers::new(p, scenario, spec.law));
     let mut log = out
-        .map(|dir| RunLog::start(dir, p.n_joints(), !p.actuators.is_ideal()))
+        .map(|dir| RunLog::start(dir, p.n_joints(), Layout::of(p)))
         .transpose()?;
     let mut diverged = None;
     for k in 0..stepper.plant.ticks_for(scenario.duration_s) {
@@ -123,10 +123,10 @@ struct RunLog<'a> {
 }
 
 impl<'a> RunLog<'a> {
-    fn start(dir: &'a Path, n_joints: usize, lag: bool) -> Result<RunLog<'a>, SimError> {
+    fn start(dir: &'a Path, n_joints: usize, layout: Layout) -> Result<RunLog<'a>, SimError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
-        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, lag, rx);
+        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, layout, rx);
         Ok(RunLog {
             dir,
             tx,

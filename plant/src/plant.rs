@@ -17,6 +17,7 @@ use crate::record::{euler, TickRecord};
 use crate::rotors::Rotors;
 use crate::sensors::Sensors;
 use crate::step_choice::StepChoice;
+use crate::witness::{EstimateError, Witness};
 
 /// What running a plant can fail on: a physics step the model cannot take (the calibration
 /// stage refuses it) or an integration that diverged.
@@ -71,6 +72,10 @@ pub struct Plant {
     pub sensors: Sensors,
     /// The rotors' speed states (`[actuators]`); `None`: ideal, the mixer's speeds at once.
     pub rotors: Option<Rotors>,
+    /// The controllers' estimator run on the published samples (`None`: they carry the truth).
+    witness: Option<Witness>,
+    /// Its error at the current tick.
+    estimate_error: Option<[EstimateError; 2]>,
 }
 
 /// Whether two states are equal, element by element (as `==`, on the flat slices: nalgebra's
@@ -135,6 +140,8 @@ impl Plant {
             sensed: None,
             sensors: Sensors::new(&params.sensors, params.timing.control_hz, n),
             rotors: Rotors::new(params, [mixed[0].rotor_speed, mixed[1].rotor_speed]),
+            witness: Witness::for_run(params),
+            estimate_error: None,
             model,
             data,
             x,
@@ -404,7 +411,11 @@ impl Plant {
         self.sense();
         self.states = [self.state(Role::Leader), self.state(Role::Follower)];
         self.specific_force();
-        self.sensors.measure(self.tick, &self.states)
+        let published = self.sensors.measure(self.tick, &self.states);
+        if let Some(w) = self.witness.as_mut() {
+            self.estimate_error = Some(w.observe(&published, &self.states));
+        }
+        published
     }
 
     /// The true specific force of each UAV, body frame, over the period that ends now (what
@@ -478,6 +489,7 @@ impl Plant {
             commands: self.last_command,
             rotor_speed: [self.mixed[0].rotor_speed, self.mixed[1].rotor_speed],
             rotor_state: self.rotors.as_ref().map(|r| r.speed),
+            estimate_error: self.estimate_error,
             saturated: [self.mixed[0].saturated(), self.mixed[1].saturated()],
             failsafe: self.failsafe,
             beam_position: [beam.x, beam.y, beam.z],

@@ -30,6 +30,9 @@ pub struct TickRecord {
     /// The rotors' actual speeds at the tick's start, rad/s, when they lag their commands
     /// (`None` with ideal actuators: they are `rotor_speed`).
     pub rotor_state: Option<[[f64; 4]; 2]>,
+    /// The controllers' estimate against the truth (position m, velocity m/s, attitude rad),
+    /// when they fly on an estimate (`None`: the states carry the truth).
+    pub estimate_error: Option<[crate::witness::EstimateError; 2]>,
     /// Whether the mixer limited the applied command.
     pub saturated: [bool; 2],
     /// Whether the plant holds the UAM in failsafe.
@@ -74,6 +77,21 @@ pub struct UamMetrics {
     pub commands_rejected: u64,
     pub commands_missing: u64,
     pub max_tilt_rad: f64,
+}
+
+/// RMS over a run of one UAM's estimate error against the truth.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct EstimateRms {
+    pub position_m: f64,
+    pub velocity_m_s: f64,
+    pub attitude_deg: f64,
+}
+
+/// The estimators' error over a run (present when the controllers fly on an estimate).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct EstimatorSummary {
+    pub leader: EstimateRms,
+    pub follower: EstimateRms,
 }
 
 /// Settling of one leader step: time from the step until the error stays within the band.
@@ -123,6 +141,9 @@ pub struct RunSummary {
     pub yaw_turn_90_s: Option<f64>,
     /// Peak-to-peaks over the last 2 s of each hold segment (see [`crate::residual`]).
     pub residual_oscillation: Vec<crate::residual::HoldOscillation>,
+    /// The controllers' estimate against the truth, when they fly on one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimator_rms: Option<EstimatorSummary>,
     pub wall_s: f64,
     pub realtime_factor: f64,
 }
@@ -148,6 +169,9 @@ pub struct Metrics {
     yaw_90_at: Option<f64>,
     lost_at: Option<f64>,
     residual: crate::residual::Residual,
+    /// Sums of the squared estimate errors (position, velocity, attitude) and their count.
+    est2: [[f64; 3]; 2],
+    est_n: u64,
 }
 
 impl Metrics {
@@ -175,6 +199,8 @@ impl Metrics {
             yaw_90_at: None,
             lost_at: None,
             residual: crate::residual::Residual::new(&scenario),
+            est2: [[0.0; 3]; 2],
+            est_n: 0,
         }
     }
 
@@ -228,6 +254,14 @@ impl Metrics {
             self.yaw_90_at = Some(t - STUDY3_YAW_START_S);
         }
         self.residual.update(t, &ch);
+        if let Some(e) = rec.estimate_error {
+            for i in 0..2 {
+                for k in 0..3 {
+                    self.est2[i][k] += e[i][k] * e[i][k];
+                }
+            }
+            self.est_n += 1;
+        }
         if rec.saturated[0] || rec.saturated[1] {
             self.sat_any += 1;
         }
@@ -315,6 +349,7 @@ impl Metrics {
             leader_settling,
             yaw_turn_90_s: self.yaw_90_at,
             residual_oscillation: self.residual.report(),
+            estimator_rms: self.estimator_rms(),
             wall_s,
             realtime_factor: if wall_s > 0.0 {
                 sim_s / wall_s
@@ -322,6 +357,24 @@ impl Metrics {
                 f64::INFINITY
             },
         }
+    }
+}
+
+impl Metrics {
+    fn estimator_rms(&self) -> Option<EstimatorSummary> {
+        if self.est_n == 0 {
+            return None;
+        }
+        let n = self.est_n as f64;
+        let rms = |i: usize| EstimateRms {
+            position_m: (self.est2[i][0] / n).sqrt(),
+            velocity_m_s: (self.est2[i][1] / n).sqrt(),
+            attitude_deg: (self.est2[i][2] / n).sqrt().to_degrees(),
+        };
+        Some(EstimatorSummary {
+            leader: rms(0),
+            follower: rms(1),
+        })
     }
 }
 
@@ -360,6 +413,27 @@ impl RunSummary {
             self.realtime_factor,
             self.physics_dt_s * 1e6
         ) + &self.residual_line()
+            + &self.estimator_line()
+    }
+
+    /// The estimators' RMS error, one line (empty when the controllers fly on the truth).
+    fn estimator_line(&self) -> String {
+        let Some(e) = &self.estimator_rms else {
+            return String::new();
+        };
+        let f = |r: &EstimateRms| {
+            format!(
+                "pos {:.2} mm, vel {:.2} cm/s, att {:.3} deg",
+                r.position_m * 1e3,
+                r.velocity_m_s * 1e2,
+                r.attitude_deg
+            )
+        };
+        format!(
+            "\n  estimator rms error: leader {}; follower {}",
+            f(&e.leader),
+            f(&e.follower)
+        )
     }
 
     /// The last hold's residual oscillation, one line (empty when the scenario has none).

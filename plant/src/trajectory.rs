@@ -18,7 +18,7 @@ use crate::record::TickRecord;
 use crate::reserve::{is_disk_full, truncate_to_last_line, Reserve};
 
 /// Most columns a row can have (n = MAX_JOINTS).
-pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 4 + 2 * MAX_JOINTS) + 6;
+pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 4 + 3 + 2 * MAX_JOINTS) + 6;
 
 /// The trajectory's column groups: a reader finds its columns by these names, never by
 /// position or by a copy of the strings.
@@ -48,6 +48,9 @@ pub mod col {
     /// Per side, lagging actuators only: rotor speeds `w1..w4`, rad/s ([`rotor_speed`]).
     pub const ROTOR_SPEED: &str = "w";
     pub const FAILSAFE: &str = "failsafe";
+    /// Per side, when the controllers fly on an estimate: its error against the truth,
+    /// position (m), velocity (m/s) and attitude (rad), each a norm.
+    pub const ESTIMATE_ERROR: [&str; 3] = ["est_pos", "est_vel", "est_att"];
     /// The object: beam centre (m), internal force (N), vertical force sum and its expected value.
     pub const BEAM: [&str; 3] = ["beam_x", "beam_y", "beam_z"];
     pub const INTERNAL_FORCE: &str = "internal_force";
@@ -70,15 +73,34 @@ pub mod col {
     }
 }
 
-/// Column names for an arm of `n` joints with ideal actuators (no rotor states).
-pub fn columns(n: usize) -> Vec<String> {
-    columns_for(n, false)
+/// The optional column groups of a run's rows: each is there only when the run has it, so an
+/// ideal run's file keeps the paper's layout.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Layout {
+    /// The rotors lag their commands: their speeds `Pw1..Pw4` follow `Protor1..Protor4`
+    /// (with ideal actuators they are the command).
+    pub rotor_states: bool,
+    /// The controllers fly on an estimate: its error ([`col::ESTIMATE_ERROR`]).
+    pub estimate: bool,
 }
 
-/// Column names for an arm of `n` joints, in row order; `rotor_states`: the rotors lag their
-/// commands and their speeds `Pw1..Pw4` follow `Protor1..Protor4` (with ideal actuators they
-/// are the command, so the columns are left out and the file keeps its layout).
-pub fn columns_for(n: usize, rotor_states: bool) -> Vec<String> {
+impl Layout {
+    /// The layout of a run of `p` (what its plant records).
+    pub fn of(p: &uam_model::params::Params) -> Layout {
+        Layout {
+            rotor_states: !p.actuators.is_ideal(),
+            estimate: !p.sensors.is_ideal(),
+        }
+    }
+}
+
+/// Column names for an arm of `n` joints with ideal actuators and sensors.
+pub fn columns(n: usize) -> Vec<String> {
+    columns_for(n, Layout::default())
+}
+
+/// Column names for an arm of `n` joints, in row order.
+pub fn columns_for(n: usize, layout: Layout) -> Vec<String> {
     let mut c = vec![col::T.to_string()];
     for p in col::SIDES {
         let named = [col::POSITION, col::RPY, col::VELOCITY, col::OMEGA].concat();
@@ -94,8 +116,11 @@ pub fn columns_for(n: usize, rotor_states: bool) -> Vec<String> {
         ]
         .concat();
         c.extend(named.iter().map(|s| col::side(p, s)));
-        if rotor_states {
+        if layout.rotor_states {
             c.extend((1..=4).map(|k| col::rotor_speed(p, k)));
+        }
+        if layout.estimate {
+            c.extend(col::ESTIMATE_ERROR.iter().map(|s| col::side(p, s)));
         }
         c.extend(
             [col::SATURATED, col::FAILSAFE]
@@ -174,6 +199,11 @@ impl Row {
             }
             if let Some(w) = rec.rotor_state {
                 for v in w[i] {
+                    push(v);
+                }
+            }
+            if let Some(e) = rec.estimate_error {
+                for v in e[i] {
                     push(v);
                 }
             }
@@ -269,7 +299,7 @@ impl LoggedRows for RowBatch {
 pub fn spawn_logger<T: LoggedRows>(
     path: PathBuf,
     n_joints: usize,
-    rotor_states: bool,
+    layout: Layout,
     rx: Receiver<T>,
 ) -> JoinHandle<Result<u64, String>> {
     std::thread::spawn(move || {
@@ -278,7 +308,7 @@ pub fn spawn_logger<T: LoggedRows>(
         let written = (|| -> std::io::Result<()> {
             let mut w = BufWriter::new(File::create(&path)?);
             let end = (|| {
-                write_header(&mut w, n_joints, rotor_states)?;
+                write_header(&mut w, n_joints, layout)?;
                 for msg in &rx {
                     for row in msg.rows() {
                         row.write_csv(&mut w)?;
@@ -310,8 +340,8 @@ pub fn spawn_logger<T: LoggedRows>(
     })
 }
 
-pub fn write_header(w: &mut impl Write, n: usize, rotor_states: bool) -> std::io::Result<()> {
-    writeln!(w, "{}", columns_for(n, rotor_states).join(","))
+pub fn write_header(w: &mut impl Write, n: usize, layout: Layout) -> std::io::Result<()> {
+    writeln!(w, "{}", columns_for(n, layout).join(","))
 }
 
 /// One run's `trajectory.csv`, held column by column.

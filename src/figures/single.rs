@@ -1,4 +1,5 @@
-//! The figures of one run (tracking, wrench, object, rotors, joints).
+//! The figures of one run (tracking, wrench, object, rotors, joints, and the estimator's
+//! error when the controllers fly on an estimate).
 
 use std::path::{Path, PathBuf};
 
@@ -90,6 +91,9 @@ pub(super) fn plot_single(run: &Run, out: &Path) -> Result<Vec<PathBuf>> {
     written.push(object(tr, &title, out)?);
     written.push(rotors(tr, &title, out)?);
     written.push(joints(tr, &title, out)?);
+    if tr.has("l_est_pos") {
+        written.push(estimator(tr, &title, out)?);
+    }
     Ok(written)
 }
 
@@ -260,6 +264,37 @@ fn rotors(tr: &Trajectory, title: &str, out: &Path) -> Result<PathBuf> {
         (1200, 900),
         &format!("{title}: rotor speeds"),
         (2, 1),
+        &panels,
+        XL,
+    )
+}
+
+/// The estimate the controllers fly on against the truth (runs on raw sensor samples).
+fn estimator(tr: &Trajectory, title: &str, out: &Path) -> Result<PathBuf> {
+    let t = tr.col("t")?;
+    let mut panels = Vec::new();
+    for (name, unit, scale) in [
+        ("est_pos", "position error (mm)", 1e3),
+        ("est_vel", "velocity error (cm/s)", 1e2),
+        (
+            "est_att",
+            "attitude error (deg)",
+            180.0 / std::f64::consts::PI,
+        ),
+    ] {
+        let mut panel = Panel::new(unit.replace(" (", " of the estimate (").to_string(), unit);
+        for ((p, who), color) in SIDES.iter().zip([BLUE_T, ORANGE_T]) {
+            let v = tr.col(&format!("{p}{name}"))?.iter().map(|x| x * scale);
+            panel = panel.with(Series::solid(*who, t, v.collect(), color));
+        }
+        panels.push(panel);
+    }
+    let path = out.join("estimator.png");
+    figure(
+        &path,
+        (1200, 1100),
+        &format!("{title}: estimator error against the true state"),
+        (3, 1),
         &panels,
         XL,
     )

@@ -15,7 +15,7 @@ use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
 use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
-use uam_plant::trajectory::{spawn_logger, Row, RowBatch, BATCH_ROWS};
+use uam_plant::trajectory::{spawn_logger, Layout, Row, RowBatch, BATCH_ROWS};
 use uam_rt::now_ns;
 
 use uam_node::{Backend, TickOutcome};
@@ -65,13 +65,13 @@ impl SimBackend {
         std::fs::create_dir_all(out).with_context(|| format!("{}", out.display()))?;
         // The logger thread first, so it keeps normal scheduling when the loop goes FIFO.
         let path = out.join("trajectory.csv");
-        let lag = !p.actuators.is_ideal();
+        let layout = Layout::of(p);
         let (rows, batches, logger) = if mode == Mode::Lockstep {
             let (tx, rx) = sync_channel::<RowBatch>((log_queue / BATCH_ROWS).max(1));
-            (None, Some(tx), spawn_logger(path, p.n_joints(), lag, rx))
+            (None, Some(tx), spawn_logger(path, p.n_joints(), layout, rx))
         } else {
             let (tx, rx) = sync_channel::<Row>(log_queue.max(1));
-            (Some(tx), None, spawn_logger(path, p.n_joints(), lag, rx))
+            (Some(tx), None, spawn_logger(path, p.n_joints(), layout, rx))
         };
         Ok(SimBackend {
             plant,

@@ -12,7 +12,7 @@ use uam_model::params::{ActuatorParams, Params};
 use uam_msg::{CommandV1, Role};
 use uam_plant::closed_loop::closed_loop_modes;
 use uam_plant::plant::Plant;
-use uam_plant::trajectory::{columns, columns_for};
+use uam_plant::trajectory::{columns, columns_for, Layout};
 
 /// A command of thrust `thrust` and no torques (every rotor at the same speed).
 fn thrust_command(p: &Plant, role: Role, thrust: f64) -> CommandV1 {
@@ -81,7 +81,7 @@ fn a_speed_step_follows_the_up_and_down_time_constants() {
 fn ideal_actuators_keep_no_state_and_the_old_columns() {
     let p = Params::paper();
     assert!(plant_of(&p).rotors.is_none());
-    assert_eq!(columns_for(2, false), columns(2));
+    assert_eq!(columns_for(2, Layout::default()), columns(2));
     let dir = |name: &str| {
         let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("rotors-{name}"));
         let _ = std::fs::remove_dir_all(&d);
@@ -102,7 +102,10 @@ fn ideal_actuators_keep_no_state_and_the_old_columns() {
         t.lines().next().unwrap().to_string()
     };
     assert_eq!(header(&a), columns(2).join(","));
-    assert_eq!(header(&b), columns_for(2, true).join(","));
+    assert_eq!(
+        header(&b),
+        columns_for(2, Layout::of(&realistic())).join(",")
+    );
     assert!(header(&b).contains("l_w1") && header(&b).contains("f_w4"));
 }
 
