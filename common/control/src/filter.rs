@@ -133,6 +133,46 @@ impl<const N: usize> WrenchFilter<N> {
     }
 }
 
+/// A first-order low-pass on one command channel, off at cut-off 0 (then it passes the
+/// signal and has no state): the yaw torque filter of both laws.
+#[derive(Debug, Clone, Copy)]
+pub struct CommandFilter(Option<LowPass<1>>);
+
+impl CommandFilter {
+    pub fn new(cutoff_hz: f64, dt: f64) -> Self {
+        CommandFilter((cutoff_hz > 0.0).then(|| LowPass::new(cutoff_hz, dt)))
+    }
+
+    pub fn update(&mut self, x: f64) -> f64 {
+        match &mut self.0 {
+            Some(f) => f.update(&[x])[0],
+            None => x,
+        }
+    }
+
+    /// States for the closed-loop linearisation: one when on, none when off.
+    pub fn states(&self, out: &mut Vec<f64>) {
+        if let Some(f) = &self.0 {
+            out.push(f.y[0]);
+        }
+    }
+
+    /// Reads its states from the front of `x`; returns how many it read.
+    pub fn set_states(&mut self, x: &[f64]) -> usize {
+        match &mut self.0 {
+            Some(f) => {
+                f.y[0] = x[0];
+                1
+            }
+            None => 0,
+        }
+    }
+
+    pub fn is_on(&self) -> bool {
+        self.0.is_some()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,6 +213,28 @@ mod tests {
             }
         }
         assert!(peak > 5.0 * gain(200.0));
+    }
+
+    #[test]
+    fn a_command_filter_is_a_first_order_lag_or_nothing() {
+        let mut off = CommandFilter::new(0.0, 1e-3);
+        assert!(!off.is_on());
+        assert_eq!(off.update(2.5), 2.5);
+        let mut out = Vec::new();
+        off.states(&mut out);
+        assert!(out.is_empty() && off.set_states(&[1.0]) == 0);
+        // 1 Hz: a step from 0 to 1 reaches 1 - 1/e after one time constant (159 ms).
+        let mut on = CommandFilter::new(1.0, 1e-3);
+        on.update(0.0);
+        let mut y = 0.0;
+        for _ in 0..159 {
+            y = on.update(1.0);
+        }
+        assert!((y - (1.0 - (-1.0f64).exp())).abs() < 0.01, "{y}");
+        on.states(&mut out);
+        assert_eq!(out, vec![y]);
+        assert_eq!(on.set_states(&[0.25]), 1);
+        assert!((on.update(0.25) - 0.25).abs() < 1e-12);
     }
 
     #[test]

@@ -8,8 +8,8 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
 use super::{
-    arm_reference, computed_torque, wrench_generalised, Actuation, Controller, Measured,
-    WrenchFilter,
+    arm_reference, computed_torque, wrench_generalised, Actuation, CommandFilter, Controller,
+    Measured, WrenchFilter,
 };
 use uam_model::params::Params;
 use uam_model::{UamData, UamModel};
@@ -34,6 +34,8 @@ pub struct Follower {
     /// The admittance's velocity and yaw-rate references (its virtual mass's state).
     v_ref: Vector3<f64>,
     yaw_rate_ref: f64,
+    /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
+    yaw_torque: CommandFilter,
 }
 
 impl Follower {
@@ -59,6 +61,15 @@ impl Follower {
             yaw_ref: 0.0,
             v_ref: Vector3::zeros(),
             yaw_rate_ref: 0.0,
+            // A noise filter: it acts on raw sensor samples only.
+            yaw_torque: CommandFilter::new(
+                if p.sensors.is_ideal() {
+                    0.0
+                } else {
+                    c.yaw_torque_lpf_hz
+                },
+                dt,
+            ),
             data: UamData::new(&model),
             model,
             p: p.clone(),
@@ -136,7 +147,7 @@ impl Controller for Follower {
             out.thrust,
             (out.torque.x + ff.x) / la,
             out.torque.y / la,
-            out.torque.z,
+            self.yaw_torque.update(out.torque.z),
         ];
         // eq. (23): computed torque, no wrench term.
         let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, out.omega_dot.x);
@@ -200,6 +211,13 @@ impl super::Internal for Follower {
                 named: false,
             });
         }
+        if self.yaw_torque.is_on() {
+            v.push(super::InternalState {
+                name: "follower yaw torque filter".into(),
+                scale: 1.0,
+                named: false,
+            });
+        }
         v
     }
     fn internal(&self, out: &mut Vec<f64>) {
@@ -208,6 +226,7 @@ impl super::Internal for Follower {
         out.push(self.yaw_ref);
         out.extend_from_slice(self.v_ref.as_slice());
         out.push(self.yaw_rate_ref);
+        self.yaw_torque.states(out);
     }
     fn set_internal(&mut self, x: &[f64]) {
         let n = 6 * self.wrench.states_per_channel();
@@ -217,5 +236,6 @@ impl super::Internal for Follower {
         self.yaw_ref = x[3];
         self.v_ref = Vector3::new(x[4], x[5], x[6]);
         self.yaw_rate_ref = x[7];
+        self.yaw_torque.set_states(&x[8..]);
     }
 }

@@ -7,12 +7,16 @@ use nalgebra::Vector3;
 use super::baseline::Baseline;
 use super::{
     arm_reference, computed_torque, tilt_reference, wrap, wrench_generalised, Actuation,
-    Controller, LeaderLaw, LowPass, Measured, WrenchFilter,
+    CommandFilter, Controller, LeaderLaw, LowPass, Measured, WrenchFilter,
 };
+use crate::reference::Reference;
 use crate::scenario::Scenario;
 use uam_model::params::Params;
 use uam_model::{UamData, UamModel, G};
 use uam_msg::MAX_JOINTS;
+
+/// A reference slower than this (m/s, m/s^2) rests: the position integral may act.
+const REST: f64 = 1e-3;
 
 #[derive(Debug, Clone)]
 pub struct Leader {
@@ -22,20 +26,32 @@ pub struct Leader {
     data: UamData,
     scenario: Scenario,
     force_z: LowPass<1>,
-    /// The whole measured wrench, low-passed (second order) when
-    /// `leader_wrench_filter` is on: what the reaction compensation and the thrust read.
+    /// The whole measured wrench, low-passed (second order) when `whole_wrench`: what the
+    /// reaction compensation and the thrust read.
     wrench: WrenchFilter<6>,
+    /// `leader_wrench_filter`, or raw samples with `leader_raw_wrench_lpf_hz`.
+    whole_wrench: bool,
     baseline: Baseline,
     /// Joint torques of the wrench measured at the first state (the arm's load share).
     tare_joints: Option<[f64; MAX_JOINTS]>,
     /// The position loop's integral term, m/s^2 (`pos_ki`).
     integral: Vector3<f64>,
+    /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
+    yaw_torque: CommandFilter,
 }
 
 impl Leader {
     pub fn new(p: &Params, scenario: Scenario, law: LeaderLaw) -> Leader {
         let model = UamModel::new(p);
         let dt = p.control_period_s();
+        // Raw sensor samples: the noise filters act (with the truth they would only add lag).
+        let raw = !p.sensors.is_ideal();
+        let raw_wrench = raw && p.control.leader_raw_wrench_lpf_hz > 0.0;
+        let wrench_cutoff = if raw_wrench {
+            p.control.leader_raw_wrench_lpf_hz
+        } else {
+            p.control.leader_force_lpf_hz
+        };
         Leader {
             p: p.clone(),
             law,
@@ -43,18 +59,30 @@ impl Leader {
             model,
             scenario,
             force_z: LowPass::new(p.control.leader_force_lpf_hz, dt),
-            wrench: WrenchFilter::new(2, p.control.leader_force_lpf_hz, dt),
+            wrench: WrenchFilter::new(2, wrench_cutoff, dt),
+            whole_wrench: p.control.leader_wrench_filter || raw_wrench,
             baseline: Baseline::new(p),
             tare_joints: None,
             integral: Vector3::zeros(),
+            yaw_torque: CommandFilter::new(
+                if raw {
+                    p.control.yaw_torque_lpf_hz
+                } else {
+                    0.0
+                },
+                dt,
+            ),
         }
     }
 
-    /// The integral term after this period's error: each axis integrates while within
-    /// `pos_i_zone` of its reference (a step's transient winds nothing up), held within
-    /// `pos_i_max`.
-    fn integrate(&mut self, e: &Vector3<f64>) {
+    /// The integral term after this period's error: each axis integrates while the
+    /// reference rests and the axis is within `pos_i_zone` of it (neither a step's transient
+    /// nor a moving reference winds it up), held within `pos_i_max`.
+    fn integrate(&mut self, e: &Vector3<f64>, r: &Reference) {
         let c = &self.p.control;
+        if r.velocity.norm() > REST || r.acceleration.norm() > REST {
+            return;
+        }
         for k in 0..3 {
             if e[k].abs() < c.pos_i_zone {
                 self.integral[k] = (self.integral[k]
@@ -71,7 +99,7 @@ impl Leader {
         let r = self.scenario.reference(m.t);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
-        self.integrate(&e);
+        self.integrate(&e, &r);
         let c = &self.p.control;
         let acc = r.acceleration
             - Vector3::from(c.pos_kp).component_mul(&e)
@@ -101,9 +129,9 @@ impl Leader {
         );
         let imp = super::joint_impedance(&self.p, m, &q_d, &qd_d);
         // A wrist F/T sensor's noise would go straight into the yaw torque (whose authority is
-        // tiny) through the reaction compensation: with `leader_wrench_filter` the measured
-        // wrench is low-passed before the thrust and the compensation read it.
-        let (force, torque, fz) = if c.leader_wrench_filter {
+        // tiny) through the reaction compensation: with `whole_wrench` the measured wrench
+        // is low-passed before the thrust and the compensation read it.
+        let (force, torque, fz) = if self.whole_wrench {
             let w = self.wrench.update(&m.wrench);
             (
                 Vector3::new(w[0], w[1], w[2]),
@@ -150,6 +178,7 @@ impl Leader {
         if !c.leader_arm_wrench_cancel {
             cancel = tare;
         }
+        u[3] = self.yaw_torque.update(u[3]);
         cmd.u = u;
         for k in 0..self.model.n {
             // eq. (19): cancel what the measured wrench does to the joints.
@@ -177,7 +206,7 @@ impl Controller for Leader {
 impl super::Internal for Leader {
     // Only the filter in use carries state (an idle one would show as a neutral mode).
     fn internal_states(&self) -> Vec<super::InternalState> {
-        let names: Vec<String> = if self.p.control.leader_wrench_filter {
+        let names: Vec<String> = if self.whole_wrench {
             (0..12)
                 .map(|k| format!("leader wrench filter {k}"))
                 .collect()
@@ -201,10 +230,17 @@ impl super::Internal for Leader {
                 });
             }
         }
+        if self.yaw_torque.is_on() {
+            v.push(super::InternalState {
+                name: "leader yaw torque filter".into(),
+                scale: 1.0,
+                named: false,
+            });
+        }
         v
     }
     fn internal(&self, out: &mut Vec<f64>) {
-        if self.p.control.leader_wrench_filter {
+        if self.whole_wrench {
             self.wrench.states(out);
         } else {
             out.push(self.force_z.y[0]);
@@ -214,9 +250,10 @@ impl super::Internal for Leader {
                 out.push(self.integral[k]);
             }
         }
+        self.yaw_torque.states(out);
     }
     fn set_internal(&mut self, x: &[f64]) {
-        let n = if self.p.control.leader_wrench_filter {
+        let n = if self.whole_wrench {
             self.wrench.set_states(&x[..12]);
             12
         } else {
@@ -230,5 +267,6 @@ impl super::Internal for Leader {
                 i += 1;
             }
         }
+        self.yaw_torque.set_states(&x[i..]);
     }
 }

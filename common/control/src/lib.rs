@@ -29,7 +29,7 @@ pub use scenario::RunSpec;
 // The message types and the model's workspaces carry the same largest arm.
 const _: () = assert!(MAX_JOINTS == uam_model::MAX_JOINTS);
 
-pub use filter::{LowPass, WrenchFilter};
+pub use filter::{CommandFilter, LowPass, WrenchFilter};
 pub use follower::Follower;
 pub use internal::{Internal, InternalState};
 pub use leader::Leader;

@@ -1,14 +1,15 @@
 //! What a controller flies on: the state message itself when it is the truth or the
 //! vehicle's own estimate, else (raw samples, `state_source::SENSORS`) the estimator's output
 //! from the IMU every period and each new motion-capture pose at the time it was measured,
-//! its body rates low-passed as a flight controller filters its gyro (`control.gyro_lpf_hz`).
+//! its body rates low-passed as a flight controller filters its gyro (`control.gyro_lpf_hz`)
+//! and the joint rates as a servo drive filters its encoder (`control.joint_rate_lpf_hz`).
 //! The wrench passes as it came: the follower tares and low-passes it itself (eq. 21).
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use uam_control::filter::Butterworth;
 use uam_estimator::{Estimator, EstimatorConfig, ImuSample, MocapSample};
 use uam_model::params::Params;
-use uam_msg::{state_source, StateV2};
+use uam_msg::{state_source, StateV2, MAX_JOINTS};
 
 /// The estimator's noise model for a run: the plant's sensor figures (a vehicle's
 /// controller knows its IMU's and its motion capture's data sheets). A noise-free figure is
@@ -45,6 +46,8 @@ pub struct Estimation {
     est: Box<Estimator>,
     /// The gyro low-pass the attitude loops read their body rates through.
     rate: Option<Butterworth<3>>,
+    /// The encoder low-pass the arm loops read their joint rates through.
+    joint_rate: Option<Butterworth<MAX_JOINTS>>,
     last_pose_seq: u64,
     /// Samples the estimator refused (counted; the state is left as it was).
     pub rejected: u64,
@@ -60,6 +63,7 @@ impl Estimation {
             est: Box::new(Estimator::new(&estimator_config(p))?),
             // None when the cut-off is 0 (validated below the Nyquist rate otherwise).
             rate: Butterworth::new(p.control.gyro_lpf_hz, p.control_period_s()),
+            joint_rate: Butterworth::new(p.control.joint_rate_lpf_hz, p.control_period_s()),
             last_pose_seq: 0,
             rejected: 0,
         }))
@@ -98,8 +102,13 @@ impl Estimation {
             Some(f) => f.update(&w),
             None => w,
         };
+        let qd = match &mut self.joint_rate {
+            Some(f) => f.update(&raw.qd),
+            None => raw.qd,
+        };
         StateV2 {
             position: e.position.into(),
+            qd,
             quaternion: [c.w, c.x, c.y, c.z],
             velocity: e.velocity.into(),
             omega: w,

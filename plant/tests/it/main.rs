@@ -10,6 +10,7 @@ mod control;
 mod rotors;
 mod sensors;
 mod step_accuracy;
+mod vehicle;
 
 use std::path::Path;
 

@@ -280,6 +280,24 @@ pub struct ControlParams {
     /// Used only when the rates come from an IMU (sensors not ideal).
     #[serde(default = "default_gyro_lpf_hz")]
     pub gyro_lpf_hz: f64,
+    /// First-order low-pass on both UAVs' yaw torque command, Hz (0: none), as PX4 filters
+    /// its yaw torque setpoint (MC_YAW_TQ_CUTOFF): yaw acts through the rotors' drag, so a
+    /// small torque is a large speed difference and a gyro's noise in it makes the rotors
+    /// jitter. Used only when the states are raw samples (sensors not ideal).
+    #[serde(default)]
+    pub yaw_torque_lpf_hz: f64,
+    /// Leader: with raw samples, the whole measured wrench through a second-order low-pass
+    /// at this cut-off, Hz, before its thrust and reaction compensation read it (0: as with
+    /// the truth, `leader_wrench_filter`). The compensation's yaw row has almost no authority,
+    /// so the F/T sensor's noise would reach the rotors there.
+    #[serde(default)]
+    pub leader_raw_wrench_lpf_hz: f64,
+    /// Second-order low-pass on the joint rates an encoder gives the arm loops, Hz (0: none),
+    /// as a servo drive filters its velocity. The rates enter the computed torque and, through
+    /// the leader's reaction compensation, the rotors. Used only when the joints come from
+    /// encoders (sensors not ideal).
+    #[serde(default)]
+    pub joint_rate_lpf_hz: f64,
     /// Follower admittance, eq. (21): beta (m/s per N), the pitch-torque gain (N per N m),
     /// wrench low-pass (Hz) and the yaw-rate clip (rad/s).
     pub beta: f64,
@@ -486,10 +504,26 @@ mod tests {
         assert!(e.to_string().contains("uav.mass"), "{e}");
         let e = Params::overlay(Params::paper(), "[object]\nmass = -1.0\n", "t").unwrap_err();
         assert_eq!(e.to_string(), "object.mass: -1 must be positive");
-        for bad in ["-1.0", "500.0"] {
-            let text = format!("[control]\ngyro_lpf_hz = {bad}\n");
-            let e = Params::overlay(Params::paper(), &text, "t").unwrap_err();
-            assert!(e.to_string().starts_with("control.gyro_lpf_hz: "), "{e}");
+        let mut raw = Params::paper();
+        raw.sensors = SensorParams::realistic();
+        for key in [
+            "gyro_lpf_hz",
+            "joint_rate_lpf_hz",
+            "yaw_torque_lpf_hz",
+            "leader_raw_wrench_lpf_hz",
+        ] {
+            for (bad, on) in [("-1.0", &Params::paper()), ("500.0", &raw)] {
+                let text = format!("[control]\n{key} = {bad}\n");
+                let e = Params::overlay(on.clone(), &text, "t").unwrap_err();
+                assert!(
+                    e.to_string().starts_with(&format!("control.{key}: ")),
+                    "{e}"
+                );
+                assert_eq!(e.to_string().lines().count(), 1, "{e}");
+            }
+            // With the truth in the messages the filter is unused: any rate takes it.
+            let text = format!("[control]\n{key} = 500.0\n");
+            assert!(Params::overlay(Params::paper(), &text, "t").is_ok());
         }
     }
 

@@ -112,7 +112,12 @@ impl Params {
                 leader_reaction_wrench: true,
                 leader_wrench_filter: false,
                 leader_force_lpf_hz: 20.0,
-                gyro_lpf_hz: 0.0,
+                // What a flight controller puts between raw sensor samples and its rotors
+                // (docs/MODEL.md, "Filters for raw samples"); with the truth they are off.
+                gyro_lpf_hz: 50.0,
+                yaw_torque_lpf_hz: 1.0,
+                leader_raw_wrench_lpf_hz: 8.0,
+                joint_rate_lpf_hz: 60.0,
                 beta: 1.0,
                 follower_pitch_torque_gain: 1.75,
                 follower_lpf_hz: 28.0,

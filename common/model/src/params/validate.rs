@@ -175,10 +175,23 @@ impl Params {
                 format!("{} must be 1 or 2", c.follower_lpf_order),
             ));
         }
-        non_negative("control.gyro_lpf_hz", c.gyro_lpf_hz)?;
         non_negative("control.pos_i_zone", c.pos_i_zone)?;
         non_negative("control.pos_i_max", c.pos_i_max)?;
-        below_nyquist("control.gyro_lpf_hz", c.gyro_lpf_hz, self.timing.control_hz)?;
+        // The filters for raw samples act only on them, so only then must they fit the rate.
+        for (field, hz) in [
+            ("control.gyro_lpf_hz", c.gyro_lpf_hz),
+            ("control.yaw_torque_lpf_hz", c.yaw_torque_lpf_hz),
+            (
+                "control.leader_raw_wrench_lpf_hz",
+                c.leader_raw_wrench_lpf_hz,
+            ),
+            ("control.joint_rate_lpf_hz", c.joint_rate_lpf_hz),
+        ] {
+            non_negative(field, hz)?;
+            if !self.sensors.is_ideal() {
+                below_nyquist(field, hz, self.timing.control_hz)?;
+            }
+        }
         below_nyquist(
             "control.follower_lpf_hz",
             c.follower_lpf_hz,

@@ -1,0 +1,112 @@
+//! The controllers on a real vehicle's physics (realistic sensors and rotor lag): the estimate
+//! they fly on stays within its error budget, and in a hover their rotor commands hold steady
+//! (the filters between the sensors and the rotors keep the noise out).
+
+use std::path::PathBuf;
+
+use crate::run;
+use uam_control::scenario::ScenarioKind;
+use uam_control::{LeaderLaw, RunSpec};
+use uam_model::params::{ActuatorParams, ObjectModel, Params, SensorParams};
+use uam_plant::trajectory::Trajectory;
+
+fn realistic(mut p: Params, object: ObjectModel) -> Params {
+    p.sensors = SensorParams::realistic();
+    p.actuators = ActuatorParams::realistic();
+    p.object.model = object;
+    p
+}
+
+fn spec(scenario: ScenarioKind, duration_s: f64) -> RunSpec {
+    RunSpec {
+        scenario,
+        law: LeaderLaw::Model,
+        duration_s: Some(duration_s),
+        trajectory: None,
+    }
+}
+
+fn out(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("vehicle-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn the_estimate_the_controllers_fly_on_is_within_its_budget() {
+    let dir = out("estimate");
+    let p = realistic(Params::paper(), ObjectModel::Rigid);
+    let s = run(&p, &spec(ScenarioKind::Study1, 8.0), Some(&dir)).unwrap();
+    assert!(!s.diverged);
+    let e = s.estimator_rms.expect("raw samples are estimated");
+    for (who, r) in [("leader", e.leader), ("follower", e.follower)] {
+        assert!(r.position_m < 2e-3, "{who}: {r:?}");
+        assert!(r.velocity_m_s < 1e-2, "{who}: {r:?}");
+        assert!(r.attitude_deg < 0.2, "{who}: {r:?}");
+        // The witness ran: a noisy pose leaves an error, however small.
+        assert!(r.position_m > 1e-5 && r.attitude_deg > 1e-4, "{who}: {r:?}");
+    }
+    let tr = Trajectory::read(&dir.join("trajectory.csv")).unwrap();
+    let col = tr.col("f_est_pos").unwrap();
+    assert!(col.iter().all(|v| v.is_finite() && *v < 0.01));
+    // With the truth in the messages there is no estimate and no column.
+    let dir = out("truth");
+    let s = run(
+        &Params::paper(),
+        &spec(ScenarioKind::Study1, 1.0),
+        Some(&dir),
+    )
+    .unwrap();
+    assert!(s.estimator_rms.is_none());
+    assert!(!Trajectory::read(&dir.join("trajectory.csv"))
+        .unwrap()
+        .has("l_est_pos"));
+}
+
+/// Largest peak-to-peak of one rotor's command over the last `window_s`, as a share of its
+/// mean, over both UAVs' rotors.
+fn rotor_jitter(tr: &Trajectory, window_s: f64) -> f64 {
+    let t = tr.col("t").unwrap();
+    let from = t
+        .iter()
+        .position(|x| *x >= t[t.len() - 1] - window_s)
+        .unwrap();
+    let mut worst: f64 = 0.0;
+    for p in ["l_", "f_"] {
+        for k in 1..=4 {
+            let c = &tr.col(&format!("{p}rotor{k}")).unwrap()[from..];
+            let (lo, hi) = c
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                    (l.min(*v), h.max(*v))
+                });
+            let mean = c.iter().sum::<f64>() / c.len() as f64;
+            worst = worst.max((hi - lo) / mean);
+        }
+    }
+    worst
+}
+
+/// Without the filters the rotor commands of these hovers jitter by 8-35 % of their mean
+/// peak to peak (the gyro's noise through the yaw row, whose authority is the rotors' drag;
+/// the F/T noise through the leader's compensation; the encoders' through the arm).
+#[test]
+fn a_realistic_hover_holds_its_rotor_commands_steady() {
+    for (name, preset, object) in [
+        ("paper-rigid", Params::paper(), ObjectModel::Rigid),
+        ("paper-spring", Params::paper(), ObjectModel::Spring),
+        ("rod-rigid", Params::rod(), ObjectModel::Rigid),
+    ] {
+        let dir = out(&format!("hover-{name}"));
+        let p = realistic(preset, object);
+        let s = run(&p, &spec(ScenarioKind::Hover, 12.0), Some(&dir)).unwrap();
+        assert!(!s.diverged && s.saturation_fraction == 0.0, "{name}");
+        let tr = Trajectory::read(&dir.join("trajectory.csv")).unwrap();
+        let j = rotor_jitter(&tr, 5.0);
+        assert!(
+            j < 0.03,
+            "{name}: rotor commands {:.1} % peak to peak",
+            100.0 * j
+        );
+    }
+}
