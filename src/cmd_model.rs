@@ -65,6 +65,11 @@ pub enum ModelWhat {
         /// How many of the least-damped modes to print.
         #[arg(long, default_value_t = 16)]
         top: usize,
+        /// With --closed-loop: also the delay margin, the actuation delay added to the run's at
+        /// which the linearised loop first goes unstable, and Study I simulated just below and
+        /// just above it.
+        #[arg(long, requires = "closed_loop")]
+        margins: bool,
     },
 }
 
@@ -125,7 +130,14 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
             json,
             closed_loop: true,
             top,
-        }) => closed_loop(&p, &a.preset, a.controller, json, top),
+            margins,
+        }) => {
+            let code = closed_loop(&p, &a.preset, a.controller, json, top)?;
+            if margins {
+                delay_margin(&p, a.controller, json)?;
+            }
+            Ok(code)
+        }
         Some(ModelWhat::Modes { json, .. }) => open_loop(&p, &pair, json),
         None => {
             let mut x = pair.initial;
@@ -277,6 +289,52 @@ fn at_state(p: &Params, pair: &PairModel, x: &PairState, json: bool) -> Result<E
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `uam model modes --closed-loop --margins`: the delay margin and its confirming runs.
+fn delay_margin(p: &Params, law: LeaderLaw, json: bool) -> Result<()> {
+    let m = uam_plant::margins::delay_margin(p, law)?;
+    if json {
+        outln!("{}", serde_json::to_string_pretty(&m)?);
+        return Ok(());
+    }
+    let ms = |d: u32| d as f64 * m.period_s * 1e3;
+    let sim = |c: &Option<uam_plant::margins::SimCheck>| match c {
+        Some(c) => match c.diverged_at_s {
+            Some(t) => format!("{} periods diverge at {t:.2} s", c.added_periods),
+            None => format!("{} periods hold", c.added_periods),
+        },
+        None => "not simulated".into(),
+    };
+    match (m.stable_periods, m.unstable_periods) {
+        (_, Some(0)) => outln!("delay margin: none (the loop is unstable without added delay)"),
+        (Some(s), None) => outln!(
+            "delay margin: at least {s} periods ({:.1} ms): stable up to the search's limit",
+            ms(s)
+        ),
+        (Some(s), Some(u)) => {
+            let states: Vec<String> = m
+                .states
+                .iter()
+                .map(|(n, w)| format!("{n} {:.0}%", 100.0 * w))
+                .collect();
+            outln!(
+                "delay margin: {s} periods ({:.1} ms) of added actuation delay; at {u} the loop grows at {:+.3} 1/s, {:.2} Hz ({})",
+                ms(s),
+                m.growth_per_s.unwrap_or(f64::NAN),
+                m.hz.unwrap_or(f64::NAN),
+                states.join(" / ")
+            );
+            outln!(
+                "simulated (Study I, {:.0} s): {}; {}",
+                m.simulated_s,
+                sim(&m.below),
+                sim(&m.above)
+            );
+        }
+        _ => {}
+    }
+    Ok(())
 }
 
 /// `uam model modes --closed-loop`: exit 0 when every mode is inside the unit circle, 3 when not.

@@ -25,6 +25,25 @@ impl DelayLine {
         }
     }
 
+    /// Periods of delay.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// The inputs that act in `age` periods' time (0: the next to act), `age < len()`.
+    pub fn slot(&self, age: usize) -> &[Inputs; 2] {
+        &self.slots[(self.head + age) % self.slots.len()]
+    }
+
+    pub fn slot_mut(&mut self, age: usize) -> &mut [Inputs; 2] {
+        let n = self.slots.len();
+        &mut self.slots[(self.head + age) % n]
+    }
+
     /// Takes this period's commanded inputs and returns those that act now.
     pub fn push(&mut self, commanded: [Inputs; 2]) -> [Inputs; 2] {
         if self.slots.is_empty() {
@@ -60,5 +79,10 @@ mod tests {
         let mut d2 = DelayLine::new(2, inputs(-1.0));
         let out: Vec<f64> = (1..=5).map(|k| d2.push(inputs(k as f64))[1].0[0]).collect();
         assert_eq!(out, [-1.0, -1.0, 1.0, 2.0, 3.0]);
+        // Slot 0 is the next to act: 4, then 5.
+        assert_eq!((d2.slot(0)[0].0[0], d2.slot(1)[0].0[0]), (4.0, 5.0));
+        d2.slot_mut(1)[0].0[0] = 9.0;
+        assert_eq!(d2.push(inputs(6.0))[0].0[0], 4.0);
+        assert_eq!(d2.push(inputs(7.0))[0].0[0], 9.0);
     }
 }

@@ -6,8 +6,8 @@
 //! references, tare held from the equilibrium), the plant mixes and applies the commands and
 //! holds them over the period through its sub-stepped RK4. The state is the plant's tangent
 //! coordinates (attitudes perturbed on the right, in body axes) plus every controller's
-//! internal state ([`Internal`]), and with lagging rotors (`[actuators]`) the eight rotor
-//! speeds. The Jacobian is taken by central differences around the
+//! internal state ([`Internal`]), with lagging rotors (`[actuators]`) the eight rotor
+//! speeds, and with an actuation delay the inputs waiting in its delay line. The Jacobian is taken by central differences around the
 //! hover equilibrium, each state scaled by its unit. A discrete eigenvalue `z` maps to
 //! `s = ln(z) / T`; `|z| < 1` for every mode is asymptotic stability of the sampled loop.
 
@@ -30,8 +30,6 @@ pub enum ClosedLoopError {
     Plant(#[from] PlantError),
     #[error("the closed-loop Jacobian's Schur decomposition did not converge")]
     Eigen,
-    #[error("timing.actuation_delay_periods = {0}: the closed-loop analysis does not model the actuators' delay line yet (simulate it instead)")]
-    Delay(u32),
     #[error("{0}: the closed-loop analysis takes an ESC that follows every sub-step continuously (0); its hold and steps are not smooth states (simulate them instead)")]
     Esc(&'static str),
 }
@@ -90,6 +88,8 @@ struct Equilibrium {
     x0: PairState,
     /// The rotor speeds at the equilibrium (empty with ideal actuators: no rotor states).
     w0: Vec<f64>,
+    /// The actuators' delay line at the equilibrium (empty without actuation delay).
+    d0: Vec<f64>,
     c0: Vec<f64>,
     /// Internal-state count of the leader (the follower's follow).
     nl: usize,
@@ -124,6 +124,22 @@ impl Equilibrium {
             // named by the coordinates that move.
             named.push(false);
         }
+        let mut d0 = Vec::new();
+        plant.delayed_inputs(&mut d0);
+        let n_in = 4 + p.n_joints();
+        for k in 0..d0.len() {
+            let who = ["leader", "follower"][(k / n_in) % 2];
+            let c = k % n_in;
+            let what = if c < 4 {
+                format!("U{}", c + 1)
+            } else {
+                format!("tau{}", c - 3)
+            };
+            labels.push(format!("{who} {what} delayed {}", k / (2 * n_in) + 1));
+            // Echoes of the commands, like the rotor speeds.
+            scales.push(1.0);
+            named.push(false);
+        }
         let mut c0 = Vec::new();
         ctrl.leader.internal(&mut c0);
         let nl = c0.len();
@@ -143,6 +159,7 @@ impl Equilibrium {
             at: Stepper::new(plant, ctrl),
             tangent,
             w0,
+            d0,
             c0,
             nl,
             scales,
@@ -152,7 +169,7 @@ impl Equilibrium {
     }
 
     fn dim(&self) -> usize {
-        self.tangent.dim() + self.w0.len() + self.c0.len()
+        self.tangent.dim() + self.w0.len() + self.d0.len() + self.c0.len()
     }
 
     /// One period from the equilibrium moved by `e` along coordinate `k`; the result as
@@ -160,6 +177,7 @@ impl Equilibrium {
     fn map(&self, k: usize, e: f64, out: &mut [f64]) -> Result<(), PlantError> {
         let np = self.tangent.dim();
         let nw = np + self.w0.len();
+        let nd = nw + self.d0.len();
         let mut run = self.at.clone();
         let mut c = self.c0.clone();
         if k < np {
@@ -168,8 +186,10 @@ impl Equilibrium {
             if let Some(r) = run.plant.rotors.as_mut() {
                 r.speed[(k - np) / 4][(k - np) % 4] += e;
             }
+        } else if k < nd {
+            run.plant.perturb_delayed_input(k - nw, e);
         } else {
-            c[k - nw] += e;
+            c[k - nd] += e;
         }
         run.commands.leader.set_internal(&c[..self.nl]);
         run.commands.follower.set_internal(&c[self.nl..]);
@@ -181,11 +201,16 @@ impl Equilibrium {
                 out[np + j] = w - self.w0[j];
             }
         }
+        let mut delayed = Vec::with_capacity(self.d0.len());
+        run.plant.delayed_inputs(&mut delayed);
+        for (j, v) in delayed.iter().enumerate() {
+            out[nw + j] = v - self.d0[j];
+        }
         let mut after = Vec::with_capacity(self.c0.len());
         run.commands.leader.internal(&mut after);
         run.commands.follower.internal(&mut after);
         for (j, v) in after.iter().enumerate() {
-            out[nw + j] = v - self.c0[j];
+            out[nd + j] = v - self.c0[j];
         }
         Ok(())
     }
@@ -233,9 +258,6 @@ fn eigenvector(a: &DMatrix<Complex<f64>>, z: Complex<f64>) -> DVector<Complex<f6
 /// Linearises the closed loop at hover, integrated at the step the calibration stage
 /// resolves for `p`, and reports its modes.
 pub fn closed_loop_modes(p: &Params, law: LeaderLaw) -> Result<ClosedLoopReport, ClosedLoopError> {
-    if p.timing.actuation_delay_periods > 0 {
-        return Err(ClosedLoopError::Delay(p.timing.actuation_delay_periods));
-    }
     if p.actuators.esc_rate_hz > 0.0 {
         return Err(ClosedLoopError::Esc("actuators.esc_rate_hz"));
     }

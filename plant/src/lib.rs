@@ -13,6 +13,7 @@ pub mod actuation;
 pub mod closed_loop;
 pub mod facts;
 pub mod float_text;
+pub mod margins;
 pub mod open_loop;
 pub mod pace;
 pub mod pipeline;

@@ -247,6 +247,34 @@ impl Plant {
         self.commanded[i] = (v, m);
     }
 
+    /// The delay line's inputs as states of the closed-loop linearisation: per slot (the next
+    /// to act first), per UAM, the UAV's four inputs and the joint torques.
+    pub fn delayed_inputs(&self, out: &mut Vec<f64>) {
+        let n = 4 + self.n_joints();
+        for age in 0..self.actuators.len() {
+            for (v, _) in self.actuators.slot(age) {
+                out.extend_from_slice(&v.as_slice()[..n]);
+            }
+        }
+    }
+
+    /// How many [`Plant::delayed_inputs`] there are.
+    pub fn delayed_input_count(&self) -> usize {
+        self.actuators.len() * 2 * (4 + self.n_joints())
+    }
+
+    /// Moves delayed input `k` (in [`Plant::delayed_inputs`] order) by `e`; the mixer's
+    /// solution for that slot follows.
+    pub fn perturb_delayed_input(&mut self, k: usize, e: f64) {
+        let n = 4 + self.n_joints();
+        let (age, i, c) = (k / (2 * n), (k / n) % 2, k % n);
+        let (v, m) = &mut self.actuators.slot_mut(age)[i];
+        v[c] += e;
+        if c < 4 {
+            *m = self.mixer.mix([v[0], v[1], v[2], v[3]]);
+        }
+    }
+
     /// Passes this period's commanded inputs through the actuators' delay line: what comes
     /// out acts during this period. Inputs held (no fresh command) are commanded again.
     fn actuate(&mut self) {

@@ -390,3 +390,18 @@ fn the_position_integral_holds_a_hover_against_a_wrench_bias() {
     assert!(pd > 0.02, "the bias moved the PD leader only {pd} m");
     assert!(pid < 0.002, "with the integral the leader ends {pid} m off");
 }
+
+/// The delay line is part of the linearisation: the `rod` loop holds two periods of added
+/// actuation delay and grows at three, and Study I simulated at both agrees.
+#[test]
+fn the_delay_margin_of_the_linearised_loop_is_what_simulation_finds() {
+    let m = uam_plant::margins::delay_margin(&Params::rod(), LeaderLaw::Model).unwrap();
+    assert_eq!(
+        (m.stable_periods, m.unstable_periods),
+        (Some(2), Some(3)),
+        "{m:?}"
+    );
+    assert!(m.growth_per_s.unwrap() > 0.0, "{m:?}");
+    assert!(m.below.as_ref().unwrap().diverged_at_s.is_none(), "{m:?}");
+    assert!(m.above.as_ref().unwrap().diverged_at_s.is_some(), "{m:?}");
+}
