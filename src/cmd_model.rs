@@ -65,9 +65,10 @@ pub enum ModelWhat {
         /// How many of the least-damped modes to print.
         #[arg(long, default_value_t = 16)]
         top: usize,
-        /// With --closed-loop: also the delay margin, the actuation delay added to the run's at
-        /// which the linearised loop first goes unstable, and Study I simulated just below and
-        /// just above it.
+        /// With --closed-loop: also the delay margin (the actuation delay added to the run's at
+        /// which the linearised loop first goes unstable, with Study I simulated just below and
+        /// just above it) and each loop's gain margins (the factors on its gains, up and down,
+        /// that keep the linearised loop stable).
         #[arg(long, requires = "closed_loop")]
         margins: bool,
     },
@@ -135,6 +136,7 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
             let code = closed_loop(&p, &a.preset, a.controller, json, top)?;
             if margins {
                 delay_margin(&p, a.controller, json)?;
+                gain_margins(&p, a.controller, json)?;
             }
             Ok(code)
         }
@@ -333,6 +335,28 @@ fn delay_margin(p: &Params, law: LeaderLaw, json: bool) -> Result<()> {
             );
         }
         _ => {}
+    }
+    Ok(())
+}
+
+/// `uam model modes --closed-loop --margins`: how far each loop's gains scale either way.
+fn gain_margins(p: &Params, law: LeaderLaw, json: bool) -> Result<()> {
+    let m = uam_plant::margins::gain_margins(p, law)?;
+    if json {
+        outln!("{}", serde_json::to_string_pretty(&m)?);
+        return Ok(());
+    }
+    let limit = uam_plant::margins::MAX_GAIN_FACTOR;
+    for g in &m {
+        let up =
+            g.up.map_or(format!("beyond x{limit}"), |k| format!("x{k:.2}"));
+        let down = g.down.map_or(format!("beyond x{:.4}", 1.0 / limit), |k| {
+            format!("x{k:.3}")
+        });
+        outln!(
+            "gain margin, {}: stable from {down} to {up} of its gains",
+            g.gains.name()
+        );
     }
     Ok(())
 }

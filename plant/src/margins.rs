@@ -1,7 +1,8 @@
 //! The delay margin of the closed loop: the smallest actuation delay added to the run's own at
 //! which the loop linearised at hover ([`closed_loop_modes`], whose state holds the delay
 //! line) is no longer asymptotically stable, found by doubling then bisection, and confirmed
-//! by simulating Study I just below and just above it.
+//! by simulating Study I just below and just above it; and the gain margin of each loop, the
+//! factors its gains can be scaled by, up and down, before the linearised loop goes unstable.
 
 use serde::Serialize;
 
@@ -130,4 +131,142 @@ pub fn delay_margin(p: &Params, law: LeaderLaw) -> Result<DelayMargin, MarginErr
     margin.below = Some(simulate(p, law, lo, margin.simulated_s)?);
     margin.above = Some(simulate(p, law, hi, margin.simulated_s)?);
     Ok(margin)
+}
+
+/// A loop whose gains the gain margin scales together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum GainLoop {
+    /// The leader's position PD (`pos_kp`, `pos_kd`, `pos_ki`).
+    LeaderPosition,
+    /// The leader's attitude loop (`tilt_kp`, `tilt_kd`, `yaw_kp`, `yaw_kd`).
+    LeaderAttitude,
+    /// The follower's admittance (`beta`).
+    FollowerAdmittance,
+    /// The follower's Lee controller (`lee_kx`, `lee_kv`, `lee_kr`, `lee_kw`).
+    FollowerLee,
+    /// Both arms' computed torque and joint impedance (`arm_kp`, `arm_kd`,
+    /// `arm_joint_stiffness`, `arm_joint_damping`).
+    ArmJoints,
+}
+
+impl GainLoop {
+    pub const ALL: [GainLoop; 5] = [
+        GainLoop::LeaderPosition,
+        GainLoop::LeaderAttitude,
+        GainLoop::FollowerAdmittance,
+        GainLoop::FollowerLee,
+        GainLoop::ArmJoints,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GainLoop::LeaderPosition => "leader position",
+            GainLoop::LeaderAttitude => "leader attitude",
+            GainLoop::FollowerAdmittance => "follower admittance",
+            GainLoop::FollowerLee => "follower Lee",
+            GainLoop::ArmJoints => "arm joints",
+        }
+    }
+
+    /// `p` with this loop's gains times `k` (what a gain margin's factor means).
+    pub fn scaled(self, p: &Params, k: f64) -> Params {
+        let mut q = p.clone();
+        let c = &mut q.control;
+        let all = |v: &mut [f64]| v.iter_mut().for_each(|x| *x *= k);
+        match self {
+            GainLoop::LeaderPosition => {
+                all(&mut c.pos_kp);
+                all(&mut c.pos_kd);
+                all(&mut c.pos_ki);
+            }
+            GainLoop::LeaderAttitude => {
+                for g in [&mut c.tilt_kp, &mut c.tilt_kd, &mut c.yaw_kp, &mut c.yaw_kd] {
+                    *g *= k;
+                }
+            }
+            GainLoop::FollowerAdmittance => c.beta *= k,
+            GainLoop::FollowerLee => {
+                all(&mut c.lee_kx);
+                all(&mut c.lee_kv);
+                all(&mut c.lee_kr);
+                all(&mut c.lee_kw);
+            }
+            GainLoop::ArmJoints => {
+                all(&mut c.arm_kp);
+                all(&mut c.arm_kd);
+                all(&mut c.arm_joint_stiffness);
+                all(&mut c.arm_joint_damping);
+            }
+        }
+        q
+    }
+}
+
+/// Largest factor searched either way.
+pub const MAX_GAIN_FACTOR: f64 = 16.0;
+
+/// How far one loop's gains can be scaled before the linearised loop goes unstable.
+#[derive(Debug, Clone, Serialize)]
+pub struct GainMargin {
+    pub gains: GainLoop,
+    /// The largest factor above 1 that is still stable (`None`: stable up to
+    /// [`MAX_GAIN_FACTOR`]), and the smallest below 1 (`None`: stable down to its inverse).
+    pub up: Option<f64>,
+    pub down: Option<f64>,
+}
+
+/// The stable edge between `stable` and `unstable` factors (geometric bisection, 1 %).
+fn edge(
+    p: &Params,
+    law: LeaderLaw,
+    g: GainLoop,
+    mut stable: f64,
+    mut unstable: f64,
+) -> Result<f64, ClosedLoopError> {
+    while (unstable / stable).ln().abs() > 0.01 {
+        let mid = (stable * unstable).sqrt();
+        if closed_loop_modes(&g.scaled(p, mid), law)?.stable {
+            stable = mid;
+        } else {
+            unstable = mid;
+        }
+    }
+    Ok(stable)
+}
+
+/// One direction: doubling (or halving) from 1 until unstable, then the edge.
+fn one_way(
+    p: &Params,
+    law: LeaderLaw,
+    g: GainLoop,
+    step: f64,
+) -> Result<Option<f64>, ClosedLoopError> {
+    let mut k = 1.0;
+    loop {
+        let next = k * step;
+        if !(1.0 / MAX_GAIN_FACTOR..=MAX_GAIN_FACTOR).contains(&next) {
+            return Ok(None);
+        }
+        if !closed_loop_modes(&g.scaled(p, next), law)?.stable {
+            return Ok(Some(edge(p, law, g, k, next)?));
+        }
+        k = next;
+    }
+}
+
+/// The gain margin of loop `g` of `p` under `law` (the loop must be stable as given).
+pub fn gain_margin(p: &Params, law: LeaderLaw, g: GainLoop) -> Result<GainMargin, ClosedLoopError> {
+    Ok(GainMargin {
+        gains: g,
+        up: one_way(p, law, g, 2.0)?,
+        down: one_way(p, law, g, 0.5)?,
+    })
+}
+
+/// The gain margins of every loop.
+pub fn gain_margins(p: &Params, law: LeaderLaw) -> Result<Vec<GainMargin>, ClosedLoopError> {
+    GainLoop::ALL
+        .iter()
+        .map(|&g| gain_margin(p, law, g))
+        .collect()
 }

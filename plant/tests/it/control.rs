@@ -405,3 +405,22 @@ fn the_delay_margin_of_the_linearised_loop_is_what_simulation_finds() {
     assert!(m.below.as_ref().unwrap().diverged_at_s.is_none(), "{m:?}");
     assert!(m.above.as_ref().unwrap().diverged_at_s.is_some(), "{m:?}");
 }
+
+/// A gain margin is the edge of stability: the `rod` leader's position gains hold up to the
+/// factor found and no further (within the search's 1 %).
+#[test]
+fn a_gain_margin_is_where_the_linearised_loop_turns_unstable() {
+    use uam_plant::margins::{gain_margin, GainLoop};
+    let p = Params::rod();
+    let g = GainLoop::LeaderPosition;
+    let m = gain_margin(&p, LeaderLaw::Model, g).unwrap();
+    let up =
+        m.up.expect("a position loop four times as stiff is not stable");
+    assert!(up > 1.5 && up < 5.0, "{m:?}");
+    let stable = |k: f64| {
+        uam_plant::closed_loop::closed_loop_modes(&g.scaled(&p, k), LeaderLaw::Model)
+            .unwrap()
+            .stable
+    };
+    assert!(stable(up) && !stable(up * 1.02), "{m:?}");
+}
