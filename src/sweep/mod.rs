@@ -1,7 +1,8 @@
 //! `uam sweep`: Monte Carlo over a declared uncertainty. N runs of one scenario, each with
 //! parameters drawn for its index ([`uncertainty`]), run on every core through the study's
 //! pool (each run's pipeline single-threaded), one row per run in `sweep.csv`, the verdict in
-//! `sweep.json` and `sweep.png` ([`report`]). `--shard K/N` runs the runs with
+//! `sweep.json` and `sweep.png` ([`report`]), with where success turns to failure along the
+//! two most influential parameters ([`boundary`]). `--shard K/N` runs the runs with
 //! `index % N == K - 1`; `uam sweep merge` joins shards' rows into the unsharded table and
 //! refuses when the shards lack runs of the sweep ([`coverage`]).
 //!
@@ -9,6 +10,7 @@
 //! parameters every row is laid over) and `worst/run_K.toml` (the worst runs' parameters).
 //! Any row replays alone: `uam sim --sweep-row DIR/sweep.csv:K`.
 
+pub mod boundary;
 pub mod coverage;
 pub mod report;
 pub mod uncertainty;

@@ -174,6 +174,17 @@ pub fn write(
         100.0 * hi,
         o.iter().filter(|x| x.diverged).count()
     );
+    // Where success turns to failure along the two most influential parameters.
+    let top: Vec<(String, Vec<f64>)> = influence
+        .iter()
+        .take(2)
+        .filter_map(|(c, _)| {
+            let i = meta.columns.iter().position(|x| x == c)?;
+            Some((c.clone(), o.iter().map(|r| r.values[i]).collect()))
+        })
+        .collect();
+    let success: Vec<bool> = o.iter().map(|r| r.success).collect();
+    let boundaries = super::boundary::boundaries(&top, &success);
     let mut doc = json!({
         "meta": meta,
         "runs": n,
@@ -188,6 +199,7 @@ pub fn write(
         "diverged": o.iter().filter(|x| x.diverged).count(),
         "errors": o.iter().filter(|x| !x.error.is_empty()).count(),
         "influence_spearman": influence.iter().map(|(c, r)| json!({"column": c, "rho": r})).collect::<Vec<_>>(),
+        "boundary": boundaries,
         "worst": worst,
         "wall_s": wall_s,
         "verdict": verdict,
@@ -208,7 +220,11 @@ pub fn write(
             errln!("warning: sweep.png not written: {e:#}");
         }
     }
-    Ok(verdict)
+    if boundaries.is_empty() {
+        return Ok(verdict);
+    }
+    let clauses: Vec<String> = boundaries.iter().map(|b| b.describe()).collect();
+    Ok(format!("{verdict}\nboundary: {}", clauses.join("; ")))
 }
 
 /// A plotted outcome: (label, value of a run, limit), both in display units.
