@@ -293,6 +293,15 @@ fn at_state(p: &Params, pair: &PairModel, x: &PairState, json: bool) -> Result<E
     Ok(ExitCode::SUCCESS)
 }
 
+/// A mode's states and their shares: `leader x 26% / beam x 29%`.
+fn shares(states: &[(String, f64)]) -> String {
+    let parts: Vec<String> = states
+        .iter()
+        .map(|(n, w)| format!("{n} {:.0}%", 100.0 * w))
+        .collect();
+    parts.join(" / ")
+}
+
 /// `uam model modes --closed-loop --margins`: the delay margin and its confirming runs.
 fn delay_margin(p: &Params, law: LeaderLaw, json: bool) -> Result<()> {
     let m = uam_plant::margins::delay_margin(p, law)?;
@@ -315,17 +324,12 @@ fn delay_margin(p: &Params, law: LeaderLaw, json: bool) -> Result<()> {
             ms(s)
         ),
         (Some(s), Some(u)) => {
-            let states: Vec<String> = m
-                .states
-                .iter()
-                .map(|(n, w)| format!("{n} {:.0}%", 100.0 * w))
-                .collect();
             outln!(
                 "delay margin: {s} periods ({:.1} ms) of added actuation delay; at {u} the loop grows at {:+.3} 1/s, {:.2} Hz ({})",
                 ms(s),
                 m.growth_per_s.unwrap_or(f64::NAN),
                 m.hz.unwrap_or(f64::NAN),
-                states.join(" / ")
+                shares(&m.states)
             );
             outln!(
                 "simulated (Study I, {:.0} s): {}; {}",
@@ -390,18 +394,13 @@ fn closed_loop(
             "damping"
         );
         for m in r.modes.iter().take(top) {
-            let states: Vec<String> = m
-                .states
-                .iter()
-                .map(|(n, w)| format!("{n} {:.0}%", 100.0 * w))
-                .collect();
             outln!(
                 "{:>10.6} {:>10.3} {:>9.3} {:>8.4}  {}",
                 m.z_abs,
                 m.s_re,
                 m.hz,
                 m.damping,
-                states.join(" / ")
+                shares(&m.states)
             );
         }
         outln!(
