@@ -216,7 +216,7 @@ pub fn write(
             .take(2)
             .map(|(c, _)| (meta.columns.iter().position(|x| x == c).unwrap(), c.clone()))
             .collect();
-        if let Err(e) = figure(&out.join("sweep.png"), &o, &top, &influence) {
+        if let Err(e) = figure(&out.join("sweep.png"), &o, &top, &influence, &boundaries) {
             errln!("warning: sweep.png not written: {e:#}");
         }
     }
@@ -236,12 +236,14 @@ fn pe(e: impl std::fmt::Display) -> anyhow::Error {
 
 /// The outcome against the most influential parameters, one column each: formation RMS (mm,
 /// top) and mixer-limited periods (%, bottom), each with its limit dashed; successes green,
-/// failures red, diverged runs at the top edge.
+/// failures red, diverged runs at the top edge; the boundary a vertical line where it lies in
+/// the sampled range.
 fn figure(
     path: &Path,
     o: &[Outcome],
     top: &[(usize, String)],
     influence: &[(String, f64)],
+    boundaries: &[super::boundary::Boundary],
 ) -> Result<()> {
     crate::figures::ensure_font()?;
     let root = BitMapBackend::new(path, (600 * top.len() as u32, 800)).into_drawing_area();
@@ -273,8 +275,12 @@ fn figure(
                 .iter()
                 .find(|(c, _)| c == name)
                 .map_or(0.0, |x| x.1);
+            let edge = boundaries
+                .iter()
+                .find(|b| &b.column == name && b.within_range)
+                .and_then(|b| b.at);
             let area = &panels[row * top.len() + col];
-            panel(area, o, (*i, name), rho, metric, ymax)?;
+            panel(area, o, (*i, name), rho, metric, ymax, edge)?;
         }
     }
     root.present().map_err(pe)?;
@@ -282,7 +288,7 @@ fn figure(
 }
 
 /// One panel: `metric` of every run against parameter column `i` (`name`, its rank
-/// correlation `rho`), up to `ymax`.
+/// correlation `rho`), up to `ymax`, with the boundary at `edge`.
 fn panel(
     area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
     o: &[Outcome],
@@ -290,6 +296,7 @@ fn panel(
     rho: f64,
     &(label, value, limit): &Metric,
     ymax: f64,
+    edge: Option<f64>,
 ) -> Result<()> {
     let green = RGBColor(44, 160, 44);
     let red = RGBColor(214, 39, 40);
@@ -332,6 +339,17 @@ fn panel(
         .map_err(pe)?
         .label("limit")
         .legend(|(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], BLACK));
+    if let Some(at) = edge {
+        let blue = RGBColor(31, 119, 180);
+        chart
+            .draw_series(LineSeries::new(
+                [(at, 0.0), (at, ymax)],
+                blue.stroke_width(2),
+            ))
+            .map_err(pe)?
+            .label("boundary: 50 % success")
+            .legend(move |(x, y)| PathElement::new([(x - 8, y), (x + 8, y)], blue.stroke_width(2)));
+    }
     let pts = |ok: bool| {
         o.iter()
             .filter(move |r| r.success == ok)
