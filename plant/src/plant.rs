@@ -258,11 +258,6 @@ impl Plant {
         }
     }
 
-    /// How many [`Plant::delayed_inputs`] there are.
-    pub fn delayed_input_count(&self) -> usize {
-        self.actuators.len() * 2 * (4 + self.n_joints())
-    }
-
     /// Moves delayed input `k` (in [`Plant::delayed_inputs`] order) by `e`; the mixer's
     /// solution for that slot follows.
     pub fn perturb_delayed_input(&mut self, k: usize, e: f64) {

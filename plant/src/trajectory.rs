@@ -89,7 +89,7 @@ impl Layout {
     pub fn of(p: &uam_model::params::Params) -> Layout {
         Layout {
             rotor_states: !p.actuators.is_ideal(),
-            estimate: !p.sensors.is_ideal(),
+            estimate: p.raw_samples(),
         }
     }
 }

@@ -63,10 +63,10 @@ impl Follower {
             yaw_rate_ref: 0.0,
             // A noise filter: it acts on raw sensor samples only.
             yaw_torque: CommandFilter::new(
-                if p.sensors.is_ideal() {
-                    0.0
-                } else {
+                if p.raw_samples() {
                     c.yaw_torque_lpf_hz
+                } else {
+                    0.0
                 },
                 dt,
             ),

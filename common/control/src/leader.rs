@@ -45,7 +45,7 @@ impl Leader {
         let model = UamModel::new(p);
         let dt = p.control_period_s();
         // Raw sensor samples: the noise filters act (with the truth they would only add lag).
-        let raw = !p.sensors.is_ideal();
+        let raw = p.raw_samples();
         let raw_wrench = raw && p.control.leader_raw_wrench_lpf_hz > 0.0;
         let wrench_cutoff = if raw_wrench {
             p.control.leader_raw_wrench_lpf_hz

@@ -56,7 +56,7 @@ pub struct Estimation {
 impl Estimation {
     /// The stage for a run of `p`, or `None` when its states carry no raw samples.
     pub fn for_run(p: &Params) -> Result<Option<Estimation>, uam_estimator::ConfigError> {
-        if p.sensors.is_ideal() {
+        if !p.raw_samples() {
             return Ok(None);
         }
         Ok(Some(Estimation {

@@ -443,6 +443,12 @@ impl Params {
         1.0 / self.timing.control_hz
     }
 
+    /// Whether the states carry raw sensor samples (`[sensors]` not ideal): the controllers
+    /// then fly on their estimator, and the filters for raw samples act.
+    pub fn raw_samples(&self) -> bool {
+        !self.sensors.is_ideal()
+    }
+
     /// Whole control periods in `duration_s` seconds.
     pub fn periods_in(&self, duration_s: f64) -> u64 {
         (duration_s * 1e9 / self.control_period_ns() as f64).round() as u64

@@ -188,7 +188,7 @@ impl Params {
             ("control.joint_rate_lpf_hz", c.joint_rate_lpf_hz),
         ] {
             non_negative(field, hz)?;
-            if !self.sensors.is_ideal() {
+            if self.raw_samples() {
                 below_nyquist(field, hz, self.timing.control_hz)?;
             }
         }
