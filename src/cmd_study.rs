@@ -10,7 +10,7 @@ use clap::{Args, Subcommand};
 use uam::study::{StudyOptions, StudyVariant};
 use uam::study_tables::{self, ClosedLoopCase};
 use uam_control::LeaderLaw;
-use uam_model::params::Params;
+use uam_model::params::{ActuatorParams, Params};
 use uam_node::ScenarioArgs;
 use uam_plant::pipeline as sim;
 
@@ -131,33 +131,21 @@ fn all(out: &Path, a: &AllArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The closed loop at hover on both presets and both object models (model-based leader).
+/// The closed loop at hover on both presets and both object models (model-based leader), with
+/// the rotors ideal and lagging.
 fn closed_loop_cases() -> Result<Vec<ClosedLoopCase>> {
     let mut cases = Vec::new();
-    for preset in ["paper", "rod"] {
-        for object in ["rigid", "spring"] {
-            let mut p = Params::load(preset, None)?;
-            p.object.model = object.parse().map_err(anyhow::Error::msg)?;
-            p.validate()?;
-            let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model)
-                .with_context(|| format!("closed loop, {preset}, {object}"))?;
-            let low = r
-                .modes
-                .iter()
-                .filter(|m| m.hz < 100.0)
-                .min_by(|a, b| a.damping.total_cmp(&b.damping));
-            cases.push(ClosedLoopCase {
-                preset: preset.into(),
-                object: object.into(),
-                stable: r.stable,
-                max_abs_z: r.max_abs_z,
-                min_damping: r.min_damping,
-                low_damping: low.map_or(f64::NAN, |m| m.damping),
-                low_hz: low.map_or(f64::NAN, |m| m.hz),
-                low_states: low.map_or(Vec::new(), |m| {
-                    m.states.iter().take(3).map(|(n, _)| n.clone()).collect()
-                }),
-            });
+    for actuators in ["ideal", "realistic"] {
+        for preset in ["paper", "rod"] {
+            for object in ["rigid", "spring"] {
+                let mut p = Params::load(preset, None)?;
+                p.object.model = object.parse().map_err(anyhow::Error::msg)?;
+                p.actuators = ActuatorParams::preset(actuators).map_err(anyhow::Error::msg)?;
+                p.validate()?;
+                let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model)
+                    .with_context(|| format!("closed loop, {preset}, {object}, {actuators}"))?;
+                cases.push(ClosedLoopCase::of(preset, object, actuators, &r));
+            }
         }
     }
     Ok(cases)

@@ -15,6 +15,7 @@ use crate::figures::read_summary;
 use crate::study::{table_row, variants, StudyVariant, TABLE_HEAD_DOCS};
 use crate::summary_value::{diverged, num};
 use uam_control::scenario::ScenarioKind;
+use uam_plant::closed_loop::ClosedLoopReport;
 
 /// One generated table: its block name and its markdown (ending in a newline).
 #[derive(Debug, Clone, PartialEq)]
@@ -28,6 +29,8 @@ pub struct Table {
 pub struct ClosedLoopCase {
     pub preset: String,
     pub object: String,
+    /// `[actuators]` preset: ideal or realistic (lagging rotors).
+    pub actuators: String,
     pub stable: bool,
     pub max_abs_z: f64,
     pub min_damping: f64,
@@ -35,6 +38,29 @@ pub struct ClosedLoopCase {
     pub low_damping: f64,
     pub low_hz: f64,
     pub low_states: Vec<String>,
+}
+
+impl ClosedLoopCase {
+    pub fn of(preset: &str, object: &str, actuators: &str, r: &ClosedLoopReport) -> Self {
+        let low = r
+            .modes
+            .iter()
+            .filter(|m| m.hz < 100.0)
+            .min_by(|a, b| a.damping.total_cmp(&b.damping));
+        ClosedLoopCase {
+            preset: preset.into(),
+            object: object.into(),
+            actuators: actuators.into(),
+            stable: r.stable,
+            max_abs_z: r.max_abs_z,
+            min_damping: r.min_damping,
+            low_damping: low.map_or(f64::NAN, |m| m.damping),
+            low_hz: low.map_or(f64::NAN, |m| m.hz),
+            low_states: low.map_or(Vec::new(), |m| {
+                m.states.iter().take(3).map(|(n, _)| n.clone()).collect()
+            }),
+        }
+    }
 }
 
 /// The runs of a finished study directory, summaries read back (a missing one is an error:
@@ -214,14 +240,15 @@ fn delay(r: &Runs) -> String {
 
 fn closed_loop(cases: &[ClosedLoopCase]) -> String {
     let mut md = String::from(
-        "| preset, object | verdict | max abs z | least damping below 100 Hz (mode) | least damping, all modes |\n|---|---|---|---|---|\n",
+        "| preset, object | rotors | verdict | max abs z | least damping below 100 Hz (mode) | least damping, all modes |\n|---|---|---|---|---|---|\n",
     );
     for c in cases {
         let _ = writeln!(
             md,
-            "| {}, {} | {} | {:.5} | {:.3} ({:.2} Hz, {}) | {:.4} |",
+            "| {}, {} | {} | {} | {:.5} | {:.3} ({:.2} Hz, {}) | {:.4} |",
             c.preset,
             c.object,
+            c.actuators,
             if c.stable { "STABLE" } else { "**UNSTABLE**" },
             c.max_abs_z,
             c.low_damping,

@@ -6,7 +6,7 @@ use crate::run;
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::RunSpec;
 use uam_control::{Follower, LeaderLaw};
-use uam_model::params::{ObjectModel, Params, PhysicsDt};
+use uam_model::params::{ActuatorParams, ObjectModel, Params, PhysicsDt};
 use uam_plant::record::Metrics;
 
 fn spec(s: ScenarioKind, law: LeaderLaw) -> RunSpec {
@@ -160,6 +160,40 @@ fn the_closed_loop_is_asymptotically_stable_at_hover_on_both_presets_and_objects
     for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
         for o in [ObjectModel::Rigid, ObjectModel::Spring] {
             assert_stable_at_hover(&with_object(preset.clone(), o), &format!("{name} {o:?}"));
+        }
+    }
+}
+
+/// With the rotors lagging (`[actuators] realistic`) the loop stays asymptotically stable on
+/// all four cases. The least-damped modes there are the two UAVs' yaw on the massless spring
+/// (22 Hz `paper`, 38 Hz `rod`, ~0.009): their damping is the object's own, the rotors' drag
+/// cannot reach them through the lag. Fed to lagging rotors unfiltered, the leader's measured
+/// wrench grows a real mode (leader roll against its first joint, ~+5 1/s) on the spring.
+#[test]
+fn with_lagging_rotors_the_closed_loop_is_stable_and_an_unfiltered_wrench_is_not() {
+    for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
+        for o in [ObjectModel::Rigid, ObjectModel::Spring] {
+            let mut p = with_object(preset.clone(), o);
+            p.actuators = ActuatorParams::realistic();
+            let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+            let worst = &r.modes[0];
+            assert!(
+                r.stable && r.max_abs_z < 1.0 - 1e-5,
+                "{name} {o:?}: max |z| {} ({:.2} Hz, {:?})",
+                r.max_abs_z,
+                worst.hz,
+                worst.states
+            );
+            for m in r.modes.iter().filter(|m| m.hz < 100.0) {
+                assert!(m.damping > 0.005, "{name} {o:?}: {m:?}");
+            }
+            if o == ObjectModel::Spring {
+                p.control.leader_wrench_filter = false;
+                let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+                let m = &r.modes[0];
+                assert!(!r.stable && m.s_re > 1.0 && m.hz < 1e-6, "{name}: {m:?}");
+                assert!(m.states.iter().any(|(n, _)| n == "leader roll"), "{m:?}");
+            }
         }
     }
 }

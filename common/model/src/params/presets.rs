@@ -102,7 +102,7 @@ impl Params {
                 yaw_kd: 11.7,
                 max_tilt: 0.5,
                 arm_kp: vec![150.0, 150.0],
-                arm_kd: vec![30.0, 30.0],
+                arm_kd: vec![45.0, 45.0],
                 arm_joint_stiffness: vec![16.0, 16.0],
                 arm_joint_damping: vec![0.047, 0.047],
                 arm_roll_compensation: true,
@@ -110,8 +110,11 @@ impl Params {
                 reaction_compensation_spring: [true, false, false],
                 leader_arm_wrench_cancel: false,
                 leader_reaction_wrench: true,
-                leader_wrench_filter: false,
-                leader_force_lpf_hz: 20.0,
+                // The whole measured wrench, second order, before thrust and compensation:
+                // lagging rotors cannot realise its fast part, and fed to them raw it grows a
+                // mode on the spring object (docs/MODEL.md, "Leader wrench filter").
+                leader_wrench_filter: true,
+                leader_force_lpf_hz: 6.0,
                 // What a flight controller puts between raw sensor samples and its rotors
                 // (docs/MODEL.md, "Filters for raw samples"); with the truth they are off.
                 gyro_lpf_hz: 50.0,
