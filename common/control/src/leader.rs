@@ -11,6 +11,7 @@ use super::{
 };
 use crate::reference::Reference;
 use crate::scenario::Scenario;
+use crate::shaper::Shaper;
 use uam_model::params::Params;
 use uam_model::{UamData, UamModel, G};
 use uam_msg::MAX_JOINTS;
@@ -38,6 +39,8 @@ pub struct Leader {
     integral: Vector3<f64>,
     /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
     yaw_torque: CommandFilter,
+    /// The scenario's reference made flyable (`ref_max_speed`, `ref_max_acc`).
+    shaper: Shaper,
 }
 
 impl Leader {
@@ -72,6 +75,7 @@ impl Leader {
                 },
                 dt,
             ),
+            shaper: Shaper::new(&p.control, dt),
         }
     }
 
@@ -96,7 +100,8 @@ impl Leader {
     /// loop, RNE reaction compensation on the joint axis, load share in thrust, computed-torque
     /// arm with the measured gripper wrench term.
     fn model_law(&mut self, m: &Measured, cmd: &mut Actuation) {
-        let r = self.scenario.reference(m.t);
+        let given = self.scenario.reference(m.t);
+        let r = self.shaper.shape(&given, &m.position);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
         self.integrate(&e, &r);
@@ -184,8 +189,9 @@ impl Leader {
             // eq. (19): cancel what the measured wrench does to the joints.
             cmd.tau[k] = tau[k] + imp[k] - cancel[k];
         }
-        cmd.ref_position = [r.position.x, r.position.y, r.position.z];
-        cmd.ref_yaw = r.yaw;
+        // The reference it was given (what its error is judged against), not the shaped path.
+        cmd.ref_position = [given.position.x, given.position.y, given.position.z];
+        cmd.ref_yaw = given.yaw;
     }
 }
 

@@ -52,6 +52,32 @@ fn a_single_leader_step_settles() {
     assert!(s.formation_max_m < 0.1, "{}", s.formation_max_m);
 }
 
+/// examples/tuning/quick_leader.toml (the reference shaper, quicker loops): every Study I
+/// step on `paper` + rigid is inside the 5 cm band within 2.5 s, where the defaults take
+/// longer than the 5 s between steps; the pair holds formation.
+#[test]
+fn the_quick_leader_settles_every_study1_step_within_2_5_s() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../examples/tuning/quick_leader.toml"
+    );
+    let quick = Params::load("paper", Some(std::path::Path::new(file))).unwrap();
+    let study1 = spec(ScenarioKind::Study1, LeaderLaw::Model);
+    let s = run(&quick, &study1, None).unwrap();
+    assert!(!s.diverged);
+    for (k, step) in s.leader_settling.iter().enumerate() {
+        let t = step.settling_time_s.expect("settles");
+        assert!(t < 2.5, "step {k}: {t} s");
+    }
+    assert!(s.formation_rms_m < 0.015, "{}", s.formation_rms_m);
+    assert!(s.saturation_fraction < 0.02, "{}", s.saturation_fraction);
+    let slow = run(&Params::paper(), &study1, None).unwrap();
+    assert!(slow
+        .leader_settling
+        .iter()
+        .all(|x| x.settling_time_s.is_none()));
+}
+
 #[test]
 fn both_leader_laws_hold_the_pair_through_study1() {
     for law in [LeaderLaw::Model, LeaderLaw::Baseline] {
@@ -269,6 +295,8 @@ fn previous_law(p: &mut Params) {
         pos_ki: [0.0; 3],
         pos_i_zone: 0.05,
         pos_i_max: 0.5,
+        ref_max_speed: [0.0; 3],
+        ref_max_acc: [0.0; 3],
         tilt_kp: 100.0,
         tilt_kd: 18.0,
         yaw_kp: 6.0,

@@ -239,6 +239,13 @@ pub struct ControlParams {
     pub pos_i_zone: f64,
     #[serde(default = "default_pos_i_max")]
     pub pos_i_max: f64,
+    /// The leader's reference shaper: largest speed (m/s) and acceleration (m/s^2) per axis
+    /// (x, y, z) of the path it makes of a reference it cannot fly (a step); an axis with a
+    /// 0 takes the reference as it comes (docs/MODEL.md, "Reference shaping").
+    #[serde(default)]
+    pub ref_max_speed: [f64; 3],
+    #[serde(default)]
+    pub ref_max_acc: [f64; 3],
     /// Feedback-linearising attitude loop: roll/pitch kp, kd; yaw kp, kd.
     pub tilt_kp: f64,
     pub tilt_kd: f64,

@@ -96,6 +96,8 @@ impl Params {
                 pos_ki: [0.0; 3],
                 pos_i_zone: 0.05,
                 pos_i_max: 0.5,
+                ref_max_speed: [0.0; 3],
+                ref_max_acc: [0.0; 3],
                 tilt_kp: 50.0,
                 tilt_kd: 42.0,
                 yaw_kp: 3.3,

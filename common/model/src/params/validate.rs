@@ -140,6 +140,8 @@ impl Params {
             ("control.pos_kp", &c.pos_kp[..]),
             ("control.pos_kd", &c.pos_kd[..]),
             ("control.pos_ki", &c.pos_ki[..]),
+            ("control.ref_max_speed", &c.ref_max_speed[..]),
+            ("control.ref_max_acc", &c.ref_max_acc[..]),
             ("control.lee_kx", &c.lee_kx[..]),
             ("control.lee_kv", &c.lee_kv[..]),
             ("control.lee_kr", &c.lee_kr[..]),
