@@ -18,6 +18,9 @@ use uam_msg::MAX_JOINTS;
 
 /// A reference slower than this (m/s, m/s^2) rests: the position integral may act.
 const REST: f64 = 1e-3;
+/// ... and only while the vehicle is slower than this, m/s: it holds against a steady force,
+/// it does not wind up on a step's approach.
+const REST_SPEED: f64 = 0.05;
 
 #[derive(Debug, Clone)]
 pub struct Leader {
@@ -82,9 +85,10 @@ impl Leader {
     /// The integral term after this period's error: each axis integrates while the
     /// reference rests and the axis is within `pos_i_zone` of it (neither a step's transient
     /// nor a moving reference winds it up), held within `pos_i_max`.
-    fn integrate(&mut self, e: &Vector3<f64>, r: &Reference) {
+    fn integrate(&mut self, e: &Vector3<f64>, r: &Reference, velocity: &Vector3<f64>) {
         let c = &self.p.control;
-        if r.velocity.norm() > REST || r.acceleration.norm() > REST {
+        if r.velocity.norm() > REST || r.acceleration.norm() > REST || velocity.norm() > REST_SPEED
+        {
             return;
         }
         for k in 0..3 {
@@ -104,7 +108,7 @@ impl Leader {
         let r = self.shaper.shape(&given, &m.position);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
-        self.integrate(&e, &r);
+        self.integrate(&e, &r, &m.velocity);
         let c = &self.p.control;
         let acc = r.acceleration
             - Vector3::from(c.pos_kp).component_mul(&e)

@@ -93,9 +93,11 @@ impl Params {
                 // object models, and Study I's formation RMS <= 0.015 m.
                 pos_kp: [2.0; 3],
                 pos_kd: [4.0; 3],
-                pos_ki: [0.0; 3],
-                pos_i_zone: 0.05,
-                pos_i_max: 0.5,
+                // Holds a hover against a force the law does not model (an F/T sensor's bias),
+                // integrating only at rest (docs/MODEL.md, "Position integral").
+                pos_ki: [0.5; 3],
+                pos_i_zone: 0.5,
+                pos_i_max: 1.0,
                 ref_max_speed: [0.0; 3],
                 ref_max_acc: [0.0; 3],
                 tilt_kp: 50.0,
@@ -104,7 +106,7 @@ impl Params {
                 yaw_kd: 11.7,
                 max_tilt: 0.5,
                 arm_kp: vec![150.0, 150.0],
-                arm_kd: vec![45.0, 45.0],
+                arm_kd: vec![30.0, 30.0],
                 arm_joint_stiffness: vec![16.0, 16.0],
                 arm_joint_damping: vec![0.047, 0.047],
                 arm_roll_compensation: true,
