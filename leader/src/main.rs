@@ -5,11 +5,14 @@
 //!     uam-leader --plan RUN/run.plan.toml            (as `uam run` starts it)
 //!     uam-leader --instance X --params P [--scenario S | --trajectory F] [loop flags]
 
+mod steer;
+
 use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Parser;
 
+use uam_control::scenario::ScenarioKind;
 use uam_control::Leader;
 use uam_msg::Role;
 use uam_node::{ControllerArgs, End, FlightArgs};
@@ -32,13 +35,27 @@ fn run(mut a: Args) -> Result<End> {
     }
     let p = a.c.p.read_params().map_err(anyhow::Error::msg)?;
     let spec = a.flight.spec(&p)?;
-    let mut ctrl = Leader::new(&p, spec.scenario(&p), a.flight.controller);
-    Ok(uam_node::serve_controller(
-        &a.c,
-        Role::Leader,
-        &p,
-        &mut ctrl,
-    )?)
+    let leader = Leader::new(&p, spec.scenario(&p), a.flight.controller);
+    if spec.scenario != ScenarioKind::Setpoint {
+        let mut ctrl = leader;
+        return Ok(uam_node::serve_controller(
+            &a.c,
+            Role::Leader,
+            &p,
+            &mut ctrl,
+        )?);
+    }
+    // The setpoints' own node: the harness opens the loop's ports on its node.
+    let instance = &a.c.p.instance;
+    let (node, _) = uam_node::node(instance, "uam-leader-setpoint")?;
+    let mut ctrl = steer::Steered::new(leader, &node, instance, &p)?;
+    let end = uam_node::serve_controller(&a.c, Role::Leader, &p, &mut ctrl)?;
+    uam_node::outln!(
+        "uam-leader: setpoints accepted {}, refused {}",
+        ctrl.accepted,
+        ctrl.refused
+    );
+    Ok(end)
 }
 
 fn main() -> ExitCode {

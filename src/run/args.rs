@@ -125,6 +125,16 @@ pub struct RunArgs {
     /// --remote: first run the same command locally (into OUT/local) and print both speeds.
     #[arg(long)]
     pub compare_local: bool,
+    /// Also start uam-ros2: the run's vehicles on a ROS 2 graph, and the leader's setpoints
+    /// from it with `--scenario setpoint` (docs/BRIDGE.md, "ROS 2").
+    #[arg(long)]
+    pub ros2: bool,
+    /// --ros2: the DDS domain (default: ROS_DOMAIN_ID, else 0).
+    #[arg(long, requires = "ros2")]
+    pub ros2_domain_id: Option<u16>,
+    /// --ros2: rate of the vehicle topics and /tf, Hz.
+    #[arg(long, default_value_t = 100.0, requires = "ros2")]
+    pub ros2_rate_hz: f64,
 }
 
 impl RunArgs {
@@ -160,6 +170,9 @@ impl RunArgs {
             plant_gateway_config: None,
             remote_gateway_config: None,
             compare_local: false,
+            ros2: false,
+            ros2_domain_id: None,
+            ros2_rate_hz: 100.0,
         }
     }
 }

@@ -19,6 +19,7 @@ mod finish;
 mod plan;
 pub(crate) mod registry;
 mod remote;
+mod ros2;
 mod supervise;
 
 pub use args::RunArgs;
@@ -56,6 +57,10 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     if let Some(r) = &remote {
         let gateway = binaries::binaries(a.bin_dir.as_deref(), &["uam-gateway"])?.remove(0);
         r.apply(&a, &mut plan, &gateway);
+    }
+    if a.ros2 {
+        let program = binaries::binaries(a.bin_dir.as_deref(), &["uam-ros2"])?.remove(0);
+        ros2::apply(&a, &p, &mut plan, &program)?;
     }
     let plan_file = write_plan(&plan)?;
     let started = std::time::SystemTime::now();

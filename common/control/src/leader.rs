@@ -189,6 +189,18 @@ impl Leader {
     }
 }
 
+impl Leader {
+    /// Flies `r` from the next step on instead of the scenario's reference.
+    pub fn steer(&mut self, r: Reference) {
+        self.scenario.live = Some(r);
+    }
+
+    /// The scenario's reference at `t` (what [`Leader::steer`] overrides).
+    pub fn reference(&self, t: f64) -> Reference {
+        self.scenario.reference(t)
+    }
+}
+
 impl Controller for Leader {
     fn step(&mut self, m: &Measured) -> Actuation {
         let mut cmd = Actuation::ZERO;

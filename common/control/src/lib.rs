@@ -15,6 +15,7 @@ pub mod leader;
 pub mod lee;
 pub mod reference;
 pub mod scenario;
+pub mod setpoint;
 pub mod waypoints;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};

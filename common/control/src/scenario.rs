@@ -26,6 +26,9 @@ pub enum ScenarioKind {
     Study3,
     /// One 1 m step in x at 0 s; 6 s (used by tests).
     Step,
+    /// Hold the start pose and fly to each setpoint given at run time (`uam run --ros2`:
+    /// a ROS 2 topic, [`crate::setpoint`]); 30 s.
+    Setpoint,
     /// Waypoints from a file (`--trajectory FILE`, [`crate::waypoints`]); its last
     /// waypoint's time plus [`TRAJECTORY_SETTLE_S`]. Not a `--scenario` choice: the file
     /// selects it.
@@ -45,6 +48,7 @@ impl ScenarioKind {
             ScenarioKind::Study2 => "study2",
             ScenarioKind::Study3 => "study3",
             ScenarioKind::Step => "step",
+            ScenarioKind::Setpoint => "setpoint",
             ScenarioKind::Trajectory => "trajectory",
         }
     }
@@ -57,6 +61,7 @@ impl ScenarioKind {
             ScenarioKind::Study2 => 20.0,
             ScenarioKind::Study3 => 26.0,
             ScenarioKind::Step => 6.0,
+            ScenarioKind::Setpoint => 30.0,
             ScenarioKind::Trajectory => TRAJECTORY_SETTLE_S,
         }
     }
@@ -70,7 +75,7 @@ impl ScenarioKind {
             // The yaw turn runs 15-23 s, then the pair holds.
             ScenarioKind::Study3 => &[(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (23.0, f64::INFINITY)],
             // A sinusoid has no hold; a file's final hold depends on the file (not judged yet).
-            ScenarioKind::Study2 | ScenarioKind::Trajectory => &[],
+            ScenarioKind::Study2 | ScenarioKind::Trajectory | ScenarioKind::Setpoint => &[],
         }
     }
 
@@ -97,6 +102,8 @@ pub struct Scenario {
     /// and kept for its lifetime, so a scenario stays a plain `Copy` value the loops pass
     /// around.
     pub trajectory: Option<&'static WaypointPath>,
+    /// The reference set from outside at each step (`--scenario setpoint`), over the rest.
+    pub live: Option<Reference>,
 }
 
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
@@ -113,6 +120,7 @@ impl Scenario {
             yaw0,
             duration_s: kind.duration_s(),
             trajectory: None,
+            live: None,
         }
     }
 
@@ -124,10 +132,14 @@ impl Scenario {
             yaw0,
             duration_s: tr.end_time() + TRAJECTORY_SETTLE_S,
             trajectory: Some(tr),
+            live: None,
         }
     }
 
     pub fn reference(&self, t: f64) -> Reference {
+        if let Some(r) = self.live {
+            return r;
+        }
         if let Some(tr) = self.trajectory {
             return tr.reference(&self.origin, self.yaw0, t);
         }
@@ -166,6 +178,8 @@ impl Scenario {
                 return r;
             }
             ScenarioKind::Step => (Vector3::new(step(0.0), 0.0, 0.0), z, z, 0.0),
+            // Until the first setpoint's reference is set: hold the start pose.
+            ScenarioKind::Setpoint => (z, z, z, 0.0),
             // Without its file: hold the start pose.
             ScenarioKind::Trajectory => (z, z, z, 0.0),
         };

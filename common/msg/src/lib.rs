@@ -8,7 +8,9 @@
 #[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
+mod setpoint;
 mod stats;
+pub use setpoint::SetpointV1;
 pub use stats::{live_flags, stats_flags, Process, StatsV1, UamLiveV1, WindowV1};
 
 /// Largest arm the fixed-size types can carry; the configured arm may use fewer joints.
