@@ -238,7 +238,8 @@ impl Bridge {
             self.take_setpoints(a)?;
             let mono = uam_rt::now_ns();
             if mono >= next {
-                next = mono + period;
+                // On the rate's grid (a late turn does not stretch the period), never in a burst.
+                next = (next + period).max(mono);
                 self.publish_vehicles(a);
             }
             if mono >= next_diag {

@@ -2,7 +2,7 @@
 //! fed by `uam-ros2`): from rest at the current reference to rest at the setpoint along the
 //! minimum-jerk quintic, which is what a two-waypoint `--trajectory` file gives (its clamped
 //! spline with zero end velocities and accelerations), timed so the path stays within the
-//! same [`FlightLimits`] a file is screened against. A setpoint that arrives while a path is
+//! same [`FlightLimits`] a file is screened against, at most at [`SETPOINT_SPEED_M_S`]. A setpoint that arrives while a path is
 //! flown waits for its end (latest value wins): the reference stays C2, never a step.
 //! Nothing here allocates.
 
@@ -17,6 +17,12 @@ const PEAK_ACC: f64 = 5.773_502_691_896_258;
 
 /// Shortest path duration, s (a short hop still ramps).
 const MIN_DURATION_S: f64 = 1.0;
+
+/// Peak speed of a path to a setpoint, m/s: far below what the vehicles can fly
+/// ([`FlightLimits::max_speed`]), because the pair's swing along the beam is lightly damped. A
+/// 0.5 m hop flown in 1.3 s (the tilt-limited acceleration's time) leaves the leader swinging
+/// by 26 cm for ten seconds; at this speed (6.25 s) it ends within a centimetre.
+pub const SETPOINT_SPEED_M_S: f64 = 0.15;
 
 /// One rest-to-rest segment.
 #[derive(Debug, Clone, Copy)]
@@ -41,7 +47,10 @@ impl Glide {
     /// Starts holding `position`, `yaw`.
     pub fn new(limits: FlightLimits, position: Vector3<f64>, yaw: f64) -> Glide {
         Glide {
-            limits,
+            limits: FlightLimits {
+                max_speed: limits.max_speed.min(SETPOINT_SPEED_M_S),
+                ..limits
+            },
             seg: Segment {
                 t0: 0.0,
                 duration: 0.0,
@@ -141,7 +150,7 @@ mod tests {
         g.set_target(Vector3::new(3.0, -2.0, 2.0), 0.5);
         let (mut vmax, mut amax) = (0.0f64, 0.0f64);
         let mut last = g.reference(1.0);
-        for k in 1..4000 {
+        for k in 1..12000 {
             let r = g.reference(1.0 + k as f64 * 0.005);
             vmax = vmax.max(r.velocity.norm());
             amax = amax.max(r.acceleration.xy().norm());
@@ -149,7 +158,7 @@ mod tests {
             assert!((r.position - last.position).norm() < 0.02);
             last = r;
         }
-        assert!(vmax <= l.max_speed + 1e-9 && vmax > 0.1, "{vmax}");
+        assert!(vmax <= SETPOINT_SPEED_M_S + 1e-9 && vmax > 0.1, "{vmax}");
         assert!(amax <= l.max_horizontal_acc + 1e-9, "{amax}");
         assert!((last.position - Vector3::new(3.0, -2.0, 2.0)).norm() < 1e-12);
         assert_eq!(last.velocity.norm(), 0.0);
