@@ -41,9 +41,16 @@ impl<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static> Late
 }
 
 /// One vehicle's newest state and command.
+///
+/// The state is subscribed to only once the vehicle's controller has sent a command: the
+/// plant starts when each state service has a subscriber and each command service a
+/// publisher, so a subscriber opened earlier could stand in for a controller that is not there
+/// yet (its state 1 would be lost); and one opened as the plant starts would add its
+/// connection to the plant's first period.
 pub struct VehicleFeed {
     pub role: Role,
-    state: Latest<StateV2>,
+    state_service: String,
+    state: Option<Latest<StateV2>>,
     command: Latest<CommandV1>,
     n_joints: usize,
 }
@@ -57,25 +64,32 @@ impl VehicleFeed {
     ) -> Result<VehicleFeed> {
         Ok(VehicleFeed {
             role,
-            state: Latest::new(node, &ipc::service_name(instance, role, Topic::State))?,
+            state_service: ipc::service_name(instance, role, Topic::State),
+            state: None,
             command: Latest::new(node, &ipc::service_name(instance, role, Topic::Command))?,
             n_joints,
         })
     }
 
-    pub fn poll(&mut self, io: &mut IoCounters) -> Result<()> {
+    pub fn poll(&mut self, node: &iceoryx2::node::Node<Ipc>, io: &mut IoCounters) -> Result<()> {
         let (role, n) = (self.role, self.n_joints);
+        if self.state.is_none() {
+            self.state = Some(Latest::new(node, &self.state_service)?);
+        }
         // Sequence numbers are the publisher's business; a latest-value reader skips some.
-        self.state.poll(|s| s.validate(role, n, None), io)?;
+        if let Some(state) = &mut self.state {
+            state.poll(|s| s.validate(role, n, None), io)?;
+        }
         self.command.poll(|c| c.validate(role, n, None), io)
     }
 
     /// The newest state, if one arrived since the last call.
     pub fn take_fresh_state(&mut self) -> Option<StateV2> {
-        std::mem::take(&mut self.state.fresh).then_some(self.state.value?)
+        let s = self.state.as_mut()?;
+        std::mem::take(&mut s.fresh).then_some(s.value?)
     }
     pub fn state(&self) -> Option<&StateV2> {
-        self.state.value.as_ref()
+        self.state.as_ref()?.value.as_ref()
     }
     pub fn take_fresh_command(&mut self) -> Option<CommandV1> {
         std::mem::take(&mut self.command.fresh).then_some(self.command.value?)

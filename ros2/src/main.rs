@@ -131,7 +131,7 @@ fn run(a: &Args) -> Result<End> {
     );
     use std::io::Write;
     let _ = std::io::stdout().flush();
-    let result = b.serve(a);
+    let result = b.serve(a, &node);
     let end = match &result {
         Ok(()) => End::Stopped,
         Err(e) => End::Failed(ipc::chain(e)),
@@ -189,7 +189,6 @@ impl Bridge {
         Ok(Bridge {
             vehicles,
             stats: StatsFeed::new(node, &a.instance)?,
-            setpoint_out: SetpointOut::new(node, &a.instance)?,
             tf: g.publisher("/tf", "tf2_msgs", "TFMessage")?,
             clock: match a.stamp.as_str() {
                 "sim" => Some(g.publisher("/clock", "rosgraph_msgs", "Clock")?),
@@ -206,6 +205,9 @@ impl Bridge {
             counts: screen::Counts::default(),
             io: IoCounters::default(),
             published: Published::default(),
+            // Last: a leader flying setpoints waits for this publisher before it starts, so
+            // the run begins once the bridge's start-up work is done.
+            setpoint_out: SetpointOut::new(node, &a.instance)?,
         })
     }
 
@@ -226,13 +228,13 @@ impl Bridge {
     }
 
     /// Until a signal: read the run, publish at the rates, take setpoints; idle 1 ms a turn.
-    fn serve(&mut self, a: &Args) -> Result<()> {
+    fn serve(&mut self, a: &Args, node: &iceoryx2::node::Node<ipc::Ipc>) -> Result<()> {
         let period = (1e9 / a.rate_hz) as u64;
         let diag_period = (1e9 / a.diagnostics_hz) as u64;
         let (mut next, mut next_diag) = (0u64, 0u64);
         while !ipc::stop_requested() {
             for (_, feed, _) in &mut self.vehicles {
-                feed.poll(&mut self.io)?;
+                feed.poll(node, &mut self.io)?;
             }
             self.stats.poll()?;
             self.take_setpoints(a)?;

@@ -12,6 +12,7 @@ mod plot_mcap;
 mod processes;
 mod remote;
 mod remote_tls;
+mod ros2;
 mod shm_permissions;
 mod slurm;
 mod slurm_script;

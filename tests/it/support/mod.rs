@@ -21,12 +21,13 @@ pub fn uam_exe() -> &'static str {
 
 /// The packages whose binaries the tests start from beside `uam`, besides those `cargo test`
 /// builds (uam, uam-gateway, uam-bridge-mavlink).
-const SIBLINGS: [&str; 5] = [
+const SIBLINGS: [&str; 6] = [
     "uam-plant-process",
     "uam-leader",
     "uam-follower",
     "uam-impostor",
     "my-follower",
+    "uam-ros2",
 ];
 
 fn build_siblings() {

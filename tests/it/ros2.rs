@@ -1,0 +1,338 @@
+//! `uam run --ros2` seen and steered by ROS 2's own Python client: rclpy and the message
+//! packages from PyPI (.ci/run installs them) subscribe to every topic of a realtime run, send
+//! three bad setpoints and a good one 0.5 m away (tests/it/ros2/probe.py), and this test
+//! checks rates, frames and values against the run's trajectory.csv, the refusals and the
+//! leader's arrival. DDS discovers and talks inside a network namespace of the test's own that
+//! has only a loopback interface (multicast on it, nothing else); without root or `ip`, or
+//! without rclpy, the test says why and skips.
+
+use crate::support;
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+use support::{check, instance, json, out_dir, uam_exe};
+
+/// The ROS 2 Python packages the probe imports (PyPI names in .ci/run).
+const IMPORTS: &str = "import rclpy, nav_msgs.msg, sensor_msgs.msg, geometry_msgs.msg, \
+                       diagnostic_msgs.msg, rosgraph_msgs.msg, std_msgs.msg";
+
+/// Why the test cannot run here, if it cannot.
+fn missing() -> Option<String> {
+    // SAFETY: geteuid(2) cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        return Some("a network namespace of its own needs root".into());
+    }
+    if !Command::new("ip")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success())
+    {
+        return Some("no `ip` (package iproute2) for the network namespace".into());
+    }
+    let py = Command::new("python3").args(["-c", IMPORTS]).output();
+    match py {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(format!(
+            "python3 cannot import rclpy and the message packages ({}); .ci/run installs them",
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
+        )),
+        Err(e) => Some(format!("no python3 ({e})")),
+    }
+}
+
+/// A network namespace with only its loopback, up and multicast-capable (DDS discovery
+/// multicasts), deleted on drop.
+struct Netns(String);
+
+impl Netns {
+    fn new(name: &str) -> Netns {
+        let ns = Netns(name.to_string());
+        let ip = |args: &[&str]| {
+            let o = Command::new("ip").args(args).output().unwrap();
+            assert!(
+                o.status.success(),
+                "ip {args:?}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        };
+        ip(&["netns", "add", name]);
+        ip(&["-n", name, "link", "set", "lo", "up", "multicast", "on"]);
+        ip(&["-n", name, "route", "add", "224.0.0.0/4", "dev", "lo"]);
+        let links = Command::new("ip")
+            .args(["-n", name, "-o", "link"])
+            .output()
+            .unwrap();
+        let links = String::from_utf8_lossy(&links.stdout).to_string();
+        assert_eq!(
+            links.lines().count(),
+            1,
+            "the namespace has more than lo: {links}"
+        );
+        ns
+    }
+    fn exec(&self, program: &str) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.0, program]);
+        c
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        let _ = Command::new("ip")
+            .args(["netns", "delete", &self.0])
+            .status();
+    }
+}
+
+/// trajectory.csv as columns by name.
+struct Csv {
+    head: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl Csv {
+    fn read(out: &Path) -> Csv {
+        let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+        let mut lines = text.lines();
+        let head = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        Csv { head, rows }
+    }
+    fn col(&self, name: &str) -> usize {
+        self.head
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"))
+    }
+    /// The row of simulated time `ns` (one row per 1 ms period).
+    fn at(&self, ns: u64) -> &[f64] {
+        let r = &self.rows[(ns / 1_000_000) as usize];
+        assert_eq!((r[0] * 1e9).round() as u64, ns, "row time");
+        r
+    }
+    fn last(&self, name: &str) -> f64 {
+        self.rows.last().unwrap()[self.col(name)]
+    }
+}
+
+/// Equal but for the last bit a JSON float's parse may differ in (serde_json's fast path).
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * b.abs().max(1.0)
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// Messages per second by header stamp (simulated time: realtime runs at 1x) and by arrival.
+fn rates(seen: &Value) -> (f64, f64) {
+    let n = seen["count"].as_u64().unwrap() as f64;
+    let wall = (n - 1.0) / (f(&seen["last_wall"]) - f(&seen["first_wall"]));
+    let stamps = match (
+        seen["first_stamp_ns"].as_u64(),
+        seen["last_stamp_ns"].as_u64(),
+    ) {
+        (Some(a), Some(b)) if b > a => (n - 1.0) / ((b - a) as f64 * 1e-9),
+        _ => wall,
+    };
+    (stamps, wall)
+}
+
+#[test]
+fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint() {
+    if let Some(why) = missing() {
+        eprintln!("skipped: the ROS 2 test: {why}");
+        return;
+    }
+    let _rt = support::realtime_alone();
+    let out = out_dir("ros2");
+    let inst = instance("ros2");
+    let ns = Netns::new(&format!("uam-{inst}"));
+    let run = ns
+        .exec(uam_exe())
+        .args([
+            "run",
+            "--no-plot",
+            "--mode",
+            "realtime",
+            "--scenario",
+            "setpoint",
+        ])
+        .args(["--duration", "16", "--ros2", "--instance", &inst, "--out"])
+        .arg(&*out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let probe_py = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/it/ros2/probe.py");
+    let probe = ns
+        .exec("python3")
+        .arg(&probe_py)
+        .arg("--out")
+        .arg(&*out)
+        .args(["--dx", "0.5", "--timeout", "60"])
+        .output()
+        .unwrap();
+    let run = run.wait_with_output().unwrap();
+    check(&run, "uam run --ros2");
+    check(&probe, "the rclpy probe");
+    let p = json(&out.join("probe.json"));
+    let csv = Csv::read(&out);
+
+    check_topics(&p);
+    for (role, pre) in [("leader", "l_"), ("follower", "f_")] {
+        check_values(&p, &csv, role, pre);
+        let urdf = std::fs::read_to_string(out.join(format!("{role}.urdf"))).unwrap();
+        assert_eq!(
+            p["descriptions"][role].as_str(),
+            Some(urdf.as_str()),
+            "{role} URDF"
+        );
+    }
+    check_setpoints(&p, &csv, &out, &run.stdout);
+}
+
+/// Every topic at its rate (100 Hz, /diagnostics 2 Hz) with its frames; /tf on the graph.
+fn check_topics(p: &Value) {
+    let seen = &p["seen"];
+    for role in ["leader", "follower"] {
+        let frames = [
+            ("odom", "world"),
+            ("joint_states", ""),
+            ("gripper_wrench", &*format!("{role}/gripper")),
+            ("rotor_speeds", role),
+            ("command/wrench", role),
+            ("command/joints", ""),
+        ];
+        for (leaf, frame) in frames {
+            let t = format!("/uam/{role}/{leaf}");
+            let (stamps, wall) = rates(&seen[&t]);
+            eprintln!("{t}: {stamps:.1} Hz by stamp, {wall:.1} Hz by arrival");
+            assert!((95.0..105.0).contains(&stamps), "{t}: {stamps} Hz");
+            assert!((90.0..110.0).contains(&wall), "{t}: {wall} Hz");
+            assert_eq!(seen[&t]["frames"], serde_json::json!([frame]), "{t}");
+        }
+        let names = &p["rotors"][role][0][0];
+        assert_eq!(names[3], format!("{role}/rotor4"));
+        for w in p["rotors"][role][0][1].as_array().unwrap() {
+            assert!(f(w) > 100.0, "{role} rotor speed {w} rad/s");
+        }
+    }
+    let (diag, _) = rates(&seen["/diagnostics"]);
+    assert!((1.5..2.5).contains(&diag), "/diagnostics: {diag} Hz");
+    assert_eq!(
+        p["graph"]["/tf"],
+        serde_json::json!(["tf2_msgs/msg/TFMessage"])
+    );
+    assert_eq!(
+        p["graph"]["/clock"],
+        serde_json::json!(["rosgraph_msgs/msg/Clock"])
+    );
+    let loops: Vec<&str> = p["diagnostics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        loops,
+        [
+            "uam/plant loop",
+            "uam/leader loop",
+            "uam/follower loop",
+            "uam/ros2 setpoints"
+        ]
+    );
+    let plant = &p["diagnostics"][0]["values"];
+    assert_eq!(plant["period_ns"], "1000000");
+    assert!(plant["ticks"].as_str().unwrap().parse::<u64>().unwrap() > 15_000);
+}
+
+/// Each odometry, joint state and wrench sample is the state trajectory.csv logged at its stamp.
+fn check_values(p: &Value, csv: &Csv, role: &str, pre: &str) {
+    let c = |n: &str| csv.col(&format!("{pre}{n}"));
+    let odom = p["odom"][role].as_array().unwrap();
+    assert!(odom.len() > 1400, "{role}: {} odometry samples", odom.len());
+    for s in odom {
+        let r = csv.at(s[0].as_u64().unwrap());
+        for (k, n) in ["x", "y", "z"].iter().enumerate() {
+            assert!(same(f(&s[1 + k]), r[c(n)]), "{role} odometry {n} at {s}");
+        }
+        assert_eq!(s[8], role);
+    }
+    for s in p["joints"][role].as_array().unwrap() {
+        let r = csv.at(s[0].as_u64().unwrap());
+        assert_eq!(
+            s[1],
+            serde_json::json!([format!("{role}/joint1"), format!("{role}/joint2")])
+        );
+        assert!(same(f(&s[2][0]), r[c("q1")]), "{role} q1 at {s}");
+        assert!(same(f(&s[2][1]), r[c("q2")]), "{role} q2 at {s}");
+        assert!(same(f(&s[3][0]), r[c("qd1")]), "{role} qd1 at {s}");
+    }
+    // The gripper frame turns the world-frame wrench; its size stays.
+    for s in p["wrench"][role].as_array().unwrap() {
+        let r = csv.at(s[0].as_u64().unwrap());
+        let ros = (f(&s[1]).powi(2) + f(&s[2]).powi(2) + f(&s[3]).powi(2)).sqrt();
+        let ours = (r[c("fx")].powi(2) + r[c("fy")].powi(2) + r[c("fz")].powi(2)).sqrt();
+        assert!((ros - ours).abs() < 1e-9, "{role} wrench {ros} vs {ours} N");
+    }
+}
+
+/// Three bad setpoints refused and counted, the good one flown to within 2 cm, the mixer never
+/// limiting, every process ending cleanly.
+fn check_setpoints(p: &Value, csv: &Csv, out: &Path, run_stdout: &[u8]) {
+    let target: Vec<f64> = p["target"].as_array().unwrap().iter().map(f).collect();
+    let end = [csv.last("l_x"), csv.last("l_y"), csv.last("l_z")];
+    let err = (0..3)
+        .map(|k| (end[k] - target[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    eprintln!("setpoint 0.5 m away reached within {:.1} mm", err * 1e3);
+    let failsafe = csv.col("l_failsafe");
+    let held = csv.rows.iter().filter(|r| r[failsafe] != 0.0).count();
+    assert!(
+        err < 0.02,
+        "leader at {end:?}, setpoint {target:?}: {err} m ({held} periods in failsafe)\n{}",
+        String::from_utf8_lossy(run_stdout)
+    );
+    assert_eq!(
+        csv.last("l_xr"),
+        target[0],
+        "the reference ends at the setpoint"
+    );
+    for sat in [csv.col("l_sat"), csv.col("f_sat")] {
+        assert!(
+            csv.rows.iter().all(|r| r[sat] == 0.0),
+            "the mixer limited a command"
+        );
+    }
+    let stats = json(&out.join("logs/uam-ros2.stats.json"));
+    let sp = &stats["ros2"]["setpoints"];
+    for (k, n) in [
+        ("accepted", 1),
+        ("refused_non_finite", 1),
+        ("refused_jump", 1),
+        ("refused_frame", 1),
+        ("refused_stale", 0),
+    ] {
+        assert_eq!(sp[k], n, "{k}: {sp}");
+    }
+    let last = &p["diagnostics"][3];
+    assert_eq!(last["message"], "1 accepted, 3 refused");
+    let leader_log = std::fs::read_to_string(out.join("logs/uam-leader.log")).unwrap();
+    assert!(
+        leader_log.contains("setpoints accepted 1, refused 0"),
+        "{leader_log}"
+    );
+    let summary = json(&out.join("summary.json"));
+    assert_eq!(summary["diverged"], false);
+}
