@@ -3,7 +3,8 @@
 //! as the kinematics composes them), each link's mass, centre of mass and principal inertia,
 //! and the gripper as a fixed frame at the tool point. Link names are the `/tf` frame names of
 //! the MCAP and the live view (`leader`, `leader/link1`, ..., `leader/gripper`), so Foxglove's
-//! 3D panel, RViz or Pinocchio load the exact vehicle and it sits on the logged frames.
+//! 3D panel, RViz or Pinocchio load the exact vehicle and it sits on the logged frames. The body
+//! is the one root, a floating base that /tf places in `world` (docs/BRIDGE.md, "ROS 2").
 
 use std::fmt::Write as _;
 
@@ -47,7 +48,9 @@ pub fn urdf(p: &Params, role: &str) -> String {
         "<?xml version=\"1.0\"?>\n<!-- The {role} UAM of the model's \
          parameters (body at its centre of mass; the arm's joints have no angle limit in the \
          model, so they are continuous; effort and velocity limits are the message \
-         contract's screening bounds). -->\n<robot name=\"uam_{role}\">"
+         contract's screening bounds). The body is the root link, a floating base: its pose in \
+         the world frame comes from /tf (uam-ros2, the MCAP), not from a joint. -->\n\
+         <robot name=\"uam_{role}\">"
     );
     for (name, rgba) in [
         ("body", "0.12 0.47 0.71 1"),

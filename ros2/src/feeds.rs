@@ -42,15 +42,11 @@ impl<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static> Late
 
 /// One vehicle's newest state and command.
 ///
-/// The state is subscribed to only once the vehicle's controller has sent a command: the
-/// plant starts when each state service has a subscriber and each command service a
-/// publisher, so a subscriber opened earlier could stand in for a controller that is not there
-/// yet (its state 1 would be lost); and one opened as the plant starts would add its
-/// connection to the plant's first period.
+/// One more subscriber on the state service does not start the plant early: the plant waits
+/// for a command publisher too, and a controller opens its state port before its command port.
 pub struct VehicleFeed {
     pub role: Role,
-    state_service: String,
-    state: Option<Latest<StateV2>>,
+    state: Latest<StateV2>,
     command: Latest<CommandV1>,
     n_joints: usize,
 }
@@ -64,32 +60,25 @@ impl VehicleFeed {
     ) -> Result<VehicleFeed> {
         Ok(VehicleFeed {
             role,
-            state_service: ipc::service_name(instance, role, Topic::State),
-            state: None,
+            state: Latest::new(node, &ipc::service_name(instance, role, Topic::State))?,
             command: Latest::new(node, &ipc::service_name(instance, role, Topic::Command))?,
             n_joints,
         })
     }
 
-    pub fn poll(&mut self, node: &iceoryx2::node::Node<Ipc>, io: &mut IoCounters) -> Result<()> {
+    pub fn poll(&mut self, io: &mut IoCounters) -> Result<()> {
         let (role, n) = (self.role, self.n_joints);
-        if self.state.is_none() {
-            self.state = Some(Latest::new(node, &self.state_service)?);
-        }
         // Sequence numbers are the publisher's business; a latest-value reader skips some.
-        if let Some(state) = &mut self.state {
-            state.poll(|s| s.validate(role, n, None), io)?;
-        }
+        self.state.poll(|s| s.validate(role, n, None), io)?;
         self.command.poll(|c| c.validate(role, n, None), io)
     }
 
     /// The newest state, if one arrived since the last call.
     pub fn take_fresh_state(&mut self) -> Option<StateV2> {
-        let s = self.state.as_mut()?;
-        std::mem::take(&mut s.fresh).then_some(s.value?)
+        std::mem::take(&mut self.state.fresh).then_some(self.state.value?)
     }
     pub fn state(&self) -> Option<&StateV2> {
-        self.state.as_ref()?.value.as_ref()
+        self.state.value.as_ref()
     }
     pub fn take_fresh_command(&mut self) -> Option<CommandV1> {
         std::mem::take(&mut self.command.fresh).then_some(self.command.value?)

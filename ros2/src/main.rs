@@ -131,7 +131,7 @@ fn run(a: &Args) -> Result<End> {
     );
     use std::io::Write;
     let _ = std::io::stdout().flush();
-    let result = b.serve(a, &node);
+    let result = b.serve(a);
     let end = match &result {
         Ok(()) => End::Stopped,
         Err(e) => End::Failed(ipc::chain(e)),
@@ -228,13 +228,13 @@ impl Bridge {
     }
 
     /// Until a signal: read the run, publish at the rates, take setpoints; idle 1 ms a turn.
-    fn serve(&mut self, a: &Args, node: &iceoryx2::node::Node<ipc::Ipc>) -> Result<()> {
+    fn serve(&mut self, a: &Args) -> Result<()> {
         let period = (1e9 / a.rate_hz) as u64;
         let diag_period = (1e9 / a.diagnostics_hz) as u64;
         let (mut next, mut next_diag) = (0u64, 0u64);
         while !ipc::stop_requested() {
             for (_, feed, _) in &mut self.vehicles {
-                feed.poll(node, &mut self.io)?;
+                feed.poll(&mut self.io)?;
             }
             self.stats.poll()?;
             self.take_setpoints(a)?;

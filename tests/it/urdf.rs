@@ -232,6 +232,62 @@ fn the_urdf_has_the_models_masses_inertias_and_joints() {
     check(&urdf(&["--preset", "rod"]), &rod, "leader");
 }
 
+/// A URDF parser (urdf-rs) reads the same masses, inertias and joints, and what
+/// robot_state_publisher and RViz2 need holds: names unique, every link reachable from one
+/// root (the body: a floating base, placed in `world` by /tf).
+fn parses_as_urdf(xml: &str, p: &Params, role: &str) {
+    let robot = urdf_rs::read_from_string(xml).unwrap_or_else(|e| panic!("urdf-rs: {e}"));
+    let m = UamModel::new(p);
+    let names: std::collections::BTreeSet<&str> =
+        robot.links.iter().map(|l| l.name.as_str()).collect();
+    assert_eq!(names.len(), robot.links.len(), "link names repeat");
+    let joints: std::collections::BTreeSet<&str> =
+        robot.joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(joints.len(), robot.joints.len(), "joint names repeat");
+    let children: Vec<&str> = robot.joints.iter().map(|j| j.child.link.as_str()).collect();
+    let roots: Vec<&str> = names
+        .iter()
+        .copied()
+        .filter(|n| !children.contains(n))
+        .collect();
+    assert_eq!(roots, [role], "one root, the body");
+    for j in &robot.joints {
+        assert!(
+            names.contains(j.parent.link.as_str()),
+            "{}: no parent",
+            j.name
+        );
+    }
+    let body = robot.links.iter().find(|l| l.name == role).unwrap();
+    assert_eq!(body.inertial.mass.value, m.uav_mass);
+    assert_eq!(body.inertial.inertia.iyy, m.uav_inertia[(1, 1)]);
+    for k in 0..m.n {
+        let l = &robot.links[k + 1];
+        assert_eq!(l.name, format!("{role}/link{}", k + 1));
+        assert_eq!(l.inertial.mass.value, m.links[k].mass);
+        assert_eq!(l.inertial.inertia.ixx, m.links[k].inertia[(0, 0)]);
+        assert_eq!(l.inertial.inertia.izz, m.links[k].inertia[(2, 2)]);
+        assert_eq!(*l.inertial.origin.xyz, <[f64; 3]>::from(m.links[k].com));
+        let j = &robot.joints[k];
+        assert_eq!(j.name, format!("{role}/joint{}", k + 1));
+        assert_eq!(j.joint_type, urdf_rs::JointType::Continuous);
+        assert_eq!(*j.origin.xyz, <[f64; 3]>::from(m.links[k].offset));
+        assert_eq!(*j.axis.xyz, <[f64; 3]>::from(m.links[k].axis));
+    }
+    let g = robot.joints.last().unwrap();
+    assert_eq!(g.joint_type, urdf_rs::JointType::Fixed);
+    assert_eq!(*g.origin.xyz, <[f64; 3]>::from(m.tool));
+}
+
+#[test]
+fn a_urdf_parser_reads_the_model_and_one_root() {
+    let p = Params::paper();
+    parses_as_urdf(&urdf(&[]), &p, "leader");
+    parses_as_urdf(&urdf(&["--role", "follower"]), &p, "follower");
+    let rod = Params::load("rod", None).unwrap();
+    parses_as_urdf(&urdf(&["--preset", "rod"]), &rod, "leader");
+}
+
 #[test]
 fn urdf_flags_are_checked() {
     let out = std::process::Command::new(crate::support::uam_exe())
