@@ -231,9 +231,16 @@ fn table(rows: &[Row]) -> String {
                 .map(|p| format!("{} {}", p.pid, p.state))
                 .unwrap_or_else(dash)
         };
+        // Processes beside the loops (uam-ros2, gateways) follow the output folder.
+        let beside: String = r
+            .processes
+            .iter()
+            .filter(|p| !["plant", "leader", "follower"].contains(&p.role.as_str()))
+            .map(|p| format!("  {} {} {}", p.binary, p.pid, p.state))
+            .collect();
         let _ = writeln!(
             t,
-            "{:<24} {:<6} {:<9} {:<10} {:>8}  {:<16} {:<16} {:<16} {:<6} {}{}",
+            "{:<24} {:<6} {:<9} {:<10} {:>8}  {:<16} {:<16} {:<16} {:<6} {}{}{}",
             r.instance,
             r.state,
             r.mode.clone().unwrap_or_else(dash),
@@ -244,6 +251,7 @@ fn table(rows: &[Row]) -> String {
             proc_of("follower"),
             format!("{}/{}", r.nodes_alive, r.nodes_alive + r.nodes_dead),
             r.out.clone().unwrap_or_else(dash),
+            beside,
             if r.cleaned { "  (cleaned)" } else { "" }
         );
     }
