@@ -30,6 +30,17 @@ pub struct TopArgs {
     pub once: bool,
 }
 
+/// The processes of `instance`'s run beside its loops, as its launcher's entry lists them.
+fn beside(instance: &str) -> Vec<(String, u32)> {
+    registry::read_all()
+        .into_iter()
+        .filter(|(_, e)| e.instance == instance)
+        .flat_map(|(_, e)| e.processes)
+        .filter(|p| !["plant", "leader", "follower"].contains(&p.role.as_str()))
+        .map(|p| (p.binary, p.pid))
+        .collect()
+}
+
 /// The instance to watch: the one named, else the only live entry.
 fn pick(named: Option<String>) -> Result<String> {
     if let Some(i) = named {
@@ -93,6 +104,7 @@ fn once(feed: &mut Feed) -> Result<ExitCode> {
 pub fn run(a: TopArgs) -> Result<ExitCode> {
     let instance = pick(a.instance)?;
     let mut feed = Feed::open(&instance)?;
+    feed.beside = beside(&instance);
     if a.once {
         return once(&mut feed);
     }

@@ -21,6 +21,9 @@ pub struct Feed {
     pub seen: [Option<Seen>; 3],
     /// Messages that failed validation (a rogue writer, a foreign build).
     pub rejected: u64,
+    /// The run's processes beside the loops (uam-ros2, gateways): name and pid, from the
+    /// launcher's entry (they publish no stats).
+    pub beside: Vec<(String, u32)>,
 }
 
 /// A process silent this long is shown as stale.
@@ -43,6 +46,7 @@ impl Feed {
             _node: n,
             seen: [None; 3],
             rejected: 0,
+            beside: Vec::new(),
         })
     }
 

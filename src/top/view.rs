@@ -80,6 +80,9 @@ fn header(feed: &Feed, now_ns: u64) -> Line<'static> {
     if feed.rejected > 0 {
         text += &format!(" · {} invalid stats messages", feed.rejected);
     }
+    for (name, pid) in &feed.beside {
+        text += &format!(" · {name} {pid}");
+    }
     text += " · q quits";
     Line::styled(text, Style::default().add_modifier(Modifier::BOLD))
 }

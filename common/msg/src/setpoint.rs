@@ -42,3 +42,29 @@ impl SetpointV1 {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bad_setpoint_is_refused_by_reason() {
+        let good = SetpointV1 {
+            seq: 2,
+            position: [0.5, 0.5, 2.0],
+            ..SetpointV1::ZERO
+        };
+        assert_eq!(good.validate(Some(1)), Ok(()));
+        assert_eq!(good.validate(Some(2)), Err(Reject::Sequence));
+        let nan = SetpointV1 {
+            yaw: f64::NAN,
+            ..good
+        };
+        assert_eq!(nan.validate(None), Err(Reject::NonFinite));
+        let far = SetpointV1 {
+            position: [0.0, 0.0, 1e6],
+            ..good
+        };
+        assert_eq!(far.validate(None), Err(Reject::Magnitude));
+    }
+}
