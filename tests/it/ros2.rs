@@ -152,10 +152,11 @@ fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint() {
         eprintln!("skipped: the ROS 2 test: {why}");
         return;
     }
-    // A realtime run is at the machine's mercy: one in which missed commands made the plant
-    // hold a vehicle more than once (a run may hold each once, as it ends) was
-    // disturbed by the machine and says nothing of the setpoint; it is flown again (at most
-    // three times). Every attempt's topics, frames and values are checked all the same.
+    // A realtime run is at the machine's mercy: in one where missed commands made the plant
+    // hold a vehicle more than once (a run may hold each once, as it ends) the pair may not
+    // hold 2 cm, whatever the setpoint. Such a run that misses the setpoint is flown again (at
+    // most three times); an undisturbed one that misses fails at once. Every attempt's topics,
+    // frames, values and refusals are checked all the same.
     let mut disturbed = Vec::new();
     for attempt in 1..=3 {
         let (out, p, csv, run) = steered_run(attempt);
@@ -168,16 +169,19 @@ fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint() {
         }
         check_refusals(&p, &out);
         let summary = json(&out.join("summary.json"));
-        let holds =
-            [&summary["leader"], &summary["follower"]].map(|u| u["failsafe_entries"].clone());
-        if holds.iter().all(|h| h.as_u64().is_some_and(|n| n <= 1)) {
-            check_arrival(&p, &csv, &run.stdout);
-            return;
-        }
-        eprintln!("attempt {attempt}: disturbed (failsafe entries {holds:?}); flown again");
-        disturbed.push(format!("{holds:?}"));
+        let holds = [&summary["leader"], &summary["follower"]]
+            .map(|u| u["failsafe_entries"].as_u64().unwrap_or(u64::MAX));
+        let miss = match arrival(&p, &csv) {
+            Ok(()) => return,
+            Err(miss) if holds.iter().all(|h| *h <= 1) => {
+                panic!("{miss}\n{}", String::from_utf8_lossy(&run.stdout))
+            }
+            Err(miss) => miss,
+        };
+        eprintln!("attempt {attempt}: disturbed (failsafe entries {holds:?}): {miss}");
+        disturbed.push(miss);
     }
-    panic!("every run was disturbed by the machine (failsafe entries {disturbed:?})");
+    panic!("every run was disturbed by the machine and missed the setpoint: {disturbed:?}");
 }
 
 /// One realtime `--scenario setpoint --ros2` run with the rclpy probe beside it, both in a
@@ -327,28 +331,28 @@ fn check_refusals(p: &Value, out: &Path) {
 }
 
 /// The setpoint 0.5 m away flown to within 2 cm, the reference ending on it, the mixer never
-/// limiting.
-fn check_arrival(p: &Value, csv: &Csv, run_stdout: &[u8]) {
+/// limiting; or what missed.
+fn arrival(p: &Value, csv: &Csv) -> Result<(), String> {
     let target: Vec<f64> = p["target"].as_array().unwrap().iter().map(f).collect();
+    assert!(
+        same(csv.last("l_xr"), target[0]),
+        "the reference ends at the setpoint"
+    );
     let end = [csv.last("l_x"), csv.last("l_y"), csv.last("l_z")];
     let err = (0..3)
         .map(|k| (end[k] - target[k]).powi(2))
         .sum::<f64>()
         .sqrt();
     eprintln!("setpoint 0.5 m away reached within {:.1} mm", err * 1e3);
-    assert!(
-        err < 0.02,
-        "leader at {end:?}, setpoint {target:?}: {err} m\n{}",
-        String::from_utf8_lossy(run_stdout)
-    );
-    assert!(
-        same(csv.last("l_xr"), target[0]),
-        "the reference ends at the setpoint"
-    );
-    for sat in [csv.col("l_sat"), csv.col("f_sat")] {
-        assert!(
-            csv.rows.iter().all(|r| r[sat] == 0.0),
-            "the mixer limited a command"
-        );
+    let limited = [csv.col("l_sat"), csv.col("f_sat")]
+        .iter()
+        .any(|&sat| csv.rows.iter().any(|r| r[sat] != 0.0));
+    match (err < 0.02, limited) {
+        (true, false) => Ok(()),
+        (_, true) => Err("the mixer limited a command".into()),
+        (false, _) => Err(format!(
+            "leader at {end:?}, setpoint {target:?}: {:.1} mm",
+            err * 1e3
+        )),
     }
 }
