@@ -201,7 +201,8 @@ mod tests {
             frame_id: "world".into(),
         };
         let b = cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&h).unwrap();
-        assert_eq!(&b[0..8], &[1, 0, 0, 0, 0x80, 0xf0, 0xfa, 0x02]);
+        assert_eq!(&b[0..4], &1i32.to_le_bytes());
+        assert_eq!(&b[4..8], &500_000_000u32.to_le_bytes());
         assert_eq!(&b[8..12], &6u32.to_le_bytes());
         assert_eq!(&b[12..18], b"world\0");
         let c = cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&UNKNOWN_COVARIANCE).unwrap();
