@@ -144,7 +144,7 @@ fn follower_moves_with_a_pull_using_only_its_own_inputs() {
 /// one-period hold): every mode inside the unit circle with margin, every mode below 100 Hz
 /// damped. The structural modes above are the beam's and grasp's, damped by the object
 /// itself; they must still be inside the circle.
-fn assert_stable_at_hover(p: &Params, what: &str) {
+fn assert_stable_at_hover(p: &Params, what: &str, min_damping: f64) {
     let r = uam_plant::closed_loop::closed_loop_modes(p, LeaderLaw::Model).unwrap();
     let worst = &r.modes[0];
     assert!(
@@ -157,7 +157,7 @@ fn assert_stable_at_hover(p: &Params, what: &str) {
     );
     for m in r.modes.iter().filter(|m| m.hz < 100.0) {
         assert!(
-            m.damping > STABILITY_MIN_DAMPING,
+            m.damping > min_damping,
             "{what}: mode {:.2} Hz has damping {:.4} ({:?})",
             m.hz,
             m.damping,
@@ -185,7 +185,11 @@ fn with_object(mut p: Params, o: ObjectModel) -> Params {
 fn the_closed_loop_is_asymptotically_stable_at_hover_on_both_presets_and_objects() {
     for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
         for o in [ObjectModel::Rigid, ObjectModel::Spring] {
-            assert_stable_at_hover(&with_object(preset.clone(), o), &format!("{name} {o:?}"));
+            assert_stable_at_hover(
+                &with_object(preset.clone(), o),
+                &format!("{name} {o:?}"),
+                STABILITY_MIN_DAMPING,
+            );
         }
     }
 }
@@ -201,18 +205,7 @@ fn with_lagging_rotors_the_closed_loop_is_stable_and_an_unfiltered_wrench_is_not
         for o in [ObjectModel::Rigid, ObjectModel::Spring] {
             let mut p = with_object(preset.clone(), o);
             p.actuators = ActuatorParams::realistic();
-            let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
-            let worst = &r.modes[0];
-            assert!(
-                r.stable && r.max_abs_z < 1.0 - 1e-5,
-                "{name} {o:?}: max |z| {} ({:.2} Hz, {:?})",
-                r.max_abs_z,
-                worst.hz,
-                worst.states
-            );
-            for m in r.modes.iter().filter(|m| m.hz < 100.0) {
-                assert!(m.damping > 0.005, "{name} {o:?}: {m:?}");
-            }
+            assert_stable_at_hover(&p, &format!("{name} {o:?}, lagging rotors"), 0.005);
             if o == ObjectModel::Spring {
                 p.control.leader_wrench_filter = false;
                 let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
