@@ -83,8 +83,9 @@ impl Leader {
     }
 
     /// The integral term after this period's error: each axis integrates while the
-    /// reference rests and the axis is within `pos_i_zone` of it (neither a step's transient
-    /// nor a moving reference winds it up), held within `pos_i_max`.
+    /// reference rests, the vehicle is slower than `REST_SPEED` and the axis is within
+    /// `pos_i_zone` of its reference (neither a moving reference nor a step's approach winds
+    /// it up), held within `pos_i_max`.
     fn integrate(&mut self, e: &Vector3<f64>, r: &Reference, velocity: &Vector3<f64>) {
         let c = &self.p.control;
         if r.velocity.norm() > REST || r.acceleration.norm() > REST || velocity.norm() > REST_SPEED
