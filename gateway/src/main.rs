@@ -80,11 +80,8 @@ fn parse_service(s: &str) -> Result<(Role, Topic)> {
     let (r, t) = s
         .split_once('/')
         .with_context(|| format!("`{s}`: expected ROLE/TOPIC, e.g. follower/state"))?;
-    let role = match r {
-        "leader" => Role::Leader,
-        "follower" => Role::Follower,
-        _ => bail!("`{s}`: unknown role `{r}` (expected leader or follower)"),
-    };
+    let role = Role::from_name(r)
+        .with_context(|| format!("`{s}`: unknown role `{r}` (expected leader or follower)"))?;
     let topic = match t {
         "state" => Topic::State,
         "command" => Topic::Command,

@@ -160,11 +160,9 @@ fn read_urdfs(list: &[String]) -> Result<Vec<(Role, String)>> {
         let (r, f) = s
             .split_once('=')
             .with_context(|| format!("--urdf `{s}`: expected ROLE=FILE"))?;
-        let role = match r {
-            "leader" => Role::Leader,
-            "follower" => Role::Follower,
-            _ => anyhow::bail!("--urdf `{s}`: unknown role `{r}` (expected leader or follower)"),
-        };
+        let role = Role::from_name(r).with_context(|| {
+            format!("--urdf `{s}`: unknown role `{r}` (expected leader or follower)")
+        })?;
         let text = std::fs::read_to_string(f).with_context(|| format!("--urdf {f}"))?;
         out.push((role, text));
     }

@@ -35,6 +35,10 @@ impl Role {
     pub fn index(self) -> usize {
         self as usize
     }
+    /// The role [`Role::name`] names.
+    pub fn from_name(s: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.name() == s)
+    }
 }
 
 /// What a state's motion fields are: [`StateV2::source`].
