@@ -147,7 +147,33 @@ fn run_one(a: &Args, uam: &Path, live: bool) -> Result<(Report, Option<Received>
 }
 
 /// Lateness p99 of the controllers' loops (the plant's is in the merged figure).
-fn controllers_p99(r: &Report) -> u64 {
+/// The two runs of a paired realtime benchmark side by side, and their ratios.
+pub(crate) fn print_pair(names: [&str; 2], off: &Report, on: &Report) {
+    let us = |ns: u64| ns as f64 / 1e3;
+    println!(
+        "{:<26} {:>8} {:>12} {:>14} {:>11} {:>16}",
+        "", "misses", "misses ours", "lateness p99", "max", "controllers p99"
+    );
+    for (name, r) in names.iter().zip([off, on]) {
+        println!(
+            "{:<26} {:>8} {:>12} {:>11.1} us {:>8.1} us {:>13.1} us",
+            name,
+            r.misses.misses,
+            r.misses.ours(),
+            us(r.lateness.p99),
+            us(r.lateness.max),
+            us(controllers_p99(r))
+        );
+    }
+    println!(
+        "ratio with/without: misses of ours {}, lateness p99 {}, controllers' lateness p99 {}",
+        ratio(on.misses.ours() as f64, off.misses.ours() as f64),
+        ratio(on.lateness.p99 as f64, off.lateness.p99 as f64),
+        ratio(controllers_p99(on) as f64, controllers_p99(off) as f64)
+    );
+}
+
+pub(crate) fn controllers_p99(r: &Report) -> u64 {
     r.processes
         .iter()
         .filter(|p| p.process.contains("leader") || p.process.contains("follower"))
@@ -156,7 +182,7 @@ fn controllers_p99(r: &Report) -> u64 {
         .unwrap_or(0)
 }
 
-fn ratio(on: f64, off: f64) -> String {
+pub(crate) fn ratio(on: f64, off: f64) -> String {
     if off > 0.0 {
         format!("{:.2}", on / off)
     } else if on == 0.0 {
@@ -167,21 +193,7 @@ fn ratio(on: f64, off: f64) -> String {
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    ensure!(
-        a.duration.is_finite() && a.duration > 0.0,
-        "--duration {}: must be positive",
-        a.duration
-    );
-    ensure!(
-        a.rate.is_finite() && a.rate > 0.0,
-        "--rate {}: must be positive",
-        a.rate
-    );
-    let uam = match &a.uam {
-        Some(p) => p.clone(),
-        None => crate::exe_dir()?.join("uam"),
-    };
-    ensure!(uam.is_file(), "launcher {} not found", uam.display());
+    let uam = crate::paired_launcher(a.duration, a.rate, &a.uam)?;
     eprintln!(
         "realtime {} s at {} Hz without --live ...",
         a.duration, a.rate
@@ -190,27 +202,7 @@ pub fn run(a: &Args) -> Result<()> {
     eprintln!("... and with --live and a client subscribed to every channel ...");
     let (on, got) = run_one(a, &uam, true)?;
     let got = got.unwrap_or_default();
-    let us = |ns: u64| ns as f64 / 1e3;
-    println!(
-        "{:<22} {:>8} {:>12} {:>14} {:>16}",
-        "", "misses", "misses ours", "lateness p99", "controllers p99"
-    );
-    for (name, r) in [("without --live", &off), ("with --live + client", &on)] {
-        println!(
-            "{:<22} {:>8} {:>12} {:>11.1} us {:>13.1} us",
-            name,
-            r.misses.misses,
-            r.misses.ours(),
-            us(r.lateness.p99),
-            us(controllers_p99(r))
-        );
-    }
-    println!(
-        "ratio with/without: misses of ours {}, lateness p99 {}, controllers' lateness p99 {}",
-        ratio(on.misses.ours() as f64, off.misses.ours() as f64),
-        ratio(on.lateness.p99 as f64, off.lateness.p99 as f64),
-        ratio(controllers_p99(&on) as f64, controllers_p99(&off) as f64)
-    );
+    print_pair(["without --live", "with --live + client"], &off, &on);
     println!(
         "the client received {} messages ({:.1} MB) during the live run",
         got.messages,

@@ -55,6 +55,11 @@ fn run(mut a: Args) -> Result<End> {
         ctrl.accepted,
         ctrl.refused
     );
+    uam_node::outln!(
+        "uam-leader: paths accepted {}, refused {}",
+        ctrl.paths_accepted,
+        ctrl.paths_refused
+    );
     Ok(end)
 }
 

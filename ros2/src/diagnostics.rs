@@ -75,10 +75,19 @@ pub fn loop_status(
 
 /// The bridge's own status: the setpoints it took and refused.
 pub fn setpoint_status(c: &Counts, hardware_id: &str) -> DiagnosticStatus {
+    counts_status("uam/ros2 setpoints", c, hardware_id)
+}
+
+/// The timed paths accepted and refused, by reason.
+pub fn path_status(c: &Counts, hardware_id: &str) -> DiagnosticStatus {
+    counts_status("uam/ros2 paths", c, hardware_id)
+}
+
+fn counts_status(name: &str, c: &Counts, hardware_id: &str) -> DiagnosticStatus {
     let refused = c.refused();
     DiagnosticStatus {
         level: if refused > 0 { WARN } else { OK },
-        name: "uam/ros2 setpoints".into(),
+        name: name.into(),
         message: format!("{} accepted, {refused} refused", c.accepted),
         hardware_id: hardware_id.into(),
         values: vec![
@@ -89,6 +98,8 @@ pub fn setpoint_status(c: &Counts, hardware_id: &str) -> DiagnosticStatus {
             kv("refused_quaternion", c.refused_quaternion),
             kv("refused_stale", c.refused_stale),
             kv("refused_jump", c.refused_jump),
+            kv("refused_shape", c.refused_shape),
+            kv("refused_path", c.refused_path),
         ],
     }
 }

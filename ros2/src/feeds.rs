@@ -3,7 +3,7 @@
 //! loops never wait for it), and the leader's setpoint service it publishes on.
 
 use anyhow::Result;
-use uam_msg::{CommandV1, Process, Reject, Role, SetpointV1, StateV2, StatsV1};
+use uam_msg::{CommandV1, Process, Reject, Role, SetpointV1, StateV2, StatsV1, TrajectoryV1};
 use uam_node::{self as ipc, IoCounters, Ipc, Rx, Topic, Tx};
 
 /// What arrived on one service since the last look.
@@ -80,6 +80,9 @@ impl VehicleFeed {
     pub fn state(&self) -> Option<&StateV2> {
         self.state.value.as_ref()
     }
+    pub fn command(&self) -> Option<&CommandV1> {
+        self.command.value.as_ref()
+    }
     pub fn take_fresh_command(&mut self) -> Option<CommandV1> {
         std::mem::take(&mut self.command.fresh).then_some(self.command.value?)
     }
@@ -136,6 +139,28 @@ impl SetpointOut {
             position,
             yaw,
         })?;
+        Ok(())
+    }
+}
+
+/// The leader's timed-path service (`uam/<instance>/leader/trajectory`).
+pub struct PathOut {
+    tx: Tx<TrajectoryV1>,
+    seq: u64,
+}
+
+impl PathOut {
+    pub fn new(node: &iceoryx2::node::Node<Ipc>, instance: &str) -> Result<PathOut> {
+        Ok(PathOut {
+            tx: Tx::new(node, &format!("uam/{instance}/leader/trajectory"), false)?,
+            seq: 0,
+        })
+    }
+    pub fn send(&mut self, mut m: TrajectoryV1) -> Result<()> {
+        self.seq += 1;
+        m.seq = self.seq;
+        m.stamp_pub_ns = uam_rt::now_ns();
+        self.tx.send(&m)?;
         Ok(())
     }
 }

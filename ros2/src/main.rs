@@ -1,8 +1,9 @@
 //! `uam-ros2`: joins a running uam instance to a ROS 2 graph (docs/BRIDGE.md, "ROS 2").
 //! Each vehicle's odometry, joint states, gripper wrench, rotor speeds and commands, `/tf` for
 //! every body, the URDFs (transient local) and `/diagnostics` with each loop's deadline
-//! health go out; `geometry_msgs/PoseStamped` setpoints for the leader come in, screened
-//! (`screen.rs`), for a leader flying `--scenario setpoint`. Latest value both ways: the
+//! health go out; `geometry_msgs/PoseStamped` setpoints and `trajectory_msgs/
+//! MultiDOFJointTrajectory` timed paths for the leader come in, screened (`screen.rs`,
+//! `path.rs`; `steer.rs`), for a leader flying `--scenario setpoint`. Latest value both ways: the
 //! bridge reads iceoryx2 without waiting, and the loops never wait for it.
 //!
 //!     uam-ros2 --instance X --params P [--domain-id 0] [--rate-hz 100] [--urdf ROLE=FILE]
@@ -12,7 +13,9 @@ mod diagnostics;
 mod feeds;
 mod graph;
 mod msgs;
+mod path;
 mod screen;
+mod steer;
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -23,7 +26,7 @@ use uam_msg::Role;
 use uam_node::{self as ipc, End, IoCounters};
 
 use convert::Vehicle;
-use feeds::{SetpointOut, StatsFeed, VehicleFeed};
+use feeds::{PathOut, SetpointOut, StatsFeed, VehicleFeed};
 use graph::{Graph, VehicleTopics};
 use msgs::*;
 
@@ -85,9 +88,15 @@ struct Bridge {
     clock: Option<ros2_client::Publisher<Clock>>,
     diagnostics: ros2_client::Publisher<DiagnosticArray>,
     setpoints: ros2_client::Subscription<PoseStamped>,
+    paths: ros2_client::Subscription<MultiDofJointTrajectory>,
+    path_out: PathOut,
     screen: screen::Screen,
-    target: Option<[f64; 3]>,
+    /// What a path must stay within (a `--trajectory` file's limits).
+    limits: uam_control::waypoints::FlightLimits,
+    /// The last good setpoint or path end: where the leader's reference will rest.
+    target: Option<screen::Target>,
     counts: screen::Counts,
+    path_counts: screen::Counts,
     io: IoCounters,
     published: Published,
 }
@@ -194,6 +203,13 @@ impl Bridge {
             },
             diagnostics: g.publisher("/diagnostics", "diagnostic_msgs", "DiagnosticArray")?,
             setpoints: g.subscription("/uam/leader/setpoint", "geometry_msgs", "PoseStamped")?,
+            paths: g.subscription(
+                "/uam/leader/trajectory",
+                "trajectory_msgs",
+                "MultiDOFJointTrajectory",
+            )?,
+            path_out: PathOut::new(node, &a.instance)?,
+            limits: uam_control::waypoints::FlightLimits::from_params(p),
             screen: screen::Screen {
                 frame: a.setpoint_frame.clone(),
                 stale_ns: (a.setpoint_stale_ms * 1_000_000) as i64,
@@ -201,6 +217,7 @@ impl Bridge {
             },
             target: None,
             counts: screen::Counts::default(),
+            path_counts: screen::Counts::default(),
             io: IoCounters::default(),
             published: Published::default(),
             // Last: a leader flying setpoints waits for this publisher before it starts, so
@@ -236,10 +253,17 @@ impl Bridge {
             }
             self.stats.poll()?;
             self.take_setpoints(a)?;
+            self.take_paths(a)?;
             let mono = uam_rt::now_ns();
             if mono >= next {
-                // On the rate's grid (a late turn does not stretch the period), never in a burst.
-                next = (next + period).max(mono);
+                // On the rate's grid: a turn late by part of a period does not stretch it (the
+                // 1 ms idle would cost up to a tenth of 100 Hz); one a period late skips ahead,
+                // never a burst.
+                next = if mono - next >= period {
+                    mono + period
+                } else {
+                    next + period
+                };
                 self.publish_vehicles(a);
             }
             if mono >= next_diag {
@@ -299,6 +323,7 @@ impl Bridge {
             .map(|(p, s)| diagnostics::loop_status(p, s, mono, &a.instance))
             .collect();
         status.push(diagnostics::setpoint_status(&self.counts, &a.instance));
+        status.push(diagnostics::path_status(&self.path_counts, &a.instance));
         let header = convert::header(Time::from_ns(self.now(a)), "");
         if self
             .diagnostics
@@ -307,36 +332,6 @@ impl Bridge {
         {
             self.published.diagnostics += 1;
         }
-    }
-
-    /// Screens each setpoint that arrived; the good ones go to the leader.
-    fn take_setpoints(&mut self, a: &Args) -> Result<()> {
-        while let Ok(Some((m, _))) = self.setpoints.take() {
-            let leader = self.vehicles[Role::Leader.index()]
-                .1
-                .state()
-                .map(|s| s.position);
-            let Some(from) = self.target.or(leader) else {
-                // No state yet: nowhere to measure the jump from; nothing is flying.
-                self.counts.count(screen::Refusal::Stale);
-                continue;
-            };
-            match self.screen.check(&m, self.now(a) as i64, from) {
-                Ok((position, yaw)) => {
-                    self.setpoint_out.send(position, yaw)?;
-                    self.target = Some(position);
-                    self.counts.accepted += 1;
-                }
-                Err(why) => {
-                    self.counts.count(why);
-                    uam_node::errln!(
-                        "{}: setpoint refused ({why}); the leader holds the last good one",
-                        a.name
-                    );
-                }
-            }
-        }
-        Ok(())
     }
 
     fn write_stats(
@@ -363,6 +358,7 @@ impl Bridge {
                 "rate_hz": a.rate_hz,
                 "published": self.published,
                 "setpoints": self.counts,
+                "paths": self.path_counts,
             },
         });
         ipc::write_json(path, &file)

@@ -132,7 +132,7 @@ pub struct WrenchStamped {
     pub wrench: Wrench,
 }
 
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Transform {
     pub translation: Vector3,
     pub rotation: Quaternion,
@@ -174,6 +174,24 @@ pub struct DiagnosticStatus {
 pub struct DiagnosticArray {
     pub header: Header,
     pub status: Vec<DiagnosticStatus>,
+}
+
+/// `trajectory_msgs/MultiDOFJointTrajectoryPoint`; `time_from_start` is a
+/// `builtin_interfaces/Duration`, laid out as `Time` is.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiDofJointTrajectoryPoint {
+    pub transforms: Vec<Transform>,
+    pub velocities: Vec<Twist>,
+    pub accelerations: Vec<Twist>,
+    pub time_from_start: Time,
+}
+
+/// `trajectory_msgs/MultiDOFJointTrajectory` (a timed path for the leader).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MultiDofJointTrajectory {
+    pub header: Header,
+    pub joint_names: Vec<String>,
+    pub points: Vec<MultiDofJointTrajectoryPoint>,
 }
 
 /// `rosgraph_msgs/Clock`.

@@ -2,7 +2,7 @@
 //! numbers, the stamp's age and the size of the jump. A refused setpoint is counted by reason
 //! and the leader keeps flying to the last good one.
 
-use crate::msgs::PoseStamped;
+use crate::msgs::{Header, PoseStamped, Quaternion};
 
 /// Why a setpoint was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -17,6 +17,10 @@ pub enum Refusal {
     Stale,
     #[error("jump larger than any vehicle should fly at once")]
     Jump,
+    #[error("not one transform per point, or no point, or too many")]
+    Shape,
+    #[error("a path the vehicles cannot fly")]
+    Path,
 }
 
 /// Refusals by reason, as the stats file and /diagnostics show them.
@@ -28,6 +32,8 @@ pub struct Counts {
     pub refused_quaternion: u64,
     pub refused_stale: u64,
     pub refused_jump: u64,
+    pub refused_shape: u64,
+    pub refused_path: u64,
 }
 
 impl Counts {
@@ -38,6 +44,8 @@ impl Counts {
             Refusal::Quaternion => &mut self.refused_quaternion,
             Refusal::Stale => &mut self.refused_stale,
             Refusal::Jump => &mut self.refused_jump,
+            Refusal::Shape => &mut self.refused_shape,
+            Refusal::Path => &mut self.refused_path,
         } += 1;
     }
     pub fn refused(&self) -> u64 {
@@ -46,6 +54,8 @@ impl Counts {
             + self.refused_quaternion
             + self.refused_stale
             + self.refused_jump
+            + self.refused_shape
+            + self.refused_path
     }
 }
 
@@ -66,31 +76,61 @@ impl Screen {
     /// `now_ns`: the bridge's clock (the stamps it publishes); `from`: where the jump is
     /// measured from.
     pub fn check(&self, m: &PoseStamped, now_ns: i64, from: [f64; 3]) -> Result<Target, Refusal> {
-        let frame = m.header.frame_id.trim_start_matches('/');
-        if frame != self.frame {
-            return Err(Refusal::Frame);
-        }
+        self.frame(&m.header)?;
         let p = m.pose.position;
         let q = m.pose.orientation;
         let all = [p.x, p.y, p.z, q.x, q.y, q.z, q.w];
         if all.iter().any(|v| !v.is_finite()) {
             return Err(Refusal::NonFinite);
         }
-        let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
-        if (norm - 1.0).abs() > 1e-3 {
-            return Err(Refusal::Quaternion);
-        }
-        if now_ns - m.header.stamp.to_ns() > self.stale_ns {
-            return Err(Refusal::Stale);
-        }
-        let d = [p.x - from[0], p.y - from[1], p.z - from[2]];
-        if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > self.max_jump_m {
-            return Err(Refusal::Jump);
-        }
-        // Yaw of the orientation (a setpoint's roll and pitch are the controller's business).
-        let yaw = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
-        Ok(([p.x, p.y, p.z], yaw))
+        unit(&q)?;
+        self.fresh(&m.header, now_ns)?;
+        self.near([p.x, p.y, p.z], from)?;
+        Ok(([p.x, p.y, p.z], yaw_of(&q)))
     }
+
+    /// The frame is the world frame.
+    pub fn frame(&self, h: &Header) -> Result<(), Refusal> {
+        if h.frame_id.trim_start_matches('/') == self.frame {
+            Ok(())
+        } else {
+            Err(Refusal::Frame)
+        }
+    }
+
+    /// The stamp is not older than the stale limit.
+    pub fn fresh(&self, h: &Header, now_ns: i64) -> Result<(), Refusal> {
+        if now_ns - h.stamp.to_ns() > self.stale_ns {
+            Err(Refusal::Stale)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// `p` is within the jump limit of `from`.
+    pub fn near(&self, p: [f64; 3], from: [f64; 3]) -> Result<(), Refusal> {
+        let d = [p[0] - from[0], p[1] - from[1], p[2] - from[2]];
+        if (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > self.max_jump_m {
+            Err(Refusal::Jump)
+        } else {
+            Ok(())
+        }
+    }
+}
+
+/// A unit quaternion (within 1e-3).
+pub fn unit(q: &Quaternion) -> Result<(), Refusal> {
+    let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+    if (norm - 1.0).abs() > 1e-3 {
+        Err(Refusal::Quaternion)
+    } else {
+        Ok(())
+    }
+}
+
+/// Yaw of an orientation (a reference's roll and pitch are the controller's business).
+pub fn yaw_of(q: &Quaternion) -> f64 {
+    (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 }
 
 #[cfg(test)]

@@ -1,10 +1,11 @@
 //! `uam run --ros2` seen and steered by ROS 2's own Python client: rclpy and the message
 //! packages from PyPI (.ci/run installs them) subscribe to every topic of a realtime run, send
-//! three bad setpoints and a good one 0.5 m away (tests/it/ros2/probe.py), and this test
-//! checks rates, frames and values against the run's trajectory.csv, the refusals and the
-//! leader's arrival. DDS discovers and talks inside a network namespace of the test's own that
-//! has only a loopback interface (multicast on it, nothing else); without root or `ip`, or
-//! without rclpy, the test says why and skips.
+//! three bad setpoints and a good one 0.5 m away, then two bad timed paths and a good one
+//! (tests/it/ros2/probe.py), and this test checks rates, frames and values against the run's
+//! trajectory.csv, the refusals, the leader's arrival and the path it flew. DDS discovers and
+//! talks inside a network namespace of the test's own that has only a loopback interface
+//! (multicast on it, nothing else); without root or `ip`, or without rclpy, the test says why
+//! and skips.
 
 use crate::support;
 
@@ -16,7 +17,7 @@ use support::{check, instance, json, out_dir, uam_exe};
 
 /// The ROS 2 Python packages the probe imports (PyPI names in .ci/run).
 const IMPORTS: &str = "import rclpy, nav_msgs.msg, sensor_msgs.msg, geometry_msgs.msg, \
-                       diagnostic_msgs.msg, rosgraph_msgs.msg, std_msgs.msg";
+                       diagnostic_msgs.msg, rosgraph_msgs.msg, std_msgs.msg, trajectory_msgs.msg";
 
 /// Why the test cannot run here, if it cannot.
 fn missing() -> Option<String> {
@@ -118,9 +119,6 @@ impl Csv {
         assert_eq!((r[0] * 1e9).round() as u64, ns, "row time");
         r
     }
-    fn last(&self, name: &str) -> f64 {
-        self.rows.last().unwrap()[self.col(name)]
-    }
 }
 
 /// Equal but for the last bit a JSON float's parse may differ in (serde_json's fast path).
@@ -147,64 +145,46 @@ fn rates(seen: &Value) -> (f64, f64) {
 }
 
 #[test]
-fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint() {
+fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint_and_along_a_path() {
     if let Some(why) = missing() {
         eprintln!("skipped: the ROS 2 test: {why}");
         return;
     }
-    // A realtime run is at the machine's mercy. In one where missed commands made the plant
-    // hold a vehicle more than once (a run may hold each once, as it ends), or where the
-    // first command was missed (the follower then tares the beam's force off a held leader
-    // and creeps along the beam), the pair may not hold 2 cm, whatever the setpoint. Such a
-    // run that misses is flown again (at most three times) and, if every one was disturbed,
-    // the arrival is not judged (said loudly); an undisturbed run that misses fails at once.
-    // Every attempt's topics, frames, values and refusals are checked all the same.
-    let mut disturbed = Vec::new();
-    for attempt in 1..=3 {
-        let (out, p, csv, run) = steered_run(attempt);
-        check_topics(&p);
-        for (role, pre) in [("leader", "l_"), ("follower", "f_")] {
-            check_values(&p, &csv, role, pre);
-            let urdf = std::fs::read_to_string(out.join(format!("{role}.urdf"))).unwrap();
-            let description = p["descriptions"][role].as_str();
-            assert_eq!(description, Some(urdf.as_str()), "{role} URDF");
-        }
-        check_refusals(&p, &out);
-        let summary = json(&out.join("summary.json"));
-        let holds = [&summary["leader"], &summary["follower"]]
-            .map(|u| u["failsafe_entries"].as_u64().unwrap_or(u64::MAX));
-        let latency = json(&out.join("latency.json"));
-        let first_missed = latency["first_divergence"]["tick"].as_u64() == Some(0);
-        let miss = match arrival(&p, &csv) {
-            Ok(()) => return,
-            Err(miss) if holds.iter().all(|h| *h <= 1) && !first_missed => {
-                panic!("{miss}\n{}", String::from_utf8_lossy(&run.stdout))
-            }
-            Err(miss) => miss,
-        };
-        eprintln!(
-            "attempt {attempt}: disturbed (failsafe entries {holds:?}, first command missed: \
-             {first_missed}): {miss}"
-        );
-        disturbed.push(miss);
+    let (out, p, csv, run) = steered_run();
+    check_topics(&p);
+    for (role, pre) in [("leader", "l_"), ("follower", "f_")] {
+        check_values(&p, &csv, role, pre);
+        let urdf = std::fs::read_to_string(out.join(format!("{role}.urdf"))).unwrap();
+        let description = p["descriptions"][role].as_str();
+        assert_eq!(description, Some(urdf.as_str()), "{role} URDF");
     }
-    eprintln!(
-        "\n\n*** NOT JUDGED: the arrival at the setpoint; every run was disturbed by the \
-         machine: {disturbed:?} ***\n\n"
+    check_refusals(&p, &out);
+    // What the machine did to the run, for a failure's message.
+    let summary = json(&out.join("summary.json"));
+    let latency = json(&out.join("latency.json"));
+    let machine = format!(
+        "failsafe entries: leader {}, follower {}; first divergence: {}\n{}",
+        summary["leader"]["failsafe_entries"],
+        summary["follower"]["failsafe_entries"],
+        latency["first_divergence"],
+        String::from_utf8_lossy(&run.stdout)
     );
+    if let Err(miss) = arrival(&p, &csv).and_then(|()| path_followed(&p, &csv)) {
+        panic!("{miss}; {machine}");
+    }
 }
 
 /// One realtime `--scenario setpoint --ros2` run with the rclpy probe beside it, both in a
 /// namespace of their own: its folder, what the probe saw, trajectory.csv, the run's output.
-fn steered_run(attempt: u32) -> (support::Scratch, Value, Csv, std::process::Output) {
+fn steered_run() -> (support::Scratch, Value, Csv, std::process::Output) {
     let _rt = support::realtime_alone();
-    let out = out_dir(&format!("ros2-{attempt}"));
-    let inst = instance(&format!("ros2_{attempt}"));
+    let out = out_dir("ros2");
+    let inst = instance("ros2");
     let ns = Netns::new(&format!("uam-{inst}"));
     let run = ns
         .exec(uam_exe())
         .args(["run", "--no-plot", "--mode", "realtime"])
-        .args(["--scenario", "setpoint", "--duration", "14", "--ros2"])
+        .args(["--scenario", "setpoint", "--duration", "26", "--ros2"])
         .args(["--instance", &inst, "--out"])
         .arg(&*out)
         .stdout(std::process::Stdio::piped())
@@ -217,7 +197,7 @@ fn steered_run(attempt: u32) -> (support::Scratch, Value, Csv, std::process::Out
         .arg(&probe_py)
         .arg("--out")
         .arg(&*out)
-        .args(["--dx", "0.5", "--timeout", "60"])
+        .args(["--dx", "0.5", "--path-after", "10", "--timeout", "80"])
         .output()
         .unwrap();
     let run = run.wait_with_output().unwrap();
@@ -276,7 +256,8 @@ fn check_topics(p: &Value) {
             "uam/plant loop",
             "uam/leader loop",
             "uam/follower loop",
-            "uam/ros2 setpoints"
+            "uam/ros2 setpoints",
+            "uam/ros2 paths"
         ]
     );
     let plant = &p["diagnostics"][0]["values"];
@@ -315,8 +296,8 @@ fn check_values(p: &Value, csv: &Csv, role: &str, pre: &str) {
     }
 }
 
-/// Three bad setpoints refused and counted (the bridge's stats, /diagnostics), the good one
-/// taken by the leader, and the pair flying to the end.
+/// Three bad setpoints and two bad paths refused and counted (the bridge's stats,
+/// /diagnostics), the good ones taken by the leader, and the pair flying to the end.
 fn check_refusals(p: &Value, out: &Path) {
     let stats = json(&out.join("logs/uam-ros2.stats.json"));
     let sp = &stats["ros2"]["setpoints"];
@@ -327,32 +308,60 @@ fn check_refusals(p: &Value, out: &Path) {
         ("refused_frame", 1),
         ("refused_stale", 0),
     ] {
-        assert_eq!(sp[k], n, "{k}: {sp}");
+        assert_eq!(sp[k], n, "setpoints {k}: {sp}");
     }
-    let last = &p["diagnostics"][3];
-    assert_eq!(last["message"], "1 accepted, 3 refused");
+    let paths = &stats["ros2"]["paths"];
+    for (k, n) in [
+        ("accepted", 1),
+        ("refused_path", 1),
+        ("refused_stale", 1),
+        ("refused_shape", 0),
+    ] {
+        assert_eq!(paths[k], n, "paths {k}: {paths}");
+    }
+    assert_eq!(p["diagnostics"][3]["message"], "1 accepted, 3 refused");
+    assert_eq!(p["diagnostics"][4]["message"], "1 accepted, 2 refused");
     let leader_log = std::fs::read_to_string(out.join("logs/uam-leader.log")).unwrap();
-    assert!(
-        leader_log.contains("setpoints accepted 1, refused 0"),
-        "{leader_log}"
-    );
+    for line in [
+        "setpoints accepted 1, refused 0",
+        "paths accepted 1, refused 0",
+    ] {
+        assert!(leader_log.contains(line), "{line}: {leader_log}");
+    }
     let summary = json(&out.join("summary.json"));
     assert_eq!(summary["diverged"], false);
 }
 
-/// The setpoint 0.5 m away flown to within 2 cm, the reference ending on it, the mixer never
-/// limiting; or what missed.
+/// The leader's position and reference at a row.
+fn leader_at(csv: &Csv, r: &[f64]) -> ([f64; 3], [f64; 3]) {
+    let c = |n: &str| r[csv.col(n)];
+    (
+        [c("l_x"), c("l_y"), c("l_z")],
+        [c("l_xr"), c("l_yr"), c("l_zr")],
+    )
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The setpoint 0.5 m away flown to within 2 cm by the time the path is sent (the reference
+/// resting on it through the refused paths), the mixer never limiting; or what missed.
 fn arrival(p: &Value, csv: &Csv) -> Result<(), String> {
     let target: Vec<f64> = p["target"].as_array().unwrap().iter().map(f).collect();
-    assert!(
-        same(csv.last("l_xr"), target[0]),
-        "the reference ends at the setpoint"
-    );
-    let end = [csv.last("l_x"), csv.last("l_y"), csv.last("l_z")];
-    let err = (0..3)
-        .map(|k| (end[k] - target[k]).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let at = p["path_sent_stamp_ns"].as_u64().unwrap();
+    let (pos, reference) = leader_at(csv, csv.at(at));
+    if !(0..3).all(|k| same(reference[k], target[k])) {
+        return Err(format!(
+            "the reference {reference:?} is not the setpoint {target:?} at t = {:.3} s",
+            at as f64 * 1e-9
+        ));
+    }
+    let err = dist(&pos, &target);
     eprintln!("setpoint 0.5 m away reached within {:.1} mm", err * 1e3);
     let limited = [csv.col("l_sat"), csv.col("f_sat")]
         .iter()
@@ -361,8 +370,70 @@ fn arrival(p: &Value, csv: &Csv) -> Result<(), String> {
         (true, false) => Ok(()),
         (_, true) => Err("the mixer limited a command".into()),
         (false, _) => Err(format!(
-            "leader at {end:?}, setpoint {target:?}: {:.1} mm",
+            "leader at {pos:?}, setpoint {target:?}: {:.1} mm",
             err * 1e3
+        )),
+    }
+}
+
+/// The timed path flown: the reference in trajectory.csv passes through each point at its
+/// time from the path's start and rests on the last; the leader stays within 5 cm of it on
+/// the way and ends within 2 cm of the last point.
+fn path_followed(p: &Value, csv: &Csv) -> Result<(), String> {
+    let points: Vec<(f64, [f64; 3])> = p["path"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|q| (f(&q[0]), [f(&q[1]), f(&q[2]), f(&q[3])]))
+        .collect();
+    let sent = (p["path_sent_stamp_ns"].as_u64().unwrap() / 1_000_000) as usize;
+    // The path's start: where the reference passes the first point, less its time.
+    let (t1, p1) = points[0];
+    let (r1, d1) = (sent..csv.rows.len())
+        .map(|i| (i, dist(&leader_at(csv, &csv.rows[i]).1, &p1)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    if d1 > 1e-6 {
+        return Err(format!("the reference misses {p1:?} by {d1:e} m"));
+    }
+    let start = r1 - (t1 * 1e3).round() as usize;
+    eprintln!(
+        "path sent at t = {:.3} s, started at t = {:.3} s",
+        sent as f64 * 1e-3,
+        start as f64 * 1e-3
+    );
+    let mut worst = 0.0f64;
+    for (t, point) in &points {
+        let i = start + (t * 1e3).round() as usize;
+        let (_, reference) = leader_at(csv, &csv.rows[i]);
+        if dist(&reference, point) > 1e-6 {
+            return Err(format!(
+                "reference {reference:?} at {t} s into the path: {point:?}"
+            ));
+        }
+    }
+    let end = start + (points.last().unwrap().0 * 1e3).round() as usize;
+    for r in &csv.rows[start..=end] {
+        let (pos, reference) = leader_at(csv, r);
+        worst = worst.max(dist(&pos, &reference));
+    }
+    eprintln!(
+        "path followed within {:.1} mm of its reference",
+        worst * 1e3
+    );
+    let last = points.last().unwrap().1;
+    let (pos, _) = leader_at(csv, csv.rows.last().unwrap());
+    let settle = (csv.rows.len() - end) as f64 * 1e-3;
+    match (worst < 0.05, dist(&pos, &last) < 0.02, settle >= 3.0) {
+        (true, true, true) => Ok(()),
+        (false, _, _) => Err(format!(
+            "the leader strayed {:.1} mm from the path",
+            worst * 1e3
+        )),
+        (_, _, false) => Err(format!("the path ended {settle:.1} s before the run")),
+        (_, false, _) => Err(format!(
+            "leader at {pos:?} after the path, its end {last:?}: {:.1} mm",
+            dist(&pos, &last) * 1e3
         )),
     }
 }

@@ -2,14 +2,16 @@
 //! fed by `uam-ros2`): from rest at the current reference to rest at the setpoint along the
 //! minimum-jerk quintic, which is what a two-waypoint `--trajectory` file gives (its clamped
 //! spline with zero end velocities and accelerations), timed so the path stays within the
-//! same [`FlightLimits`] a file is screened against, at most at [`SETPOINT_SPEED_M_S`]. A setpoint that arrives while a path is
-//! flown waits for its end (latest value wins): the reference stays C2, never a step.
-//! Nothing here allocates.
+//! same [`FlightLimits`] a file is screened against, at most at [`SETPOINT_SPEED_M_S`]. A
+//! timed path ([`TimedPath`], screened by its sender as a file is) is flown from where the
+//! reference rests. A setpoint or path that arrives while a path is flown waits for its end
+//! (latest value wins): the reference stays C2, never a step. Nothing here allocates.
 
 use nalgebra::Vector3;
 
 use crate::reference::Reference;
-use crate::waypoints::FlightLimits;
+use crate::timed_path::TimedPath;
+use crate::waypoints::{FlightLimits, Waypoint};
 
 /// Peak of the quintic's first and second derivative on [0, 1] (s = 10t^3 - 15t^4 + 6t^5).
 const PEAK_RATE: f64 = 1.875;
@@ -35,12 +37,31 @@ struct Segment {
     yaw_to: f64,
 }
 
-/// Flies from setpoint to setpoint.
+/// What is flown next, once the path in flight ends.
+#[derive(Debug, Clone, Copy)]
+enum Next {
+    Point(Vector3<f64>, f64),
+    /// A timed path (in [`Glide::next_path`]).
+    Path,
+}
+
+/// A timed path in flight: started at `t0` from `origin`, `yaw0`.
+#[derive(Debug, Clone, Copy)]
+struct Flying {
+    t0: f64,
+    origin: Vector3<f64>,
+    yaw0: f64,
+}
+
+/// Flies from setpoint to setpoint, and along timed paths.
 #[derive(Debug, Clone, Copy)]
 pub struct Glide {
     limits: FlightLimits,
     seg: Segment,
-    pending: Option<(Vector3<f64>, f64)>,
+    pending: Option<Next>,
+    path: TimedPath,
+    flying: Option<Flying>,
+    next_path: TimedPath,
 }
 
 impl Glide {
@@ -60,12 +81,33 @@ impl Glide {
                 yaw_to: yaw,
             },
             pending: None,
+            path: TimedPath::default(),
+            flying: None,
+            next_path: TimedPath::default(),
         }
     }
 
     /// The next place to go (world, m; yaw, rad), flown once the current path ends.
     pub fn set_target(&mut self, position: Vector3<f64>, yaw: f64) {
-        self.pending = Some((position, yaw));
+        self.pending = Some(Next::Point(position, yaw));
+    }
+
+    /// The next timed path, `points` offsets from where the reference rests when it starts
+    /// (the caller screened them), flown once the current path ends.
+    pub fn set_path(&mut self, points: &[Waypoint]) {
+        self.next_path.set(points);
+        self.pending = Some(Next::Path);
+    }
+
+    /// Where the reference rests once the path in flight ends (world, m; yaw, rad).
+    pub fn rest(&self) -> (Vector3<f64>, f64) {
+        match &self.flying {
+            Some(f) => {
+                let end = self.path.end();
+                (f.origin + Vector3::from(end.position), f.yaw0 + end.yaw)
+            }
+            None => (self.seg.to, self.seg.yaw_to),
+        }
     }
 
     /// The time a rest-to-rest path of this size needs within the limits.
@@ -83,22 +125,53 @@ impl Glide {
         .fold(0.0, f64::max)
     }
 
-    /// The reference at time `t`, s (starting a waiting setpoint's path if the last ended).
+    /// The reference at time `t`, s (starting what waits if the path in flight ended).
     pub fn reference(&mut self, t: f64) -> Reference {
-        let ended = t >= self.seg.t0 + self.seg.duration;
-        if let Some((to, yaw_to)) = self.pending.filter(|_| ended) {
-            self.pending = None;
-            let from = self.seg.to;
-            let yaw_from = self.seg.yaw_to;
-            self.seg = Segment {
-                t0: t,
-                duration: self.duration(to - from, yaw_to - yaw_from),
-                from,
-                to,
-                yaw_from,
-                yaw_to,
-            };
+        if let Some(f) = self.flying {
+            if t < f.t0 + self.path.end_time() || self.pending.is_none() {
+                let mut r = self.path.sample(t - f.t0);
+                r.position += f.origin;
+                r.yaw += f.yaw0;
+                return r;
+            }
         }
+        let ended = self.flying.is_some() || t >= self.seg.t0 + self.seg.duration;
+        if let Some(next) = self.pending.filter(|_| ended) {
+            self.start(next, t);
+            return self.reference(t);
+        }
+        self.glide(t)
+    }
+
+    /// Starts what waited, from where the reference rests.
+    fn start(&mut self, next: Next, t: f64) {
+        self.pending = None;
+        let (from, yaw_from) = self.rest();
+        self.flying = None;
+        match next {
+            Next::Point(to, yaw_to) => {
+                self.seg = Segment {
+                    t0: t,
+                    duration: self.duration(to - from, yaw_to - yaw_from),
+                    from,
+                    to,
+                    yaw_from,
+                    yaw_to,
+                };
+            }
+            Next::Path => {
+                self.path = self.next_path;
+                self.flying = Some(Flying {
+                    t0: t,
+                    origin: from,
+                    yaw0: yaw_from,
+                });
+            }
+        }
+    }
+
+    /// The rest-to-rest segment's reference at `t`.
+    fn glide(&self, t: f64) -> Reference {
         let s = &self.seg;
         let tau = if s.duration > 0.0 {
             ((t - s.t0) / s.duration).clamp(0.0, 1.0)
@@ -181,5 +254,44 @@ mod tests {
             (later.position - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12,
             "{end:?}"
         );
+    }
+
+    #[test]
+    fn a_timed_path_is_flown_from_where_the_reference_rests() {
+        let start = Vector3::new(1.0, 0.0, 2.0);
+        let mut g = Glide::new(limits(), start, 0.0);
+        g.set_target(Vector3::new(1.5, 0.0, 2.0), 0.0);
+        let first = g.reference(0.0);
+        let points = [
+            Waypoint {
+                t: 3.0,
+                position: [0.0, 0.4, 0.0],
+                yaw: 0.0,
+            },
+            Waypoint {
+                t: 6.0,
+                position: [-0.3, 0.4, 0.1],
+                yaw: 0.1,
+            },
+        ];
+        g.set_path(&points);
+        assert_eq!(g.rest().0, Vector3::new(1.5, 0.0, 2.0));
+        let mut last = first;
+        let mut began = None;
+        for k in 1..4000 {
+            let t = k as f64 * 0.005;
+            let r = g.reference(t);
+            assert!((r.position - last.position).norm() < 0.01, "a step at {t}");
+            if began.is_none() && r.position.y > 0.0 {
+                began = Some(t);
+            }
+            last = r;
+        }
+        // The setpoint's glide first (at the setpoint's speed), then the path from its end.
+        assert!(began.unwrap() > 6.0, "{began:?}");
+        let end = Vector3::new(1.2, 0.4, 2.1);
+        assert!((last.position - end).norm() < 1e-12, "{last:?}");
+        assert!((last.yaw - 0.1).abs() < 1e-12);
+        assert_eq!(g.rest().0, last.position);
     }
 }

@@ -11,7 +11,7 @@
 //! there, so anything else would be a step at take-over. After the last waypoint the
 //! reference holds it.
 //!
-//! Interpolation, per axis (x, y, z, yaw): a clamped C2 cubic spline through the waypoints
+//! Interpolation ([`crate::spline`]), per axis (x, y, z, yaw): a clamped C2 cubic spline through the waypoints
 //! (zero velocity at both ends) gives each knot a velocity and an acceleration; each segment
 //! is then the quintic Hermite polynomial matching position, velocity and acceleration at its
 //! two knots, with the acceleration at the first and last knot set to zero. Inside the path
@@ -27,6 +27,7 @@ use std::path::Path;
 use nalgebra::Vector3;
 
 use crate::reference::Reference;
+use crate::spline::{self, Quintic};
 use uam_model::params::Params;
 use uam_model::G;
 
@@ -96,9 +97,6 @@ pub struct Waypoint {
     pub yaw: f64,
 }
 
-/// Quintic coefficients of one segment on one axis, in the local time tau = t - t_start.
-type Quintic = [f64; 6];
-
 /// The interpolated path: knots and per-segment quintics for x, y, z, yaw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WaypointPath {
@@ -108,69 +106,6 @@ pub struct WaypointPath {
     /// Row names of the waypoints, for errors found after parsing.
     rows: Vec<String>,
     segments: Vec<[Quintic; 4]>,
-}
-
-/// Position, velocity and acceleration of one axis at local time `tau`.
-fn eval(c: &Quintic, tau: f64) -> (f64, f64, f64) {
-    let p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))));
-    let v = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4] + tau * 5.0 * c[5])));
-    let a = 2.0 * c[2] + tau * (6.0 * c[3] + tau * (12.0 * c[4] + tau * 20.0 * c[5]));
-    (p, v, a)
-}
-
-/// The quintic on [0, h] with position, velocity, acceleration (p0, v0, a0) at 0 and
-/// (p1, v1, a1) at h.
-fn hermite5(h: f64, (p0, v0, a0): (f64, f64, f64), (p1, v1, a1): (f64, f64, f64)) -> Quintic {
-    let (h2, h3) = (h * h, h * h * h);
-    let dp = p1 - p0;
-    [
-        p0,
-        v0,
-        0.5 * a0,
-        (20.0 * dp - (8.0 * v1 + 12.0 * v0) * h - (3.0 * a0 - a1) * h2) / (2.0 * h3),
-        (-30.0 * dp + (14.0 * v1 + 16.0 * v0) * h + (3.0 * a0 - 2.0 * a1) * h2) / (2.0 * h3 * h),
-        (12.0 * dp - 6.0 * (v1 + v0) * h + (a1 - a0) * h2) / (2.0 * h3 * h2),
-    ]
-}
-
-/// Knot velocities and accelerations of the clamped cubic spline (zero end velocities)
-/// through `y` at times `t` (Thomas algorithm on the second derivatives).
-fn clamped_spline(t: &[f64], y: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let n = t.len() - 1;
-    let h: Vec<f64> = (0..n).map(|i| t[i + 1] - t[i]).collect();
-    let slope: Vec<f64> = (0..n).map(|i| (y[i + 1] - y[i]) / h[i]).collect();
-    // Tridiagonal system sub[i] M[i-1] + diag[i] M[i] + sup[i] M[i+1] = rhs[i].
-    let mut diag = vec![0.0; n + 1];
-    let mut sup = vec![0.0; n + 1];
-    let mut sub = vec![0.0; n + 1];
-    let mut rhs = vec![0.0; n + 1];
-    diag[0] = 2.0 * h[0];
-    sup[0] = h[0];
-    rhs[0] = 6.0 * slope[0];
-    for i in 1..n {
-        sub[i] = h[i - 1];
-        diag[i] = 2.0 * (h[i - 1] + h[i]);
-        sup[i] = h[i];
-        rhs[i] = 6.0 * (slope[i] - slope[i - 1]);
-    }
-    sub[n] = h[n - 1];
-    diag[n] = 2.0 * h[n - 1];
-    rhs[n] = -6.0 * slope[n - 1];
-    for i in 1..=n {
-        let w = sub[i] / diag[i - 1];
-        diag[i] -= w * sup[i - 1];
-        rhs[i] -= w * rhs[i - 1];
-    }
-    let mut m = vec![0.0; n + 1];
-    m[n] = rhs[n] / diag[n];
-    for i in (0..n).rev() {
-        m[i] = (rhs[i] - sup[i] * m[i + 1]) / diag[i];
-    }
-    let mut v = vec![0.0; n + 1];
-    for i in 1..n {
-        v[i] = slope[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0;
-    }
-    (v, m)
 }
 
 impl WaypointPath {
@@ -242,25 +177,9 @@ impl WaypointPath {
             }
         }
         let (names, waypoints): (Vec<String>, Vec<Waypoint>) = rows.into_iter().unzip();
-        let t: Vec<f64> = waypoints.iter().map(|w| w.t).collect();
-        let n = waypoints.len() - 1;
-        let mut segments = vec![[[0.0; 6]; 4]; n];
-        for axis in 0..4 {
-            let y: Vec<f64> = waypoints
-                .iter()
-                .map(|w| if axis < 3 { w.position[axis] } else { w.yaw })
-                .collect();
-            let (v, mut a) = clamped_spline(&t, &y);
-            a[0] = 0.0;
-            a[n] = 0.0;
-            for (i, seg) in segments.iter_mut().enumerate() {
-                seg[axis] = hermite5(
-                    t[i + 1] - t[i],
-                    (y[i], v[i], a[i]),
-                    (y[i + 1], v[i + 1], a[i + 1]),
-                );
-            }
-        }
+        let mut segments = vec![[[0.0; 6]; 4]; waypoints.len() - 1];
+        let mut work = vec![[0.0; 8]; waypoints.len()];
+        spline::fill_segments(&waypoints, &mut segments, &mut work);
         let traj = WaypointPath {
             source: source.into(),
             waypoints,
@@ -279,41 +198,7 @@ impl WaypointPath {
     /// Offsets (position, velocity, acceleration, yaw, yaw rate) at time `t`; before the start
     /// and after the end, the end's pose at rest.
     pub fn sample(&self, t: f64) -> Reference {
-        let z = Vector3::zeros();
-        let last = self.waypoints[self.waypoints.len() - 1];
-        if t <= 0.0 {
-            return Reference {
-                position: z,
-                velocity: z,
-                acceleration: z,
-                yaw: 0.0,
-                yaw_rate: 0.0,
-            };
-        }
-        if t >= last.t {
-            return Reference {
-                position: Vector3::from(last.position),
-                velocity: z,
-                acceleration: z,
-                yaw: last.yaw,
-                yaw_rate: 0.0,
-            };
-        }
-        // The segment whose start is the last knot at or before t.
-        let i = self.waypoints.partition_point(|w| w.t <= t) - 1;
-        let tau = t - self.waypoints[i].t;
-        let s = &self.segments[i];
-        let (px, vx, ax) = eval(&s[0], tau);
-        let (py, vy, ay) = eval(&s[1], tau);
-        let (pz, vz, az) = eval(&s[2], tau);
-        let (yaw, rate, _) = eval(&s[3], tau);
-        Reference {
-            position: Vector3::new(px, py, pz),
-            velocity: Vector3::new(vx, vy, vz),
-            acceleration: Vector3::new(ax, ay, az),
-            yaw,
-            yaw_rate: rate,
-        }
+        spline::sample(&self.waypoints, &self.segments, t)
     }
 
     /// The leader's reference: [`WaypointPath::sample`] anchored at its start pose.

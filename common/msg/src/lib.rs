@@ -10,8 +10,10 @@ use iceoryx2::prelude::ZeroCopySend;
 
 mod setpoint;
 mod stats;
+mod trajectory;
 pub use setpoint::SetpointV1;
 pub use stats::{live_flags, stats_flags, Process, StatsV1, UamLiveV1, WindowV1};
+pub use trajectory::{TrajectoryV1, MAX_TRAJECTORY_POINTS};
 
 /// Largest arm the fixed-size types can carry; the configured arm may use fewer joints.
 pub const MAX_JOINTS: usize = 6;

@@ -2,8 +2,10 @@
 
 It subscribes to every topic uam-ros2 publishes, waits for the leader's odometry, sends three
 bad setpoints (a NaN, a 50 m jump, the wrong frame) and one good one `--dx` metres from where
-the leader is, and records what it saw until the odometry stops. What it saw goes to
-`--out/probe.json` for the Rust test (tests/it/ros2.rs) to check against trajectory.csv.
+the leader is; `--path-after` seconds (simulated) later two bad timed paths (too fast, stale)
+and a good one from the setpoint; and records what it saw until the odometry stops. What it
+saw goes to `--out/probe.json` for the Rust test (tests/it/ros2.rs) to check against
+trajectory.csv.
 """
 import argparse
 import json
@@ -13,7 +15,9 @@ import time
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PoseStamped, Transform, WrenchStamped
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -54,6 +58,7 @@ class Probe:
         node.create_subscription(DiagnosticArray, "/diagnostics", self.cb("/diagnostics", self.on_diagnostics), qos)
         node.create_subscription(Clock, "/clock", self.cb("/clock"), qos)
         self.setpoint = node.create_publisher(PoseStamped, "/uam/leader/setpoint", 10)
+        self.path = node.create_publisher(MultiDOFJointTrajectory, "/uam/leader/trajectory", 10)
 
     def cb(self, topic, then=None, role=None):
         def f(m):
@@ -104,6 +109,23 @@ class Probe:
         m.pose.orientation.z = math.sin(yaw / 2)
         self.setpoint.publish(m)
 
+    def send_path(self, points, stamp_ns, yaw):
+        """`points`: (t, x, y, z), world, t in s from the path's start."""
+        m = MultiDOFJointTrajectory()
+        m.header.frame_id = "world"
+        m.header.stamp.sec = stamp_ns // 1_000_000_000
+        m.header.stamp.nanosec = stamp_ns % 1_000_000_000
+        m.joint_names = ["leader"]
+        for t, x, y, z in points:
+            p = MultiDOFJointTrajectoryPoint()
+            tf = Transform()
+            tf.translation.x, tf.translation.y, tf.translation.z = x, y, z
+            tf.rotation.w, tf.rotation.z = math.cos(yaw / 2), math.sin(yaw / 2)
+            p.transforms = [tf]
+            p.time_from_start = Duration(sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+            m.points.append(p)
+        self.path.publish(m)
+
 
 def spin_for(node, seconds):
     end = time.time() + seconds
@@ -115,6 +137,7 @@ def main():
     a = argparse.ArgumentParser()
     a.add_argument("--out", required=True)
     a.add_argument("--dx", type=float, default=0.5)
+    a.add_argument("--path-after", type=float, default=10.0)
     a.add_argument("--timeout", type=float, default=60.0)
     args = a.parse_args()
     rclpy.init()
@@ -135,6 +158,20 @@ def main():
     target = [x + args.dx, y, z]
     sent_stamp = p.odom["leader"][-1][0]
     p.send("world", *target, sent_stamp, yaw)
+    # Once the leader rests there: a path too fast to fly, a stale one, then a good one.
+    while p.odom["leader"][-1][0] < sent_stamp + args.path_after * 1e9 and time.time() - t0 < args.timeout:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    x, y, z = target
+    now = p.odom["leader"][-1][0]
+    p.send_path([(0.2, x - 1.0, y, z)], now, yaw)
+    spin_for(node, 0.2)
+    p.send_path([(3.0, x - 0.15, y, z)], now - 2_000_000_000, yaw)
+    spin_for(node, 0.2)
+    # Across the beam (along it, or up and down, the pair's lightly damped swing along the
+    # beam is excited).
+    path = [(3.0, x - 0.15, y, z), (6.0, x - 0.3, y, z)]
+    path_stamp = p.odom["leader"][-1][0]
+    p.send_path(path, path_stamp, yaw)
     # Until the run ends: the odometry stops.
     while time.time() - p.seen["/uam/leader/odom"]["last_wall"] < 2.0 and time.time() - t0 < args.timeout:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -142,6 +179,7 @@ def main():
     with open(f"{args.out}/probe.json", "w") as f:
         json.dump({
             "target": target, "target_sent_stamp_ns": sent_stamp, "yaw": yaw,
+            "path": path, "path_sent_stamp_ns": path_stamp,
             "seen": p.seen, "odom": p.odom, "joints": p.joints, "wrench": p.wrench,
             "rotors": {r: v[-1:] for r, v in p.rotors.items()},
             "descriptions": p.descriptions, "diagnostics": p.diagnostics, "graph": graph,
