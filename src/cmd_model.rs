@@ -34,6 +34,11 @@ pub struct ModelArgs {
     /// `[actuators]` section of --config refines.
     #[arg(long, global = true, value_parser = ["ideal", "realistic"])]
     pub actuators: Option<String>,
+    /// Sensors: ideal (the true state) | realistic (raw samples the controllers' estimator
+    /// fuses; docs/MODEL.md). The preset a `[sensors]` section of --config refines. The
+    /// closed-loop analysis takes their deterministic part (no noise, no bias).
+    #[arg(long, global = true, value_parser = ["ideal", "realistic"])]
+    pub sensors: Option<String>,
     /// Leader law for --closed-loop: model | baseline.
     #[arg(long, global = true, default_value = "model", value_parser = uam_node::args::choice::<LeaderLaw>("controller"))]
     pub controller: LeaderLaw,
@@ -108,6 +113,9 @@ pub fn run(a: ModelArgs) -> Result<ExitCode> {
     if let Some(name) = &a.actuators {
         base.actuators =
             uam_model::params::ActuatorParams::preset(name).map_err(anyhow::Error::msg)?;
+    }
+    if let Some(name) = &a.sensors {
+        base.sensors = uam_model::params::SensorParams::preset(name).map_err(anyhow::Error::msg)?;
     }
     let mut p = Params::load_over(base, a.config.as_deref())?;
     if let Some(o) = a.object {
@@ -386,6 +394,16 @@ fn closed_loop(
             r.period_s,
             r.physics_dt_s
         );
+        if r.map_periods > 1 || r.sensing_states > 0 {
+            outln!(
+                "raw sensor samples: the map spans {} periods (one period of the sample schedule), {} of its states the sensing chain and both estimators (their covariance at its periodic steady state, settled over {:.0} s of samples); |z| are Floquet multipliers over the {} periods, s = ln(z) / ({} T) on the branch of the mode's own harmonic",
+                r.map_periods,
+                r.sensing_states,
+                r.covariance_settled_s.unwrap_or(0.0),
+                r.map_periods,
+                r.map_periods
+            );
+        }
         outln!(
             "{:>10} {:>10} {:>9} {:>8}  states (share of the mode)",
             "|z|",

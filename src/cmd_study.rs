@@ -7,10 +7,11 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 
+use uam::mcap_stream::McapStream;
 use uam::study::{StudyOptions, StudyVariant};
 use uam::study_tables::{self, ClosedLoopCase};
 use uam_control::LeaderLaw;
-use uam_model::params::{ActuatorParams, Params};
+use uam_model::params::{ActuatorParams, Params, SensorParams};
 use uam_node::ScenarioArgs;
 use uam_plant::pipeline as sim;
 
@@ -88,8 +89,16 @@ fn run_variant(v: &StudyVariant, dir: &Path, a: &AllArgs) -> Result<()> {
     p.validate()?;
     let start = std::time::SystemTime::now();
     let step = uam_plant::step::resolve(&p).context("physics step")?;
-    sim::run(&p, step, &s.spec(&p)?, Some(dir))?;
-    uam::mcap_log::write_mcap(dir, &p, uam::mcap_log::unix_ns(start))?;
+    let spec = s.spec(&p)?;
+    std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    // The MCAP log written as the run goes, as `uam sim` does.
+    let (mcap, tap) = McapStream::start(dir, &p, uam::mcap_log::unix_ns(start));
+    let opts = sim::RunOptions {
+        tap: Some(tap),
+        ..sim::RunOptions::default()
+    };
+    sim::run_with(&p, step, &spec, Some(dir), opts)?;
+    mcap.finish()?;
     Ok(())
 }
 
@@ -131,20 +140,28 @@ fn all(out: &Path, a: &AllArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The closed loop at hover on both presets and both object models (model-based leader), with
-/// the rotors ideal and lagging.
+/// The closed loop at hover on both presets and both object models (model-based leader): the
+/// rotors ideal and lagging with the true state, then lagging with raw sensor samples (the
+/// estimators and the filters for raw samples in the loop).
 fn closed_loop_cases() -> Result<Vec<ClosedLoopCase>> {
     let mut cases = Vec::new();
-    for actuators in ["ideal", "realistic"] {
+    for (actuators, sensors) in [
+        ("ideal", "ideal"),
+        ("realistic", "ideal"),
+        ("realistic", "realistic"),
+    ] {
         for preset in ["paper", "rod"] {
             for object in ["rigid", "spring"] {
                 let mut p = Params::load(preset, None)?;
                 p.object.model = object.parse().map_err(anyhow::Error::msg)?;
                 p.actuators = ActuatorParams::preset(actuators).map_err(anyhow::Error::msg)?;
+                p.sensors = SensorParams::preset(sensors).map_err(anyhow::Error::msg)?;
                 p.validate()?;
                 let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model)
-                    .with_context(|| format!("closed loop, {preset}, {object}, {actuators}"))?;
-                cases.push(ClosedLoopCase::of(preset, object, actuators, &r));
+                    .with_context(|| {
+                        format!("closed loop, {preset}, {object}, {actuators} rotors, {sensors} sensors")
+                    })?;
+                cases.push(ClosedLoopCase::of(preset, object, actuators, sensors, &r));
             }
         }
     }

@@ -31,6 +31,9 @@ pub struct ClosedLoopCase {
     pub object: String,
     /// `[actuators]` preset: ideal or realistic (lagging rotors).
     pub actuators: String,
+    /// `[sensors]` preset: ideal (the true state) or realistic (raw samples, estimators).
+    #[serde(default = "ideal")]
+    pub sensors: String,
     pub stable: bool,
     pub max_abs_z: f64,
     pub min_damping: f64,
@@ -41,7 +44,13 @@ pub struct ClosedLoopCase {
 }
 
 impl ClosedLoopCase {
-    pub fn of(preset: &str, object: &str, actuators: &str, r: &ClosedLoopReport) -> Self {
+    pub fn of(
+        preset: &str,
+        object: &str,
+        actuators: &str,
+        sensors: &str,
+        r: &ClosedLoopReport,
+    ) -> Self {
         let low = r
             .modes
             .iter()
@@ -51,6 +60,7 @@ impl ClosedLoopCase {
             preset: preset.into(),
             object: object.into(),
             actuators: actuators.into(),
+            sensors: sensors.into(),
             stable: r.stable,
             max_abs_z: r.max_abs_z,
             min_damping: r.min_damping,
@@ -240,15 +250,16 @@ fn delay(r: &Runs) -> String {
 
 fn closed_loop(cases: &[ClosedLoopCase]) -> String {
     let mut md = String::from(
-        "| preset, object | rotors | verdict | max abs z | least damping below 100 Hz (mode) | least damping, all modes |\n|---|---|---|---|---|---|\n",
+        "| preset, object | rotors | sensors | verdict | max abs z | least damping below 100 Hz (mode) | least damping, all modes |\n|---|---|---|---|---|---|---|\n",
     );
     for c in cases {
         let _ = writeln!(
             md,
-            "| {}, {} | {} | {} | {:.5} | {:.3} ({:.2} Hz, {}) | {:.4} |",
+            "| {}, {} | {} | {} | {} | {:.5} | {:.4} ({:.2} Hz, {}) | {:.4} |",
             c.preset,
             c.object,
             c.actuators,
+            c.sensors,
             if c.stable { "STABLE" } else { "**UNSTABLE**" },
             c.max_abs_z,
             c.low_damping,
@@ -258,6 +269,10 @@ fn closed_loop(cases: &[ClosedLoopCase]) -> String {
         );
     }
     md
+}
+
+fn ideal() -> String {
+    "ideal".into()
 }
 
 pub const CLOSED_LOOP_FILE: &str = "closed_loop.json";

@@ -270,6 +270,54 @@ impl Plant {
         }
     }
 
+    /// Names of the sensing chain's states in the closed-loop linearisation (raw samples
+    /// only): each UAV's velocity a period ago (its accelerometer's sample is the velocity's
+    /// change over the period), then the sensors' own ([`Sensors::linear_labels`]).
+    pub fn sensing_labels(&self) -> Vec<String> {
+        if self.sensors.is_ideal() {
+            return Vec::new();
+        }
+        let mut v = Vec::new();
+        for who in ["leader", "follower"] {
+            for a in ["x", "y", "z"] {
+                v.push(format!("{who} velocity a period ago {a}"));
+            }
+        }
+        v.extend(self.sensors.linear_labels());
+        v
+    }
+
+    /// The sensing chain's states relative to `base`'s, appended.
+    pub fn sensing_deviation(&self, base: &Plant, out: &mut Vec<f64>) {
+        if self.sensors.is_ideal() {
+            return;
+        }
+        for i in 0..2 {
+            let (a, b) = (self.prev_velocity[i], base.prev_velocity[i]);
+            let d = a.unwrap_or_default() - b.unwrap_or_default();
+            out.extend_from_slice(d.as_slice());
+        }
+        self.sensors.deviation(&base.sensors, out);
+    }
+
+    /// Moves state `k` of [`Plant::sensing_deviation`]'s layout by `e`.
+    pub fn perturb_sensing(&mut self, k: usize, e: f64) {
+        if k < 6 {
+            if let Some(v) = self.prev_velocity[k / 3].as_mut() {
+                v[k % 3] += e;
+            }
+        } else {
+            self.sensors.perturb(k - 6, e);
+        }
+    }
+
+    /// Stops running the controllers' estimator on the published samples (the linearisation
+    /// steps copies of the plant thousands of times and reads no estimate error).
+    pub(crate) fn drop_witness(&mut self) {
+        self.witness = None;
+        self.estimate_error = None;
+    }
+
     /// Passes this period's commanded inputs through the actuators' delay line: what comes
     /// out acts during this period. Inputs held (no fresh command) are commanded again.
     fn actuate(&mut self) {

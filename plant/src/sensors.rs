@@ -46,6 +46,16 @@ impl<T: Copy> DelayLine<T> {
         self.pos = (self.pos + 1) % self.buf.len();
         out
     }
+
+    /// The sample `age` pushes from leaving (0: the next out).
+    fn slot(&self, age: usize) -> &T {
+        &self.buf[(self.pos + age) % self.buf.len()]
+    }
+
+    fn slot_mut(&mut self, age: usize) -> &mut T {
+        let n = self.buf.len();
+        &mut self.buf[(self.pos + age) % n]
+    }
 }
 
 /// One UAV's pose as the motion capture reports it: position, quaternion (w, x, y, z), when
@@ -65,6 +75,33 @@ impl Pose {
         t_ns: 0,
         seq: 0,
     };
+
+    fn attitude(&self) -> UnitQuaternion<f64> {
+        let [w, x, y, z] = self.quaternion;
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+    }
+
+    /// Position, then the attitude's body-frame rotation from `base`'s.
+    fn deviation(&self, base: &Pose, out: &mut Vec<f64>) {
+        for k in 0..3 {
+            out.push(self.position[k] - base.position[k]);
+        }
+        let d = (base.attitude().inverse() * self.attitude()).scaled_axis();
+        out.extend_from_slice(d.as_slice());
+    }
+
+    fn perturb(&mut self, k: usize, e: f64) {
+        if k < 3 {
+            self.position[k] += e;
+        } else {
+            let mut d = Vector3::zeros();
+            d[k - 3] = e;
+            let c = (self.attitude() * UnitQuaternion::from_scaled_axis(d))
+                .into_inner()
+                .coords;
+            self.quaternion = [c.w, c.x, c.y, c.z];
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -162,6 +199,123 @@ impl Sensors {
     /// True when the messages carry the true state (nothing is drawn).
     pub fn is_ideal(&self) -> bool {
         self.ideal
+    }
+
+    /// From now on the deterministic part only: no noise drawn, no bias, no quantisation; the
+    /// rates, latencies and low-pass stay (the closed-loop linearisation's sensors).
+    pub fn silence(&mut self) {
+        let c = &mut self.cfg;
+        (c.wrench.force_sigma, c.wrench.torque_sigma) = (0.0, 0.0);
+        (c.pose.position_sigma, c.pose.attitude_sigma_deg) = (0.0, 0.0);
+        (c.imu.gyro_noise, c.imu.accel_noise) = (0.0, 0.0);
+        (c.imu.gyro_bias_walk, c.imu.accel_bias_walk) = (0.0, 0.0);
+        (
+            c.encoder.angle_sigma,
+            c.encoder.rate_sigma,
+            c.encoder.resolution,
+        ) = (0.0, 0.0, 0.0);
+        self.wrench_bias = [[0.0; 6]; 2];
+        self.gyro_bias = [[0.0; 3]; 2];
+        self.accel_bias = [[0.0; 3]; 2];
+    }
+
+    /// Whether the wrench low-pass carries state (a cut-off of 0 passes each sample).
+    fn wrench_lpf_state(&self) -> bool {
+        !self.ideal && self.cfg.wrench.lpf_hz > 0.0 && self.wrench_lpf.is_some()
+    }
+
+    /// Names of the states [`Sensors::deviation`] gives: the wrench's low-pass and delay
+    /// line, the motion capture's held sample and its delay line (slots next out first).
+    /// None with ideal sensors.
+    pub fn linear_labels(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.ideal {
+            return v;
+        }
+        let wrench = |v: &mut Vec<String>, what: &str| {
+            for who in ["leader", "follower"] {
+                for c in ["Fx", "Fy", "Fz", "Mx", "My", "Mz"] {
+                    v.push(format!("{who} F/T {what} {c}"));
+                }
+            }
+        };
+        if self.wrench_lpf_state() {
+            wrench(&mut v, "low-pass");
+        }
+        for age in 0..self.wrench_delay.buf.len() {
+            wrench(&mut v, &format!("delayed {}", age + 1));
+        }
+        let pose = |v: &mut Vec<String>, what: &str| {
+            for who in ["leader", "follower"] {
+                for c in ["x", "y", "z", "rx", "ry", "rz"] {
+                    v.push(format!("{who} mocap {what} {c}"));
+                }
+            }
+        };
+        pose(&mut v, "held");
+        for age in 0..self.pose_delay.buf.len() {
+            pose(&mut v, &format!("delayed {}", age + 1));
+        }
+        v
+    }
+
+    /// The sensors' states relative to `base`'s (the same sensors unperturbed), appended.
+    pub fn deviation(&self, base: &Sensors, out: &mut Vec<f64>) {
+        if self.ideal {
+            return;
+        }
+        let wrench = |out: &mut Vec<f64>, a: &[[f64; 6]; 2], b: &[[f64; 6]; 2]| {
+            for i in 0..2 {
+                for k in 0..6 {
+                    out.push(a[i][k] - b[i][k]);
+                }
+            }
+        };
+        if let (true, Some(a), Some(b)) =
+            (self.wrench_lpf_state(), &self.wrench_lpf, &base.wrench_lpf)
+        {
+            wrench(out, a, b);
+        }
+        for age in 0..self.wrench_delay.buf.len() {
+            wrench(
+                out,
+                self.wrench_delay.slot(age),
+                base.wrench_delay.slot(age),
+            );
+        }
+        for i in 0..2 {
+            self.pose_held[i].deviation(&base.pose_held[i], out);
+        }
+        for age in 0..self.pose_delay.buf.len() {
+            for i in 0..2 {
+                self.pose_delay.slot(age)[i].deviation(&base.pose_delay.slot(age)[i], out);
+            }
+        }
+    }
+
+    /// Moves state `k` of [`Sensors::deviation`]'s layout by `e`.
+    pub fn perturb(&mut self, k: usize, e: f64) {
+        let mut k = k;
+        if self.wrench_lpf_state() {
+            if k < 12 {
+                if let Some(y) = self.wrench_lpf.as_mut() {
+                    y[k / 6][k % 6] += e;
+                }
+                return;
+            }
+            k -= 12;
+        }
+        let nw = 12 * self.wrench_delay.buf.len();
+        if k < nw {
+            self.wrench_delay.slot_mut(k / 12)[(k % 12) / 6][k % 6] += e;
+            return;
+        }
+        k -= nw;
+        if k < 12 {
+            return self.pose_held[k / 6].perturb(k % 6, e);
+        }
+        k -= 12;
+        self.pose_delay.slot_mut(k / 12)[(k % 12) / 6].perturb(k % 6, e);
     }
 
     /// The biases of one UAM now: wrench (N, N m), gyro (rad/s), accelerometer (m/s²).

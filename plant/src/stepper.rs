@@ -41,6 +41,17 @@ impl Controllers {
     }
 }
 
+impl Controllers {
+    /// The leader's and the follower's answering side (their estimation stages).
+    pub fn responders(&self) -> &[Responder; 2] {
+        &self.resp
+    }
+
+    pub fn responders_mut(&mut self) -> &mut [Responder; 2] {
+        &mut self.resp
+    }
+}
+
 impl Commands for Controllers {
     fn commands(&mut self, _: &Plant, states: &[StateV2; 2]) -> [CommandV1; 2] {
         // No receive stamps in one process.
@@ -72,9 +83,16 @@ impl<C: Commands> Stepper<C> {
     /// One period; the record is returned also when the integration diverged (the error says
     /// so).
     pub fn tick(&mut self) -> (TickRecord, Result<(), IntegrateError>) {
+        let (_, rec, r) = self.tick_published();
+        (rec, r)
+    }
+
+    /// [`Stepper::tick`], also giving the states the plant published.
+    pub fn tick_published(&mut self) -> ([StateV2; 2], TickRecord, Result<(), IntegrateError>) {
         let states = self.plant.begin_tick();
         let cmds = self.commands.commands(&self.plant, &states);
-        screened_tick(&mut self.plant, &cmds, &mut self.accepted)
+        let (rec, r) = screened_tick(&mut self.plant, &cmds, &mut self.accepted);
+        (states, rec, r)
     }
 }
 

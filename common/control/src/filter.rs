@@ -74,6 +74,16 @@ impl<const N: usize> Butterworth<N> {
         }
         y
     }
+
+    /// Channel `k`'s two states, for the closed-loop linearisation.
+    pub fn channel_states(&self, k: usize) -> [f64; 2] {
+        [self.f[k].s1, self.f[k].s2]
+    }
+
+    pub fn set_channel_states(&mut self, k: usize, s: [f64; 2]) {
+        self.f[k].s1 = s[0];
+        self.f[k].s2 = s[1];
+    }
 }
 
 /// The wrench filter of a law: first order (`order = 1`) or Butterworth (`order = 2`).

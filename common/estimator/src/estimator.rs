@@ -12,6 +12,11 @@ use crate::predict::propagate;
 use crate::sample::{ImuSample, MocapSample, Rejected};
 use crate::state::{Counters, Cov, Estimate, Health, Nominal};
 
+/// Coordinates of one horizon entry in [`Estimator::deviation`]: its nominal state's error
+/// coordinates (δp, δv, δθ in the body frame, δb_g, δb_a) and its IMU sample (gyro,
+/// accelerometer).
+pub const ENTRY_COORDS: usize = crate::state::N_ERR + 6;
+
 #[derive(Debug, Clone)]
 pub struct Estimator {
     model: Model,
@@ -167,6 +172,72 @@ impl Estimator {
             variance: e.cov.diagonal(),
             health,
         }
+    }
+
+    /// The latest `entries` horizon entries (latest first), each as [`ENTRY_COORDS`]
+    /// coordinates relative to the same entry of `base`, appended to `out`: the closed-loop
+    /// linearisation's states of the estimator. The covariances are not among them (at an
+    /// equilibrium the innovation is zero, so a change of the gain acts at second order).
+    pub fn deviation(&self, base: &Estimator, entries: usize, out: &mut Vec<f64>) {
+        for j in 0..entries {
+            let (Some(a), Some(b)) = (self.back(j), base.back(j)) else {
+                out.extend_from_slice(&[0.0; ENTRY_COORDS]);
+                continue;
+            };
+            let (x, y) = (&a.state, &b.state);
+            out.extend_from_slice((x.position - y.position).as_slice());
+            out.extend_from_slice((x.velocity - y.velocity).as_slice());
+            out.extend_from_slice((y.attitude.inverse() * x.attitude).scaled_axis().as_slice());
+            out.extend_from_slice((x.gyro_bias - y.gyro_bias).as_slice());
+            out.extend_from_slice((x.accel_bias - y.accel_bias).as_slice());
+            out.extend_from_slice((a.imu.gyro - b.imu.gyro).as_slice());
+            out.extend_from_slice((a.imu.accel - b.imu.accel).as_slice());
+        }
+    }
+
+    /// Moves coordinate `k` of [`Estimator::deviation`]'s layout by `e` (the attitude turned
+    /// in the body frame, as the error state is).
+    pub fn perturb(&mut self, k: usize, e: f64) {
+        let (j, c) = (k / ENTRY_COORDS, k % ENTRY_COORDS);
+        let Some(i) = self.ring.len().checked_sub(j + 1) else {
+            return;
+        };
+        let Some(at) = self.ring.get_mut(i) else {
+            return;
+        };
+        let x = &mut at.state;
+        let (block, axis) = (c / 3, c % 3);
+        match block {
+            0 => x.position[axis] += e,
+            1 => x.velocity[axis] += e,
+            2 => {
+                let mut d = nalgebra::Vector3::zeros();
+                d[axis] = e;
+                x.attitude *= UnitQuaternion::from_scaled_axis(d);
+            }
+            3 => x.gyro_bias[axis] += e,
+            4 => x.accel_bias[axis] += e,
+            5 => at.imu.gyro[axis] += e,
+            _ => at.imu.accel[axis] += e,
+        }
+    }
+
+    /// Takes every horizon entry's covariance from `from`, an estimator given the same sample
+    /// schedule at the same phase (e.g. one run on until its covariance settled).
+    pub fn copy_covariance(&mut self, from: &Estimator) {
+        for i in 0..self.ring.len() {
+            if let (Some(at), Some(src)) = (self.ring.get_mut(i), from.ring.get(i)) {
+                at.cov = src.cov;
+            }
+        }
+    }
+
+    /// The entry `j` before the latest (0: the latest).
+    fn back(&self, j: usize) -> Option<&Entry> {
+        self.ring
+            .len()
+            .checked_sub(j + 1)
+            .and_then(|i| self.ring.get(i))
     }
 
     pub fn counters(&self) -> Counters {

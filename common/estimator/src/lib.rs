@@ -35,7 +35,7 @@ pub mod state;
 pub mod wrench;
 
 pub use config::{ConfigError, EstimatorConfig, WrenchConfig};
-pub use estimator::Estimator;
+pub use estimator::{Estimator, ENTRY_COORDS};
 pub use horizon::HORIZON_CAPACITY;
 pub use predict::GRAVITY;
 pub use sample::{ImuSample, MocapSample, Rejected};

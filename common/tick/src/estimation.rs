@@ -8,7 +8,7 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use uam_control::filter::Butterworth;
 use uam_estimator::{Estimator, EstimatorConfig, ImuSample, MocapSample};
-use uam_model::params::Params;
+use uam_model::params::{delay_periods, Params};
 use uam_msg::{state_source, StateV2, MAX_JOINTS};
 
 /// The estimator's noise model for a run: the plant's sensor figures (a vehicle's
@@ -116,6 +116,148 @@ impl Estimation {
             pose_time_ns: raw.sim_time_ns,
             ..*raw
         }
+    }
+}
+
+/// Horizon entries the closed-loop linearisation keeps per vehicle: the latest (the next
+/// period propagates from it) and every one a pose still to come is fused against. A pose
+/// is seen `latency_s` after it was measured, on the tick grid, so next period's pose is
+/// fused `latency - 1` entries behind today's latest and replayed from there; older entries
+/// are never read again.
+pub fn linear_entries(p: &Params) -> usize {
+    delay_periods(p.sensors.pose.latency_s, p.timing.control_hz).max(1)
+}
+
+/// Largest relative change of the covariance's diagonal over one repetition of the sample
+/// schedule at which it counts as settled.
+const SETTLED: f64 = 1e-12;
+
+/// The closed-loop linearisation's view of the stage: its states (the estimator's latest
+/// horizon entries, the gyro and joint-rate low-passes) as coordinates, and its covariance
+/// settled.
+impl Estimation {
+    /// Names of the coordinates [`Estimation::deviation`] gives, and whether a mode report
+    /// names them (the estimate's position, velocity and attitude echo the plant's, the
+    /// filters the rates; the bias estimates are the estimator's own).
+    pub fn linear_labels(&self, who: &str, entries: usize, n_joints: usize) -> Vec<(String, bool)> {
+        let mut v = Vec::new();
+        for j in 0..entries {
+            for (b, what) in [
+                "p",
+                "v",
+                "att",
+                "gyro bias",
+                "accel bias",
+                "imu gyro",
+                "imu accel",
+            ]
+            .iter()
+            .enumerate()
+            {
+                for a in ["x", "y", "z"] {
+                    let named = j == 0 && (b == 3 || b == 4);
+                    v.push((format!("{who} est {what} {a} [-{j}]"), named));
+                }
+            }
+        }
+        if self.rate.is_some() {
+            for a in ["x", "y", "z"] {
+                for s in 0..2 {
+                    v.push((format!("{who} gyro filter {a} {s}"), false));
+                }
+            }
+        }
+        if self.joint_rate.is_some() {
+            for k in 0..n_joints {
+                for s in 0..2 {
+                    v.push((format!("{who} joint rate filter {} {s}", k + 1), false));
+                }
+            }
+        }
+        v
+    }
+
+    /// The stage's coordinates relative to `base` (the same stage unperturbed), appended.
+    pub fn deviation(
+        &self,
+        base: &Estimation,
+        entries: usize,
+        n_joints: usize,
+        out: &mut Vec<f64>,
+    ) {
+        self.est.deviation(&base.est, entries, out);
+        if let (Some(a), Some(b)) = (&self.rate, &base.rate) {
+            for k in 0..3 {
+                let (x, y) = (a.channel_states(k), b.channel_states(k));
+                out.extend_from_slice(&[x[0] - y[0], x[1] - y[1]]);
+            }
+        }
+        if let (Some(a), Some(b)) = (&self.joint_rate, &base.joint_rate) {
+            for k in 0..n_joints {
+                let (x, y) = (a.channel_states(k), b.channel_states(k));
+                out.extend_from_slice(&[x[0] - y[0], x[1] - y[1]]);
+            }
+        }
+    }
+
+    /// Moves coordinate `k` of [`Estimation::deviation`]'s layout by `e`.
+    pub fn perturb(&mut self, k: usize, e: f64, entries: usize) {
+        let n_est = entries * uam_estimator::ENTRY_COORDS;
+        if k < n_est {
+            return self.est.perturb(k, e);
+        }
+        let mut k = k - n_est;
+        if let Some(f) = self.rate.as_mut() {
+            if k < 6 {
+                let mut s = f.channel_states(k / 2);
+                s[k % 2] += e;
+                return f.set_channel_states(k / 2, s);
+            }
+            k -= 6;
+        }
+        if let Some(f) = self.joint_rate.as_mut() {
+            let mut s = f.channel_states(k / 2);
+            s[k % 2] += e;
+            f.set_channel_states(k / 2, s);
+        }
+    }
+
+    /// Brings the estimator's covariance to where it settles when the sample schedule of
+    /// `window` (the states given to this stage over one whole period of its schedule, the
+    /// latest last, `poses` new poses among them) repeats for ever: a copy is given the
+    /// window again and again, shifted on in time, and its covariances replace this one's.
+    /// The estimate itself is left alone. Returns the seconds of samples the copy took.
+    pub fn settle_covariance(&mut self, window: &[StateV2], poses: u64, period_ns: u64) -> f64 {
+        let mut e = self.clone();
+        let n = window.len() as u64;
+        let mut prev = e.est.estimate().variance;
+        let mut cycles = 0u64;
+        // 400 s of samples at most; the bias variances take ~40 s at PX4's figures.
+        while cycles * n * period_ns < 400_000_000_000 {
+            cycles += 1;
+            for s in window {
+                let raw = StateV2 {
+                    seq: s.seq + cycles * n,
+                    sim_time_ns: s.sim_time_ns + cycles * n * period_ns,
+                    pose_time_ns: s.pose_time_ns + cycles * n * period_ns,
+                    pose_seq: s.pose_seq + cycles * poses,
+                    ..*s
+                };
+                e.state(&raw);
+            }
+            let v = e.est.estimate().variance;
+            let change = (v - prev)
+                .iter()
+                .zip(v.iter())
+                .map(|(d, x)| (d / x).abs())
+                .fold(0.0, f64::max);
+            prev = v;
+            if change < SETTLED {
+                break;
+            }
+        }
+        self.est.copy_covariance(&e.est);
+        (cycles * n * period_ns) as f64 * 1e-9
     }
 }
 

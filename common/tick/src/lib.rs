@@ -11,7 +11,7 @@ pub mod respond;
 pub mod screen;
 
 pub use backend::{Backend, SummaryCore, TickOutcome};
-pub use estimation::{estimator_config, Estimation};
+pub use estimation::{estimator_config, linear_entries, Estimation};
 pub use port_stats::PortStats;
 pub use respond::Responder;
 pub use screen::screen;

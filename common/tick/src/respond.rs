@@ -68,6 +68,15 @@ impl Responder {
         self.last
     }
 
+    /// The estimation stage the controller flies on (`None`: the states carry the truth).
+    pub fn estimation(&self) -> Option<&Estimation> {
+        self.estimation.as_ref()
+    }
+
+    pub fn estimation_mut(&mut self) -> Option<&mut Estimation> {
+        self.estimation.as_mut()
+    }
+
     /// The safe hold when the input is stale: level attitude (no attitude torque), hover
     /// thrust, the joint torques and references of the last command; flagged
     /// [`command_flags::HOLD`]. It answers `last`, the newest state received (at

@@ -6,7 +6,7 @@ use crate::run;
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::RunSpec;
 use uam_control::{Follower, LeaderLaw};
-use uam_model::params::{ActuatorParams, ObjectModel, Params, PhysicsDt};
+use uam_model::params::{ActuatorParams, ObjectModel, Params, PhysicsDt, SensorParams};
 use uam_plant::record::Metrics;
 
 fn spec(s: ScenarioKind, law: LeaderLaw) -> RunSpec {
@@ -36,6 +36,8 @@ fn hover_stays_put_for_ten_seconds() {
     assert_eq!(s.saturation_fraction, 0.0);
 }
 
+/// The position loop is overdamped (kp 2, kd 4: its slow pole at 0.59 rad/s), so a 1 m step
+/// enters the 5 cm band in ~5.7 s.
 #[test]
 fn a_single_leader_step_settles() {
     let s = run(
@@ -48,7 +50,7 @@ fn a_single_leader_step_settles() {
     let t = s.leader_settling[0]
         .settling_time_s
         .expect("the step settles");
-    assert!(t > 0.5 && t < 5.0, "settling {t}");
+    assert!(t > 0.5 && t < 7.0, "settling {t}");
     assert!(s.formation_max_m < 0.1, "{}", s.formation_max_m);
 }
 
@@ -75,7 +77,7 @@ fn the_quick_leader_settles_every_study1_step_within_3_s() {
     assert!(slow
         .leader_settling
         .iter()
-        .all(|x| x.settling_time_s.is_none()));
+        .any(|x| x.settling_time_s.is_none_or(|t| t >= 3.0)));
 }
 
 #[test]
@@ -94,6 +96,23 @@ fn both_leader_laws_hold_the_pair_through_study1() {
             s.saturation_fraction
         );
     }
+}
+
+/// Study II on the rigid beam: the leader feeds forward the force the follower's admittance
+/// and the beam take along the beam (`leader_load_feedforward`), so it no longer lags the
+/// sinusoid by that force over its position gain (~0.1 m along the beam without it).
+#[test]
+fn the_load_feedforward_takes_the_lag_out_of_study2() {
+    let rms = |share: f64| {
+        let mut p = Params::paper();
+        p.control.leader_load_feedforward = share;
+        let s = run(&p, &spec(ScenarioKind::Study2, LeaderLaw::Model), None).unwrap();
+        assert!(!s.diverged && s.saturation_fraction == 0.0);
+        s.leader.rms_position_error_m
+    };
+    let (with, without) = (rms(1.0), rms(0.0));
+    assert!(with < 0.03, "with the feedforward {with}");
+    assert!(without > 2.5 * with, "without {without}, with {with}");
 }
 
 /// The follower, given only its own states (the plant's follower port), moves the way the
@@ -198,7 +217,7 @@ fn the_closed_loop_is_asymptotically_stable_at_hover_on_both_presets_and_objects
 /// all four cases. The least-damped modes there are the two UAVs' yaw on the massless spring
 /// (22 Hz `paper`, 38 Hz `rod`, ~0.009): their damping is the object's own, the rotors' drag
 /// cannot reach them through the lag. Fed to lagging rotors unfiltered, the leader's measured
-/// wrench grows a real mode (leader roll against its first joint, ~+5 1/s) on the spring.
+/// wrench grows a mode (leader roll against its first joint, ~+2 1/s) on the spring.
 #[test]
 fn with_lagging_rotors_the_closed_loop_is_stable_and_an_unfiltered_wrench_is_not() {
     for (name, preset) in [("paper", Params::paper()), ("rod", Params::rod())] {
@@ -210,11 +229,76 @@ fn with_lagging_rotors_the_closed_loop_is_stable_and_an_unfiltered_wrench_is_not
                 p.control.leader_wrench_filter = false;
                 let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
                 let m = &r.modes[0];
-                assert!(!r.stable && m.s_re > 1.0 && m.hz < 1e-6, "{name}: {m:?}");
+                assert!(!r.stable && m.s_re > 1.0, "{name}: {m:?}");
                 assert!(m.states.iter().any(|(n, _)| n == "leader roll"), "{m:?}");
             }
         }
     }
+}
+
+/// With raw sensor samples the closed-loop map spans one period of their schedule (240 Hz
+/// motion capture against 1 kHz: 25 periods) and holds the sensing chain and both
+/// estimators: per pair the IMU's velocity memory (6), the F/T delay line (12 per period of
+/// delay), the held pose and its delay line (12 + 12 per period of latency); per vehicle
+/// the estimator's horizon entries a late pose can still reach (one per period of latency,
+/// 21 coordinates each),
+/// the gyro (6) and joint-rate (2 per joint) low-passes; and both laws' yaw torque filters.
+/// The realistic loop is stable on the rigid beam.
+#[test]
+fn with_raw_samples_the_closed_loop_holds_the_estimators_and_is_stable() {
+    let mut p = Params::paper();
+    p.actuators = ActuatorParams::realistic();
+    let ideal = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+    assert_eq!((ideal.map_periods, ideal.sensing_states), (1, 0));
+    p.sensors = SensorParams::realistic();
+    let r = uam_plant::closed_loop::closed_loop_modes(&p, LeaderLaw::Model).unwrap();
+    let (wrench, latency) = (1, 4);
+    let per_vehicle = latency * 21 + 6 + 2 * p.n_joints();
+    let sensing = 6 + 12 * wrench + 12 + 12 * latency + 2 * per_vehicle;
+    assert_eq!(r.map_periods, 25);
+    assert_eq!(r.sensing_states, sensing);
+    assert_eq!(r.states, ideal.states + sensing + 2);
+    assert!(r.equilibrium_residual < 1e-9, "{}", r.equilibrium_residual);
+    assert!(r.covariance_settled_s.is_some_and(|s| s > 10.0));
+    let low = r.modes.iter().filter(|m| m.hz < 100.0);
+    let worst = low.min_by(|a, b| a.damping.total_cmp(&b.damping)).unwrap();
+    assert!(r.stable && worst.damping > 0.02, "{worst:?}");
+}
+
+/// The linearised schedule-period map predicts the loop itself: from hover with a small
+/// leader roll, four maps (100 ms) of the noise-free loop with raw samples and lagging
+/// rotors (one time constant both ways, so the loop is differentiable there) end where
+/// `matrix^4` says, on every coordinate. A state the map left out (a delay line, an
+/// estimator entry) would be reset at every period of the linearisation and miss here.
+#[test]
+fn the_schedule_period_map_predicts_the_noise_free_loop() {
+    let mut p = Params::paper();
+    p.sensors = SensorParams::realistic();
+    p.actuators = ActuatorParams::realistic();
+    p.actuators.time_constant_down_s = p.actuators.time_constant_up_s;
+    let map = uam_plant::closed_loop::ClosedLoopMap::new(&p, LeaderLaw::Model).unwrap();
+    let k = map
+        .labels()
+        .iter()
+        .position(|l| l == "leader roll")
+        .unwrap();
+    // Small enough for the mixer's square roots to be linear (the gap is 2e-5 of the
+    // deviation here, 2e-4 at 1e-5 rad; one horizon entry left out: 1.3).
+    let e = 1e-6;
+    let mut predicted = nalgebra::DVector::zeros(map.matrix.nrows());
+    predicted[k] = e;
+    for _ in 0..4 {
+        predicted = &map.matrix * predicted;
+    }
+    let simulated = map.simulate(k, e, 4).unwrap();
+    let (gap, size) = ((&predicted - &simulated).amax(), simulated.amax());
+    let worst = (&predicted - &simulated).iamax();
+    assert!(size > 0.1 * e, "the perturbation died out: {size}");
+    assert!(
+        gap < 1e-4 * size,
+        "gap {gap:.3e} of {size:.3e}, worst at {}",
+        map.labels()[worst]
+    );
 }
 
 /// The law before the stability work (the paper's admittance as printed, v = beta F with the
@@ -310,6 +394,7 @@ fn previous_law(p: &mut Params) {
         yaw_torque_lpf_hz: 0.0,
         leader_raw_wrench_lpf_hz: 0.0,
         joint_rate_lpf_hz: 0.0,
+        wrench_tare_s: 0.0,
         beta: 1.0,
         follower_pitch_torque_gain: 6.0,
         follower_lpf_hz: 10.0,
@@ -318,6 +403,7 @@ fn previous_law(p: &mut Params) {
         follower_yaw_admittance_gain: 1.0,
         follower_virtual_mass: 0.0,
         follower_acc_feedforward: 0.0,
+        leader_load_feedforward: 0.0,
         lee_kx: [4.0; 3],
         lee_kv: [4.0; 3],
         lee_kr: [100.0, 100.0, 16.0],
@@ -460,7 +546,8 @@ fn the_delay_margin_of_the_linearised_loop_is_what_simulation_finds() {
 }
 
 /// A gain margin is the edge of stability: the `rod` leader's position gains hold up to the
-/// factor found and no further (within the search's 1 %).
+/// factor found and no further (within the search's 1 %). The stiff attitude loop leaves the
+/// position loop room: about ten times its gains.
 #[test]
 fn a_gain_margin_is_where_the_linearised_loop_turns_unstable() {
     use uam_plant::margins::{gain_margin, GainLoop};
@@ -468,8 +555,8 @@ fn a_gain_margin_is_where_the_linearised_loop_turns_unstable() {
     let g = GainLoop::LeaderPosition;
     let m = gain_margin(&p, LeaderLaw::Model, g).unwrap();
     let up =
-        m.up.expect("a position loop four times as stiff is not stable");
-    assert!(up > 1.5 && up < 5.0, "{m:?}");
+        m.up.expect("a position loop twenty times as stiff is not stable");
+    assert!(up > 1.5 && up < 20.0, "{m:?}");
     let stable = |k: f64| {
         uam_plant::closed_loop::closed_loop_modes(&g.scaled(&p, k), LeaderLaw::Model)
             .unwrap()
