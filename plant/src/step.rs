@@ -7,7 +7,7 @@
 //! on the `rod` links every period's torque step excites joint modes at -1240 1/s, and at the
 //! stable 1 ms step Study I's positions are 2.4e-5 m off the converged run. So the step is
 //! the largest `T/k` that is stable *and* whose position error, estimated closed loop over
-//! the first segment of Study I, stays under [`CONTRACT_M`] with a margin.
+//! Study I's first two steps, stays under [`CONTRACT_M`] with a margin.
 //!
 //! The estimate needs closed-loop runs (milliseconds on the default pair, seconds on
 //! `rod` + `spring`), so a choice is kept per parameter set, in memory and on disk
@@ -30,10 +30,9 @@ pub use crate::step_choice::{StepChoice, StepSource};
 /// run (in practice: a run at a 4x finer step, whose RK4 error is 1/256 of the step's), every period of Study I, m.
 pub const CONTRACT_M: f64 = 1e-6;
 
-/// The calibration window: Study I's first segment (the first waypoint step and its settling),
-/// where the error builds (80-100 % of the whole run's, measured on the four preset x object
-/// cases), s.
-pub const WINDOW_S: f64 = 5.0;
+/// The calibration window: Study I's first two waypoint steps, where the error builds (on the
+/// spring object the second step's can exceed the first's), s.
+pub const WINDOW_S: f64 = 7.0;
 
 /// What the later segments may add to the window's error.
 pub const MARGIN: f64 = 1.5;

@@ -7,6 +7,7 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::lee::{lee, LeeGains};
+use super::tare::{self, Tare};
 use super::{
     arm_reference, computed_torque, wrench_generalised, Actuation, CommandFilter, Controller,
     Measured, WrenchFilter,
@@ -23,8 +24,10 @@ pub struct Follower {
     inertia: Matrix3<f64>,
     dt: f64,
     wrench: WrenchFilter<6>,
-    /// Tare taken at the first state: what the sensor reads while the pair hovers.
+    /// What the sensor reads while the pair hovers: the mean of the first samples
+    /// (`wrench_tare_s`, raw samples) or the first state's.
     tare: Option<[f64; 6]>,
+    taring: Tare<6>,
     p_ref: Vector3<f64>,
     /// Body torque the tared wrench puts on the UAV through the arm (its load share's moment).
     tare_torque: Vector3<f64>,
@@ -55,6 +58,11 @@ impl Follower {
             dt,
             wrench: WrenchFilter::new(c.follower_lpf_order, c.follower_lpf_hz, dt),
             tare: None,
+            taring: Tare::new(if p.raw_samples() {
+                tare::samples(c.wrench_tare_s, dt)
+            } else {
+                1
+            }),
             p_ref: Vector3::zeros(),
             tare_torque: Vector3::zeros(),
             tare_joints: [0.0; uam_msg::MAX_JOINTS],
@@ -77,27 +85,36 @@ impl Follower {
     }
 }
 
+impl Follower {
+    /// The tare and what it does to the UAV and the joints at the current configuration.
+    fn set_tare(&mut self, m: &Measured, tare: [f64; 6]) {
+        self.tare = Some(tare);
+        uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
+        let g = wrench_generalised(
+            &self.model,
+            &mut self.data,
+            &Vector3::new(tare[0], tare[1], tare[2]),
+            &Vector3::new(tare[3], tare[4], tare[5]),
+        );
+        self.tare_torque = Vector3::new(g[3], g[4], g[5]);
+        for k in 0..self.model.n {
+            self.tare_joints[k] = g[6 + k];
+        }
+    }
+}
+
 impl Controller for Follower {
     fn step(&mut self, m: &Measured) -> Actuation {
         let mut cmd = Actuation::ZERO;
-        let c = &self.p.control;
         let raw = m.wrench;
         if self.tare.is_none() {
             self.p_ref = m.position;
             self.yaw_ref = m.yaw;
-            self.tare = Some(raw);
-            uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
-            let g = wrench_generalised(
-                &self.model,
-                &mut self.data,
-                &Vector3::new(raw[0], raw[1], raw[2]),
-                &Vector3::new(raw[3], raw[4], raw[5]),
-            );
-            self.tare_torque = Vector3::new(g[3], g[4], g[5]);
-            for k in 0..self.model.n {
-                self.tare_joints[k] = g[6 + k];
-            }
         }
+        if let Some(mean) = self.taring.update(&raw) {
+            self.set_tare(m, mean);
+        }
+        let c = &self.p.control;
         let tare = self.tare.unwrap_or(raw);
         let w = self.wrench.update(&raw);
         // Tared wrench, turned into the follower's heading frame (x forward, y left, z up).

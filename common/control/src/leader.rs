@@ -12,7 +12,8 @@ use super::{
 use crate::reference::Reference;
 use crate::scenario::Scenario;
 use crate::shaper::Shaper;
-use uam_model::params::Params;
+use crate::tare::{self, Tare};
+use uam_model::params::{ObjectModel, Params};
 use uam_model::{UamData, UamModel, G};
 use uam_msg::MAX_JOINTS;
 
@@ -36,8 +37,10 @@ pub struct Leader {
     /// `leader_wrench_filter`, or raw samples with `leader_raw_wrench_lpf_hz`.
     whole_wrench: bool,
     baseline: Baseline,
-    /// Joint torques of the wrench measured at the first state (the arm's load share).
-    tare_joints: Option<[f64; MAX_JOINTS]>,
+    /// Joint torques of the wrench measured at the start (the arm's load share).
+    tare_joints: [f64; MAX_JOINTS],
+    /// Its mean over the first samples (`wrench_tare_s`, raw samples) or the first state's.
+    taring: Tare<MAX_JOINTS>,
     /// The position loop's integral term, m/s^2 (`pos_ki`).
     integral: Vector3<f64>,
     /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
@@ -68,7 +71,12 @@ impl Leader {
             wrench: WrenchFilter::new(2, wrench_cutoff, dt),
             whole_wrench: p.control.leader_wrench_filter || raw_wrench,
             baseline: Baseline::new(p),
-            tare_joints: None,
+            tare_joints: [0.0; MAX_JOINTS],
+            taring: Tare::new(if raw {
+                tare::samples(p.control.wrench_tare_s, dt)
+            } else {
+                1
+            }),
             integral: Vector3::zeros(),
             yaw_torque: CommandFilter::new(
                 if raw {
@@ -83,22 +91,44 @@ impl Leader {
     }
 
     /// The integral term after this period's error: each axis integrates while the
-    /// reference rests, the vehicle is slower than `REST_SPEED` and the axis is within
-    /// `pos_i_zone` of its reference (neither a moving reference nor a step's approach winds
-    /// it up), held within `pos_i_max`.
+    /// reference rests and the axis is within `pos_i_zone` of its reference, held within
+    /// `pos_i_max`, at a rate that falls to zero as the vehicle's speed reaches `REST_SPEED`
+    /// (neither a moving reference nor a step's approach winds it up). The taper keeps the
+    /// law continuous in the state: a switch would make the run depend on the integration
+    /// step at the period it flips in.
     fn integrate(&mut self, e: &Vector3<f64>, r: &Reference, velocity: &Vector3<f64>) {
         let c = &self.p.control;
-        if r.velocity.norm() > REST || r.acceleration.norm() > REST || velocity.norm() > REST_SPEED
-        {
+        let rest = 1.0 - velocity.norm() / REST_SPEED;
+        if r.velocity.norm() > REST || r.acceleration.norm() > REST || rest <= 0.0 {
             return;
         }
         for k in 0..3 {
             if e[k].abs() < c.pos_i_zone {
                 self.integral[k] = (self.integral[k]
-                    + c.pos_ki[k] * e[k] * self.p.control_period_s())
+                    + rest * c.pos_ki[k] * e[k] * self.p.control_period_s())
                 .clamp(-c.pos_i_max, c.pos_i_max);
             }
         }
+    }
+
+    /// The acceleration that carries the team's nominal load along the reference `r`: the
+    /// object's mass and the follower's admittance (`M v' + v / beta = F`, eq. 21 with its
+    /// virtual mass) ask `(m_o + M) a + v / beta` of the leader's gripper when the follower
+    /// tracks its admittance. Only along the object (the pair's y axis, turned by the
+    /// reference's yaw): across it the follower's admittance is driven mostly by the moment
+    /// its arm's lever makes of the sideways pull (the pitch-torque row), and vertically the
+    /// thrust already reads the measured load. From the reference only: at rest it is zero
+    /// and the loop is the same.
+    fn load_feedforward(&self, r: &Reference) -> Vector3<f64> {
+        let c = &self.p.control;
+        if c.leader_load_feedforward == 0.0 || self.p.object.model == ObjectModel::None {
+            return Vector3::zeros();
+        }
+        let mass = self.p.object.mass + c.follower_virtual_mass;
+        let damping = if c.beta > 0.0 { 1.0 / c.beta } else { 0.0 };
+        let force = r.acceleration * mass + r.velocity * damping;
+        let along = Vector3::new(-r.yaw.sin(), r.yaw.cos(), 0.0);
+        along * (along.dot(&force) * c.leader_load_feedforward / self.model.total_mass)
     }
 
     /// Eqs. (18)-(19): outer position PD to tilt references, feedback-linearising attitude
@@ -111,7 +141,7 @@ impl Leader {
         let ed = m.velocity - r.velocity;
         self.integrate(&e, &r, &m.velocity);
         let c = &self.p.control;
-        let acc = r.acceleration
+        let acc = r.acceleration + self.load_feedforward(&r)
             - Vector3::from(c.pos_kp).component_mul(&e)
             - Vector3::from(c.pos_kd).component_mul(&ed)
             - self.integral;
@@ -184,9 +214,11 @@ impl Leader {
         for k in 0..self.model.n {
             cancel[k] = jf[6 + k];
         }
-        let tare = *self.tare_joints.get_or_insert(cancel);
+        if let Some(mean) = self.taring.update(&cancel) {
+            self.tare_joints = mean;
+        }
         if !c.leader_arm_wrench_cancel {
-            cancel = tare;
+            cancel = self.tare_joints;
         }
         u[3] = self.yaw_torque.update(u[3]);
         cmd.u = u;

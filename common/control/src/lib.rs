@@ -17,6 +17,9 @@ pub mod reference;
 pub mod scenario;
 pub mod setpoint;
 pub mod shaper;
+pub mod spline;
+pub mod tare;
+pub mod timed_path;
 pub mod waypoints;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};

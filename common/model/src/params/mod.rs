@@ -305,6 +305,14 @@ pub struct ControlParams {
     /// encoders (sensors not ideal).
     #[serde(default)]
     pub joint_rate_lpf_hz: f64,
+    /// Both laws tare the F/T sensor over this first stretch of the run, s: the running mean
+    /// of its samples (0: the first sample). One noisy sample leaves an offset the follower's
+    /// admittance integrates into a drift and the leader's arm pushes against for the whole
+    /// run. Kept short: the laws act on the tare while it forms, and a run may start moving
+    /// at once (holding the admittance meanwhile loses Study III's climb). Used only with raw
+    /// samples.
+    #[serde(default)]
+    pub wrench_tare_s: f64,
     /// Follower admittance, eq. (21): beta (m/s per N), the pitch-torque gain (N per N m),
     /// wrench low-pass (Hz) and the yaw-rate clip (rad/s).
     pub beta: f64,
@@ -324,6 +332,12 @@ pub struct ControlParams {
     pub follower_virtual_mass: f64,
     /// Share of the admittance's acceleration `v'` fed forward to Lee's controller (0..1).
     pub follower_acc_feedforward: f64,
+    /// Leader: share (0..1) of the force the team's nominal follower and object take to follow
+    /// its reference along the object and vertically, fed forward: `(m_o + M) a_ref + v_ref /
+    /// beta` (the beam's mass and the follower's admittance `M v' + v / beta = F`). From the
+    /// reference alone, so no loop closes through it (at rest it is zero).
+    #[serde(default)]
+    pub leader_load_feedforward: f64,
     /// Follower Lee SE(3) gains: position, velocity, attitude (x, y, z), angular rate.
     pub lee_kx: [f64; 3],
     pub lee_kv: [f64; 3],

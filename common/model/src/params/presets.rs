@@ -90,7 +90,10 @@ impl Params {
             control: ControlParams {
                 // Tuned on the closed loop linearised at hover (`uam model modes
                 // --closed-loop`, docs/MODEL.md): every mode damped on both presets and both
-                // object models, and Study I's formation RMS <= 0.015 m.
+                // object models, and Study I's formation RMS <= 0.015 m. The attitude loop's
+                // stiffness holds a hover on noisy sensors (with kp 50 the pair wanders ~15 mm
+                // on them); a stiffer position loop (3) settles Study I's steps within 5 s but
+                // saturates half the plausible builds of `uam sweep` (docs/MODEL.md).
                 pos_kp: [2.0; 3],
                 pos_kd: [4.0; 3],
                 // Holds a hover against a force the law does not model (an F/T sensor's bias),
@@ -100,7 +103,7 @@ impl Params {
                 pos_i_max: 1.0,
                 ref_max_speed: [0.0; 3],
                 ref_max_acc: [0.0; 3],
-                tilt_kp: 50.0,
+                tilt_kp: 150.0,
                 tilt_kd: 42.0,
                 yaw_kp: 3.3,
                 yaw_kd: 11.7,
@@ -125,6 +128,7 @@ impl Params {
                 yaw_torque_lpf_hz: 1.0,
                 leader_raw_wrench_lpf_hz: 8.0,
                 joint_rate_lpf_hz: 60.0,
+                wrench_tare_s: 0.1,
                 beta: 1.0,
                 follower_pitch_torque_gain: 1.75,
                 follower_lpf_hz: 28.0,
@@ -133,6 +137,7 @@ impl Params {
                 follower_yaw_admittance_gain: 0.88,
                 follower_virtual_mass: 0.63,
                 follower_acc_feedforward: 1.0,
+                leader_load_feedforward: 1.0,
                 lee_kx: [2.0; 3],
                 lee_kv: [2.7; 3],
                 lee_kr: [115.0, 115.0, 6.1],

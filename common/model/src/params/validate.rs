@@ -178,6 +178,7 @@ impl Params {
             ));
         }
         non_negative("control.pos_i_zone", c.pos_i_zone)?;
+        non_negative("control.wrench_tare_s", c.wrench_tare_s)?;
         non_negative("control.pos_i_max", c.pos_i_max)?;
         // The filters for raw samples act only on them, so only then must they fit the rate.
         for (field, hz) in [
@@ -209,6 +210,12 @@ impl Params {
             "control.follower_acc_feedforward",
             c.follower_acc_feedforward,
         )?;
+        if !(0.0..=1.0).contains(&c.leader_load_feedforward) {
+            return Err(invalid(
+                "control.leader_load_feedforward",
+                format!("{} must be in [0, 1]", c.leader_load_feedforward),
+            ));
+        }
         Ok(())
     }
 }
