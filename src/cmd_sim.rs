@@ -93,11 +93,19 @@ pub fn run(mut a: SimArgs) -> Result<ExitCode> {
     let pace = a.live.pace()?;
     let start = std::time::SystemTime::now();
     let live = a.live.start(&a.out, &p, start)?;
-    let summary = with_progress(&p, &spec, &a.out, pace);
+    let (mcap, tap) =
+        uam::mcap_stream::McapStream::start(&a.out, &p, uam::mcap_log::unix_ns(start));
+    let summary = with_progress(&p, &spec, &a.out, pace, tap);
     crate::live_view::finish(live);
     let summary = summary?;
     outln!("{}", summary.human());
-    crate::outputs::after_run(&a.out, &p, start, !a.no_plot);
+    crate::outputs::after_run(
+        &a.out,
+        &p,
+        start,
+        !a.no_plot,
+        Some(Box::new(move || mcap.finish())),
+    );
     Ok(if summary.diverged {
         ExitCode::from(2)
     } else {
@@ -111,6 +119,7 @@ fn with_progress(
     spec: &RunSpec,
     out: &Path,
     pace: Option<f64>,
+    tap: Box<dyn uam_plant::row_tap::RowTap>,
 ) -> Result<uam_plant::record::RunSummary> {
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::sync::mpsc::{sync_channel, RecvTimeoutError};
@@ -122,15 +131,19 @@ fn with_progress(
     let (ended, end) = sync_channel::<()>(1);
     let step = uam_plant::step::resolve(p).context("physics step")?;
     let summary = std::thread::scope(|s| {
-        let worker = s.spawn(move || {
-            let opts = sim::RunOptions {
-                pace,
-                done: Some(done),
-            };
-            let r = sim::run_with(p, step, spec, Some(out), &opts);
-            let _ = ended.send(());
-            r
-        });
+        let worker = std::thread::Builder::new().name("uam-sim".into());
+        let worker = worker
+            .spawn_scoped(s, move || {
+                let opts = sim::RunOptions {
+                    pace,
+                    done: Some(done),
+                    tap: Some(tap),
+                };
+                let r = sim::run_with(p, step, spec, Some(out), opts);
+                let _ = ended.send(());
+                r
+            })
+            .expect("the OS starts a thread");
         let mut progress = crate::progress::Progress::new("uam sim", total, period_ns);
         while let Err(RecvTimeoutError::Timeout) = end.recv_timeout(Duration::from_millis(200)) {
             progress.update(done.load(Ordering::Relaxed));

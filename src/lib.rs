@@ -6,7 +6,9 @@
 extern crate uam_node;
 
 pub mod figures;
+pub mod mcap_follow;
 pub mod mcap_log;
+pub mod mcap_stream;
 pub mod outdir;
 pub mod pool;
 pub mod study;

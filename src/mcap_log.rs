@@ -90,62 +90,132 @@ fn write_mcap_to(path: &Path, dir: &Path, p: &Params, start_unix_ns: u64) -> Res
     let csv = dir.join("trajectory.csv");
     let tr = Trajectory::read(&csv)?;
     let names = header(&csv)?;
-    let layout = RowLayout::new(&names, &csv.display().to_string())?;
-    anyhow::ensure!(
-        layout.n_joints == p.n_joints(),
-        "{}: {} joints, the parameters have {}",
-        csv.display(),
-        layout.n_joints,
-        p.n_joints()
-    );
     let columns = names
         .iter()
         .map(|n| tr.col(n))
         .collect::<Result<Vec<_>>>()?;
-    let summary = read_summary(dir)?;
-
-    let file = std::fs::File::create(path).at(path)?;
-    let ctx = foxglove::Context::new();
-    let mcap = ctx.mcap_writer().create(BufWriter::new(file)).at(path)?;
-    let mut ch = RunChannels::new(&ctx, p);
-
-    let t = tr.col("t")?;
-    let [data_stride, scene_stride] = strides(t.get(1).map_or(0.0, |t1| t1 - t[0]));
+    let mut log = McapLog::create(path, p, &names, &csv.display().to_string(), start_unix_ns)?;
     let mut row = vec![0.0; names.len()];
     for i in 0..tr.len() {
         for (v, c) in row.iter_mut().zip(&columns) {
             *v = c[i];
         }
-        let s = layout.sample(&row);
-        let ns = log_time_ns(start_unix_ns, s.t);
-        let last = i + 1 == tr.len();
-        if i % data_stride == 0 || last {
-            ch.log_data(&s, ns);
+        log.push(&row);
+    }
+    log.close(read_summary(dir)?)
+}
+
+/// An MCAP log being written row by row (from trajectory.csv after a run, or from the rows
+/// themselves while it goes): each row is logged when the next one arrives, so the last row
+/// is known as the last when the log is closed.
+pub struct McapLog {
+    path: PathBuf,
+    mcap: foxglove::McapWriterHandle<BufWriter<std::fs::File>>,
+    ch: RunChannels,
+    layout: RowLayout,
+    start_unix_ns: u64,
+    /// The typed messages' and the scene's strides, from the first two rows' times.
+    strides: Option<[usize; 2]>,
+    /// The row not logged yet, and its index.
+    held: Option<(usize, Vec<f64>)>,
+    /// Keeps the channels' context alive as long as the writer.
+    _ctx: std::sync::Arc<foxglove::Context>,
+}
+
+impl McapLog {
+    /// A log at `path` for rows with the columns `names` (`origin` names them in errors).
+    pub fn create(
+        path: &Path,
+        p: &Params,
+        names: &[String],
+        origin: &str,
+        start_unix_ns: u64,
+    ) -> Result<McapLog> {
+        let layout = RowLayout::new(names, origin)?;
+        anyhow::ensure!(
+            layout.n_joints == p.n_joints(),
+            "{origin}: {} joints, the parameters have {}",
+            layout.n_joints,
+            p.n_joints()
+        );
+        let file = std::fs::File::create(path).at(path)?;
+        let ctx = foxglove::Context::new();
+        // zstd's fastest level: the default (3) was the log's largest cost, for 5 % less size.
+        let opts = foxglove::McapWriteOptions::new().compression_level(1);
+        let mcap = ctx
+            .mcap_writer_with_options(opts)
+            .create(BufWriter::new(file))
+            .at(path)?;
+        let ch = RunChannels::new(&ctx, p);
+        Ok(McapLog {
+            path: path.to_path_buf(),
+            mcap,
+            ch,
+            layout,
+            start_unix_ns,
+            strides: None,
+            held: None,
+            _ctx: ctx,
+        })
+    }
+
+    /// Takes the next row (`row.len() >= ` the header's width).
+    pub fn push(&mut self, row: &[f64]) {
+        let t = row[self.layout.t_index()];
+        let next = match self.held.take() {
+            Some((i, mut prev)) => {
+                if self.strides.is_none() {
+                    self.strides = Some(strides(t - prev[self.layout.t_index()]));
+                }
+                self.log(i, &prev, false);
+                prev.clear();
+                prev.extend_from_slice(row);
+                (i + 1, prev)
+            }
+            None => (0, row.to_vec()),
+        };
+        self.held = Some(next);
+    }
+
+    fn log(&mut self, i: usize, row: &[f64], last: bool) {
+        let [data_stride, scene_stride] = self.strides.unwrap_or([1, 1]);
+        let s = self.layout.sample(row);
+        let ns = log_time_ns(self.start_unix_ns, s.t);
+        if i.is_multiple_of(data_stride) || last {
+            self.ch.log_data(&s, ns);
         }
-        if i % scene_stride == 0 || last {
-            ch.log_scene(&s, ns);
+        if i.is_multiple_of(scene_stride) || last {
+            self.ch.log_scene(&s, ns);
         }
     }
 
-    if let Some(Value::Object(obj)) = summary {
-        let metadata: BTreeMap<String, String> = obj
-            .into_iter()
-            .map(|(k, v)| {
-                (
-                    k,
-                    if let Value::String(s) = v {
-                        s
-                    } else {
-                        v.to_string()
-                    },
-                )
-            })
-            .collect();
-        mcap.write_metadata("summary", metadata).at(path)?;
+    /// Logs the last row, writes `summary` (summary.json's object) as the metadata record
+    /// named `summary` and closes the file.
+    pub fn close(mut self, summary: Option<Value>) -> Result<()> {
+        if let Some((i, row)) = self.held.take() {
+            self.log(i, &row, true);
+        }
+        let path = self.path;
+        if let Some(Value::Object(obj)) = summary {
+            let metadata: BTreeMap<String, String> = obj
+                .into_iter()
+                .map(|(k, v)| {
+                    (
+                        k,
+                        if let Value::String(s) = v {
+                            s
+                        } else {
+                            v.to_string()
+                        },
+                    )
+                })
+                .collect();
+            self.mcap.write_metadata("summary", metadata).at(&path)?;
+        }
+        // close() flushes through the BufWriter: a full disk is seen here, not lost in a drop.
+        self.mcap.close().at(&path)?;
+        Ok(())
     }
-    // close() flushes through the BufWriter: a full disk is seen here, not lost in a drop.
-    mcap.close().at(path)?;
-    Ok(())
 }
 
 /// Messages per topic in an MCAP file, read back with the mcap crate (used by tests and checks).

@@ -5,10 +5,13 @@
 //!    parameters) timed alone, times the periods of Study I.
 //! 2. In-process Study I (`uam sim --scenario study1 --no-plot`, rigid, defaults, through the
 //!    library: the same pipeline) against that floor.
-//! 3. Three-process lockstep Study I (`uam run --no-plot`): its loop wall time (the plant's
+//!    Beside it, the same pair built natively in MuJoCo (`crate::mujoco`).
+//! 3. The whole `uam sim --scenario study1 --no-plot` command (start-up, loop, files, exit)
+//!    against its own loop time, and a 1 ms run of it.
+//! 4. Three-process lockstep Study I (`uam run --no-plot`): its loop wall time (the plant's
 //!    `summary.json`, start-up excluded) minus the in-process one, per period: the handoff.
-//! 4. `uam study all` with one worker and with one per core.
-//! 5. `uam sweep` of Study I over examples/uncertainty/realistic.toml with realistic sensors,
+//! 5. `uam study all` with one worker and with one per core.
+//! 6. `uam sweep` of Study I over examples/uncertainty/realistic.toml with realistic sensors,
 //!    `--jobs 1` and on every core.
 //!
 //! Beside each wall time it prints CPU times where they tell more on a shared machine: the
@@ -214,6 +217,19 @@ pub fn run(a: &Args) -> Result<()> {
         us(inproc_cpu),
         inproc_cpu / floor_cpu_s
     );
+    match crate::mujoco::sim_rate(&a.out, scenario.duration_s, a.repeat) {
+        Ok(rate) => {
+            let s = scenario.duration_s / rate;
+            println!(
+                "MuJoCo native pair   {s:>8.3} s  {:>6.2} us/step    {rate:>6.1}x real time  (1 ms implicitfast, two soft welds, C rollout): in-process Study I is {:.2}x it",
+                us(s),
+                s / inproc
+            );
+        }
+        Err(e) => println!("MuJoCo native pair   not timed: {e}"),
+    }
+
+    whole_commands(a, us)?;
 
     let ls_dir = a.out.join("lockstep");
     let ls_dir_s = ls_dir.display().to_string();
@@ -223,6 +239,7 @@ pub fn run(a: &Args) -> Result<()> {
             "--scenario",
             "study1",
             "--no-plot",
+            "--force",
             "--out",
             &ls_dir_s,
         ])?;
@@ -248,6 +265,7 @@ pub fn run(a: &Args) -> Result<()> {
                 "all".into(),
                 "--jobs".into(),
                 jobs.into(),
+                "--force".into(),
                 "--out".into(),
                 out,
             ]
@@ -263,6 +281,46 @@ pub fn run(a: &Args) -> Result<()> {
         sweep(a)?;
     }
     println!("load average after: {}", load());
+    Ok(())
+}
+
+/// `uam sim --scenario study1 --no-plot` as a user runs it, start-up and the writing of its
+/// files included, beside its own loop time (`summary.json`), fastest of `a.repeat` each; and
+/// a 1 ms run, which is nearly all start-up and exit.
+fn whole_commands(a: &Args, us: impl Fn(f64) -> f64) -> Result<()> {
+    let dir = a.out.join("whole");
+    let dir_s = dir.display().to_string();
+    let base = [
+        "sim",
+        "--scenario",
+        "study1",
+        "--no-plot",
+        "--force",
+        "--out",
+    ];
+    let (mut whole, mut lp) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..a.repeat.max(1) {
+        let t0 = Instant::now();
+        uam(&[&base[..], &[dir_s.as_str()]].concat())?;
+        let w = t0.elapsed().as_secs_f64();
+        if w < whole {
+            (whole, lp) = (w, wall_of(&dir.join("summary.json"))?);
+        }
+    }
+    println!(
+        "uam sim (whole)      {whole:>8.3} s  {:>6.2} us/period  its loop {lp:.3} s: the command is {:.2}x its loop",
+        us(whole),
+        whole / lp
+    );
+    let short = best_of(a.repeat, || {
+        let t0 = Instant::now();
+        uam(&[&base[..], &[dir_s.as_str(), "--duration", "0.001"]].concat())?;
+        Ok(t0.elapsed().as_secs_f64())
+    })?;
+    println!(
+        "uam sim --duration 0.001 {:>5.1} ms whole (start-up, one period, the files, exit)",
+        short * 1e3
+    );
     Ok(())
 }
 
@@ -288,6 +346,7 @@ fn sweep(a: &Args) -> Result<()> {
             "realistic",
             "--jobs",
             jobs,
+            "--force",
             "--out",
             &out,
         ]

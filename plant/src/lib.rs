@@ -22,6 +22,7 @@ pub mod record;
 pub mod reserve;
 pub mod residual;
 pub mod rotors;
+pub mod row_tap;
 pub mod sensors;
 pub mod step;
 mod step_cache;

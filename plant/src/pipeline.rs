@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use crate::plant::Plant;
 use crate::record::{Metrics, RunSummary, TickRecord};
+use crate::row_tap::RowTap;
 use crate::step_choice::StepChoice;
 use crate::stepper::{Controllers, Stepper};
 use crate::trajectory::{spawn_logger, Layout, RowBatch, BATCH_ROWS};
@@ -48,11 +49,11 @@ pub fn run(
     spec: &RunSpec,
     out: Option<&Path>,
 ) -> Result<RunSummary, SimError> {
-    run_with(p, step, spec, out, &RunOptions::default())
+    run_with(p, step, spec, out, RunOptions::default())
 }
 
 /// How [`run_with`] runs besides the defaults of [`run`].
-#[derive(Debug, Default, Clone, Copy)]
+#[derive(Default)]
 pub struct RunOptions<'a> {
     /// Hold each tick back until `sim time / pace` of wall time has passed (1.0: real time,
     /// so a live view can be watched); `None` runs as fast as it can.
@@ -60,6 +61,8 @@ pub struct RunOptions<'a> {
     /// Store the number of ticks done here after each tick (a progress display reads it
     /// from another thread).
     pub done: Option<&'a AtomicU64>,
+    /// Hands every row the trajectory logger writes to this reader too (with `out` only).
+    pub tap: Option<Box<dyn RowTap>>,
 }
 
 /// [`run`] with [`RunOptions`].
@@ -68,7 +71,7 @@ pub fn run_with(
     step: StepChoice,
     spec: &RunSpec,
     out: Option<&Path>,
-    opts: &RunOptions,
+    opts: RunOptions,
 ) -> Result<RunSummary, SimError> {
     let start = Instant::now();
     let scenario = spec.scenario(p);
@@ -76,7 +79,7 @@ pub fn run_with(
     let mut metrics = Metrics::new(&plant.facts(), scenario);
     let mut stepper = Stepper::new(plant, Controllers::new(p, scenario, spec.law));
     let mut log = out
-        .map(|dir| RunLog::start(dir, p.n_joints(), Layout::of(p)))
+        .map(|dir| RunLog::start(dir, p.n_joints(), Layout::of(p), opts.tap))
         .transpose()?;
     let mut diverged = None;
     for k in 0..stepper.plant.ticks_for(scenario.duration_s) {
@@ -123,10 +126,15 @@ struct RunLog<'a> {
 }
 
 impl<'a> RunLog<'a> {
-    fn start(dir: &'a Path, n_joints: usize, layout: Layout) -> Result<RunLog<'a>, SimError> {
+    fn start(
+        dir: &'a Path,
+        n_joints: usize,
+        layout: Layout,
+        tap: Option<Box<dyn RowTap>>,
+    ) -> Result<RunLog<'a>, SimError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
-        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, layout, rx);
+        let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, layout, rx, tap);
         Ok(RunLog {
             dir,
             tx,

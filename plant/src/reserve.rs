@@ -16,10 +16,8 @@ impl Reserve {
     /// holds nothing (the budget check refuses such runs before they start).
     pub fn claim(dir: &Path) -> Reserve {
         let path = dir.join(".uam-reserve");
-        let ok = std::fs::File::create(&path).and_then(|mut f| {
-            f.write_all(&vec![0u8; RESERVE_BYTES])
-                .and_then(|_| f.sync_data())
-        });
+        let ok = std::fs::File::create(&path)
+            .and_then(|mut f| allocate(&f).or_else(|_| write_out(&mut f)));
         if ok.is_err() {
             let _ = std::fs::remove_file(&path);
             return Reserve(None);
@@ -33,6 +31,25 @@ impl Reserve {
             let _ = std::fs::remove_file(p);
         }
     }
+}
+
+/// The blocks allocated at once, without writing them (no I/O: a run no longer waits ~1 ms
+/// for a sync at its start).
+fn allocate(f: &std::fs::File) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: fallocate on an open file descriptor; it touches no memory of ours.
+    let r = unsafe { libc::fallocate(f.as_raw_fd(), 0, 0, RESERVE_BYTES as libc::off_t) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Where `fallocate` is not supported: zeros, synced so the blocks are really taken.
+fn write_out(f: &mut std::fs::File) -> std::io::Result<()> {
+    f.write_all(&vec![0u8; RESERVE_BYTES])?;
+    f.sync_data()
 }
 
 impl Drop for Reserve {

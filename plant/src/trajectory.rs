@@ -16,6 +16,7 @@ use uam_msg::MAX_JOINTS;
 use crate::float_text;
 use crate::record::TickRecord;
 use crate::reserve::{is_disk_full, truncate_to_last_line, Reserve};
+use crate::row_tap::RowTap;
 
 /// Most columns a row can have (n = MAX_JOINTS).
 pub const MAX_COLUMNS: usize = 1 + 2 * (37 + 4 + 3 + 2 * MAX_JOINTS) + 6;
@@ -293,16 +294,20 @@ impl LoggedRows for RowBatch {
 }
 
 /// The logger thread: formats and writes the rows it receives, so the simulation thread
-/// never formats a number or touches the file. Returns the rows written. When the disk fills,
-/// the file keeps its complete rows and the space held back ([`Reserve`]) is given to the files
-/// written after the loop; the error says so.
+/// never formats a number or touches the file, and hands each written row to `tap` if given.
+/// Returns the rows written. When the disk fills, the file keeps its complete rows and the
+/// space held back ([`Reserve`]) is given to the files written after the loop; the error says
+/// so.
 pub fn spawn_logger<T: LoggedRows>(
     path: PathBuf,
     n_joints: usize,
     layout: Layout,
     rx: Receiver<T>,
+    mut tap: Option<Box<dyn RowTap>>,
 ) -> JoinHandle<Result<u64, String>> {
-    std::thread::spawn(move || {
+    // Named: a profile or `top -H` tells the logger from the loop.
+    let thread = std::thread::Builder::new().name("uam-csv".into());
+    let spawned = thread.spawn(move || {
         let mut reserve = Reserve::claim(path.parent().unwrap_or(Path::new(".")));
         let mut rows = 0u64;
         let written = (|| -> std::io::Result<()> {
@@ -312,6 +317,9 @@ pub fn spawn_logger<T: LoggedRows>(
                 for msg in &rx {
                     for row in msg.rows() {
                         row.write_csv(&mut w)?;
+                        if let Some(t) = tap.as_mut() {
+                            t.row(row);
+                        }
                         rows += 1;
                     }
                 }
@@ -321,6 +329,11 @@ pub fn spawn_logger<T: LoggedRows>(
             drop(w);
             end
         })();
+        // A log fed from these rows ends first: on an error it gives back its space before
+        // the reserve is released for the files written after the loop.
+        if let Some(t) = tap.take() {
+            t.end(written.is_ok());
+        }
         let result = match written {
             Ok(()) => Ok(rows),
             Err(e) if is_disk_full(&e) => {
@@ -337,7 +350,8 @@ pub fn spawn_logger<T: LoggedRows>(
         };
         reserve.release();
         result
-    })
+    });
+    spawned.expect("the OS starts a thread")
 }
 
 pub fn write_header(w: &mut impl Write, n: usize, layout: Layout) -> std::io::Result<()> {

@@ -1,6 +1,7 @@
 //! Around a run's processes: its entry for `uam ls` while they fly, the instances released
 //! after them, and the MCAP log and figures of a simulated run.
 
+use uam::mcap_follow::McapFollow;
 use uam_model::params::Params;
 use uam_node::{self as ipc, PlantKind, RunPlan};
 
@@ -64,10 +65,28 @@ pub(super) fn release(instance: &str, remote: Option<&str>) {
     }
 }
 
-/// The MCAP log is made from the trajectory's complete lines, so it is finalised whatever
-/// ended the run (also with --no-plot); figures only for a run that ran to its end.
-pub(super) fn after_run(a: &RunArgs, p: &Params, started: std::time::SystemTime, clean: bool) {
+/// The MCAP log (`mcap`, following the trajectory while the run went) is made from the
+/// trajectory's complete lines, so it is finalised whatever ended the run (also with
+/// --no-plot); figures only for a run that ran to its end.
+pub(super) fn after_run(
+    a: &RunArgs,
+    p: &Params,
+    started: std::time::SystemTime,
+    clean: bool,
+    mcap: Option<McapFollow>,
+) {
     if a.plant == PlantKind::Sim && a.out.join("trajectory.csv").is_file() {
-        crate::outputs::after_run(&a.out, p, started, !a.no_plot && clean);
+        let finish = mcap.map(|m| -> crate::outputs::Finish { Box::new(move || m.finish()) });
+        crate::outputs::after_run(&a.out, p, started, !a.no_plot && clean, finish);
     }
+}
+
+/// Starts the MCAP log of a simulated run, following its trajectory while it goes.
+pub(super) fn follow_mcap(
+    a: &RunArgs,
+    p: &Params,
+    started: std::time::SystemTime,
+) -> Option<McapFollow> {
+    (a.plant == PlantKind::Sim)
+        .then(|| McapFollow::start(&a.out, p, uam::mcap_log::unix_ns(started)))
 }

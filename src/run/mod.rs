@@ -64,13 +64,14 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     }
     let plan_file = write_plan(&plan)?;
     let started = std::time::SystemTime::now();
+    let mcap = finish::follow_mcap(&a, &p, started);
     let (result, clean) = fly(&a, &plan, &plan_file, run_ticks, remote.as_ref(), started);
     if result.is_ok() {
         remote::print_comparison(&a.out, local_speed);
     }
     // The namespace and its link go now, after every process in it has exited.
     drop(remote);
-    finish::after_run(&a, &p, started, clean);
+    finish::after_run(&a, &p, started, clean, mcap);
     result
 }
 

@@ -151,6 +151,11 @@ impl RowLayout {
         })
     }
 
+    /// Where the simulation time sits in a row.
+    pub fn t_index(&self) -> usize {
+        self.t
+    }
+
     /// Values a row must have.
     pub fn width(&self) -> usize {
         self.width

@@ -197,13 +197,25 @@ fn a_run_too_big_for_the_disk_is_refused_at_once() {
 /// whole (the space held back is given to them); no half-written MCAP log stays.
 #[test]
 fn a_full_disk_stops_the_run_cleanly() {
+    full_disk("run");
+}
+
+/// The same for `uam sim`, whose MCAP log is written while the rows are: it is whole or
+/// absent, and does not take the space held back for the summary.
+#[test]
+fn a_full_disk_stops_uam_sim_cleanly() {
+    full_disk("sim");
+}
+
+/// `uam CMD` (run or sim) of 5 s into a 2 MB tmpfs.
+fn full_disk(cmd: &str) {
     if !is_root() {
         eprintln!(
             "\n*** SKIPPED: a_full_disk_stops_the_run_cleanly needs root (it mounts a tmpfs)\n"
         );
         return;
     }
-    let mnt = out_dir("fulldisk");
+    let mnt = out_dir(&format!("fulldisk-{cmd}"));
     std::fs::create_dir_all(&mnt).unwrap();
     let m = Command::new("mount")
         .args(["-t", "tmpfs", "-o", "size=2m", "tmpfs"])
@@ -226,24 +238,20 @@ fn a_full_disk_stops_the_run_cleanly() {
     }
     let _mounted = Umount(&mnt);
     let out = mnt.join("run");
-    let o = uam(&[
-        "run",
-        "--duration",
-        "5",
-        "--no-plot",
-        "--no-disk-check",
-        "--instance",
-        &instance("fulldisk"),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let inst = instance("fulldisk");
+    let mut args = vec![cmd, "--duration", "5", "--no-plot", "--no-disk-check"];
+    if cmd == "run" {
+        args.extend(["--instance", &inst]);
+    }
+    args.extend(["--out", out.to_str().unwrap()]);
+    let o = uam(&args);
     let files = |f: &str| std::fs::read_to_string(out.join(f));
     let (csv, summary, processes) = (
         files("trajectory.csv"),
         files("summary.json"),
         files("processes.json"),
     );
-    // The MCAP is written after the run: whether it fits depends on when the disk filled.
+    // Whether the MCAP fits depends on when the disk filled.
     // Either way it is whole and valid, or absent; never half-written.
     let mcap = out.join("run.mcap");
     let mcap = mcap
@@ -274,6 +282,9 @@ fn a_full_disk_stops_the_run_cleanly() {
         );
     }
     for (name, text) in [("summary.json", summary), ("processes.json", processes)] {
+        if cmd == "sim" && name == "processes.json" {
+            continue;
+        }
         let text = text.unwrap_or_else(|e| panic!("{name}: {e}"));
         serde_json::from_str::<serde_json::Value>(&text)
             .unwrap_or_else(|e| panic!("{name} is not whole: {e}"));

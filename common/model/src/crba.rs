@@ -6,7 +6,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::{skew, MatV, UamData, UamModel};
+use super::{skew, UamData, UamModel};
 
 type M6 = SMatrix<f64, 6, 6>;
 type V6 = SVector<f64, 6>;
@@ -25,7 +25,8 @@ fn spatial_inertia(m: f64, c: &Vector3<f64>, ic: &Matrix3<f64>) -> M6 {
     out
 }
 
-/// Fills `data.mass_matrix` (top-left (6+n) block; the rest zero). Call after kinematics.
+/// Fills `data.mass_matrix`: every entry of its top-left (6+n) block that can be non-zero; the
+/// others stay as `UamData::new` left them, zero (not cleared per call). Call after kinematics.
 pub fn crba(model: &UamModel, data: &mut UamData) {
     let p = data.position;
     let n = model.n;
@@ -55,7 +56,6 @@ pub fn crba(model: &UamModel, data: &mut UamData) {
     let btr = b.transpose() * r;
     let rar = r.transpose() * a * r;
     let m = &mut data.mass_matrix;
-    *m = MatV::zeros();
     for i in 0..3 {
         m[(i, i)] = mass;
         for j in 0..3 {

@@ -5,10 +5,11 @@ use nalgebra::Vector3;
 use super::{skew, UamData, UamModel};
 
 /// Fills `data.jacobian`: `[v_gripper; omega_gripper]` (world) = J nu. Its transpose maps the
-/// wrench on the gripper (world, at the gripper point) to generalised forces.
+/// wrench on the gripper (world, at the gripper point) to generalised forces. Only the
+/// entries that can be non-zero are written: the others stay as `UamData::new` left them,
+/// zero (clearing the 6 x 12 matrix on every call was a twentieth of a pair derivative).
 pub fn gripper_jacobian(model: &UamModel, data: &mut UamData) {
     let j = &mut data.jacobian;
-    j.fill(0.0);
     let r = data.rotation;
     let pg = data.tool_position;
     for i in 0..3 {

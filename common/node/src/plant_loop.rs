@@ -14,14 +14,13 @@ use crate::exit::chain;
 use crate::heartbeat::{self, Heartbeat};
 use crate::plant_ports::{handshake, open_ports, Ports};
 
+mod realtime;
+
 use crate::args::LoopArgs;
 use crate::live::{note_state, Live};
 use crate::{self as ipc, End, IoCounters, Mode, Poller, ProcessStats};
 use uam_msg::{live_flags, state_flags, CommandV1, Process, RejectCounts, Role, StateV2};
-use uam_rt::{
-    self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, MonotonicClock, Pacer,
-    RoleName,
-};
+use uam_rt::{self as rt, now_ns, Divergence, DivergenceReason, LatencyStats, Metric, RoleName};
 use uam_tick::{Backend, TickOutcome};
 
 /// Why the loop ended.
@@ -109,9 +108,11 @@ impl Loop<'_> {
             .publish(now, ticks, sim, &mut self.stats, &io, ended);
     }
 
-    fn apply(&mut self, cmds: [Option<CommandV1>; 2]) -> Result<TickOutcome> {
+    /// Applies one tick's commands; `timed`: their latencies go into the report (not those of
+    /// the first answers, which the realtime loop waits for before its clock starts).
+    fn apply(&mut self, cmds: [Option<CommandV1>; 2], timed: bool) -> Result<TickOutcome> {
         let t = now_ns();
-        for c in cmds.iter().flatten() {
+        for c in cmds.iter().flatten().filter(|_| timed) {
             self.stats
                 .record_span(Metric::IpcCommand, c.stamp_pub_ns, t);
             self.stats
@@ -135,7 +136,6 @@ impl Loop<'_> {
         let answer_ns = self.a.answer_timeout_ms * 1_000_000;
         let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
         let mut poll = Poller::new(self.a.p.spin_us * 1000, ipc::LOCKSTEP_SLEEP_NS);
-        let n = self.n;
         let mut last_answer = [now_ns(); 2];
         let mut k = 0u64;
         while !self.done(k) {
@@ -146,36 +146,7 @@ impl Loop<'_> {
             let mut states = self.backend.begin_tick()?;
             let seq = states[self.ports.first()].seq;
             self.publish(&mut states, self.last(k))?;
-            let deadline = now_ns() + answer_ns;
-            let mut got: [Option<CommandV1>; 2] = [None; 2];
-            poll.reset();
-            loop {
-                for (i, g) in got.iter_mut().enumerate() {
-                    if let (None, Some(port)) = (&g, &self.ports.command[i]) {
-                        let late = &mut self.io.late_answers;
-                        let received = &mut self.io.received;
-                        let st = &mut self.backend.stats()[i];
-                        let acc = &mut self.accepted[i];
-                        port.drain(|c| match c.validate(Role::ALL[i], n, *acc) {
-                            Err(r) => st.rejected.count(r),
-                            Ok(()) if c.state_seq == seq => {
-                                *received += 1;
-                                *g = Some(*c);
-                                *acc = Some(c.seq);
-                            }
-                            Ok(()) => *late += 1,
-                        })?;
-                    }
-                }
-                let pending = (0..2).find(|&i| got[i].is_none() && self.ports.serves(i));
-                let Some(waiting) = pending.and_then(|i| self.ports.command[i].as_ref()) else {
-                    break;
-                };
-                if now_ns() >= deadline || ipc::stop_requested() {
-                    break;
-                }
-                poll.idle(Some(waiting), deadline);
-            }
+            let got = self.wait_answers(seq, now_ns() + answer_ns, &mut poll)?;
             let t_ans = now_ns();
             for (i, g) in got.iter().enumerate() {
                 if !self.ports.serves(i) {
@@ -202,7 +173,7 @@ impl Loop<'_> {
                     );
                 }
             }
-            let tick = self.apply(got)?;
+            let tick = self.apply(got, true)?;
             self.stats.record_compute(t0, now_ns());
             self.show(false);
             if tick == TickOutcome::Ended {
@@ -213,91 +184,50 @@ impl Loop<'_> {
         Ok(Outcome::Completed)
     }
 
-    /// An absolute-deadline loop on the shared CLOCK_MONOTONIC grid (phase 0; controllers run
-    /// at an offset): each tick first applies whatever answered the previous state (latest
-    /// value, never waiting), then senses and publishes the next.
-    fn realtime(&mut self) -> Result<Outcome> {
-        let period = self.backend.period_ns();
-        let peer_ns = self.a.p.peer_timeout_ms * 1_000_000;
-        let mut pacer = Pacer::new(MonotonicClock, period, 0, 0, self.a.p.strategy)?;
+    /// Drains role `i`'s commands (each screened) until the one answering state `seq`.
+    fn take_answer(&mut self, i: usize, seq: u64, got: &mut Option<CommandV1>) -> Result<()> {
+        let (Some(port), None) = (&self.ports.command[i], &got) else {
+            return Ok(());
+        };
         let n = self.n;
-        let mut answered: [Option<u64>; 2] = [None; 2];
-        let mut last_answer = [now_ns(); 2];
-        let mut due: Option<u64> = None;
-        let mut sim_t = 0u64;
-        let mut k = 0u64;
+        let late = &mut self.io.late_answers;
+        let received = &mut self.io.received;
+        let st = &mut self.backend.stats()[i];
+        let acc = &mut self.accepted[i];
+        port.drain(|c| match c.validate(Role::ALL[i], n, *acc) {
+            Err(r) => st.rejected.count(r),
+            Ok(()) if c.state_seq == seq => {
+                *received += 1;
+                *got = Some(*c);
+                *acc = Some(c.seq);
+            }
+            Ok(()) => *late += 1,
+        })?;
+        Ok(())
+    }
+
+    /// Every served role's answer to state `seq`, waiting (yield, then sleep) until each has
+    /// answered, `deadline` or a stop request; a role that has not answered is `None`.
+    fn wait_answers(
+        &mut self,
+        seq: u64,
+        deadline: u64,
+        poll: &mut Poller,
+    ) -> Result<[Option<CommandV1>; 2]> {
+        let mut got: [Option<CommandV1>; 2] = [None; 2];
+        poll.reset();
         loop {
-            if ipc::stop_requested() {
-                return Ok(Outcome::Signal);
+            for (i, g) in got.iter_mut().enumerate() {
+                self.take_answer(i, seq, g)?;
             }
-            let tick = pacer.wait();
-            self.stats.record_tick(&tick);
-            let t0 = now_ns();
-            if let Some(due_seq) = due {
-                let mut cmds: [Option<CommandV1>; 2] = [None; 2];
-                // Per role: whether an invalid command arrived (the first divergence's reason).
-                let mut rejected = [false; 2];
-                for (i, role) in Role::ALL.into_iter().enumerate() {
-                    let Some(port) = &self.ports.command[i] else {
-                        continue;
-                    };
-                    let ans = &mut answered[i];
-                    let c = &mut cmds[i];
-                    let st = &mut self.backend.stats()[i];
-                    let acc = self.accepted[i];
-                    let received = &mut self.io.received;
-                    let rej = &mut rejected[i];
-                    port.drain(|m| match m.validate(role, n, acc) {
-                        Err(r) => {
-                            st.rejected.count(r);
-                            *rej = true;
-                        }
-                        Ok(()) => {
-                            *received += 1;
-                            *ans = Some(ans.map_or(m.state_seq, |a| a.max(m.state_seq)));
-                            *c = Some(*m);
-                        }
-                    })?;
-                    if let Some(m) = &cmds[i] {
-                        self.accepted[i] = Some(m.seq);
-                    }
-                    self.stats.check_deadline(due_seq, answered[i], t0);
-                    if let Some(reason) =
-                        DivergenceReason::of(due_seq, cmds[i].map(|c| c.state_seq), rejected[i])
-                    {
-                        self.stats.note_divergence(Divergence {
-                            tick: k,
-                            sim_time_ns: sim_t,
-                            role: RoleName::ALL[i],
-                            reason,
-                            t_ns: t0,
-                        });
-                    }
-                    if cmds[i].is_some() {
-                        last_answer[i] = t0;
-                    } else if t0 - last_answer[i] > peer_ns {
-                        bail!(
-                            "{} has sent no command for {:.1} s (t = {:.3} s)",
-                            role.name(),
-                            (t0 - last_answer[i]) as f64 * 1e-9,
-                            sim_t as f64 * 1e-9
-                        );
-                    }
-                }
-                let ended = self.apply(cmds)? == TickOutcome::Ended;
-                k += 1;
-                if ended || self.done(k) {
-                    self.stats.record_compute(t0, now_ns());
-                    return Ok(Outcome::Completed);
-                }
+            let pending = (0..2).find(|&i| got[i].is_none() && self.ports.serves(i));
+            let Some(waiting) = pending.and_then(|i| self.ports.command[i].as_ref()) else {
+                return Ok(got);
+            };
+            if now_ns() >= deadline || ipc::stop_requested() {
+                return Ok(got);
             }
-            let mut states = self.backend.begin_tick()?;
-            let first = self.ports.first();
-            due = Some(states[first].seq);
-            sim_t = states[first].sim_time_ns;
-            self.publish(&mut states, self.last(k))?;
-            self.stats.record_compute(t0, now_ns());
-            self.show(false);
+            poll.idle(Some(waiting), deadline);
         }
     }
 }

@@ -68,10 +68,18 @@ impl SimBackend {
         let layout = Layout::of(p);
         let (rows, batches, logger) = if mode == Mode::Lockstep {
             let (tx, rx) = sync_channel::<RowBatch>((log_queue / BATCH_ROWS).max(1));
-            (None, Some(tx), spawn_logger(path, p.n_joints(), layout, rx))
+            (
+                None,
+                Some(tx),
+                spawn_logger(path, p.n_joints(), layout, rx, None),
+            )
         } else {
             let (tx, rx) = sync_channel::<Row>(log_queue.max(1));
-            (Some(tx), None, spawn_logger(path, p.n_joints(), layout, rx))
+            (
+                Some(tx),
+                None,
+                spawn_logger(path, p.n_joints(), layout, rx, None),
+            )
         };
         Ok(SimBackend {
             plant,

@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 use uam::figures::plot_runs;
 use uam::mcap_log::{write_mcap, CHANNELS};
 
+mod follow;
+mod stream;
 mod study;
 
 /// A scratch directory, removed when the test passes and kept for inspection when it fails.
@@ -199,7 +201,7 @@ fn plot_reports_a_missing_column_in_one_line() {
 }
 
 /// Wall-clock start the synthetic logs are stamped with (2025-12-08, epoch ns).
-const START_NS: u64 = 1_765_152_000_000_000_000;
+pub(crate) const START_NS: u64 = 1_765_152_000_000_000_000;
 
 /// Messages a topic gets from `rows` rows 1 ms apart: every stride-th row and the last one.
 fn expected_count(topic: &str, rows: usize) -> usize {

@@ -25,6 +25,8 @@ pub struct PairModel {
     pub object: ObjectModel,
     pub object_mass: f64,
     pub beam_inertia: Matrix3<f64>,
+    /// Its inverse, once (identity if singular), not per derivative.
+    beam_inertia_inv: Matrix3<f64>,
     /// Beam-frame vectors from the beam centre to its leader (+y) and follower (-y) ends.
     pub beam_end: [Vector3<f64>; 2],
     /// Rigid model: grasp springs (beam-end to gripper), each in series with its half beam.
@@ -102,6 +104,9 @@ impl PairModel {
             object: o.model,
             object_mass: o.mass,
             beam_inertia: beam_inertia(o),
+            beam_inertia_inv: beam_inertia(o)
+                .try_inverse()
+                .unwrap_or_else(Matrix3::identity),
             beam_end: [Vector3::new(0.0, half, 0.0), Vector3::new(0.0, -half, 0.0)],
             grasp,
             grasp_rest: [UnitQuaternion::identity(); 2],
@@ -290,7 +295,7 @@ impl PairModel {
                 let acc = force / self.object_mass;
                 data.beam_acc = acc;
                 let ib = self.beam_inertia;
-                let wdot = ib.try_inverse().unwrap_or_else(Matrix3::identity)
+                let wdot = self.beam_inertia_inv
                     * (rbm.transpose() * torque - wb_body.cross(&(ib * wb_body)));
                 let o = BEAM;
                 dx.fixed_rows_mut::<3>(o).copy_from(&vb);
