@@ -465,3 +465,45 @@ fn a_newer_binary_cannot_join_a_running_plant() {
     let s: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(s["periods"], 3000, "{s}");
 }
+
+#[test]
+fn a_controller_that_never_answers_stops_a_realtime_plant_before_its_clock_starts() {
+    let _rt = support::realtime_alone();
+    let inst = instance("silent");
+    let out = out_dir("silent");
+    std::fs::create_dir_all(&out).unwrap();
+    let params = out.join("params.toml");
+    std::fs::write(&params, uam_model::params::Params::paper().to_toml()).unwrap();
+    // The follower's two ports, connected with today's types, answering nothing.
+    let silent = [("state", "subscriber"), ("command", "publisher")].map(|(topic, side)| {
+        let args = [
+            "--today", "--role", "follower", "--topic", topic, "--side", side,
+        ];
+        Impostor::start(&inst, &[&args[..], &["--hold", "30"]].concat())
+    });
+    let leader = Command::new(sibling("uam-leader"))
+        .args(["--instance", &inst, "--params", params.to_str().unwrap()])
+        .args(["--mode", "realtime", "--no-rt"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("uam-leader runs");
+    let mut plant = Command::new(sibling("uam-plant"));
+    plant
+        .args(["--instance", &inst, "--params", params.to_str().unwrap()])
+        .args(["--mode", "realtime", "--no-rt", "--peer-timeout-ms", "500"])
+        .arg("--out")
+        .arg(&*out);
+    let (o, took) = output_within(plant, Duration::from_secs(20));
+    drop(Impostor(leader));
+    drop(silent);
+    one_line_error(
+        &o,
+        &["follower did not answer the first state within 0.5 s"],
+    );
+    assert!(took < Duration::from_secs(10), "took {took:?}");
+    // The clock never started: not one period was flown.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap_or_default();
+    assert!(csv.lines().count() <= 1, "rows were flown:\n{csv}");
+    let _ = uam_node::release_instance(&inst);
+}

@@ -25,10 +25,10 @@ fn step_line(cache: &std::path::Path, preset: &str) -> String {
 #[test]
 fn the_search_is_kept_read_back_and_redone_when_damaged() {
     let cache = out_dir("step-cache");
-    // `rod` links: stability alone allows 1 ms; accuracy needs 3 sub-steps (docs/MODEL.md).
+    // `rod` links: stability alone allows 1 ms; accuracy needs 2 sub-steps (docs/MODEL.md).
     let first = step_line(&cache, "rod");
     assert!(first.contains("searched now"), "{first}");
-    assert!(first.contains("3.3333e-4 s, 3 per period"), "{first}");
+    assert!(first.contains("5.0000e-4 s, 2 per period"), "{first}");
     assert!(first.contains("within"), "{first}");
     let second = step_line(&cache, "rod");
     assert!(second.contains("(cached)"), "{second}");

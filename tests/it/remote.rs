@@ -58,6 +58,41 @@ fn start(name: &str, k: u32, extra: &[&str]) -> (support::Scratch, String, std::
 }
 
 /// Column `name` of trajectory.csv, one value per row.
+/// Every stretch of failsafe periods: its first period and its length.
+fn stretches(fs: &[f64]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (k, f) in fs.iter().chain([&0.0]).enumerate() {
+        match (*f != 0.0, start) {
+            (true, None) => start = Some(k),
+            (false, Some(s)) => {
+                out.push((s, k - s));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// The longest stretch of failsafe periods: its first period and its length.
+fn longest_failsafe(fs: &[f64]) -> (usize, usize) {
+    let (mut best, mut start) = ((0, 0), None);
+    for (k, f) in fs.iter().chain([&0.0]).enumerate() {
+        match (*f != 0.0, start) {
+            (true, None) => start = Some(k),
+            (false, Some(s)) => {
+                if k - s > best.1 {
+                    best = (s, k - s);
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    best
+}
+
 fn column(out: &Path, name: &str) -> Vec<f64> {
     let text = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let mut lines = text.lines();
@@ -215,25 +250,40 @@ fn veth_down_for_half_a_second_is_failsafe_then_recovery_with_nothing_lost() {
         s["follower"]["failsafe_entries"].as_u64().unwrap() >= 1,
         "no failsafe while the link was down: {s}"
     );
-    // Recovery: the follower's commands came back and the run ended out of failsafe.
+    // Recovery: the follower's commands came back after the outage and stayed back. The
+    // outage is the longest failsafe stretch: under load the start-up or the run's end can
+    // add a shorter one of its own, which a check of the last row alone would take for it.
     let fs = column(&out, "f_failsafe");
-    let first = fs.iter().position(|f| *f != 0.0).unwrap();
+    let (first, len) = longest_failsafe(&fs);
     let periods = fs.iter().filter(|f| **f != 0.0).count();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(
-        *fs.last().unwrap(),
-        0.0,
-        "still in failsafe at the end: from period {first}, {periods} periods in it; \
-         stderr:\n{err}"
+    assert!(
+        first + len < fs.len(),
+        "still in failsafe at the end: from period {first}, {periods} periods in it; stderr:\n{err}"
     );
-    let back = fs[first..].iter().position(|f| *f == 0.0).unwrap();
     // TCP's retransmission backoff decides when the first frame gets through again: its
     // retries double from 0.2 s, so the first after an outage of D s comes within 2 D of the
     // link going down (up to ~1.6 s after one of 0.5 s); the bound is what the loop
     // promises, with margin.
     assert!(
-        back < 2 * outage_ms + 2000,
-        "no recovery within 2 s of twice the outage ({outage_ms} ms): {back} periods"
+        len < 2 * outage_ms + 2000,
+        "no recovery within 2 s of twice the outage ({outage_ms} ms): {len} periods"
+    );
+    // And it came back for good, not for a period: 0.1 s in a row out of failsafe after the
+    // outage. Not more, and not at the run's very end: a remote command that misses its period
+    // marks that period failsafe, and under load (the suite's other tests beside it) single
+    // misses come every few tens of periods, more often after an outage.
+    let after = &fs[first + len..];
+    let held = after
+        .split(|f| *f != 0.0)
+        .map(<[f64]>::len)
+        .max()
+        .unwrap_or(0);
+    assert!(
+        held >= 100,
+        "out of failsafe for at most {held} periods in a row after the outage \
+         (from period {first}, {len} long; failsafe stretches {:?}); stderr:\n{err}",
+        stretches(&fs)
     );
     // Nothing lost in the logs: one row per period, less what the logger counted dropped.
     let dropped = json(&out.join("processes.json"))["processes"][0]["counters"]["rows_dropped"]

@@ -115,6 +115,10 @@ pub fn config(instance: &str) -> Result<Config, IpcError> {
     let prefix = format!("uam_{instance}_");
     c.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|e| IpcError::Config(format!("prefix `{prefix}`: {e:?}")))?;
+    // How long an opener waits for a service another process is creating (iceoryx2's default
+    // is 1 s): on a loaded machine (several runs on two cores) the creator can be descheduled
+    // that long, and the opener then fails with `HangsInCreation`. Still a bound.
+    c.global.creation_timeout = std::time::Duration::from_secs(5);
     Ok(c)
 }
 

@@ -2,7 +2,9 @@
 //! (version mismatch). It opens the same services as the real processes, with the same
 //! iceoryx2 config and prefix (`uam_node`), but with `uam_state_v3` / `uam_command_v2`
 //! payloads: today's layout plus one more field. Whichever side comes second must refuse to
-//! connect with `message type mismatch`. Test tool only (`tests/it/bad_input.rs`).
+//! connect with `message type mismatch`. With `--today` it opens the port with today's types
+//! instead and sends nothing: half of a controller that connects and never answers. Test tool
+//! only (`tests/it/bad_input.rs`, `tests/it/processes/faults.rs`).
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -70,6 +72,9 @@ struct Args {
     /// Keep the port open this long (or until SIGTERM/SIGINT), s.
     #[arg(long, default_value_t = 10.0)]
     hold: f64,
+    /// Today's message types (`uam_state_v2`, `uam_command_v1`), not the newer ones.
+    #[arg(long)]
+    today: bool,
 }
 
 fn run(a: &Args) -> Result<()> {
@@ -86,6 +91,12 @@ fn run(a: &Args) -> Result<()> {
     let (node, _) = ipc::node(&a.instance, "uam-impostor")?;
     // Each variant keeps its port alive while we hold.
     let _port: Box<dyn std::any::Any> = match (a.topic, a.side) {
+        (TopicArg::State, Side::Subscriber) if a.today => {
+            Box::new(Rx::<StateV2>::new(&node, &name, false)?)
+        }
+        (TopicArg::Command, Side::Publisher) if a.today => {
+            Box::new(Tx::<CommandV1>::new(&node, &name, false)?)
+        }
         (TopicArg::State, Side::Publisher) => Box::new(Tx::<StateV3>::new(&node, &name, false)?),
         (TopicArg::State, Side::Subscriber) => Box::new(Rx::<StateV3>::new(&node, &name, false)?),
         (TopicArg::Command, Side::Publisher) => {
