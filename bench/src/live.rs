@@ -122,19 +122,10 @@ fn run_one(a: &Args, uam: &Path, live: bool) -> Result<(Report, Option<Received>
     } else {
         None
     };
-    let status = crate::child::wait_bounded(&mut child, a.duration + 60.0, "uam run")?;
+    let what = if live { "uam run --live" } else { "uam run" };
+    let done = crate::child::wait_run(&mut child, a.duration + 60.0, what);
     let _ = copier.join();
-    let mut stderr = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        use std::io::Read;
-        let _ = e.read_to_string(&mut stderr);
-    }
-    ensure!(
-        status.success(),
-        "uam run{} failed ({status}): {}",
-        if live { " --live" } else { "" },
-        stderr.lines().last().unwrap_or("")
-    );
+    done?;
     let received = match client {
         Some(h) => Some(h.join().map_err(|_| anyhow::anyhow!("client panicked"))??),
         None => None,

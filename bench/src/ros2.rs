@@ -106,18 +106,8 @@ fn run_one(a: &Args, ns: &Netns, uam: &Path, ros2: bool) -> Result<(Report, u64)
     } else {
         None
     };
-    let status = crate::child::wait_bounded(&mut child, a.duration + 60.0, "uam run")?;
-    let mut stderr = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        use std::io::Read;
-        let _ = e.read_to_string(&mut stderr);
-    }
-    ensure!(
-        status.success(),
-        "uam run{} failed ({status}): {}",
-        if ros2 { " --ros2" } else { "" },
-        stderr.lines().last().unwrap_or("")
-    );
+    let what = if ros2 { "uam run --ros2" } else { "uam run" };
+    crate::child::wait_run(&mut child, a.duration + 60.0, what)?;
     let received = match subscriber {
         Some(s) => {
             let o = s.wait_with_output().context("the rclpy subscriber")?;
