@@ -45,6 +45,10 @@ pub struct Leader {
     integral: Vector3<f64>,
     /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
     yaw_torque: CommandFilter,
+    /// The compensation's own low-passes (`leader_roll_reaction_lpf_hz`,
+    /// `leader_yaw_compensation_lpf_hz`); on only where that axis is compensated.
+    roll_reaction: CommandFilter,
+    yaw_compensation: CommandFilter,
     /// The scenario's reference made flyable (`ref_max_speed`, `ref_max_acc`).
     shaper: Shaper,
 }
@@ -87,6 +91,22 @@ impl Leader {
                 dt,
             ),
             shaper: Shaper::new(&p.control, dt),
+            roll_reaction: CommandFilter::new(
+                if raw && compensated(p)[0] {
+                    p.control.leader_roll_reaction_lpf_hz
+                } else {
+                    0.0
+                },
+                dt,
+            ),
+            yaw_compensation: CommandFilter::new(
+                if raw && compensated(p)[2] {
+                    p.control.leader_yaw_compensation_lpf_hz
+                } else {
+                    0.0
+                },
+                dt,
+            ),
         }
     }
 
@@ -199,16 +219,17 @@ impl Leader {
         // The arm's reaction on the body includes the load it carries: the RNE's backward
         // recursion starts from the measured gripper wrench (paper Sec. II.A), i.e. the base
         // rows of -J^T F add to the inertial reaction.
-        let compensate = match self.p.object.model {
-            uam_model::params::ObjectModel::Rigid => c.reaction_compensation,
-            uam_model::params::ObjectModel::Spring => c.reaction_compensation_spring,
-            uam_model::params::ObjectModel::None => c.reaction_compensation,
-        };
+        let compensate = compensated(&self.p);
         let wr = if c.leader_reaction_wrench { 1.0 } else { 0.0 };
-        for k in 0..3 {
-            if compensate[k] {
-                u[1 + k] += (reaction[3 + k] - wr * jf[3 + k]) / if k < 2 { la } else { 1.0 };
-            }
+        if compensate[0] {
+            let r = self.roll_reaction.update(reaction[3]);
+            u[1] += (r - wr * jf[3]) / la;
+        }
+        if compensate[1] {
+            u[2] += (reaction[4] - wr * jf[4]) / la;
+        }
+        if compensate[2] {
+            u[3] += self.yaw_compensation.update(reaction[5] - wr * jf[5]);
         }
         let mut cancel = [0.0; MAX_JOINTS];
         for k in 0..self.model.n {
@@ -258,6 +279,14 @@ impl Controller for Leader {
     }
 }
 
+/// Which body axes (roll, pitch, yaw) the leader's reaction compensation acts on.
+fn compensated(p: &Params) -> [bool; 3] {
+    match p.object.model {
+        ObjectModel::Spring => p.control.reaction_compensation_spring,
+        _ => p.control.reaction_compensation,
+    }
+}
+
 impl super::Internal for Leader {
     // Only the filter in use carries state (an idle one would show as a neutral mode).
     fn internal_states(&self) -> Vec<super::InternalState> {
@@ -285,12 +314,18 @@ impl super::Internal for Leader {
                 });
             }
         }
-        if self.yaw_torque.is_on() {
-            v.push(super::InternalState {
-                name: "leader yaw torque filter".into(),
-                scale: 1.0,
-                named: false,
-            });
+        for (f, name) in [
+            (&self.yaw_torque, "leader yaw torque filter"),
+            (&self.roll_reaction, "leader roll reaction filter"),
+            (&self.yaw_compensation, "leader yaw compensation filter"),
+        ] {
+            if f.is_on() {
+                v.push(super::InternalState {
+                    name: name.into(),
+                    scale: 1.0,
+                    named: false,
+                });
+            }
         }
         v
     }
@@ -306,6 +341,8 @@ impl super::Internal for Leader {
             }
         }
         self.yaw_torque.states(out);
+        self.roll_reaction.states(out);
+        self.yaw_compensation.states(out);
     }
     fn set_internal(&mut self, x: &[f64]) {
         let n = if self.whole_wrench {
@@ -322,6 +359,8 @@ impl super::Internal for Leader {
                 i += 1;
             }
         }
-        self.yaw_torque.set_states(&x[i..]);
+        i += self.yaw_torque.set_states(&x[i..]);
+        i += self.roll_reaction.set_states(&x[i..]);
+        self.yaw_compensation.set_states(&x[i..]);
     }
 }

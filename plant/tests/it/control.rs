@@ -392,6 +392,8 @@ fn previous_law(p: &mut Params) {
         leader_force_lpf_hz: 20.0,
         gyro_lpf_hz: 40.0,
         yaw_torque_lpf_hz: 0.0,
+        leader_roll_reaction_lpf_hz: 0.0,
+        leader_yaw_compensation_lpf_hz: 0.0,
         leader_raw_wrench_lpf_hz: 0.0,
         joint_rate_lpf_hz: 0.0,
         wrench_tare_s: 0.0,

@@ -89,7 +89,9 @@ fn rotor_jitter(tr: &Trajectory, window_s: f64) -> f64 {
 
 /// Without the filters the rotor commands of these hovers jitter by 8-35 % of their mean
 /// peak to peak (the gyro's noise through the yaw row, whose authority is the rotors' drag;
-/// the F/T noise through the leader's compensation; the encoders' through the arm).
+/// the F/T noise through the leader's compensation; the encoders' through the arm). Without
+/// the leader's compensation filters (`leader_roll_reaction_lpf_hz`,
+/// `leader_yaw_compensation_lpf_hz`) `paper` rigid's leader was above 2 %.
 #[test]
 fn a_realistic_hover_holds_its_rotor_commands_steady() {
     for (name, preset, object) in [
@@ -104,7 +106,7 @@ fn a_realistic_hover_holds_its_rotor_commands_steady() {
         let tr = Trajectory::read(&dir.join("trajectory.csv")).unwrap();
         let j = rotor_jitter(&tr, 5.0);
         assert!(
-            j < 0.03,
+            j < 0.02,
             "{name}: rotor commands {:.1} % peak to peak",
             100.0 * j
         );

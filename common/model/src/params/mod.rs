@@ -293,6 +293,18 @@ pub struct ControlParams {
     /// jitter. Used only when the states are raw samples (sensors not ideal).
     #[serde(default)]
     pub yaw_torque_lpf_hz: f64,
+    /// Leader: first-order low-pass on the arm's inertial roll reaction its compensation
+    /// cancels, Hz (0: none). With raw samples that reaction carries the encoders' and the
+    /// gyro's noise through the arm's computed joint accelerations, and the rotors would
+    /// replicate it; the body's own inertia absorbs the fast part. Raw samples only.
+    #[serde(default)]
+    pub leader_roll_reaction_lpf_hz: f64,
+    /// Leader: first-order low-pass on its yaw compensation (the arm's reaction and the
+    /// measured wrench's yaw moment), Hz (0: none), before the yaw torque filter. The F/T
+    /// sensor's noise below the yaw torque filter's cut-off would otherwise reach the rotors;
+    /// the yaw moments the compensation is for (Study II's turn) are slower. Raw samples only.
+    #[serde(default)]
+    pub leader_yaw_compensation_lpf_hz: f64,
     /// Leader: with raw samples, the whole measured wrench through a second-order low-pass
     /// at this cut-off, Hz, before its thrust and reaction compensation read it (0: as with
     /// the truth, `leader_wrench_filter`). The compensation's yaw row has almost no authority,
@@ -537,6 +549,8 @@ mod tests {
             "gyro_lpf_hz",
             "joint_rate_lpf_hz",
             "yaw_torque_lpf_hz",
+            "leader_roll_reaction_lpf_hz",
+            "leader_yaw_compensation_lpf_hz",
             "leader_raw_wrench_lpf_hz",
         ] {
             for (bad, on) in [("-1.0", &Params::paper()), ("500.0", &raw)] {

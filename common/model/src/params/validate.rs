@@ -185,6 +185,14 @@ impl Params {
             ("control.gyro_lpf_hz", c.gyro_lpf_hz),
             ("control.yaw_torque_lpf_hz", c.yaw_torque_lpf_hz),
             (
+                "control.leader_roll_reaction_lpf_hz",
+                c.leader_roll_reaction_lpf_hz,
+            ),
+            (
+                "control.leader_yaw_compensation_lpf_hz",
+                c.leader_yaw_compensation_lpf_hz,
+            ),
+            (
                 "control.leader_raw_wrench_lpf_hz",
                 c.leader_raw_wrench_lpf_hz,
             ),
