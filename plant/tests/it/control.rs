@@ -242,8 +242,9 @@ fn with_lagging_rotors_the_closed_loop_is_stable_and_an_unfiltered_wrench_is_not
 /// delay), the held pose and its delay line (12 + 12 per period of latency); per vehicle
 /// the estimator's horizon entries a late pose can still reach (one per period of latency,
 /// 21 coordinates each),
-/// the gyro (6) and joint-rate (2 per joint) low-passes; and both laws' yaw torque filters.
-/// The realistic loop is stable on the rigid beam.
+/// the gyro (6) and joint-rate (2 per joint) low-passes; both laws' yaw torque filters and
+/// the leader's roll reaction and yaw compensation filters (4). The realistic loop is stable
+/// on the rigid beam.
 #[test]
 fn with_raw_samples_the_closed_loop_holds_the_estimators_and_is_stable() {
     let mut p = Params::paper();
@@ -257,7 +258,7 @@ fn with_raw_samples_the_closed_loop_holds_the_estimators_and_is_stable() {
     let sensing = 6 + 12 * wrench + 12 + 12 * latency + 2 * per_vehicle;
     assert_eq!(r.map_periods, 25);
     assert_eq!(r.sensing_states, sensing);
-    assert_eq!(r.states, ideal.states + sensing + 2);
+    assert_eq!(r.states, ideal.states + sensing + 4);
     assert!(r.equilibrium_residual < 1e-9, "{}", r.equilibrium_residual);
     assert!(r.covariance_settled_s.is_some_and(|s| s > 10.0));
     let low = r.modes.iter().filter(|m| m.hz < 100.0);
