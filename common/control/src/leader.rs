@@ -45,8 +45,9 @@ pub struct Leader {
     integral: Vector3<f64>,
     /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
     yaw_torque: CommandFilter,
-    /// The compensation's own low-passes (`leader_roll_reaction_lpf_hz`,
-    /// `leader_yaw_compensation_lpf_hz`); on only where that axis is compensated.
+    /// The compensation's own low-passes, on the arm's inertial roll reaction
+    /// (`leader_roll_reaction_lpf_hz`) and the measured wrench's yaw moment
+    /// (`leader_yaw_compensation_lpf_hz`); on only where that axis is compensated.
     roll_reaction: CommandFilter,
     yaw_compensation: CommandFilter,
     /// The scenario's reference made flyable (`ref_max_speed`, `ref_max_acc`).
@@ -229,7 +230,7 @@ impl Leader {
             u[2] += (reaction[4] - wr * jf[4]) / la;
         }
         if compensate[2] {
-            u[3] += self.yaw_compensation.update(reaction[5] - wr * jf[5]);
+            u[3] += reaction[5] - self.yaw_compensation.update(wr * jf[5]);
         }
         let mut cancel = [0.0; MAX_JOINTS];
         for k in 0..self.model.n {

@@ -299,10 +299,10 @@ pub struct ControlParams {
     /// replicate it; the body's own inertia absorbs the fast part. Raw samples only.
     #[serde(default)]
     pub leader_roll_reaction_lpf_hz: f64,
-    /// Leader: first-order low-pass on its yaw compensation (the arm's reaction and the
-    /// measured wrench's yaw moment), Hz (0: none), before the yaw torque filter. The F/T
-    /// sensor's noise below the yaw torque filter's cut-off would otherwise reach the rotors;
-    /// the yaw moments the compensation is for (Study II's turn) are slower. Raw samples only.
+    /// Leader: first-order low-pass on the measured wrench's yaw moment in its yaw
+    /// compensation, Hz (0: none), before the yaw torque filter. The F/T sensor's noise below
+    /// the yaw torque filter's cut-off would otherwise reach the rotors; the yaw moments the
+    /// compensation is for (Study II's turn) are slower. Raw samples only.
     #[serde(default)]
     pub leader_yaw_compensation_lpf_hz: f64,
     /// Leader: with raw samples, the whole measured wrench through a second-order low-pass

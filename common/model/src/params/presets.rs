@@ -127,7 +127,7 @@ impl Params {
                 gyro_lpf_hz: 50.0,
                 yaw_torque_lpf_hz: 1.0,
                 leader_roll_reaction_lpf_hz: 1.0,
-                leader_yaw_compensation_lpf_hz: 0.3,
+                leader_yaw_compensation_lpf_hz: 0.6,
                 leader_raw_wrench_lpf_hz: 8.0,
                 joint_rate_lpf_hz: 60.0,
                 wrench_tare_s: 0.1,
