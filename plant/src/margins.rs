@@ -138,7 +138,7 @@ pub fn delay_margin(p: &Params, law: LeaderLaw) -> Result<DelayMargin, MarginErr
 pub enum GainLoop {
     /// The leader's position PD (`pos_kp`, `pos_kd`, `pos_ki`).
     LeaderPosition,
-    /// The leader's attitude loop (`tilt_kp`, `tilt_kd`, `yaw_kp`, `yaw_kd`).
+    /// The leader's attitude loop (`tilt_kp`, `tilt_kd`, `yaw_kp`, `yaw_kd`, `yaw_ki`).
     LeaderAttitude,
     /// The follower's admittance (`beta`).
     FollowerAdmittance,
@@ -180,7 +180,13 @@ impl GainLoop {
                 all(&mut c.pos_ki);
             }
             GainLoop::LeaderAttitude => {
-                for g in [&mut c.tilt_kp, &mut c.tilt_kd, &mut c.yaw_kp, &mut c.yaw_kd] {
+                for g in [
+                    &mut c.tilt_kp,
+                    &mut c.tilt_kd,
+                    &mut c.yaw_kp,
+                    &mut c.yaw_kd,
+                    &mut c.yaw_ki,
+                ] {
                     *g *= k;
                 }
             }

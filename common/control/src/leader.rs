@@ -43,6 +43,8 @@ pub struct Leader {
     taring: Tare<MAX_JOINTS>,
     /// The position loop's integral term, m/s^2 (`pos_ki`).
     integral: Vector3<f64>,
+    /// The yaw loop's integral term, rad/s^2 (`yaw_ki`).
+    yaw_integral: f64,
     /// The yaw torque command's low-pass (`yaw_torque_lpf_hz`).
     yaw_torque: CommandFilter,
     /// The compensation's own low-passes, on the arm's inertial roll reaction
@@ -83,6 +85,7 @@ impl Leader {
                 1
             }),
             integral: Vector3::zeros(),
+            yaw_integral: 0.0,
             yaw_torque: CommandFilter::new(
                 if raw {
                     p.control.yaw_torque_lpf_hz
@@ -117,18 +120,24 @@ impl Leader {
     /// (neither a moving reference nor a step's approach winds it up). The taper keeps the
     /// law continuous in the state: a switch would make the run depend on the integration
     /// step at the period it flips in.
-    fn integrate(&mut self, e: &Vector3<f64>, r: &Reference, velocity: &Vector3<f64>) {
+    /// The yaw integral the same way, while the yaw reference rests too and the yaw is
+    /// within `yaw_i_zone` of it.
+    fn integrate(&mut self, e: &Vector3<f64>, e_yaw: f64, r: &Reference, velocity: &Vector3<f64>) {
         let c = &self.p.control;
+        let dt = self.p.control_period_s();
         let rest = 1.0 - velocity.norm() / REST_SPEED;
         if r.velocity.norm() > REST || r.acceleration.norm() > REST || rest <= 0.0 {
             return;
         }
         for k in 0..3 {
             if e[k].abs() < c.pos_i_zone {
-                self.integral[k] = (self.integral[k]
-                    + rest * c.pos_ki[k] * e[k] * self.p.control_period_s())
-                .clamp(-c.pos_i_max, c.pos_i_max);
+                self.integral[k] = (self.integral[k] + rest * c.pos_ki[k] * e[k] * dt)
+                    .clamp(-c.pos_i_max, c.pos_i_max);
             }
+        }
+        if r.yaw_rate.abs() <= REST && e_yaw.abs() < c.yaw_i_zone {
+            self.yaw_integral =
+                (self.yaw_integral + rest * c.yaw_ki * e_yaw * dt).clamp(-c.yaw_i_max, c.yaw_i_max);
         }
     }
 
@@ -160,7 +169,8 @@ impl Leader {
         let r = self.shaper.shape(&given, &m.position);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
-        self.integrate(&e, &r, &m.velocity);
+        let e_yaw = wrap(m.yaw - r.yaw);
+        self.integrate(&e, e_yaw, &r, &m.velocity);
         let c = &self.p.control;
         let acc = r.acceleration + self.load_feedforward(&r)
             - Vector3::from(c.pos_kp).component_mul(&e)
@@ -174,7 +184,7 @@ impl Leader {
         let wdot = Vector3::new(
             -c.tilt_kd * w.x - c.tilt_kp * (m.roll - roll_d),
             -c.tilt_kd * w.y - c.tilt_kp * (m.pitch - pitch_d),
-            -c.yaw_kd * (w.z - r.yaw_rate) - c.yaw_kp * wrap(m.yaw - r.yaw),
+            -c.yaw_kd * (w.z - r.yaw_rate) - c.yaw_kp * e_yaw - self.yaw_integral,
         );
         let (q_d, qd_d, qdd_d) = arm_reference(&self.p, m, wdot.x);
         let (tau, reaction) = computed_torque(
@@ -315,6 +325,13 @@ impl super::Internal for Leader {
                 });
             }
         }
+        if self.p.control.yaw_ki > 0.0 {
+            v.push(super::InternalState {
+                name: "leader yaw integral".into(),
+                scale: 1.0,
+                named: true,
+            });
+        }
         for (f, name) in [
             (&self.yaw_torque, "leader yaw torque filter"),
             (&self.roll_reaction, "leader roll reaction filter"),
@@ -341,6 +358,9 @@ impl super::Internal for Leader {
                 out.push(self.integral[k]);
             }
         }
+        if self.p.control.yaw_ki > 0.0 {
+            out.push(self.yaw_integral);
+        }
         self.yaw_torque.states(out);
         self.roll_reaction.states(out);
         self.yaw_compensation.states(out);
@@ -359,6 +379,10 @@ impl super::Internal for Leader {
                 self.integral[k] = x[i];
                 i += 1;
             }
+        }
+        if self.p.control.yaw_ki > 0.0 {
+            self.yaw_integral = x[i];
+            i += 1;
         }
         i += self.yaw_torque.set_states(&x[i..]);
         i += self.roll_reaction.set_states(&x[i..]);

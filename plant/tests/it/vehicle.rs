@@ -112,3 +112,40 @@ fn a_realistic_hover_holds_its_rotor_commands_steady() {
         );
     }
 }
+
+/// Largest |yaw - reference| of either UAV over the last `window_s`, deg.
+fn heading_error_deg(tr: &Trajectory, window_s: f64) -> f64 {
+    let t = tr.col("t").unwrap();
+    let from = t
+        .iter()
+        .position(|x| *x >= t[t.len() - 1] - window_s)
+        .unwrap();
+    let reference = &tr.col("l_yawr").unwrap()[from..];
+    ["l_yaw", "f_yaw"]
+        .iter()
+        .flat_map(|c| {
+            let yaw = &tr.col(c).unwrap()[from..];
+            yaw.iter().zip(reference).map(|(y, r)| (y - r).abs())
+        })
+        .fold(0.0, f64::max)
+        .to_degrees()
+}
+
+/// The follower's tare error (a few mN on the object's 1 m lever) turns the pair about the
+/// leader until the leader's soft yaw loop balances it: 3 deg after 30 s on `paper` spring
+/// with the printed PD (`yaw_ki` 0, the pair still turning). The yaw integral brings both
+/// headings back within 0.3 deg.
+#[test]
+fn a_realistic_hover_holds_its_heading() {
+    let p = realistic(Params::paper(), ObjectModel::Spring);
+    let mut pd = p.clone();
+    pd.control.yaw_ki = 0.0;
+    for (name, p, within) in [("integral", p, true), ("pd", pd, false)] {
+        let dir = out(&format!("heading-{name}"));
+        let s = run(&p, &spec(ScenarioKind::Hover, 30.0), Some(&dir)).unwrap();
+        assert!(!s.diverged, "{name}");
+        let tr = Trajectory::read(&dir.join("trajectory.csv")).unwrap();
+        let e = heading_error_deg(&tr, 10.0);
+        assert_eq!(e < 0.3, within, "{name}: heading {e:.2} deg off");
+    }
+}

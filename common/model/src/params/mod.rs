@@ -251,6 +251,17 @@ pub struct ControlParams {
     pub tilt_kd: f64,
     pub yaw_kp: f64,
     pub yaw_kd: f64,
+    /// The yaw loop's integral gain (1/s^3; 0: the printed PD), integrating at rest (as the
+    /// position integral does) while the yaw is within `yaw_i_zone` rad of its reference, its
+    /// angular acceleration held within `yaw_i_max` rad/s^2: a steady yaw moment the law
+    /// does not model (the follower's tare error on the lever of the object) would otherwise
+    /// turn the pair about the leader until the soft yaw loop balances it.
+    #[serde(default)]
+    pub yaw_ki: f64,
+    #[serde(default = "default_yaw_i_zone")]
+    pub yaw_i_zone: f64,
+    #[serde(default = "default_yaw_i_max")]
+    pub yaw_i_max: f64,
     /// Largest tilt reference, rad.
     pub max_tilt: f64,
     /// Arm computed torque, eqs. (19)/(23): diagonal K_p, K_d (one per joint).
@@ -392,6 +403,14 @@ fn default_pos_i_zone() -> f64 {
 }
 
 fn default_pos_i_max() -> f64 {
+    0.5
+}
+
+fn default_yaw_i_zone() -> f64 {
+    0.1
+}
+
+fn default_yaw_i_max() -> f64 {
     0.5
 }
 

@@ -107,6 +107,11 @@ impl Params {
                 tilt_kd: 42.0,
                 yaw_kp: 3.3,
                 yaw_kd: 11.7,
+                // Holds the heading against a steady yaw moment, integrating only at rest
+                // (docs/MODEL.md, "Yaw integral").
+                yaw_ki: 1.5,
+                yaw_i_zone: 0.1,
+                yaw_i_max: 0.5,
                 max_tilt: 0.5,
                 arm_kp: vec![150.0, 150.0],
                 arm_kd: vec![30.0, 30.0],

@@ -164,6 +164,9 @@ impl Params {
             ("control.tilt_kd", c.tilt_kd),
             ("control.yaw_kp", c.yaw_kp),
             ("control.yaw_kd", c.yaw_kd),
+            ("control.yaw_ki", c.yaw_ki),
+            ("control.yaw_i_zone", c.yaw_i_zone),
+            ("control.yaw_i_max", c.yaw_i_max),
             ("control.beta", c.beta),
         ] {
             non_negative(f, x)?;
