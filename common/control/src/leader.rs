@@ -86,29 +86,16 @@ impl Leader {
             }),
             integral: Vector3::zeros(),
             yaw_integral: 0.0,
-            yaw_torque: CommandFilter::new(
-                if raw {
-                    p.control.yaw_torque_lpf_hz
-                } else {
-                    0.0
-                },
-                dt,
-            ),
+            yaw_torque: raw_filter(raw, p.control.yaw_torque_lpf_hz, dt),
             shaper: Shaper::new(&p.control, dt),
-            roll_reaction: CommandFilter::new(
-                if raw && compensated(p)[0] {
-                    p.control.leader_roll_reaction_lpf_hz
-                } else {
-                    0.0
-                },
+            roll_reaction: raw_filter(
+                raw && compensated(p)[0],
+                p.control.leader_roll_reaction_lpf_hz,
                 dt,
             ),
-            yaw_compensation: CommandFilter::new(
-                if raw && compensated(p)[2] {
-                    p.control.leader_yaw_compensation_lpf_hz
-                } else {
-                    0.0
-                },
+            yaw_compensation: raw_filter(
+                raw && compensated(p)[2],
+                p.control.leader_yaw_compensation_lpf_hz,
                 dt,
             ),
         }
@@ -120,6 +107,7 @@ impl Leader {
     /// (neither a moving reference nor a step's approach winds it up). The taper keeps the
     /// law continuous in the state: a switch would make the run depend on the integration
     /// step at the period it flips in.
+    ///
     /// The yaw integral the same way, while the yaw reference rests too and the yaw is
     /// within `yaw_i_zone` of it.
     fn integrate(&mut self, e: &Vector3<f64>, e_yaw: f64, r: &Reference, velocity: &Vector3<f64>) {
@@ -288,6 +276,12 @@ impl Controller for Leader {
         }
         cmd
     }
+}
+
+/// A filter for raw samples: at `hz` when `on`, else a pass-through (with the truth it would
+/// only add lag).
+fn raw_filter(on: bool, hz: f64, dt: f64) -> CommandFilter {
+    CommandFilter::new(if on { hz } else { 0.0 }, dt)
 }
 
 /// Which body axes (roll, pitch, yaw) the leader's reaction compensation acts on.
