@@ -114,7 +114,7 @@ impl Params {
                 yaw_i_max: 0.5,
                 max_tilt: 0.5,
                 arm_kp: vec![150.0, 150.0],
-                arm_kd: vec![30.0, 30.0],
+                arm_kd: vec![20.0, 20.0],
                 arm_joint_stiffness: vec![16.0, 16.0],
                 arm_joint_damping: vec![0.047, 0.047],
                 arm_roll_compensation: true,
@@ -147,7 +147,7 @@ impl Params {
                 leader_load_feedforward: 1.0,
                 lee_kx: [2.0; 3],
                 lee_kv: [2.7; 3],
-                lee_kr: [115.0, 115.0, 6.1],
+                lee_kr: [130.0, 130.0, 6.1],
                 lee_kw: [40.0, 40.0, 30.3],
             },
             baseline: BaselineParams {
