@@ -101,29 +101,36 @@ impl Leader {
         }
     }
 
-    /// The integral term after this period's error: each axis integrates while the
-    /// reference rests and the axis is within `pos_i_zone` of its reference, held within
-    /// `pos_i_max`, at a rate that falls to zero as the vehicle's speed reaches `REST_SPEED`
-    /// (neither a moving reference nor a step's approach winds it up). The taper keeps the
-    /// law continuous in the state: a switch would make the run depend on the integration
-    /// step at the period it flips in.
-    ///
-    /// The yaw integral the same way, while the yaw reference rests too and the yaw is
-    /// within `yaw_i_zone` of it.
+    /// The integral terms after this period's error. A position axis integrates while the
+    /// reference rests and the axis is within `pos_i_zone` of it, held within `pos_i_max`, at
+    /// a rate that falls to zero as the vehicle's speed reaches `REST_SPEED` (neither a
+    /// moving reference nor a step's approach winds it up). For x and y that is the whole
+    /// reference and speed (integrating one while the other steps winds it up on the
+    /// pair's coupling: Study I's leader RMS 0.511 -> 0.520 m); z waits only for its own,
+    /// so it keeps holding the thrust's bias (the F/T sensor's, up to 0.2 N) through a
+    /// sideways step instead of sagging 3 cm until Study I ends. The yaw integral the same
+    /// way on the whole reference and speed, while the yaw rests too and is within
+    /// `yaw_i_zone` of its reference. The taper keeps the law continuous in the state: a
+    /// switch would make the run depend on the integration step at the period it flips in.
     fn integrate(&mut self, e: &Vector3<f64>, e_yaw: f64, r: &Reference, velocity: &Vector3<f64>) {
         let c = &self.p.control;
         let dt = self.p.control_period_s();
-        let rest = 1.0 - velocity.norm() / REST_SPEED;
-        if r.velocity.norm() > REST || r.acceleration.norm() > REST || rest <= 0.0 {
-            return;
-        }
+        let all_moving = r.velocity.norm() > REST || r.acceleration.norm() > REST;
+        let z_moving = r.velocity.z.abs() > REST || r.acceleration.z.abs() > REST;
         for k in 0..3 {
-            if e[k].abs() < c.pos_i_zone {
+            let (speed, moving) = if k == 2 {
+                (velocity.z.abs(), z_moving)
+            } else {
+                (velocity.norm(), all_moving)
+            };
+            let rest = 1.0 - speed / REST_SPEED;
+            if !moving && rest > 0.0 && e[k].abs() < c.pos_i_zone {
                 self.integral[k] = (self.integral[k] + rest * c.pos_ki[k] * e[k] * dt)
                     .clamp(-c.pos_i_max, c.pos_i_max);
             }
         }
-        if r.yaw_rate.abs() <= REST && e_yaw.abs() < c.yaw_i_zone {
+        let rest = 1.0 - velocity.norm() / REST_SPEED;
+        if !all_moving && rest > 0.0 && r.yaw_rate.abs() <= REST && e_yaw.abs() < c.yaw_i_zone {
             self.yaw_integral =
                 (self.yaw_integral + rest * c.yaw_ki * e_yaw * dt).clamp(-c.yaw_i_max, c.yaw_i_max);
         }
