@@ -63,14 +63,18 @@ fn the_estimate_the_controllers_fly_on_is_within_its_budget() {
         .has("l_est_pos"));
 }
 
+/// The first row of the last `window_s` of the run.
+fn window_start(tr: &Trajectory, window_s: f64) -> usize {
+    let t = tr.col("t").unwrap();
+    t.iter()
+        .position(|x| *x >= t[t.len() - 1] - window_s)
+        .unwrap()
+}
+
 /// Largest peak-to-peak of one rotor's command over the last `window_s`, as a share of its
 /// mean, over both UAVs' rotors.
 fn rotor_jitter(tr: &Trajectory, window_s: f64) -> f64 {
-    let t = tr.col("t").unwrap();
-    let from = t
-        .iter()
-        .position(|x| *x >= t[t.len() - 1] - window_s)
-        .unwrap();
+    let from = window_start(tr, window_s);
     let mut worst: f64 = 0.0;
     for p in ["l_", "f_"] {
         for k in 1..=4 {
@@ -115,11 +119,7 @@ fn a_realistic_hover_holds_its_rotor_commands_steady() {
 
 /// Largest |yaw - reference| of either UAV over the last `window_s`, deg.
 fn heading_error_deg(tr: &Trajectory, window_s: f64) -> f64 {
-    let t = tr.col("t").unwrap();
-    let from = t
-        .iter()
-        .position(|x| *x >= t[t.len() - 1] - window_s)
-        .unwrap();
+    let from = window_start(tr, window_s);
     let reference = &tr.col("l_yawr").unwrap()[from..];
     ["l_yaw", "f_yaw"]
         .iter()
