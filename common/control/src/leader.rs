@@ -13,6 +13,7 @@ use crate::reference::Reference;
 use crate::scenario::Scenario;
 use crate::shaper::Shaper;
 use crate::tare::{self, Tare};
+use crate::yaw_shaper::YawShaper;
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{UamData, UamModel, G};
 use uam_msg::MAX_JOINTS;
@@ -54,6 +55,8 @@ pub struct Leader {
     yaw_compensation: CommandFilter,
     /// The scenario's reference made flyable (`ref_max_speed`, `ref_max_acc`).
     shaper: Shaper,
+    /// Its yaw within the turn the rotors' drag can give (`ref_max_yaw_torque`).
+    yaw_shaper: YawShaper,
 }
 
 impl Leader {
@@ -88,6 +91,7 @@ impl Leader {
             yaw_integral: 0.0,
             yaw_torque: raw_filter(raw, p.control.yaw_torque_lpf_hz, dt),
             shaper: Shaper::new(&p.control, dt),
+            yaw_shaper: YawShaper::new(p),
             roll_reaction: raw_filter(
                 raw && compensated(p)[0],
                 p.control.leader_roll_reaction_lpf_hz,
@@ -162,6 +166,7 @@ impl Leader {
     fn model_law(&mut self, m: &Measured, cmd: &mut Actuation) {
         let given = self.scenario.reference(m.t);
         let r = self.shaper.shape(&given, &m.position);
+        let r = self.yaw_shaper.shape(&r);
         let e = m.position - r.position;
         let ed = m.velocity - r.velocity;
         let e_yaw = wrap(m.yaw - r.yaw);

@@ -21,6 +21,7 @@ pub mod spline;
 pub mod tare;
 pub mod timed_path;
 pub mod waypoints;
+pub mod yaw_shaper;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 

@@ -379,6 +379,8 @@ fn previous_law(p: &mut Params) {
         pos_i_max: 0.5,
         ref_max_speed: [0.0; 3],
         ref_max_acc: [0.0; 3],
+        ref_max_yaw_torque: 0.0,
+        ref_max_yaw_acc: 0.0,
         tilt_kp: 100.0,
         tilt_kd: 18.0,
         yaw_kp: 6.0,

@@ -149,3 +149,25 @@ fn a_realistic_hover_holds_its_heading() {
         assert_eq!(e < 0.3, within, "{name}: heading {e:.2} deg off");
     }
 }
+
+/// Turning the pair drags the follower's admittance around the object's lever: on a 1.45 m
+/// beam Study III's turn as printed drives two of the leader's rotors to zero (the mixer
+/// limited in ~4 % of the run's periods). The yaw shaper holds the turn within the yaw moment
+/// the rotors' drag can give, and the mixer is never limited.
+#[test]
+fn a_long_beam_turns_within_the_leaders_yaw_authority() {
+    let mut p = realistic(Params::paper(), ObjectModel::Rigid);
+    p.object.length = 1.45;
+    let mut printed = p.clone();
+    printed.control.ref_max_yaw_torque = 0.0;
+    for (name, p, limited) in [("shaped", p, false), ("printed", printed, true)] {
+        let s = run(&p, &spec(ScenarioKind::Study3, 26.0), None).unwrap();
+        assert!(!s.diverged, "{name}");
+        assert_eq!(
+            s.saturation_fraction > 0.01,
+            limited,
+            "{name}: mixer limited in {:.2} % of periods",
+            100.0 * s.saturation_fraction
+        );
+    }
+}

@@ -246,6 +246,15 @@ pub struct ControlParams {
     pub ref_max_speed: [f64; 3],
     #[serde(default)]
     pub ref_max_acc: [f64; 3],
+    /// The leader's yaw shaper: the yaw moment (N m) a turn may ask of it for dragging the
+    /// follower's admittance around the object's lever, which holds the shaped yaw rate
+    /// within `ref_max_yaw_torque beta / length^2`, and the shaped yaw's largest angular
+    /// acceleration (rad/s^2); 0 in either: the yaw reference as it comes
+    /// (docs/MODEL.md, "Yaw shaping").
+    #[serde(default)]
+    pub ref_max_yaw_torque: f64,
+    #[serde(default)]
+    pub ref_max_yaw_acc: f64,
     /// Feedback-linearising attitude loop: roll/pitch kp, kd; yaw kp, kd.
     pub tilt_kp: f64,
     pub tilt_kd: f64,

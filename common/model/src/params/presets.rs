@@ -103,6 +103,11 @@ impl Params {
                 pos_i_max: 1.0,
                 ref_max_speed: [0.0; 3],
                 ref_max_acc: [0.0; 3],
+                // A turn within the yaw moment the rotors' drag can give beside holding the
+                // pair: 0.1 rad/s on Table 1's beam, slower on a longer one (docs/MODEL.md,
+                // "Yaw shaping").
+                ref_max_yaw_torque: 0.1,
+                ref_max_yaw_acc: 0.2,
                 tilt_kp: 150.0,
                 tilt_kd: 42.0,
                 yaw_kp: 3.3,

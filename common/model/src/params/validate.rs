@@ -165,6 +165,8 @@ impl Params {
             ("control.yaw_kp", c.yaw_kp),
             ("control.yaw_kd", c.yaw_kd),
             ("control.yaw_ki", c.yaw_ki),
+            ("control.ref_max_yaw_torque", c.ref_max_yaw_torque),
+            ("control.ref_max_yaw_acc", c.ref_max_yaw_acc),
             ("control.yaw_i_zone", c.yaw_i_zone),
             ("control.yaw_i_max", c.yaw_i_max),
             ("control.beta", c.beta),
