@@ -18,7 +18,17 @@ use uam_model::params::ControlParams;
 const CLOSE_GAIN: f64 = 4.0;
 /// Acceleration per m/s of speed error, 1/s: more than 4x `CLOSE_GAIN`, so the last
 /// approach (`e'' = -SPEED_GAIN (e' + CLOSE_GAIN e)`) is overdamped and never overshoots.
-const SPEED_GAIN: f64 = 20.0;
+pub(crate) const SPEED_GAIN: f64 = 20.0;
+
+/// The closing speed toward a reference `e` away, signed: proportional near it,
+/// braking-limited further out (`sqrt(a_max |e|)`, half the limit's stopping distance), never
+/// above `v_max`.
+pub(crate) fn closing(e: f64, v_max: f64, a_max: f64) -> f64 {
+    (CLOSE_GAIN * e.abs())
+        .min((a_max * e.abs()).sqrt())
+        .min(v_max)
+        .copysign(e)
+}
 
 #[derive(Debug, Clone)]
 pub struct Shaper {
@@ -51,9 +61,7 @@ impl Shaper {
                 (p[k], v[k]) = (r.position[k], r.velocity[k]);
                 continue;
             }
-            let e = r.position[k] - p[k];
-            let close = (CLOSE_GAIN * e.abs()).min((am * e.abs()).sqrt()).min(vm);
-            let goal = r.velocity[k] + close.copysign(e);
+            let goal = r.velocity[k] + closing(r.position[k] - p[k], vm, am);
             a[k] = (r.acceleration[k] + SPEED_GAIN * (goal - v[k])).clamp(-am, am);
         }
         let now = Reference {

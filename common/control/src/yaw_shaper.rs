@@ -7,17 +7,13 @@
 //! one or a long beam turns slower instead of saturating the mixer.
 //!
 //! The shaped yaw follows the reference's own rate and acceleration (the acceleration by
-//! differencing the rate: a reference carries none) plus a closing rate toward it, as the
-//! position shaper does per axis (`shaper.rs`).
+//! differencing the rate: a reference carries none) plus the position shaper's closing rate
+//! toward it (`shaper::closing`).
 
 use crate::reference::Reference;
+use crate::shaper::{closing, SPEED_GAIN};
 use crate::wrap;
 use uam_model::params::{ObjectModel, Params};
-
-/// Closing rate per radian near the reference, 1/s.
-const CLOSE_GAIN: f64 = 4.0;
-/// Angular acceleration per rad/s of rate error, 1/s (overdamped against `CLOSE_GAIN`).
-const SPEED_GAIN: f64 = 20.0;
 
 #[derive(Debug, Clone)]
 pub struct YawShaper {
@@ -63,12 +59,7 @@ impl YawShaper {
         }
         let (psi, w, last_rate) = *self.at.get_or_insert((r.yaw, r.yaw_rate, r.yaw_rate));
         let (wm, am) = (self.max_rate, self.max_acc);
-        let e = wrap(r.yaw - psi);
-        let close = (CLOSE_GAIN * e.abs())
-            .min((am * e.abs()).sqrt())
-            .min(wm)
-            .copysign(e);
-        let want = r.yaw_rate + close;
+        let want = r.yaw_rate + closing(wrap(r.yaw - psi), wm, am);
         let goal = want.clamp(-wm, wm);
         // The reference's own acceleration only while its rate is one the shaper follows.
         let feed = if want.abs() < wm {
