@@ -56,10 +56,15 @@ fn setpoints(report: &[String], role: &str) -> usize {
     line.split_whitespace().nth(1).unwrap().parse().unwrap()
 }
 
-#[test]
-fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
-    let _rt = support::realtime_alone();
-    let work = out_dir("vehicles-cfg");
+/// One side-by-side flight: each computer's run directory and its fake autopilot's report.
+struct Flight {
+    runs: [(&'static str, &'static str, support::Scratch, Vec<String>); 2],
+}
+
+/// Both computers' runs at once, each against a fake autopilot of its own; `attempt` keeps
+/// each flight's directories and instances apart.
+fn fly(attempt: u32) -> Flight {
+    let work = out_dir(&format!("vehicles-cfg{attempt}"));
     let base = support::free_udp_block(50);
     // The leader's computer: the full config and `--vehicle leader`.
     let cfg_l = write(&work, "leader.toml", &moved_config(base));
@@ -77,8 +82,8 @@ fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
     let (mut fake_l, lines_l) = fake(&cfg_l);
     let (mut fake_f, lines_f) = fake(&cfg_f);
     let run = |role: &str, cfg: &Path, extra: &[&str]| {
-        let out = out_dir(&format!("vehicles-{role}"));
-        let inst = instance(&format!("veh_{role}"));
+        let out = out_dir(&format!("vehicles-{role}{attempt}"));
+        let inst = instance(&format!("veh_{role}{attempt}"));
         let mut args = vec![
             "run",
             "--no-plot",
@@ -104,7 +109,6 @@ fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
             .expect("uam runs");
         (out, child)
     };
-    // Side by side: both computers' runs at once.
     let (out_l, child_l) = run("leader", &cfg_l, &["--vehicle", "leader"]);
     let (out_f, child_f) = run("follower", &cfg_f, &[]);
     let o_l = child_l.wait_with_output().unwrap();
@@ -118,48 +122,114 @@ fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
     let _ = (fake_l.wait(), fake_f.wait());
     check(&o_l, "the leader's computer");
     check(&o_f, "the follower's computer");
-    for (role, other, out, report) in [
-        ("leader", "follower", &out_l, &report_l),
-        ("follower", "leader", &out_f, &report_f),
-    ] {
-        let s = json(&out.join("summary.json"));
-        assert_eq!(s["backend"], "mavlink");
-        assert_eq!(s["vehicle"], role, "{s}");
-        assert_eq!(s["bringup_complete"], true, "{s}");
-        assert_eq!(s["periods"], 3000, "{s}");
-        assert!(s[role]["accepted"].as_u64().unwrap() > 2000, "{s}");
-        assert!(
-            s.get(other).is_none(),
-            "{role}'s bridge reports a {other}: {s}"
-        );
-        // Setpoints streamed to this computer's vehicle: about 250 Hz for 3 s.
-        let n = setpoints(report, role);
-        assert!(n >= 600, "{role}: {n} setpoints");
-        // Two processes: the bridge and this vehicle's controller.
-        let p = json(&out.join("processes.json"));
-        let names: Vec<&str> = p["processes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|e| e["name"].as_str().unwrap())
-            .collect();
-        assert_eq!(names, ["uam-bridge-mavlink", &format!("uam-{role}")[..]]);
-        // The instance's services: this vehicle's state and command (and the plant's stats),
-        // nothing that names the other vehicle.
-        let services = std::fs::read_to_string(out.join("services.json")).unwrap();
-        assert!(services.contains(&format!("{role}/state")), "{services}");
-        assert!(services.contains(&format!("{role}/command")), "{services}");
-        assert!(
-            !services.contains(other),
-            "{role}'s instance names {other}: {services}"
-        );
-        // Nor do its bridge's log lines.
-        let log = std::fs::read_to_string(out.join("logs/uam-bridge-mavlink.log")).unwrap();
-        assert!(!log.contains(other), "{log}");
+    Flight {
+        runs: [
+            ("leader", "follower", out_l, report_l),
+            ("follower", "leader", out_f, report_f),
+        ],
     }
-    // The follower's computer's fake played only the follower (its config has no leader).
+}
+
+/// Whether the bridge of `role` was answered by its controller in time: more than two thirds
+/// of the periods carried a command, and the vehicle got its setpoints (about 250 Hz for 3 s).
+/// A run on a loaded machine can fall short of that; it is then told apart by its deadline
+/// report.
+fn in_time(out: &Path, report: &[String], role: &str) -> Result<(), String> {
+    let s = json(&out.join("summary.json"));
+    let accepted = s[role]["accepted"].as_u64().unwrap();
+    let missing = s[role]["missing"].as_u64().unwrap();
+    // Every period is accounted for: a command applied or one missed.
+    assert_eq!(accepted + missing, 3000, "{s}");
+    // The controller is in the loop even on a loaded machine.
+    assert!(accepted > 0, "{role}: no command was applied: {s}");
+    let n = setpoints(report, role);
+    if accepted > 2000 && n >= 600 {
+        Ok(())
+    } else {
+        Err(format!(
+            "{role}: {accepted} commands applied, {n} setpoints sent"
+        ))
+    }
+}
+
+/// The machine stalls a run's deadline report names (every loop late at once).
+fn machine_stalls(out: &Path) -> u64 {
+    json(&out.join("latency.json"))["misses"]["machine_stall"]
+        .as_u64()
+        .unwrap()
+}
+
+#[test]
+fn two_single_vehicle_bridges_side_by_side_each_with_its_own_controller() {
+    let _rt = support::realtime_alone();
+    // A realtime run is at the machine's mercy: one that fell short of its periods while its
+    // own deadline report names machine stalls says nothing of the bridges and is flown again
+    // (at most three times); one that fell short on a quiet machine fails.
+    let mut short = Vec::new();
+    for attempt in 1..=3 {
+        let flight = fly(attempt);
+        for (role, other, out, report) in &flight.runs {
+            layout(out, report, role, other);
+        }
+        let late: Vec<(String, u64)> = flight
+            .runs
+            .iter()
+            .filter_map(|(role, _, out, report)| {
+                in_time(out, report, role)
+                    .err()
+                    .map(|e| (e, machine_stalls(out)))
+            })
+            .collect();
+        if late.is_empty() {
+            return;
+        }
+        assert!(
+            late.iter().all(|(_, stalls)| *stalls > 0),
+            "short of its periods with no machine stall named: {late:?}"
+        );
+        short.push(late);
+    }
+    panic!("every flight fell short of its periods: {short:?}");
+}
+
+/// What each computer's run must be whatever the machine's load: the vehicle's own bridge and
+/// controller, its own services, nothing that names the other vehicle.
+fn layout(out: &Path, report: &[String], role: &str, other: &str) {
+    let s = json(&out.join("summary.json"));
+    assert_eq!(s["backend"], "mavlink");
+    assert_eq!(s["vehicle"], role, "{s}");
+    assert_eq!(s["bringup_complete"], true, "{s}");
+    assert_eq!(s["periods"], 3000, "{s}");
     assert!(
-        !report_f.iter().any(|l| l.starts_with("leader:")),
-        "{report_f:?}"
+        s.get(other).is_none(),
+        "{role}'s bridge reports a {other}: {s}"
     );
+    // Two processes: the bridge and this vehicle's controller.
+    let p = json(&out.join("processes.json"));
+    let names: Vec<&str> = p["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["uam-bridge-mavlink", &format!("uam-{role}")[..]]);
+    // The instance's services: this vehicle's state and command (and the plant's stats),
+    // nothing that names the other vehicle.
+    let services = std::fs::read_to_string(out.join("services.json")).unwrap();
+    assert!(services.contains(&format!("{role}/state")), "{services}");
+    assert!(services.contains(&format!("{role}/command")), "{services}");
+    assert!(
+        !services.contains(other),
+        "{role}'s instance names {other}: {services}"
+    );
+    // Nor do its bridge's log lines.
+    let log = std::fs::read_to_string(out.join("logs/uam-bridge-mavlink.log")).unwrap();
+    assert!(!log.contains(other), "{log}");
+    // The follower's computer's fake played only the follower (its config has no leader).
+    if role == "follower" {
+        assert!(
+            !report.iter().any(|l| l.starts_with("leader:")),
+            "{report:?}"
+        );
+    }
 }
