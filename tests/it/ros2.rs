@@ -150,8 +150,29 @@ fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint_and_along_a_path()
         eprintln!("skipped: the ROS 2 test: {why}");
         return;
     }
-    let (out, p, csv, run) = steered_run();
-    check_topics(&p);
+    // A realtime run is at the machine's mercy: one whose topics fell short of their rates
+    // while its deadline report names machine stalls or skipped cycles says nothing of the
+    // bridge and is flown again (at most three times); one short on a quiet machine fails.
+    let mut short = Vec::new();
+    let (out, p, csv, run) = loop {
+        let flight = steered_run(short.len() + 1);
+        check_topics(&flight.1);
+        match topic_rates(&flight.1) {
+            Ok(()) => break flight,
+            Err(e) => {
+                let stalls = machine_stalls(&flight.0);
+                assert!(
+                    stalls > 0,
+                    "{e}, and no machine stall or skipped cycle named"
+                );
+                short.push(format!("{e} ({stalls} stalls or skipped cycles)"));
+                assert!(
+                    short.len() < 3,
+                    "every run fell short of its rates: {short:?}"
+                );
+            }
+        }
+    };
     for (role, pre) in [("leader", "l_"), ("follower", "f_")] {
         check_values(&p, &csv, role, pre);
         let urdf = std::fs::read_to_string(out.join(format!("{role}.urdf"))).unwrap();
@@ -176,10 +197,10 @@ fn rclpy_sees_every_topic_and_steers_the_leader_to_a_setpoint_and_along_a_path()
 
 /// One realtime `--scenario setpoint --ros2` run with the rclpy probe beside it, both in a
 /// namespace of their own: its folder, what the probe saw, trajectory.csv, the run's output.
-fn steered_run() -> (support::Scratch, Value, Csv, std::process::Output) {
+fn steered_run(attempt: usize) -> (support::Scratch, Value, Csv, std::process::Output) {
     let _rt = support::realtime_alone();
-    let out = out_dir("ros2");
-    let inst = instance("ros2");
+    let out = out_dir(&format!("ros2-{attempt}"));
+    let inst = instance(&format!("ros2{attempt}"));
     let ns = Netns::new(&format!("uam-{inst}"));
     let run = ns
         .exec(uam_exe())
@@ -208,7 +229,47 @@ fn steered_run() -> (support::Scratch, Value, Csv, std::process::Output) {
     (out, p, csv, run)
 }
 
-/// Every topic at its rate (100 Hz, /diagnostics 2 Hz) with its frames; /tf on the graph.
+/// The machine stalls and skipped cycles a run's deadline report names.
+fn machine_stalls(out: &Path) -> u64 {
+    let l = json(&out.join("latency.json"));
+    let skipped: u64 = l["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["counters"]["skipped_cycles"].as_u64().unwrap())
+        .sum();
+    l["misses"]["machine_stall"].as_u64().unwrap() + skipped
+}
+
+/// Every vehicle topic at its rate (100 Hz) by arrival, its stamps on the run's clock.
+fn topic_rates(p: &Value) -> Result<(), String> {
+    for role in ["leader", "follower"] {
+        for leaf in [
+            "odom",
+            "joint_states",
+            "gripper_wrench",
+            "rotor_speeds",
+            "command/wrench",
+            "command/joints",
+        ] {
+            let t = format!("/uam/{role}/{leaf}");
+            let (stamps, wall) = rates(&p["seen"][&t]);
+            eprintln!("{t}: {stamps:.1} Hz by stamp, {wall:.1} Hz by arrival");
+            // uam-ros2 publishes on the wall clock and stamps simulated time: a realtime run
+            // under load skips cycles and its clock falls behind the wall, never ahead (112.9
+            // Hz by stamp at 97.2 by arrival was seen beside the suite's other tests).
+            let pace = wall / stamps;
+            if !(90.0..110.0).contains(&wall) || !(0.8..1.02).contains(&pace) {
+                return Err(format!(
+                    "{t}: {stamps:.1} Hz by stamp, {wall:.1} Hz by arrival"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every topic with its frames (/diagnostics at 2 Hz); /tf on the graph.
 fn check_topics(p: &Value) {
     let seen = &p["seen"];
     for role in ["leader", "follower"] {
@@ -222,17 +283,6 @@ fn check_topics(p: &Value) {
         ];
         for (leaf, frame) in frames {
             let t = format!("/uam/{role}/{leaf}");
-            let (stamps, wall) = rates(&seen[&t]);
-            eprintln!("{t}: {stamps:.1} Hz by stamp, {wall:.1} Hz by arrival");
-            assert!((90.0..110.0).contains(&wall), "{t}: {wall} Hz");
-            // uam-ros2 publishes on the wall clock and stamps simulated time: a realtime run
-            // under load skips cycles and its clock falls behind the wall, never ahead (112.9
-            // Hz by stamp at 97.2 by arrival was seen beside the suite's other tests).
-            let pace = wall / stamps;
-            assert!(
-                (0.8..1.02).contains(&pace),
-                "{t}: {stamps:.1} Hz by stamp, {wall:.1} Hz by arrival"
-            );
             assert_eq!(seen[&t]["frames"], serde_json::json!([frame]), "{t}");
         }
         let names = &p["rotors"][role][0][0];
