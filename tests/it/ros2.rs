@@ -241,17 +241,22 @@ fn machine_stalls(out: &Path) -> u64 {
     l["misses"]["machine_stall"].as_u64().unwrap() + skipped
 }
 
+/// A vehicle's topics under `/uam/{role}/` and the frame each message names.
+fn vehicle_topics(role: &str) -> [(&'static str, String); 6] {
+    [
+        ("odom", "world".into()),
+        ("joint_states", String::new()),
+        ("gripper_wrench", format!("{role}/gripper")),
+        ("rotor_speeds", role.into()),
+        ("command/wrench", role.into()),
+        ("command/joints", String::new()),
+    ]
+}
+
 /// Every vehicle topic at its rate (100 Hz) by arrival, its stamps on the run's clock.
 fn topic_rates(p: &Value) -> Result<(), String> {
     for role in ["leader", "follower"] {
-        for leaf in [
-            "odom",
-            "joint_states",
-            "gripper_wrench",
-            "rotor_speeds",
-            "command/wrench",
-            "command/joints",
-        ] {
+        for (leaf, _) in vehicle_topics(role) {
             let t = format!("/uam/{role}/{leaf}");
             let (stamps, wall) = rates(&p["seen"][&t]);
             eprintln!("{t}: {stamps:.1} Hz by stamp, {wall:.1} Hz by arrival");
@@ -273,15 +278,7 @@ fn topic_rates(p: &Value) -> Result<(), String> {
 fn check_topics(p: &Value) {
     let seen = &p["seen"];
     for role in ["leader", "follower"] {
-        let frames = [
-            ("odom", "world"),
-            ("joint_states", ""),
-            ("gripper_wrench", &*format!("{role}/gripper")),
-            ("rotor_speeds", role),
-            ("command/wrench", role),
-            ("command/joints", ""),
-        ];
-        for (leaf, frame) in frames {
+        for (leaf, frame) in vehicle_topics(role) {
             let t = format!("/uam/{role}/{leaf}");
             assert_eq!(seen[&t]["frames"], serde_json::json!([frame]), "{t}");
         }
