@@ -114,7 +114,8 @@ pub struct McapLog {
     ch: RunChannels,
     layout: RowLayout,
     start_unix_ns: u64,
-    /// The typed messages' and the scene's strides, from the first two rows' times.
+    /// The typed messages' and the scene's strides, from the first two rows' times unless
+    /// given ([`McapLog::with_row_interval`]).
     strides: Option<[usize; 2]>,
     /// The row not logged yet, and its index.
     held: Option<(usize, Vec<f64>)>,
@@ -177,7 +178,16 @@ impl McapLog {
         self.held = Some(next);
     }
 
-    fn log(&mut self, i: usize, row: &[f64], last: bool) {
+    /// Rows `dt` apart from here on: their strides are known before any row (a reader that
+    /// hands over only the rows [`McapLog::log`] uses).
+    pub fn with_row_interval(mut self, dt: f64) -> McapLog {
+        self.strides = Some(strides(dt));
+        self
+    }
+
+    /// Logs row `i` of the run (`last`: the run's last row, logged whatever its index); rows
+    /// whose index is a multiple of neither stride may be left out.
+    pub fn log(&mut self, i: usize, row: &[f64], last: bool) {
         let [data_stride, scene_stride] = self.strides.unwrap_or([1, 1]);
         let s = self.layout.sample(row);
         let ns = log_time_ns(self.start_unix_ns, s.t);

@@ -1,8 +1,10 @@
 //! `run.mcap` written while the run goes: the trajectory logger hands each row it wrote
-//! ([`RowTap`]) through a bounded queue to a thread of its own that logs it, so the log is
-//! whole when the run ends instead of being converted from trajectory.csv afterwards. The
-//! bytes are those of [`crate::mcap_log::write_mcap`] for the same start time: the CSV holds
-//! each number's shortest round-trip text, so reading it back gives the same rows.
+//! ([`RowTap`]) to a tap that keeps only the rows the log uses (one in [`McapLog`]'s
+//! smaller stride, and the last) and sends them in batches through a bounded queue to a
+//! thread of its own that logs them, so the log is whole when the run ends instead of being
+//! converted from trajectory.csv afterwards. The bytes are those of
+//! [`crate::mcap_log::write_mcap`] for the same start time: the CSV holds each number's
+//! shortest round-trip text, so reading it back gives the same rows.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
@@ -12,41 +14,77 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 
 use crate::figures::read_summary;
-use crate::mcap_log::McapLog;
+use crate::mcap_log::{strides, McapLog};
 use uam_model::params::Params;
 use uam_plant::row_tap::RowTap;
-use uam_plant::trajectory::{columns_for, Layout, Row, RowBatch};
+use uam_plant::trajectory::{columns_for, Layout, Row, RowBatch, BATCH_ROWS};
 
-/// Batches the queue holds: the logger waits only if the log falls 512 rows behind.
+/// Batches the queue holds: the logger waits only if the log falls this many batches behind.
 const QUEUE: usize = 16;
 
-/// What the writing thread receives (a batch by value, as the trajectory logger's queue
-/// has it: no allocation per batch).
+/// Rows the log uses, with their indices in the run (a fixed array: sending it copies, never
+/// allocates).
+#[derive(Clone, Copy)]
+struct Picked {
+    index: [usize; BATCH_ROWS],
+    /// The batch ends with the run's last row.
+    last: bool,
+    rows: RowBatch,
+}
+
+/// What the writing thread receives.
 #[allow(clippy::large_enum_variant)]
 enum Msg {
-    Rows(RowBatch),
+    Rows(Picked),
     /// The rows stopped on an error: remove the file, then say so.
     Abort(SyncSender<()>),
 }
 
-/// The logger's side: batches rows, sends each full batch.
+/// The logger's side: keeps the rows the log uses, sends each full batch.
 struct Tap {
     tx: SyncSender<Msg>,
-    batch: RowBatch,
+    batch: Picked,
+    /// Rows between two rows the log uses (the smaller of its strides divides the other).
+    every: usize,
+    /// Rows seen so far.
+    seen: usize,
+    /// The newest row: the log's last if no other follows.
+    newest: Row,
+}
+
+impl Tap {
+    fn pick(&mut self, index: usize, row: &Row) {
+        let k = self.batch.rows.len;
+        self.batch.index[k] = index;
+        if self.batch.rows.push(*row) {
+            // A log that stopped on an error drops the rest; its result says why.
+            let _ = self.tx.send(Msg::Rows(self.batch));
+            self.batch.rows.len = 0;
+        }
+    }
 }
 
 impl RowTap for Tap {
     fn row(&mut self, row: &Row) {
-        if self.batch.push(*row) {
-            // A log that stopped on an error drops the rest; its result says why.
-            let _ = self.tx.send(Msg::Rows(self.batch));
-            self.batch.len = 0;
+        // The row before this one is not the last: keep it if the log uses it.
+        if self.seen > 0 && (self.seen - 1).is_multiple_of(self.every) {
+            let newest = self.newest;
+            self.pick(self.seen - 1, &newest);
         }
+        self.newest = *row;
+        self.seen += 1;
     }
 
-    fn end(self: Box<Self>, whole: bool) {
+    fn end(mut self: Box<Self>, whole: bool) {
         if whole {
-            if self.batch.len > 0 {
+            if self.seen > 0 {
+                let newest = self.newest;
+                let k = self.batch.rows.len;
+                self.batch.index[k] = self.seen - 1;
+                self.batch.rows.push(newest);
+                self.batch.last = true;
+            }
+            if self.batch.rows.len > 0 {
                 let _ = self.tx.send(Msg::Rows(self.batch));
             }
             return;
@@ -92,18 +130,28 @@ impl McapStream {
     /// to the run's trajectory logger.
     pub fn start(dir: &Path, p: &Params, start_unix_ns: u64) -> (McapStream, Box<dyn RowTap>) {
         let names = columns_for(p.n_joints(), Layout::of(p));
+        // One row per control period (`uam sim` logs every period).
+        let dt = p.control_period_ns() as f64 * 1e-9;
+        let [data, scene] = strides(dt);
         let (tx, rx) = sync_channel::<Msg>(QUEUE);
         let (path, p) = (partial(dir), p.clone());
         let thread = std::thread::Builder::new().name("uam-mcap".into());
         let thread = thread
             .spawn(move || {
                 let log = McapLog::create(&path, &p, &names, "the run's rows", start_unix_ns)?;
-                drain(log, rx, &path)
+                drain(log.with_row_interval(dt), rx, &path)
             })
             .expect("the OS starts a thread");
         let tap = Box::new(Tap {
             tx,
-            batch: RowBatch::EMPTY,
+            batch: Picked {
+                index: [0; BATCH_ROWS],
+                last: false,
+                rows: RowBatch::EMPTY,
+            },
+            every: gcd(data, scene),
+            seen: 0,
+            newest: RowBatch::EMPTY.rows[0],
         });
         let stream = McapStream {
             dir: dir.to_path_buf(),
@@ -139,8 +187,10 @@ fn drain(mut log: McapLog, rx: Receiver<Msg>, path: &Path) -> Result<McapLog> {
     for msg in rx {
         match msg {
             Msg::Rows(batch) => {
-                for row in &batch.rows[..batch.len] {
-                    log.push(&row.values[..row.len]);
+                let n = batch.rows.len;
+                for (k, row) in batch.rows.rows[..n].iter().enumerate() {
+                    let last = batch.last && k + 1 == n;
+                    log.log(batch.index[k], &row.values[..row.len], last);
                 }
             }
             Msg::Abort(ack) => {
@@ -152,4 +202,12 @@ fn drain(mut log: McapLog, rx: Receiver<Msg>, path: &Path) -> Result<McapLog> {
         }
     }
     Ok(log)
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 {
+        a.max(1)
+    } else {
+        gcd(b, a % b)
+    }
 }

@@ -1,11 +1,11 @@
 //! The text of one `f64` in `trajectory.csv`: exactly the bytes of Rust's `{}` (the shortest
 //! digits that read back to the same value, in plain decimal notation, never an exponent),
-//! made about three times faster. `core::fmt`'s shortest digits (Grisu with a Dragon
+//! made several times faster. `core::fmt`'s shortest digits (Grisu with a Dragon
 //! fallback) and its formatting machinery were the logger thread's whole cost, as large as the
-//! simulation thread's physics (docs/RESULTS.md, "Where a period's time goes"). `ryu`
-//! finds the same shortest, closest digits (exact ties aside, which only values with short
-//! binary expansions can have: those go through `{}`); this module only lays the digits out
-//! the way `{}` does.
+//! simulation thread's physics (docs/RESULTS.md, "Where a period's time goes"). `zmij`
+//! (Schubfach) finds the same shortest, closest digits (exact ties aside, which only values
+//! with short binary expansions can have: those go through `{}`) in about two thirds of
+//! `ryu`'s time; this module only lays the digits out the way `{}` does.
 //! The module's test compares the two on millions of values.
 
 /// Longest text of a finite f64 in `{}` notation: "-0." then 323 zeros and 17 digits
@@ -30,7 +30,7 @@ impl Cursor<'_> {
 }
 
 /// Whether two shortest digit strings can be equally close to `v` (finite, non-zero). There
-/// `{}` rounds the tie up and `ryu` to even, so such values go through `{}` itself. A tie
+/// `{}` rounds the tie up and `zmij` need not, so such values go through `{}` itself. A tie
 /// needs `v`'s exact decimal expansion to end in a 5 just past the shortest digits (at most
 /// 17), so at most 18 significant digits: with `v = m 2^e`, `m` odd, that is `m 5^-e` of at
 /// most 18 digits for `e < 0`, or an integer beyond 2^53. A trajectory's values (positions,
@@ -96,14 +96,14 @@ fn write_into(out: &mut Cursor, v: f64) {
         out.put(if v.is_sign_negative() { b"-0" } else { b"0" });
         return;
     }
-    let mut buf = ryu::Buffer::new();
+    let mut buf = zmij::Buffer::new();
     let s = buf.format_finite(v).as_bytes();
     if !s.contains(&b'e') {
         // Plain decimal, as `{}` writes it, except that `{}` has no ".0" on integers.
         out.put(s.strip_suffix(b".0").unwrap_or(s));
         return;
     }
-    // `[-]d[.ddd]e[-]x`: collect the significant digits and where the decimal point falls
+    // `[-]d[.ddd]e[+-]x`: collect the significant digits and where the decimal point falls
     // among them (`point` digits before it; may be <= 0 or > len).
     let (neg, s) = match s.split_first() {
         Some((b'-', rest)) => (true, rest),
@@ -168,6 +168,7 @@ fn write_into(out: &mut Cursor, v: f64) {
 fn parse_exp(s: &[u8]) -> i32 {
     let (neg, s) = match s.split_first() {
         Some((b'-', rest)) => (true, rest),
+        Some((b'+', rest)) => (false, rest),
         _ => (false, s),
     };
     let e = s.iter().fold(0i32, |acc, d| acc * 10 + i32::from(d - b'0'));

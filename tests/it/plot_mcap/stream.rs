@@ -11,13 +11,20 @@ use uam_plant::pipeline::{run_with, RunOptions};
 
 #[test]
 fn the_log_written_during_a_run_equals_the_one_converted_after_it() {
-    let run = tmp("stream");
+    // 1234 rows: the last is neither a typed-message nor a scene row (the tap keeps it back
+    // as the last); 1231 rows: the last is both.
+    for (name, duration) in [("stream", 1.233), ("stream-on-stride", 1.230)] {
+        streamed_equals_converted(name, duration);
+    }
+}
+
+fn streamed_equals_converted(name: &str, duration: f64) {
+    let run = tmp(name);
     let p = Params::paper();
     let spec = RunSpec {
         scenario: ScenarioKind::Study1,
         law: LeaderLaw::Model,
-        // 1234 rows: the last is neither a typed-message nor a scene row.
-        duration_s: Some(1.233),
+        duration_s: Some(duration),
         trajectory: None,
     };
     let step = uam_plant::step::resolve(&p).unwrap();
@@ -31,7 +38,7 @@ fn the_log_written_during_a_run_equals_the_one_converted_after_it() {
     let streamed = stream.finish().unwrap();
     assert!(!run.join(".run.mcap.partial").exists());
 
-    let after = tmp("stream-after");
+    let after = tmp(&format!("{name}-after"));
     for f in ["trajectory.csv", "summary.json"] {
         std::fs::copy(run.join(f), after.join(f)).unwrap();
     }
