@@ -208,6 +208,26 @@ pub fn forward_dynamics_kinematics_done(
 /// instead of a square root and a division. Returns `None` if the block is not
 /// positive-definite.
 fn solve_spd(m: &MatV, f: &mut Factor, nv: usize, b: &mut VecV) -> Option<()> {
+    // The size as a constant where the model allows one: the loops below then unroll and
+    // lose their bounds checks (the same operations in the same order: the same bits).
+    match nv {
+        6 => solve_spd_of::<6>(m, f, b),
+        7 => solve_spd_of::<7>(m, f, b),
+        8 => solve_spd_of::<8>(m, f, b),
+        9 => solve_spd_of::<9>(m, f, b),
+        10 => solve_spd_of::<10>(m, f, b),
+        11 => solve_spd_of::<11>(m, f, b),
+        12 => solve_spd_of::<12>(m, f, b),
+        _ => ldlt_solve(m, f, nv, b),
+    }
+}
+
+fn solve_spd_of<const N: usize>(m: &MatV, f: &mut Factor, b: &mut VecV) -> Option<()> {
+    ldlt_solve(m, f, N, b)
+}
+
+#[inline(always)]
+fn ldlt_solve(m: &MatV, f: &mut Factor, nv: usize, b: &mut VecV) -> Option<()> {
     let Factor { l, d, inv_d } = f;
     // Row j of L times D, reused by every entry below the pivot.
     let mut ld = [0.0f64; NV];
