@@ -10,6 +10,7 @@
 
 pub mod accuracy;
 pub mod actuation;
+pub mod batch_pool;
 pub mod closed_loop;
 pub mod facts;
 pub mod float_text;

@@ -4,16 +4,16 @@
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{sync_channel, SyncSender};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
+use crate::batch_pool::BatchSender;
 use crate::plant::Plant;
 use crate::record::{Metrics, RunSummary, TickRecord};
 use crate::row_tap::RowTap;
 use crate::step_choice::StepChoice;
 use crate::stepper::{Controllers, Stepper};
-use crate::trajectory::{spawn_logger, Layout, RowBatch, BATCH_ROWS};
+use crate::trajectory::{spawn_logger, Layout, BATCH_ROWS};
 use uam_control::RunSpec;
 use uam_model::params::Params;
 
@@ -115,14 +115,13 @@ pub fn run_with(
     Ok(summary)
 }
 
-/// Where a run with an output directory writes: its rows go to a logger thread through a
-/// preallocated bounded queue (the loop copies a row of numbers, the logger formats it; the
-/// bytes are those of an inline writer), its summary beside them.
+/// Where a run with an output directory writes: its rows go to a logger thread in batches
+/// from a preallocated pool (the loop writes a row of numbers into the batch, the logger
+/// formats it; the bytes are those of an inline writer), its summary beside them.
 struct RunLog<'a> {
     dir: &'a Path,
-    tx: SyncSender<RowBatch>,
+    rows: BatchSender,
     logger: JoinHandle<Result<u64, String>>,
-    batch: RowBatch,
 }
 
 impl<'a> RunLog<'a> {
@@ -133,41 +132,34 @@ impl<'a> RunLog<'a> {
         tap: Option<Box<dyn RowTap>>,
     ) -> Result<RunLog<'a>, SimError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
-        let (tx, rx) = sync_channel::<RowBatch>(LOG_QUEUE);
+        // A full batch waits as long as the logger takes (its own errors end the run).
+        let (rows, rx) = BatchSender::new(LOG_QUEUE, None);
         let logger = spawn_logger(dir.join("trajectory.csv"), n_joints, layout, rx, tap);
-        Ok(RunLog {
-            dir,
-            tx,
-            logger,
-            batch: RowBatch::EMPTY,
-        })
+        Ok(RunLog { dir, rows, logger })
     }
 
     /// Takes a tick's row; false once the logger has stopped.
     fn push(&mut self, rec: &TickRecord) -> bool {
-        if !self.batch.push_record(rec) {
-            return true;
-        }
-        // Sent by copy (a batch is plain data); the slots are then reused.
-        let sent = self.tx.send(self.batch);
-        self.batch.len = 0;
-        sent.is_ok()
+        self.rows.push_record(rec).is_ok()
     }
 
     /// Sends the last rows, waits for the logger and writes `summary.json`: also when the
     /// logger failed (a full disk: it gave back the space it held for this), whose message
     /// then names the file.
     fn finish(self, summary: &RunSummary) -> Result<(), SimError> {
-        if self.batch.len > 0 {
-            // An error here shows in the logger's result below.
-            let _ = self.tx.send(self.batch);
-        }
-        drop(self.tx);
-        let logged = match self.logger.join() {
+        let RunLog {
+            dir,
+            mut rows,
+            logger,
+        } = self;
+        // An error here shows in the logger's result below.
+        let _ = rows.flush();
+        drop(rows);
+        let logged = match logger.join() {
             Ok(r) => r,
             Err(_) => panic!("trajectory logger panicked"),
         };
-        let sp = self.dir.join("summary.json");
+        let sp = dir.join("summary.json");
         std::fs::write(
             &sp,
             serde_json::to_string_pretty(summary).expect("summary serialises"),

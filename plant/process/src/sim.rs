@@ -13,12 +13,15 @@ use uam_model::params::Params;
 use uam_msg::{CommandV1, StateV2};
 use uam_node::PortStats;
 use uam_node::{self as ipc, Mode};
+use uam_plant::batch_pool::{BatchSender, SendError};
 use uam_plant::plant::Plant;
 use uam_plant::record::Metrics;
-use uam_plant::trajectory::{spawn_logger, Layout, Row, RowBatch, BATCH_ROWS};
-use uam_rt::now_ns;
+use uam_plant::trajectory::{spawn_logger, Layout, Row, BATCH_ROWS};
 
 use uam_node::{Backend, TickOutcome};
+
+/// How long a lockstep plant waits for its logger to give a batch back before it gives up.
+const LOGGER_STALL: Duration = Duration::from_secs(10);
 
 pub struct SimBackend {
     plant: Plant,
@@ -33,8 +36,7 @@ pub struct SimBackend {
     rows: Option<SyncSender<Row>>,
     /// Lockstep: rows in batches of [`BATCH_ROWS`], one wake-up of the logger per batch
     /// instead of one per period on the plant's critical path (the handoff).
-    batches: Option<SyncSender<RowBatch>>,
-    batch: RowBatch,
+    batches: Option<BatchSender>,
     logger: Option<JoinHandle<Result<u64, String>>>,
     rows_sent: u64,
     rows_dropped: u64,
@@ -67,7 +69,8 @@ impl SimBackend {
         let path = out.join("trajectory.csv");
         let layout = Layout::of(p);
         let (rows, batches, logger) = if mode == Mode::Lockstep {
-            let (tx, rx) = sync_channel::<RowBatch>((log_queue / BATCH_ROWS).max(1));
+            // A full batch waits at most 10 s for the logger to give one back.
+            let (tx, rx) = BatchSender::new(log_queue / BATCH_ROWS, Some(LOGGER_STALL));
             (
                 None,
                 Some(tx),
@@ -91,7 +94,6 @@ impl SimBackend {
             log_every: log_every.max(1),
             rows,
             batches,
-            batch: RowBatch::EMPTY,
             logger: Some(logger),
             rows_sent: 0,
             rows_dropped: 0,
@@ -128,23 +130,11 @@ impl SimBackend {
         Ok(())
     }
 
-    /// Lockstep: the batch so far to the logger, waiting up to 10 s for room.
-    fn send_batch(&mut self) -> Result<()> {
-        let Some(tx) = &self.batches else {
-            bail!("trajectory logger stopped")
-        };
-        // Sent by copy (a batch is plain data); the slots are then reused.
-        let batch = self.batch;
-        self.batch.len = 0;
-        let until = now_ns() + 10_000_000_000;
-        loop {
-            match tx.try_send(batch) {
-                Ok(()) => return Ok(()),
-                Err(TrySendError::Full(_)) if now_ns() < until => {}
-                Err(TrySendError::Full(_)) => bail!("trajectory logger stalled for 10 s"),
-                Err(TrySendError::Disconnected(_)) => return Err(self.logger_error()),
-            }
-            std::thread::sleep(Duration::from_micros(200));
+    /// Lockstep: a batch error as the run's error.
+    fn batch_error(&mut self, e: SendError) -> anyhow::Error {
+        match e {
+            SendError::Stalled(_) => anyhow!("trajectory logger stalled for 10 s"),
+            SendError::Stopped => self.logger_error(),
         }
     }
 }
@@ -224,10 +214,10 @@ impl Backend for SimBackend {
         match stepped {
             Ok(()) => {
                 if k.is_multiple_of(self.log_every) {
-                    if self.batches.is_some() {
+                    if let Some(b) = self.batches.as_mut() {
                         self.rows_sent += 1;
-                        if self.batch.push_record(&rec) {
-                            self.send_batch()?;
+                        if let Err(e) = b.push_record(&rec) {
+                            return Err(self.batch_error(e));
                         }
                     } else {
                         self.log_row(Row::from_record(&rec))?;
@@ -254,8 +244,8 @@ impl Backend for SimBackend {
     }
 
     fn finish(&mut self, out: &Path, _failed: Option<&str>) -> Result<()> {
-        if self.batch.len > 0 && self.batches.is_some() {
-            self.send_batch()?;
+        if let Some(Err(e)) = self.batches.as_mut().map(BatchSender::flush) {
+            return Err(self.batch_error(e));
         }
         self.rows = None;
         self.batches = None;

@@ -4,15 +4,14 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::sync::mpsc::sync_channel;
 use uam_control::scenario::{Scenario, ScenarioKind};
 use uam_control::{make_pair, Controller, LeaderLaw, Measured};
 use uam_model::integrate::rk4_step;
 use uam_model::pair::{PairData, PairModel};
 use uam_model::params::Params;
+use uam_plant::batch_pool::BatchSender;
 use uam_plant::record::Metrics;
 use uam_plant::stepper::{Controllers, Stepper};
-use uam_plant::trajectory::RowBatch;
 use uam_rt::alloc_count::allocations;
 
 #[test]
@@ -60,18 +59,14 @@ fn pipeline_ticks_do_not_allocate() {
     );
     let mut metrics = Metrics::new(&plant.facts(), scen);
     let mut stepper = Stepper::new(plant, Controllers::new(&p, scen, LeaderLaw::Model));
-    // The logger's queue, preallocated; nobody drains it while counting. Rows go in batches,
-    // as the pipeline sends them.
-    let (tx, rx) = sync_channel::<RowBatch>(16);
-    let mut batch = RowBatch::EMPTY;
+    // The logger's queue and its batches, preallocated; nobody drains it while counting.
+    // Rows go in batches, as the pipeline sends them.
+    let (mut rows, rx) = BatchSender::new(16, Some(std::time::Duration::ZERO));
     let mut tick = |stepper: &mut Stepper<Controllers>, metrics: &mut Metrics| {
         let (rec, stepped) = stepper.tick();
         metrics.update(&rec);
         stepped.unwrap();
-        if batch.push_record(&rec) {
-            tx.try_send(batch).unwrap();
-            batch.len = 0;
-        }
+        rows.push_record(&rec).unwrap();
     };
     for _ in 0..10 {
         tick(&mut stepper, &mut metrics);
