@@ -186,14 +186,10 @@ pub fn run(a: &Args) -> Result<()> {
     let (phys_ns, phys_cpu_ns) = period_physics_ns(&p, dt, substeps);
     let floor_s = phys_ns * 1e-9 * periods;
     let dir = a.out.join("inproc");
-    let mut inproc_cpu = f64::INFINITY;
-    let inproc = best_of(a.repeat, || {
-        let c0 = thread_cpu_ns();
-        let s = uam_plant::pipeline::run(&p, step, &spec, Some(&dir))?;
-        inproc_cpu = inproc_cpu.min((thread_cpu_ns() - c0) as f64 * 1e-9);
-        ensure!(!s.diverged, "in-process Study I diverged");
-        Ok(s.wall_s)
+    let turns = in_turn(a, &a.out, scenario.duration_s, || {
+        uam_plant::pipeline::run(&p, step, &spec, Some(&dir))
     })?;
+    let (inproc, inproc_cpu) = (turns.inproc, turns.inproc_cpu);
     let us = |s: f64| s / periods * 1e6;
     println!(
         "physics floor        {:>8.3} s  {:>6.2} us/period  ({:.0} ns per period of physics)",
@@ -217,13 +213,18 @@ pub fn run(a: &Args) -> Result<()> {
         us(inproc_cpu),
         inproc_cpu / floor_cpu_s
     );
-    match crate::mujoco::sim_rate(&a.out, scenario.duration_s, a.repeat) {
-        Ok(rate) => {
-            let s = scenario.duration_s / rate;
+    match turns.mujoco {
+        Ok(m) => {
+            let rate = scenario.duration_s / m.best;
             println!(
-                "MuJoCo native pair   {s:>8.3} s  {:>6.2} us/step    {rate:>6.1}x real time  (1 ms implicitfast, two soft welds, C rollout): in-process Study I is {:.2}x it",
-                us(s),
-                s / inproc
+                "MuJoCo native pair   {:>8.3} s  {:>6.2} us/step    {rate:>6.1}x real time  (1 ms implicitfast, two soft welds, C rollout): in-process Study I is {:.2}x it (bests); run by run, in turn, {:.2}x median ({:.2}-{:.2}x over {} pairs)",
+                m.best,
+                us(m.best),
+                m.best / inproc,
+                m.median_ratio,
+                m.ratio_range[0],
+                m.ratio_range[1],
+                m.pairs
             );
         }
         Err(e) => println!("MuJoCo native pair   not timed: {e}"),
@@ -282,6 +283,65 @@ pub fn run(a: &Args) -> Result<()> {
     }
     println!("load average after: {}", load());
     Ok(())
+}
+
+/// In-process Study I and MuJoCo's pair timed in turn.
+struct InTurn {
+    /// Fastest in-process wall time and simulation-thread CPU time, s.
+    inproc: f64,
+    inproc_cpu: f64,
+    mujoco: Result<MujocoTurns, String>,
+}
+
+struct MujocoTurns {
+    /// Fastest rollout, s.
+    best: f64,
+    /// MuJoCo's time over the in-process time of the run just before it.
+    median_ratio: f64,
+    ratio_range: [f64; 2],
+    pairs: usize,
+}
+
+/// Runs in-process Study I and MuJoCo's rollout of the same duration one after the other,
+/// `a.repeat` times: each pair shares the machine's minute, so their ratio run by run moves
+/// less than two bests taken minutes apart on a shared machine.
+fn in_turn(
+    a: &Args,
+    scratch: &Path,
+    seconds: f64,
+    mut inproc_run: impl FnMut() -> Result<uam_plant::record::RunSummary, uam_plant::pipeline::SimError>,
+) -> Result<InTurn> {
+    let (mut inproc, mut inproc_cpu) = (f64::INFINITY, f64::INFINITY);
+    let mut mujoco: Result<Vec<(f64, f64)>, String> = Ok(Vec::new());
+    std::fs::create_dir_all(scratch).with_context(|| format!("{}", scratch.display()))?;
+    for _ in 0..a.repeat.max(1) {
+        let c0 = thread_cpu_ns();
+        let s = inproc_run()?;
+        inproc_cpu = inproc_cpu.min((thread_cpu_ns() - c0) as f64 * 1e-9);
+        ensure!(!s.diverged, "in-process Study I diverged");
+        inproc = inproc.min(s.wall_s);
+        if let Ok(pairs) = &mut mujoco {
+            match crate::mujoco::sim_rate(scratch, seconds, 1) {
+                Ok(rate) => pairs.push((seconds / rate, s.wall_s)),
+                Err(e) => mujoco = Err(e),
+            }
+        }
+    }
+    let mujoco = mujoco.map(|pairs| {
+        let mut ratios: Vec<f64> = pairs.iter().map(|(m, i)| m / i).collect();
+        ratios.sort_by(f64::total_cmp);
+        MujocoTurns {
+            best: pairs.iter().map(|p| p.0).fold(f64::INFINITY, f64::min),
+            median_ratio: ratios[ratios.len() / 2],
+            ratio_range: [ratios[0], ratios[ratios.len() - 1]],
+            pairs: ratios.len(),
+        }
+    });
+    Ok(InTurn {
+        inproc,
+        inproc_cpu,
+        mujoco,
+    })
 }
 
 /// `uam sim --scenario study1 --no-plot` as a user runs it, start-up and the writing of its
