@@ -275,8 +275,9 @@ impl RowBatch {
     }
 }
 
-/// What the logger thread receives: one row (the `uam-plant` process) or a batch of rows (the
-/// in-process pipeline, which saves a wake-up per row).
+/// What the logger thread receives: one row (a realtime `uam-plant`, which never waits for
+/// the logger) or a pooled batch of rows ([`crate::batch_pool`]: the in-process pipeline and a
+/// lockstep plant, which save a wake-up per row).
 pub trait LoggedRows: Send + 'static {
     fn rows(&self) -> &[Row];
 }
@@ -284,12 +285,6 @@ pub trait LoggedRows: Send + 'static {
 impl LoggedRows for Row {
     fn rows(&self) -> &[Row] {
         std::slice::from_ref(self)
-    }
-}
-
-impl LoggedRows for RowBatch {
-    fn rows(&self) -> &[Row] {
-        &self.rows[..self.len]
     }
 }
 

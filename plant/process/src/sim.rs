@@ -133,8 +133,8 @@ impl SimBackend {
     /// Lockstep: a batch error as the run's error.
     fn batch_error(&mut self, e: SendError) -> anyhow::Error {
         match e {
-            SendError::Stalled(_) => anyhow!("trajectory logger stalled for 10 s"),
             SendError::Stopped => self.logger_error(),
+            stalled => anyhow!(stalled),
         }
     }
 }
