@@ -1,7 +1,8 @@
 //! DIR/trajectory.csv as DIR/run.mcap through the Foxglove SDK: the project's typed messages
 //! (protobuf) on `/leader/state`, `/follower/state`, `/leader/command`, `/follower/command`,
 //! `/object` at the trajectory's rate, and Foxglove's well-known `foxglove.FrameTransforms` on
-//! `/tf` and `foxglove.SceneUpdate` on `/scene` at [`SCENE_HZ`] (the 3D panel); zstd chunks.
+//! `/tf` and `foxglove.SceneUpdate` on `/scene` at [`SCENE_HZ`] and on `/scene/fixed` once in
+//! [`crate::viz::FIXED_EVERY`] of those (the 3D panel); zstd chunks.
 //! Log time = the run's wall-clock start + simulation time, epoch ns.
 
 use std::collections::BTreeMap;

@@ -241,7 +241,8 @@ pub fn scene_png(dir: &Path, p: &Params, t: f64, out: &Path) -> Result<PathBuf> 
     let s = sample_at(dir, t)?;
     let mut b = SceneBuilder::new(p);
     let tf = b.transforms(&s, 0);
-    let scene = b.scene(&s, 0);
+    let mut scene = b.fixed(0);
+    scene.entities.extend(b.scene(&s, 0).entities);
     let poses = world_poses(&tf);
     let (mut faces, texts) = faces(&scene, &poses);
     let cam = Camera::new(Vector3::from(s.beam_position));

@@ -12,8 +12,10 @@ use super::row::{Sample, SideSample};
 use super::scene::SceneBuilder;
 use uam_model::params::Params;
 
-/// Topics, in order: typed messages at the full logging rate, then the 3D panel's two.
-pub const CHANNELS: [&str; 7] = [
+/// Topics, in order: typed messages at the full logging rate, then the 3D panel's three (the
+/// fixed geometry on a topic of its own: a player that seeks reads back only each topic's last
+/// message before the new time).
+pub const CHANNELS: [&str; 8] = [
     "/leader/state",
     "/follower/state",
     "/leader/command",
@@ -21,7 +23,12 @@ pub const CHANNELS: [&str; 7] = [
     "/object",
     "/tf",
     "/scene",
+    "/scene/fixed",
 ];
+
+/// `/scene/fixed` goes out with the first `/scene` message and then once in this many (1 Hz
+/// in a file; a live viewer that connects late draws the geometry within this many messages).
+pub const FIXED_EVERY: u64 = 100;
 
 /// Log time of a row: the run's wall-clock start plus the simulation time, epoch ns (a NaN
 /// or negative time, a corrupt row, is clamped to the start).
@@ -35,6 +42,9 @@ pub struct RunChannels {
     object: Channel<Object>,
     tf: Channel<FrameTransforms>,
     scene: Channel<SceneUpdate>,
+    fixed: Channel<SceneUpdate>,
+    /// `/scene` messages logged so far.
+    scenes: u64,
     builder: SceneBuilder,
 }
 
@@ -80,6 +90,8 @@ impl RunChannels {
             object: b(CHANNELS[4]).build(),
             tf: b(CHANNELS[5]).build(),
             scene: b(CHANNELS[6]).build(),
+            fixed: b(CHANNELS[7]).build(),
+            scenes: 0,
             builder: SceneBuilder::new(p),
         }
     }
@@ -107,10 +119,15 @@ impl RunChannels {
         );
     }
 
-    /// The 3D panel's messages of one row: every frame's transform and the scene.
+    /// The 3D panel's messages of one row: every frame's transform, what changed in the
+    /// scene, and now and then the fixed geometry.
     pub fn log_scene(&mut self, s: &Sample, ns: u64) {
         let tf = self.builder.transforms(s, ns);
         self.tf.log_with_time(&tf, ns);
+        if self.scenes.is_multiple_of(FIXED_EVERY) {
+            self.fixed.log_with_time(&self.builder.fixed(ns), ns);
+        }
+        self.scenes += 1;
         let scene = self.builder.scene(s, ns);
         self.scene.log_with_time(&scene, ns);
     }

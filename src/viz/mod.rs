@@ -9,5 +9,5 @@ pub mod messages;
 mod row;
 pub mod scene;
 
-pub use channels::{log_time_ns, RunChannels, CHANNELS};
+pub use channels::{log_time_ns, RunChannels, CHANNELS, FIXED_EVERY};
 pub use row::{RowLayout, Sample, SideSample};

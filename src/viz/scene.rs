@@ -1,8 +1,9 @@
 //! What Foxglove's 3D panel draws, built from one [`Sample`] and the model's geometry:
-//! `foxglove.FrameTransforms` (each UAV, every arm link, the gripper and the beam) and a
-//! `foxglove.SceneUpdate` (quadrotor body, four rotors, arm links as cylinders, gripper, the beam
-//! as a box, the gripper wrenches as arrows). The entities sit in their own frames, so the
-//! transforms move them; only the rotor colours and the wrench arrows change with the data.
+//! `foxglove.FrameTransforms` (each UAV, every arm link, the gripper and the beam) and two
+//! `foxglove.SceneUpdate`s: the fixed geometry (quadrotor body, arm links as cylinders,
+//! gripper, the beam as a box) and what changes with the data (four rotors shaded by speed,
+//! the gripper wrenches as arrows). The entities sit in their own frames, so the transforms
+//! move them; the fixed ones need sending only now and then.
 
 use foxglove::messages::{FrameTransform, FrameTransforms, SceneUpdate};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
@@ -138,21 +139,35 @@ impl SceneBuilder {
         FrameTransforms { transforms: out }
     }
 
-    /// The drawing at `ns`: each entity replaces the one of the same id.
+    /// What changes with the data at `ns`: the rotors (shaded by speed) and the gripper
+    /// wrench arrows; each entity replaces the one of the same id.
     pub fn scene(&mut self, s: &Sample, ns: u64) -> SceneUpdate {
         let arm = self.model.arm_length;
         let mut entities = Vec::new();
         for (i, name) in UAMS.iter().enumerate() {
             let u = &s.sides[i];
             let max = self.model.max_rotor_speed;
-            entities.push(body(ns, name, UAM_COLOR[i], arm));
             entities.push(rotors(ns, name, UAM_COLOR[i], arm, &u.spin, max));
+            let at = self.gripper(s, i);
+            entities.push(wrench(ns, name, at, u.force, u.torque));
+        }
+        SceneUpdate {
+            deletions: vec![],
+            entities,
+        }
+    }
+
+    /// What never changes, each entity in its own frame (the transforms move it): the
+    /// bodies, the arm links, the grippers and the beam.
+    pub fn fixed(&self, ns: u64) -> SceneUpdate {
+        let arm = self.model.arm_length;
+        let mut entities = Vec::new();
+        for (i, name) in UAMS.iter().enumerate() {
+            entities.push(body(ns, name, UAM_COLOR[i], arm));
             for (k, end) in self.link_ends[..self.model.n].iter().enumerate() {
                 entities.push(link(ns, name, k, *end));
             }
             entities.push(gripper(ns, name, UAM_COLOR[i]));
-            let at = self.gripper(s, i);
-            entities.push(wrench(ns, name, at, u.force, u.torque));
         }
         if self.has_beam {
             entities.push(beam(ns, self.beam_length, self.beam_section));
@@ -269,7 +284,12 @@ mod tests {
             .find(|e| e.id == "follower/rotors")
             .unwrap();
         assert_eq!(rotors.cylinders.len(), 4);
-        let beam = scene.entities.iter().find(|e| e.id == "beam").unwrap();
+        let fixed = b.fixed(0);
+        let beam = fixed.entities.iter().find(|e| e.id == "beam").unwrap();
         assert_eq!(beam.cubes[0].size.unwrap().x, Params::paper().object.length);
+        // Each entity is in one of the two, never both.
+        for e in &scene.entities {
+            assert!(fixed.entities.iter().all(|f| f.id != e.id), "{}", e.id);
+        }
     }
 }

@@ -38,6 +38,13 @@ fn a_study1_mcap_has_foxglove_frames_a_turning_beam_and_epoch_log_times() {
         seen.tfs,
         seen.scenes
     );
+    // The fixed geometry once a second of the file.
+    assert_eq!(
+        seen.fixed,
+        seen.scenes.div_ceil(uam::viz::FIXED_EVERY as usize),
+        "{} /scene/fixed",
+        seen.fixed
+    );
     assert!(
         (seen.last_log - seen.first_log) as f64 > 14.9e9,
         "log times span the run"
@@ -103,18 +110,20 @@ struct Seen {
     max_turn: f64,
     tfs: usize,
     scenes: usize,
+    fixed: usize,
     first_log: u64,
     last_log: u64,
 }
 
 /// Reads every message: log times inside the run's wall-clock window, nine transforms per
-/// `/tf`, every entity in each `/scene`.
+/// `/tf`, the moving entities in each `/scene` and the fixed ones in each `/scene/fixed`.
 fn read_messages(buf: &[u8], before: u64, after: u64) -> Seen {
     let mut seen = Seen {
         first_beam: None,
         max_turn: 0.0,
         tfs: 0,
         scenes: 0,
+        fixed: 0,
         first_log: u64::MAX,
         last_log: 0,
     };
@@ -155,14 +164,27 @@ fn read_messages(buf: &[u8], before: u64, after: u64) -> Seen {
                 let s = SceneUpdate::decode(&m.data[..]).unwrap();
                 let ids: BTreeSet<&str> = s.entities.iter().map(|e| e.id.as_str()).collect();
                 for id in [
-                    "leader/body",
                     "leader/rotors",
+                    "leader/wrench",
+                    "follower/rotors",
+                    "follower/wrench",
+                ] {
+                    assert!(ids.contains(id), "no entity {id} in {ids:?}");
+                }
+            }
+            "/scene/fixed" => {
+                // The geometry is there before the first moving part is drawn.
+                assert_eq!(seen.fixed == 0, seen.scenes == 0, "/scene/fixed first");
+                seen.fixed += 1;
+                let s = SceneUpdate::decode(&m.data[..]).unwrap();
+                let ids: BTreeSet<&str> = s.entities.iter().map(|e| e.id.as_str()).collect();
+                for id in [
+                    "leader/body",
                     "leader/link1",
                     "leader/link2",
                     "leader/gripper",
-                    "leader/wrench",
                     "follower/body",
-                    "follower/wrench",
+                    "follower/gripper",
                     "beam",
                 ] {
                     assert!(ids.contains(id), "no entity {id} in {ids:?}");
@@ -203,5 +225,10 @@ fn layout_plots_existing_fields(fields_of: &BTreeMap<String, BTreeSet<String>>) 
     let topics = layout["configById"]["3D!pair"]["topics"]
         .as_object()
         .unwrap();
-    assert!(topics.contains_key("/scene") && topics.contains_key("/tf"));
+    assert!(
+        ["/scene", "/scene/fixed", "/tf"]
+            .iter()
+            .all(|t| topics.contains_key(*t)),
+        "the 3D panel shows every scene topic"
+    );
 }

@@ -203,15 +203,16 @@ fn plot_reports_a_missing_column_in_one_line() {
 /// Wall-clock start the synthetic logs are stamped with (2025-12-08, epoch ns).
 pub(crate) const START_NS: u64 = 1_765_152_000_000_000_000;
 
-/// Messages a topic gets from `rows` rows 1 ms apart: every stride-th row and the last one.
+/// Messages a topic gets from `rows` rows 1 ms apart: every stride-th row and the last one;
+/// the fixed geometry with the first scene message and then once in `FIXED_EVERY`.
 fn expected_count(topic: &str, rows: usize) -> usize {
     let [data, scene] = uam::mcap_log::strides(1e-3);
-    let s = if matches!(topic, "/tf" | "/scene") {
-        scene
-    } else {
-        data
-    };
-    rows.div_ceil(s) + usize::from(!(rows - 1).is_multiple_of(s))
+    let count = |s: usize| rows.div_ceil(s) + usize::from(!(rows - 1).is_multiple_of(s));
+    match topic {
+        "/tf" | "/scene" => count(scene),
+        "/scene/fixed" => count(scene).div_ceil(uam::viz::FIXED_EVERY as usize),
+        _ => count(data),
+    }
 }
 
 #[test]
@@ -237,7 +238,7 @@ fn mcap_reads_back_with_expected_channels_and_counts() {
         assert_eq!(schema.encoding, "protobuf");
         let want = match c.topic.as_str() {
             "/tf" => "foxglove.FrameTransforms",
-            "/scene" => "foxglove.SceneUpdate",
+            "/scene" | "/scene/fixed" => "foxglove.SceneUpdate",
             "/object" => "object.Object",
             t if t.ends_with("/state") => "uamstate.UamState",
             _ => "uamcommand.UamCommand",
@@ -267,7 +268,7 @@ fn mcap_reads_back_with_expected_channels_and_counts() {
                 ts.total_nanos(),
                 "transform stamps are the log time"
             );
-        } else if m.channel.topic != "/scene" {
+        } else if !m.channel.topic.starts_with("/scene") {
             // Field 1 of every typed message is `t` (a double: tag 0x09, 8 bytes LE).
             assert_eq!(m.data[0], 0x09, "{}", m.channel.topic);
             let t = f64::from_le_bytes(m.data[1..9].try_into().unwrap());
