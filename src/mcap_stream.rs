@@ -52,11 +52,17 @@ struct Tap {
     newest: Row,
 }
 
+impl Picked {
+    /// Appends row `index` of the run; true when the batch is full.
+    fn push(&mut self, index: usize, row: &Row) -> bool {
+        self.index[self.rows.len] = index;
+        self.rows.push(*row)
+    }
+}
+
 impl Tap {
     fn pick(&mut self, index: usize, row: &Row) {
-        let k = self.batch.rows.len;
-        self.batch.index[k] = index;
-        if self.batch.rows.push(*row) {
+        if self.batch.push(index, row) {
             // A log that stopped on an error drops the rest; its result says why.
             let _ = self.tx.send(Msg::Rows(self.batch));
             self.batch.rows.len = 0;
@@ -79,9 +85,8 @@ impl RowTap for Tap {
         if whole {
             if self.seen > 0 {
                 let newest = self.newest;
-                let k = self.batch.rows.len;
-                self.batch.index[k] = self.seen - 1;
-                self.batch.rows.push(newest);
+                // The batch had room: a full one was sent when it filled.
+                self.batch.push(self.seen - 1, &newest);
                 self.batch.last = true;
             }
             if self.batch.rows.len > 0 {

@@ -186,7 +186,7 @@ pub fn run(a: &Args) -> Result<()> {
     let (phys_ns, phys_cpu_ns) = period_physics_ns(&p, dt, substeps);
     let floor_s = phys_ns * 1e-9 * periods;
     let dir = a.out.join("inproc");
-    let turns = in_turn(a, &a.out, scenario.duration_s, || {
+    let turns = in_turn(a.repeat, &a.out, scenario.duration_s, || {
         uam_plant::pipeline::run(&p, step, &spec, Some(&dir))
     })?;
     let (inproc, inproc_cpu) = (turns.inproc, turns.inproc_cpu);
@@ -303,18 +303,17 @@ struct MujocoTurns {
 }
 
 /// Runs in-process Study I and MuJoCo's rollout of the same duration one after the other,
-/// `a.repeat` times: each pair shares the machine's minute, so their ratio run by run moves
+/// `repeat` times: each pair shares the machine's minute, so their ratio run by run moves
 /// less than two bests taken minutes apart on a shared machine.
 fn in_turn(
-    a: &Args,
+    repeat: usize,
     scratch: &Path,
     seconds: f64,
     mut inproc_run: impl FnMut() -> Result<uam_plant::record::RunSummary, uam_plant::pipeline::SimError>,
 ) -> Result<InTurn> {
     let (mut inproc, mut inproc_cpu) = (f64::INFINITY, f64::INFINITY);
     let mut mujoco: Result<Vec<(f64, f64)>, String> = Ok(Vec::new());
-    std::fs::create_dir_all(scratch).with_context(|| format!("{}", scratch.display()))?;
-    for _ in 0..a.repeat.max(1) {
+    for _ in 0..repeat.max(1) {
         let c0 = thread_cpu_ns();
         let s = inproc_run()?;
         inproc_cpu = inproc_cpu.min((thread_cpu_ns() - c0) as f64 * 1e-9);
