@@ -28,6 +28,11 @@ pub struct Follower {
     /// (`wrench_tare_s`, raw samples) or the first state's.
     tare: Option<[f64; 6]>,
     taring: Tare<6>,
+    /// The load share fed forward: the model's start load with raw samples (the tare holds
+    /// the sensor's bias too, which fed forward would push the pair aside), else the tare.
+    start_load: Option<[f64; 6]>,
+    /// Its vertical force, N (eq. 22's load share).
+    share_z: f64,
     p_ref: Vector3<f64>,
     /// Body torque the tared wrench puts on the UAV through the arm (its load share's moment).
     tare_torque: Vector3<f64>,
@@ -63,6 +68,8 @@ impl Follower {
             } else {
                 1
             }),
+            start_load: p.raw_samples().then(|| tare::start_load(p)[1]),
+            share_z: 0.0,
             p_ref: Vector3::zeros(),
             tare_torque: Vector3::zeros(),
             tare_joints: [0.0; uam_msg::MAX_JOINTS],
@@ -86,15 +93,18 @@ impl Follower {
 }
 
 impl Follower {
-    /// The tare and what it does to the UAV and the joints at the current configuration.
+    /// The tare, and what the load share does to the UAV and the joints at the current
+    /// configuration.
     fn set_tare(&mut self, m: &Measured, tare: [f64; 6]) {
         self.tare = Some(tare);
+        let share = self.start_load.unwrap_or(tare);
+        self.share_z = share[2];
         uam_model::kinematics(&self.model, &mut self.data, &m.position, &m.attitude, &m.q);
         let g = wrench_generalised(
             &self.model,
             &mut self.data,
-            &Vector3::new(tare[0], tare[1], tare[2]),
-            &Vector3::new(tare[3], tare[4], tare[5]),
+            &Vector3::new(share[0], share[1], share[2]),
+            &Vector3::new(share[3], share[4], share[5]),
         );
         self.tare_torque = Vector3::new(g[3], g[4], g[5]);
         for k in 0..self.model.n {
@@ -143,8 +153,8 @@ impl Controller for Follower {
         let yaw_rate_d = self.yaw_rate_ref;
         self.p_ref += v_d * self.dt;
         self.yaw_ref += yaw_rate_d * self.dt;
-        // eq. (22) via Lee SE(3): the tared load share is fed forward in thrust.
-        let load = Vector3::new(0.0, 0.0, -tare[2]);
+        // eq. (22) via Lee SE(3): the load share is fed forward in thrust.
+        let load = Vector3::new(0.0, 0.0, -self.share_z);
         let out = lee(
             &self.gains,
             self.model.total_mass,

@@ -12,7 +12,7 @@ use super::{
 use crate::reference::Reference;
 use crate::scenario::Scenario;
 use crate::shaper::Shaper;
-use crate::tare::{self, Tare};
+use crate::tare::{self, Tare, Zero};
 use crate::yaw_shaper::YawShaper;
 use uam_model::params::{ObjectModel, Params};
 use uam_model::{UamData, UamModel, G};
@@ -38,6 +38,10 @@ pub struct Leader {
     /// `leader_wrench_filter`, or raw samples with `leader_raw_wrench_lpf_hz`.
     whole_wrench: bool,
     baseline: Baseline,
+    /// The wrist sensor zeroed against the start's load, with raw samples only (the truth
+    /// needs none): read as it comes, its bias (up to 0.2 N on the realistic preset) went
+    /// into the thrust and sank the pair 2-3 cm until the slow position integral took it up.
+    zero: Option<Zero>,
     /// Joint torques of the wrench measured at the start (the arm's load share).
     tare_joints: [f64; MAX_JOINTS],
     /// Its mean over the first samples (`wrench_tare_s`, raw samples) or the first state's.
@@ -81,6 +85,12 @@ impl Leader {
             wrench: WrenchFilter::new(2, wrench_cutoff, dt),
             whole_wrench: p.control.leader_wrench_filter || raw_wrench,
             baseline: Baseline::new(p),
+            zero: raw.then(|| {
+                Zero::new(
+                    tare::start_load(p)[0],
+                    tare::samples(p.control.wrench_tare_s, dt),
+                )
+            }),
             tare_joints: [0.0; MAX_JOINTS],
             taring: Tare::new(if raw {
                 tare::samples(p.control.wrench_tare_s, dt)
@@ -119,7 +129,7 @@ impl Leader {
     fn integrate(&mut self, e: &Vector3<f64>, e_yaw: f64, r: &Reference, velocity: &Vector3<f64>) {
         let c = &self.p.control;
         let dt = self.p.control_period_s();
-        let all_moving = r.velocity.norm() > REST || r.acceleration.norm() > REST;
+        let all_moving = !rests(r);
         let z_moving = r.velocity.z.abs() > REST || r.acceleration.z.abs() > REST;
         for k in 0..3 {
             let (speed, moving) = if k == 2 {
@@ -202,16 +212,21 @@ impl Leader {
         // A wrist F/T sensor's noise would go straight into the yaw torque (whose authority is
         // tiny) through the reaction compensation: with `whole_wrench` the measured wrench
         // is low-passed before the thrust and the compensation read it.
+        let measured = match self.zero.as_mut() {
+            Some(z) => z.apply(&m.wrench, rests(&r)),
+            None => m.wrench,
+        };
         let (force, torque, fz) = if self.whole_wrench {
-            let w = self.wrench.update(&m.wrench);
+            let w = self.wrench.update(&measured);
             (
                 Vector3::new(w[0], w[1], w[2]),
                 Vector3::new(w[3], w[4], w[5]),
                 w[2],
             )
         } else {
-            let fz = self.force_z.update(&[m.force.z])[0];
-            (m.force, m.torque, fz)
+            let fz = self.force_z.update(&[measured[2]])[0];
+            let [fx, fy, fz_raw, tx, ty, tz] = measured;
+            (Vector3::new(fx, fy, fz_raw), Vector3::new(tx, ty, tz), fz)
         };
         let jf = wrench_generalised(&self.model, &mut self.data, &force, &torque);
         let tilt = (m.roll.cos() * m.pitch.cos()).max(0.3);
@@ -288,6 +303,11 @@ impl Controller for Leader {
         }
         cmd
     }
+}
+
+/// Whether reference `r` rests: slower than [`REST`] in speed and acceleration.
+fn rests(r: &Reference) -> bool {
+    r.velocity.norm() <= REST && r.acceleration.norm() <= REST
 }
 
 /// A filter for raw samples: at `hz` when `on`, else a pass-through (with the truth it would

@@ -36,6 +36,13 @@ pub fn estimator_config(p: &Params) -> EstimatorConfig {
             cutoff_hz: d.wrench.cutoff_hz.min(0.25 / period),
             ..d.wrench
         },
+        // Every run starts hovering at rest: a velocity known to 2 cm/s (the library's 0.5 m/s
+        // would take the first two poses' noise as a 0.2-0.3 m/s velocity and kick the
+        // vehicle). The IMU's turn-on biases are on its data sheet: a prior any wider lets
+        // the first seconds' pose noise into the bias estimates and tilts the vehicle by it.
+        init_velocity_sigma: 0.02,
+        init_gyro_bias_sigma: s.imu.gyro_bias.max(1e-4),
+        init_accel_bias_sigma: s.imu.accel_bias.max(1e-3),
         ..d
     }
 }

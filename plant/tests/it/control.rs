@@ -519,11 +519,12 @@ fn final_leader_error(dir: &std::path::Path) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// A gripper F/T sensor's bias (0.2 N per axis, nothing else) enters the leader's thrust and
-/// reaction compensation as a force that is not there: the printed PD (`pos_ki` 0) holds the
-/// hover centimetres off its reference; the default position integral brings it back.
+/// A gripper F/T sensor's bias (0.2 N per axis, nothing else) is zeroed against the load the
+/// model expects at the start, so even the printed PD (`pos_ki` 0) holds the hover exactly;
+/// read into the thrust and compensation as load, it held that PD 2-5 cm off its reference.
+/// The position integral, with nothing left to hold, does not move it either.
 #[test]
-fn the_position_integral_holds_a_hover_against_a_wrench_bias() {
+fn a_wrench_bias_is_zeroed_and_the_pd_leader_holds_its_hover() {
     let mut p = Params::paper();
     p.sensors.wrench.force_bias = 0.2;
     p.sensors.seed = 4;
@@ -538,8 +539,8 @@ fn the_position_integral_holds_a_hover_against_a_wrench_bias() {
     let pid = error(&p);
     p.control.pos_ki = [0.0; 3];
     let pd = error(&p);
-    assert!(pd > 0.02, "the bias moved the PD leader only {pd} m");
-    assert!(pid < 0.003, "with the integral the leader ends {pid} m off");
+    assert!(pd < 1e-6, "the bias moved the PD leader {pd} m");
+    assert!(pid < 1e-6, "with the integral the leader ends {pid} m off");
 }
 
 /// The delay line is part of the linearisation: the `rod` loop holds two periods of added

@@ -117,6 +117,30 @@ fn a_realistic_hover_holds_its_rotor_commands_steady() {
     }
 }
 
+/// Largest |z - reference| of the leader over the run, m.
+fn leader_height_error(tr: &Trajectory) -> f64 {
+    let z = tr.col("l_z").unwrap();
+    let r = tr.col("l_zr").unwrap();
+    z.iter()
+        .zip(r)
+        .map(|(z, r)| (z - r).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The wrist sensors' biases (up to 0.2 N a force axis) are zeroed against the load the
+/// model expects at the start: read into the thrust as load, the leader's sank the pair by
+/// 2 cm within 4 s on this seed, until the slow position integral took it back.
+#[test]
+fn a_biased_wrist_sensor_does_not_sink_the_pair() {
+    let dir = out("bias");
+    let p = realistic(Params::paper(), ObjectModel::Rigid);
+    let s = run(&p, &spec(ScenarioKind::Hover, 4.0), Some(&dir)).unwrap();
+    assert!(!s.diverged);
+    let tr = Trajectory::read(&dir.join("trajectory.csv")).unwrap();
+    let e = leader_height_error(&tr);
+    assert!(e < 6e-3, "the leader sank {:.1} mm", 1e3 * e);
+}
+
 /// Largest |yaw - reference| of either UAV over the last `window_s`, deg.
 fn heading_error_deg(tr: &Trajectory, window_s: f64) -> f64 {
     let from = window_start(tr, window_s);
