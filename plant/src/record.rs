@@ -232,6 +232,7 @@ impl Metrics {
                 self.lost_at = Some(t);
             }
             if i == 0 {
+                let t = self.scenario.script_time(t);
                 for (k, t0) in self.scenario.kind.step_times().iter().enumerate().take(8) {
                     let next = self
                         .scenario
@@ -246,14 +247,16 @@ impl Metrics {
                 }
             }
         }
+        // The script's clock: the steps, the turn and the holds are its times.
+        let ts = self.scenario.script_time(t);
         if self.scenario.kind == ScenarioKind::Study3
-            && t >= STUDY3_YAW_START_S
+            && ts >= STUDY3_YAW_START_S
             && turned
             && self.yaw_90_at.is_none()
         {
-            self.yaw_90_at = Some(t - STUDY3_YAW_START_S);
+            self.yaw_90_at = Some(ts - STUDY3_YAW_START_S);
         }
-        self.residual.update(t, &ch);
+        self.residual.update(ts, &ch);
         if let Some(e) = rec.estimate_error {
             for i in 0..2 {
                 for k in 0..3 {
@@ -304,7 +307,7 @@ impl Metrics {
             max_tilt_rad: self.tilt_max[i],
         };
         let steps = self.scenario.kind.step_times();
-        let t_end = end.time_s;
+        let t_end = self.scenario.script_time(end.time_s);
         // Only the steps the run flew: a step at or after its end never happened.
         let leader_settling = steps
             .iter()

@@ -49,7 +49,7 @@ pub struct Residual {
 
 impl Residual {
     pub fn new(scenario: &Scenario) -> Residual {
-        let d = scenario.duration_s;
+        let d = scenario.script_time(scenario.duration_s);
         let mut windows = [(0.0, 0.0); MAX_HOLDS];
         let mut count = 0;
         for &(a, b) in scenario.kind.holds() {

@@ -104,6 +104,10 @@ pub struct Scenario {
     pub trajectory: Option<&'static WaypointPath>,
     /// The reference set from outside at each step (`--scenario setpoint`), over the rest.
     pub live: Option<Reference>,
+    /// Seconds the team hovers at its start before the script's clock starts: with raw
+    /// sensor samples the wrist sensors are zeroed there (`wrench_tare_s`), as a lab zeroes
+    /// them before the first step; with the truth none.
+    pub hold_s: f64,
 }
 
 pub const STUDY2_AMPLITUDE_M: f64 = 0.5;
@@ -121,6 +125,7 @@ impl Scenario {
             duration_s: kind.duration_s(),
             trajectory: None,
             live: None,
+            hold_s: 0.0,
         }
     }
 
@@ -133,13 +138,34 @@ impl Scenario {
             duration_s: tr.end_time() + TRAJECTORY_SETTLE_S,
             trajectory: Some(tr),
             live: None,
+            hold_s: 0.0,
         }
+    }
+
+    /// The script's time at run time `t`: zero through the start's hold.
+    pub fn script_time(&self, t: f64) -> f64 {
+        (t - self.hold_s).max(0.0)
     }
 
     pub fn reference(&self, t: f64) -> Reference {
         if let Some(r) = self.live {
             return r;
         }
+        if t < self.hold_s {
+            // Hovering at the start, where every run begins (a step at 0 s comes after).
+            return Reference {
+                position: self.origin,
+                velocity: Vector3::zeros(),
+                acceleration: Vector3::zeros(),
+                yaw: self.yaw0,
+                yaw_rate: 0.0,
+            };
+        }
+        self.scripted(self.script_time(t))
+    }
+
+    /// The script's reference at its own time `t`.
+    fn scripted(&self, t: f64) -> Reference {
         if let Some(tr) = self.trajectory {
             return tr.reference(&self.origin, self.yaw0, t);
         }
@@ -214,9 +240,59 @@ impl RunSpec {
             Some(tr) => Scenario::with_trajectory(tr, origin, yaw0),
             None => Scenario::new(self.scenario, origin, yaw0),
         };
-        if let Some(d) = self.duration_s {
-            s.duration_s = d;
+        if p.raw_samples() {
+            s.hold_s = p.control.wrench_tare_s;
         }
+        // The whole script is flown after the hold, unless a duration is asked for.
+        s.duration_s = self.duration_s.unwrap_or(s.duration_s + s.hold_s);
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uam_model::params::SensorParams;
+
+    fn spec(kind: ScenarioKind) -> RunSpec {
+        RunSpec {
+            scenario: kind,
+            law: crate::LeaderLaw::Model,
+            duration_s: None,
+            trajectory: None,
+        }
+    }
+
+    /// With raw samples the team hovers at its start for the tare, then flies the script on
+    /// its own clock (the whole script: the run is longer by the hold); with the truth it
+    /// starts at once.
+    #[test]
+    fn raw_samples_hover_at_the_start_before_the_scripts_clock() {
+        let mut p = Params::paper();
+        let ideal = spec(ScenarioKind::Study2).scenario(&p);
+        assert_eq!(ideal.hold_s, 0.0);
+        p.sensors = SensorParams::realistic();
+        let s = spec(ScenarioKind::Study2).scenario(&p);
+        assert_eq!(s.hold_s, p.control.wrench_tare_s);
+        assert_eq!(s.duration_s, ideal.duration_s + s.hold_s);
+        let start = s.reference(0.5 * s.hold_s);
+        assert_eq!(start.position, s.origin);
+        assert_eq!(
+            (start.velocity.norm(), start.acceleration.norm()),
+            (0.0, 0.0)
+        );
+        for t in [0.0, 1.3, 7.0] {
+            let (a, b) = (s.reference(s.hold_s + t), ideal.reference(t));
+            assert_eq!(
+                (a.position, a.velocity),
+                (b.position, b.velocity),
+                "t = {t}"
+            );
+        }
+        // Study I's first step comes after the hold, not during it.
+        let s1 = spec(ScenarioKind::Study1).scenario(&p);
+        assert_eq!(s1.reference(0.05).position, s1.origin);
+        assert_eq!(s1.reference(s1.hold_s).position.y, s1.origin.y + 1.0);
+        assert_eq!(s1.script_time(s1.hold_s + 5.0), 5.0);
     }
 }
