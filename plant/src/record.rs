@@ -207,6 +207,8 @@ impl Metrics {
     /// Takes this tick's record.
     pub fn update(&mut self, rec: &TickRecord) {
         let t = rec.t;
+        // The script's clock: the steps, the turn and the holds are its times.
+        let ts = self.scenario.script_time(t);
         let mut pos = [Vector3::zeros(); 2];
         let mut yaw_l = 0.0;
         let mut turned = true;
@@ -232,7 +234,6 @@ impl Metrics {
                 self.lost_at = Some(t);
             }
             if i == 0 {
-                let t = self.scenario.script_time(t);
                 for (k, t0) in self.scenario.kind.step_times().iter().enumerate().take(8) {
                     let next = self
                         .scenario
@@ -241,14 +242,12 @@ impl Metrics {
                         .get(k + 1)
                         .copied()
                         .unwrap_or(f64::INFINITY);
-                    if t >= *t0 && t < next && e > SETTLING_BAND_M {
-                        self.last_outside[k] = t;
+                    if ts >= *t0 && ts < next && e > SETTLING_BAND_M {
+                        self.last_outside[k] = ts;
                     }
                 }
             }
         }
-        // The script's clock: the steps, the turn and the holds are its times.
-        let ts = self.scenario.script_time(t);
         if self.scenario.kind == ScenarioKind::Study3
             && ts >= STUDY3_YAW_START_S
             && turned
