@@ -74,7 +74,7 @@ pub fn run(a: &Args) -> Result<()> {
     });
     // The derivative's parts, timed alone in the same run: the object half (`sense`: both
     // UAMs' kinematics and gripper Jacobians, the object wrenches, the beam rows) and each
-    // UAM's M + h + Cholesky solve (`forward_dynamics_kinematics_done`).
+    // UAM's M + h + solve (`forward_dynamics_kinematics_done`).
     let sense = time_it(a.seconds, || {
         black_box(pair.sense(&mut pd, black_box(&x0)));
     });
@@ -117,7 +117,7 @@ pub fn run(a: &Args) -> Result<()> {
     for (name, (ns, n)) in [
         ("M + h of one UAM (kinematics, CRBA, RNE)", mh),
         ("object half (kinematics, Jacobians, wrenches)", sense),
-        ("M + h + Cholesky solve of both UAMs", fd),
+        ("M + h + solve of both UAMs", fd),
         ("sum of the derivative's parts", parts),
         ("pair derivative (2 UAMs + object)", deriv),
         ("one RK4 step (4 derivatives)", step),

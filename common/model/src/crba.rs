@@ -2,27 +2,58 @@
 //!
 //! Spatial vectors are world-aligned and taken about the UAV's centre of mass p, ordered
 //! (angular; linear). A revolute joint with world axis a through point o has motion subspace
-//! `S = [a; a x (p - o)]`; the base maps `[v_E, omega_B]` to `[R omega_B; v_E]`.
+//! `S = [a; a x (p - o)]`; the base maps `[v_E, omega_B]` to `[R omega_B; v_E]`. A spatial
+//! inertia about p is kept as its ten numbers ([`Composite`]), not as a 6x6 matrix.
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use super::{skew, UamData, UamModel};
 
-type M6 = SMatrix<f64, 6, 6>;
-type V6 = SVector<f64, 6>;
+/// A rigid body's, or a chain of them's, inertia about the base point p (world-aligned):
+/// mass `m`, first moment `h = m (c - p)` and rotational inertia `I_p` about p, i.e. the
+/// spatial inertia `[[I_p, [h]x], [[h]x^T, m 1]]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Composite {
+    pub mass: f64,
+    pub moment: Vector3<f64>,
+    pub inertia: Matrix3<f64>,
+}
 
-/// Spatial inertia about p of a body with mass m, centre c (relative to p), inertia `ic` about c.
-fn spatial_inertia(m: f64, c: &Vector3<f64>, ic: &Matrix3<f64>) -> M6 {
-    let s = skew(c);
-    let mut out = M6::zeros();
-    out.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(ic + s * s.transpose() * m));
-    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(s * m));
-    out.fixed_view_mut::<3, 3>(3, 0)
-        .copy_from(&(s.transpose() * m));
-    out.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&(Matrix3::identity() * m));
-    out
+impl Composite {
+    pub const ZERO: Composite = Composite {
+        mass: 0.0,
+        moment: Vector3::new(0.0, 0.0, 0.0),
+        inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// A body of mass `m` with its centre at `c` (relative to p) and inertia `ic` about it.
+    fn of(m: f64, c: &Vector3<f64>, ic: &Matrix3<f64>) -> Composite {
+        // Parallel axis: I_p = I_c + m (|c|^2 1 - c c^T).
+        let mut inertia = ic - c * c.transpose() * m;
+        let cc = c.norm_squared() * m;
+        for k in 0..3 {
+            inertia[(k, k)] += cc;
+        }
+        Composite {
+            mass: m,
+            moment: c * m,
+            inertia,
+        }
+    }
+
+    fn add(&mut self, o: &Composite) {
+        self.mass += o.mass;
+        self.moment += o.moment;
+        self.inertia += o.inertia;
+    }
+
+    /// The spatial force `I s` of the motion `s = (a; v)`: `(I_p a + h x v; a x h + m v)`.
+    fn force(&self, a: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (
+            self.inertia * a + self.moment.cross(v),
+            a.cross(&self.moment) + v * self.mass,
+        )
+    }
 }
 
 /// Fills `data.mass_matrix`: every entry of its top-left (6+n) block that can be non-zero; the
@@ -31,30 +62,31 @@ pub fn crba(model: &UamModel, data: &mut UamData) {
     let p = data.position;
     let n = model.n;
     // Composite inertias from the tip inwards.
-    let mut acc = M6::zeros();
+    let mut acc = Composite::ZERO;
     for k in (0..n).rev() {
         let l = &model.links[k];
-        acc += spatial_inertia(l.mass, &(data.link_com[k] - p), &data.link_inertia[k]);
+        acc.add(&Composite::of(
+            l.mass,
+            &(data.link_com[k] - p),
+            &data.link_inertia[k],
+        ));
         data.composite[k] = acc;
     }
-    let ib_world = data.rotation * model.uav_inertia * data.rotation.transpose();
-    let base_composite = acc + spatial_inertia(model.uav_mass, &Vector3::zeros(), &ib_world);
 
-    let mut s = [V6::zeros(); crate::MAX_JOINTS];
+    // Motion subspaces (angular a; linear a x (p - o)).
+    let mut s = [(Vector3::zeros(), Vector3::zeros()); crate::MAX_JOINTS];
     for (k, sk) in s.iter_mut().enumerate().take(n) {
         let a = data.joint_axis[k];
-        let lin = a.cross(&(p - data.joint_origin[k]));
-        *sk = V6::new(a.x, a.y, a.z, lin.x, lin.y, lin.z);
+        *sk = (a, a.cross(&(p - data.joint_origin[k])));
     }
 
-    // Base columns map (v_E, omega_B) to spatial (R omega_B; v_E), so with the composite
-    // inertia [[A, B], [B^T, m I]] the base block is [[m I, B^T R], [R^T B, R^T A R]].
+    // Base columns map (v_E, omega_B) to spatial (R omega_B; v_E), so with the base's
+    // composite [[A, [h]x], [[h]x^T, m 1]] the base block is [[m 1, -[h]x R], [R^T [h]x, R^T A R]].
+    // The UAV's own body sits at p (no first moment) and R^T (R I_b R^T) R is I_b itself.
     let r = data.rotation;
-    let a = base_composite.fixed_view::<3, 3>(0, 0).into_owned();
-    let b = base_composite.fixed_view::<3, 3>(0, 3).into_owned();
-    let mass = base_composite[(3, 3)];
-    let btr = b.transpose() * r;
-    let rar = r.transpose() * a * r;
+    let mass = acc.mass + model.uav_mass;
+    let btr = -(skew(&acc.moment) * r);
+    let rar = r.transpose() * acc.inertia * r + model.uav_inertia;
     let m = &mut data.mass_matrix;
     for i in 0..3 {
         m[(i, i)] = mass;
@@ -65,17 +97,17 @@ pub fn crba(model: &UamModel, data: &mut UamData) {
         }
     }
     for j in 0..n {
-        let fj = data.composite[j] * s[j];
+        let (fa, fl) = data.composite[j].force(&s[j].0, &s[j].1);
         // Base rows: X_b^T f = [f_lin; R^T f_ang].
-        let ang = r.transpose() * Vector3::new(fj[0], fj[1], fj[2]);
-        let col = V6::new(fj[3], fj[4], fj[5], ang.x, ang.y, ang.z);
-        for r in 0..6 {
-            m[(r, 6 + j)] = col[r];
-            m[(6 + j, r)] = col[r];
+        let ang = r.transpose() * fa;
+        let col = [fl.x, fl.y, fl.z, ang.x, ang.y, ang.z];
+        for (r, c) in col.iter().enumerate() {
+            m[(r, 6 + j)] = *c;
+            m[(6 + j, r)] = *c;
         }
         // M_ij = S_i^T Ic_j S_j for ancestors i <= j.
         for i in 0..=j {
-            let v = s[i].dot(&fj);
+            let v = s[i].0.dot(&fa) + s[i].1.dot(&fl);
             m[(6 + i, 6 + j)] = v;
             m[(6 + j, 6 + i)] = v;
         }

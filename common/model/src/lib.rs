@@ -14,6 +14,7 @@ pub mod crba;
 pub mod integrate;
 pub mod jacobian;
 pub mod kinematics;
+pub mod mass_solve;
 pub mod mixer;
 pub mod modes;
 pub mod object;

@@ -2,7 +2,10 @@
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
-use super::{crba, gripper_jacobian, kinematics, rnea, MatV, Vec6, VecU, VecV, G, NU, NV};
+use super::{
+    crba, gripper_jacobian, kinematics, mass_solve::solve_mass, rnea, MatV, Vec6, VecU, VecV, G,
+    NU, NV,
+};
 use crate::params::Params;
 use crate::MAX_JOINTS;
 
@@ -104,11 +107,9 @@ pub struct UamData {
     /// what eq. (18) compensates.
     pub base_reaction: Vec6,
     /// Composite inertias of the CRBA (spatial, world-aligned, about the base point).
-    pub composite: [SMatrix<f64, 6, 6>; MAX_JOINTS],
+    pub composite: [crate::crba::Composite; MAX_JOINTS],
     /// Results.
     pub mass_matrix: MatV,
-    /// Workspace of the forward dynamics' solve.
-    pub factor: Factor,
     pub bias: VecV,
     pub jacobian: SMatrix<f64, 6, NV>,
     pub input: SMatrix<f64, NV, NU>,
@@ -135,9 +136,8 @@ impl UamData {
             force: [z3; MAX_JOINTS],
             moment: [z3; MAX_JOINTS],
             base_reaction: Vec6::zeros(),
-            composite: [SMatrix::zeros(); MAX_JOINTS],
+            composite: [crate::crba::Composite::ZERO; MAX_JOINTS],
             mass_matrix: MatV::zeros(),
-            factor: Factor::default(),
             bias: VecV::zeros(),
             jacobian: SMatrix::zeros(),
             input: SMatrix::zeros(),
@@ -145,12 +145,10 @@ impl UamData {
     }
 }
 
-/// Forward dynamics of eq. (14): solves `M nudot = B u + J^T F_e - h` by Cholesky.
+/// Forward dynamics of eq. (14): solves `M nudot = B u + J^T F_e - h` (`mass_solve.rs`).
 ///
-/// `wrench` is exerted on the gripper, world frame, at the gripper point. Unused joints are
-/// padded with identity inertia and zero force, so their accelerations come out zero and one
-/// fixed-size factorisation serves every arm up to MAX_JOINTS. Returns `None` if `M` is not
-/// positive-definite (a corrupted state).
+/// `wrench` is exerted on the gripper, world frame, at the gripper point. The rows of unused
+/// joints stay zero. Returns `None` if `M` is not positive-definite (a corrupted state).
 #[allow(clippy::too_many_arguments)]
 pub fn forward_dynamics(
     model: &UamModel,
@@ -195,100 +193,8 @@ pub fn forward_dynamics_kinematics_done(
     for r in rhs.iter_mut().skip(nv) {
         *r = 0.0;
     }
-    solve_spd(&data.mass_matrix, &mut data.factor, nv, &mut rhs)?;
+    solve_mass(&data.mass_matrix, nv, &mut rhs)?;
     Some(rhs)
-}
-
-/// Solves `M x = b` in place for the leading `nv` x `nv` block of a symmetric positive-definite
-/// `M`, by its `L D L^T` factorisation (`L` unit lower triangular), kept in the workspace `f`
-/// (every entry read is written first, so it is never cleared). Written out rather than
-/// nalgebra's fixed 12x12 Cholesky: a 2-joint arm uses an 8x8 block, and the padded
-/// factorisation was a third of the pair derivative's time. `L D L^T` rather than `L L^T`:
-/// each column's pivot is on the factorisation's critical path, and it then costs one division
-/// instead of a square root and a division. Returns `None` if the block is not
-/// positive-definite.
-fn solve_spd(m: &MatV, f: &mut Factor, nv: usize, b: &mut VecV) -> Option<()> {
-    // The size as a constant where the model allows one: the loops below then unroll and
-    // lose their bounds checks (the same operations in the same order: the same bits).
-    match nv {
-        6 => solve_spd_of::<6>(m, f, b),
-        7 => solve_spd_of::<7>(m, f, b),
-        8 => solve_spd_of::<8>(m, f, b),
-        9 => solve_spd_of::<9>(m, f, b),
-        10 => solve_spd_of::<10>(m, f, b),
-        11 => solve_spd_of::<11>(m, f, b),
-        12 => solve_spd_of::<12>(m, f, b),
-        _ => ldlt_solve(m, f, nv, b),
-    }
-}
-
-fn solve_spd_of<const N: usize>(m: &MatV, f: &mut Factor, b: &mut VecV) -> Option<()> {
-    ldlt_solve(m, f, N, b)
-}
-
-#[inline(always)]
-fn ldlt_solve(m: &MatV, f: &mut Factor, nv: usize, b: &mut VecV) -> Option<()> {
-    let Factor { l, d, inv_d } = f;
-    // Row j of L times D, reused by every entry below the pivot.
-    let mut ld = [0.0f64; NV];
-    for j in 0..nv {
-        let mut p = m[(j, j)];
-        for k in 0..j {
-            ld[k] = l[j][k] * d[k];
-            p -= l[j][k] * ld[k];
-        }
-        // Also rejects NaN.
-        if p.is_nan() || p <= 0.0 {
-            return None;
-        }
-        d[j] = p;
-        let inv = 1.0 / p;
-        inv_d[j] = inv;
-        for i in j + 1..nv {
-            let mut s = m[(i, j)];
-            for k in 0..j {
-                s -= l[i][k] * ld[k];
-            }
-            l[i][j] = s * inv;
-        }
-    }
-    for i in 0..nv {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i][k] * b[k];
-        }
-        b[i] = s;
-    }
-    for i in 0..nv {
-        b[i] *= inv_d[i];
-    }
-    for i in (0..nv).rev() {
-        let mut s = b[i];
-        for k in i + 1..nv {
-            s -= l[k][i] * b[k];
-        }
-        b[i] = s;
-    }
-    Some(())
-}
-
-/// The factor of [`solve_spd`]: the strictly lower triangle of `L`, the pivots `D` and their
-/// reciprocals.
-#[derive(Debug, Clone)]
-pub struct Factor {
-    l: [[f64; NV]; NV],
-    d: [f64; NV],
-    inv_d: [f64; NV],
-}
-
-impl Default for Factor {
-    fn default() -> Self {
-        Factor {
-            l: [[0.0; NV]; NV],
-            d: [0.0; NV],
-            inv_d: [0.0; NV],
-        }
-    }
 }
 
 /// Kinetic plus potential energy of one UAM (after [`crba`] at this configuration).
