@@ -1,5 +1,5 @@
 //! `uam study all` (every study variant in process: runs, figures, index.md, the docs' tables)
-//! and `uam study docs` (those tables into README.md and docs/RESULTS.md, or `--check` them).
+//! and `uam study docs` (those tables into README.md, docs/RESULTS.md and docs/MODEL.md, or `--check` them).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -20,12 +20,12 @@ pub enum StudyWhich {
     /// Studies I-III, both controllers for II, the beta sweep for III, both object models,
     /// the actuation-delay runs and the closed-loop report; DIR/tables/ holds the docs' tables.
     All(AllArgs),
-    /// Puts the tables of a finished `uam study all` into README.md and docs/RESULTS.md
+    /// Puts the tables of a finished `uam study all` into README.md, docs/RESULTS.md and docs/MODEL.md
     /// (between their `<!-- uam-table NAME -->` lines); `--check` only compares.
     Docs {
         /// The `uam study all` output folder.
         dir: PathBuf,
-        /// The checkout holding README.md and docs/RESULTS.md.
+        /// The checkout holding README.md and docs/.
         #[arg(long, default_value = ".")]
         root: PathBuf,
         /// Change nothing; exit 1 naming each table that differs from the code's.
@@ -130,10 +130,14 @@ fn all(out: &Path, a: &AllArgs) -> Result<ExitCode> {
     let path = out.join(study_tables::CLOSED_LOOP_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&cases)?)
         .with_context(|| path.display().to_string())?;
+    let steps = uam::study_steps::step_cases()?;
+    let path = out.join(uam::study_steps::STEPS_FILE);
+    std::fs::write(&path, serde_json::to_string_pretty(&steps)?)
+        .with_context(|| path.display().to_string())?;
     let tables = study_tables::tables(out)?;
     study_tables::write_tables(out, &tables)?;
     outln!(
-        "tables for README.md and docs/RESULTS.md: {} (`uam study docs {}` puts them in)",
+        "tables for README.md and docs/: {} (`uam study docs {}` puts them in)",
         out.join("tables").display(),
         out.display()
     );

@@ -14,6 +14,7 @@ pub mod pool;
 pub mod study;
 pub mod study_claims;
 pub mod study_schedule;
+pub mod study_steps;
 pub mod study_tables;
 pub mod summary_value;
 pub mod sweep;

@@ -1,9 +1,9 @@
-//! The result tables of README.md and docs/RESULTS.md, made from a finished `uam study all`
-//! (each run's summary.json and the closed-loop report it saved): every number in those tables
-//! comes from here. The docs hold each table between a `<!-- uam-table NAME -->` line and a
-//! `<!-- /uam-table -->` line; `uam study docs DIR` writes the blocks in, `--check` names each
-//! block that differs (the test suite runs it). Machine-dependent figures (a run's realtime
-//! factor) stay out of the docs' tables.
+//! The result tables of README.md, docs/RESULTS.md and docs/MODEL.md, made from a finished
+//! `uam study all` (each run's summary.json, the closed-loop report and the physics steps it
+//! saved): every number in those tables comes from here. The docs hold each table between a
+//! `<!-- uam-table NAME -->` line and a `<!-- /uam-table -->` line; `uam study docs DIR` writes
+//! the blocks in, `--check` names each block that differs (the test suite runs it).
+//! Machine-dependent figures (a run's realtime factor) stay out of the docs' tables.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -136,6 +136,10 @@ pub fn tables(out: &Path) -> Result<Vec<Table>> {
     t.push(Table {
         name: "closed_loop",
         markdown: closed_loop(&closed),
+    });
+    t.push(Table {
+        name: "steps",
+        markdown: crate::study_steps::steps_table(&crate::study_steps::read_steps(out)?),
     });
     t.push(Table {
         name: "claims",
@@ -332,7 +336,7 @@ pub fn splice(doc: &str, tables: &[Table]) -> Result<(String, Vec<&'static str>)
 }
 
 /// The documents whose tables are generated, relative to the checkout.
-pub const DOCS: [&str; 2] = ["README.md", "docs/RESULTS.md"];
+pub const DOCS: [&str; 3] = ["README.md", "docs/RESULTS.md", "docs/MODEL.md"];
 
 /// Puts the tables into the docs under `root`, or with `check` only reports: the `file: block`
 /// names that differ (empty when the docs hold exactly what the code produces).

@@ -1,5 +1,5 @@
-//! The result tables committed in README.md and docs/RESULTS.md are exactly what the code
-//! produces: `uam study all` runs every variant, `uam study docs --check` compares its tables
+//! The result tables committed in README.md, docs/RESULTS.md and docs/MODEL.md are exactly
+//! what the code produces: `uam study all` runs every variant, `uam study docs --check` compares its tables
 //! with the committed blocks and names each one that differs.
 
 use crate::support::{check, out_dir, uam};

@@ -63,7 +63,7 @@ fn check(preset: &str, object: ObjectModel) {
         );
     }
     println!(
-        "{preset} {object:?}: dt {:.4e} s ({} sub-steps, stability alone {stable_k}), gap to dt/16 {:.3e} m",
+        "{preset} {object:?}: dt {:.4e} s ({} sub-steps, stability alone {stable_k}), gap to dt/4 {:.3e} m",
         g.dt_s, c.substeps, g.max_gap_m
     );
 }
