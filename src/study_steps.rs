@@ -15,7 +15,8 @@ pub struct StepCase {
     pub object: String,
     /// The open-loop pair's fastest mode, Hz.
     pub fastest_hz: f64,
-    /// Sub-steps per period that the stability rule alone asks for, and those chosen.
+    /// The stability rule's step and its sub-steps per period, and those chosen.
+    pub stable_dt_s: f64,
     pub stable_substeps: u32,
     pub substeps: u32,
     pub dt_s: f64,
@@ -39,6 +40,7 @@ pub fn step_cases() -> Result<Vec<StepCase>> {
                 preset: preset.into(),
                 object: format!("{object:?}").to_lowercase(),
                 fastest_hz: c.fastest_hz,
+                stable_dt_s: c.stable_dt_s,
                 stable_substeps: p.substeps_for(c.stable_dt_s),
                 substeps: c.substeps,
                 dt_s: c.dt_s,
@@ -76,7 +78,7 @@ pub fn steps_table(cases: &[StepCase]) -> String {
             c.preset,
             c.object,
             c.fastest_hz,
-            step(c.dt_s * f64::from(c.substeps) / f64::from(c.stable_substeps)),
+            step(c.stable_dt_s),
             c.stable_substeps,
             step(c.dt_s),
             c.substeps,
@@ -101,6 +103,7 @@ mod tests {
             preset: "rod".into(),
             object: "spring".into(),
             fastest_hz: 2641.8,
+            stable_dt_s: 1e-3 / 12.0,
             stable_substeps: 12,
             substeps: 17,
             dt_s: 1e-3 / 17.0,
